@@ -1,0 +1,189 @@
+"""`./mde setup`: virtual environment, pinned packages, patched ROS CMake exports, colcon build.
+
+Standard library only: this runs before the virtual environment exists. Each step records a stamp
+(a hash of its inputs) under `.venv/` or `ros_ws/`, so a second run with nothing changed only
+hashes files and exits in seconds.
+"""
+from __future__ import annotations
+
+import hashlib
+import os
+import pathlib
+import re
+import shutil
+import subprocess
+import sys
+import sysconfig
+import time
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+VENV = ROOT / '.venv'
+WS = ROOT / 'ros_ws'
+LOCK = ROOT / 'requirements.lock'
+PACKAGE_DIRS = [WS / 'src', ROOT / 'src']
+# Debian packages needed for headless MuJoCo rendering (EGL through Mesa's llvmpipe).
+APT_PACKAGES = ['libegl1', 'libegl-mesa0', 'libgl1-mesa-dri', 'libgbm1']
+EGL_LIBRARY = 'libEGL.so.1'
+
+
+class SetupError(RuntimeError):
+    pass
+
+
+def log(msg: str) -> None:
+    print(f'[mde setup] {msg}', flush=True)
+
+
+def venv_python() -> pathlib.Path:
+    return VENV / 'bin' / 'python'
+
+
+def _hash_files(paths: list[pathlib.Path]) -> str:
+    h = hashlib.sha256()
+    for p in sorted(paths):
+        h.update(str(p.relative_to(ROOT)).encode())
+        h.update(p.read_bytes())
+    return h.hexdigest()
+
+
+def _stamp_ok(stamp: pathlib.Path, digest: str) -> bool:
+    return stamp.is_file() and stamp.read_text().strip() == digest
+
+
+def _run(cmd: list[str], **kw) -> None:
+    r = subprocess.run(cmd, **kw)
+    if r.returncode != 0:
+        raise SetupError(f'command failed ({r.returncode}): {" ".join(map(str, cmd))}')
+
+
+def pick_python() -> str:
+    """Python 3.11 where it exists: the torch wheel on this machine is built for it."""
+    for name in ('python3.11', 'python3.12', 'python3.13', 'python3.10'):
+        exe = shutil.which(name)
+        if exe:
+            return exe
+    return sys.executable
+
+
+def ensure_venv() -> None:
+    if venv_python().exists():
+        return
+    py = pick_python()
+    log(f'creating .venv with {py}')
+    _run([py, '-m', 'venv', str(VENV)])
+    _run([str(venv_python()), '-m', 'pip', 'install', '-q', '--upgrade', 'pip'])
+
+
+def ensure_packages() -> bool:
+    stamp = VENV / '.mde-requirements'
+    digest = _hash_files([LOCK])
+    if _stamp_ok(stamp, digest):
+        return False
+    log('installing pinned packages from requirements.lock (first run: about 2 minutes)')
+    t0 = time.time()
+    _run([str(venv_python()), '-m', 'pip', 'install', '-q', '--disable-pip-version-check', '--no-deps', '-r', str(LOCK)])
+    patch_cmake_exports()
+    stamp.write_text(digest)
+    log(f'packages installed in {time.time() - t0:.0f} s')
+    return True
+
+
+def patch_cmake_exports() -> None:
+    """The ROS wheels' CMake exports name the wheel build machine's Python and numpy include dirs
+    (/opt/python/cp3XX-cp3XX/...). Point them at this interpreter's."""
+    out = subprocess.run([str(venv_python()), '-c',
+                          'import sysconfig, numpy; print(sysconfig.get_paths()["include"]); print(numpy.get_include())'],
+                         capture_output=True, text=True, check=True).stdout.split('\n')
+    py_include, np_include = out[0].strip(), out[1].strip()
+    count = 0
+    for path in (VENV / 'share').rglob('*.cmake'):
+        text = path.read_text(errors='surrogateescape')
+        if '/opt/python/cp3' not in text:
+            continue
+        new = re.sub(r'/opt/python/cp3\d+-cp3\d+/lib/python3\.\d+/site-packages/numpy/_core/include', np_include, text)
+        new = re.sub(r'/opt/python/cp3\d+-cp3\d+/include/python3\.\d+', py_include, new)
+        if new != text:
+            path.write_text(new, errors='surrogateescape')
+            count += 1
+    log(f'patched {count} CMake export files to {py_include} and the venv numpy')
+
+
+def ensure_apt() -> None:
+    """Mesa's EGL for headless rendering; installed with apt when missing (root only)."""
+    import ctypes.util
+    if ctypes.util.find_library('EGL') and pathlib.Path('/usr/lib/x86_64-linux-gnu/dri').exists():
+        return
+    if os.geteuid() != 0 or not shutil.which('apt-get'):
+        log(f'warning: EGL not found; install {" ".join(APT_PACKAGES)} for camera rendering')
+        return
+    log(f'installing {" ".join(APT_PACKAGES)} with apt-get')
+    env = dict(os.environ, DEBIAN_FRONTEND='noninteractive')
+    _run(['apt-get', 'update', '-qq'], env=env)
+    _run(['apt-get', 'install', '-y', '-qq', *APT_PACKAGES], env=env)
+
+
+def build_env() -> dict[str, str]:
+    env = dict(os.environ)
+    prefix = str(VENV)
+    env['VIRTUAL_ENV'] = prefix
+    env['PATH'] = f'{VENV / "bin"}:{env.get("PATH", "")}'
+    env['AMENT_PREFIX_PATH'] = prefix
+    env['CMAKE_PREFIX_PATH'] = prefix
+    env.pop('PYTHONPATH', None)
+    return env
+
+
+def workspace_inputs() -> list[pathlib.Path]:
+    files = []
+    for base in PACKAGE_DIRS:
+        for p in base.rglob('*'):
+            if not p.is_file() or '__pycache__' in p.parts or p.suffix == '.pyc':
+                continue
+            # Python sources are symlinked into the install space: a change needs no rebuild.
+            if p.suffix == '.py' and p.name != 'setup.py':
+                continue
+            files.append(p)
+    return files
+
+
+def ensure_workspace(force: bool = False) -> bool:
+    stamp = WS / '.mde-build'
+    digest = _hash_files(workspace_inputs() + [LOCK])
+    if not force and _stamp_ok(stamp, digest) and (WS / 'install' / 'local_setup.bash').exists():
+        return False
+    log('building ros_ws with colcon (about 1 minute)')
+    t0 = time.time()
+    cmd = [str(VENV / 'bin' / 'colcon'), '--log-base', str(WS / 'log'), 'build',
+           '--base-paths', *[str(p) for p in PACKAGE_DIRS],
+           '--build-base', str(WS / 'build'), '--install-base', str(WS / 'install'),
+           '--symlink-install', '--event-handlers', 'console_direct-', 'summary+',
+           '--cmake-args', f'-DPython3_EXECUTABLE={venv_python()}', '-DBUILD_TESTING=OFF']
+    log_file = WS / 'colcon-build.log'
+    WS.mkdir(exist_ok=True)
+    with open(log_file, 'w') as fh:
+        r = subprocess.run(cmd, cwd=str(WS), env=build_env(), stdout=fh, stderr=subprocess.STDOUT)
+    if r.returncode != 0:
+        tail = log_file.read_text().splitlines()[-25:]
+        raise SetupError('colcon build failed; last lines of ros_ws/colcon-build.log:\n  ' + '\n  '.join(tail))
+    stamp.write_text(digest)
+    log(f'workspace built in {time.time() - t0:.0f} s')
+    return True
+
+
+def setup(force_build: bool = False) -> None:
+    t0 = time.time()
+    if not LOCK.is_file():
+        raise SetupError('requirements.lock is missing')
+    ensure_venv()
+    ensure_packages()
+    ensure_apt()
+    ensure_workspace(force=force_build)
+    log(f'ready ({time.time() - t0:.1f} s)')
+
+
+def is_ready() -> bool:
+    try:
+        return (_stamp_ok(VENV / '.mde-requirements', _hash_files([LOCK]))
+                and _stamp_ok(WS / '.mde-build', _hash_files(workspace_inputs() + [LOCK])))
+    except OSError:
+        return False

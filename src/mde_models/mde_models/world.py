@@ -1,0 +1,221 @@
+"""World state, skill call and transition: the vocabulary every package shares.
+
+Plain Python (numpy only). Frame `world`: origin at the robot base on the table top, x away from
+the robot, z up. Lengths in metres, angles in radians. Quaternions are stored (w, x, y, z), as
+MuJoCo does; the ROS adapters convert to geometry_msgs' (x, y, z, w).
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Iterable, Sequence
+
+import numpy as np
+
+ROD, BOX, DRAWER = 'rod', 'box', 'drawer'
+KINDS = (ROD, BOX, DRAWER)
+
+
+def quat_from_yaw(yaw: float) -> np.ndarray:
+    return np.array([math.cos(yaw / 2.0), 0.0, 0.0, math.sin(yaw / 2.0)])
+
+
+def quat_to_matrix(q: Sequence[float]) -> np.ndarray:
+    w, x, y, z = np.asarray(q, dtype=float) / max(np.linalg.norm(q), 1e-12)
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def quat_from_matrix(r: np.ndarray) -> np.ndarray:
+    r = np.asarray(r, dtype=float)
+    t = np.trace(r)
+    if t > 0:
+        s = 2.0 * math.sqrt(t + 1.0)
+        q = [0.25 * s, (r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s]
+    else:
+        i = int(np.argmax(np.diag(r)))
+        j, k = (i + 1) % 3, (i + 2) % 3
+        s = 2.0 * math.sqrt(max(1.0 + r[i, i] - r[j, j] - r[k, k], 1e-12))
+        q = [0.0, 0.0, 0.0, 0.0]
+        q[0] = (r[k, j] - r[j, k]) / s
+        q[1 + i] = 0.25 * s
+        q[1 + j] = (r[j, i] + r[i, j]) / s
+        q[1 + k] = (r[k, i] + r[i, k]) / s
+    q = np.array(q)
+    return q if q[0] >= 0 else -q
+
+
+def quat_multiply(a: Sequence[float], b: Sequence[float]) -> np.ndarray:
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return np.array([
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    ])
+
+
+def yaw_of(q: Sequence[float]) -> float:
+    """Heading of the body's x axis projected onto the table plane."""
+    r = quat_to_matrix(q)
+    return math.atan2(r[1, 0], r[0, 0])
+
+
+def axis_of(q: Sequence[float]) -> np.ndarray:
+    """The body's x axis in the world frame (a rod's axis)."""
+    return quat_to_matrix(q)[:, 0]
+
+
+def pitch_of_axis(q: Sequence[float]) -> float:
+    """Angle between the body's x axis and the table plane (0: level)."""
+    a = axis_of(q)
+    return math.asin(min(1.0, abs(float(a[2]))))
+
+
+def wrap_half_turn(angle: float) -> float:
+    """Wrap to [-pi/2, pi/2): a rod and a parallel gripper look the same after half a turn."""
+    return (angle + math.pi / 2.0) % math.pi - math.pi / 2.0
+
+
+@dataclass
+class ObjectState:
+    name: str
+    kind: str
+    position: np.ndarray
+    quaternion: np.ndarray
+    size: np.ndarray
+    joint_position: float = 0.0
+    confidence: float = 1.0
+    held: bool = False
+
+    def __post_init__(self) -> None:
+        self.position = np.asarray(self.position, dtype=float).reshape(3)
+        self.quaternion = np.asarray(self.quaternion, dtype=float).reshape(4)
+        self.size = np.asarray(self.size, dtype=float).reshape(3)
+
+    @property
+    def yaw(self) -> float:
+        return yaw_of(self.quaternion)
+
+    @property
+    def axis(self) -> np.ndarray:
+        return axis_of(self.quaternion)
+
+    def copy(self, **changes) -> 'ObjectState':
+        base = dict(position=self.position.copy(), quaternion=self.quaternion.copy(), size=self.size.copy())
+        base.update(changes)
+        return dataclasses.replace(self, **base)
+
+
+@dataclass
+class WorldState:
+    ee_position: np.ndarray
+    ee_quaternion: np.ndarray
+    gripper_width: float
+    objects: list[ObjectState] = field(default_factory=list)
+    stamp: float = 0.0
+
+    def __post_init__(self) -> None:
+        self.ee_position = np.asarray(self.ee_position, dtype=float).reshape(3)
+        self.ee_quaternion = np.asarray(self.ee_quaternion, dtype=float).reshape(4)
+        self.gripper_width = float(self.gripper_width)
+        self.objects = list(self.objects)
+
+    @property
+    def ee_yaw(self) -> float:
+        return yaw_of(self.ee_quaternion)
+
+    def names(self) -> list[str]:
+        return [o.name for o in self.objects]
+
+    def get(self, name: str) -> ObjectState | None:
+        for o in self.objects:
+            if o.name == name:
+                return o
+        return None
+
+    def object(self, name: str) -> ObjectState:
+        o = self.get(name)
+        if o is None:
+            raise KeyError(f'no object named {name!r} in the world state (have {self.names()})')
+        return o
+
+    def of_kind(self, kind: str) -> list[ObjectState]:
+        return [o for o in self.objects if o.kind == kind]
+
+    def rods(self) -> list[ObjectState]:
+        return self.of_kind(ROD)
+
+    def copy(self) -> 'WorldState':
+        return WorldState(self.ee_position.copy(), self.ee_quaternion.copy(), self.gripper_width,
+                          [o.copy() for o in self.objects], self.stamp)
+
+    def check_finite(self) -> None:
+        """Raise ValueError naming the first non-finite number."""
+        if not np.all(np.isfinite(self.ee_position)) or not np.all(np.isfinite(self.ee_quaternion)):
+            raise ValueError('ee_pose holds a NaN or infinite value')
+        if not math.isfinite(self.gripper_width):
+            raise ValueError('gripper_width is NaN or infinite')
+        for o in self.objects:
+            vals = np.concatenate([o.position, o.quaternion, o.size, [o.joint_position]])
+            if not np.all(np.isfinite(vals)):
+                raise ValueError(f'object {o.name!r} holds a NaN or infinite value')
+            if np.linalg.norm(o.quaternion) < 1e-9:
+                raise ValueError(f'object {o.name!r} has a zero quaternion')
+
+
+@dataclass
+class SkillCall:
+    skill: str
+    target: str
+    params: np.ndarray
+
+    def __post_init__(self) -> None:
+        self.params = np.asarray(self.params, dtype=float).reshape(-1)
+
+    def __str__(self) -> str:
+        return f'{self.skill}({self.target}, [{", ".join(f"{p:.3f}" for p in self.params)}])'
+
+
+@dataclass
+class Transition:
+    state: WorldState
+    skill: SkillCall
+    next_state: WorldState
+    model: str = ''
+    predicted_next_state: WorldState | None = None
+    skill_succeeded: bool = True
+    task: str = ''
+    episode_id: str = ''
+    step: int = 0
+
+
+def held_object(state: WorldState, *, lateral_tol: float = 0.025, width_margin: float = 0.012) -> ObjectState | None:
+    """The rod between the fingers, if any.
+
+    A rod is held when the gripper is closed to about the rod's width and the grasp point lies on
+    the rod: within `lateral_tol` of its axis and within its length. Perception may also set
+    `held` explicitly (rod occluded in the hand); that flag wins.
+    """
+    for o in state.rods():
+        if o.held:
+            return o
+    for o in state.rods():
+        width = float(min(o.size[1], o.size[2]))
+        if state.gripper_width > width + width_margin:
+            continue
+        rel = state.ee_position - o.position
+        along = float(np.dot(rel, o.axis))
+        lateral = float(np.linalg.norm(rel - along * o.axis))
+        if abs(along) <= o.size[0] / 2.0 and lateral <= lateral_tol:
+            return o
+    return None
+
+
+def rod_names(names: Iterable[str]) -> list[str]:
+    return sorted(n for n in names if n.startswith('rod_'))

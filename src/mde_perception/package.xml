@@ -1,0 +1,15 @@
+<?xml version="1.0"?>
+<package format="3">
+  <name>mde_perception</name>
+  <version>0.1.0</version>
+  <description>Rod pose estimation from the overhead and in-hand cameras.</description>
+  <maintainer email="maintainers@mde-planner.org">MDE planner maintainers</maintainer>
+  <license>Apache-2.0</license>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>mde_interfaces</exec_depend>
+  <exec_depend>mde_models</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <export><build_type>ament_python</build_type></export>
+</package>

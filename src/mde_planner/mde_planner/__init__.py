@@ -1,0 +1,1 @@
+"""mde_planner."""
