@@ -134,15 +134,13 @@ def build_env() -> dict[str, str]:
 
 
 def workspace_inputs() -> list[pathlib.Path]:
-    files = []
-    for base in PACKAGE_DIRS:
-        for p in base.rglob('*'):
-            if not p.is_file() or '__pycache__' in p.parts or p.suffix == '.pyc':
-                continue
-            # Python sources are symlinked into the install space: a change needs no rebuild.
-            if p.suffix == '.py' and p.name != 'setup.py':
-                continue
-            files.append(p)
+    """The files a colcon build depends on. Python packages are symlink-installed, so their
+    sources and package data take effect without a rebuild; only their build metadata counts."""
+    files = [p for p in (WS / 'src').rglob('*') if p.is_file()]
+    for pkg in (ROOT / 'src').iterdir():
+        if (pkg / 'package.xml').is_file():
+            files += [pkg / n for n in ('package.xml', 'setup.py', 'setup.cfg') if (pkg / n).is_file()]
+            files += [p for p in (pkg / 'resource').glob('*') if p.is_file()]
     return files
 
 
@@ -168,6 +166,27 @@ def ensure_workspace(force: bool = False) -> bool:
     stamp.write_text(digest)
     log(f'workspace built in {time.time() - t0:.0f} s')
     return True
+
+
+def relock() -> None:
+    """Resolve requirements.in into the full pinned set (what pip would install from PyPI)."""
+    import json
+    import tempfile
+    ensure_venv()
+    lines = [ln for ln in (ROOT / 'requirements.in').read_text().splitlines() if ln.strip() and not ln.startswith('#')]
+    no_deps = [ln for ln in lines if ln.startswith('gymnasium-robotics')]  # pulls gymnasium and more otherwise
+    with tempfile.TemporaryDirectory() as tmp:
+        req = pathlib.Path(tmp) / 'req.txt'
+        req.write_text('\n'.join(ln for ln in lines if ln not in no_deps) + '\n')
+        report = pathlib.Path(tmp) / 'report.json'
+        _run([str(venv_python()), '-m', 'pip', 'install', '-q', '--dry-run', '--ignore-installed',
+              '--report', str(report), '-r', str(req)])
+        items = json.loads(report.read_text())['install']
+    pins = sorted(f"{i['metadata']['name']}=={i['metadata']['version']}".replace('+cpu', '') for i in items)
+    header = ['# The whole resolved set for requirements.in (pip install --dry-run --report on Python 3.11), installed',
+              '# by ./mde setup with --no-deps. Regenerate with: ./mde setup --relock']
+    LOCK.write_text('\n'.join(header + no_deps + pins) + '\n')
+    log(f'requirements.lock: {len(pins) + len(no_deps)} pins')
 
 
 def setup(force_build: bool = False) -> None:

@@ -14,13 +14,26 @@ from typing import Any
 import numpy as np
 import yaml
 
-from .world import BOX, DRAWER, ObjectState, WorldState
+from .world import BOX, DRAWER, ObjectState, WorldState, quat_from_yaw
 
 TASK_NAMES = ('rod_in_box', 'rod_in_drawer')
 
 
 class TaskError(ValueError):
     """A task name or task file is wrong."""
+
+
+@dataclass(frozen=True)
+class Surface:
+    """A horizontal, axis-aligned rectangle something can come to rest on (the top of a static
+    part of the scene)."""
+    name: str
+    x: tuple[float, float]
+    y: tuple[float, float]
+    top: float
+
+    def contains(self, x: float, y: float) -> bool:
+        return self.x[0] <= x <= self.x[1] and self.y[0] <= y <= self.y[1]
 
 
 @dataclass(frozen=True)
@@ -138,6 +151,79 @@ class Task:
         half_y = d['inner_size'][1] / 2.0 - margin
         top = d['bottom_z'] + d['inner_size'][2]
         return abs(p[0] - c[0]) <= half_x and abs(p[1] - c[1]) <= half_y and p[2] < top
+
+    def box_floor_thickness(self) -> float:
+        b = self.box
+        assert b is not None
+        return float(b.get('floor', b['wall']))
+
+    def drawer_front_z(self) -> tuple[float, float]:
+        """Bottom and top of the drawer's front panel: it starts at the tray's bottom plate."""
+        d = self.drawer
+        assert d is not None
+        bottom = d['bottom_z'] - d['wall']
+        return bottom, bottom + d['front_size'][2]
+
+    def support_surfaces(self, drawer_opening: float = 0.0) -> list[Surface]:
+        """The static surfaces of the scene (table, box floor and wall tops, chest top, drawer tray
+        floor, rims and front panel) for a given drawer opening. Where two overlap, the higher one
+        is the one reached first from above."""
+        t = self.raw['table']
+        tc, ts = t['center'], t['size']
+        out = [Surface('table', (tc[0] - ts[0] / 2, tc[0] + ts[0] / 2), (tc[1] - ts[1] / 2, tc[1] + ts[1] / 2), 0.0)]
+        if self.box is not None:
+            b = self.box
+            (cx, cy), (sx, sy, sz), w = b['center'], b['size'], b['wall']
+            out.append(Surface('box_floor', (cx - sx / 2 + w, cx + sx / 2 - w), (cy - sy / 2 + w, cy + sy / 2 - w),
+                               self.box_floor_thickness()))
+            # the four walls: the outer footprint minus the inner one, as four strips
+            for name, xr, yr in (('box_wall_-x', (cx - sx / 2, cx - sx / 2 + w), (cy - sy / 2, cy + sy / 2)),
+                                 ('box_wall_+x', (cx + sx / 2 - w, cx + sx / 2), (cy - sy / 2, cy + sy / 2)),
+                                 ('box_wall_-y', (cx - sx / 2, cx + sx / 2), (cy - sy / 2, cy - sy / 2 + w)),
+                                 ('box_wall_+y', (cx - sx / 2, cx + sx / 2), (cy + sy / 2 - w, cy + sy / 2))):
+                out.append(Surface(name, xr, yr, float(sz)))
+        if self.drawer is not None:
+            d = self.drawer
+            (cx, cy), (sx, sy, sz) = d['chest_center'], d['chest_size']
+            out.append(Surface('chest_top', (cx - sx / 2, cx + sx / 2), (cy - sy / 2, cy + sy / 2), float(sz)))
+            tc = self.drawer_tray_center(drawer_opening)
+            ix, w = d['inner_size'][0] / 2.0, d['wall']
+            tray_front = tc[1] + d['inner_size'][1] / 2.0
+            # the tray's front wall and the front panel before it, always outside the chest
+            fx = d['front_size'][0] / 2.0
+            out.append(Surface('drawer_front', (tc[0] - fx, tc[0] + fx),
+                               (tray_front, tray_front + w + d['front_size'][1]), float(self.drawer_front_z()[1])))
+            lo, hi = self.drawer_exposed_y(drawer_opening)
+            if hi > lo:  # only the part of the tray outside the chest can be reached from above
+                rim = d['bottom_z'] + d['inner_size'][2]
+                out.append(Surface('drawer_floor', (tc[0] - ix, tc[0] + ix), (lo, hi), float(d['bottom_z'])))
+                out.append(Surface('drawer_wall_-x', (tc[0] - ix - w, tc[0] - ix), (lo, hi), float(rim)))
+                out.append(Surface('drawer_wall_+x', (tc[0] + ix, tc[0] + ix + w), (lo, hi), float(rim)))
+        return out
+
+    def support_below(self, x: float, y: float, z: float, drawer_opening: float = 0.0, *,
+                      tolerance: float = 0.0) -> Surface:
+        """The highest static surface under (x, y) whose top is at most `z` (+ tolerance): where a
+        point falling straight down from height z comes to rest (the table's plane if none)."""
+        best = Surface('table', (x, x), (y, y), 0.0)
+        for s in self.support_surfaces(drawer_opening):
+            if s.contains(x, y) and s.top <= z + tolerance and s.top >= best.top:
+                best = s
+        return best
+
+    def start_state(self, rng: np.random.Generator) -> WorldState:
+        """A world state drawn from the task's start distribution: rods lying level on the table
+        (kept apart), the container, the drawer at a sampled opening, the gripper open at its
+        start pose."""
+        s = self.start
+        objects = []
+        for spec, (x, y, yaw) in zip(self.rods, sample_rod_layout(self, rng)):
+            objects.append(ObjectState(spec.name, 'rod', [x, y, spec.size[2] / 2.0], quat_from_yaw(yaw), spec.size))
+        if self.box is not None:
+            objects.append(self.box_object())
+        if self.drawer is not None:
+            objects.append(self.drawer_object(float(rng.uniform(*s.get('drawer_opening', (0.0, 0.0))))))
+        return WorldState(s['ee_position'], quat_from_yaw(0.0), s['gripper_width'], objects)
 
     def in_workspace(self, xyz: np.ndarray) -> str | None:
         """None when inside; otherwise a message naming the axis that is outside."""

@@ -22,5 +22,7 @@ start:                # start-state distribution of reset_scene
   rod_y: [0.02, 0.20]
   rod_yaw: [-1.5708, 1.5708]
   min_rod_gap: 0.05            # closest approach of the two rods' axes
+  ee_position: [0.40, 0.0, 0.30]   # grasp frame at the start (above the table, clear of all)
+  gripper_width: 0.08             # open
 models: [analytical_pick_place, simulator]
 skills: [pick, lift_and_drop]

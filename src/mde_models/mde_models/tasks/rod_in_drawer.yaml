@@ -32,6 +32,8 @@ start:
   rod_y: [0.06, 0.22]
   rod_yaw: [-1.5708, 1.5708]
   min_rod_gap: 0.05
+  ee_position: [0.40, 0.0, 0.30]   # grasp frame at the start (above the table, clear of all)
+  gripper_width: 0.08             # open
   drawer_opening: [0.0, 0.04]
 models: [analytical_pick_place, analytical_drawer, simulator]
 skills: [pick, lift_and_drop, open_drawer]

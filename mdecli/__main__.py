@@ -1,0 +1,92 @@
+"""`python -m mdecli <command>`: the Python side of `./mde`.
+
+`setup` needs only the standard library; every other command runs inside the workspace
+environment that `./mde` prepares.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog='./mde', description='Model-precondition planning stack for a Franka Panda.')
+    sub = p.add_subparsers(dest='command', required=True, metavar='command')
+
+    s = sub.add_parser('setup', help='create .venv, install pinned packages, build ros_ws')
+    s.add_argument('--rebuild', action='store_true', help='rebuild the workspace even if nothing changed')
+    s.add_argument('--relock', action='store_true', help='re-resolve requirements.in into requirements.lock')
+
+    t = sub.add_parser('test', help='run the test suite (extra arguments go to pytest)')
+    t.add_argument('pytest_args', nargs=argparse.REMAINDER)
+
+    u = sub.add_parser('up', help='bring the node graph up in the foreground')
+    u.add_argument('--config', default='config/stack/emulated.yaml', help='stack file (YAML)')
+
+    d = sub.add_parser('demo', help='the main job on the emulated Panda')
+    d.add_argument('--config', default='config/stack/emulated.yaml')
+    d.add_argument('--seed', type=int, default=0)
+
+    pl = sub.add_parser('plan', help='send a PlanTask goal to a running graph')
+    pl.add_argument('--task', required=True)
+    pl.add_argument('--method', default='multi_queue')
+    pl.add_argument('--execute', action='store_true')
+    pl.add_argument('--seed', type=int, default=0)
+    pl.add_argument('--timeout', type=float, default=0.0)
+
+    c = sub.add_parser('collect', help='record executed transitions into a bag')
+    c.add_argument('--task', required=True)
+    c.add_argument('--episodes', type=int, required=True)
+    c.add_argument('--out', required=True)
+    c.add_argument('--seed', type=int, default=0)
+
+    tr = sub.add_parser('train', help='train the MDEs from bags')
+    tr.add_argument('--bags', nargs='+', required=True)
+    tr.add_argument('--out', required=True)
+
+    e = sub.add_parser('eval', help='the evaluation harness')
+    e.add_argument('--tasks', nargs='*')
+    e.add_argument('--methods', nargs='*')
+    e.add_argument('--seeds', type=int, default=10)
+    e.add_argument('--out', required=True)
+    return p
+
+
+def _not_yet(what: str) -> int:
+    print(f'mde: {what} is not there yet: it arrives with the planner and MDE issues. '
+          f'What runs today: ./mde up, ./mde demo (scripted skills), ./mde test.', file=sys.stderr)
+    return 3
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    if args.command == 'setup':
+        from . import setup_env
+        try:
+            if args.relock:
+                setup_env.relock()
+            setup_env.setup(force_build=args.rebuild)
+        except setup_env.SetupError as exc:
+            print(f'mde setup: {exc}', file=sys.stderr)
+            return 1
+        return 0
+    if args.command == 'test':
+        import subprocess
+        from .setup_env import ROOT
+        extra = [a for a in args.pytest_args if a != '--']
+        return subprocess.call([sys.executable, '-m', 'pytest', *extra], cwd=str(ROOT))
+    if args.command == 'up':
+        from .launcher import LaunchError, run_stack
+        try:
+            return run_stack(args.config)
+        except LaunchError as exc:
+            print(f'mde up: {exc}', file=sys.stderr)
+            return 2
+    if args.command == 'demo':
+        from .demo import run_demo
+        return run_demo(args.config, seed=args.seed)
+    return _not_yet(f'./mde {args.command}')
+
+
+if __name__ == '__main__':
+    sys.exit(main())

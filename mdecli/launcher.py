@@ -1,0 +1,355 @@
+"""The process launcher behind `./mde up` (ros2 launch is not installable from PyPI).
+
+A stack file (YAML) names each node: its package and executable (or an explicit command), its
+parameter file, namespace, what it must offer before it counts as ready, and whether it is
+respawned when it dies. Each node runs in its own process and process group; its output is
+prefixed with its name. The launcher waits until each node's services, actions and topics are
+discoverable, reports a node that dies (exit code and last lines), and stops every child on
+SIGINT/SIGTERM within a few seconds.
+"""
+from __future__ import annotations
+
+import collections
+import dataclasses
+import os
+import pathlib
+import signal
+import subprocess
+import sys
+import threading
+import time
+from typing import Any, Callable, TextIO
+
+import yaml
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+INSTALL = ROOT / 'ros_ws' / 'install'
+
+
+class LaunchError(RuntimeError):
+    """A stack file that is wrong, or a node that failed to start or died."""
+
+
+@dataclasses.dataclass
+class NodeSpec:
+    name: str
+    package: str = ''
+    executable: str = ''
+    command: list[str] = dataclasses.field(default_factory=list)   # instead of package/executable
+    namespace: str = ''
+    params_file: str = ''
+    parameters: dict[str, Any] = dataclasses.field(default_factory=dict)
+    respawn: bool = False
+    respawn_delay: float = 1.0
+    max_respawns: int = 5
+    services: list[str] = dataclasses.field(default_factory=list)
+    actions: list[str] = dataclasses.field(default_factory=list)
+    topics: list[str] = dataclasses.field(default_factory=list)
+    env: dict[str, str] = dataclasses.field(default_factory=dict)
+
+    def argv(self, base: pathlib.Path = ROOT) -> list[str]:
+        if self.command:
+            cmd = [sys.executable if c == 'python' else c for c in self.command]
+        else:
+            cmd = [str(resolve_executable(self.package, self.executable, node=self.name))]
+        ros = ['--ros-args', '-r', f'__node:={self.name}']
+        if self.namespace:
+            ros += ['-r', f'__ns:={self.namespace if self.namespace.startswith("/") else "/" + self.namespace}']
+        if self.params_file:
+            ros += ['--params-file', str(_resolve(self.params_file, base))]
+        for key, value in self.parameters.items():
+            ros += ['-p', f'{key}:={_param_text(value)}']
+        return cmd + ros
+
+
+@dataclasses.dataclass
+class StackSpec:
+    name: str
+    nodes: list[NodeSpec]
+    ready_timeout: float = 60.0
+    path: pathlib.Path | None = None
+
+
+def _param_text(value: Any) -> str:
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, (list, tuple)):
+        return '[' + ','.join(_param_text(v) for v in value) + ']'
+    return str(value)
+
+
+def _resolve(path: str, base: pathlib.Path) -> pathlib.Path:
+    p = pathlib.Path(path)
+    return p if p.is_absolute() else (base / p)
+
+
+def resolve_executable(package: str, executable: str, *, node: str = '') -> pathlib.Path:
+    who = f'node {node!r}: ' if node else ''
+    if not package or not executable:
+        raise LaunchError(f'{who}needs both "package" and "executable" (or a "command")')
+    pkg_dir = INSTALL / package
+    if not pkg_dir.is_dir():
+        raise LaunchError(f'{who}unknown package {package!r} (not in ros_ws/install; run ./mde setup)')
+    exe = pkg_dir / 'lib' / package / executable
+    if not exe.is_file():
+        have = sorted(p.name for p in (pkg_dir / 'lib' / package).glob('*')) if (pkg_dir / 'lib' / package).is_dir() else []
+        raise LaunchError(f'{who}unknown executable {executable!r} in package {package!r} '
+                          f'(it has: {", ".join(have) or "none"})')
+    return exe
+
+
+_NODE_KEYS = {f.name for f in dataclasses.fields(NodeSpec)} | {'ready', 'params'}
+
+
+def load_stack(path: str | os.PathLike, *, check_executables: bool = True) -> StackSpec:
+    p = _resolve(str(path), pathlib.Path.cwd())
+    if not p.is_file():
+        raise LaunchError(f'stack file {path} not found')
+    try:
+        raw = yaml.safe_load(p.read_text())
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, 'problem_mark', None)
+        where = f' at line {mark.line + 1}' if mark else ''
+        raise LaunchError(f'stack file {path} is not valid YAML{where}: {getattr(exc, "problem", exc)}') from None
+    if not isinstance(raw, dict) or not isinstance(raw.get('nodes'), list) or not raw['nodes']:
+        raise LaunchError(f'stack file {path} must be a mapping with a non-empty "nodes" list')
+    nodes, seen = [], set()
+    for i, entry in enumerate(raw['nodes']):
+        if not isinstance(entry, dict) or not entry.get('name'):
+            raise LaunchError(f'stack file {path}: node #{i + 1} needs a "name"')
+        unknown = set(entry) - _NODE_KEYS
+        if unknown:
+            raise LaunchError(f'stack file {path}: node {entry["name"]!r} has unknown keys {sorted(unknown)}')
+        if entry['name'] in seen:
+            raise LaunchError(f'stack file {path}: node name {entry["name"]!r} appears twice')
+        seen.add(entry['name'])
+        entry = dict(entry)
+        ready = entry.pop('ready', {}) or {}
+        if 'params' in entry:
+            entry['params_file'] = entry.pop('params')
+        spec = NodeSpec(**entry, services=list(ready.get('services', [])), actions=list(ready.get('actions', [])),
+                        topics=list(ready.get('topics', [])))
+        spec.env = {k: str(v) for k, v in spec.env.items()}
+        if spec.params_file and not _resolve(spec.params_file, ROOT).is_file():
+            raise LaunchError(f'stack file {path}: node {spec.name!r}: parameter file {spec.params_file} not found')
+        if check_executables and not spec.command:
+            resolve_executable(spec.package, spec.executable, node=spec.name)
+        nodes.append(spec)
+    return StackSpec(raw.get('name', p.stem), nodes, float(raw.get('ready_timeout', 60.0)), p)
+
+
+class _Child:
+    def __init__(self, spec: NodeSpec, out: Callable[[str], None]):
+        self.spec = spec
+        self.out = out
+        self.tail: collections.deque[str] = collections.deque(maxlen=15)
+        self.proc: subprocess.Popen | None = None
+        self.respawns = 0
+        self._reader: threading.Thread | None = None
+
+    def start(self) -> None:
+        env = dict(os.environ, PYTHONUNBUFFERED='1', **self.spec.env)
+        self.tail.clear()
+        self.proc = subprocess.Popen(self.spec.argv(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                     stdin=subprocess.DEVNULL, env=env, cwd=str(ROOT), start_new_session=True, text=True,
+                                     errors='replace', bufsize=1)
+        self._reader = threading.Thread(target=self._read, daemon=True, name=f'out-{self.spec.name}')
+        self._reader.start()
+
+    def _read(self) -> None:
+        assert self.proc and self.proc.stdout
+        for line in self.proc.stdout:
+            line = line.rstrip('\n')
+            self.tail.append(line)
+            self.out(f'[{self.spec.name}] {line}')
+
+    def poll(self) -> int | None:
+        return None if self.proc is None else self.proc.poll()
+
+    def signal(self, sig: int) -> None:
+        if self.proc and self.proc.poll() is None:
+            try:
+                os.killpg(self.proc.pid, sig)
+            except ProcessLookupError:
+                pass
+
+    def wait_output(self) -> None:
+        if self._reader:
+            self._reader.join(timeout=1.0)
+
+
+def describe_exit(code: int) -> str:
+    if code < 0:
+        try:
+            return f'killed by {signal.Signals(-code).name}'
+        except ValueError:
+            return f'killed by signal {-code}'
+    return f'exit code {code}'
+
+
+class Launcher:
+    """Starts a stack's nodes; usable as a context manager (tests) or through run_stack (CLI)."""
+
+    def __init__(self, stack: StackSpec, *, out: Callable[[str], None] | None = None, stop_timeout: float = 5.0):
+        self.stack = stack
+        self.stop_timeout = stop_timeout
+        self._lock = threading.Lock()
+        self._out = out or _printer(sys.stdout)
+        self.children = [_Child(n, self._out) for n in stack.nodes]
+
+    def say(self, msg: str) -> None:
+        self._out(f'[mde up] {msg}')
+
+    def __enter__(self) -> 'Launcher':
+        try:
+            self.start()
+            self.wait_ready()
+        except BaseException:
+            self.stop()
+            raise
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+    def start(self) -> None:
+        for c in self.children:
+            c.start()
+            self.say(f'started {c.spec.name} (pid {c.proc.pid})')
+
+    def pids(self) -> list[int]:
+        return [c.proc.pid for c in self.children if c.proc]
+
+    def dead(self) -> list[tuple[_Child, int]]:
+        return [(c, code) for c in self.children if (code := c.poll()) is not None]
+
+    def death_report(self, child: _Child, code: int) -> str:
+        child.wait_output()
+        lines = '\n'.join(f'    {ln}' for ln in list(child.tail)[-8:]) or '    (no output)'
+        return f'node {child.spec.name} died ({describe_exit(code)}); its last lines:\n{lines}'
+
+    def wait_ready(self, timeout: float | None = None, *, stop: threading.Event | None = None) -> None:
+        """Block until every node's services, actions and topics are discoverable."""
+        timeout = self.stack.ready_timeout if timeout is None else timeout
+        pending = {c.spec.name: c for c in self.children}
+        deadline = time.monotonic() + timeout
+        with _GraphProbe() as probe:
+            while pending:
+                if stop is not None and stop.is_set():
+                    raise LaunchError('interrupted while waiting for the nodes')
+                for child, code in self.dead():
+                    raise LaunchError(self.death_report(child, code))
+                services, topics = probe.names()
+                for name, c in list(pending.items()):
+                    want_srv = c.spec.services + [f'{a}/_action/send_goal' for a in c.spec.actions]
+                    if all(s in services for s in want_srv) and all(t in topics for t in c.spec.topics):
+                        offered = c.spec.services + c.spec.actions + c.spec.topics
+                        self.say(f'{name} ready' + (f': {", ".join(offered)}' if offered else ''))
+                        del pending[name]
+                if pending and time.monotonic() > deadline:
+                    missing = {n: [s for s in c.spec.services + c.spec.actions + c.spec.topics] for n, c in pending.items()}
+                    raise LaunchError(f'not ready after {timeout:.0f} s: {missing}')
+                time.sleep(0.2)
+        self.say(f'all {len(self.children)} nodes ready')
+
+    def supervise(self, stop: threading.Event) -> int:
+        """Watch the children until `stop` is set or one dies for good. Returns an exit code."""
+        while not stop.is_set():
+            for child, code in self.dead():
+                if child.spec.respawn and child.respawns < child.spec.max_respawns:
+                    self.say(self.death_report(child, code))
+                    child.respawns += 1
+                    self.say(f'respawning {child.spec.name} in {child.spec.respawn_delay:.1f} s '
+                             f'({child.respawns}/{child.spec.max_respawns})')
+                    if stop.wait(child.spec.respawn_delay):
+                        break
+                    child.start()
+                    continue
+                self.say(self.death_report(child, code) + '\n[mde up] stopping the other nodes')
+                return 1
+            stop.wait(0.2)
+        return 0
+
+    def stop(self) -> None:
+        """SIGINT every node, then SIGTERM, then SIGKILL, each after a grace period."""
+        with self._lock:
+            live = [c for c in self.children if c.poll() is None]
+            for sig, grace in ((signal.SIGINT, self.stop_timeout), (signal.SIGTERM, 2.0), (signal.SIGKILL, 2.0)):
+                if not live:
+                    break
+                for c in live:
+                    c.signal(sig)
+                deadline = time.monotonic() + grace
+                while live and time.monotonic() < deadline:
+                    live = [c for c in live if c.poll() is None]
+                    time.sleep(0.05)
+                if live and sig != signal.SIGKILL:
+                    self.say(f'{", ".join(c.spec.name for c in live)} still running after {signal.Signals(sig).name}')
+            for c in self.children:
+                c.wait_output()
+
+
+class _GraphProbe:
+    """A private rclpy context that lists the graph's services and topics."""
+
+    def __enter__(self) -> '_GraphProbe':
+        import rclpy
+        from rclpy.context import Context
+        self._rclpy = rclpy
+        self.context = Context()
+        rclpy.init(context=self.context, args=['--ros-args', '--disable-rosout-logs', '--log-level', 'warn'])
+        self.node = rclpy.create_node('mde_launcher_probe', context=self.context, enable_rosout=False)
+        return self
+
+    def names(self) -> tuple[set[str], set[str]]:
+        services = {n for n, _ in self.node.get_service_names_and_types()}
+        topics = {n for n, _ in self.node.get_topic_names_and_types()}
+        return services, topics
+
+    def __exit__(self, *exc) -> None:
+        self.node.destroy_node()
+        self._rclpy.shutdown(context=self.context)
+
+
+def _printer(stream: TextIO) -> Callable[[str], None]:
+    lock = threading.Lock()
+
+    def out(line: str) -> None:
+        with lock:
+            stream.write(line + '\n')
+            stream.flush()
+    return out
+
+
+def run_stack(config: str) -> int:
+    """`./mde up`: foreground, until Ctrl-C / SIGTERM or a node dies for good."""
+    stack = load_stack(config)
+    stop = threading.Event()
+
+    def on_signal(signum, _frame):
+        if not stop.is_set():
+            print(f'\n[mde up] {signal.Signals(signum).name}: stopping {len(stack.nodes)} nodes', flush=True)
+        stop.set()
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    launcher = Launcher(stack)
+    domain = os.environ.get('ROS_DOMAIN_ID', '0')
+    rng = os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE', 'SUBNET')
+    launcher.say(f'stack {stack.name}: {len(stack.nodes)} nodes, ROS_DOMAIN_ID={domain}, discovery {rng}')
+    code = 0
+    try:
+        launcher.start()
+        try:
+            launcher.wait_ready(stop=stop)
+        except LaunchError as exc:
+            if stop.is_set():
+                return 0
+            launcher.say(str(exc))
+            return 1
+        launcher.say('up; Ctrl-C stops every node')
+        code = launcher.supervise(stop)
+    finally:
+        launcher.stop()
+        launcher.say('all nodes stopped')
+    return code

@@ -1,0 +1,5 @@
+name: broken
+nodes:
+  - name: a
+    command: [python
+  - oops: {

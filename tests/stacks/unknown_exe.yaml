@@ -1,0 +1,5 @@
+name: unknown_exe
+nodes:
+  - name: ghost
+    package: panda_bridge
+    executable: no_such_node
