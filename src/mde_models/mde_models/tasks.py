@@ -234,6 +234,11 @@ class Task:
         return None
 
 
+def task_for_state(state: WorldState) -> Task:
+    """The task a world state belongs to: a state with a drawer is RodInDrawer."""
+    return load_task('rod_in_drawer' if state.get(DRAWER) is not None else 'rod_in_box')
+
+
 def task_dir() -> pathlib.Path:
     return pathlib.Path(str(importlib.resources.files('mde_models') / 'tasks'))
 

@@ -1,8 +1,10 @@
 """Colour segmentation in HSV (OpenCV: H 0..179, S and V 0..255).
 
 Saturation, not brightness, separates the painted rods from the grey table, the white arm and
-shadows, so the ranges ask for strong saturation and accept a wide range of values (shaded side
-faces are darker). Red wraps around hue 0 and needs two ranges.
+shadows, so the ranges ask for clear saturation and accept a wide range of values (shaded side
+faces are darker). The saturation floor is moderate (60 of 255): a brightly lit top face washes a
+red bar out to pink (saturation 70-120 seen in MuJoCo), while grey and white stay below 25.
+Red wraps around hue 0 and needs two ranges.
 """
 from __future__ import annotations
 
@@ -14,10 +16,10 @@ import numpy as np
 HsvRange = tuple[tuple[int, int, int], tuple[int, int, int]]
 
 COLOR_RANGES: dict[str, list[HsvRange]] = {
-    'red': [((0, 110, 40), (7, 255, 255)), ((173, 110, 40), (179, 255, 255))],
-    'blue': [((105, 110, 30), (128, 255, 255))],
-    'green': [((45, 110, 30), (80, 255, 255))],
-    'yellow': [((22, 110, 60), (35, 255, 255))],
+    'red': [((0, 60, 40), (7, 255, 255)), ((173, 60, 40), (179, 255, 255))],
+    'blue': [((102, 60, 30), (130, 255, 255))],
+    'green': [((45, 60, 30), (80, 255, 255))],
+    'yellow': [((22, 60, 60), (35, 255, 255))],
 }
 
 

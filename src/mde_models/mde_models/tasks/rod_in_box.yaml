@@ -22,7 +22,20 @@ start:                # start-state distribution of reset_scene
   rod_y: [0.02, 0.20]
   rod_yaw: [-1.5708, 1.5708]
   min_rod_gap: 0.05            # closest approach of the two rods' axes
-  ee_position: [0.40, 0.0, 0.30]   # grasp frame at the start (above the table, clear of all)
+  ee_position: [0.30, 0.0, 0.40]   # grasp frame at the start: above the table, out of the overhead view of the rods
   gripper_width: 0.08             # open
+physics:             # the emulated world's physics set (scene_mjcf.py; see src/panda_bridge/README.md)
+  timestep: 0.002
+  integrator: implicitfast
+  cone: elliptic
+  impratio: 10
+  noslip_iterations: 20        # without it soft contacts creep: a held rod's pitch grows with time
+  rod_friction: [1.0, 0.005, 0.0001]   # slide, torsion, roll; condim 6 (pads use the same)
+  pad_friction: [1.0, 0.005, 0.0001]   # finger pads: low torsion, so a rod held off centre pivots
+  surface_friction: [0.5, 0.005, 0.0001]  # table, box, chest, drawer (wood); wins over the rod's
+  grip_force: 20.0             # N per finger at the force limit: holds a centre grasp, lets an end grasp pivot
+  wood_density: 600.0          # kg/m^3 of the drawer tray
+cameras:
+  overhead: {pos: [0.50, -0.12, 1.00], fovy: 45.0}   # straight down, image right = world -y
 models: [analytical_pick_place, simulator]
 skills: [pick, lift_and_drop]

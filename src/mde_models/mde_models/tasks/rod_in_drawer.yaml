@@ -16,14 +16,14 @@ drawer:
   # The chest stands on the table; the drawer slides along world +y (towards the
   # robot's centre line) when it opens. joint_position 0 = fully closed.
   chest_center: [0.50, -0.36]  # xy of the chest body
-  chest_size: [0.36, 0.30, 0.14]
+  chest_size: [0.36, 0.30, 0.12]   # low enough that the hand clears its top at the handle
   inner_size: [0.30, 0.26, 0.07]   # drawer tray, inside (x, y, depth)
   bottom_z: 0.03                   # height of the tray floor
   wall: 0.01
   front_size: [0.34, 0.012, 0.10]  # front panel at the tray's +y end
-  handle_size: [0.14, 0.014, 0.014] # bar along x, 0.035 in front of the panel
-  handle_offset: 0.035
-  handle_z: 0.08                   # height of the handle's axis
+  handle_size: [0.14, 0.014, 0.014] # bar along x, 0.05 in front of the panel (room for a finger)
+  handle_offset: 0.05
+  handle_z: 0.09                   # height of the handle's axis: the palm (0.037 above the grasp frame) clears the chest top
   slide: [0.0, 0.22]               # joint range (m)
   friction: 2.0                    # N, Coulomb friction of the slide
   damping: 8.0                     # N s/m
@@ -32,8 +32,21 @@ start:
   rod_y: [0.06, 0.22]
   rod_yaw: [-1.5708, 1.5708]
   min_rod_gap: 0.05
-  ee_position: [0.40, 0.0, 0.30]   # grasp frame at the start (above the table, clear of all)
+  ee_position: [0.30, 0.0, 0.40]   # grasp frame at the start: above the table, out of the overhead view of the rods
   gripper_width: 0.08             # open
   drawer_opening: [0.0, 0.04]
+physics:             # the emulated world's physics set (scene_mjcf.py; see src/panda_bridge/README.md)
+  timestep: 0.002
+  integrator: implicitfast
+  cone: elliptic
+  impratio: 10
+  noslip_iterations: 20        # without it soft contacts creep: a held rod's pitch grows with time
+  rod_friction: [1.0, 0.005, 0.0001]   # slide, torsion, roll; condim 6 (pads use the same)
+  pad_friction: [1.0, 0.005, 0.0001]   # finger pads: low torsion, so a rod held off centre pivots
+  surface_friction: [0.5, 0.005, 0.0001]  # table, box, chest, drawer (wood); wins over the rod's
+  grip_force: 20.0             # N per finger at the force limit: holds a centre grasp, lets an end grasp pivot
+  wood_density: 600.0          # kg/m^3 of the drawer tray
+cameras:
+  overhead: {pos: [0.50, -0.12, 1.00], fovy: 45.0}   # straight down, image right = world -y
 models: [analytical_pick_place, analytical_drawer, simulator]
 skills: [pick, lift_and_drop, open_drawer]

@@ -1,0 +1,31 @@
+# One container per node on one network. Each container runs `./mde up` with a one-node stack
+# file from docker/stacks/, so readiness, output prefixes and clean stop work as on the host.
+x-node: &node
+  build: {context: .., dockerfile: docker/Dockerfile}
+  image: mde-planner:latest
+  environment:
+    ROS_DOMAIN_ID: "${ROS_DOMAIN_ID:-0}"
+    ROS_AUTOMATIC_DISCOVERY_RANGE: SUBNET
+  networks: [mde]
+  stop_signal: SIGINT
+  stop_grace_period: 10s
+
+services:
+  panda_bridge:
+    <<: *node
+    command: [up, --config, docker/stacks/panda_bridge.yaml]
+  analytical_pick_place:
+    <<: *node
+    command: [up, --config, docker/stacks/analytical_pick_place.yaml]
+  analytical_drawer:
+    <<: *node
+    command: [up, --config, docker/stacks/analytical_drawer.yaml]
+  simulator:
+    <<: *node
+    command: [up, --config, docker/stacks/simulator.yaml]
+  perception:
+    <<: *node
+    command: [up, --config, docker/stacks/perception.yaml]
+
+networks:
+  mde: {}

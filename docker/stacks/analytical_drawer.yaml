@@ -1,0 +1,13 @@
+# One node of config/stack/emulated.yaml, for its own container (docker/compose.yaml).
+name: analytical_drawer
+ready_timeout: 120
+nodes:
+- name: analytical_drawer
+  package: mde_models
+  executable: model_service
+  namespace: models
+  params: config/params/models.yaml
+  respawn: true
+  ready:
+    services:
+    - /models/analytical_drawer/predict

@@ -1,0 +1,307 @@
+"""The perception pipeline: camera frames plus the robot's own state in, a WorldState out.
+
+Per rod, in order of trust:
+  1. the overhead camera saw the whole rod (both ends measured): its pose;
+  2. the rod is between the closed fingers (in-hand camera, or the gripper geometry when there is
+     no usable hand image) and the overhead view is incomplete: the rod keeps the pose relative to
+     the gripper that it had when last seen (refined across the fingers by the hand camera), and
+     is marked held;
+  3. the overhead camera saw part of it: the partial estimate (placed from its visible end);
+  4. not seen: its last pose, at low confidence.
+Everything that makes an estimate doubtful is reported in `problems` and lowers that object's
+confidence; nothing raises.
+"""
+from __future__ import annotations
+
+import math
+import traceback
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mde_models.tasks import RodSpec, Task, load_task
+from mde_models.world import (BOX, DRAWER, ROD, ObjectState, WorldState, quat_from_yaw, quat_multiply,
+                              quat_to_matrix)
+
+from .camera import CheckedFrame, Frame, check_frame
+from .drawer import DrawerConfig, DrawerEstimator
+from .hand import FingerRegion, InHandObservation, detect_in_hand
+from .overhead import OverheadRodDetector, RodDetectorConfig, RodObservation
+from .rodfit import axis_quaternion
+from .segment import HsvRange, to_hsv
+
+# Where an object's pose came from (PerceptionResult.sources).
+SRC_OVERHEAD, SRC_PARTIAL, SRC_GRIPPER, SRC_LAST, SRC_NEVER, SRC_TASK = (
+    'overhead', 'overhead_partial', 'gripper_relative', 'last_seen', 'never_seen', 'task')
+
+
+@dataclass
+class PerceptionConfig:
+    detector: RodDetectorConfig = field(default_factory=RodDetectorConfig)
+    fingers: FingerRegion = field(default_factory=FingerRegion)
+    drawer: DrawerConfig = field(default_factory=DrawerConfig)
+    held_width_margin: float = 0.012   # gripper closed to at most rod width + this: can hold it
+    held_min_width: float = 0.006      # fingers closed tighter than rod width - this: closed on nothing
+    held_lateral_tol: float = 0.025    # geometric fallback: grasp point this close to the rod axis
+    conf_held: float = 0.6             # rod placed relative to the gripper
+    conf_held_geometric: float = 0.45  # ... and "held" decided without the hand camera
+    conf_lost: float = 0.3             # not seen: last pose
+    conf_never: float = 0.0            # never seen: a placeholder pose
+    cross_margin: float = 0.003        # rods closer than half their widths + this: crossing/touching
+
+
+@dataclass
+class PerceptionResult:
+    state: WorldState
+    problems: list[str]
+    sources: dict[str, str] = field(default_factory=dict)   # object name -> where its pose came from
+
+
+@dataclass
+class _RodTrack:
+    spec: RodSpec
+    position: np.ndarray
+    quaternion: np.ndarray
+    seen: bool = False
+    held: bool = False
+    rel: tuple[np.ndarray, np.ndarray] | None = None   # pose in the grasp frame while held
+
+
+def _to_grasp(ee_p, ee_q, p, q) -> tuple[np.ndarray, np.ndarray]:
+    r = quat_to_matrix(ee_q)
+    inv = np.array([ee_q[0], -ee_q[1], -ee_q[2], -ee_q[3]]) / np.dot(ee_q, ee_q)
+    return r.T @ (p - ee_p), quat_multiply(inv, q)
+
+
+def _from_grasp(ee_p, ee_q, rel) -> tuple[np.ndarray, np.ndarray]:
+    p_rel, q_rel = rel
+    q = quat_multiply(ee_q, q_rel)
+    return ee_p + quat_to_matrix(ee_q) @ p_rel, q / np.linalg.norm(q)
+
+
+class PerceptionPipeline:
+    """Stateful: remembers each rod's last pose and, while held, its pose in the grasp frame."""
+
+    def __init__(self, task: str | Task, *, config: PerceptionConfig | None = None,
+                 color_ranges: dict[str, list[HsvRange]] | None = None, drawer_handle_color: str | None = 'green'):
+        self.task = load_task(task) if isinstance(task, str) else task
+        self.config = config or PerceptionConfig()
+        self.color_ranges = color_ranges
+        self.detector = OverheadRodDetector(self.task.rods, color_ranges=color_ranges, config=self.config.detector)
+        self.drawer = (DrawerEstimator(self.task, handle_color=drawer_handle_color, color_ranges=color_ranges,
+                                       config=self.config.drawer) if self.task.drawer is not None else None)
+        self.reset()
+
+    def reset(self, initial: WorldState | None = None) -> None:
+        """Forget everything; optionally start from a known state (e.g. the scene reset's)."""
+        s = self.task.start
+        prior = np.array([np.mean(s['rod_x']), np.mean(s['rod_y'])])
+        self.tracks: dict[str, _RodTrack] = {}
+        for spec in self.task.rods:
+            self.tracks[spec.name] = _RodTrack(spec, np.array([*prior, spec.size[2] / 2.0]), quat_from_yaw(0.0))
+        if initial is not None:
+            for o in initial.rods():
+                if o.name in self.tracks:
+                    t = self.tracks[o.name]
+                    t.position, t.quaternion, t.seen = o.position.copy(), o.quaternion.copy(), True
+        if self.drawer is not None:
+            d = initial.get(DRAWER) if initial is not None else None
+            self.drawer.reset(d.joint_position if d is not None else None)
+        self._ee = (np.zeros(3), np.array([1.0, 0, 0, 0]), 0.08)
+        self._last: PerceptionResult | None = None
+
+    # --- the one entry point ------------------------------------------------------------------
+    def update(self, overhead: Frame | None, hand: Frame | None, ee_position, ee_quaternion,
+               gripper_width: float, stamp: float | None = None) -> PerceptionResult:
+        try:
+            return self._update(overhead, hand, ee_position, ee_quaternion, gripper_width, stamp)
+        except Exception as exc:   # noqa: BLE001 - a node must keep publishing; say what broke
+            where = traceback.extract_tb(exc.__traceback__)[-1]
+            problem = f'perception failed on this frame ({type(exc).__name__}: {exc} at {where.name}:{where.lineno}); ' \
+                      f'state is the previous one at reduced confidence'
+            state = self._last.state.copy() if self._last is not None else self._placeholder_state()
+            for o in state.objects:
+                o.confidence = min(o.confidence, self.config.conf_lost)
+            return PerceptionResult(state, [problem], {o.name: SRC_LAST for o in state.objects})
+
+    def _update(self, overhead, hand, ee_position, ee_quaternion, gripper_width, stamp) -> PerceptionResult:
+        cfg = self.config
+        problems: list[str] = []
+        sources: dict[str, str] = {}
+        ee_p, ee_q, width = self._robot_state(ee_position, ee_quaternion, gripper_width, problems)
+
+        top, top_problems = check_frame(overhead, 'overhead')
+        problems += top_problems
+        if overhead is None:
+            problems.append('overhead: no image this cycle')
+        hand_frame, hand_problems = check_frame(hand, 'hand')
+        if hand_frame is not None and hand_frame.depth is None:
+            hand_problems = [p for p in hand_problems if 'table plane' not in p]
+            hand_problems.append('hand: no usable depth image; held rods decided from the gripper geometry')
+            hand_frame = None
+        problems += hand_problems
+
+        obs: dict[str, RodObservation | None] = self.detector.detect(top) if top is not None else {}
+        in_hand: dict[str, InHandObservation] = (
+            detect_in_hand(hand_frame, self.task.rods, ee_p, ee_q, width, region=cfg.fingers,
+                           color_ranges=self.color_ranges) if hand_frame is not None else {})
+
+        objects: list[ObjectState] = []
+        for name, track in self.tracks.items():
+            obj, src, rod_problems = self._update_rod(track, obs.get(name), in_hand.get(name),
+                                                      top is not None, hand_frame is not None, ee_p, ee_q, width)
+            objects.append(obj)
+            sources[name] = src
+            problems += rod_problems
+        problems += self._check_crossing(objects, obs)
+
+        if self.task.box is not None:
+            box = self.task.box_object()    # static, from the task file
+            box.confidence = 1.0
+            objects.append(box)
+            sources[BOX] = SRC_TASK
+        if self.drawer is not None:
+            drawer, src, drawer_problems = self.drawer.update(top, to_hsv(top.rgb) if top is not None else None,
+                                                              ee_p, width)
+            objects.append(drawer)
+            sources[DRAWER] = src
+            problems += drawer_problems
+
+        stamps = [f.stamp for f in (top, hand_frame) if f is not None]
+        t = float(stamp) if stamp is not None else (max(stamps) if stamps else 0.0)
+        result = PerceptionResult(WorldState(ee_p, ee_q, width, objects, t), problems, sources)
+        self._last = result
+        return result
+
+    # --- pieces -------------------------------------------------------------------------------
+    def _robot_state(self, ee_position, ee_quaternion, gripper_width, problems):
+        try:
+            p = np.asarray(ee_position, float).reshape(3)
+            q = np.asarray(ee_quaternion, float).reshape(4)
+            w = float(gripper_width)
+            ok = np.all(np.isfinite(p)) and np.all(np.isfinite(q)) and math.isfinite(w) and np.linalg.norm(q) > 1e-6
+        except (TypeError, ValueError):
+            ok = False
+        if not ok:
+            problems.append('robot state: end-effector pose or gripper width missing or not finite; using the last one')
+            return self._ee
+        q = q / np.linalg.norm(q)
+        self._ee = (p, q, w)
+        return p, q, w
+
+    def _holding_width(self, spec: RodSpec, width: float) -> bool:
+        rod_w = float(min(spec.size[1], spec.size[2]))
+        return rod_w - self.config.held_min_width <= width <= rod_w + self.config.held_width_margin
+
+    def _geometric_hold(self, track: _RodTrack, ee_p, width: float) -> bool:
+        """No hand image: the gripper is closed to the rod's width on its axis (as
+        mde_models.world.held_object), or it already held the rod and has not opened since."""
+        if not self._holding_width(track.spec, width):
+            return False
+        if track.held:
+            return True
+        axis = quat_to_matrix(track.quaternion)[:, 0]
+        rel = ee_p - track.position
+        along = float(rel @ axis)
+        lateral = float(np.linalg.norm(rel - along * axis))
+        return abs(along) <= track.spec.size[0] / 2.0 and lateral <= self.config.held_lateral_tol
+
+    def _update_rod(self, track: _RodTrack, ob: RodObservation | None, ih: InHandObservation | None,
+                    have_top: bool, have_hand: bool, ee_p, ee_q, width) -> tuple[ObjectState, str, list[str]]:
+        cfg = self.config
+        spec = track.spec
+        who = f'{spec.name} ({spec.color})'
+        problems: list[str] = []
+        if have_hand:
+            held = bool(ih is not None and ih.between and self._holding_width(spec, width))
+            conf_held = cfg.conf_held
+        else:
+            held = self._geometric_hold(track, ee_p, width)
+            conf_held = cfg.conf_held_geometric
+        was_held = track.held
+        track.held = held
+        if not held:
+            track.rel = None
+
+        if ob is not None and ob.complete:
+            # Seen whole from above: trust it (held or not), and refresh the grasp-frame pose.
+            track.position, track.quaternion, track.seen = ob.position, ob.quaternion, True
+            if held:
+                track.rel = _to_grasp(ee_p, ee_q, ob.position, ob.quaternion)
+            problems += ob.problems
+            return self._object(track, ob.confidence, held), SRC_OVERHEAD, problems
+
+        if held:
+            if track.rel is None:
+                # Just closed on it: it has not moved since it was last seen, so its grasp-frame
+                # pose is its last world pose seen from the gripper's current pose.
+                track.rel = _to_grasp(ee_p, ee_q, track.position, track.quaternion)
+            track.position, track.quaternion = _from_grasp(ee_p, ee_q, track.rel)
+            if ih is not None and ih.fit is not None:
+                self._refine_from_hand(track, ih, ee_p, ee_q)
+            if not track.seen:
+                problems.append(f'{who}: held but never seen from above; pose along the fingers unknown')
+            return self._object(track, conf_held if track.seen else cfg.conf_never, True), SRC_GRIPPER, problems
+
+        if ob is not None:
+            track.position, track.quaternion, track.seen = ob.position, ob.quaternion, True
+            problems += ob.problems
+            return self._object(track, ob.confidence, False), SRC_PARTIAL, problems
+
+        if have_top:
+            if was_held:
+                problems.append(f'{who}: released and not seen from above; keeping its pose at release')
+            else:
+                problems.append(f'{who}: not found in the overhead image; keeping its last pose')
+        if not track.seen:
+            return self._object(track, cfg.conf_never, False), SRC_NEVER, problems
+        return self._object(track, cfg.conf_lost, False), SRC_LAST, problems
+
+    def _refine_from_hand(self, track: _RodTrack, ih: InHandObservation, ee_p, ee_q) -> None:
+        """The hand camera sees the rod near the fingers: take its axis line (direction, height and
+        position across the fingers) from there; keep the position along the axis, which the
+        hand camera cannot measure (the rod runs out of its view), from the grasp-frame pose."""
+        fit = ih.fit
+        axis = fit.axis if fit.axis @ quat_to_matrix(track.quaternion)[:, 0] >= 0 else -fit.axis
+        along = float((track.position - fit.position) @ axis)
+        track.position = fit.position + along * axis
+        track.quaternion = axis_quaternion(axis)
+        track.rel = _to_grasp(ee_p, ee_q, track.position, track.quaternion)
+
+    def _object(self, track: _RodTrack, confidence: float, held: bool) -> ObjectState:
+        return ObjectState(track.spec.name, ROD, track.position.copy(), track.quaternion.copy(), track.spec.size,
+                           confidence=float(confidence), held=held)
+
+    def _check_crossing(self, objects: list[ObjectState], obs: dict[str, RodObservation | None]) -> list[str]:
+        """Two rods seen on top of each other in the table plane: each fit may hold the other's
+        pixels at the crossing, and the upper one rests on the lower one (raised, pitched)."""
+        out = []
+        rods = [o for o in objects if o.kind == ROD and obs.get(o.name) is not None and not o.held]
+        for i in range(len(rods)):
+            for j in range(i + 1, len(rods)):
+                a, b = rods[i], rods[j]
+                gap = _segment_distance_xy(a, b)
+                if gap < (min(a.size[1:]) + min(b.size[1:])) / 2.0 + self.config.cross_margin:
+                    out.append(f'{a.name} and {b.name} cross or touch (axes {gap * 1e3:.0f} mm apart); '
+                               f'their poses may be off')
+                    a.confidence = min(a.confidence, self.config.detector.conf_split)
+                    b.confidence = min(b.confidence, self.config.detector.conf_split)
+        return out
+
+    def _placeholder_state(self) -> WorldState:
+        objs = [self._object(t, 0.0, False) for t in self.tracks.values()]
+        if self.task.box is not None:
+            objs.append(self.task.box_object())
+        if self.drawer is not None:
+            objs.append(self.task.drawer_object(self.drawer.joint))
+        p, q, w = self._ee
+        return WorldState(p, q, w, objs)
+
+
+def _segment_distance_xy(a: ObjectState, b: ObjectState, samples: int = 41) -> float:
+    """Closest distance between two rods' axis segments on the table plane (sampled)."""
+    def seg(o):
+        t = np.linspace(-o.size[0] / 2.0, o.size[0] / 2.0, samples)
+        return o.position[:2] + t[:, None] * o.axis[:2]
+    pa, pb = seg(a), seg(b)
+    return float(np.min(np.linalg.norm(pa[:, None, :] - pb[None, :, :], axis=2)))

@@ -1,0 +1,156 @@
+"""A small client facade for the bridge, for scripts, the demo and tests.
+
+    with BridgeClient() as arm:
+        state = arm.reset('rod_in_box', seed=3)
+        outcome = arm.execute(SkillCall('pick', 'rod_0', [x, y, z, yaw]), on_feedback=print)
+
+It owns its rclpy context and node and spins them in a background thread, so the calls read
+like the task. Failures come back as values with a message (`SkillOutcome.message`); only a
+missing server raises `BridgeUnavailable`.
+"""
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass
+from typing import Callable
+
+import rclpy
+from action_msgs.msg import GoalStatus
+from rclpy.action import ActionClient
+from rclpy.context import Context
+from rclpy.executors import MultiThreadedExecutor
+
+from mde_interfaces.action import ExecuteSkill
+from mde_interfaces.msg import WorldState as WorldStateMsg
+from mde_interfaces.srv import ResetScene
+from mde_models import ros_convert
+from mde_models.world import SkillCall, WorldState
+
+
+class BridgeUnavailable(RuntimeError):
+    pass
+
+
+@dataclass
+class SkillOutcome:
+    accepted: bool
+    success: bool
+    canceled: bool
+    message: str
+    final_state: WorldState | None
+    duration_s: float
+    status: int
+
+
+def wait_future(future, timeout: float):
+    deadline = time.monotonic() + timeout
+    while not future.done():
+        if time.monotonic() > deadline:
+            return None
+        time.sleep(0.005)
+    return future.result()
+
+
+class BridgeClient:
+    def __init__(self, *, namespace: str = '/panda_bridge', node_name: str = 'bridge_client', wait_s: float = 30.0):
+        self.context = Context()
+        rclpy.init(context=self.context, args=['--ros-args', '--log-level', 'warn'])
+        self.node = rclpy.create_node(node_name, context=self.context)
+        self.executor = MultiThreadedExecutor(num_threads=3, context=self.context)
+        self.executor.add_node(self.node)
+        self._thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self._thread.start()
+        self.ns = namespace
+        self.wait_s = wait_s
+        self._reset = self.node.create_client(ResetScene, f'{namespace}/reset_scene')
+        self._action = ActionClient(self.node, ExecuteSkill, f'{namespace}/execute_skill')
+        self._latest: dict[str, WorldStateMsg] = {}
+        self._events: dict[str, threading.Event] = {}
+        self.last_error = ''
+
+    # --- state topics ----------------------------------------------------------------------------
+    def subscribe_state(self, topic: str) -> None:
+        if topic in self._events:
+            return
+        self._events[topic] = threading.Event()
+
+        def cb(msg, topic=topic):
+            self._latest[topic] = msg
+            self._events[topic].set()
+        self.node.create_subscription(WorldStateMsg, topic, cb, 10)
+
+    def latest_state(self, topic: str = '/panda_bridge/true_state', *, timeout: float = 5.0,
+                     newer_than: float | None = None) -> WorldState | None:
+        """The latest message on a WorldState topic (optionally one stamped after `newer_than`)."""
+        self.subscribe_state(topic)
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            msg = self._latest.get(topic)
+            if msg is not None:
+                state = ros_convert.state_from_msg(msg)
+                if newer_than is None or state.stamp > newer_than:
+                    return state
+            self._events[topic].clear()
+            self._events[topic].wait(0.05)
+        return None
+
+    def now(self) -> float:
+        t = self.node.get_clock().now().nanoseconds
+        return t * 1e-9
+
+    # --- services and actions -------------------------------------------------------------------
+    def reset(self, task: str, seed: int = 0, *, timeout: float = 60.0) -> WorldState:
+        if not self._reset.wait_for_service(timeout_sec=self.wait_s):
+            raise BridgeUnavailable(f'{self.ns}/reset_scene is not available')
+        res = wait_future(self._reset.call_async(ResetScene.Request(task=task, seed=int(seed))), timeout)
+        if res is None:
+            raise BridgeUnavailable(f'{self.ns}/reset_scene did not answer in {timeout:.0f} s')
+        if not res.success:
+            self.last_error = res.message
+            raise ValueError(res.message)
+        return ros_convert.state_from_msg(res.true_state)
+
+    def send(self, call: SkillCall, *, on_feedback: Callable[[str, float], None] | None = None):
+        """Send a goal; returns the goal handle (None when rejected)."""
+        if not self._action.wait_for_server(timeout_sec=self.wait_s):
+            raise BridgeUnavailable(f'{self.ns}/execute_skill is not available')
+        fb = (lambda m: on_feedback(m.feedback.phase, m.feedback.progress)) if on_feedback else None
+        handle = wait_future(self._action.send_goal_async(ExecuteSkill.Goal(skill=ros_convert.skill_to_msg(call)),
+                                                          feedback_callback=fb), 10.0)
+        return handle if handle is not None and handle.accepted else None
+
+    def result(self, handle, *, timeout: float = 120.0) -> SkillOutcome:
+        res = wait_future(handle.get_result_async(), timeout)
+        if res is None:
+            return SkillOutcome(True, False, False, f'no result in {timeout:.0f} s', None, 0.0, GoalStatus.STATUS_UNKNOWN)
+        r = res.result
+        outcome = SkillOutcome(True, r.success, r.canceled, r.message, ros_convert.state_from_msg(r.final_state),
+                               r.duration_s, res.status)
+        if not r.success:
+            self.last_error = r.message
+        return outcome
+
+    def execute(self, call: SkillCall, *, on_feedback: Callable[[str, float], None] | None = None,
+                timeout: float = 120.0) -> SkillOutcome:
+        handle = self.send(call, on_feedback=on_feedback)
+        if handle is None:
+            return SkillOutcome(False, False, False, 'goal rejected', None, 0.0, GoalStatus.STATUS_UNKNOWN)
+        return self.result(handle, timeout=timeout)
+
+    def cancel(self, handle, *, timeout: float = 10.0) -> bool:
+        res = wait_future(handle.cancel_goal_async(), timeout)
+        return res is not None and len(res.goals_canceling) > 0
+
+    # --- lifetime ---------------------------------------------------------------------------------
+    def close(self) -> None:
+        self.executor.shutdown(timeout_sec=2.0)
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+        self._thread.join(timeout=2.0)
+
+    def __enter__(self) -> 'BridgeClient':
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

@@ -1,0 +1,234 @@
+"""`panda_bridge` node: skills as an action, scene resets, robot state and cameras.
+
+A thin adapter: the arm itself is an ArmBackend (MuJoCo emulation by default, or the real Panda
+through franka-interface), chosen by the `backend` parameter.
+
+Offers (names in shared/CONTRACT.md):
+  ~/execute_skill  action  ExecuteSkill  (phase/progress feedback, cancel: the arm stops and holds)
+  ~/reset_scene    service ResetScene    (emulation only)
+  ~/true_state     topic   WorldState    (emulation only, for evaluation; steady rate + after events)
+  ~/robot_state    topic   WorldState    (ee pose and gripper width only: what perception may use)
+  /joint_states    topic   JointState
+  /<camera>/image_raw, /<camera>/depth/image_raw, /<camera>/camera_info, /<camera>/pose
+"""
+from __future__ import annotations
+
+import threading
+import time
+import traceback
+
+import numpy as np
+from geometry_msgs.msg import PoseStamped
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import CameraInfo, Image, JointState
+
+from mde_interfaces.action import ExecuteSkill
+from mde_interfaces.srv import ResetScene
+from mde_models import ros_convert
+from mde_models.world import WorldState, quat_from_matrix
+
+from .backends import make_backend
+
+CAMERAS = ('overhead_camera', 'hand_camera')
+
+
+class PandaBridge(Node):
+    def __init__(self) -> None:
+        super().__init__('panda_bridge')
+        p = self.declare_parameter
+        self.backend_name = p('backend', 'mujoco').value
+        self.task = p('task', 'rod_in_box').value
+        seed = int(p('seed', 0).value)
+        state_rate = float(p('state_rate_hz', 20.0).value)
+        self.camera_rate = float(p('camera_rate_hz', 2.0).value)
+        self.publish_cameras = bool(p('publish_cameras', True).value)
+        options = {
+            'real_time_factor': float(p('real_time_factor', 0.0).value),
+            'camera_width': int(p('camera_width', 640).value),
+            'camera_height': int(p('camera_height', 480).value),
+            'franka_host': p('franka_host', '').value,
+        }
+        self.get_logger().info(f'backend {self.backend_name}, task {self.task}')
+        self.backend = make_backend(self.backend_name, task=self.task, **options)
+        self.emulated = self.backend.emulated
+
+        self._busy = threading.Lock()          # one skill or reset at a time
+        self._active_goal = ''
+        events = ReentrantCallbackGroup()
+        timers = MutuallyExclusiveCallbackGroup()
+        reliable = QoSProfile(depth=2, reliability=ReliabilityPolicy.RELIABLE)
+
+        self.robot_state_pub = self.create_publisher(ros_convert.WorldStateMsg, '~/robot_state', 10)
+        self.joint_pub = self.create_publisher(JointState, '/joint_states', 10)
+        self.true_state_pub = self.create_publisher(ros_convert.WorldStateMsg, '~/true_state', 10) if self.emulated else None
+        self.create_timer(1.0 / max(state_rate, 0.1), self.publish_state, callback_group=timers)
+
+        self.camera_pubs = {}
+        if self.emulated and self.publish_cameras:
+            for cam in CAMERAS:
+                self.camera_pubs[cam] = (
+                    self.create_publisher(Image, f'/{cam}/image_raw', reliable),
+                    self.create_publisher(Image, f'/{cam}/depth/image_raw', reliable),
+                    self.create_publisher(CameraInfo, f'/{cam}/camera_info', reliable),
+                    self.create_publisher(PoseStamped, f'/{cam}/pose', reliable),
+                )
+            self._render_now = threading.Event()
+            self._closing = threading.Event()
+            self._camera_thread = threading.Thread(target=self._camera_loop, daemon=True, name='cameras')
+
+        if self.emulated:
+            self.create_service(ResetScene, '~/reset_scene', self.reset_scene, callback_group=events)
+        self.action = ActionServer(self, ExecuteSkill, '~/execute_skill', self.execute_skill,
+                                   goal_callback=lambda _g: GoalResponse.ACCEPT,
+                                   cancel_callback=lambda _g: CancelResponse.ACCEPT, callback_group=events)
+        if self.emulated:
+            state = self.backend.reset(self.task, seed)
+            self.get_logger().info(f'scene {self.task} reset with seed {seed}: {_describe(state)}')
+            if self.publish_cameras:
+                self._camera_thread.start()
+                self._render_now.set()
+
+    # --- state and cameras ------------------------------------------------------------------
+    def publish_state(self) -> None:
+        try:
+            state = self.backend.state()
+            stamp = self.get_clock().now().to_msg()
+            robot = WorldState(state.ee_position, state.ee_quaternion, state.gripper_width, [])
+            self.robot_state_pub.publish(ros_convert.state_to_msg(robot, stamp=stamp))
+            if self.true_state_pub is not None:
+                self.true_state_pub.publish(ros_convert.state_to_msg(state, stamp=stamp))
+            names, pos, vel = self.backend.joint_state()
+            js = JointState(name=list(names), position=[float(v) for v in pos], velocity=[float(v) for v in vel])
+            js.header.stamp = stamp
+            self.joint_pub.publish(js)
+        except Exception as exc:  # a failed read must not stop the timer
+            self.get_logger().error(f'state publishing failed: {exc}')
+
+    def _camera_loop(self) -> None:
+        period = 1.0 / self.camera_rate if self.camera_rate > 0 else None
+        while not self._closing.is_set():
+            self._render_now.wait(timeout=period)
+            if self._closing.is_set():
+                break
+            self._render_now.clear()
+            try:
+                self.render_cameras()
+            except Exception as exc:
+                self.get_logger().error(f'rendering failed: {exc}')
+                time.sleep(1.0)
+
+    def render_cameras(self) -> None:
+        for cam, (img_pub, depth_pub, info_pub, pose_pub) in self.camera_pubs.items():
+            rgb, depth, model = self.backend.render(cam)
+            stamp = self.get_clock().now().to_msg()
+            frame = cam + '_optical_frame'
+            img = Image(height=rgb.shape[0], width=rgb.shape[1], encoding='rgb8', step=rgb.shape[1] * 3)
+            img.data = np.ascontiguousarray(rgb).tobytes()
+            d = Image(height=depth.shape[0], width=depth.shape[1], encoding='32FC1', step=depth.shape[1] * 4)
+            d.data = np.ascontiguousarray(depth, dtype=np.float32).tobytes()
+            info = CameraInfo(height=model.height, width=model.width, distortion_model='plumb_bob')
+            info.k = [model.fx, 0.0, model.cx, 0.0, model.fy, model.cy, 0.0, 0.0, 1.0]
+            info.p = [model.fx, 0.0, model.cx, 0.0, 0.0, model.fy, model.cy, 0.0, 0.0, 0.0, 1.0, 0.0]
+            info.r = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
+            info.d = [0.0] * 5
+            pose = PoseStamped()
+            pose.pose = ros_convert.pose_to_msg(model.position, quat_from_matrix(model.rotation))
+            for m in (img, d, info, pose):
+                m.header.stamp, m.header.frame_id = stamp, frame
+            pose.header.frame_id = 'world'
+            pose_pub.publish(pose)
+            info_pub.publish(info)
+            depth_pub.publish(d)
+            img_pub.publish(img)
+
+    def after_event(self) -> None:
+        """A fresh state and fresh images after every reset and skill."""
+        self.publish_state()
+        if self.camera_pubs:
+            self._render_now.set()
+
+    # --- services and actions ---------------------------------------------------------------
+    def reset_scene(self, req: ResetScene.Request, res: ResetScene.Response) -> ResetScene.Response:
+        if not self._busy.acquire(blocking=False):
+            res.success, res.message = False, f'cannot reset while a skill runs ({self._active_goal})'
+            return res
+        try:
+            task = req.task or self.task
+            state = self.backend.reset(task, int(req.seed))
+            self.task = task
+            res.success, res.message = True, f'{task} reset with seed {req.seed}'
+            res.true_state = ros_convert.state_to_msg(state, stamp=self.get_clock().now().to_msg())
+            self.get_logger().info(f'{res.message}: {_describe(state)}')
+        except ValueError as exc:
+            res.success, res.message = False, str(exc)
+            self.get_logger().warn(f'reset refused: {exc}')
+        except Exception as exc:
+            res.success, res.message = False, f'reset failed: {exc}'
+            self.get_logger().error(traceback.format_exc())
+        finally:
+            self._busy.release()
+        self.after_event()
+        return res
+
+    def execute_skill(self, handle) -> ExecuteSkill.Result:
+        call = ros_convert.skill_from_msg(handle.request.skill)
+        result = ExecuteSkill.Result()
+        if not self._busy.acquire(blocking=False):
+            result.success = False
+            result.message = f'busy: {self._active_goal} is running; send one skill at a time'
+            result.final_state = ros_convert.state_to_msg(self.backend.state())
+            self.get_logger().warn(f'{call}: {result.message}')
+            handle.abort()
+            return result
+        self._active_goal = str(call)
+        self.get_logger().info(f'executing {call}')
+        try:
+            def feedback(phase: str, progress: float) -> None:
+                handle.publish_feedback(ExecuteSkill.Feedback(phase=phase, progress=float(progress)))
+
+            out = self.backend.execute(call, feedback=feedback, should_cancel=lambda: handle.is_cancel_requested)
+        except Exception as exc:
+            self.get_logger().error(traceback.format_exc())
+            out = None
+            result.success, result.message = False, f'{call.skill} failed inside the bridge: {exc}'
+            result.final_state = ros_convert.state_to_msg(self.backend.state())
+        finally:
+            self._active_goal = ''
+            self._busy.release()
+        if out is not None:
+            result.success, result.message = bool(out.success), out.message
+            result.final_state = ros_convert.state_to_msg(out.final_state, stamp=self.get_clock().now().to_msg())
+            result.duration_s = float(out.duration_s)
+            result.canceled = bool(out.canceled)
+        self.after_event()
+        if result.canceled:
+            handle.canceled()
+        elif result.success:
+            handle.succeed()
+        else:
+            handle.abort()
+        self.get_logger().info(f'{call.skill}: {"ok" if result.success else "failed"}: {result.message}')
+        return result
+
+    def close(self) -> None:
+        if self.camera_pubs:
+            self._closing.set()
+            self._render_now.set()
+            self._camera_thread.join(timeout=2.0)
+        self.backend.close()
+
+
+def _describe(state: WorldState) -> str:
+    parts = []
+    for o in state.objects:
+        parts.append(f'{o.name} at ({o.position[0]:.3f}, {o.position[1]:.3f}, {o.position[2]:.3f})'
+                     + (f' opening {o.joint_position:.3f}' if o.kind == 'drawer' else ''))
+    return ', '.join(parts)
+
+
+def main() -> int:
+    from mde_models.ros_runtime import run
+    return run(PandaBridge, threads=6)
