@@ -1,8 +1,12 @@
-"""Drawer opening: from the overhead view where the handle has a colour of its own, otherwise from
-the robot's state (the gripper closed on the handle moves it), otherwise the last estimate.
-
-The opening is the handle's displacement along the slide (world +y), so one coordinate of the
-handle's centre suffices; its across-bar extent (y) is symmetric about the centre from any view.
+"""Drawer opening, in order of trust:
+  1. overhead view: the handle's centre where it has a colour of its own (`handle_color`), else
+     the top face of the drawer's front panel found by height in the depth image (no colour
+     needed: nothing else lies at the panel's height just in front of the chest);
+  2. the robot's state: while the gripper is closed on the handle, the handle moves with it;
+  3. the last estimate (or the task's start distribution before any).
+The opening is a displacement along the slide (world +y), so one coordinate suffices: the
+midpoint of the handle's or panel's extent across y, which is symmetric about its centre from any
+view. `PerceptionResult.sources['drawer']` says which was used; the confidence follows it.
 """
 from __future__ import annotations
 
@@ -16,13 +20,17 @@ from mde_models.world import ObjectState
 from .camera import CheckedFrame
 from .segment import HsvRange, color_mask, significant_blobs
 
-VISION, ROBOT, LAST, PRIOR = 'overhead', 'robot_state', 'last_estimate', 'task_prior'
+VISION, VISION_DEPTH, ROBOT, LAST, PRIOR = ('overhead_handle', 'overhead_front_panel', 'robot_state', 'last_estimate',
+                                           'task_prior')
 
 
 @dataclass
 class DrawerConfig:
     min_pixels: int = 30
     conf_vision: float = 0.9
+    conf_vision_depth: float = 0.85
+    panel_tol_z: float = 0.006     # panel top-face points within this of its height (m)
+    panel_tol_y: float = 0.008     # measured panel thickness within this of the spec (m)
     conf_robot: float = 0.7
     conf_last: float = 0.5
     conf_prior: float = 0.3
@@ -31,7 +39,7 @@ class DrawerConfig:
 
 
 class DrawerEstimator:
-    def __init__(self, task: Task, *, handle_color: str | None = 'green',
+    def __init__(self, task: Task, *, handle_color: str | None = None,
                  color_ranges: dict[str, list[HsvRange]] | None = None, config: DrawerConfig | None = None):
         self.task = task
         self.d = task.drawer
@@ -61,21 +69,24 @@ class DrawerEstimator:
         if frame is not None and hsv is not None and self.handle_color is not None:
             joint = self._from_image(frame, hsv, problems)
             source = VISION if joint is not None else None
+        if joint is None and frame is not None and frame.depth is not None:
+            joint = self._from_front_panel(frame)
+            source = VISION_DEPTH if joint is not None else None
         if joint is None:
             joint = self._from_robot(ee_position, gripper_width)
             source = ROBOT if joint is not None else None
         if joint is None:
             joint, source = self.joint, (LAST if self.source != PRIOR else PRIOR)
-            if self.handle_color is not None and frame is not None:
-                problems.append(f'drawer: handle ({self.handle_color}) not seen in the overhead image and not '
-                                f'held; keeping the last opening {joint * 1e3:.0f} mm')
+            if frame is not None:
+                problems.append(f'drawer: neither handle nor front panel seen in the overhead image and the '
+                                f'handle is not held; keeping the last opening {joint * 1e3:.0f} mm')
         lo, hi = self.slide
         if not (lo - 0.01 <= joint <= hi + 0.01):
             problems.append(f'drawer: estimated opening {joint * 1e3:.0f} mm is outside the slide '
                             f'[{lo * 1e3:.0f}, {hi * 1e3:.0f}] mm; clamped')
         joint = float(np.clip(joint, lo, hi))
         self.joint, self.source = joint, source
-        conf = {VISION: cfg.conf_vision, ROBOT: cfg.conf_robot, LAST: cfg.conf_last, PRIOR: cfg.conf_prior}[source]
+        conf = {VISION: cfg.conf_vision, VISION_DEPTH: cfg.conf_vision_depth, ROBOT: cfg.conf_robot, LAST: cfg.conf_last, PRIOR: cfg.conf_prior}[source]
         obj = self.task.drawer_object(joint)
         obj.confidence = conf if not problems else min(conf, cfg.conf_last)
         return obj, source, problems
@@ -100,6 +111,37 @@ class DrawerEstimator:
         if blobs.touches_border:
             problems.append('drawer: handle mask touches the image border; opening may be off')
         return 0.5 * (y_lo + y_hi) - self.handle_y0()
+
+    def _from_front_panel(self, frame: CheckedFrame) -> float | None:
+        """The panel's top face: the points at its height in the strip in front of the chest."""
+        d, cfg = self.d, self.config
+        chest_front = d['chest_center'][1] + d['chest_size'][1] / 2.0
+        top = self.task.drawer_front_z()[1]
+        fx, fy = d['front_size'][0], d['front_size'][1]
+        lo, hi = self.slide
+        # Pixels whose rays cross the panel's top plane inside the strip it can occupy.
+        y0, y1 = chest_front - 0.005, chest_front + fy + hi + 0.005
+        x0, x1 = d['chest_center'][0] - fx / 2.0 + 0.01, d['chest_center'][0] + fx / 2.0 - 0.01
+        corners = np.array([[x, y, top] for x in (x0, x1) for y in (y0, y1)])
+        u, v, _ = frame.camera.project(corners)
+        if not np.all(np.isfinite(u)):
+            return None
+        c0, c1 = int(max(np.floor(u.min()), 0)), int(min(np.ceil(u.max()) + 1, frame.camera.width))
+        r0, r1 = int(max(np.floor(v.min()), 0)), int(min(np.ceil(v.max()) + 1, frame.camera.height))
+        if c1 - c0 < 2 or r1 - r0 < 2:
+            return None
+        vv, uu = np.mgrid[r0:r1, c0:c1]
+        depth = frame.depth[r0:r1, c0:c1]
+        ok = np.isfinite(depth)
+        pts = frame.camera.back_project(uu[ok], vv[ok], depth[ok])
+        sel = ((np.abs(pts[:, 2] - top) < cfg.panel_tol_z) & (pts[:, 0] > x0) & (pts[:, 0] < x1)
+               & (pts[:, 1] > y0) & (pts[:, 1] < y1))
+        if sel.sum() < self.config.min_pixels:
+            return None
+        y_lo, y_hi = np.percentile(pts[sel, 1], [1, 99])
+        if abs((y_hi - y_lo) - fy) > cfg.panel_tol_y:
+            return None          # not a clean panel edge (the arm is over it, or something else there)
+        return 0.5 * (y_lo + y_hi) - (chest_front + fy / 2.0)
 
     def _from_robot(self, ee_position, gripper_width: float) -> float | None:
         """While the gripper is closed on the handle, the handle moves with it."""

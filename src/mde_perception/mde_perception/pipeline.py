@@ -83,7 +83,7 @@ class PerceptionPipeline:
     """Stateful: remembers each rod's last pose and, while held, its pose in the grasp frame."""
 
     def __init__(self, task: str | Task, *, config: PerceptionConfig | None = None,
-                 color_ranges: dict[str, list[HsvRange]] | None = None, drawer_handle_color: str | None = 'green'):
+                 color_ranges: dict[str, list[HsvRange]] | None = None, drawer_handle_color: str | None = None):
         self.task = load_task(task) if isinstance(task, str) else task
         self.config = config or PerceptionConfig()
         self.color_ranges = color_ranges

@@ -10,10 +10,21 @@ analytical_drawer:
   handle_tolerance_z: 0.02   # m
   handle_tolerance_yaw: 0.5236  # rad (30 deg): the fingers must close across the bar
 simulator:
-  timestep: 0.005          # s; coarser than the emulated world's
-  grip_force: 40.0         # N, force limit of each finger's position servo
-  finger_kp: 2000.0        # N/m, finger position servo gain
-  ee_kp: 4000.0            # N/m (N m/rad for yaw), end-effector attractor gain
-  ee_speed: 0.5            # m/s, speed of the attractor along the path
-  settle_time: 0.3         # s, after closing and after releasing
-  max_fall_time: 1.0       # s, at most this long waiting for released objects to come to rest
+  # Cheaper and less faithful than the emulated world (see simulator.py): these are its numbers.
+  timestep: 0.005          # s (the emulated world: 0.002)
+  solver_iterations: 30
+  grip_force: 20.0         # N per finger at the force limit (the emulated world's value)
+  finger_kp: 2000.0        # N/m, the fingers' width servo
+  ee_kp: 3000.0            # N/m, end-effector attractor on x, y, z
+  ee_armature: 1.0         # kg, added to each attractor joint (keeps the coarse step stable)
+  yaw_kp: 60.0             # N m/rad, attractor on yaw
+  yaw_armature: 0.02       # kg m^2
+  ee_speed: 0.5            # m/s, mean speed of the attractor along a straight segment
+  yaw_speed: 2.0           # rad/s
+  track_time: 0.05         # s, after each segment, for the servos to catch up
+  close_time: 0.25         # s, closing on a rod or the handle
+  hold_time: 0.05          # s, a held rod settling between the fingers before moving
+  release_time: 0.15       # s, opening the fingers
+  settle_time: 0.3         # s at most, after a pick or a pull, for the rods to come to rest
+  max_fall_time: 1.0       # s at most, after a release, for the rods to come to rest
+  rest_speed: 0.01         # m/s or rad/s: a rod slower than this is at rest

@@ -1,0 +1,272 @@
+"""Simulator model: a cheap MuJoCo simulation of the task's scene with a floating parallel gripper.
+
+Same scene as the emulated world (scene_mjcf.build_scene_xml: table, rods, box or chest with
+drawer), but cheaper and less faithful, the way a planning simulator is:
+- no arm: a floating gripper whose grasp frame is driven by position servos on x, y, z and yaw
+  joints (an end-effector attractor), two fingers coupled like the Panda's, squeezing with a
+  force-limited servo; only the fingers collide (the palm is visual only);
+- a coarse time step, the pyramidal friction cone, MuJoCo's default friction everywhere, rods with
+  condim 3 (no torsional or rolling friction of their own), no noslip pass, few solver iterations;
+- an empty gripper is placed directly above its target instead of flying there (nothing to hit
+  at the transit height).
+
+Each prediction sets the world to the given state (rod poses, drawer joint, gripper pose and
+width; a held rod lies between closed fingers), runs the skill with the same phase structure as
+the emulated arm (transit height from the task, descend, close, lift / release / pull) and reads
+the resulting world state back. Its errors come from those simplifications (soft, creeping
+pyramidal contacts, a grasp that starts already settled, a palm that passes through the scene),
+never from noise added on purpose.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from .. import scene_mjcf
+from ..skills import DROP_RELEASE_WIDTH, GRIPPER_OPEN
+from ..tasks import Task
+from ..world import DRAWER, SkillCall, WorldState, held_object, yaw_of
+from .base import TransitionModel, released, turned_to
+
+# Gripper geometry (grasp frame: z up, fingers close along y). Pads like the Panda's fingertips,
+# a little shorter so that a grasp at a rod's centre height keeps them off the table.
+PAD_HALF = (0.009, 0.005, 0.008)
+FINGER_HALF = (0.009, 0.005, 0.019)   # the finger's body above the pad
+PALM_Z = 0.045                        # palm bottom above the grasp frame (visual only)
+ROOT_JOINTS = ('sim_x', 'sim_y', 'sim_z', 'sim_yaw')
+FINGER_JOINTS = ('sim_finger_l', 'sim_finger_r')
+
+
+def gripper_parts(opt: dict) -> scene_mjcf.MjcfParts:
+    """The floating gripper as MJCF fragments for scene_mjcf.build_scene_xml."""
+    rc, ra = scene_mjcf.ROBOT_CONTYPE, scene_mjcf.ROBOT_CONAFFINITY
+    px, py, pz = PAD_HALF
+    fx, fy, fz = FINGER_HALF
+    finger_z = pz + fz
+
+    def finger(name: str, joint: str, sign: int) -> str:
+        return (f'<body name="{name}" gravcomp="1">'
+                f'<joint name="{joint}" type="slide" axis="0 {sign} 0" range="0 {GRIPPER_OPEN / 2}" damping="20" armature="0.01"/>'
+                f'<geom name="{name}_pad" type="box" pos="0 {sign * py} 0" size="{px} {py} {pz}" mass="0.05" '
+                f'contype="{rc}" conaffinity="{ra}" priority="2" rgba=".15 .15 .15 1"/>'
+                f'<geom name="{name}_body" type="box" pos="0 {sign * fy} {finger_z}" size="{fx} {fy} {fz}" mass="0.05" '
+                f'contype="{rc}" conaffinity="{ra}" rgba=".85 .85 .85 1"/>'
+                '</body>')
+
+    arm = float(opt['ee_armature'])
+    worldbody = (
+        '<body name="sim_gripper" gravcomp="1">'
+        '<inertial pos="0 0 0.07" mass="0.8" diaginertia="0.003 0.001 0.003"/>'
+        f'<joint name="sim_x" type="slide" axis="1 0 0" armature="{arm}"/>'
+        f'<joint name="sim_y" type="slide" axis="0 1 0" armature="{arm}"/>'
+        f'<joint name="sim_z" type="slide" axis="0 0 1" armature="{arm}"/>'
+        f'<joint name="sim_yaw" type="hinge" axis="0 0 1" armature="{opt["yaw_armature"]}"/>'
+        f'<geom name="sim_palm" type="box" pos="0 0 {PALM_Z + 0.03}" size="0.03 0.1 0.03" contype="0" conaffinity="0" '
+        'mass="0" rgba=".9 .9 .9 0.6"/>'
+        '<site name="sim_grasp" size="0.004" rgba="1 0 0 0"/>'
+        + finger('sim_finger_l', FINGER_JOINTS[0], 1) + finger('sim_finger_r', FINGER_JOINTS[1], -1)
+        + '</body>')
+    kp, kyaw, f = opt['ee_kp'], opt['yaw_kp'], opt['grip_force']
+    actuator = ''.join(f'<position name="{j}" joint="{j}" kp="{kp}" dampratio="1"/>' for j in ROOT_JOINTS[:3])
+    actuator += f'<position name="sim_yaw" joint="sim_yaw" kp="{kyaw}" dampratio="1"/>'
+    # One servo on the fingers' summed opening (the width); each finger pushes with its force.
+    actuator += (f'<position name="sim_width" tendon="sim_width" kp="{opt["finger_kp"]}" '
+                 f'forcerange="{-f} {f}" ctrlrange="0 {GRIPPER_OPEN}"/>')
+    tendon = (f'<fixed name="sim_width"><joint joint="{FINGER_JOINTS[0]}" coef="1"/>'
+              f'<joint joint="{FINGER_JOINTS[1]}" coef="1"/></fixed>')
+    equality = f'<joint joint1="{FINGER_JOINTS[0]}" joint2="{FINGER_JOINTS[1]}"/>'
+    return scene_mjcf.MjcfParts(worldbody=worldbody, actuator=actuator, tendon=tendon, equality=equality)
+
+
+@dataclass
+class _Ids:
+    root_qpos: np.ndarray      # qpos addresses of x, y, z, yaw
+    root_dof: np.ndarray
+    finger_qpos: np.ndarray
+    finger_dof: np.ndarray
+    rod_qpos: dict             # rod name -> qpos address of its free joint
+    rod_dof: dict
+    drawer_qpos: int | None
+    drawer_dof: int | None
+    act_root: np.ndarray       # actuator ids of x, y, z, yaw
+    act_width: int
+    site: int
+    drawer_body: int | None
+
+
+class _Scene:
+    """One compiled MuJoCo model of a task, with its data and the skill phases."""
+
+    def __init__(self, task: Task, opt: dict) -> None:
+        self.task, self.opt = task, opt
+        physics = {
+            'timestep': opt['timestep'], 'integrator': 'implicitfast', 'cone': 'pyramidal', 'impratio': 1,
+            'noslip_iterations': 0, 'rod_friction': [1.0, 0.005, 0.0001], 'pad_friction': [1.0, 0.005, 0.0001],
+            'surface_friction': [1.0, 0.005, 0.0001],
+        }
+        xml = scene_mjcf.build_scene_xml(task, parts=[gripper_parts(opt)], options=physics)
+        spec = mujoco.MjSpec.from_string(xml)
+        for rod in task.rods:
+            spec.geom(rod.name).condim = 3   # the emulated world's rods use 6 (torsional friction)
+        spec.option.iterations = int(opt['solver_iterations'])
+        spec.option.ls_iterations = max(4, int(opt['solver_iterations']) // 2)
+        self.model = spec.compile()
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        jq = lambda name: int(m.joint(name).qposadr[0])  # noqa: E731
+        jd = lambda name: int(m.joint(name).dofadr[0])   # noqa: E731
+        has_drawer = task.drawer is not None
+        self.ids = _Ids(
+            root_qpos=np.array([jq(j) for j in ROOT_JOINTS]), root_dof=np.array([jd(j) for j in ROOT_JOINTS]),
+            finger_qpos=np.array([jq(j) for j in FINGER_JOINTS]), finger_dof=np.array([jd(j) for j in FINGER_JOINTS]),
+            rod_qpos={r.name: jq(r.name) for r in task.rods}, rod_dof={r.name: jd(r.name) for r in task.rods},
+            drawer_qpos=jq('drawer_slide') if has_drawer else None, drawer_dof=jd('drawer_slide') if has_drawer else None,
+            act_root=np.array([m.actuator(j).id for j in ROOT_JOINTS]), act_width=m.actuator('sim_width').id,
+            site=m.site('sim_grasp').id, drawer_body=m.body('drawer').id if has_drawer else None)
+        self.dt = float(m.opt.timestep)
+        self.cmd = np.zeros(4)      # the attractor: grasp frame x, y, z, yaw
+        self.width_cmd = GRIPPER_OPEN
+
+    # --- state in and out ------------------------------------------------------------------------
+    def set_state(self, state: WorldState, *, ee_xyz: np.ndarray, ee_yaw: float, width: float, holding: str = '') -> None:
+        m, d, ids = self.model, self.data, self.ids
+        mujoco.mj_resetData(m, d)
+        for name, adr in ids.rod_qpos.items():
+            o = state.get(name)
+            if o is None:
+                continue
+            d.qpos[adr:adr + 3] = o.position
+            d.qpos[adr + 3:adr + 7] = o.quaternion / np.linalg.norm(o.quaternion)
+        if ids.drawer_qpos is not None:
+            drawer = state.get(DRAWER)
+            lo, hi = self.task.drawer['slide']
+            d.qpos[ids.drawer_qpos] = min(hi, max(lo, drawer.joint_position if drawer is not None else 0.0))
+        d.qpos[ids.root_qpos] = [*ee_xyz, ee_yaw]
+        d.qpos[ids.finger_qpos] = width / 2.0
+        self.cmd = np.array([*ee_xyz, ee_yaw], dtype=float)
+        # holding: the fingers squeeze from the start, the rod lies between them as the state says
+        self.width_cmd = 0.0 if holding else width
+        self._apply_ctrl()
+        mujoco.mj_forward(m, d)
+
+    def read_state(self, state: WorldState) -> WorldState:
+        d, ids = self.data, self.ids
+        nxt = state.copy()
+        q = d.qpos
+        nxt.ee_position = d.site_xpos[ids.site].copy()
+        nxt.ee_quaternion = turned_to(state.ee_quaternion, float(q[ids.root_qpos[3]]))
+        nxt.gripper_width = float(np.sum(q[ids.finger_qpos]))
+        for name, adr in ids.rod_qpos.items():
+            o = nxt.get(name)
+            if o is not None:
+                o.position = q[adr:adr + 3].copy()
+                o.quaternion = q[adr + 3:adr + 7] / np.linalg.norm(q[adr + 3:adr + 7])
+        if ids.drawer_qpos is not None and nxt.get(DRAWER) is not None:
+            drawer = nxt.object(DRAWER)
+            drawer.joint_position = float(q[ids.drawer_qpos])
+            drawer.position = d.xpos[ids.drawer_body].copy()
+        if not np.all(np.isfinite(q)):
+            raise FloatingPointError('the simulation diverged (non-finite state)')
+        return nxt
+
+    # --- phases ------------------------------------------------------------------------------------
+    def _apply_ctrl(self) -> None:
+        self.data.ctrl[self.ids.act_root] = self.cmd
+        self.data.ctrl[self.ids.act_width] = self.width_cmd
+
+    def _step(self, n: int) -> None:
+        for _ in range(n):
+            mujoco.mj_step(self.model, self.data)
+
+    def move(self, xyz, yaw: float | None = None) -> None:
+        """Drive the attractor along a straight line to (xyz, yaw), minimum-jerk in time."""
+        start = self.cmd.copy()
+        goal = start.copy()
+        goal[:3] = xyz
+        if yaw is not None:  # the shortest turn to exactly this yaw (an off-centre rod lands on its side)
+            goal[3] = start[3] + math.remainder(yaw - start[3], 2 * math.pi)
+        dist = float(np.linalg.norm(goal[:3] - start[:3]))
+        turn = abs(goal[3] - start[3])
+        duration = max(dist / self.opt['ee_speed'], turn / self.opt['yaw_speed'], 2 * self.dt)
+        n = int(math.ceil(duration / self.dt))
+        for i in range(1, n + 1):
+            s = i / n
+            s = s * s * s * (10 - 15 * s + 6 * s * s)
+            self.cmd = start + s * (goal - start)
+            self._apply_ctrl()
+            mujoco.mj_step(self.model, self.data)
+        self._step(int(math.ceil(self.opt['track_time'] / self.dt)))  # let the servos catch up
+
+    def grip(self, width: float, duration: float) -> None:
+        self.width_cmd = width
+        self._apply_ctrl()
+        self._step(int(math.ceil(duration / self.dt)))
+
+    def settle(self, max_time: float) -> None:
+        """Step until the rods are at rest (or max_time)."""
+        d, ids = self.data, self.ids
+        chunk = max(1, int(round(0.02 / self.dt)))
+        t = 0.0
+        while t < max_time:
+            self._step(chunk)
+            t += chunk * self.dt
+            v = max(float(np.max(np.abs(d.qvel[a:a + 6]))) for a in ids.rod_dof.values())
+            if v < self.opt['rest_speed']:
+                break
+
+
+class SimulatorModel(TransitionModel):
+    name = 'simulator'
+
+    def __init__(self, **options) -> None:
+        super().__init__(**options)
+        self._scenes: dict[str, _Scene] = {}
+
+    def scene(self, task: Task) -> _Scene:
+        """The task's compiled scene, built on first use and kept."""
+        if task.name not in self._scenes:
+            self._scenes[task.name] = _Scene(task, self.options)
+        return self._scenes[task.name]
+
+    def _predict_valid(self, state: WorldState, call: SkillCall, task: Task) -> WorldState:
+        sim = self.scene(task)
+        o = self.options
+        h = task.transit_height
+        p = [float(v) for v in call.params]
+        if call.skill == 'pick':
+            x, y, z, yaw = p
+            # empty gripper: placed above the grasp, open, instead of flying there
+            sim.set_state(state, ee_xyz=np.array([x, y, max(h, z)]), ee_yaw=yaw, width=GRIPPER_OPEN)
+            sim.move([x, y, z])
+            sim.grip(0.0, o['close_time'])
+            sim.move([x, y, max(h, z)])
+            sim.settle(o['settle_time'])
+        elif call.skill == 'lift_and_drop':
+            x, y, z, yaw = p
+            held = held_object(state)
+            width = float(min(held.size[1], held.size[2]))
+            sim.set_state(state, ee_xyz=state.ee_position, ee_yaw=yaw_of(state.ee_quaternion), width=width, holding=held.name)
+            sim.grip(0.0, o['hold_time'])
+            ee = state.ee_position
+            sim.move([ee[0], ee[1], max(h, ee[2])])
+            sim.move([x, y, max(h, z)], yaw)
+            sim.move([x, y, z])
+            sim.grip(DROP_RELEASE_WIDTH, o['release_time'])
+            sim.settle(o['max_fall_time'])
+        elif call.skill == 'open_drawer':
+            x, y0, z, yaw, y1 = p
+            sim.set_state(state, ee_xyz=np.array([x, y0, max(h, z)]), ee_yaw=yaw, width=GRIPPER_OPEN)
+            sim.move([x, y0, z])
+            sim.grip(0.0, o['close_time'])
+            sim.move([x, y1, z])
+            sim.grip(GRIPPER_OPEN, o['release_time'])
+            sim.move([x, y1, max(h, z)])
+            sim.settle(o['settle_time'])
+        nxt = sim.read_state(state)
+        if call.skill == 'lift_and_drop':
+            nxt.objects = released(nxt.objects)
+        return nxt
+

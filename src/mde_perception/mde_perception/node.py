@@ -1,0 +1,159 @@
+"""`perception` node: camera frames and the robot's own state in, `/perception/world_state` out.
+
+Subscribes, per camera (`overhead_camera`, `hand_camera`): `image_raw` (rgb8), `depth/image_raw`
+(32FC1, metres), `camera_info` and `pose` (the optical frame's pose in `world`); and
+`/panda_bridge/robot_state` (ee pose, gripper width). A frame is complete when its image, depth and
+pose with one time stamp have arrived; each complete overhead frame gives a new world state, and
+the latest state is republished at `rate_hz` in between. What perception doubts (a rod at the
+image border, crossing rods, an unreadable image, a missing camera_info) goes to the log once per
+change, onto `/perception/problems`, and into the objects' confidence. Nothing stops the node.
+"""
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+from geometry_msgs.msg import PoseStamped
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import CameraInfo, Image
+from std_msgs.msg import String
+
+from mde_models import ros_convert
+from mde_models.world import quat_to_matrix
+
+from .camera import CameraModel, Frame
+from .pipeline import PerceptionPipeline
+
+CAMERAS = ('overhead_camera', 'hand_camera')
+
+
+def image_to_array(msg: Image):
+    """rgb8 / 32FC1 / 16UC1 image data as an array; malformed data comes back as the raw 1-D
+    buffer so the pipeline's frame check reports what is wrong instead of this node failing."""
+    raw = np.frombuffer(bytes(msg.data), dtype=np.uint8)
+    channels = {'rgb8': (np.uint8, 3), 'bgr8': (np.uint8, 3), '32FC1': (np.float32, 1), '16UC1': (np.uint16, 1)}
+    if msg.encoding not in channels:
+        return raw
+    dtype, ch = channels[msg.encoding]
+    arr = raw.view(dtype) if raw.size % np.dtype(dtype).itemsize == 0 else raw
+    shape = (msg.height, msg.width, ch) if ch > 1 else (msg.height, msg.width)
+    if arr.dtype != dtype or arr.size != int(np.prod(shape)):
+        return arr
+    arr = arr.reshape(shape)
+    return arr[..., ::-1] if msg.encoding == 'bgr8' else arr
+
+
+def camera_model(info: CameraInfo | None, pose: PoseStamped | None) -> CameraModel | None:
+    if info is None or pose is None or info.width == 0 or info.k[0] == 0.0:
+        return None
+    pos, quat = ros_convert.pose_from_msg(pose.pose)
+    return CameraModel(info.width, info.height, info.k[0], info.k[4], info.k[2], info.k[5], pos, quat_to_matrix(quat))
+
+
+class _FrameAssembler:
+    """Collects a camera's image, depth and pose that share a time stamp."""
+
+    def __init__(self) -> None:
+        self.parts: dict[tuple[int, int], dict] = {}
+        self.info: CameraInfo | None = None
+
+    def add(self, kind: str, msg) -> Frame | None:
+        key = (msg.header.stamp.sec, msg.header.stamp.nanosec)
+        entry = self.parts.setdefault(key, {})
+        entry[kind] = msg
+        if len(self.parts) > 8:  # drop stale partial frames
+            for k in sorted(self.parts)[:-8]:
+                del self.parts[k]
+        if not {'image', 'depth', 'pose'} <= set(entry):
+            return None
+        del self.parts[key]
+        stamp = key[0] + 1e-9 * key[1]
+        return Frame(image_to_array(entry['image']), image_to_array(entry['depth']),
+                     camera_model(self.info, entry['pose']), stamp)
+
+
+class PerceptionNode(Node):
+    def __init__(self) -> None:
+        super().__init__('perception')
+        self.task = self.declare_parameter('task', 'rod_in_box').value
+        rate = float(self.declare_parameter('rate_hz', 2.0).value)
+        self.pipeline = PerceptionPipeline(self.task)
+        self.lock = threading.Lock()
+        self.assemblers = {cam: _FrameAssembler() for cam in CAMERAS}
+        self.latest_hand: Frame | None = None
+        self.robot = None
+        self.last_msg = None
+        self.last_problems: tuple[str, ...] = ()
+        group = MutuallyExclusiveCallbackGroup()
+        reliable = QoSProfile(depth=2, reliability=ReliabilityPolicy.RELIABLE)
+        for cam in CAMERAS:
+            self.create_subscription(Image, f'/{cam}/image_raw', lambda m, c=cam: self.on_part(c, 'image', m), reliable, callback_group=group)
+            self.create_subscription(Image, f'/{cam}/depth/image_raw', lambda m, c=cam: self.on_part(c, 'depth', m), reliable, callback_group=group)
+            self.create_subscription(PoseStamped, f'/{cam}/pose', lambda m, c=cam: self.on_part(c, 'pose', m), reliable, callback_group=group)
+            self.create_subscription(CameraInfo, f'/{cam}/camera_info', lambda m, c=cam: self.on_info(c, m), reliable, callback_group=group)
+        self.create_subscription(ros_convert.WorldStateMsg, '/panda_bridge/robot_state', self.on_robot, 10, callback_group=group)
+        self.pub = self.create_publisher(ros_convert.WorldStateMsg, '/perception/world_state', 10)
+        self.problems_pub = self.create_publisher(String, '/perception/problems', 10)
+        self.create_timer(1.0 / max(rate, 0.1), self.republish, callback_group=group)
+        self.get_logger().info(f'perception for {self.task}: waiting for camera frames')
+
+    def on_info(self, cam: str, msg: CameraInfo) -> None:
+        self.assemblers[cam].info = msg
+
+    def on_robot(self, msg) -> None:
+        self.robot = ros_convert.state_from_msg(msg)
+
+    def on_part(self, cam: str, kind: str, msg) -> None:
+        frame = self.assemblers[cam].add(kind, msg)
+        if frame is None:
+            return
+        if cam == 'hand_camera':
+            self.latest_hand = frame
+            return
+        self.perceive(frame)
+
+    def perceive(self, overhead: Frame) -> None:
+        robot = self.robot
+        if robot is None:
+            self.report(('no robot state yet on /panda_bridge/robot_state; the gripper is assumed open at the origin',))
+            ee_p, ee_q, width = np.zeros(3), np.array([1.0, 0, 0, 0]), 0.08
+        else:
+            ee_p, ee_q, width = robot.ee_position, robot.ee_quaternion, robot.gripper_width
+        hand = self.latest_hand
+        if hand is not None and abs(hand.stamp - overhead.stamp) > 0.5:
+            hand = None   # a stale in-hand view would misplace a held rod
+        result = self.pipeline.update(overhead, hand, ee_p, ee_q, width, stamp=overhead.stamp)
+        msg = ros_convert.state_to_msg(result.state, stamp=self.get_clock().now().to_msg())
+        with self.lock:
+            self.last_msg = msg
+        self.pub.publish(msg)
+        self.report(tuple(result.problems))
+
+    def report(self, problems: tuple[str, ...]) -> None:
+        if problems != self.last_problems:
+            for p in problems:
+                if p not in self.last_problems:
+                    self.get_logger().warn(p)
+            if not problems:
+                self.get_logger().info('all objects seen clearly again')
+            self.last_problems = problems
+        if problems:
+            self.problems_pub.publish(String(data='; '.join(problems)))
+
+    def republish(self) -> None:
+        with self.lock:
+            msg = self.last_msg
+        if msg is None:
+            return
+        if self.robot is not None:  # keep the robot's part current between frames
+            msg.ee_pose = ros_convert.pose_to_msg(self.robot.ee_position, self.robot.ee_quaternion)
+            msg.gripper_width = float(self.robot.gripper_width)
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self.pub.publish(msg)
+
+
+def main() -> int:
+    from mde_models.ros_runtime import run
+    return run(PerceptionNode, threads=2)

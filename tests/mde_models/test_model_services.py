@@ -1,0 +1,99 @@
+"""The model service nodes, started as separate processes: batched predictions cross DDS, bad
+requests get success false or applicable false with a message, and the node keeps serving."""
+import math
+import time
+
+import pytest
+
+from mdecli.launcher import NodeSpec
+
+pytestmark = pytest.mark.graph
+
+MODELS = ['analytical_pick_place', 'analytical_drawer']
+
+
+def wait(future, timeout=30.0):
+    deadline = time.monotonic() + timeout
+    while not future.done():
+        assert time.monotonic() < deadline, 'no answer in time'
+        time.sleep(0.005)
+    return future.result()
+
+
+@pytest.fixture
+def services(launch, ros_node):
+    from mde_interfaces.srv import PredictTransitions
+    launch([NodeSpec(name=m, package='mde_models', executable='model_service', namespace='models',
+                     services=[f'/models/{m}/predict']) for m in MODELS])
+    clients = {m: ros_node.create_client(PredictTransitions, f'/models/{m}/predict') for m in MODELS}
+    for c in clients.values():
+        assert c.wait_for_service(timeout_sec=10.0)
+    return clients
+
+
+def request(states, calls):
+    from mde_interfaces.srv import PredictTransitions
+    from mde_models import ros_convert
+    req = PredictTransitions.Request()
+    req.states = [ros_convert.state_to_msg(s) for s in states]
+    req.skills = [ros_convert.skill_to_msg(c) for c in calls]
+    return req
+
+
+def test_batched_predictions_match_the_model_in_process(services):
+    from mde_models import ros_convert, skills
+    from mde_models.models import make_model
+    from mde_models.tasks import load_task
+    from helpers import rod, scene
+
+    task = load_task('rod_in_box')
+    state = scene(task, [rod(task, 'rod_0', 0.50, 0.10, 0.3), rod(task, 'rod_1', 0.45, 0.18, -0.4)])
+    calls = skills.pick_calls(state, 'rod_0') + skills.pick_calls(state, 'rod_1')
+    res = wait(services['analytical_pick_place'].call_async(request([state] * len(calls), calls)))
+    assert res.success, res.message
+    assert len(res.next_states) == len(calls) == len(res.costs) == len(res.applicable) == 10
+    expected = make_model('analytical_pick_place').predict([state] * len(calls), calls, task)
+    for msg, cost, ok, exp in zip(res.next_states, res.costs, res.applicable, expected):
+        got = ros_convert.state_from_msg(msg)
+        assert ok == exp.applicable and cost == pytest.approx(exp.cost)
+        for o, e in zip(got.objects, exp.next_state.objects):
+            assert o.position == pytest.approx(e.position, abs=1e-9)
+    # the picked rod left the table with the gripper
+    assert ros_convert.state_from_msg(res.next_states[0]).object('rod_0').position[2] > 0.1
+
+
+def test_bad_requests_are_answered_and_the_service_keeps_serving(services):
+    from mde_models.tasks import load_task
+    from mde_models.world import SkillCall
+    from helpers import rod, scene
+
+    task = load_task('rod_in_box')
+    state = scene(task, [rod(task, 'rod_0', 0.50, 0.10, 0.0), rod(task, 'rod_1', 0.45, 0.18, 0.0)])
+    client = services['analytical_pick_place']
+
+    res = wait(client.call_async(request([state, state], [SkillCall('pick', 'rod_0', [0.5, 0.1, 0.01, 0.0])])))
+    assert not res.success and '2 states but 1 skills' in res.message
+
+    bad = [SkillCall('push', 'rod_0', [0.5, 0.1, 0.01, 0.0]),
+           SkillCall('pick', 'rod_9', [0.5, 0.1, 0.01, 0.0]),
+           SkillCall('pick', 'rod_0', [0.5, math.nan, 0.01, 0.0]),
+           SkillCall('pick', 'rod_0', [0.5, 0.1, 0.01]),
+           SkillCall('pick', 'rod_0', [0.5, 0.1, math.inf, 0.0]),
+           SkillCall('pick', 'rod_0', [0.5, 0.1, 0.01, 0.0])]
+    res = wait(client.call_async(request([state] * len(bad), bad)))
+    assert res.success
+    assert list(res.applicable) == [False, False, False, False, False, True]
+    reasons = list(res.reasons)
+    assert "unknown skill 'push'" in reasons[0]
+    assert "unknown target 'rod_9'" in reasons[1]
+    assert 'NaN or infinite' in reasons[2] and 'y' in reasons[2]
+    assert 'takes 4 params' in reasons[3]
+    assert 'NaN or infinite' in reasons[4]
+
+    broken = state.copy()
+    broken.ee_position[0] = math.nan
+    res = wait(client.call_async(request([broken], [bad[-1]])))
+    assert res.success and not res.applicable[0] and 'NaN' in res.reasons[0]
+
+    res = wait(services['analytical_drawer'].call_async(request([state], [bad[-1]])))
+    assert res.success and res.applicable[0]
