@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from mde_models.models import NOT_APPLICABLE_COST, make_model
-from mde_models.skills import DROP_RELEASE_WIDTH, nominal_ee_path, path_length, skill_cost
+from mde_models.skills import DROP_RELEASE_WIDTH, nominal_ee_path, skill_cost
 from mde_models.tasks import load_task
 from mde_models.world import held_object, pitch_of_axis, wrap_half_turn
 
@@ -204,3 +204,19 @@ def test_cost_is_the_end_effector_path_length(model):
     p = model.predict_one(s, pk, DRAWER)
     expect = np.linalg.norm([0.10, 0.10, T - 0.30]) + 2 * (T - 0.01)
     assert p.cost == pytest.approx(expect) == pytest.approx(skill_cost(s, pk, DRAWER))
+
+
+def test_a_grasp_frame_with_z_down_gives_the_same_prediction():
+    """The emulated arm's grasp frame points z along the approach (down); the models only use
+    its heading, so both conventions predict the same rod poses, and the output keeps the
+    caller's convention."""
+    up = holding(BOX, 'rod_0', [0.45, 0.05, 0.18], offset=0.05, yaw=0.3)
+    down = up.copy()
+    flip = np.array([0.0, 1.0, 0.0, 0.0])  # half a turn about x: z down, x unchanged
+    from mde_models.world import quat_multiply, quat_to_matrix
+    down.ee_quaternion = quat_multiply(up.ee_quaternion, flip)
+    c = call('lift_and_drop', 'box', 0.5, -0.27, 0.16, -0.7)
+    a, b = PP.predict_one(up, c, BOX), PP.predict_one(down, c, BOX)
+    np.testing.assert_allclose(a.next_state.object('rod_0').position, b.next_state.object('rod_0').position, atol=1e-12)
+    assert quat_to_matrix(b.next_state.ee_quaternion)[2, 2] == pytest.approx(-1.0)
+    assert b.next_state.ee_yaw == pytest.approx(-0.7)

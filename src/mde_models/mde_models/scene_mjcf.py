@@ -221,7 +221,7 @@ def build_scene_xml(task: Task, *, gripper_xml: str = '', parts: Sequence[MjcfPa
 <visual>
   <global offwidth="{phys['offscreen_width']}" offheight="{phys['offscreen_height']}"/>
   <quality offsamples="0" shadowsize="0"/>
-  <headlight ambient="0.35 0.35 0.35" diffuse="0.45 0.45 0.45" specular="0.05 0.05 0.05"/>
+  <headlight ambient="0.25 0.25 0.25" diffuse="0.3 0.3 0.3" specular="0.05 0.05 0.05"/>
   <map znear="0.01" zfar="10"/>
 </visual>
 <asset>
@@ -231,8 +231,8 @@ def build_scene_xml(task: Task, *, gripper_xml: str = '', parts: Sequence[MjcfPa
 {joined('default')}
 </default>
 <worldbody>
-  <light name="top" pos="0.5 0 2.0" dir="0 0 -1" directional="true" castshadow="false" diffuse="0.5 0.5 0.5"/>
-  <light name="front" pos="1.5 0 1.5" dir="-1 0 -1" directional="true" castshadow="false" diffuse="0.2 0.2 0.2"/>
+  <light name="top" pos="0.5 0 2.0" dir="0 0 -1" directional="true" castshadow="false" diffuse="0.4 0.4 0.4"/>
+  <light name="front" pos="1.5 0 1.5" dir="-1 0 -1" directional="true" castshadow="false" diffuse="0.15 0.15 0.15"/>
   {_overhead_camera(task)}
   {_table(task, phys)}
   {objects}

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from .world import BOX, DRAWER, ObjectState, WorldState, quat_from_yaw
+from .world import BOX, DRAWER, ObjectState, WorldState, gripper_down_quat, quat_from_yaw
 
 TASK_NAMES = ('rod_in_box', 'rod_in_drawer')
 
@@ -223,7 +223,7 @@ class Task:
             objects.append(self.box_object())
         if self.drawer is not None:
             objects.append(self.drawer_object(float(rng.uniform(*s.get('drawer_opening', (0.0, 0.0))))))
-        return WorldState(s['ee_position'], quat_from_yaw(0.0), s['gripper_width'], objects)
+        return WorldState(s['ee_position'], gripper_down_quat(0.0), s['gripper_width'], objects)
 
     def in_workspace(self, xyz: np.ndarray) -> str | None:
         """None when inside; otherwise a message naming the axis that is outside."""

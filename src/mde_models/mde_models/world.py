@@ -21,6 +21,13 @@ def quat_from_yaw(yaw: float) -> np.ndarray:
     return np.array([math.cos(yaw / 2.0), 0.0, 0.0, math.sin(yaw / 2.0)])
 
 
+def gripper_down_quat(yaw: float) -> np.ndarray:
+    """The grasp frame pointing straight down (its z = world -z) with its x axis at heading
+    `yaw`, fingers closing along its y: Rz(yaw) * Rx(pi). The emulated and the real Panda report
+    ee poses in this form."""
+    return np.array([0.0, math.cos(yaw / 2.0), math.sin(yaw / 2.0), 0.0])
+
+
 def quat_to_matrix(q: Sequence[float]) -> np.ndarray:
     w, x, y, z = np.asarray(q, dtype=float) / max(np.linalg.norm(q), 1e-12)
     return np.array([

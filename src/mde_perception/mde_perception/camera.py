@@ -111,7 +111,7 @@ class Frame:
 class CheckedFrame:
     """A frame that passed validation: arrays of known shape and dtype, a usable camera model."""
     rgb: np.ndarray                # (H, W, 3) uint8
-    depth: np.ndarray | None       # (H, W) float32 metres, NaN where invalid; None: use a plane
+    depth: np.ndarray | None       # (H, W) float32 metres (filter with valid_depth); None: use a plane
     camera: CameraModel
     stamp: float
 
@@ -173,10 +173,15 @@ def _check_depth(depth: Any, shape: tuple[int, int], label: str, problems: list[
     else:
         problems.append(f'{label}: depth image has dtype {depth.dtype}, expected float32 metres; using the table plane')
         return None
-    valid = np.isfinite(d) & (d > 0) & (d < MAX_DEPTH)
-    if not valid.any():
+    # Checked on a sparse grid (a full pass costs about 1 ms at 640x480): the pixels actually used
+    # are filtered with valid_depth() where they are read.
+    if not valid_depth(d[::4, ::4]).any():
         problems.append(f'{label}: depth image holds no valid value; using the table plane')
         return None
-    if not valid.all():
-        d = np.where(valid, d, np.nan).astype(np.float32)
     return d
+
+
+def valid_depth(values: np.ndarray) -> np.ndarray:
+    """Depth values that can be back-projected: finite, in front of the camera, not background."""
+    with np.errstate(invalid='ignore'):
+        return np.isfinite(values) & (values > 0) & (values < MAX_DEPTH)

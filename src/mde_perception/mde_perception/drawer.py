@@ -17,7 +17,7 @@ import numpy as np
 from mde_models.tasks import Task
 from mde_models.world import ObjectState
 
-from .camera import CheckedFrame
+from .camera import CheckedFrame, valid_depth
 from .segment import HsvRange, color_mask, significant_blobs
 
 VISION, VISION_DEPTH, ROBOT, LAST, PRIOR = ('overhead_handle', 'overhead_front_panel', 'robot_state', 'last_estimate',
@@ -97,7 +97,7 @@ class DrawerEstimator:
             return None
         if frame.depth is not None:
             d = frame.depth[blobs.v, blobs.u]
-            ok = np.isfinite(d)
+            ok = valid_depth(d)
             pts = frame.camera.back_project(blobs.u[ok], blobs.v[ok], d[ok])
         else:
             pts = frame.camera.intersect_plane_z(blobs.u, blobs.v, self.d['handle_z'] + self.d['handle_size'][2] / 2)
@@ -132,7 +132,7 @@ class DrawerEstimator:
             return None
         vv, uu = np.mgrid[r0:r1, c0:c1]
         depth = frame.depth[r0:r1, c0:c1]
-        ok = np.isfinite(depth)
+        ok = valid_depth(depth)
         pts = frame.camera.back_project(uu[ok], vv[ok], depth[ok])
         sel = ((np.abs(pts[:, 2] - top) < cfg.panel_tol_z) & (pts[:, 0] > x0) & (pts[:, 0] < x1)
                & (pts[:, 1] > y0) & (pts[:, 1] < y1))

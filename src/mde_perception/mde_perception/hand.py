@@ -15,7 +15,7 @@ import numpy as np
 from mde_models.tasks import RodSpec
 from mde_models.world import quat_to_matrix
 
-from .camera import CheckedFrame
+from .camera import CheckedFrame, valid_depth
 from .rodfit import RodFit, fit_rod
 from .segment import HsvRange, color_mask, significant_blobs, to_hsv
 
@@ -54,7 +54,7 @@ def detect_in_hand(frame: CheckedFrame, rods: list[RodSpec], ee_position, ee_qua
             out[spec.name] = InHandObservation(spec.name, False, 0, None)
             continue
         d = frame.depth[blobs.v, blobs.u]
-        ok = np.isfinite(d)
+        ok = valid_depth(d)
         pts = frame.camera.back_project(blobs.u[ok], blobs.v[ok], d[ok])
         local = (pts - ee) @ rot            # grasp-frame coordinates
         lateral = np.abs(local[:, 1]) <= half_y

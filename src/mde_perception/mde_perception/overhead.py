@@ -9,7 +9,7 @@ import numpy as np
 
 from mde_models.tasks import RodSpec
 
-from .camera import CheckedFrame
+from .camera import CheckedFrame, valid_depth
 from .rodfit import RodFit, axis_quaternion, fit_rod
 from .segment import HsvRange, color_mask, significant_blobs, to_hsv
 
@@ -69,7 +69,7 @@ class OverheadRodDetector:
         size = np.array(spec.size)
         if frame.depth is not None:
             d = frame.depth[blobs.v, blobs.u]
-            ok = np.isfinite(d)
+            ok = valid_depth(d)
             pts = frame.camera.back_project(blobs.u[ok], blobs.v[ok], d[ok])
         else:
             # No depth: assume the rod lies on the table, so its top face is at z = height.
@@ -139,6 +139,6 @@ class OverheadRodDetector:
                 state = UNKNOWN
                 continue
             measured = frame.depth[r, c]
-            if np.isfinite(measured) and measured < zi - self.config.occlusion_margin:
+            if valid_depth(measured) and measured < zi - self.config.occlusion_margin:
                 state = OCCLUDED
         return state

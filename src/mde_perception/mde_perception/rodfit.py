@@ -48,71 +48,127 @@ def axis_quaternion(axis: np.ndarray) -> np.ndarray:
     return quat_from_matrix(np.stack([x, y, z], axis=1))
 
 
-def fit_rod(points: np.ndarray, size: np.ndarray) -> RodFit | None:
-    """Fit a rod of known cross-section to surface points (N, 3). None if too few points."""
+def fit_rod(points: np.ndarray, size: np.ndarray, *, above_tol: float = 0.004) -> RodFit | None:
+    """Fit a rod of known cross-section to surface points (N, 3). None if too few points.
+
+    Outliers are dropped in two steps before the fit. Points well above the rod: anti-aliased
+    edge pixels next to an occluder carry the rod's colour but the occluder's depth, and
+    back-project centimetres away; the bin medians of the heights lie on the rod (top or side
+    faces) whatever such a minority does, so nothing more than a rod height above them is the rod.
+    Then, against the top face (the upper envelope): points more than `above_tol` above it, and
+    points at or below the rod's bottom (the support seen through the silhouette edge).
+    """
     pts = points[np.all(np.isfinite(points), axis=1)]
     if len(pts) < 10:
         return None
     height = float(size[2])
+    _, _, _, s, _, z = _frame_2d(pts)
+    a, b = _top_line(s, z, 0.5)
+    keep = z <= a + b * s + (height + above_tol) / math.cos(math.atan(b))
+    if keep.sum() >= 10:
+        pts = pts[keep]
+    _, _, _, s, _, z = _frame_2d(pts)
+    a, b = _top_line(s, z, 0.9)
+    cp = math.cos(math.atan(b))
+    line = a + b * s
+    keep = (z <= line + above_tol / cp) & (z > line - height / cp + 0.15 * height)
+    if keep.sum() >= 10:
+        pts = pts[keep]
+    return _fit(pts, height, float(size[1]))
 
-    # Yaw: PCA of the points on the table plane. A rod seen from above is long and thin, so the
-    # first principal direction is its axis; side faces only add points inside the footprint.
+
+def _frame_2d(pts: np.ndarray):
+    """Yaw by PCA of the points on the table plane, and the points in that frame: centroid c0,
+    axis u2 and normal n2, coordinates s (along), t (across), z."""
     c0 = pts[:, :2].mean(axis=0)
     xy = pts[:, :2] - c0
     _, _, vt = np.linalg.svd(xy, full_matrices=False)
-    u2 = vt[0]
-    yaw = wrap_half_turn(math.atan2(u2[1], u2[0]))
+    yaw = wrap_half_turn(math.atan2(vt[0][1], vt[0][0]))
     u2 = np.array([math.cos(yaw), math.sin(yaw)])
     n2 = np.array([-u2[1], u2[0]])
-    s = xy @ u2
-    t = xy @ n2
-    z = pts[:, 2]
+    return c0, yaw, (u2, n2), xy @ u2, xy @ n2, pts[:, 2]
 
+
+def _fit(pts: np.ndarray, height: float, width: float) -> RodFit:
+    # Yaw: a rod seen from above is long and thin, so the first principal direction of its points
+    # on the table plane is its axis; side faces only add points inside the footprint.
+    c0, yaw, (u2, n2), s, t, z = _frame_2d(pts)
+    # Where an occluder leaves only a sliver along one edge, those points pull the principal
+    # direction sideways; the centre lines of the cross-sections seen whole do not.
+    dyaw = _axis_correction(s, t, width)
+    if dyaw:
+        yaw = wrap_half_turn(yaw + dyaw)
+        u2 = np.array([math.cos(yaw), math.sin(yaw)])
+        n2 = np.array([-u2[1], u2[0]])
+        xy = pts[:, :2] - c0
+        s, t = xy @ u2, xy @ n2
     # Top face: the highest points along the rod, binned so that a visible end face or side face
     # (lower points) does not tilt the line. Its slope is the pitch.
-    a, b = _top_line(s, z)
+    a, b = _top_line(s, z, 0.9)
     pitch = math.atan(b)
     cp, sp = math.cos(pitch), math.sin(pitch)
-
-    # Drop points at or below the rod's bottom: pixels of the support seen through the anti-
-    # aliased silhouette would otherwise stretch the extent outward along their rays.
-    bottom = a + b * s - height / cp
-    keep = z > bottom + 0.15 * height
-    if keep.sum() >= 10:
-        s, t, z = s[keep], t[keep], z[keep]
 
     # Extent along the 3D axis (through the top line) and across it; midpoints give the centre.
     sigma = s * cp + (z - a) * sp
     lo, hi = _robust_extent(sigma)
     t_lo, t_hi = _robust_extent(t)
     mid = 0.5 * (lo + hi)
-    s_c = mid * cp + (height / 2.0) * sp       # the top line point at `mid`, moved down by h/2
-    z_c = a + mid * sp - (height / 2.0) * cp   # along the body's z axis (-sin p, cos p)
     t_c = 0.5 * (t_lo + t_hi)
-    centre_xy = c0 + u2 * s_c + n2 * t_c
-    axis = np.array([u2[0] * cp, u2[1] * cp, sp])
 
     def at(sig: float) -> np.ndarray:
-        return np.array([*(c0 + u2 * (sig * cp + height / 2.0 * sp) + n2 * t_c), a + sig * sp - height / 2.0 * cp])
+        """The axis point at `sig`: on the top line, moved down by h/2 along the body's z axis
+        (-sin p, cos p) in the vertical plane of the axis."""
+        xy = c0 + u2 * (sig * cp + height / 2.0 * sp) + n2 * t_c
+        return np.array([xy[0], xy[1], a + sig * sp - height / 2.0 * cp])
 
+    axis = np.array([u2[0] * cp, u2[1] * cp, sp])
     spread = float(np.sqrt(np.mean((t - t_c) ** 2)))
-    return RodFit(np.array([centre_xy[0], centre_xy[1], z_c]), axis, yaw, pitch, hi - lo, t_hi - t_lo,
-                  (at(lo), at(hi)), int(len(s)), spread)
+    return RodFit(at(mid), axis, yaw, pitch, hi - lo, t_hi - t_lo, (at(lo), at(hi)), int(len(s)), spread)
 
 
-def _top_line(s: np.ndarray, z: np.ndarray, bins: int = 10) -> tuple[float, float]:
-    """Line z = a + b s through the upper envelope of the points (least squares over bins)."""
-    edges = np.linspace(s.min(), s.max() + 1e-9, bins + 1)
-    idx = np.clip(np.digitize(s, edges) - 1, 0, bins - 1)
-    xs, zs = [], []
-    for k in range(bins):
-        sel = idx == k
-        if sel.sum() >= 3:
-            xs.append(float(np.median(s[sel])))
-            zs.append(float(np.percentile(z[sel], 90)))
-    if len(xs) < 3:
-        return float(np.percentile(z, 90)), 0.0
-    b, a = np.polyfit(xs, zs, 1)
+def _bins(s: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Split positions along the axis into n equal bins: (order, starts, counts) such that
+    order[starts[k]:starts[k] + counts[k]] are the indices of bin k (empty bins have count 0)."""
+    edges = np.linspace(s.min(), s.max() + 1e-9, n + 1)
+    idx = np.clip(np.digitize(s, edges) - 1, 0, n - 1)
+    counts = np.bincount(idx, minlength=n)
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    return idx, starts, counts
+
+
+def _axis_correction(s: np.ndarray, t: np.ndarray, width: float, bin_len: float = 0.01) -> float:
+    """Angle between the PCA axis and the line through the centres of the complete cross-sections
+    (bins along the axis whose points span at least 80 % of the rod's width). 0 if fewer than
+    three bins are complete or all are (nothing occluded: PCA is as good)."""
+    n = max(int((s.max() - s.min()) / bin_len), 1)
+    idx, starts, counts = _bins(s, n)
+    order = np.argsort(idx, kind='stable')
+    full = counts >= 4
+    if not full.any():
+        return 0.0
+    ts = t[order]
+    at = np.minimum(starts, len(ts) - 1)          # reduceat needs valid indices; empty bins are masked
+    t_min = np.minimum.reduceat(ts, at)[full]
+    t_max = np.maximum.reduceat(ts, at)[full]
+    s_mean = (np.bincount(idx, weights=s, minlength=n) / np.maximum(counts, 1))[full]
+    complete = (t_max - t_min) >= 0.8 * width
+    if complete.sum() < 3 or complete.all() or np.ptp(s_mean[complete]) < 0.04:
+        return 0.0
+    slope = np.polyfit(s_mean[complete], 0.5 * (t_min + t_max)[complete], 1)[0]
+    return math.atan(slope)
+
+
+def _top_line(s: np.ndarray, z: np.ndarray, q: float, bins: int = 10) -> tuple[float, float]:
+    """Line z = a + b s through the q-quantile of the heights in each bin along the axis
+    (least squares over bins with at least 3 points)."""
+    idx, starts, counts = _bins(s, bins)
+    order = np.lexsort((z, idx))                  # by bin, then by height within the bin
+    ok = counts >= 3
+    if ok.sum() < 3:
+        return float(np.quantile(z, q)), 0.0
+    zq = z[order][starts[ok] + np.floor(q * (counts[ok] - 1)).astype(int)]
+    sm = (np.bincount(idx, weights=s, minlength=bins) / np.maximum(counts, 1))[ok]
+    b, a = np.polyfit(sm, zq, 1)
     return float(a), float(b)
 
 

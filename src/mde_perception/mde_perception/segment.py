@@ -56,7 +56,14 @@ def significant_blobs(mask: np.ndarray, *, min_area: int, min_fraction: float = 
     piece: an occluder (the hand, another rod) can cut one rod into several large pieces, which
     must all be kept so that the rod's full extent is still measured.
     """
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    h, w = mask.shape
+    # Work on the mask's bounding box: the rods cover a small part of the image, and labelling
+    # and listing pixels cost in proportion to the area processed.
+    x0, y0, bw, bh = cv2.boundingRect(mask)
+    if bw == 0 or bh == 0:
+        return None
+    crop = mask[y0:y0 + bh, x0:x0 + bw]
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(crop, connectivity=8)
     if n <= 1:
         return None
     areas = stats[1:, cv2.CC_STAT_AREA]
@@ -64,8 +71,9 @@ def significant_blobs(mask: np.ndarray, *, min_area: int, min_fraction: float = 
     keep = [i + 1 for i, a in enumerate(areas) if a >= min_area and a >= min_fraction * largest]
     if not keep:
         return None
-    kept = np.isin(labels, keep)
+    kept = labels == keep[0] if len(keep) == 1 else np.isin(labels, keep)
     v, u = np.nonzero(kept)
-    h, w = mask.shape
+    v += y0
+    u += x0
     touches = bool(v.min() == 0 or u.min() == 0 or v.max() == h - 1 or u.max() == w - 1)
     return Blobs(v, u, len(keep), sorted((int(stats[i, cv2.CC_STAT_AREA]) for i in keep), reverse=True), touches)

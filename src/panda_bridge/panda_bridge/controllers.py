@@ -3,9 +3,9 @@
 - PandaKinematics: forward kinematics and damped-least-squares IK of the grasp site on a scratch
   MjData (kinematics only, so it never disturbs the simulated world).
 - CartesianTrajectory: a straight line with a minimum-jerk time law, orientation by slerp.
-- JointReference: the joint targets sent to the arm's position servos, with velocity feed-forward
-  that cancels the lag the joints' viscous damping would cause (servo force kp (u - q) equals
-  damping * qdot in steady motion, so u = q_ref + damping / kp * qdot_ref tracks without lag).
+The emulator sends the IK's joint reference to the arm's position servos with velocity
+feed-forward that cancels the lag the joints' viscous damping would cause (servo force kp (u - q)
+equals damping * qdot in steady motion, so u = q_ref + damping / kp * qdot_ref tracks without lag).
 """
 from __future__ import annotations
 
@@ -15,12 +15,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-
-def down_quat(yaw: float) -> np.ndarray:
-    """Grasp frame pointing down (z = -world z) with its x axis at heading `yaw` (w, x, y, z):
-    Rz(yaw) * Rx(pi)."""
-    c, s = math.cos(yaw / 2.0), math.sin(yaw / 2.0)
-    return np.array([0.0, c, s, 0.0])
+from mde_models.world import gripper_down_quat as down_quat  # noqa: F401  (re-exported)
 
 
 def quat_error(q_des: np.ndarray, q_cur: np.ndarray) -> np.ndarray:
@@ -86,7 +81,9 @@ class PandaKinematics:
         Jpinv = J.T @ np.linalg.solve(JJt, np.eye(6))
         dq = Jpinv @ e
         # Null-space pull towards the rest posture keeps the elbow up and the wrist away from limits.
-        dq += (np.eye(len(q)) - Jpinv @ J) @ (null_gain * (q_rest - q))
+        # The exact projector, not the damped one: a damped projector leaks the posture pull into
+        # the task and leaves a steady pose error.
+        dq += (np.eye(len(q)) - np.linalg.pinv(J, rcond=1e-4) @ J) @ (null_gain * (q_rest - q))
         n = float(np.max(np.abs(dq)))
         if n > max_step:
             dq *= max_step / n

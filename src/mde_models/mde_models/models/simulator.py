@@ -248,7 +248,9 @@ class SimulatorModel(TransitionModel):
             x, y, z, yaw = p
             held = held_object(state)
             width = float(min(held.size[1], held.size[2]))
-            sim.set_state(state, ee_xyz=state.ee_position, ee_yaw=yaw_of(state.ee_quaternion), width=width, holding=held.name)
+            ee_yaw = yaw_of(state.ee_quaternion)
+            start = _centred_in_grasp(state, held.name, ee_yaw)
+            sim.set_state(start, ee_xyz=state.ee_position, ee_yaw=ee_yaw, width=width, holding=held.name)
             sim.grip(0.0, o['hold_time'])
             ee = state.ee_position
             sim.move([ee[0], ee[1], max(h, ee[2])])
@@ -270,3 +272,14 @@ class SimulatorModel(TransitionModel):
             nxt.objects = released(nxt.objects)
         return nxt
 
+
+
+def _centred_in_grasp(state: WorldState, rod_name: str, ee_yaw: float) -> WorldState:
+    """The state with the held rod moved along the closing axis until it sits midway between the
+    fingers: a perceived held rod may be off by up to held_object's tolerance, and fingers placed
+    inside it would blow the contact up."""
+    out = state.copy()
+    rod = out.object(rod_name)
+    closing = np.array([-math.sin(ee_yaw), math.cos(ee_yaw), 0.0])
+    rod.position = rod.position - float(np.dot(rod.position - state.ee_position, closing)) * closing
+    return out

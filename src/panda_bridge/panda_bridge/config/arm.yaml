@@ -15,10 +15,12 @@ control:
   rate_hz: 500               # one IK update per physics step (timestep 0.002)
   ik_damping: 0.03
   null_gain: 0.05
-  rest_posture: [0.0, -0.3, 0.0, -2.2, 0.0, 0.3, 0.785]   # model joint values (JOINT_OFFSETS not added)
+  sag_gain: 4.0              # 1/s, integral on the grasp frame's position error (payload sag)
+  sag_limit: 0.008           # m
+  rest_posture: [0.0, -0.6, 0.0, -2.4, 0.0, 0.2, 0.0]   # IK seed of the home pose, model joint values (no JOINT_OFFSETS)
   transit_speed: 0.30        # m/s peak, between poses at the transit height
-  approach_speed: 0.10       # m/s peak, descending to and rising from a grasp
-  lift_speed: 0.15
+  approach_speed: 0.15       # m/s peak, descending to a grasp or release pose
+  lift_speed: 0.20
   pull_speed: 0.08           # m/s peak, pulling the drawer
   angular_speed: 1.5         # rad/s peak
   position_tolerance: 0.003  # m: a move has converged ...

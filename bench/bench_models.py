@@ -1,0 +1,163 @@
+"""Transition models in process: time per prediction, and accuracy against observed transitions.
+
+    .venv/bin/python bench/bench_models.py [--repeats N] [--out bench/results/models_inprocess.md]
+
+timing: per model, task and skill, the wall time of one `predict` call over a batch of 1, 8 and 64
+(state, call) pairs from seeded start states, divided by the batch size (median of the repeats).
+accuracy_table(transitions): the paper's Table 1 shape, the deviation d between each model's
+prediction and the observed next state, per skill and model (filled once the emulated arm records
+transitions).
+"""
+from __future__ import annotations
+
+import argparse
+import datetime
+import pathlib
+import platform
+import statistics
+import sys
+import time
+from collections import defaultdict
+from typing import Iterable, Sequence
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / 'src' / 'mde_models'))
+
+import numpy as np  # noqa: E402
+
+from mde_models.deviation import state_deviation  # noqa: E402
+from mde_models.models import MODEL_NAMES, TransitionModel, make_model  # noqa: E402
+from mde_models.skills import drawer_calls, drop_calls, pick_calls  # noqa: E402
+from mde_models.tasks import Task, load_task  # noqa: E402
+from mde_models.world import SkillCall, Transition, WorldState, held_object  # noqa: E402
+
+BATCHES = (1, 8, 64)
+# which (task, skill) pairs each model is timed on: the skills it is meant for, plus pick
+CASES = {
+    'analytical_pick_place': [('rod_in_box', 'pick'), ('rod_in_box', 'lift_and_drop')],
+    'analytical_drawer': [('rod_in_drawer', 'open_drawer'), ('rod_in_drawer', 'pick')],
+    'simulator': [('rod_in_box', 'pick'), ('rod_in_box', 'lift_and_drop'), ('rod_in_drawer', 'open_drawer')],
+}
+
+
+def sample_inputs(task: Task, skill: str, n: int, seed: int = 0) -> tuple[list[WorldState], list[SkillCall]]:
+    """n (state, call) pairs of one skill from seeded start states. lift_and_drop starts from the
+    state an analytical centre pick of rod_0 leads to (the rod held level at the transit height)."""
+    rng = np.random.default_rng(seed)
+    grasp = make_model('analytical_pick_place')
+    states, calls = [], []
+    while len(states) < n:
+        s = task.start_state(rng)
+        if skill == 'pick':
+            batch = pick_calls(s, 'rod_0') + pick_calls(s, 'rod_1')
+        elif skill == 'open_drawer':
+            batch = drawer_calls(s, task, n=5)
+        else:
+            s = grasp.predict_one(s, pick_calls(s, 'rod_0', n=1)[0], task).next_state
+            assert held_object(s) is not None
+            batch = drop_calls(s, task)
+        states += [s] * len(batch)
+        calls += batch
+    return states[:n], calls[:n]
+
+
+def time_per_prediction(model: TransitionModel, task: Task, skill: str, batch: int, repeats: int) -> float:
+    states, calls = sample_inputs(task, skill, batch)
+    model.predict(states[:1], calls[:1], task)  # warm up (the simulator compiles its scene once)
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        preds = model.predict(states, calls, task)
+        times.append((time.perf_counter() - t0) / batch)
+        assert all(p.applicable for p in preds), [p.reason for p in preds if not p.applicable][:3]
+    return statistics.median(times)
+
+
+def timing_table(repeats: int, models: Sequence[str] = MODEL_NAMES) -> list[dict]:
+    rows = []
+    for name in models:
+        model = make_model(name)
+        for task_name, skill in CASES[name]:
+            task = load_task(task_name)
+            row = {'model': name, 'task': task_name, 'skill': skill}
+            for b in BATCHES:
+                # the simulator's batch is a loop: fewer repeats of the big batch keep the run short
+                r = repeats if (name != 'simulator' or b < 64) else max(1, repeats // 2)
+                row[b] = time_per_prediction(model, task, skill, b, r)
+            rows.append(row)
+            print(f'{name:22s} {task_name:14s} {skill:14s} ' + ' '.join(f'{row[b] * 1e3:8.3f}' for b in BATCHES),
+                  flush=True)
+    return rows
+
+
+def accuracy_table(transitions: Iterable[Transition], models: Sequence[str] = MODEL_NAMES) -> list[dict]:
+    """Per skill and model: the deviation d (metres) between the model's prediction and the observed
+    next state, over the transitions the model can predict (mean, standard deviation, count), and
+    how many it could not (its own check said not applicable). Transitions carry their task name."""
+    transitions = list(transitions)
+    built = {name: make_model(name) for name in models}
+    d = defaultdict(list)
+    skipped = defaultdict(int)
+    by_task = defaultdict(list)
+    for tr in transitions:
+        by_task[tr.task or 'rod_in_box'].append(tr)
+    for task_name, trs in by_task.items():
+        task = load_task(task_name)
+        for name, model in built.items():
+            preds = model.predict([t.state for t in trs], [t.skill for t in trs], task)
+            for tr, p in zip(trs, preds):
+                if p.applicable:
+                    d[(tr.skill.skill, name)].append(state_deviation(p.next_state, tr.next_state))
+                else:
+                    skipped[(tr.skill.skill, name)] += 1
+    rows = []
+    for key in sorted(set(d) | set(skipped)):
+        v = d.get(key, [])
+        rows.append({'skill': key[0], 'model': key[1], 'n': len(v), 'not_applicable': skipped.get(key, 0),
+                     'mean_d': float(np.mean(v)) if v else float('nan'),
+                     'std_d': float(np.std(v)) if v else float('nan')})
+    return rows
+
+
+def accuracy_markdown(rows: list[dict]) -> str:
+    out = ['| skill | model | n | not applicable | d mean (cm) | d std (cm) |', '|---|---|---|---|---|---|']
+    for r in rows:
+        out.append(f"| {r['skill']} | {r['model']} | {r['n']} | {r['not_applicable']} | "
+                   f"{r['mean_d'] * 100:.1f} | {r['std_d'] * 100:.1f} |")
+    return '\n'.join(out)
+
+
+def timing_markdown(rows: list[dict], repeats: int) -> str:
+    out = [
+        '# Transition models in process: time per prediction',
+        '',
+        f'{datetime.date.today().isoformat()}, Python {platform.python_version()}, {platform.machine()}, '
+        f'one process, median of {repeats} repeats (the simulator\'s batch of 64: {max(1, repeats // 2)}). '
+        'Each figure is the wall time of one `predict` call over the batch divided by the batch size, '
+        'in milliseconds. Inputs: seeded start states of the task and the skill\'s parameter generators '
+        '(lift_and_drop from a centre grasp of rod_0). Written by `bench/bench_models.py`.',
+        '',
+        '| model | task | skill | batch 1 | batch 8 | batch 64 |',
+        '|---|---|---|---|---|---|',
+    ]
+    for r in rows:
+        out.append(f"| {r['model']} | {r['task']} | {r['skill']} | " + ' | '.join(f'{r[b] * 1e3:.3f}' for b in BATCHES) + ' |')
+    return '\n'.join(out) + '\n'
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument('--repeats', type=int, default=5)
+    ap.add_argument('--models', nargs='*', default=list(MODEL_NAMES))
+    ap.add_argument('--out', default=str(ROOT / 'bench' / 'results' / 'models_inprocess.md'))
+    args = ap.parse_args(argv)
+    rows = timing_table(args.repeats, args.models)
+    out = pathlib.Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(timing_markdown(rows, args.repeats))
+    print(f'wrote {out}')
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,293 @@
+"""Arm backends behind one small interface: the MuJoCo emulation and a real Panda via frankapy.
+
+The ROS node talks to an ArmBackend only. MujocoBackend wraps EmulatedWorld (true state, reset,
+cameras). FrankaInterfaceBackend drives a real Panda through frankapy's FrankaArm (ROS 1 on the
+control PC, see NOTES 'Real hardware'); it has no true state of the rods: state() holds the
+grasp frame and gripper width only, and the node merges perception's objects in.
+"""
+from __future__ import annotations
+
+import abc
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+from mde_models import skills as skill_defs
+from mde_models.tasks import Task, load_task
+from mde_models.world import SkillCall, WorldState, gripper_down_quat, quat_from_matrix, quat_to_matrix
+
+from .results import CameraModel, SkillResult
+
+Feedback = Callable[[str, float], None]
+ShouldCancel = Callable[[], bool]
+
+
+class ArmBackend(abc.ABC):
+    """What the bridge node needs from an arm."""
+    emulated: bool = False
+
+    @abc.abstractmethod
+    def execute(self, call: SkillCall, *, feedback: Feedback | None = None,
+                should_cancel: ShouldCancel | None = None, state: WorldState | None = None) -> SkillResult:
+        """Run a skill. `state` is the world as perceived (the real arm needs it to check targets
+        and preconditions; the emulation uses its own true state)."""
+
+    @abc.abstractmethod
+    def state(self) -> WorldState:
+        """What the arm itself knows: grasp frame, gripper width (and, emulated, the objects)."""
+
+    @abc.abstractmethod
+    def joint_state(self) -> tuple[list[str], np.ndarray, np.ndarray]:
+        ...
+
+    # emulation only
+    def reset(self, task: str, seed: int) -> WorldState:
+        raise NotImplementedError(f'{type(self).__name__} cannot reset the scene: only the emulation can')
+
+    def render(self, camera: str) -> tuple[np.ndarray, np.ndarray]:
+        raise NotImplementedError(f'{type(self).__name__} has no simulated cameras')
+
+    def camera_model(self, camera: str) -> CameraModel:
+        raise NotImplementedError(f'{type(self).__name__} has no simulated cameras')
+
+
+class MujocoBackend(ArmBackend):
+    emulated = True
+
+    def __init__(self, world: Any = None, *, task: str = 'rod_in_box', **kwargs):
+        if world is None:
+            from .emulator import EmulatedWorld
+            world = EmulatedWorld(task, **kwargs)
+        self.world = world
+
+    def execute(self, call, *, feedback=None, should_cancel=None, state=None) -> SkillResult:
+        return self.world.execute(call, feedback=feedback, should_cancel=should_cancel)
+
+    def state(self) -> WorldState:
+        return self.world.true_state()
+
+    def true_state(self) -> WorldState:
+        return self.world.true_state()
+
+    def joint_state(self):
+        return self.world.joint_state()
+
+    def reset(self, task: str, seed: int) -> WorldState:
+        return self.world.reset(task, seed)
+
+    def render(self, camera: str):
+        return self.world.render(camera)
+
+    def camera_model(self, camera: str) -> CameraModel:
+        return self.world.camera_model(camera)
+
+
+# --- poses for frankapy ------------------------------------------------------------------------
+
+@dataclass
+class SimpleRigidTransform:
+    """Stand-in for autolab_core.RigidTransform when autolab_core is absent (same attribute names)."""
+    rotation: np.ndarray = field(default_factory=lambda: np.eye(3))
+    translation: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    from_frame: str = 'franka_tool'
+    to_frame: str = 'world'
+
+    @property
+    def quaternion(self) -> np.ndarray:
+        return quat_from_matrix(self.rotation)
+
+
+def make_pose(rotation: np.ndarray, translation: np.ndarray, *, from_frame: str = 'franka_tool',
+              to_frame: str = 'world') -> Any:
+    try:
+        from autolab_core import RigidTransform
+    except ImportError:
+        return SimpleRigidTransform(np.asarray(rotation, float), np.asarray(translation, float), from_frame, to_frame)
+    return RigidTransform(rotation=np.asarray(rotation, float), translation=np.asarray(translation, float),
+                          from_frame=from_frame, to_frame=to_frame)
+
+
+def tool_pose(xyz, yaw: float) -> Any:
+    """frankapy's franka_tool frame pointing down at heading yaw (x forward, z down at yaw 0, as
+    at frankapy's home pose): the same frame as the project's grasp frame."""
+    return make_pose(quat_to_matrix(gripper_down_quat(yaw)), np.asarray(xyz, float))
+
+
+@dataclass
+class FrankaSkillConfig:
+    transit_speed: float = 0.15      # m/s average for goto_pose durations (hardware: slower than emulation)
+    approach_speed: float = 0.08
+    pull_speed: float = 0.05
+    min_duration: float = 1.0        # s, the shortest goto_pose
+    grip_force: float = 20.0         # N, the task's physics set
+    gripper_speed: float = 0.04      # m/s, frankapy's default
+    drawer_pregrasp_width: float = 0.045
+
+
+class FrankaInterfaceBackend(ArmBackend):
+    """A real Panda through frankapy. `arm` may be injected (tests use a fake FrankaArm)."""
+    emulated = False
+
+    def __init__(self, task: str = 'rod_in_box', *, arm: Any = None, config: FrankaSkillConfig | None = None):
+        if arm is None:
+            try:
+                from frankapy import FrankaArm  # ROS 1: only where frankapy and its control PC exist
+            except ImportError as exc:
+                raise RuntimeError('the franka backend needs frankapy (iamlab-cmu) and a running '
+                                   f'franka-interface: {exc}') from None
+            arm = FrankaArm()
+        self.arm = arm
+        self.task: Task = load_task(task)
+        phys = self.task.raw.get('physics') or {}
+        self.cfg = config or FrankaSkillConfig(grip_force=float(phys.get('grip_force', 20.0)))
+
+    # --- state -------------------------------------------------------------------------------
+    def state(self) -> WorldState:
+        pose = self.arm.get_pose()
+        quat = quat_from_matrix(np.asarray(pose.rotation, float))
+        return WorldState(np.asarray(pose.translation, float), quat, float(self.arm.get_gripper_width()), [],
+                          stamp=time.time())
+
+    def joint_state(self):
+        from .arm import ARM_JOINTS, FINGER_JOINTS
+        q = np.asarray(self.arm.get_joints(), float).reshape(7)
+        w = float(self.arm.get_gripper_width())
+        dq = np.asarray(self.arm.get_joint_velocities(), float).reshape(7) if hasattr(self.arm, 'get_joint_velocities') \
+            else np.zeros(7)
+        return ARM_JOINTS + FINGER_JOINTS, np.concatenate([q, [w / 2, w / 2]]), np.concatenate([dq, [0.0, 0.0]])
+
+    # --- skills ------------------------------------------------------------------------------
+    def execute(self, call, *, feedback=None, should_cancel=None, state=None) -> SkillResult:
+        t0 = time.time()
+        own = self.state()
+        try:
+            call = SkillCall(call.skill, call.target, call.params)
+            if state is not None:
+                merged = state.copy()
+                merged.ee_position, merged.ee_quaternion, merged.gripper_width = own.ee_position, own.ee_quaternion, own.gripper_width
+                skill_defs.validate(call, merged, self.task)
+                ok, why = skill_defs.precondition(call, merged, self.task)
+                if not ok:
+                    return SkillResult(False, f'precondition of {call.skill} does not hold: {why}', own, 0.0)
+            else:
+                _validate_without_objects(call, self.task)
+        except (skill_defs.SkillError, ValueError, TypeError) as exc:
+            return SkillResult(False, str(exc), own, 0.0)
+        steps = self._plan(call, state, own)
+        try:
+            for i, (phase, fn) in enumerate(steps):
+                if should_cancel is not None and should_cancel():
+                    raise _Canceled(phase)
+                if feedback is not None:
+                    feedback(phase, i / len(steps))
+                fn(should_cancel)
+        except _Canceled as c:
+            self.arm.stop_skill()
+            return SkillResult(False, f'{call.skill} canceled during {c.phase}', self.state(), time.time() - t0, canceled=True)
+        except Exception as exc:  # frankapy raises on faults (e.g. a reflex); report, never crash the node
+            return SkillResult(False, f'{call.skill} failed: {exc}', self.state(), time.time() - t0)
+        if feedback is not None:
+            feedback(steps[-1][0], 1.0)
+        return SkillResult(True, f'{call.skill} completed', self.state(), time.time() - t0)
+
+    def _plan(self, call: SkillCall, state: WorldState | None, own: WorldState) -> list[tuple[str, Callable]]:
+        """The skill as a list of (phase, action): the same structure as the emulated controllers."""
+        h, c = self.task.transit_height, self.cfg
+        p = [float(v) for v in call.params]
+        here = own.ee_position.copy()
+        yaw_now = own.ee_yaw
+        steps: list[tuple[str, Callable]] = []
+        cursor = {'pos': here}
+
+        def goto(phase: str, xyz, yaw: float, speed: float) -> None:
+            start, goal = cursor['pos'], np.asarray(xyz, float)
+            duration = max(c.min_duration, float(np.linalg.norm(goal - start)) / speed)
+            cursor['pos'] = goal
+            steps.append((phase, lambda cancel, g=goal, d=duration: self._goto(tool_pose(g, yaw), d, cancel)))
+
+        def gripper(phase: str, width: float, grasp: bool = False) -> None:
+            steps.append((phase, lambda cancel: self.arm.goto_gripper(
+                width, grasp=grasp, speed=c.gripper_speed, force=c.grip_force if grasp else 0.0)))
+
+        def rise(phase: str) -> None:
+            if here[2] < h - 0.005:
+                goto(phase, [here[0], here[1], h], yaw_now, c.approach_speed)
+
+        if call.skill == 'pick':
+            x, y, z, yaw = p
+            rod_width = 0.0
+            if state is not None and state.get(call.target) is not None:
+                rod_width = float(min(state.object(call.target).size[1:]))
+            steps.append(('open', lambda cancel: self.arm.open_gripper()))
+            rise('transit')
+            goto('transit', [x, y, max(h, z)], yaw, c.transit_speed)
+            goto('descend', [x, y, z], yaw, c.approach_speed)
+            gripper('grasp', rod_width, grasp=True)
+            goto('lift', [x, y, max(h, z)], yaw, c.approach_speed)
+        elif call.skill == 'lift_and_drop':
+            x, y, z, yaw = p
+            rise('lift')
+            goto('transit', [x, y, max(h, z)], yaw, c.transit_speed)
+            goto('descend', [x, y, z], yaw, c.approach_speed)
+            gripper('release', skill_defs.DROP_RELEASE_WIDTH)
+            goto('rise', [x, y, max(h, z)], yaw, c.approach_speed)
+        elif call.skill == 'open_drawer':
+            x, y0, z, yaw, y1 = p
+            gripper('open', c.drawer_pregrasp_width)
+            rise('transit')
+            goto('transit', [x, y0, max(h, z)], yaw, c.transit_speed)
+            goto('descend', [x, y0, z], yaw, c.approach_speed)
+            gripper('grasp', 0.0, grasp=True)
+            goto('pull', [x, y1, z], yaw, c.pull_speed)
+            gripper('release', c.drawer_pregrasp_width)
+            goto('rise', [x, y1, max(h, z)], yaw, c.approach_speed)
+            steps.append(('open', lambda cancel: self.arm.open_gripper()))
+        return steps
+
+    def _goto(self, pose: Any, duration: float, should_cancel: ShouldCancel | None) -> None:
+        """goto_pose with impedance; non-blocking where the arm can tell when it is done, so a
+        cancel can stop it mid-motion."""
+        if hasattr(self.arm, 'is_skill_done'):
+            self.arm.goto_pose(pose, duration=duration, use_impedance=True, block=False)
+            while not self.arm.is_skill_done():
+                if should_cancel is not None and should_cancel():
+                    raise _Canceled('motion')
+                time.sleep(0.01)
+        else:
+            self.arm.goto_pose(pose, duration=duration, use_impedance=True, block=True)
+
+
+class _Canceled(Exception):
+    def __init__(self, phase: str):
+        super().__init__(phase)
+        self.phase = phase
+
+
+def _validate_without_objects(call: SkillCall, task: Task) -> None:
+    """What can be checked without a perceived world: skill, parameter count, finite values,
+    workspace (skills.validate does the rest when a state is given)."""
+    spec = skill_defs.SKILLS.get(call.skill)
+    if spec is None:
+        raise skill_defs.SkillError(f'unknown skill {call.skill!r}: expected one of {", ".join(skill_defs.SKILLS)}')
+    if len(call.params) != len(spec.params):
+        raise skill_defs.SkillError(f'{call.skill} takes {len(spec.params)} params {list(spec.params)}, got {len(call.params)}')
+    if not np.all(np.isfinite(call.params)):
+        raise skill_defs.SkillError(f'{call.skill} params hold NaN or infinite values')
+    pts = [call.params[:3]] if call.skill != 'open_drawer' else \
+        [call.params[:3], np.array([call.params[0], call.params[4], call.params[2]])]
+    for xyz in pts:
+        problem = task.in_workspace(np.asarray(xyz))
+        if problem:
+            raise skill_defs.SkillError(f'{call.skill}: {problem}')
+
+
+def make_backend(kind: str, **kwargs) -> ArmBackend:
+    """'mujoco' (the default emulation) or 'franka'."""
+    if kind in ('mujoco', 'emulated', ''):
+        return MujocoBackend(**kwargs)
+    if kind in ('franka', 'frankapy', 'real'):
+        return FrankaInterfaceBackend(**kwargs)
+    raise ValueError(f'unknown arm backend {kind!r}: expected mujoco or franka')

@@ -1,0 +1,532 @@
+"""The emulated real world: a MuJoCo Panda on a table that executes the project's skills.
+
+Plain Python, no ROS. The ROS node (panda_bridge/node.py) is a thin adapter over EmulatedWorld.
+Nothing is teleported or welded while a skill runs: the arm is driven through its joint position
+servos by damped-least-squares IK at the physics rate, the fingers squeeze with a force limit, and
+rods stay in the hand only through contact friction.
+
+Threading: execute() may run in one thread while true_state(), joint_state(), render() and
+camera_model() are called from others. The physics state is guarded by a lock the control loop
+takes for one control step at a time.
+"""
+from __future__ import annotations
+
+import importlib.resources
+import math
+import threading
+import time
+from typing import Callable
+
+import mujoco
+import numpy as np
+import yaml
+
+from mde_models import skills as skill_defs
+from mde_models.scene_mjcf import build_scene_xml, physics_options
+from mde_models.tasks import TASK_NAMES, Task, TaskError, load_task
+from mde_models.world import DRAWER, ROD, ObjectState, SkillCall, WorldState
+
+from .arm import (ARM_ACTUATORS, ARM_JOINTS, FINGER_ACTUATORS, FINGER_JOINTS, GRASP_SITE, HAND_CAMERA,
+                  JOINT_OFFSETS, ArmConfig, panda_parts)
+from .controllers import CartesianTrajectory, PandaKinematics, down_quat, quat_error
+from .results import CameraModel, SkillResult
+
+CAMERAS = ('overhead_camera', HAND_CAMERA)
+Feedback = Callable[[str, float], None]
+ShouldCancel = Callable[[], bool]
+
+
+class SkillCanceled(Exception):
+    pass
+
+
+def load_arm_config() -> dict:
+    text = (importlib.resources.files('panda_bridge') / 'config' / 'arm.yaml').read_text()
+    return yaml.safe_load(text)
+
+
+class _Scene:
+    """One compiled task scene with its named indices, built once per task."""
+
+    def __init__(self, task: Task, arm_cfg: dict, width: int, height: int):
+        self.task = task
+        phys = physics_options(task, {'offscreen_width': max(640, width), 'offscreen_height': max(480, height)})
+        self.physics = phys
+        parts = panda_parts(phys['grip_force'], phys['pad_friction'], ArmConfig(**arm_cfg['model']))
+        self.xml = build_scene_xml(task, parts=[parts], options=phys)
+        m = mujoco.MjModel.from_xml_string(self.xml)
+        self.model = m
+        self.data = mujoco.MjData(m)
+        self.kin = PandaKinematics(m, GRASP_SITE, ARM_JOINTS)
+        self.arm_qadr = self.kin.qadr
+        self.arm_dadr = self.kin.dadr
+        self.arm_act = np.array([m.actuator(a).id for a in ARM_ACTUATORS])
+        self.finger_act = np.array([m.actuator(a).id for a in FINGER_ACTUATORS])
+        self.finger_qadr = np.array([m.joint(j).qposadr[0] for j in FINGER_JOINTS])
+        self.finger_dadr = np.array([m.joint(j).dofadr[0] for j in FINGER_JOINTS])
+        self.site = m.site(GRASP_SITE).id
+        self.rods = [r.name for r in task.rods]
+        self.rod_geom = {r: m.geom(r).id for r in self.rods}
+        self.pad_geoms = (m.geom('panda_leftfinger_pad').id, m.geom('panda_rightfinger_pad').id)
+        self.finger_bodies = (m.body('panda_leftfinger').id, m.body('panda_rightfinger').id)
+        self.drawer_qadr = m.joint('drawer_slide').qposadr[0] if task.drawer is not None else None
+        # Feed-forward gain per arm joint: damping / kp (see controllers.py).
+        kp = m.actuator_gainprm[self.arm_act, 0]
+        self.ff_gain = m.dof_damping[self.arm_dadr] / kp
+        self.cameras = {c: m.camera(c).id for c in CAMERAS}
+        ctl = arm_cfg['control']
+        seed = np.array(ctl['rest_posture'], dtype=float)
+        home_pos = np.array(task.start.get('ee_position', [0.30, 0.0, 0.40]), dtype=float)
+        self.q_home, ok = self.kin.solve(seed, home_pos, down_quat(0.0), q_rest=seed)
+        if not ok:
+            raise RuntimeError(f'no IK solution for the home pose {home_pos.tolist()} of task {task.name}')
+        self.generation = 0
+
+
+class EmulatedWorld:
+    """A MuJoCo Panda that executes pick, lift_and_drop and open_drawer.
+
+    real_time_factor: 0 runs as fast as possible; r > 0 paces the simulation at r x real time.
+    """
+
+    def __init__(self, task: str = 'rod_in_box', *, real_time_factor: float = 0.0,
+                 camera_width: int = 640, camera_height: int = 480):
+        self.real_time_factor = float(real_time_factor)
+        self.camera_width, self.camera_height = int(camera_width), int(camera_height)
+        self._cfg = load_arm_config()
+        self._ctl = self._cfg['control']
+        self._lock = threading.Lock()          # guards the MjData
+        self._exec_lock = threading.Lock()     # one skill (or reset) at a time
+        self._readers_waiting = 0
+        self._local = threading.local()        # per-thread renderers (GL contexts are thread-bound)
+        self._scenes: dict[str, _Scene] = {}
+        self._generation = 0
+        self._scene: _Scene | None = None
+        self._q_ref = np.zeros(7)
+        self._qdot_ref = np.zeros(7)
+        self._ee_bias = np.zeros(3)
+        self._finger_ref = 0.04
+        self.reset(task, 0)
+
+    # --- scene and state -------------------------------------------------------------------
+    @property
+    def task(self) -> Task:
+        return self._scene.task
+
+    @property
+    def model(self) -> mujoco.MjModel:
+        return self._scene.model
+
+    @property
+    def data(self) -> mujoco.MjData:
+        return self._scene.data
+
+    @property
+    def sim_time(self) -> float:
+        return float(self._scene.data.time)
+
+    def _scene_for(self, task_name: str) -> _Scene:
+        if task_name not in self._scenes:
+            try:
+                task = load_task(task_name)
+            except TaskError as exc:
+                raise ValueError(str(exc)) from None
+            except Exception as exc:
+                raise ValueError(f'task {task_name!r} could not be loaded: {exc}') from None
+            scene = _Scene(task, self._cfg, self.camera_width, self.camera_height)
+            self._generation += 1
+            scene.generation = self._generation
+            self._scenes[task_name] = scene
+        return self._scenes[task_name]
+
+    def reset(self, task: str, seed: int) -> WorldState:
+        """Switch to `task` (built once, then reused), draw a start state from its seeded
+        distribution, put the arm at its home pose with the gripper open, let everything settle."""
+        if not isinstance(task, str) or not task:
+            raise ValueError(f'unknown task {task!r}: expected one of {", ".join(TASK_NAMES)}')
+        if not self._exec_lock.acquire(blocking=False):
+            raise RuntimeError('cannot reset while a skill is executing: cancel it first')
+        try:
+            scene = self._scene_for(task)
+            rng = np.random.default_rng(int(seed))
+            start = scene.task.start_state(rng)
+            with self._lock:
+                self._scene = scene
+                m, d = scene.model, scene.data
+                mujoco.mj_resetData(m, d)
+                d.qpos[scene.arm_qadr] = scene.q_home
+                d.qpos[scene.finger_qadr] = 0.04
+                for obj in start.objects:
+                    if obj.kind == ROD:
+                        adr = m.joint(obj.name).qposadr[0]
+                        # 0.5 mm above the table: no initial penetration, settles in a few steps
+                        d.qpos[adr:adr + 3] = obj.position + np.array([0.0, 0.0, 0.0005])
+                        d.qpos[adr + 3:adr + 7] = obj.quaternion
+                    elif obj.kind == DRAWER:
+                        d.qpos[scene.drawer_qadr] = obj.joint_position
+                self._q_ref = scene.q_home.copy()
+                self._qdot_ref = np.zeros(7)
+                self._ee_bias = np.zeros(3)
+                self._finger_ref = 0.04
+                self._apply_ctrl()
+                mujoco.mj_forward(m, d)
+                mujoco.mj_step(m, d, nstep=max(1, int(round(self._ctl['settle_after_reset'] / m.opt.timestep))))
+                return self._true_state_locked()
+        finally:
+            self._exec_lock.release()
+
+    def _enter(self) -> None:
+        self._readers_waiting += 1
+        self._lock.acquire()
+        self._readers_waiting -= 1
+
+    def true_state(self) -> WorldState:
+        self._enter()
+        try:
+            return self._true_state_locked()
+        finally:
+            self._lock.release()
+
+    def _true_state_locked(self) -> WorldState:
+        s, m, d = self._scene, self._scene.model, self._scene.data
+        ee_quat = np.zeros(4)
+        mujoco.mju_mat2Quat(ee_quat, d.site_xmat[s.site])
+        held = self._held_rods()
+        objects = []
+        for spec in s.task.rods:
+            body = d.body(spec.name)
+            q = body.xquat.copy()
+            objects.append(ObjectState(spec.name, ROD, body.xpos.copy(), q if q[0] >= 0 else -q, spec.size,
+                                       held=spec.name in held))
+        if s.task.box is not None:
+            objects.append(s.task.box_object())
+        if s.task.drawer is not None:
+            opening = float(d.qpos[s.drawer_qadr])
+            obj = s.task.drawer_object(opening)
+            obj.position = d.body(DRAWER).xpos.copy()
+            objects.append(obj)
+        return WorldState(d.site_xpos[s.site].copy(), ee_quat if ee_quat[0] >= 0 else -ee_quat,
+                          self._gripper_width(), objects, stamp=float(d.time))
+
+    def _gripper_width(self) -> float:
+        return float(np.sum(self._scene.data.qpos[self._scene.finger_qadr]))
+
+    def _held_rods(self) -> set[str]:
+        """Rods touched by both finger pads: held by friction between the fingers."""
+        s, d = self._scene, self._scene.data
+        touching: dict[int, set[int]] = {}
+        pads = set(s.pad_geoms)
+        for c in d.contact[:d.ncon]:
+            g1, g2 = int(c.geom1), int(c.geom2)
+            if g1 in pads:
+                touching.setdefault(g2, set()).add(g1)
+            elif g2 in pads:
+                touching.setdefault(g1, set()).add(g2)
+        return {r for r, g in s.rod_geom.items() if len(touching.get(g, ())) == 2}
+
+    def joint_state(self) -> tuple[list[str], np.ndarray, np.ndarray]:
+        """Names, positions, velocities of the 7 arm joints (real Panda convention) and the 2 fingers."""
+        self._enter()
+        try:
+            s, d = self._scene, self._scene.data
+            pos = np.concatenate([d.qpos[s.arm_qadr] + JOINT_OFFSETS, d.qpos[s.finger_qadr]])
+            vel = np.concatenate([d.qvel[s.arm_dadr], d.qvel[s.finger_dadr]])
+            return ARM_JOINTS + FINGER_JOINTS, pos.copy(), vel.copy()
+        finally:
+            self._lock.release()
+
+    def ee_velocity(self) -> np.ndarray:
+        """Linear velocity of the grasp frame (m/s, world)."""
+        self._enter()
+        try:
+            v = np.zeros(6)
+            mujoco.mj_objectVelocity(self.model, self.data, mujoco.mjtObj.mjOBJ_SITE, self._scene.site, v, 0)
+            return v[3:].copy()
+        finally:
+            self._lock.release()
+
+    # --- cameras ---------------------------------------------------------------------------
+    def _check_camera(self, camera: str) -> int:
+        if camera not in CAMERAS:
+            raise ValueError(f'unknown camera {camera!r}: expected one of {", ".join(CAMERAS)}')
+        return self._scene.cameras[camera]
+
+    def camera_model(self, camera: str) -> CameraModel:
+        cid = self._check_camera(camera)
+        self._enter()
+        try:
+            m, d = self.model, self.data
+            fovy = math.radians(float(m.cam_fovy[cid]))
+            pos = d.cam_xpos[cid].copy()
+            rot = d.cam_xmat[cid].reshape(3, 3) @ np.diag([1.0, -1.0, -1.0])  # MuJoCo -> OpenCV axes
+        finally:
+            self._lock.release()
+        w, h = self.camera_width, self.camera_height
+        f = 0.5 * h / math.tan(fovy / 2.0)
+        # MuJoCo samples pixel i at i + 0.5: the OpenCV principal point is W/2 - 0.5.
+        return CameraModel(camera, w, h, f, f, w / 2.0 - 0.5, h / 2.0 - 0.5, pos, rot)
+
+    def _renderer(self) -> mujoco.Renderer:
+        loc = self._local
+        if getattr(loc, 'generation', None) != self._scene.generation:
+            old = getattr(loc, 'renderer', None)
+            if old is not None:
+                old.close()
+            r = mujoco.Renderer(self.model, self.camera_height, self.camera_width)
+            r.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
+            r.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
+            loc.renderer, loc.generation = r, self._scene.generation
+        return loc.renderer
+
+    def render(self, camera: str) -> tuple[np.ndarray, np.ndarray]:
+        """(rgb uint8 HxWx3, depth float32 HxW in metres, planar) from a camera at the current state."""
+        cid = self._check_camera(camera)
+        r = self._renderer()
+        self._enter()
+        try:
+            r.update_scene(self.data, camera=cid)
+        finally:
+            self._lock.release()
+        rgb = r.render().copy()
+        r.enable_depth_rendering()
+        depth = r.render().astype(np.float32)
+        r.disable_depth_rendering()
+        return rgb, depth
+
+    # --- skills ----------------------------------------------------------------------------
+    def execute(self, call: SkillCall, *, feedback: Feedback | None = None,
+                should_cancel: ShouldCancel | None = None) -> SkillResult:
+        """Run a skill to completion (or cancellation). Success means the controller ran all its
+        phases, not that the world ended as a model predicted."""
+        if not self._exec_lock.acquire(blocking=False):
+            return SkillResult(False, 'another skill is executing', self.true_state(), 0.0)
+        try:
+            state = self.true_state()
+            try:
+                call = SkillCall(call.skill, call.target, call.params)
+                skill_defs.validate(call, state, self.task)
+            except (skill_defs.SkillError, ValueError, TypeError) as exc:
+                return SkillResult(False, str(exc), state, 0.0)
+            ok, why = skill_defs.precondition(call, state, self.task)
+            if not ok:
+                return SkillResult(False, f'precondition of {call.skill} does not hold: {why}', state, 0.0)
+            run = _Run(self, feedback, should_cancel)
+            t0 = self.sim_time
+            try:
+                getattr(self, f'_skill_{call.skill}')(run, *[float(v) for v in call.params])
+            except SkillCanceled:
+                self._hold_after_cancel()
+                return SkillResult(False, f'{call.skill} canceled during {run.phase}', self.true_state(),
+                                   self.sim_time - t0, canceled=True)
+            run.report(run.phase, 1.0)
+            return SkillResult(True, f'{call.skill} completed', self.true_state(), self.sim_time - t0)
+        finally:
+            self._exec_lock.release()
+
+    # skill scripts: the paper's structure (transit at the transit height, move over, descend, act)
+    def _skill_pick(self, run: '_Run', x: float, y: float, z: float, yaw: float) -> None:
+        h = self.task.transit_height
+        yaw = self._reachable_yaw(yaw)
+        run.grip('open', skill_defs.GRIPPER_OPEN)
+        self._rise_to(run, 'transit', h)
+        run.move('transit', [x, y, max(h, z)], yaw, self._ctl['transit_speed'])
+        run.move('descend', [x, y, z], yaw, self._ctl['approach_speed'])
+        run.grip('grasp', 0.0)
+        run.move('lift', [x, y, max(h, z)], yaw, self._ctl['lift_speed'])
+
+    def _skill_lift_and_drop(self, run: '_Run', x: float, y: float, z: float, yaw: float) -> None:
+        h = self.task.transit_height
+        yaw = self._reachable_yaw(yaw)
+        self._rise_to(run, 'lift', h)
+        run.move('transit', [x, y, max(h, z)], yaw, self._ctl['transit_speed'])
+        run.move('descend', [x, y, z], yaw, self._ctl['approach_speed'])
+        run.grip('release', skill_defs.DROP_RELEASE_WIDTH)
+        run.move('rise', [x, y, max(h, z)], yaw, self._ctl['lift_speed'])
+
+    def _skill_open_drawer(self, run: '_Run', x: float, start_y: float, z: float, yaw: float, end_y: float) -> None:
+        h = self.task.transit_height
+        yaw = self._reachable_yaw(yaw)
+        pre = self._ctl['drawer_pregrasp_width']
+        run.grip('open', pre)
+        self._rise_to(run, 'transit', h)
+        run.move('transit', [x, start_y, max(h, z)], yaw, self._ctl['transit_speed'])
+        run.move('descend', [x, start_y, z], yaw, self._ctl['approach_speed'])
+        run.grip('grasp', 0.0)
+        run.move('pull', [x, end_y, z], yaw, self._ctl['pull_speed'])
+        run.grip('release', pre)
+        run.move('rise', [x, end_y, max(h, z)], yaw, self._ctl['lift_speed'])
+        run.grip('open', skill_defs.GRIPPER_OPEN)
+
+    def _rise_to(self, run: '_Run', phase: str, h: float) -> None:
+        p = self.true_state().ee_position
+        if p[2] < h - 0.005:
+            run.move(phase, [p[0], p[1], h], self._current_yaw(), self._ctl['lift_speed'])
+
+    def _current_yaw(self) -> float:
+        q = self.true_state().ee_quaternion
+        return _yaw_of_down(q)
+
+    def _reachable_yaw(self, yaw: float) -> float:
+        """The grasp is symmetric under a half turn: of yaw and yaw + pi, take the one joint 7 can
+        reach with the most margin from its limits (pointing down, joint 7 turns the hand by -q7)."""
+        q7 = float(self._q_ref[6])
+        lo, hi = self.model.joint(ARM_JOINTS[6]).range
+        best, best_margin = yaw, -math.inf
+        cur = self._current_yaw()
+        for cand in (yaw, yaw + math.pi, yaw - math.pi):
+            q7_new = q7 - _wrap_pi(cand - cur)
+            margin = min(q7_new - lo, hi - q7_new)
+            if margin > best_margin + 0.3:      # prefer the literal yaw unless clearly worse
+                best, best_margin = cand, margin
+        return best
+
+    # --- low level: one control step --------------------------------------------------------
+    def _apply_ctrl(self) -> None:
+        s, d = self._scene, self._scene.data
+        d.ctrl[s.arm_act] = self._q_ref + s.ff_gain * self._qdot_ref
+        d.ctrl[s.finger_act] = self._finger_ref
+
+    def _control_step(self, pos: np.ndarray | None, quat: np.ndarray | None) -> tuple[float, float]:
+        """IK towards (pos, quat) from the joint reference, send it to the servos, step physics.
+        Returns the reference's pose error before the step."""
+        s = self._scene
+        ep = er = 0.0
+        if pos is not None:
+            # Slow integral on the measured position error: cancels the sag of the servos under a
+            # held rod's weight (the arm's own weight is gravity-compensated). Clamped, so pressing
+            # on a surface cannot wind it up far.
+            err = pos - s.data.site_xpos[s.site]
+            self._ee_bias = np.clip(self._ee_bias + self._ctl['sag_gain'] * s.model.opt.timestep * err,
+                                    -self._ctl['sag_limit'], self._ctl['sag_limit'])
+            q_new, ep, er = s.kin.ik_step(self._q_ref, pos + self._ee_bias, quat, q_rest=s.q_home,
+                                          damping=self._ctl['ik_damping'], null_gain=self._ctl['null_gain'])
+            dt = s.model.opt.timestep
+            # smoothed reference velocity for the feed-forward term
+            self._qdot_ref = 0.7 * self._qdot_ref + 0.3 * (q_new - self._q_ref) / dt
+            self._q_ref = q_new
+        else:
+            self._qdot_ref = np.zeros(7)
+        if self._readers_waiting:
+            time.sleep(0)  # let a waiting reader take the lock
+        with self._lock:
+            self._apply_ctrl()
+            mujoco.mj_step(s.model, s.data)
+        return ep, er
+
+    def _measured(self) -> tuple[np.ndarray, np.ndarray, float]:
+        """Grasp frame position, quaternion and linear speed (physics state, under the lock)."""
+        s, d = self._scene, self._scene.data
+        with self._lock:
+            quat = np.zeros(4)
+            mujoco.mju_mat2Quat(quat, d.site_xmat[s.site])
+            v = np.zeros(6)
+            mujoco.mj_objectVelocity(s.model, d, mujoco.mjtObj.mjOBJ_SITE, s.site, v, 0)
+            return d.site_xpos[s.site].copy(), quat, float(np.linalg.norm(v[3:]))
+
+    def _hold_after_cancel(self) -> None:
+        """Stop: the reference jumps to where the arm is, velocity feed-forward off, so the
+        damped servos bring it to rest where it stands."""
+        s, d = self._scene, self._scene.data
+        with self._lock:
+            # Keep the servos' static offset (load / kp = u - q - ff * qdot) so the arm neither
+            # sags under a held rod nor runs on: u_new = u_old - ff * qdot.
+            u_old = d.ctrl[s.arm_act].copy()
+            self._q_ref = np.clip(u_old - s.ff_gain * d.qvel[s.arm_dadr], s.kin.lo, s.kin.hi)
+            self._qdot_ref = np.zeros(7)
+            self._finger_ref = float(np.mean(d.ctrl[s.finger_act]))
+        n = int(round(self._ctl['cancel_hold_time'] / s.model.opt.timestep))
+        for _ in range(n):
+            self._control_step(None, None)
+
+
+def _wrap_pi(a: float) -> float:
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+def _yaw_of_down(q: np.ndarray) -> float:
+    r = np.zeros(9)
+    mujoco.mju_quat2Mat(r, q)
+    return math.atan2(r[3], r[0])
+
+
+class _Run:
+    """One execution: phases, feedback, cancellation, pacing."""
+
+    def __init__(self, world: EmulatedWorld, feedback: Feedback | None, should_cancel: ShouldCancel | None):
+        self.w = world
+        self.feedback = feedback
+        self.should_cancel = should_cancel
+        self.phase = 'start'
+        self.wall0 = time.perf_counter()
+        self.sim0 = world.sim_time
+        self.steps = 0
+
+    def report(self, phase: str, progress: float) -> None:
+        self.phase = phase
+        if self.feedback is not None:
+            try:
+                self.feedback(phase, float(min(1.0, max(0.0, progress))))
+            except Exception:  # a broken feedback sink must not stop the arm mid-motion
+                pass
+
+    def tick(self, phase: str, progress: float) -> None:
+        """Bookkeeping after each control step: cancel polling, feedback, real-time pacing."""
+        self.steps += 1
+        if self.steps % 5 == 0 and self.should_cancel is not None and self.should_cancel():
+            raise SkillCanceled()
+        if self.steps % 25 == 0:
+            self.report(phase, progress)
+        rtf = self.w.real_time_factor
+        if rtf > 0 and self.steps % 5 == 0:
+            ahead = (self.w.sim_time - self.sim0) / rtf - (time.perf_counter() - self.wall0)
+            if ahead > 0:
+                time.sleep(ahead)
+
+    def move(self, phase: str, pos, yaw: float, speed: float) -> None:
+        """Straight-line move of the grasp frame; ends when converged and still, or at the time limit."""
+        w, ctl = self.w, self.w._ctl
+        self.report(phase, 0.0)
+        p0, q0 = w._scene.kin.fk(w._q_ref)
+        p0 = p0 - w._ee_bias          # the reference leads the arm by the sag compensation
+        q1 = down_quat(yaw)
+        traj = CartesianTrajectory.plan(p0, q0, np.asarray(pos, float), q1, speed=speed,
+                                        angular_speed=ctl['angular_speed'])
+        dt = w.model.opt.timestep
+        limit = traj.duration + ctl['settle_time_limit']
+        t = 0.0
+        while t < limit:
+            p_des, q_des = traj.at(t)
+            w._control_step(p_des, q_des)
+            t += dt
+            self.tick(phase, t / traj.duration)
+            if t >= traj.duration and self.steps % 10 == 0:
+                p, q, speed_now = w._measured()
+                if (np.linalg.norm(p - traj.p1) < ctl['position_tolerance']
+                        and np.linalg.norm(quat_error(traj.q1, q)) < ctl['angle_tolerance']
+                        and speed_now < ctl['settle_speed']):
+                    break
+
+    def grip(self, phase: str, width: float) -> None:
+        """Move the fingers to `width` at the finger speed; closing squeezes with the grip force
+        (the servos' force limit). Ends when the fingers have stopped, or at the time limit."""
+        w, ctl = self.w, self.w._ctl
+        s = w._scene
+        self.report(phase, 0.0)
+        target = min(0.04, max(0.0, width / 2.0))
+        dt = w.model.opt.timestep
+        rate = ctl['finger_speed'] / 2.0 * dt
+        start = w._finger_ref
+        t, still = 0.0, 0.0
+        span = max(abs(target - start), 1e-6)
+        while t < ctl['grasp_time_limit']:
+            ref = w._finger_ref
+            w._finger_ref = ref + float(np.clip(target - ref, -rate, rate))
+            w._control_step(None, None)   # the arm holds its joint reference meanwhile
+            t += dt
+            self.tick(phase, 1.0 - abs(target - w._finger_ref) / span)
+            if w._finger_ref == target:
+                with w._lock:
+                    v = float(np.max(np.abs(s.data.qvel[s.finger_dadr])))
+                still = still + dt if v < 0.002 else 0.0
+                if still >= 0.04:
+                    break

@@ -1,0 +1,134 @@
+"""The panda_bridge node in its own process: reset_scene, the execute_skill action with
+feedback and cancel, bad goals, the state topics' rate during a skill, and the cameras."""
+import math
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from mdecli.launcher import NodeSpec
+
+pytestmark = [pytest.mark.graph, pytest.mark.slow]
+
+BRIDGE = NodeSpec(name='panda_bridge', package='panda_bridge', executable='bridge',
+                  params_file='config/params/panda_bridge.yaml', parameters={'camera_rate_hz': 0.5},
+                  services=['/panda_bridge/reset_scene'], actions=['/panda_bridge/execute_skill'],
+                  topics=['/panda_bridge/true_state'])
+
+
+@pytest.fixture(scope='module')
+def bridge():
+    """One bridge for the module (starting MuJoCo and EGL takes seconds); each test resets it."""
+    from mdecli.launcher import Launcher, StackSpec
+    from panda_bridge.client import BridgeClient
+    launcher = Launcher(StackSpec('bridge', [BRIDGE], 120.0), out=print)
+    with launcher:
+        client = BridgeClient(node_name='bridge_test_client')
+        try:
+            yield client
+        finally:
+            client.close()
+
+
+def test_reset_is_deterministic_for_a_seed(bridge):
+    a = bridge.reset('rod_in_box', 11)
+    b = bridge.reset('rod_in_box', 12)
+    c = bridge.reset('rod_in_box', 11)
+    pa = np.concatenate([o.position for o in a.rods()])
+    pb = np.concatenate([o.position for o in b.rods()])
+    pc = np.concatenate([o.position for o in c.rods()])
+    assert np.allclose(pa, pc, atol=1e-6)
+    assert not np.allclose(pa, pb, atol=1e-3)
+    assert {o.name for o in a.objects} == {'rod_0', 'rod_1', 'box'}
+    with pytest.raises(ValueError, match='unknown task'):
+        bridge.reset('rod_on_moon', 1)
+    d = bridge.reset('rod_in_drawer', 3)
+    assert d.get('drawer') is not None and d.get('box') is None
+
+
+def test_centre_pick_through_the_action_with_feedback_and_steady_state_rate(bridge):
+    from mde_models import skills
+    state = bridge.reset('rod_in_box', 5)
+    from mde_interfaces.msg import WorldState
+    stamps = []
+    sub = bridge.node.create_subscription(WorldState, '/panda_bridge/true_state',
+                                          lambda m: stamps.append(time.monotonic()), 50)
+    phases = []
+    call = skills.pick_calls(state, 'rod_0', n=1)[0]
+    out = bridge.execute(call, on_feedback=lambda ph, pr: phases.append((ph, pr)))
+    bridge.node.destroy_subscription(sub)
+    assert out.success, out.message
+    assert out.duration_s > 0
+    assert phases and phases[-1][1] == pytest.approx(1.0, abs=0.05)
+    assert len({p for p, _ in phases}) >= 3
+    rod = out.final_state.object('rod_0')
+    assert rod.position[2] > 0.10, 'the picked rod was lifted'
+    # the true state kept coming while the skill ran: at least 10 per second of wall time
+    gaps = np.diff(stamps)
+    assert len(stamps) > 5 and np.max(gaps) < 0.2, f'largest gap between true states {np.max(gaps):.3f} s'
+
+
+@pytest.mark.parametrize('call, message', [
+    (('wave', 'rod_0', [0.5, 0.1, 0.01, 0.0]), "unknown skill 'wave'"),
+    (('pick', 'rod_7', [0.5, 0.1, 0.01, 0.0]), "unknown target 'rod_7'"),
+    (('pick', 'box', [0.5, 0.1, 0.01, 0.0]), 'cannot act on'),
+    (('pick', 'rod_0', [0.5, 0.1, 0.01]), 'takes 4 params'),
+    (('pick', 'rod_0', [0.5, math.nan, 0.01, 0.0]), 'NaN or infinite'),
+    (('pick', 'rod_0', [0.5, 0.1, math.inf, 0.0]), 'NaN or infinite'),
+    (('pick', 'rod_0', [1.5, 0.1, 0.01, 0.0]), 'outside the workspace'),
+])
+def test_bad_goals_abort_with_a_message_and_nothing_moves(bridge, call, message):
+    from mde_models.world import SkillCall
+    before = bridge.reset('rod_in_box', 2)
+    out = bridge.execute(SkillCall(*call))
+    assert not out.success and message in out.message
+    after = out.final_state
+    assert np.allclose(before.ee_position, after.ee_position, atol=2e-3)
+    for o in before.rods():
+        assert np.allclose(o.position, after.object(o.name).position, atol=2e-3)
+
+
+def test_cancel_stops_the_arm_and_a_second_goal_is_refused(bridge):
+    from action_msgs.msg import GoalStatus
+    from mde_models import skills
+    state = bridge.reset('rod_in_box', 4)
+    call = skills.pick_calls(state, 'rod_1', n=1)[0]
+    started = threading.Event()
+    handle = bridge.send(call, on_feedback=lambda ph, pr: started.set())
+    assert handle is not None and started.wait(20.0)
+    second = bridge.execute(call, timeout=30.0)
+    assert not second.success and 'busy' in second.message
+    time.sleep(0.3)
+    assert bridge.cancel(handle)
+    out = bridge.result(handle)
+    assert out.canceled and out.status == GoalStatus.STATUS_CANCELED and 'cancel' in out.message.lower()
+    held = out.final_state.ee_position
+    time.sleep(0.5)
+    later = bridge.latest_state(newer_than=bridge.now())
+    assert later is not None and np.linalg.norm(later.ee_position - held) < 0.01, 'the arm holds after cancel'
+    # and the bridge still serves
+    assert bridge.reset('rod_in_box', 4) is not None
+
+
+def test_cameras_publish_images_and_info_after_a_reset(bridge, ros_node):
+    from sensor_msgs.msg import CameraInfo, Image
+    got = {}
+    done = threading.Event()
+
+    def keep(name):
+        def cb(m):
+            got[name] = m
+            if len(got) == 4:
+                done.set()
+        return cb
+    for cam in ('overhead_camera', 'hand_camera'):
+        ros_node.create_subscription(Image, f'/{cam}/image_raw', keep(cam), 2)
+        ros_node.create_subscription(CameraInfo, f'/{cam}/camera_info', keep(cam + '_info'), 2)
+    time.sleep(0.5)
+    bridge.reset('rod_in_box', 1)
+    assert done.wait(15.0), f'got only {sorted(got)}'
+    img = got['overhead_camera']
+    assert img.encoding == 'rgb8' and img.width > 0 and len(img.data) == img.width * img.height * 3
+    info = got['overhead_camera_info']
+    assert info.k[0] > 0 and info.width == img.width
