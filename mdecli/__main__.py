@@ -59,6 +59,12 @@ def _not_yet(what: str) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ['test']:
+        # everything after `test` belongs to pytest, options included
+        import subprocess
+        from .setup_env import ROOT
+        return subprocess.call([sys.executable, '-m', 'pytest', *argv[1:]], cwd=str(ROOT))
     args = _parser().parse_args(argv)
     if args.command == 'setup':
         from . import setup_env
@@ -70,11 +76,6 @@ def main(argv: list[str] | None = None) -> int:
             print(f'mde setup: {exc}', file=sys.stderr)
             return 1
         return 0
-    if args.command == 'test':
-        import subprocess
-        from .setup_env import ROOT
-        extra = [a for a in args.pytest_args if a != '--']
-        return subprocess.call([sys.executable, '-m', 'pytest', *extra], cwd=str(ROOT))
     if args.command == 'up':
         from .launcher import LaunchError, run_stack
         try:

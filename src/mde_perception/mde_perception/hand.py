@@ -28,6 +28,8 @@ class FingerRegion:
     min_points: int = 25       # rod pixels inside the region needed to say "between the fingers"
     window_x: float = 0.10     # points within this of the grasp point refine the held rod's pose
     min_fit_points: int = 80
+    max_points: int = 20000    # a rod right under the camera fills the image: thin the pixels
+    max_fit_points: int = 4000
 
 
 @dataclass
@@ -53,17 +55,22 @@ def detect_in_hand(frame: CheckedFrame, rods: list[RodSpec], ee_position, ee_qua
         if blobs is None:
             out[spec.name] = InHandObservation(spec.name, False, 0, None)
             continue
-        d = frame.depth[blobs.v, blobs.u]
+        # Thinning by a fixed stride keeps the counts proportional (scaled back below) and the
+        # fit unbiased, at a fraction of the cost.
+        step = max(1, -(-len(blobs.u) // region.max_points))
+        v, u = blobs.v[::step], blobs.u[::step]
+        d = frame.depth[v, u]
         ok = valid_depth(d)
-        pts = frame.camera.back_project(blobs.u[ok], blobs.v[ok], d[ok])
+        pts = frame.camera.back_project(u[ok], v[ok], d[ok])
         local = (pts - ee) @ rot            # grasp-frame coordinates
         lateral = np.abs(local[:, 1]) <= half_y
         vertical = np.abs(local[:, 2]) <= region.half_z
         inside = lateral & vertical & (np.abs(local[:, 0]) <= region.half_x)
-        n = int(inside.sum())
+        n = int(inside.sum()) * step
         fit = None
         near = lateral & vertical & (np.abs(local[:, 0]) <= region.window_x)
-        if n >= region.min_points and near.sum() >= region.min_fit_points:
-            fit = fit_rod(pts[near], np.array(spec.size))
+        if n >= region.min_points and near.sum() * step >= region.min_fit_points:
+            near_pts = pts[near]
+            fit = fit_rod(near_pts[::max(1, -(-len(near_pts) // region.max_fit_points))], np.array(spec.size))
         out[spec.name] = InHandObservation(spec.name, n >= region.min_points, n, fit)
     return out

@@ -26,13 +26,13 @@ from mde_models.world import (BOX, DRAWER, ROD, ObjectState, WorldState, quat_fr
 from .camera import CheckedFrame, Frame, check_frame
 from .drawer import DrawerConfig, DrawerEstimator
 from .hand import FingerRegion, InHandObservation, detect_in_hand
-from .overhead import OverheadRodDetector, RodDetectorConfig, RodObservation
+from .overhead import FREE, OverheadRodDetector, RodDetectorConfig, RodObservation
 from .rodfit import axis_quaternion
 from .segment import HsvRange, to_hsv
 
 # Where an object's pose came from (PerceptionResult.sources).
-SRC_OVERHEAD, SRC_PARTIAL, SRC_GRIPPER, SRC_LAST, SRC_NEVER, SRC_TASK = (
-    'overhead', 'overhead_partial', 'gripper_relative', 'last_seen', 'never_seen', 'task')
+SRC_OVERHEAD, SRC_PARTIAL, SRC_CONSISTENT, SRC_GRIPPER, SRC_LAST, SRC_NEVER, SRC_TASK = (
+    'overhead', 'overhead_partial', 'last_full_view', 'gripper_relative', 'last_seen', 'never_seen', 'task')
 
 
 @dataclass
@@ -43,6 +43,8 @@ class PerceptionConfig:
     held_width_margin: float = 0.012   # gripper closed to at most rod width + this: can hold it
     held_min_width: float = 0.006      # fingers closed tighter than rod width - this: closed on nothing
     held_lateral_tol: float = 0.025    # geometric fallback: grasp point this close to the rod axis
+    conf_consistent: float = 0.85      # partly hidden, but what shows matches the last full view
+    consistent_tol: float = 0.004      # how well it must match (m)
     conf_held: float = 0.6             # rod placed relative to the gripper
     conf_held_geometric: float = 0.45  # ... and "held" decided without the hand camera
     conf_lost: float = 0.3             # not seen: last pose
@@ -63,6 +65,7 @@ class _RodTrack:
     position: np.ndarray
     quaternion: np.ndarray
     seen: bool = False
+    full: bool = False           # the pose comes from a complete overhead view of the rod at rest
     held: bool = False
     rel: tuple[np.ndarray, np.ndarray] | None = None   # pose in the grasp frame while held
 
@@ -225,7 +228,7 @@ class PerceptionPipeline:
 
         if ob is not None and ob.complete:
             # Seen whole from above: trust it (held or not), and refresh the grasp-frame pose.
-            track.position, track.quaternion, track.seen = ob.position, ob.quaternion, True
+            track.position, track.quaternion, track.seen, track.full = ob.position, ob.quaternion, True, not held
             if held:
                 track.rel = _to_grasp(ee_p, ee_q, ob.position, ob.quaternion)
             problems += ob.problems
@@ -237,6 +240,7 @@ class PerceptionPipeline:
                 # pose is its last world pose seen from the gripper's current pose.
                 track.rel = _to_grasp(ee_p, ee_q, track.position, track.quaternion)
             track.position, track.quaternion = _from_grasp(ee_p, ee_q, track.rel)
+            track.full = False
             if ih is not None and ih.fit is not None:
                 self._refine_from_hand(track, ih, ee_p, ee_q)
             if not track.seen:
@@ -244,7 +248,13 @@ class PerceptionPipeline:
             return self._object(track, conf_held if track.seen else cfg.conf_never, True), SRC_GRIPPER, problems
 
         if ob is not None:
-            track.position, track.quaternion, track.seen = ob.position, ob.quaternion, True
+            if track.full and self._consistent(track, ob):
+                # Something (usually the arm) hides part of a rod that has not moved: the last
+                # complete view is better than a fit to the visible part.
+                problems.append(f'{who}: partly hidden ({ob.fit.length * 1e3:.0f} of {spec.size[0] * 1e3:.0f} mm '
+                                f'visible) but consistent with its last full view; keeping that pose')
+                return self._object(track, cfg.conf_consistent, False), SRC_CONSISTENT, problems
+            track.position, track.quaternion, track.seen, track.full = ob.position, ob.quaternion, True, False
             problems += ob.problems
             return self._object(track, ob.confidence, False), SRC_PARTIAL, problems
 
@@ -256,6 +266,22 @@ class PerceptionPipeline:
         if not track.seen:
             return self._object(track, cfg.conf_never, False), SRC_NEVER, problems
         return self._object(track, cfg.conf_lost, False), SRC_LAST, problems
+
+    def _consistent(self, track: _RodTrack, ob: RodObservation) -> bool:
+        """The visible piece lies on the last pose's axis, within its length, and each end of the
+        piece that is a real end (free) sits at an end of the rod in the last pose."""
+        tol = self.config.consistent_tol
+        axis = quat_to_matrix(track.quaternion)[:, 0]
+        half = track.spec.size[0] / 2.0
+        for end, state in zip(ob.fit.ends, ob.ends):
+            rel = end - track.position
+            along = float(rel @ axis)
+            lateral = float(np.linalg.norm(rel - along * axis))
+            if lateral > tol or abs(along) > half + tol:
+                return False
+            if state == FREE and abs(along) < half - tol - 0.002:
+                return False
+        return True
 
     def _refine_from_hand(self, track: _RodTrack, ih: InHandObservation, ee_p, ee_q) -> None:
         """The hand camera sees the rod near the fingers: take its axis line (direction, height and

@@ -8,7 +8,6 @@ grasp frame and gripper width only, and the node merges perception's objects in.
 from __future__ import annotations
 
 import abc
-import math
 import time
 from dataclasses import dataclass, field
 from typing import Any, Callable

@@ -1,0 +1,222 @@
+"""The emulated Panda world: reset, state, cameras, skills and their physical effects.
+
+Fixed seeds; thresholds are stated where they are used. Plain Python, no ROS.
+"""
+import math
+import threading
+
+import numpy as np
+import pytest
+
+pytest.importorskip('mujoco')
+
+from mde_models.skills import drawer_calls, drop_calls, pick_calls  # noqa: E402
+from mde_models.world import SkillCall, held_object, pitch_of_axis  # noqa: E402
+from panda_bridge.emulator import EmulatedWorld  # noqa: E402
+
+LEVEL_DEG = 5.0    # a rod held at its centre stays within this pitch while carried
+PIVOT_DEG = 15.0   # a rod held near its end pivots past this pitch
+
+
+@pytest.fixture(scope='module')
+def world():
+    return EmulatedWorld('rod_in_box')
+
+
+def rod_pitch_deg(state, name):
+    return math.degrees(pitch_of_axis(state.object(name).quaternion))
+
+
+# --- reset and state ------------------------------------------------------------------------
+
+def test_reset_is_deterministic_per_seed(world):
+    a = world.reset('rod_in_box', 5)
+    b = world.reset('rod_in_box', 5)
+    c = world.reset('rod_in_box', 6)
+    for name in ('rod_0', 'rod_1'):
+        np.testing.assert_array_equal(a.object(name).position, b.object(name).position)
+        np.testing.assert_array_equal(a.object(name).quaternion, b.object(name).quaternion)
+    assert np.linalg.norm(a.object('rod_0').position - c.object('rod_0').position) > 1e-3
+    np.testing.assert_array_equal(a.ee_position, b.ee_position)
+
+
+def test_reset_state_is_a_sensible_start(world):
+    s = world.reset('rod_in_box', 7)
+    assert s.names() == ['rod_0', 'rod_1', 'box']
+    start = world.task.start
+    for rod in s.rods():
+        assert start['rod_x'][0] - 1e-3 <= rod.position[0] <= start['rod_x'][1] + 1e-3
+        assert start['rod_y'][0] - 1e-3 <= rod.position[1] <= start['rod_y'][1] + 1e-3
+        assert abs(rod.position[2] - rod.size[2] / 2) < 1e-3      # lying on the table
+        assert rod_pitch_deg(s, rod.name) < 1.0
+        assert not rod.held
+    np.testing.assert_allclose(s.ee_position, start['ee_position'], atol=2e-3)
+    assert abs(abs(s.ee_quaternion[1]) - 1.0) < 1e-3        # pointing down, yaw 0
+    assert abs(s.gripper_width - 0.08) < 1e-3
+    assert held_object(s) is None
+
+
+def test_unknown_task_is_a_clear_value_error(world):
+    with pytest.raises(ValueError, match="unknown task 'rod_in_bag'"):
+        world.reset('rod_in_bag', 0)
+
+
+def test_joint_state_uses_panda_names_and_convention(world):
+    world.reset('rod_in_box', 1)
+    names, q, dq = world.joint_state()
+    assert names == [f'panda_joint{i}' for i in range(1, 8)] + ['panda_finger_joint1', 'panda_finger_joint2']
+    assert q.shape == dq.shape == (9,)
+    # real Panda convention: joint 6 sits near +pi/2 with the hand pointing down
+    assert 1.0 < q[5] < 2.5
+    np.testing.assert_allclose(q[7:], 0.04, atol=1e-3)
+
+
+# --- cameras --------------------------------------------------------------------------------
+
+def test_overhead_camera_model_projects_rods_onto_their_pixels(world):
+    s = world.reset('rod_in_box', 3)
+    rgb, depth = world.render('overhead_camera')
+    cam = world.camera_model('overhead_camera')
+    assert rgb.shape == (480, 640, 3) and rgb.dtype == np.uint8
+    assert depth.shape == (480, 640) and depth.dtype == np.float32
+    for name, channel in (('rod_0', 0), ('rod_1', 2)):   # red, blue
+        top = s.object(name).position + np.array([0, 0, s.object(name).size[2] / 2])
+        pc = cam.rotation.T @ (top - cam.position)
+        u, v = cam.fx * pc[0] / pc[2] + cam.cx, cam.fy * pc[1] / pc[2] + cam.cy
+        px = rgb[int(round(v)), int(round(u))].astype(int)
+        assert px[channel] > 120 and px[channel] > px[1] + 60, (name, px)
+        assert abs(depth[int(round(v)), int(round(u))] - pc[2]) < 0.003
+
+
+def test_hand_camera_moves_with_the_hand(world):
+    world.reset('rod_in_box', 3)
+    before = world.camera_model('hand_camera')
+    s = world.true_state()
+    # looks along the grasp frame's approach axis (straight down at home)
+    np.testing.assert_allclose(before.rotation[:, 2], [0, 0, -1], atol=1e-3)
+    assert before.position[2] > s.ee_position[2]
+    call = pick_calls(s, 'rod_0')[0]
+    world.execute(call)
+    after = world.camera_model('hand_camera')
+    s2 = world.true_state()
+    np.testing.assert_allclose(after.position[:2], s2.ee_position[:2], atol=2e-3)
+    assert np.linalg.norm(after.position - before.position) > 0.1
+    rgb, depth = world.render('hand_camera')
+    # the held rod lies across the view just below the camera: the centre pixel sees its top
+    rod = s2.object('rod_0')
+    assert rgb.shape == (480, 640, 3)
+    assert abs(depth[240, 320] - (after.position[2] - rod.position[2] - rod.size[2] / 2)) < 0.004
+
+
+def test_unknown_camera(world):
+    with pytest.raises(ValueError, match='unknown camera'):
+        world.render('side_camera')
+
+
+# --- bad input: no motion, a message naming the problem ---------------------------------------
+
+@pytest.mark.parametrize('skill,target,params,expect', [
+    ('grasp', 'rod_0', [0.5, 0.1, 0.01, 0.0], 'unknown skill'),
+    ('pick', 'rod_9', [0.5, 0.1, 0.01, 0.0], 'unknown target'),
+    ('pick', 'rod_0', [0.5, 0.1, 0.01], 'takes 4 params'),
+    ('pick', 'rod_0', [0.5, float('nan'), 0.01, 0.0], 'NaN or infinite values: y'),
+    ('pick', 'rod_0', [0.5, 0.1, float('inf'), 0.0], 'NaN or infinite values: z'),
+    ('pick', 'rod_0', [1.5, 0.1, 0.01, 0.0], 'x=1.500 is outside the workspace'),
+    ('pick', 'box', [0.5, -0.27, 0.05, 0.0], 'cannot act on'),
+    ('lift_and_drop', 'box', [0.5, -0.27, 0.16, 0.0], 'needs a rod between the fingers'),
+    ('pick', 'rod_0', [0.30, -0.40, 0.01, 0.0], 'not on rod_0'),
+])
+def test_bad_calls_fail_without_motion(world, skill, target, params, expect):
+    s = world.reset('rod_in_box', 2)
+    t0 = world.sim_time
+    r = world.execute(SkillCall(skill, target, params))
+    assert not r.success and not r.canceled
+    assert expect in r.message, r.message
+    assert world.sim_time == t0 and r.duration_s == 0.0
+    np.testing.assert_array_equal(world.true_state().ee_position, s.ee_position)
+
+
+# --- skills and their physical effects ---------------------------------------------------------
+
+def test_centre_pick_carries_level_and_drop_lands_in_box(world):
+    s = world.reset('rod_in_box', 3)
+    phases = []
+    r = world.execute(pick_calls(s, 'rod_0')[0], feedback=lambda p, x: phases.append((p, x)))
+    assert r.success, r.message
+    names = list(dict.fromkeys(p for p, _ in phases))
+    assert names == ['open', 'transit', 'descend', 'grasp', 'lift']
+    assert all(0.0 <= x <= 1.0 for _, x in phases)
+    rod = r.final_state.object('rod_0')
+    assert rod.held and held_object(r.final_state).name == 'rod_0'
+    assert rod.position[2] > 0.15                           # lifted to about the transit height
+    assert rod_pitch_deg(r.final_state, 'rod_0') < LEVEL_DEG
+    r2 = world.execute(drop_calls(r.final_state, world.task)[0])
+    assert r2.success, r2.message
+    assert world.task.in_container(r2.final_state, 'rod_0')
+    assert not r2.final_state.object('rod_0').held
+    assert rod_pitch_deg(r2.final_state, 'rod_0') < LEVEL_DEG   # lies flat on the box floor
+    assert abs(r2.final_state.gripper_width - 0.035) < 2e-3
+
+
+def test_end_grasp_pivots_in_the_fingers(world):
+    s = world.reset('rod_in_box', 3)
+    r = world.execute(pick_calls(s, 'rod_0')[1])           # offset +(L/2 - 0.01) along the rod
+    assert r.success, r.message
+    assert r.final_state.object('rod_0').held
+    assert rod_pitch_deg(r.final_state, 'rod_0') > PIVOT_DEG
+
+
+def test_cancel_stops_the_arm_and_holds(world):
+    s = world.reset('rod_in_box', 4)
+    polls = {'n': 0}
+
+    def cancel_soon():
+        polls['n'] += 1
+        return polls['n'] > 60          # polled every 5 control steps: about 0.6 s into the transit
+
+    r = world.execute(pick_calls(s, 'rod_1')[0], should_cancel=cancel_soon)
+    assert r.canceled and not r.success
+    assert 'canceled' in r.message and 'transit' in r.message
+    assert np.linalg.norm(world.ee_velocity()) < 0.01                  # at rest after the hold
+    _, _, dq = world.joint_state()
+    assert np.max(np.abs(dq[:7])) < 0.02
+    moved = np.linalg.norm(r.final_state.ee_position - s.ee_position)
+    assert moved > 0.01                                                # it had started moving
+
+
+def test_state_can_be_read_while_a_skill_runs(world):
+    s = world.reset('rod_in_box', 4)
+    stop = threading.Event()
+    result = {}
+
+    def run():
+        result['r'] = world.execute(pick_calls(s, 'rod_1')[0], should_cancel=stop.is_set)
+
+    t = threading.Thread(target=run)
+    t.start()
+    stamps = []
+    while t.is_alive() and len(stamps) < 20:
+        stamps.append(world.true_state().stamp)
+    stop.set()
+    t.join(timeout=30)
+    assert result['r'].canceled
+    assert len(stamps) >= 5 and stamps == sorted(stamps)
+    assert stamps[-1] > stamps[0]                   # the readers saw the simulation advance
+
+
+@pytest.mark.slow
+def test_open_drawer_opens_only_when_the_handle_is_caught():
+    world = EmulatedWorld('rod_in_drawer')
+    s = world.reset('rod_in_drawer', 2)
+    before = s.object('drawer').joint_position
+    call = drawer_calls(s, world.task)[0]
+    r = world.execute(call)
+    assert r.success, r.message
+    assert r.final_state.object('drawer').joint_position - before > 0.1
+    assert r.final_state.gripper_width > 0.075         # released and opened again
+    # the same pull 12 cm beside the handle's end: the fingers close on air, the drawer stays
+    s = world.reset('rod_in_drawer', 2)
+    miss = SkillCall('open_drawer', 'drawer', [call.params[0] + 0.12, *call.params[1:]])
+    r = world.execute(miss)
+    assert r.success
+    assert abs(r.final_state.object('drawer').joint_position - before) < 0.005
