@@ -4,6 +4,7 @@ Fixed seeds; thresholds are stated where they are used. Plain Python, no ROS.
 """
 import math
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -195,8 +196,10 @@ def test_state_can_be_read_while_a_skill_runs(world):
     t = threading.Thread(target=run)
     t.start()
     stamps = []
-    while t.is_alive() and len(stamps) < 20:
+    deadline = time.monotonic() + 0.3
+    while t.is_alive() and time.monotonic() < deadline:
         stamps.append(world.true_state().stamp)
+        time.sleep(0.005)
     stop.set()
     t.join(timeout=30)
     assert result['r'].canceled

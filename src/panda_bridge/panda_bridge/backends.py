@@ -287,6 +287,6 @@ def make_backend(kind: str, **kwargs) -> ArmBackend:
     """'mujoco' (the default emulation) or 'franka'."""
     if kind in ('mujoco', 'emulated', ''):
         return MujocoBackend(**kwargs)
-    if kind in ('franka', 'frankapy', 'real'):
+    if kind in ('franka_interface', 'franka', 'frankapy', 'real'):
         return FrankaInterfaceBackend(**kwargs)
-    raise ValueError(f'unknown arm backend {kind!r}: expected mujoco or franka')
+    raise ValueError(f'unknown arm backend {kind!r}: expected mujoco or franka_interface')

@@ -33,6 +33,7 @@ from mde_models.world import WorldState, quat_from_matrix
 from .backends import make_backend
 
 CAMERAS = ('overhead_camera', 'hand_camera')
+BACKENDS = ('mujoco', 'franka_interface')
 
 
 class PandaBridge(Node):
@@ -45,14 +46,16 @@ class PandaBridge(Node):
         state_rate = float(p('state_rate_hz', 20.0).value)
         self.camera_rate = float(p('camera_rate_hz', 2.0).value)
         self.publish_cameras = bool(p('publish_cameras', True).value)
-        options = {
+        emulation = {
             'real_time_factor': float(p('real_time_factor', 0.0).value),
             'camera_width': int(p('camera_width', 640).value),
             'camera_height': int(p('camera_height', 480).value),
-            'franka_host': p('franka_host', '').value,
         }
         self.get_logger().info(f'backend {self.backend_name}, task {self.task}')
-        self.backend = make_backend(self.backend_name, task=self.task, **options)
+        if self.backend_name not in BACKENDS:
+            raise SystemExit(f'panda_bridge: unknown backend {self.backend_name!r}; expected one of {", ".join(BACKENDS)}')
+        self.backend = make_backend(self.backend_name, task=self.task,
+                                    **(emulation if self.backend_name == 'mujoco' else {}))
         self.emulated = self.backend.emulated
 
         self._busy = threading.Lock()          # one skill or reset at a time
@@ -122,7 +125,8 @@ class PandaBridge(Node):
 
     def render_cameras(self) -> None:
         for cam, (img_pub, depth_pub, info_pub, pose_pub) in self.camera_pubs.items():
-            rgb, depth, model = self.backend.render(cam)
+            rgb, depth = self.backend.render(cam)
+            model = self.backend.camera_model(cam)
             stamp = self.get_clock().now().to_msg()
             frame = cam + '_optical_frame'
             img = Image(height=rgb.shape[0], width=rgb.shape[1], encoding='rgb8', step=rgb.shape[1] * 3)
@@ -218,7 +222,9 @@ class PandaBridge(Node):
             self._closing.set()
             self._render_now.set()
             self._camera_thread.join(timeout=2.0)
-        self.backend.close()
+        close = getattr(self.backend, 'close', None)
+        if close is not None:
+            close()
 
 
 def _describe(state: WorldState) -> str:
