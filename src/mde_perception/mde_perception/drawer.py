@@ -119,12 +119,13 @@ class DrawerEstimator:
         top = self.task.drawer_front_z()[1]
         fx, fy = d['front_size'][0], d['front_size'][1]
         lo, hi = self.slide
-        # Pixels whose rays cross the panel's top plane inside the strip it can occupy.
-        y0, y1 = chest_front - 0.005, chest_front + fy + hi + 0.005
+        # Pixels whose rays cross the panel's top plane inside the strip it can occupy. The strip
+        # starts at the chest's front face: the chest top may be as high as the panel's.
+        y0, y1 = chest_front + 0.001, chest_front + fy + hi + 0.005
         x0, x1 = d['chest_center'][0] - fx / 2.0 + 0.01, d['chest_center'][0] + fx / 2.0 - 0.01
         corners = np.array([[x, y, top] for x in (x0, x1) for y in (y0, y1)])
-        u, v, _ = frame.camera.project(corners)
-        if not np.all(np.isfinite(u)):
+        u, v, z = frame.camera.project(corners)
+        if not np.all(np.isfinite(u)) or np.any(z <= 0):
             return None
         c0, c1 = int(max(np.floor(u.min()), 0)), int(min(np.ceil(u.max()) + 1, frame.camera.width))
         r0, r1 = int(max(np.floor(v.min()), 0)), int(min(np.ceil(v.max()) + 1, frame.camera.height))
@@ -138,10 +139,16 @@ class DrawerEstimator:
                & (pts[:, 1] > y0) & (pts[:, 1] < y1))
         if sel.sum() < self.config.min_pixels:
             return None
-        y_lo, y_hi = np.percentile(pts[sel, 1], [1, 99])
-        if abs((y_hi - y_lo) - fy) > cfg.panel_tol_y:
-            return None          # not a clean panel edge (the arm is over it, or something else there)
-        return 0.5 * (y_lo + y_hi) - (chest_front + fy / 2.0)
+        ys = np.sort(pts[sel, 1])
+        y_lo, y_hi = ys[min(2, len(ys) - 1)], ys[max(len(ys) - 3, 0)]
+        if y_hi - y_lo > fy + cfg.panel_tol_y:
+            return None          # not a clean panel (the arm over it, or something else at its height)
+        if abs((y_hi - y_lo) - fy) < 0.003:
+            return 0.5 * (y_lo + y_hi) - (chest_front + fy / 2.0)
+        # Nearly closed: the panel's inner edge merges with the chest top (same height), so only
+        # its outer edge is measured; pixel centres lie on average half a pixel inside an edge.
+        half_px = 0.5 * float(np.median(np.linalg.norm(pts[sel] - frame.camera.position, axis=1))) / frame.camera.fx
+        return float(y_hi + half_px - (chest_front + fy))
 
     def _from_robot(self, ee_position, gripper_width: float) -> float | None:
         """While the gripper is closed on the handle, the handle moves with it."""

@@ -23,7 +23,7 @@ from mde_models.tasks import RodSpec, Task, load_task
 from mde_models.world import (BOX, DRAWER, ROD, ObjectState, WorldState, quat_from_yaw, quat_multiply,
                               quat_to_matrix)
 
-from .camera import CheckedFrame, Frame, check_frame
+from .camera import CheckedFrame, Frame, check_frame, valid_depth
 from .drawer import DrawerConfig, DrawerEstimator
 from .hand import FingerRegion, InHandObservation, detect_in_hand
 from .overhead import FREE, OverheadRodDetector, RodDetectorConfig, RodObservation
@@ -48,6 +48,7 @@ class PerceptionConfig:
     conf_held: float = 0.6             # rod placed relative to the gripper
     conf_held_geometric: float = 0.45  # ... and "held" decided without the hand camera
     conf_lost: float = 0.3             # not seen: last pose
+    conf_covered: float = 0.5          # not seen, but its last pose is covered by something nearer
     conf_never: float = 0.0            # never seen: a placeholder pose
     cross_margin: float = 0.003        # rods closer than half their widths + this: crossing/touching
 
@@ -152,7 +153,7 @@ class PerceptionPipeline:
         objects: list[ObjectState] = []
         for name, track in self.tracks.items():
             obj, src, rod_problems = self._update_rod(track, obs.get(name), in_hand.get(name),
-                                                      top is not None, hand_frame is not None, ee_p, ee_q, width)
+                                                      top, hand_frame is not None, ee_p, ee_q, width)
             objects.append(obj)
             sources[name] = src
             problems += rod_problems
@@ -210,7 +211,7 @@ class PerceptionPipeline:
         return abs(along) <= track.spec.size[0] / 2.0 and lateral <= self.config.held_lateral_tol
 
     def _update_rod(self, track: _RodTrack, ob: RodObservation | None, ih: InHandObservation | None,
-                    have_top: bool, have_hand: bool, ee_p, ee_q, width) -> tuple[ObjectState, str, list[str]]:
+                    top: CheckedFrame | None, have_hand: bool, ee_p, ee_q, width) -> tuple[ObjectState, str, list[str]]:
         cfg = self.config
         spec = track.spec
         who = f'{spec.name} ({spec.color})'
@@ -258,14 +259,19 @@ class PerceptionPipeline:
             problems += ob.problems
             return self._object(track, ob.confidence, False), SRC_PARTIAL, problems
 
-        if have_top:
+        conf = cfg.conf_lost
+        if top is not None:
             if was_held:
                 problems.append(f'{who}: released and not seen from above; keeping its pose at release')
+            elif track.seen and self._covered(track, top):
+                problems.append(f'{who}: not visible: something nearer to the camera (the arm?) covers its last '
+                                f'pose; keeping that pose')
+                conf = cfg.conf_covered
             else:
                 problems.append(f'{who}: not found in the overhead image; keeping its last pose')
         if not track.seen:
             return self._object(track, cfg.conf_never, False), SRC_NEVER, problems
-        return self._object(track, cfg.conf_lost, False), SRC_LAST, problems
+        return self._object(track, conf, False), SRC_LAST, problems
 
     def _consistent(self, track: _RodTrack, ob: RodObservation) -> bool:
         """The visible piece lies on the last pose's axis, within its length, and each end of the
@@ -282,6 +288,24 @@ class PerceptionPipeline:
             if state == FREE and abs(along) < half - tol - 0.002:
                 return False
         return True
+
+    @staticmethod
+    def _covered(track: _RodTrack, top: CheckedFrame) -> bool:
+        """Most of the rod's last top-face centre line lies behind something nearer to the camera."""
+        if top.depth is None:
+            return False
+        axis = quat_to_matrix(track.quaternion)[:, 0]
+        half = track.spec.size[0] / 2.0
+        line = np.array([track.position + axis * t + [0, 0, track.spec.size[2] / 2.0]
+                         for t in np.linspace(-0.9 * half, 0.9 * half, 9)])
+        u, v, z = top.camera.project(line)
+        c, r = np.round(u), np.round(v)
+        inside = np.isfinite(c) & np.isfinite(r) & (c >= 0) & (c < top.camera.width) & (r >= 0) & (r < top.camera.height)
+        if inside.sum() < 3:
+            return False
+        d = top.depth[r[inside].astype(int), c[inside].astype(int)]
+        nearer = valid_depth(d) & (d < z[inside] - 0.01)
+        return bool(nearer.mean() >= 0.8)
 
     def _refine_from_hand(self, track: _RodTrack, ih: InHandObservation, ee_p, ee_q) -> None:
         """The hand camera sees the rod near the fingers: take its axis line (direction, height and

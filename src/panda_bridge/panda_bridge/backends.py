@@ -284,7 +284,7 @@ def _validate_without_objects(call: SkillCall, task: Task) -> None:
 
 
 def make_backend(kind: str, **kwargs) -> ArmBackend:
-    """'mujoco' (the default emulation) or 'franka'."""
+    """'mujoco' (the default emulation) or 'franka_interface' (a real Panda via frankapy)."""
     if kind in ('mujoco', 'emulated', ''):
         return MujocoBackend(**kwargs)
     if kind in ('franka_interface', 'franka', 'frankapy', 'real'):

@@ -108,7 +108,8 @@ class PandaBridge(Node):
             js.header.stamp = stamp
             self.joint_pub.publish(js)
         except Exception as exc:  # a failed read must not stop the timer
-            self.get_logger().error(f'state publishing failed: {exc}')
+            if self.context.ok():  # at shutdown the publishers go first; nothing to report then
+                self.get_logger().error(f'state publishing failed: {exc}')
 
     def _camera_loop(self) -> None:
         period = 1.0 / self.camera_rate if self.camera_rate > 0 else None

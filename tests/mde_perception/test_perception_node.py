@@ -1,0 +1,89 @@
+"""The perception node beside the bridge, both in their own processes: a fresh perceived state
+after a reset that matches the true one, and bad camera input reported while the node keeps
+publishing."""
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from mdecli.launcher import NodeSpec
+
+pytestmark = [pytest.mark.graph, pytest.mark.slow]
+
+NODES = [
+    NodeSpec(name='panda_bridge', package='panda_bridge', executable='bridge',
+             params_file='config/params/panda_bridge.yaml', parameters={'camera_rate_hz': 1.0},
+             services=['/panda_bridge/reset_scene'], actions=['/panda_bridge/execute_skill']),
+    NodeSpec(name='perception', package='mde_perception', executable='perception',
+             params_file='config/params/perception.yaml', topics=['/perception/world_state']),
+]
+
+
+@pytest.fixture(scope='module')
+def graph():
+    from mdecli.launcher import Launcher, StackSpec
+    from panda_bridge.client import BridgeClient
+    with Launcher(StackSpec('perception', NODES, 120.0), out=print):
+        client = BridgeClient(node_name='perception_test_client')
+        try:
+            yield client
+        finally:
+            client.close()
+
+
+def test_perceived_state_after_reset_matches_the_true_state(graph):
+    for seed in (3, 8):
+        t_reset = graph.now()
+        truth = graph.reset('rod_in_box', seed)
+        t0 = time.monotonic()
+        seen = graph.latest_state('/perception/world_state', timeout=5.0, newer_than=t_reset + 0.05)
+        assert seen is not None, 'no world state after the reset'
+        # the state must come from frames rendered after the reset: poll until it matches or 1 s
+        while time.monotonic() - t0 < 3.0:
+            errors = [np.linalg.norm(seen.object(r.name).position[:2] - r.position[:2]) for r in truth.rods()]
+            if max(errors) < 0.004:
+                break
+            seen = graph.latest_state('/perception/world_state', timeout=1.0, newer_than=seen.stamp) or seen
+        assert max(errors) < 0.004, f'seed {seed}: perceived rods off by {errors} m'
+        assert time.monotonic() - t0 < 1.5, 'the fresh state came later than a second after the reset'
+        assert {o.name for o in seen.objects} >= {'rod_0', 'rod_1', 'box'}
+
+
+def test_bad_camera_input_is_reported_and_the_node_keeps_publishing(graph, ros_node):
+    from sensor_msgs.msg import Image
+    from std_msgs.msg import String
+    from geometry_msgs.msg import PoseStamped
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    problems = []
+    got = threading.Event()
+    ros_node.create_subscription(String, '/perception/problems', lambda m: (problems.append(m.data), got.set()), 10)
+    qos = QoSProfile(depth=2, reliability=ReliabilityPolicy.RELIABLE)
+    img_pub = ros_node.create_publisher(Image, '/overhead_camera/image_raw', qos)
+    depth_pub = ros_node.create_publisher(Image, '/overhead_camera/depth/image_raw', qos)
+    pose_pub = ros_node.create_publisher(PoseStamped, '/overhead_camera/pose', qos)
+    deadline = time.monotonic() + 10.0
+    while time.monotonic() < deadline and not any('colour image has shape' in p for p in problems):
+        # sent until the node's subscriptions have matched ours (discovery takes a moment)
+        stamp = ros_node.get_clock().now().to_msg()
+        bad = Image(height=480, width=640, encoding='rgb8', step=1920)
+        bad.data = bytes(1000)                       # far too short for 640x480
+        depth = Image(height=480, width=640, encoding='32FC1', step=2560)
+        depth.data = np.ones((480, 640), np.float32).tobytes()
+        pose = PoseStamped()
+        pose.pose.orientation.w = 1.0
+        for m in (bad, depth, pose):
+            m.header.stamp = stamp
+        pose_pub.publish(pose)
+        depth_pub.publish(depth)
+        img_pub.publish(bad)
+        time.sleep(0.5)
+    assert any('overhead: colour image has shape (1000,)' in p for p in problems), problems
+    # the node is still alive and publishes good states from the next real frames
+    truth = graph.reset('rod_in_box', 5)
+    seen = graph.latest_state('/perception/world_state', timeout=5.0, newer_than=graph.now())
+    assert seen is not None
+    time.sleep(1.0)
+    seen = graph.latest_state('/perception/world_state', timeout=5.0, newer_than=graph.now())
+    err = np.linalg.norm(seen.object('rod_0').position[:2] - truth.object('rod_0').position[:2])
+    assert err < 0.004
