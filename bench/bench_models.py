@@ -115,7 +115,9 @@ def accuracy_table(transitions: Iterable[Transition], models: Sequence[str] = MO
         v = d.get(key, [])
         rows.append({'skill': key[0], 'model': key[1], 'n': len(v), 'not_applicable': skipped.get(key, 0),
                      'mean_d': float(np.mean(v)) if v else float('nan'),
-                     'std_d': float(np.std(v)) if v else float('nan')})
+                     'std_d': float(np.std(v)) if v else float('nan'),
+                     'median_d': float(np.median(v)) if v else float('nan'),
+                     'max_d': float(np.max(v)) if v else float('nan')})
     return rows
 
 

@@ -21,7 +21,10 @@ def run_demo(config: str, *, seed: int = 0) -> int:
     stack = load_stack(config)
     # The demo needs the bridge; the other nodes come up too, as a user's graph would.
     print(f'[demo] bringing up {len(stack.nodes)} nodes from {config}', flush=True)
-    quiet = lambda line: None if '[INFO]' in line else print(line, flush=True)  # noqa: E731
+    def quiet(line: str) -> None:
+        # the launcher's own lines and node errors; the nodes' info and warnings stay out of the way
+        if line.startswith('[mde up]') or '[ERROR]' in line or '[FATAL]' in line or 'Traceback' in line:
+            print(line, flush=True)
     launcher = Launcher(stack, out=quiet)
     signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
     try:
@@ -49,7 +52,7 @@ def run_demo(config: str, *, seed: int = 0) -> int:
                     if not phases or phases[-1] != phase:
                         phases.append(phase)
                 outcome = arm.execute(call, on_feedback=on_feedback)
-                print(f'[demo]   {"done" if outcome.success else "FAILED"} in {outcome.duration_s:.2f} s '
+                print(f'[demo]   {"done" if outcome.success else "FAILED"} ({outcome.duration_s:.2f} s of arm time) '
                       f'(phases: {" > ".join(phases)}): {outcome.message}', flush=True)
                 if not outcome.success:
                     ok = False

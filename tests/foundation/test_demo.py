@@ -1,0 +1,29 @@
+"""`./mde demo` end to end, as a user runs it: the whole default graph comes up, a scripted
+centre pick and lift_and_drop run through the bridge's action, the rod ends in the box, and the
+graph shuts down leaving no process behind."""
+import os
+import pathlib
+import re
+import subprocess
+
+import pytest
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+
+pytestmark = [pytest.mark.graph, pytest.mark.slow]
+
+
+def test_demo_puts_the_rod_in_the_box_and_shuts_down():
+    r = subprocess.run([str(ROOT / 'mde'), 'demo'], cwd=ROOT, capture_output=True, text=True, timeout=240,
+                       env=dict(os.environ))
+    out = r.stdout + r.stderr
+    assert r.returncode == 0, out
+    assert 'the planner is not there yet' in out
+    assert re.search(r'step 1: pick\(rod_\d', out) and re.search(r'step 2: lift_and_drop\(box', out)
+    assert 'IN the box' in out
+    assert 'graph shut down' in out
+    pids = [int(p) for p in re.findall(r'started \S+ \(pid (\d+)\)', out)]
+    assert len(pids) == 5
+    for pid in pids:
+        assert not pathlib.Path(f'/proc/{pid}').exists() or \
+            pathlib.Path(f'/proc/{pid}/stat').read_text().split()[2] == 'Z'

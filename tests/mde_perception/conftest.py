@@ -1,0 +1,34 @@
+"""Fixtures for the perception tests: the emulated world (panda_bridge) and frame helpers."""
+import os
+
+os.environ.setdefault('MUJOCO_GL', 'egl')
+
+import pytest  # noqa: E402
+
+from mde_perception import Frame  # noqa: E402
+
+OVERHEAD, HAND = 'overhead_camera', 'hand_camera'
+
+
+@pytest.fixture(scope='session')
+def box_world():
+    from panda_bridge.emulator import EmulatedWorld
+    return EmulatedWorld('rod_in_box')
+
+
+@pytest.fixture(scope='session')
+def drawer_world():
+    from panda_bridge.emulator import EmulatedWorld
+    return EmulatedWorld('rod_in_drawer')
+
+
+def frame(world, camera: str) -> Frame:
+    rgb, depth = world.render(camera)
+    return Frame(rgb, depth, world.camera_model(camera), world.sim_time)
+
+
+def perceive(pipeline, world, *, hand: bool = True):
+    """One pipeline update from the world's cameras and the robot's own state."""
+    s = world.true_state()
+    return pipeline.update(frame(world, OVERHEAD), frame(world, HAND) if hand else None,
+                           s.ee_position, s.ee_quaternion, s.gripper_width)
