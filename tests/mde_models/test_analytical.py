@@ -75,7 +75,7 @@ def test_lift_and_drop_falls_onto_what_is_below_the_rod_centre(xy, expect_top, w
     np.testing.assert_allclose(r.position[:2], xy, atol=1e-9)
     assert pitch_of_axis(r.quaternion) < 1e-9 and abs(wrap_half_turn(r.yaw)) < 1e-9
     n = p.next_state
-    np.testing.assert_allclose(n.ee_position, [xy[0], xy[1], 0.16])
+    np.testing.assert_allclose(n.ee_position, [xy[0], xy[1], BOX.transit_height])  # rises after the release
     assert n.gripper_width == DROP_RELEASE_WIDTH and held_object(n) is None
 
 

@@ -87,3 +87,23 @@ def test_bad_camera_input_is_reported_and_the_node_keeps_publishing(graph, ros_n
     seen = graph.latest_state('/perception/world_state', timeout=5.0, newer_than=graph.now())
     err = np.linalg.norm(seen.object('rod_0').position[:2] - truth.object('rod_0').position[:2])
     assert err < 0.004
+
+
+def test_a_picked_rod_is_perceived_held_in_the_gripper(graph):
+    from mde_models import skills
+    state = graph.reset('rod_in_box', 6)
+    out = graph.execute(skills.pick_calls(state, 'rod_1', n=1)[0])
+    assert out.success, out.message
+    t_done = graph.now()
+    seen = None
+    deadline = time.monotonic() + 5.0
+    while time.monotonic() < deadline:
+        seen = graph.latest_state('/perception/world_state', timeout=1.0, newer_than=t_done)
+        if seen is not None and seen.object('rod_1').held:
+            break
+    assert seen is not None and seen.object('rod_1').held, 'the lifted rod is not marked held'
+    rod = seen.object('rod_1')
+    truth = out.final_state.object('rod_1')
+    assert np.linalg.norm(rod.position - truth.position) < 0.01
+    assert np.linalg.norm(rod.position - seen.ee_position) < 0.03, 'the held rod is placed in the gripper'
+    assert not seen.object('rod_0').held

@@ -223,3 +223,16 @@ def test_open_drawer_opens_only_when_the_handle_is_caught():
     r = world.execute(miss)
     assert r.success
     assert abs(r.final_state.object('drawer').joint_position - before) < 0.005
+
+
+def test_real_time_factor_paces_the_simulation(world):
+    s = world.reset('rod_in_box', 3)
+    world.real_time_factor = 20.0
+    try:
+        t0 = time.perf_counter()
+        r = world.execute(pick_calls(s, 'rod_0')[0])
+        wall = time.perf_counter() - t0
+    finally:
+        world.real_time_factor = 0.0
+    assert r.success
+    assert wall >= 0.9 * r.duration_s / 20.0

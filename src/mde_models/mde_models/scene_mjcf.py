@@ -160,11 +160,11 @@ def _chest_and_drawer(task: Task, phys: dict) -> str:
              friction=f, extra=f'density="{dens}"'),
         _box('drawer_front', (0, front_y, front_lo - bottom + fz / 2), (fx / 2, fy / 2, fz / 2), DRAWER_RGBA,
              friction=f, extra=f'density="{dens}"'),
-        # The handle: a round steel bar along x on two posts. The fingers pull it with their
+        # The handle: a square steel bar along x on two posts. The fingers pull it with their
         # faces (normal force along y), so condim 3 is enough; its priority overrides the pads'
-        # condim 6, whose extra (noslip) cost made the pull 15x slower than the rest.
-        f'<geom name="drawer_handle" type="capsule" pos="{_v((0, handle_y, handle_z))}" '
-        f'size="{hy / 2:.6g} {(hx - hy) / 2:.6g}" quat="0.707107 0 0.707107 0" priority="3" '
+        # condim 6, whose noslip cost made the pull about 15x slower than the rest of the skill.
+        f'<geom name="drawer_handle" type="box" pos="{_v((0, handle_y, handle_z))}" '
+        f'size="{_v((hx / 2, hy / 2, hz / 2))}" priority="3" '
         f'rgba="{_v(HANDLE_RGBA)}" condim="3" friction="{_v(phys["rod_friction"])}" density="7850" '
         f'contype="{SCENE_CONTYPE}" conaffinity="{SCENE_CONAFFINITY}"/>',
     ]

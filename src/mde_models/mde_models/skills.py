@@ -116,9 +116,9 @@ def nominal_ee_path(state: WorldState, call: SkillCall, task: Task) -> list[np.n
     target = np.array([p[0], p[1], p[2]])
     up = np.array([start[0], start[1], max(h, start[2])])
     above = np.array([p[0], p[1], max(h, p[2])])
-    if call.skill == 'pick':
-        return [start, up, above, target, above]
-    return [start, up, above, target]  # lift_and_drop releases at its target pose
+    # pick lifts the rod back to the transit height; lift_and_drop releases at its target pose
+    # and rises clear of the container
+    return [start, up, above, target, above]
 
 
 def path_length(points: list[np.ndarray]) -> float:

@@ -49,6 +49,7 @@ class DrawerEstimator:
         self.reset()
 
     def reset(self, joint_position: float | None = None) -> None:
+        self.grasping = False
         if joint_position is None:
             lo, hi = self.task.start.get('drawer_opening', [0.0, 0.0])
             self.joint, self.source = 0.5 * (lo + hi), PRIOR
@@ -151,13 +152,19 @@ class DrawerEstimator:
         return float(y_hi + half_px - (chest_front + fy))
 
     def _from_robot(self, ee_position, gripper_width: float) -> float | None:
-        """While the gripper is closed on the handle, the handle moves with it."""
+        """While the gripper is closed on the handle, the handle moves with it. Grasping starts
+        with the grasp point at the handle's estimated position; once grasping, only the slide
+        direction is free (y), so a low update rate during a pull does not lose the handle."""
         thickness = float(min(self.d['handle_size'][1], self.d['handle_size'][2]))
-        if gripper_width > thickness + self.config.width_margin:
-            return None
         ee = np.asarray(ee_position, float)
         h = self.task.drawer_handle_position(self.joint)
-        if abs(ee[0] - h[0]) > self.d['handle_size'][0] / 2.0 or abs(ee[2] - h[2]) > self.config.grasp_tol \
-                or abs(ee[1] - h[1]) > self.config.grasp_tol:
-            return None
-        return float(ee[1] - self.handle_y0())
+        on_bar = (gripper_width <= thickness + self.config.width_margin
+                  and abs(ee[0] - h[0]) <= self.d['handle_size'][0] / 2.0 and abs(ee[2] - h[2]) <= self.config.grasp_tol)
+        joint = float(ee[1] - self.handle_y0())
+        lo, hi = self.slide
+        if on_bar and (abs(ee[1] - h[1]) <= self.config.grasp_tol
+                       or (self.grasping and lo - 0.01 <= joint <= hi + 0.01)):
+            self.grasping = True
+            return joint
+        self.grasping = False
+        return None

@@ -158,18 +158,23 @@ def _axis_correction(s: np.ndarray, t: np.ndarray, width: float, bin_len: float 
     return math.atan(slope)
 
 
-def _top_line(s: np.ndarray, z: np.ndarray, q: float, bins: int = 10) -> tuple[float, float]:
+def _top_line(s: np.ndarray, z: np.ndarray, q: float, bins: int = 10, rounds: int = 2) -> tuple[float, float]:
     """Line z = a + b s through the q-quantile of the heights in each bin along the axis
-    (least squares over bins with at least 3 points)."""
+    (least squares over bins with at least 3 points). Repeated on the residuals: on a pitched
+    rod the height changes within a bin, and the quantile of raw heights would sit high."""
     idx, starts, counts = _bins(s, bins)
-    order = np.lexsort((z, idx))                  # by bin, then by height within the bin
     ok = counts >= 3
     if ok.sum() < 3:
         return float(np.quantile(z, q)), 0.0
-    zq = z[order][starts[ok] + np.floor(q * (counts[ok] - 1)).astype(int)]
     sm = (np.bincount(idx, weights=s, minlength=bins) / np.maximum(counts, 1))[ok]
-    b, a = np.polyfit(sm, zq, 1)
-    return float(a), float(b)
+    a = b = 0.0
+    for _ in range(rounds):
+        r = z - (a + b * s)
+        order = np.lexsort((r, idx))              # by bin, then by residual within the bin
+        rq = r[order][starts[ok] + np.floor(q * (counts[ok] - 1)).astype(int)]
+        db, da = np.polyfit(sm, rq, 1)
+        a, b = a + float(da), b + float(db)
+    return a, b
 
 
 def _robust_extent(x: np.ndarray, trim: int = 2) -> tuple[float, float]:
