@@ -27,6 +27,7 @@ class RodDetectorConfig:
     conf_split: float = 0.7         # complete extent, but an object lies across the rod
     conf_border: float = 0.4
     conf_one_end: float = 0.5       # partly hidden, centre placed from its one visible end
+    conf_short: float = 0.3         # ... and under 40 % of it visible: its direction is uncertain
     conf_no_end: float = 0.2
     conf_merged: float = 0.3
     conf_plane: float = 0.8         # factor when no depth image (table-plane fallback)
@@ -102,9 +103,10 @@ class OverheadRodDetector:
                 e, other = fit.ends[free[0]], fit.ends[1 - free[0]]
                 direction = (other - e) / max(np.linalg.norm(other - e), 1e-9)
                 position = e + direction * (length / 2.0)
-                conf = cfg.conf_one_end
+                short = fit.length < 0.4 * length
+                conf = cfg.conf_short if short else cfg.conf_one_end
                 problems.append(f'{who}: only {fit.length * 1e3:.0f} of {length * 1e3:.0f} mm visible ({why}); '
-                                f'centre placed from its visible end')
+                                f'centre placed from its visible end' + ('; direction uncertain' if short else ''))
             else:
                 conf = cfg.conf_no_end
                 problems.append(f'{who}: only {fit.length * 1e3:.0f} of {length * 1e3:.0f} mm visible '

@@ -26,7 +26,7 @@ from mde_models.world import (BOX, DRAWER, ROD, ObjectState, WorldState, quat_fr
 from .camera import CheckedFrame, Frame, check_frame, valid_depth
 from .drawer import DrawerConfig, DrawerEstimator
 from .hand import FingerRegion, InHandObservation, detect_in_hand
-from .overhead import FREE, OverheadRodDetector, RodDetectorConfig, RodObservation
+from .overhead import OverheadRodDetector, RodDetectorConfig, RodObservation
 from .rodfit import axis_quaternion
 from .segment import HsvRange, to_hsv
 
@@ -274,20 +274,18 @@ class PerceptionPipeline:
         return self._object(track, conf, False), SRC_LAST, problems
 
     def _consistent(self, track: _RodTrack, ob: RodObservation) -> bool:
-        """The visible piece lies on the last pose's axis, within its length, and each end of the
-        piece that is a real end (free) sits at an end of the rod in the last pose."""
+        """Nearly all visible points lie inside the rod's footprint in its last pose (its box
+        grown by `consistent_tol`). Tested on the points, not on the fit: a short piece cut
+        diagonally by an occluder gives a skewed axis, but its points still lie on the rod."""
+        pts = ob.fit.points
+        if pts is None or len(pts) == 0:
+            return False
         tol = self.config.consistent_tol
-        axis = quat_to_matrix(track.quaternion)[:, 0]
-        half = track.spec.size[0] / 2.0
-        for end, state in zip(ob.fit.ends, ob.ends):
-            rel = end - track.position
-            along = float(rel @ axis)
-            lateral = float(np.linalg.norm(rel - along * axis))
-            if lateral > tol or abs(along) > half + tol:
-                return False
-            if state == FREE and abs(along) < half - tol - 0.002:
-                return False
-        return True
+        r = quat_to_matrix(track.quaternion)
+        local = (pts - track.position) @ r
+        half = np.array(track.spec.size) / 2.0 + tol
+        inside = np.all(np.abs(local) <= half, axis=1)
+        return bool(inside.mean() >= 0.97)
 
     @staticmethod
     def _covered(track: _RodTrack, top: CheckedFrame) -> bool:

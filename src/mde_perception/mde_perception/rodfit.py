@@ -30,7 +30,7 @@ class RodFit:
     ends: tuple[np.ndarray, np.ndarray]   # the two measured end points on the axis (low, high)
     n_points: int
     spread: float = 0.0        # rms distance of the points from the axis line across it
-    notes: list[str] = field(default_factory=list)
+    points: np.ndarray | None = field(default=None, repr=False)   # the points fitted (outliers dropped)
 
     @property
     def quaternion(self) -> np.ndarray:
@@ -123,7 +123,7 @@ def _fit(pts: np.ndarray, height: float, width: float) -> RodFit:
 
     axis = np.array([u2[0] * cp, u2[1] * cp, sp])
     spread = float(np.sqrt(np.mean((t - t_c) ** 2)))
-    return RodFit(at(mid), axis, yaw, pitch, hi - lo, t_hi - t_lo, (at(lo), at(hi)), int(len(s)), spread)
+    return RodFit(at(mid), axis, yaw, pitch, hi - lo, t_hi - t_lo, (at(lo), at(hi)), int(len(s)), spread, pts)
 
 
 def _bins(s: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
