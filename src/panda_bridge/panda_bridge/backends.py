@@ -52,6 +52,10 @@ class ArmBackend(abc.ABC):
     def camera_model(self, camera: str) -> CameraModel:
         raise NotImplementedError(f'{type(self).__name__} has no simulated cameras')
 
+    def capture(self, camera: str) -> tuple[np.ndarray, np.ndarray, CameraModel]:
+        """rgb, depth and the camera model of one instant."""
+        raise NotImplementedError(f'{type(self).__name__} has no simulated cameras')
+
 
 class MujocoBackend(ArmBackend):
     emulated = True
@@ -82,6 +86,9 @@ class MujocoBackend(ArmBackend):
 
     def camera_model(self, camera: str) -> CameraModel:
         return self.world.camera_model(camera)
+
+    def capture(self, camera: str):
+        return self.world.capture(camera)
 
 
 # --- poses for frankapy ------------------------------------------------------------------------

@@ -255,12 +255,16 @@ class EmulatedWorld:
         cid = self._check_camera(camera)
         self._enter()
         try:
-            m, d = self.model, self.data
-            fovy = math.radians(float(m.cam_fovy[cid]))
-            pos = d.cam_xpos[cid].copy()
-            rot = d.cam_xmat[cid].reshape(3, 3) @ np.diag([1.0, -1.0, -1.0])  # MuJoCo -> OpenCV axes
+            return self._camera_model_now(camera, cid)
         finally:
             self._lock.release()
+
+    def _camera_model_now(self, camera: str, cid: int) -> CameraModel:
+        """The camera's model at the current physics state (caller holds the lock)."""
+        m, d = self.model, self.data
+        fovy = math.radians(float(m.cam_fovy[cid]))
+        pos = d.cam_xpos[cid].copy()
+        rot = d.cam_xmat[cid].reshape(3, 3) @ np.diag([1.0, -1.0, -1.0])  # MuJoCo -> OpenCV axes
         w, h = self.camera_width, self.camera_height
         f = 0.5 * h / math.tan(fovy / 2.0)
         # MuJoCo samples pixel i at i + 0.5: the OpenCV principal point is W/2 - 0.5.
@@ -280,18 +284,25 @@ class EmulatedWorld:
 
     def render(self, camera: str) -> tuple[np.ndarray, np.ndarray]:
         """(rgb uint8 HxWx3, depth float32 HxW in metres, planar) from a camera at the current state."""
+        rgb, depth, _ = self.capture(camera)
+        return rgb, depth
+
+    def capture(self, camera: str) -> tuple[np.ndarray, np.ndarray, CameraModel]:
+        """Images and the camera model of one instant: the moving hand camera's pose matches
+        the images even while a skill runs in another thread."""
         cid = self._check_camera(camera)
         r = self._renderer()
         self._enter()
         try:
             r.update_scene(self.data, camera=cid)
+            model = self._camera_model_now(camera, cid)
         finally:
             self._lock.release()
         rgb = r.render().copy()
         r.enable_depth_rendering()
         depth = r.render().astype(np.float32)
         r.disable_depth_rendering()
-        return rgb, depth
+        return rgb, depth, model
 
     # --- skills ----------------------------------------------------------------------------
     def execute(self, call: SkillCall, *, feedback: Feedback | None = None,

@@ -126,8 +126,7 @@ class PandaBridge(Node):
 
     def render_cameras(self) -> None:
         for cam, (img_pub, depth_pub, info_pub, pose_pub) in self.camera_pubs.items():
-            rgb, depth = self.backend.render(cam)
-            model = self.backend.camera_model(cam)
+            rgb, depth, model = self.backend.capture(cam)
             stamp = self.get_clock().now().to_msg()
             frame = cam + '_optical_frame'
             img = Image(height=rgb.shape[0], width=rgb.shape[1], encoding='rgb8', step=rgb.shape[1] * 3)
