@@ -107,10 +107,23 @@ def main() -> int:
     for r in rows:
         lines.append(f"| {r['skill']} | {r['model']} | {r['n']} | {r['not_applicable']} | {r['mean_d']:.4f} | "
                      f"{r['std_d']:.4f} | {r.get('median_d', float('nan')):.4f} | {r.get('max_d', float('nan')):.4f} |")
+    # The same picks split by where along the rod they grasp: the models' errors depend on it.
+    grasp_names = {0: 'centre', 1: 'near an end', 2: 'near an end', 3: 'half way out'}
+    lines += ['', 'Picks by grasp (rod_in_box and rod_in_drawer together):', '',
+              '| grasp | model | n | mean d (m) | median d (m) | max d (m) |', '|---|---|---:|---:|---:|---:|']
+    by_grasp = {}
+    for t in executed:
+        if t.skill.skill == 'pick':
+            by_grasp.setdefault(grasp_names[int(t.episode_id.rsplit('-', 1)[1])], []).append(t)
+    split_rows = []
+    for grasp in ('centre', 'half way out', 'near an end'):
+        for r in accuracy_table(by_grasp.get(grasp, []), MODEL_NAMES):
+            split_rows.append(dict(r, grasp=grasp))
+            lines.append(f"| {grasp} | {r['model']} | {r['n']} | {r['mean_d']:.4f} | {r['median_d']:.4f} | {r['max_d']:.4f} |")
     out = pathlib.Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.with_suffix('.md').write_text('\n'.join(lines) + '\n')
-    out.with_suffix('.json').write_text(json.dumps({'rows': rows, 'seeds': args.seeds, 'transitions': len(executed)},
+    out.with_suffix('.json').write_text(json.dumps({'rows': rows, 'picks_by_grasp': split_rows, 'seeds': args.seeds, 'transitions': len(executed)},
                                                    indent=1))
     print('\n'.join(lines))
     return 0

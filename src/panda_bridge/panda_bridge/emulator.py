@@ -268,7 +268,7 @@ class EmulatedWorld:
         w, h = self.camera_width, self.camera_height
         f = 0.5 * h / math.tan(fovy / 2.0)
         # MuJoCo samples pixel i at i + 0.5: the OpenCV principal point is W/2 - 0.5.
-        return CameraModel(camera, w, h, f, f, w / 2.0 - 0.5, h / 2.0 - 0.5, pos, rot)
+        return CameraModel(w, h, f, f, w / 2.0 - 0.5, h / 2.0 - 0.5, pos, rot, name=camera)
 
     def _renderer(self) -> mujoco.Renderer:
         loc = self._local

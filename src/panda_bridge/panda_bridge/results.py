@@ -3,8 +3,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-
+from mde_models.camera import CameraModel  # noqa: F401  (re-exported: the backends' camera type)
 from mde_models.world import WorldState
 
 
@@ -15,17 +14,3 @@ class SkillResult:
     final_state: WorldState
     duration_s: float       # emulation: simulated seconds; hardware: wall seconds
     canceled: bool = False
-
-
-@dataclass
-class CameraModel:
-    """Pinhole model (OpenCV axes: x right, y down, z forward); rotation maps camera to world."""
-    name: str
-    width: int
-    height: int
-    fx: float
-    fy: float
-    cx: float
-    cy: float
-    position: np.ndarray
-    rotation: np.ndarray
