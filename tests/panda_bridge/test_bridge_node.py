@@ -67,6 +67,8 @@ def test_centre_pick_through_the_action_with_feedback_and_steady_state_rate(brid
     # the true state kept coming while the skill ran: at least 10 per second of wall time
     gaps = np.diff(stamps)
     assert len(stamps) > 5 and np.max(gaps) < 0.2, f'largest gap between true states {np.max(gaps):.3f} s'
+    rate = (len(stamps) - 1) / (stamps[-1] - stamps[0])
+    assert rate >= 10.0, f'true_state came at {rate:.1f} per second during the skill'
 
 
 @pytest.mark.parametrize('call, message', [

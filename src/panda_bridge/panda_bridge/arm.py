@@ -1,7 +1,7 @@
 """The Franka Panda as MJCF fragments for scene_mjcf.build_scene_xml.
 
 Built from the gymnasium-robotics kitchen Panda (Apache-2.0 meshes and kinematic chain), with
-these changes, each for a reason seen on this machine (see /work/shared/NOTES.md):
+these changes, each for a reason seen on this machine (see the project notes on MuJoCo):
 - names: joints `panda_joint1..7`, `panda_finger_joint1..2` (the real Panda's), bodies
   `panda_link0..7`, `panda_hand`, `panda_leftfinger`, `panda_rightfinger`;
 - gravity compensation on every arm body (the kitchen model sags about 28 mm without it);
