@@ -27,6 +27,14 @@ def graph():
     with Launcher(StackSpec('perception', NODES, 120.0), out=print):
         client = BridgeClient(node_name='perception_test_client')
         try:
+            # warm up: the first frames only reach perception once discovery has matched the
+            # camera topics; the timing claims below are about a running graph
+            truth = client.reset('rod_in_box', 1)
+            deadline = time.monotonic() + 20.0
+            while time.monotonic() < deadline:
+                seen = client.latest_state('/perception/world_state', timeout=1.0)
+                if seen is not None and np.linalg.norm(seen.object('rod_0').position - truth.object('rod_0').position) < 0.004:
+                    break
             yield client
         finally:
             client.close()
@@ -37,7 +45,7 @@ def test_perceived_state_after_reset_matches_the_true_state(graph):
         t_reset = graph.now()
         truth = graph.reset('rod_in_box', seed)
         t0 = time.monotonic()
-        seen = graph.latest_state('/perception/world_state', timeout=5.0, newer_than=t_reset + 0.05)
+        seen = graph.latest_state('/perception/world_state', timeout=5.0, newer_than=t_reset)
         assert seen is not None, 'no world state after the reset'
         # the state must come from frames rendered after the reset: poll until it matches or 1 s
         while time.monotonic() - t0 < 3.0:
@@ -46,7 +54,7 @@ def test_perceived_state_after_reset_matches_the_true_state(graph):
                 break
             seen = graph.latest_state('/perception/world_state', timeout=1.0, newer_than=seen.stamp) or seen
         assert max(errors) < 0.004, f'seed {seed}: perceived rods off by {errors} m'
-        assert time.monotonic() - t0 < 1.5, 'the fresh state came later than a second after the reset'
+        assert time.monotonic() - t0 < 1.0, 'the fresh state came later than a second after the reset'
         assert {o.name for o in seen.objects} >= {'rod_0', 'rod_1', 'box'}
 
 

@@ -134,3 +134,4 @@ def test_cameras_publish_images_and_info_after_a_reset(bridge, ros_node):
     assert img.encoding == 'rgb8' and img.width > 0 and len(img.data) == img.width * img.height * 3
     info = got['overhead_camera_info']
     assert info.k[0] > 0 and info.width == img.width
+

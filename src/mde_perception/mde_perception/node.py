@@ -10,6 +10,7 @@ change, onto `/perception/problems`, and into the objects' confidence. Nothing s
 """
 from __future__ import annotations
 
+import bisect
 import threading
 
 import numpy as np
@@ -83,7 +84,9 @@ class PerceptionNode(Node):
         self.lock = threading.Lock()
         self.assemblers = {cam: _FrameAssembler() for cam in CAMERAS}
         self.latest_hand: Frame | None = None
-        self.robot = None
+        self.robot = None                      # the latest robot state
+        self.robot_stamps: list[float] = []    # sorted; robot_states in the same order
+        self.robot_states: list = []
         self.last_msg = None
         self.last_problems: tuple[str, ...] = ()
         group = MutuallyExclusiveCallbackGroup()
@@ -104,6 +107,17 @@ class PerceptionNode(Node):
 
     def on_robot(self, msg) -> None:
         self.robot = ros_convert.state_from_msg(msg)
+        # messages of two publishers may arrive out of stamp order: keep the history sorted
+        i = bisect.bisect_right(self.robot_stamps, self.robot.stamp)
+        self.robot_stamps.insert(i, self.robot.stamp)
+        self.robot_states.insert(i, self.robot)
+        del self.robot_stamps[:-200], self.robot_states[:-200]
+
+    def robot_at(self, stamp: float):
+        """The robot state taken with a frame: the one with the frame's stamp (the emulated
+        bridge publishes both together), else the latest one not after it."""
+        i = bisect.bisect_right(self.robot_stamps, stamp + 1e-6)
+        return self.robot_states[i - 1] if i > 0 else self.robot
 
     def on_part(self, cam: str, kind: str, msg) -> None:
         frame = self.assemblers[cam].add(kind, msg)
@@ -115,7 +129,7 @@ class PerceptionNode(Node):
         self.perceive(frame)
 
     def perceive(self, overhead: Frame) -> None:
-        robot = self.robot
+        robot = self.robot_at(overhead.stamp)
         if robot is None:
             self.report(('no robot state yet on /panda_bridge/robot_state; the gripper is assumed open at the origin',))
             ee_p, ee_q, width = np.zeros(3), np.array([1.0, 0, 0, 0]), 0.08

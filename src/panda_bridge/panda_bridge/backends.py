@@ -52,8 +52,8 @@ class ArmBackend(abc.ABC):
     def camera_model(self, camera: str) -> CameraModel:
         raise NotImplementedError(f'{type(self).__name__} has no simulated cameras')
 
-    def capture(self, camera: str) -> tuple[np.ndarray, np.ndarray, CameraModel]:
-        """rgb, depth and the camera model of one instant."""
+    def capture(self, cameras) -> tuple[WorldState, dict[str, tuple[np.ndarray, np.ndarray, CameraModel]]]:
+        """The state and each camera's (rgb, depth, camera model), all of one instant."""
         raise NotImplementedError(f'{type(self).__name__} has no simulated cameras')
 
 
@@ -87,8 +87,8 @@ class MujocoBackend(ArmBackend):
     def camera_model(self, camera: str) -> CameraModel:
         return self.world.camera_model(camera)
 
-    def capture(self, camera: str):
-        return self.world.capture(camera)
+    def capture(self, cameras):
+        return self.world.capture(cameras)
 
 
 # --- poses for frankapy ------------------------------------------------------------------------

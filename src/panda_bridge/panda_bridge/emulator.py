@@ -15,7 +15,7 @@ import importlib.resources
 import math
 import threading
 import time
-from typing import Callable
+from typing import Callable, Sequence
 
 import mujoco
 import numpy as np
@@ -270,39 +270,49 @@ class EmulatedWorld:
         # MuJoCo samples pixel i at i + 0.5: the OpenCV principal point is W/2 - 0.5.
         return CameraModel(w, h, f, f, w / 2.0 - 0.5, h / 2.0 - 0.5, pos, rot, name=camera)
 
-    def _renderer(self) -> mujoco.Renderer:
+    def _renderer(self, camera: str) -> mujoco.Renderer:
+        """This thread's renderer for a camera (GL contexts are thread-bound; one renderer per
+        camera so that several cameras can be posed at one instant and drawn afterwards)."""
         loc = self._local
         if getattr(loc, 'generation', None) != self._scene.generation:
-            old = getattr(loc, 'renderer', None)
-            if old is not None:
+            for old in getattr(loc, 'renderers', {}).values():
                 old.close()
+            loc.renderers, loc.generation = {}, self._scene.generation
+        r = loc.renderers.get(camera)
+        if r is None:
             r = mujoco.Renderer(self.model, self.camera_height, self.camera_width)
             r.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
             r.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
-            loc.renderer, loc.generation = r, self._scene.generation
-        return loc.renderer
+            loc.renderers[camera] = r
+        return r
 
     def render(self, camera: str) -> tuple[np.ndarray, np.ndarray]:
         """(rgb uint8 HxWx3, depth float32 HxW in metres, planar) from a camera at the current state."""
-        rgb, depth, _ = self.capture(camera)
+        _, frames = self.capture([camera])
+        rgb, depth, _ = frames[camera]
         return rgb, depth
 
-    def capture(self, camera: str) -> tuple[np.ndarray, np.ndarray, CameraModel]:
-        """Images and the camera model of one instant: the moving hand camera's pose matches
-        the images even while a skill runs in another thread."""
-        cid = self._check_camera(camera)
-        r = self._renderer()
+    def capture(self, cameras: Sequence[str] = CAMERAS) -> tuple[WorldState, dict[str, tuple[np.ndarray, np.ndarray, CameraModel]]]:
+        """The true state and each camera's images and model, all of one instant: the moving hand
+        camera's pose, the robot state and the images agree even while a skill runs."""
+        ids = {cam: self._check_camera(cam) for cam in cameras}
+        renderers = {cam: self._renderer(cam) for cam in cameras}
         self._enter()
         try:
-            r.update_scene(self.data, camera=cid)
-            model = self._camera_model_now(camera, cid)
+            for cam, cid in ids.items():
+                renderers[cam].update_scene(self.data, camera=cid)
+            models = {cam: self._camera_model_now(cam, cid) for cam, cid in ids.items()}
+            state = self._true_state_locked()
         finally:
             self._lock.release()
-        rgb = r.render().copy()
-        r.enable_depth_rendering()
-        depth = r.render().astype(np.float32)
-        r.disable_depth_rendering()
-        return rgb, depth, model
+        frames = {}
+        for cam, r in renderers.items():
+            rgb = r.render().copy()
+            r.enable_depth_rendering()
+            depth = r.render().astype(np.float32)
+            r.disable_depth_rendering()
+            frames[cam] = (rgb, depth, models[cam])
+        return state, frames
 
     # --- skills ----------------------------------------------------------------------------
     def execute(self, call: SkillCall, *, feedback: Feedback | None = None,

@@ -54,8 +54,11 @@ class PandaBridge(Node):
         self.get_logger().info(f'backend {self.backend_name}, task {self.task}')
         if self.backend_name not in BACKENDS:
             raise SystemExit(f'panda_bridge: unknown backend {self.backend_name!r}; expected one of {", ".join(BACKENDS)}')
-        self.backend = make_backend(self.backend_name, task=self.task,
-                                    **(emulation if self.backend_name == 'mujoco' else {}))
+        try:
+            self.backend = make_backend(self.backend_name, task=self.task,
+                                        **(emulation if self.backend_name == 'mujoco' else {}))
+        except RuntimeError as exc:  # e.g. frankapy missing: say so in one line, not a traceback
+            raise SystemExit(f'panda_bridge: cannot start the {self.backend_name} backend: {exc}') from None
         self.emulated = self.backend.emulated
 
         self._busy = threading.Lock()          # one skill or reset at a time
@@ -82,8 +85,12 @@ class PandaBridge(Node):
             self._closing = threading.Event()
             self._camera_thread = threading.Thread(target=self._camera_loop, daemon=True, name='cameras')
 
+        self.perceived = None   # on the real arm: the world as perception last saw it
         if self.emulated:
             self.create_service(ResetScene, '~/reset_scene', self.reset_scene, callback_group=events)
+        else:
+            self.create_subscription(ros_convert.WorldStateMsg, '/perception/world_state',
+                                     lambda m: setattr(self, 'perceived', m), 2, callback_group=timers)
         self.action = ActionServer(self, ExecuteSkill, '~/execute_skill', self.execute_skill,
                                    goal_callback=lambda _g: GoalResponse.ACCEPT,
                                    cancel_callback=lambda _g: CancelResponse.ACCEPT, callback_group=events)
@@ -125,9 +132,14 @@ class PandaBridge(Node):
                 time.sleep(1.0)
 
     def render_cameras(self) -> None:
+        """Both cameras and the robot state of one instant, published with one time stamp, so
+        perception can pair each frame with where the gripper was when it was taken."""
+        state, frames = self.backend.capture(list(self.camera_pubs))
+        stamp = self.get_clock().now().to_msg()
+        robot = WorldState(state.ee_position, state.ee_quaternion, state.gripper_width, [])
+        self.robot_state_pub.publish(ros_convert.state_to_msg(robot, stamp=stamp))
         for cam, (img_pub, depth_pub, info_pub, pose_pub) in self.camera_pubs.items():
-            rgb, depth, model = self.backend.capture(cam)
-            stamp = self.get_clock().now().to_msg()
+            rgb, depth, model = frames[cam]
             frame = cam + '_optical_frame'
             img = Image(height=rgb.shape[0], width=rgb.shape[1], encoding='rgb8', step=rgb.shape[1] * 3)
             img.data = np.ascontiguousarray(rgb).tobytes()
@@ -140,9 +152,9 @@ class PandaBridge(Node):
             info.d = [0.0] * 5
             pose = PoseStamped()
             pose.pose = ros_convert.pose_to_msg(model.position, quat_from_matrix(model.rotation))
-            for m in (img, d, info, pose):
+            for m in (img, d, info):
                 m.header.stamp, m.header.frame_id = stamp, frame
-            pose.header.frame_id = 'world'
+            pose.header.stamp, pose.header.frame_id = stamp, 'world'
             pose_pub.publish(pose)
             info_pub.publish(info)
             depth_pub.publish(d)
@@ -193,7 +205,9 @@ class PandaBridge(Node):
             def feedback(phase: str, progress: float) -> None:
                 handle.publish_feedback(ExecuteSkill.Feedback(phase=phase, progress=float(progress)))
 
-            out = self.backend.execute(call, feedback=feedback, should_cancel=lambda: handle.is_cancel_requested)
+            perceived = ros_convert.state_from_msg(self.perceived) if self.perceived is not None else None
+            out = self.backend.execute(call, feedback=feedback, should_cancel=lambda: handle.is_cancel_requested,
+                                       state=perceived)
         except Exception as exc:
             self.get_logger().error(traceback.format_exc())
             out = None
