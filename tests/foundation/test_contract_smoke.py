@@ -6,20 +6,13 @@ import time
 import pytest
 
 from mdecli.launcher import NodeSpec
+from panda_bridge.client import result_of as wait
 
 pytestmark = pytest.mark.graph
 
 PEER = NodeSpec(name='contract_peer', command=['python', 'tests/nodes/contract_peer.py'], namespace='contract',
                 services=['/contract/predict', '/contract/estimate', '/contract/reset'],
                 actions=['/contract/execute', '/contract/plan'])
-
-
-def wait(future, timeout=10.0):
-    deadline = time.monotonic() + timeout
-    while not future.done():
-        assert time.monotonic() < deadline, 'no answer in time'
-        time.sleep(0.01)
-    return future.result()
 
 
 @pytest.fixture

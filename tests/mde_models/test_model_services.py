@@ -1,23 +1,15 @@
 """The model service nodes, started as separate processes: batched predictions cross DDS, bad
 requests get success false or applicable false with a message, and the node keeps serving."""
 import math
-import time
 
 import pytest
 
 from mdecli.launcher import NodeSpec
+from panda_bridge.client import result_of as wait
 
 pytestmark = pytest.mark.graph
 
 MODELS = ['analytical_pick_place', 'analytical_drawer']
-
-
-def wait(future, timeout=30.0):
-    deadline = time.monotonic() + timeout
-    while not future.done():
-        assert time.monotonic() < deadline, 'no answer in time'
-        time.sleep(0.005)
-    return future.result()
 
 
 @pytest.fixture

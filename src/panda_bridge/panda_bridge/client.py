@@ -52,6 +52,13 @@ def wait_future(future, timeout: float):
     return future.result()
 
 
+def result_of(future, timeout: float = 30.0):
+    """The future's result, or TimeoutError when it has none in time."""
+    if not future.done() and wait_future(future, timeout) is None and not future.done():
+        raise TimeoutError(f'no answer in {timeout:.0f} s')
+    return future.result()
+
+
 class BridgeClient:
     def __init__(self, *, namespace: str = '/panda_bridge', node_name: str = 'bridge_client', wait_s: float = 30.0):
         self.context = Context()
