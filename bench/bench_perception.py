@@ -124,6 +124,12 @@ def stats(values) -> dict:
                 max=float(v.max()))
 
 
+
+def _num(v: float) -> str:
+    """Three decimals, or three significant digits for values that would print as 0.000."""
+    return f'{v:.3f}' if v == 0 or abs(v) >= 0.0005 else f'{v:.2e}'
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--box', type=int, default=100, help='rod_in_box seeds')
@@ -183,7 +189,7 @@ def plot(pos, yaw, path: pathlib.Path) -> None:
 
 def report(s: dict, held: list[dict]) -> str:
     def row(name, st, unit):
-        return f'| {name} | {st["n"]} | {st["mean"]:.3f} | {st["median"]:.3f} | {st["p95"]:.3f} | {st["max"]:.3f} | {unit} |'
+        return (f"| {name} | {st['n']} | " + " | ".join(_num(st[k]) for k in ("mean", "median", "p95", "max")) + f" | {unit} |")
     lines = [
         '# Perception benchmark', '',
         f'`bench/bench_perception.py`: {s["layouts"]["rod_in_box"]} `rod_in_box` and {s["layouts"]["rod_in_drawer"]} '
