@@ -4,7 +4,6 @@ import pathlib
 import re
 import signal
 import subprocess
-import sys
 import time
 
 import pytest
@@ -153,4 +152,3 @@ def test_second_setup_is_fast():
     assert r.returncode == 0, r.stderr
     assert 'ready' in r.stdout
     assert time.monotonic() - t0 < 15.0
-    assert sys.executable  # the suite itself runs inside the venv
