@@ -165,7 +165,7 @@ def test_franka_backend_without_frankapy_says_so():
     except ImportError:
         pass
     with pytest.raises(RuntimeError, match='frankapy'):
-        make_backend('franka', task='rod_in_box')
+        make_backend('franka_interface', task='rod_in_box')
     with pytest.raises(ValueError, match='unknown arm backend'):
         make_backend('ur5')
 

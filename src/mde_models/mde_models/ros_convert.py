@@ -88,12 +88,15 @@ def transition_to_msg(t: Transition, *, stamp=None) -> TransitionMsg:
     m.next_state = state_to_msg(t.next_state)
     m.model = t.model
     if t.predicted_next_state is not None:
-        m.predicted_next_state = state_to_msg(t.predicted_next_state)
+        m.predicted_next_state = state_to_msg(t.predicted_next_state, stamp=stamp)
     m.skill_succeeded = bool(t.skill_succeeded)
     return m
 
 
 def transition_from_msg(m: TransitionMsg) -> Transition:
+    p = m.predicted_next_state
+    # an unset prediction (no objects, no stamp) comes back as None, as it went in
+    predicted = None if not p.objects and p.header.stamp.sec == 0 and p.header.stamp.nanosec == 0 else state_from_msg(p)
     return Transition(state_from_msg(m.state), skill_from_msg(m.skill), state_from_msg(m.next_state),
-                      model=m.model, predicted_next_state=state_from_msg(m.predicted_next_state),
+                      model=m.model, predicted_next_state=predicted,
                       skill_succeeded=m.skill_succeeded, task=m.task, episode_id=m.episode_id, step=m.step)

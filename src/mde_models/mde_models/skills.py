@@ -44,6 +44,18 @@ SKILLS: dict[str, SkillSpec] = {
 
 def validate(call: SkillCall, state: WorldState, task: Task) -> None:
     """Raise SkillError if the call is malformed for this state and task."""
+    spec = validate_params(call, task)
+    target = state.get(call.target)
+    if target is None:
+        raise SkillError(f'unknown target {call.target!r} for {call.skill}: the world has {state.names()}')
+    if target.kind not in spec.target_kinds:
+        raise SkillError(f'{call.skill} cannot act on {call.target!r} (a {target.kind}); '
+                         f'it takes a {" or ".join(spec.target_kinds)}')
+
+
+def validate_params(call: SkillCall, task: Task) -> SkillSpec:
+    """What can be checked without a world state: the skill, its parameter count, finite values,
+    the workspace. Returns the skill's spec; raises SkillError naming the problem."""
     spec = SKILLS.get(call.skill)
     if spec is None:
         raise SkillError(f'unknown skill {call.skill!r}: expected one of {", ".join(SKILLS)}')
@@ -52,16 +64,11 @@ def validate(call: SkillCall, state: WorldState, task: Task) -> None:
     if not np.all(np.isfinite(call.params)):
         bad = [spec.params[i] for i, v in enumerate(call.params) if not math.isfinite(v)]
         raise SkillError(f'{call.skill} params hold NaN or infinite values: {", ".join(bad)}')
-    target = state.get(call.target)
-    if target is None:
-        raise SkillError(f'unknown target {call.target!r} for {call.skill}: the world has {state.names()}')
-    if target.kind not in spec.target_kinds:
-        raise SkillError(f'{call.skill} cannot act on {call.target!r} (a {target.kind}); '
-                         f'it takes a {" or ".join(spec.target_kinds)}')
     for xyz in _param_points(call):
         problem = task.in_workspace(xyz)
         if problem:
             raise SkillError(f'{call.skill}: {problem}')
+    return spec
 
 
 def _param_points(call: SkillCall) -> list[np.ndarray]:

@@ -67,6 +67,18 @@ def quat_multiply(a: Sequence[float], b: Sequence[float]) -> np.ndarray:
     ])
 
 
+def relative_pose(frame_pos: np.ndarray, frame_quat: np.ndarray, pos: np.ndarray, quat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Pose (pos, quat) expressed in the frame (frame_pos, frame_quat)."""
+    r = quat_to_matrix(frame_quat)
+    inv = np.array([frame_quat[0], -frame_quat[1], -frame_quat[2], -frame_quat[3]]) / np.dot(frame_quat, frame_quat)
+    return r.T @ (pos - frame_pos), quat_multiply(inv, quat)
+
+def compose_pose(frame_pos: np.ndarray, frame_quat: np.ndarray, rel_pos: np.ndarray, rel_quat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """World pose of a pose given relative to the frame."""
+    q = quat_multiply(frame_quat, rel_quat)
+    return frame_pos + quat_to_matrix(frame_quat) @ rel_pos, q / np.linalg.norm(q)
+
+
 def yaw_of(q: Sequence[float]) -> float:
     """Heading of the body's x axis projected onto the table plane."""
     r = quat_to_matrix(q)

@@ -11,7 +11,7 @@ change, onto `/perception/problems`, and into the objects' confidence. Nothing s
 from __future__ import annotations
 
 import bisect
-import threading
+import time
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped
@@ -19,6 +19,7 @@ from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, Image
+from builtin_interfaces.msg import Time
 from std_msgs.msg import String
 
 from mde_models import ros_convert
@@ -59,20 +60,23 @@ class _FrameAssembler:
     def __init__(self) -> None:
         self.parts: dict[tuple[int, int], dict] = {}
         self.info: CameraInfo | None = None
+        self.has_depth = False   # a camera without depth completes frames from image and pose
 
     def add(self, kind: str, msg) -> Frame | None:
         key = (msg.header.stamp.sec, msg.header.stamp.nanosec)
         entry = self.parts.setdefault(key, {})
         entry[kind] = msg
+        self.has_depth = self.has_depth or kind == 'depth'
         if len(self.parts) > 8:  # drop stale partial frames
             for k in sorted(self.parts)[:-8]:
                 del self.parts[k]
-        if not {'image', 'depth', 'pose'} <= set(entry):
+        needed = {'image', 'depth', 'pose'} if self.has_depth else {'image', 'pose'}
+        if not needed <= set(entry):
             return None
         del self.parts[key]
         stamp = key[0] + 1e-9 * key[1]
-        return Frame(image_to_array(entry['image']), image_to_array(entry['depth']),
-                     camera_model(self.info, entry['pose']), stamp)
+        depth = image_to_array(entry['depth']) if 'depth' in entry else None
+        return Frame(image_to_array(entry['image']), depth, camera_model(self.info, entry['pose']), stamp)
 
 
 class PerceptionNode(Node):
@@ -81,9 +85,9 @@ class PerceptionNode(Node):
         self.task = self.declare_parameter('task', 'rod_in_box').value
         rate = float(self.declare_parameter('rate_hz', 2.0).value)
         self.pipeline = PerceptionPipeline(self.task)
-        self.lock = threading.Lock()
         self.assemblers = {cam: _FrameAssembler() for cam in CAMERAS}
         self.latest_hand: Frame | None = None
+        self.pending: tuple[Frame, float] | None = None   # overhead frame waiting for its hand frame
         self.robot = None                      # the latest robot state
         self.robot_stamps: list[float] = []    # sorted; robot_states in the same order
         self.robot_states: list = []
@@ -100,6 +104,7 @@ class PerceptionNode(Node):
         self.pub = self.create_publisher(ros_convert.WorldStateMsg, '/perception/world_state', 10)
         self.problems_pub = self.create_publisher(String, '/perception/problems', 10)
         self.create_timer(1.0 / max(rate, 0.1), self.republish, callback_group=group)
+        self.create_timer(0.05, self.flush_pending, callback_group=group)
         self.get_logger().info(f'perception for {self.task}: waiting for camera frames')
 
     def on_info(self, cam: str, msg: CameraInfo) -> None:
@@ -115,7 +120,7 @@ class PerceptionNode(Node):
 
     def robot_at(self, stamp: float):
         """The robot state taken with a frame: the one with the frame's stamp (the emulated
-        bridge publishes both together), else the latest one not after it."""
+        bridge publishes both together), else the latest one not after it, else the latest."""
         i = bisect.bisect_right(self.robot_stamps, stamp + 1e-6)
         return self.robot_states[i - 1] if i > 0 else self.robot
 
@@ -125,23 +130,39 @@ class PerceptionNode(Node):
             return
         if cam == 'hand_camera':
             self.latest_hand = frame
+            if self.pending is not None and abs(self.pending[0].stamp - frame.stamp) < 1e-6:
+                overhead, _ = self.pending
+                self.pending = None
+                self.perceive(overhead, frame)
             return
-        self.perceive(frame)
+        if self.latest_hand is not None and abs(self.latest_hand.stamp - frame.stamp) < 1e-6:
+            self.perceive(frame, self.latest_hand)
+        else:
+            # both cameras are captured together; wait briefly for this frame's in-hand view
+            if self.pending is not None:
+                self.perceive(self.pending[0], None)
+            self.pending = (frame, time.monotonic())
 
-    def perceive(self, overhead: Frame) -> None:
+    def flush_pending(self) -> None:
+        """An overhead frame whose in-hand view has not come within 0.2 s goes on without it
+        (a stale in-hand view would misplace a held rod)."""
+        if self.pending is not None and time.monotonic() - self.pending[1] > 0.2:
+            overhead, _ = self.pending
+            self.pending = None
+            self.perceive(overhead, None)
+
+    def perceive(self, overhead: Frame, hand: Frame | None) -> None:
         robot = self.robot_at(overhead.stamp)
         if robot is None:
             self.report(('no robot state yet on /panda_bridge/robot_state; the gripper is assumed open at the origin',))
             ee_p, ee_q, width = np.zeros(3), np.array([1.0, 0, 0, 0]), 0.08
         else:
             ee_p, ee_q, width = robot.ee_position, robot.ee_quaternion, robot.gripper_width
-        hand = self.latest_hand
-        if hand is not None and abs(hand.stamp - overhead.stamp) > 0.5:
-            hand = None   # a stale in-hand view would misplace a held rod
         result = self.pipeline.update(overhead, hand, ee_p, ee_q, width, stamp=overhead.stamp)
-        msg = ros_convert.state_to_msg(result.state, stamp=self.get_clock().now().to_msg())
-        with self.lock:
-            self.last_msg = msg
+        # stamped with the frame's time: when the world looked like this
+        sec = int(overhead.stamp)
+        msg = ros_convert.state_to_msg(result.state, stamp=Time(sec=sec, nanosec=int(round((overhead.stamp - sec) * 1e9))))
+        self.last_msg = msg
         self.pub.publish(msg)
         self.report(tuple(result.problems))
 
@@ -157,15 +178,9 @@ class PerceptionNode(Node):
             self.problems_pub.publish(String(data='; '.join(problems)))
 
     def republish(self) -> None:
-        with self.lock:
-            msg = self.last_msg
-        if msg is None:
-            return
-        if self.robot is not None:  # keep the robot's part current between frames
-            msg.ee_pose = ros_convert.pose_to_msg(self.robot.ee_position, self.robot.ee_quaternion)
-            msg.gripper_width = float(self.robot.gripper_width)
-        msg.header.stamp = self.get_clock().now().to_msg()
-        self.pub.publish(msg)
+        """The last perceived state again, unchanged (its stamp says when it was seen)."""
+        if self.last_msg is not None:
+            self.pub.publish(self.last_msg)
 
 
 def main() -> int:

@@ -20,8 +20,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mde_models.tasks import RodSpec, Task, load_task
-from mde_models.world import (BOX, DRAWER, ROD, ObjectState, WorldState, quat_from_yaw, quat_multiply,
-                              quat_to_matrix)
+from mde_models.world import (BOX, DRAWER, ROD, ObjectState, WorldState, compose_pose, quat_from_yaw,
+                              quat_to_matrix, relative_pose)
 
 from .camera import CheckedFrame, Frame, check_frame, valid_depth
 from .drawer import DrawerConfig, DrawerEstimator
@@ -69,18 +69,6 @@ class _RodTrack:
     full: bool = False           # the pose comes from a complete overhead view of the rod at rest
     held: bool = False
     rel: tuple[np.ndarray, np.ndarray] | None = None   # pose in the grasp frame while held
-
-
-def _to_grasp(ee_p, ee_q, p, q) -> tuple[np.ndarray, np.ndarray]:
-    r = quat_to_matrix(ee_q)
-    inv = np.array([ee_q[0], -ee_q[1], -ee_q[2], -ee_q[3]]) / np.dot(ee_q, ee_q)
-    return r.T @ (p - ee_p), quat_multiply(inv, q)
-
-
-def _from_grasp(ee_p, ee_q, rel) -> tuple[np.ndarray, np.ndarray]:
-    p_rel, q_rel = rel
-    q = quat_multiply(ee_q, q_rel)
-    return ee_p + quat_to_matrix(ee_q) @ p_rel, q / np.linalg.norm(q)
 
 
 class PerceptionPipeline:
@@ -231,7 +219,7 @@ class PerceptionPipeline:
             # Seen whole from above: trust it (held or not), and refresh the grasp-frame pose.
             track.position, track.quaternion, track.seen, track.full = ob.position, ob.quaternion, True, not held
             if held:
-                track.rel = _to_grasp(ee_p, ee_q, ob.position, ob.quaternion)
+                track.rel = relative_pose(ee_p, ee_q, ob.position, ob.quaternion)
             problems += ob.problems
             return self._object(track, ob.confidence, held), SRC_OVERHEAD, problems
 
@@ -239,8 +227,8 @@ class PerceptionPipeline:
             if track.rel is None:
                 # Just closed on it: it has not moved since it was last seen, so its grasp-frame
                 # pose is its last world pose seen from the gripper's current pose.
-                track.rel = _to_grasp(ee_p, ee_q, track.position, track.quaternion)
-            track.position, track.quaternion = _from_grasp(ee_p, ee_q, track.rel)
+                track.rel = relative_pose(ee_p, ee_q, track.position, track.quaternion)
+            track.position, track.quaternion = compose_pose(ee_p, ee_q, *track.rel)
             track.full = False
             if ih is not None and ih.fit is not None:
                 self._refine_from_hand(track, ih, ee_p, ee_q)
@@ -314,7 +302,7 @@ class PerceptionPipeline:
         along = float((track.position - fit.position) @ axis)
         track.position = fit.position + along * axis
         track.quaternion = axis_quaternion(axis)
-        track.rel = _to_grasp(ee_p, ee_q, track.position, track.quaternion)
+        track.rel = relative_pose(ee_p, ee_q, track.position, track.quaternion)
 
     def _object(self, track: _RodTrack, confidence: float, held: bool) -> ObjectState:
         return ObjectState(track.spec.name, ROD, track.position.copy(), track.quaternion.copy(), track.spec.size,

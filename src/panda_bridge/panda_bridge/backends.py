@@ -56,6 +56,9 @@ class ArmBackend(abc.ABC):
         """The state and each camera's (rgb, depth, camera model), all of one instant."""
         raise NotImplementedError(f'{type(self).__name__} has no simulated cameras')
 
+    def close_renderers(self) -> None:
+        """Release the calling thread's rendering resources (emulation only)."""
+
 
 class MujocoBackend(ArmBackend):
     emulated = True
@@ -72,8 +75,8 @@ class MujocoBackend(ArmBackend):
     def state(self) -> WorldState:
         return self.world.true_state()
 
-    def true_state(self) -> WorldState:
-        return self.world.true_state()
+    def close_renderers(self) -> None:
+        self.world.close_renderers()
 
     def joint_state(self):
         return self.world.joint_state()
@@ -179,7 +182,7 @@ class FrankaInterfaceBackend(ArmBackend):
                 if not ok:
                     return SkillResult(False, f'precondition of {call.skill} does not hold: {why}', own, 0.0)
             else:
-                _validate_without_objects(call, self.task)
+                skill_defs.validate_params(call, self.task)
         except (skill_defs.SkillError, ValueError, TypeError) as exc:
             return SkillResult(False, str(exc), own, 0.0)
         steps = self._plan(call, state, own)
@@ -272,28 +275,10 @@ class _Canceled(Exception):
         self.phase = phase
 
 
-def _validate_without_objects(call: SkillCall, task: Task) -> None:
-    """What can be checked without a perceived world: skill, parameter count, finite values,
-    workspace (skills.validate does the rest when a state is given)."""
-    spec = skill_defs.SKILLS.get(call.skill)
-    if spec is None:
-        raise skill_defs.SkillError(f'unknown skill {call.skill!r}: expected one of {", ".join(skill_defs.SKILLS)}')
-    if len(call.params) != len(spec.params):
-        raise skill_defs.SkillError(f'{call.skill} takes {len(spec.params)} params {list(spec.params)}, got {len(call.params)}')
-    if not np.all(np.isfinite(call.params)):
-        raise skill_defs.SkillError(f'{call.skill} params hold NaN or infinite values')
-    pts = [call.params[:3]] if call.skill != 'open_drawer' else \
-        [call.params[:3], np.array([call.params[0], call.params[4], call.params[2]])]
-    for xyz in pts:
-        problem = task.in_workspace(np.asarray(xyz))
-        if problem:
-            raise skill_defs.SkillError(f'{call.skill}: {problem}')
-
-
 def make_backend(kind: str, **kwargs) -> ArmBackend:
     """'mujoco' (the default emulation) or 'franka_interface' (a real Panda via frankapy)."""
-    if kind in ('mujoco', 'emulated', ''):
+    if kind == 'mujoco':
         return MujocoBackend(**kwargs)
-    if kind in ('franka_interface', 'franka', 'frankapy', 'real'):
+    if kind == 'franka_interface':
         return FrankaInterfaceBackend(**kwargs)
     raise ValueError(f'unknown arm backend {kind!r}: expected mujoco or franka_interface')

@@ -98,6 +98,7 @@ class EmulatedWorld:
         self._lock = threading.Lock()          # guards the MjData
         self._exec_lock = threading.Lock()     # one skill (or reset) at a time
         self._readers_waiting = 0
+        self._count_lock = threading.Lock()
         self._local = threading.local()        # per-thread renderers (GL contexts are thread-bound)
         self._scenes: dict[str, _Scene] = {}
         self._generation = 0
@@ -176,9 +177,18 @@ class EmulatedWorld:
             self._exec_lock.release()
 
     def _enter(self) -> None:
-        self._readers_waiting += 1
+        # Python locks are not fair: the count lets the control loop yield to a waiting reader
+        with self._count_lock:
+            self._readers_waiting += 1
         self._lock.acquire()
-        self._readers_waiting -= 1
+        with self._count_lock:
+            self._readers_waiting -= 1
+
+    def close_renderers(self) -> None:
+        """Release this thread's renderers (their GL contexts)."""
+        for r in getattr(self._local, 'renderers', {}).values():
+            r.close()
+        self._local.renderers = {}
 
     def true_state(self) -> WorldState:
         self._enter()
@@ -295,10 +305,11 @@ class EmulatedWorld:
     def capture(self, cameras: Sequence[str] = CAMERAS) -> tuple[WorldState, dict[str, tuple[np.ndarray, np.ndarray, CameraModel]]]:
         """The true state and each camera's images and model, all of one instant: the moving hand
         camera's pose, the robot state and the images agree even while a skill runs."""
-        ids = {cam: self._check_camera(cam) for cam in cameras}
-        renderers = {cam: self._renderer(cam) for cam in cameras}
         self._enter()
         try:
+            # under the lock: a reset may swap the scene (and its model) at any other moment
+            ids = {cam: self._check_camera(cam) for cam in cameras}
+            renderers = {cam: self._renderer(cam) for cam in cameras}
             for cam, cid in ids.items():
                 renderers[cam].update_scene(self.data, camera=cid)
             models = {cam: self._camera_model_now(cam, cid) for cam, cid in ids.items()}

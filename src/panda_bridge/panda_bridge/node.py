@@ -33,7 +33,6 @@ from mde_models.world import WorldState, quat_from_matrix
 from .backends import make_backend
 
 CAMERAS = ('overhead_camera', 'hand_camera')
-BACKENDS = ('mujoco', 'franka_interface')
 
 
 class PandaBridge(Node):
@@ -52,12 +51,10 @@ class PandaBridge(Node):
             'camera_height': int(p('camera_height', 480).value),
         }
         self.get_logger().info(f'backend {self.backend_name}, task {self.task}')
-        if self.backend_name not in BACKENDS:
-            raise SystemExit(f'panda_bridge: unknown backend {self.backend_name!r}; expected one of {", ".join(BACKENDS)}')
         try:
             self.backend = make_backend(self.backend_name, task=self.task,
                                         **(emulation if self.backend_name == 'mujoco' else {}))
-        except RuntimeError as exc:  # e.g. frankapy missing: say so in one line, not a traceback
+        except (RuntimeError, ValueError) as exc:  # frankapy missing, unknown backend: one line, no traceback
             raise SystemExit(f'panda_bridge: cannot start the {self.backend_name} backend: {exc}') from None
         self.emulated = self.backend.emulated
 
@@ -91,6 +88,8 @@ class PandaBridge(Node):
         else:
             self.create_subscription(ros_convert.WorldStateMsg, '/perception/world_state',
                                      lambda m: setattr(self, 'perceived', m), 2, callback_group=timers)
+        # Every goal is accepted and a malformed or concurrent one is then aborted with a message:
+        # a rejected goal cannot tell the client why.
         self.action = ActionServer(self, ExecuteSkill, '~/execute_skill', self.execute_skill,
                                    goal_callback=lambda _g: GoalResponse.ACCEPT,
                                    cancel_callback=lambda _g: CancelResponse.ACCEPT, callback_group=events)
@@ -130,6 +129,7 @@ class PandaBridge(Node):
             except Exception as exc:
                 self.get_logger().error(f'rendering failed: {exc}')
                 time.sleep(1.0)
+        self.backend.close_renderers()  # GL contexts belong to this thread
 
     def render_cameras(self) -> None:
         """Both cameras and the robot state of one instant, published with one time stamp, so
@@ -212,7 +212,10 @@ class PandaBridge(Node):
             self.get_logger().error(traceback.format_exc())
             out = None
             result.success, result.message = False, f'{call.skill} failed inside the bridge: {exc}'
-            result.final_state = ros_convert.state_to_msg(self.backend.state())
+            try:
+                result.final_state = ros_convert.state_to_msg(self.backend.state())
+            except Exception:  # the arm's state is unreadable too: the message says enough
+                pass
         finally:
             self._active_goal = ''
             self._busy.release()
@@ -235,7 +238,7 @@ class PandaBridge(Node):
         if self.camera_pubs:
             self._closing.set()
             self._render_now.set()
-            self._camera_thread.join(timeout=2.0)
+            self._camera_thread.join(timeout=5.0)
         close = getattr(self.backend, 'close', None)
         if close is not None:
             close()

@@ -21,7 +21,8 @@ import numpy as np
 
 from ..tasks import Task
 from ..world import DRAWER, ObjectState, SkillCall, WorldState, held_object, quat_from_yaw, yaw_of
-from .base import TransitionModel, commanded_end, compose_pose, heading_frame, relative_pose, released
+from ..world import compose_pose, relative_pose
+from .base import TransitionModel, commanded_end, heading_frame, released
 
 
 class AnalyticalPickPlace(TransitionModel):

@@ -21,7 +21,7 @@ import yaml
 
 from ..skills import DROP_RELEASE_WIDTH, GRIPPER_OPEN, SkillError, nominal_ee_path, precondition, skill_cost, validate
 from ..tasks import Task, load_task
-from ..world import ObjectState, SkillCall, WorldState, quat_from_yaw, quat_multiply, quat_to_matrix, yaw_of
+from ..world import ObjectState, SkillCall, WorldState, quat_from_yaw, quat_multiply, yaw_of
 
 # A not-applicable transition has no successor: its cost is infinite so that a caller that forgets
 # to look at `applicable` cannot pick it as a cheap edge.
@@ -118,19 +118,6 @@ class TransitionModel:
 
 
 # --- rigid-body helpers shared by the models ---------------------------------------------------
-
-def relative_pose(frame_pos: np.ndarray, frame_quat: np.ndarray, pos: np.ndarray, quat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Pose (pos, quat) expressed in the frame (frame_pos, frame_quat)."""
-    r = quat_to_matrix(frame_quat)
-    inv = np.array([frame_quat[0], -frame_quat[1], -frame_quat[2], -frame_quat[3]]) / np.dot(frame_quat, frame_quat)
-    return r.T @ (pos - frame_pos), quat_multiply(inv, quat)
-
-
-def compose_pose(frame_pos: np.ndarray, frame_quat: np.ndarray, rel_pos: np.ndarray, rel_quat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """World pose of a pose given relative to the frame."""
-    q = quat_multiply(frame_quat, rel_quat)
-    return frame_pos + quat_to_matrix(frame_quat) @ rel_pos, q / np.linalg.norm(q)
-
 
 def heading_frame(position: np.ndarray, quaternion: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The grasp frame reduced to its heading (z up, x along the frame's x projected on the table).
