@@ -18,10 +18,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from .tasks import Task
-from .world import BOX, DRAWER, ROD, SkillCall, WorldState, held_object, wrap_half_turn
+from .world import BOX, DRAWER, ROD, SkillCall, WorldState, held_object, rod_offset, wrap_half_turn
 
 GRIPPER_OPEN = 0.08      # the Panda hand's full opening (m)
 DROP_RELEASE_WIDTH = 0.035  # lift_and_drop opens the fingers to this width (paper)
+PICK_LATERAL_TOL = 0.03     # a pick's grasp point must lie this close to the rod's axis (m)
 
 
 class SkillError(ValueError):
@@ -86,11 +87,8 @@ def precondition(call: SkillCall, state: WorldState, task: Task) -> tuple[bool, 
         if held is not None:
             return False, f'pick needs an empty gripper; {held.name} is held'
         rod = state.object(call.target)
-        rel = np.array([p[0], p[1]]) - rod.position[:2]
-        axis = rod.axis[:2] / max(np.linalg.norm(rod.axis[:2]), 1e-9)
-        along = float(np.dot(rel, axis))
-        lateral = abs(float(axis[0] * rel[1] - axis[1] * rel[0]))
-        if abs(along) > rod.size[0] / 2.0 or lateral > 0.03:
+        along, lateral = rod_offset(rod.position, rod.quaternion, [p[0], p[1], 0.0], planar=True)
+        if abs(along) > rod.size[0] / 2.0 or lateral > PICK_LATERAL_TOL:
             return False, f'pick grasp point is not on {rod.name} (along {along:.3f}, lateral {lateral:.3f})'
         if abs(wrap_half_turn(p[3] - rod.yaw)) > math.radians(30):
             return False, f'pick yaw is not across {rod.name}'

@@ -214,6 +214,20 @@ class Transition:
     step: int = 0
 
 
+def rod_offset(position: Sequence[float], quaternion: Sequence[float], point: Sequence[float], *,
+               planar: bool = False) -> tuple[float, float]:
+    """Where a point lies relative to a rod's axis: (along, lateral), the signed distance along the
+    axis from the rod's centre and the distance from the axis; in the table plane when `planar`."""
+    axis = axis_of(quaternion)
+    rel = np.asarray(point, dtype=float)[:3] - np.asarray(position, dtype=float)[:3]
+    if planar:
+        axis, rel = axis[:2], rel[:2]
+        n = float(np.linalg.norm(axis))
+        axis = axis / n if n > 1e-9 else np.array([1.0, 0.0])
+    along = float(np.dot(rel, axis))
+    return along, float(np.linalg.norm(rel - along * axis))
+
+
 def held_object(state: WorldState, *, lateral_tol: float = 0.025, width_margin: float = 0.012) -> ObjectState | None:
     """The rod between the fingers, if any.
 
@@ -228,9 +242,7 @@ def held_object(state: WorldState, *, lateral_tol: float = 0.025, width_margin: 
         width = float(min(o.size[1], o.size[2]))
         if state.gripper_width > width + width_margin:
             continue
-        rel = state.ee_position - o.position
-        along = float(np.dot(rel, o.axis))
-        lateral = float(np.linalg.norm(rel - along * o.axis))
+        along, lateral = rod_offset(o.position, o.quaternion, state.ee_position)
         if abs(along) <= o.size[0] / 2.0 and lateral <= lateral_tol:
             return o
     return None

@@ -21,7 +21,7 @@ import numpy as np
 
 from mde_models.tasks import RodSpec, Task, load_task
 from mde_models.world import (BOX, DRAWER, ROD, ObjectState, WorldState, compose_pose, quat_from_yaw,
-                              quat_to_matrix, relative_pose)
+                              quat_to_matrix, relative_pose, rod_offset)
 
 from .camera import CheckedFrame, Frame, check_frame, valid_depth
 from .drawer import DrawerConfig, DrawerEstimator
@@ -192,10 +192,7 @@ class PerceptionPipeline:
             return False
         if track.held:
             return True
-        axis = quat_to_matrix(track.quaternion)[:, 0]
-        rel = ee_p - track.position
-        along = float(rel @ axis)
-        lateral = float(np.linalg.norm(rel - along * axis))
+        along, lateral = rod_offset(track.position, track.quaternion, ee_p)
         return abs(along) <= track.spec.size[0] / 2.0 and lateral <= self.config.held_lateral_tol
 
     def _update_rod(self, track: _RodTrack, ob: RodObservation | None, ih: InHandObservation | None,

@@ -24,7 +24,7 @@ import yaml
 from mde_models import skills as skill_defs
 from mde_models.scene_mjcf import build_scene_xml, physics_options
 from mde_models.tasks import TASK_NAMES, Task, TaskError, load_task
-from mde_models.world import DRAWER, ROD, ObjectState, SkillCall, WorldState
+from mde_models.world import DRAWER, ROD, ObjectState, SkillCall, WorldState, yaw_of
 
 from .arm import (ARM_ACTUATORS, ARM_JOINTS, FINGER_ACTUATORS, FINGER_JOINTS, GRASP_SITE, HAND_CAMERA,
                   JOINT_OFFSETS, ArmConfig, panda_parts)
@@ -396,7 +396,7 @@ class EmulatedWorld:
 
     def _current_yaw(self) -> float:
         q = self.true_state().ee_quaternion
-        return _yaw_of_down(q)
+        return yaw_of(q)
 
     def _reachable_yaw(self, yaw: float) -> float:
         """The grasp is symmetric under a half turn: of yaw and yaw + pi, take the one joint 7 can
@@ -473,12 +473,6 @@ class EmulatedWorld:
 
 def _wrap_pi(a: float) -> float:
     return (a + math.pi) % (2 * math.pi) - math.pi
-
-
-def _yaw_of_down(q: np.ndarray) -> float:
-    r = np.zeros(9)
-    mujoco.mju_quat2Mat(r, q)
-    return math.atan2(r[3], r[0])
 
 
 class _Run:

@@ -21,7 +21,7 @@ import numpy as np
 
 from ..tasks import Task
 from ..world import DRAWER, ObjectState, SkillCall, WorldState, held_object, quat_from_yaw, yaw_of
-from ..world import compose_pose, relative_pose
+from ..world import compose_pose, relative_pose, rod_offset
 from .base import TransitionModel, commanded_end, heading_frame, released
 
 
@@ -86,14 +86,7 @@ class AnalyticalPickPlace(TransitionModel):
 
 def _rod_top_under(rod: ObjectState, x: float, y: float) -> float | None:
     """Top of a (level) rod's footprint at (x, y), None if (x, y) is not over it."""
-    axis = rod.axis[:2]
-    n = float(np.linalg.norm(axis))
-    if n < 1e-9:
-        return None
-    axis = axis / n
-    rel = np.array([x, y]) - rod.position[:2]
-    along = float(np.dot(rel, axis))
-    lateral = abs(float(axis[0] * rel[1] - axis[1] * rel[0]))
+    along, lateral = rod_offset(rod.position, rod.quaternion, [x, y, 0.0], planar=True)
     if abs(along) <= rod.size[0] / 2.0 and lateral <= rod.size[1] / 2.0:
         return float(rod.position[2] + rod.size[2] / 2.0)
     return None
