@@ -102,14 +102,10 @@ def test_a_picked_rod_is_perceived_held_in_the_gripper(graph):
     state = graph.reset('rod_in_box', 6)
     out = graph.execute(skills.pick_calls(state, 'rod_1', n=1)[0])
     assert out.success, out.message
-    t_done = graph.now()
-    seen = None
-    deadline = time.monotonic() + 5.0
-    while time.monotonic() < deadline:
-        seen = graph.latest_state('/perception/world_state', timeout=1.0, newer_than=t_done)
-        if seen is not None and seen.object('rod_1').held:
-            break
-    assert seen is not None and seen.object('rod_1').held, 'the lifted rod is not marked held'
+    t_done, t0 = out.final_state.stamp, time.monotonic()   # the bridge renders after stamping its result
+    seen = graph.latest_state('/perception/world_state', timeout=5.0, newer_than=t_done)
+    assert seen is not None and time.monotonic() - t0 < 1.0, 'no fresh state within a second after the skill'
+    assert seen.object('rod_1').held, 'the lifted rod is not marked held'
     rod = seen.object('rod_1')
     truth = out.final_state.object('rod_1')
     assert np.linalg.norm(rod.position - truth.position) < 0.01
