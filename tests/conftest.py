@@ -50,8 +50,8 @@ def ros_node(rclpy_context, request):
     thread.start()
     yield node
     executor.shutdown(timeout_sec=2.0)
+    thread.join(timeout=2.0)   # no callback may still run when the node goes
     node.destroy_node()
-    thread.join(timeout=2.0)
 
 
 @pytest.fixture

@@ -152,9 +152,9 @@ class BridgeClient:
     # --- lifetime ---------------------------------------------------------------------------------
     def close(self) -> None:
         self.executor.shutdown(timeout_sec=2.0)
+        self._thread.join(timeout=2.0)   # no callback may still run when the node goes
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
-        self._thread.join(timeout=2.0)
 
     def __enter__(self) -> 'BridgeClient':
         return self
