@@ -203,11 +203,15 @@ class PandaBridge(Node):
         self.get_logger().info(f'executing {call}')
         try:
             def feedback(phase: str, progress: float) -> None:
-                handle.publish_feedback(ExecuteSkill.Feedback(phase=phase, progress=float(progress)))
+                if self.context.ok():  # at shutdown the action server goes first
+                    handle.publish_feedback(ExecuteSkill.Feedback(phase=phase, progress=float(progress)))
+
+            def should_cancel() -> bool:
+                # a node shutting down stops the arm as a cancel would
+                return handle.is_cancel_requested or not self.context.ok()
 
             perceived = ros_convert.state_from_msg(self.perceived) if self.perceived is not None else None
-            out = self.backend.execute(call, feedback=feedback, should_cancel=lambda: handle.is_cancel_requested,
-                                       state=perceived)
+            out = self.backend.execute(call, feedback=feedback, should_cancel=should_cancel, state=perceived)
         except Exception as exc:
             self.get_logger().error(traceback.format_exc())
             out = None
@@ -224,6 +228,9 @@ class PandaBridge(Node):
             result.final_state = ros_convert.state_to_msg(out.final_state, stamp=self.get_clock().now().to_msg())
             result.duration_s = float(out.duration_s)
             result.canceled = bool(out.canceled)
+        if not self.context.ok():
+            self.get_logger().info(f'{call.skill} stopped: the node is shutting down')
+            return result
         self.after_event()
         if result.canceled:
             handle.canceled()
