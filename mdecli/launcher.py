@@ -238,7 +238,8 @@ class Launcher:
                 if stop is not None and stop.is_set():
                     raise LaunchError('interrupted while waiting for the nodes')
                 for child, code in self.dead():
-                    raise LaunchError(self.death_report(child, code))
+                    if not self.respawn(child, code, stop):
+                        raise LaunchError(self.death_report(child, code))
                 services, topics = probe.names()
                 for name, c in list(pending.items()):
                     want_srv = c.spec.services + [f'{a}/_action/send_goal' for a in c.spec.actions]
@@ -252,18 +253,26 @@ class Launcher:
                 time.sleep(0.2)
         self.say(f'all {len(self.children)} nodes ready')
 
+    def respawn(self, child: _Child, code: int, stop: threading.Event | None = None) -> bool:
+        """Restart a dead node if its stack entry says `respawn` and it has restarts left."""
+        if not child.spec.respawn or child.respawns >= child.spec.max_respawns:
+            return False
+        self.say(self.death_report(child, code))
+        child.respawns += 1
+        self.say(f'respawning {child.spec.name} in {child.spec.respawn_delay:.1f} s '
+                 f'({child.respawns}/{child.spec.max_respawns})')
+        if stop is not None and stop.wait(child.spec.respawn_delay):
+            return True   # stopping anyway
+        if stop is None:
+            time.sleep(child.spec.respawn_delay)
+        child.start()
+        return True
+
     def supervise(self, stop: threading.Event) -> int:
         """Watch the children until `stop` is set or one dies for good. Returns an exit code."""
         while not stop.is_set():
             for child, code in self.dead():
-                if child.spec.respawn and child.respawns < child.spec.max_respawns:
-                    self.say(self.death_report(child, code))
-                    child.respawns += 1
-                    self.say(f'respawning {child.spec.name} in {child.spec.respawn_delay:.1f} s '
-                             f'({child.respawns}/{child.spec.max_respawns})')
-                    if stop.wait(child.spec.respawn_delay):
-                        break
-                    child.start()
+                if self.respawn(child, code, stop):
                     continue
                 self.say(self.death_report(child, code) + '\n[mde up] stopping the other nodes')
                 return 1

@@ -2,3 +2,4 @@
   ros__parameters:
     task: rod_in_box
     rate_hz: 2.0             # world_state between camera frames
+    colour_only_cameras: ''  # comma-separated cameras without depth: rods placed with the table plane

@@ -42,19 +42,16 @@ def graph():
 
 def test_perceived_state_after_reset_matches_the_true_state(graph):
     for seed in (3, 8):
-        t_reset = graph.now()
         truth = graph.reset('rod_in_box', seed)
         t0 = time.monotonic()
-        seen = graph.latest_state('/perception/world_state', timeout=5.0, newer_than=t_reset)
+        # the first state from a frame taken after the reset: within a second, and right
+        seen = graph.latest_state('/perception/world_state', timeout=5.0, newer_than=truth.stamp)
         assert seen is not None, 'no world state after the reset'
-        # the state must come from frames rendered after the reset: poll until it matches or 1 s
-        while time.monotonic() - t0 < 3.0:
-            errors = [np.linalg.norm(seen.object(r.name).position[:2] - r.position[:2]) for r in truth.rods()]
-            if max(errors) < 0.004:
-                break
-            seen = graph.latest_state('/perception/world_state', timeout=1.0, newer_than=seen.stamp) or seen
+        waited = time.monotonic() - t0
+        assert waited < 1.0, (f'the fresh state came {waited:.2f} s after the reset '
+                              f'(its frame was taken {seen.stamp - truth.stamp:.2f} s after the reset)')
+        errors = [np.linalg.norm(seen.object(r.name).position[:2] - r.position[:2]) for r in truth.rods()]
         assert max(errors) < 0.004, f'seed {seed}: perceived rods off by {errors} m'
-        assert time.monotonic() - t0 < 1.0, 'the fresh state came later than a second after the reset'
         assert {o.name for o in seen.objects} >= {'rod_0', 'rod_1', 'box'}
 
 

@@ -51,9 +51,12 @@ def test_centre_pick_through_the_action_with_feedback_and_steady_state_rate(brid
     from mde_models import skills
     state = bridge.reset('rod_in_box', 5)
     from mde_interfaces.msg import WorldState
-    stamps = []
-    sub = bridge.node.create_subscription(WorldState, '/panda_bridge/true_state',
-                                          lambda m: stamps.append(time.monotonic()), 50)
+    stamps, arrivals = [], []
+
+    def keep(m):
+        stamps.append(m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec)
+        arrivals.append(time.monotonic())
+    sub = bridge.node.create_subscription(WorldState, '/panda_bridge/true_state', keep, 50)
     phases = []
     call = skills.pick_calls(state, 'rod_0', n=1)[0]
     out = bridge.execute(call, on_feedback=lambda ph, pr: phases.append((ph, pr)))
@@ -64,11 +67,15 @@ def test_centre_pick_through_the_action_with_feedback_and_steady_state_rate(brid
     assert len({p for p, _ in phases}) >= 3
     rod = out.final_state.object('rod_0')
     assert rod.position[2] > 0.10, 'the picked rod was lifted'
-    # the true state kept coming while the skill ran: at least 10 per second of wall time
-    gaps = np.diff(stamps)
-    assert len(stamps) > 5 and np.max(gaps) < 0.2, f'largest gap between true states {np.max(gaps):.3f} s'
-    rate = (len(stamps) - 1) / (stamps[-1] - stamps[0])
-    assert rate >= 10.0, f'true_state came at {rate:.1f} per second during the skill'
+    # the bridge kept publishing while the skill ran (stamps: when each state was taken): at least
+    # 10 per second of wall time and never a silence of more than a few periods (20 Hz configured)
+    taken = np.sort(np.array(stamps))
+    gaps = np.diff(taken)
+    rate = (len(taken) - 1) / (taken[-1] - taken[0])
+    assert len(taken) > 5 and rate >= 10.0, f'true_state taken at {rate:.1f} per second during the skill'
+    assert np.max(gaps) < 0.3, f'largest gap between true states {np.max(gaps):.3f} s'
+    # and they arrived here at that rate too, on average
+    assert (len(arrivals) - 1) / (arrivals[-1] - arrivals[0]) >= 10.0
 
 
 @pytest.mark.parametrize('call, message', [

@@ -29,6 +29,7 @@ from .camera import CameraModel, Frame
 from .pipeline import PerceptionPipeline
 
 CAMERAS = ('overhead_camera', 'hand_camera')
+PAIRING_WAIT_S = 0.2   # longest wait for a frame's in-hand view and robot state
 
 
 def image_to_array(msg: Image):
@@ -60,13 +61,12 @@ class _FrameAssembler:
     def __init__(self) -> None:
         self.parts: dict[tuple[int, int], dict] = {}
         self.info: CameraInfo | None = None
-        self.has_depth = False   # a camera without depth completes frames from image and pose
+        self.has_depth = True    # False: a colour-only camera; frames complete from image and pose
 
     def add(self, kind: str, msg) -> Frame | None:
         key = (msg.header.stamp.sec, msg.header.stamp.nanosec)
         entry = self.parts.setdefault(key, {})
         entry[kind] = msg
-        self.has_depth = self.has_depth or kind == 'depth'
         if len(self.parts) > 8:  # drop stale partial frames
             for k in sorted(self.parts)[:-8]:
                 del self.parts[k]
@@ -84,8 +84,13 @@ class PerceptionNode(Node):
         super().__init__('perception')
         self.task = self.declare_parameter('task', 'rod_in_box').value
         rate = float(self.declare_parameter('rate_hz', 2.0).value)
+        # cameras without a depth image: rods are placed with the table plane (less accurate)
+        colour_only = [c.strip() for c in self.declare_parameter('colour_only_cameras', '').value.split(',') if c.strip()]
         self.pipeline = PerceptionPipeline(self.task)
         self.assemblers = {cam: _FrameAssembler() for cam in CAMERAS}
+        for cam in colour_only:
+            if cam in self.assemblers:
+                self.assemblers[cam].has_depth = False
         self.latest_hand: Frame | None = None
         self.pending: tuple[Frame, float] | None = None   # overhead frame waiting for its hand frame
         self.robot = None                      # the latest robot state
@@ -104,7 +109,7 @@ class PerceptionNode(Node):
         self.pub = self.create_publisher(ros_convert.WorldStateMsg, '/perception/world_state', 10)
         self.problems_pub = self.create_publisher(String, '/perception/problems', 10)
         self.create_timer(1.0 / max(rate, 0.1), self.republish, callback_group=group)
-        self.create_timer(0.05, self.flush_pending, callback_group=group)
+        self.create_timer(0.05, self.try_perceive, callback_group=group)
         self.get_logger().info(f'perception for {self.task}: waiting for camera frames')
 
     def on_info(self, cam: str, msg: CameraInfo) -> None:
@@ -117,6 +122,7 @@ class PerceptionNode(Node):
         self.robot_stamps.insert(i, self.robot.stamp)
         self.robot_states.insert(i, self.robot)
         del self.robot_stamps[:-200], self.robot_states[:-200]
+        self.try_perceive()
 
     def robot_at(self, stamp: float):
         """The robot state taken with a frame: the one with the frame's stamp (the emulated
@@ -130,26 +136,30 @@ class PerceptionNode(Node):
             return
         if cam == 'hand_camera':
             self.latest_hand = frame
-            if self.pending is not None and abs(self.pending[0].stamp - frame.stamp) < 1e-6:
-                overhead, _ = self.pending
-                self.pending = None
-                self.perceive(overhead, frame)
-            return
-        if self.latest_hand is not None and abs(self.latest_hand.stamp - frame.stamp) < 1e-6:
-            self.perceive(frame, self.latest_hand)
         else:
-            # both cameras are captured together; wait briefly for this frame's in-hand view
-            if self.pending is not None:
-                self.perceive(self.pending[0], None)
+            if self.pending is not None:   # a newer overhead frame: the older one goes as it is
+                self.perceive(self.pending[0], self._hand_for(self.pending[0]))
             self.pending = (frame, time.monotonic())
+        self.try_perceive()
 
-    def flush_pending(self) -> None:
-        """An overhead frame whose in-hand view has not come within 0.2 s goes on without it
-        (a stale in-hand view would misplace a held rod)."""
-        if self.pending is not None and time.monotonic() - self.pending[1] > 0.2:
-            overhead, _ = self.pending
+    def _hand_for(self, overhead: Frame) -> Frame | None:
+        """The in-hand frame taken with this overhead frame (both cameras share a stamp)."""
+        hand = self.latest_hand
+        return hand if hand is not None and abs(hand.stamp - overhead.stamp) < 1e-6 else None
+
+    def try_perceive(self) -> None:
+        """Perceive the pending overhead frame once its in-hand frame and a robot state taken at
+        (or after) it have arrived, or after PAIRING_WAIT_S without them: messages of different
+        topics arrive in any order, and a frame paired with a stale robot state or in-hand view
+        misplaces a held rod."""
+        if self.pending is None:
+            return
+        overhead, since = self.pending
+        hand = self._hand_for(overhead)
+        robot_ready = bool(self.robot_stamps) and self.robot_stamps[-1] >= overhead.stamp - 1e-6
+        if (hand is not None and robot_ready) or time.monotonic() - since > PAIRING_WAIT_S:
             self.pending = None
-            self.perceive(overhead, None)
+            self.perceive(overhead, hand)
 
     def perceive(self, overhead: Frame, hand: Frame | None) -> None:
         robot = self.robot_at(overhead.stamp)
