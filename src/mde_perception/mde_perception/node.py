@@ -29,7 +29,7 @@ from .camera import CameraModel, Frame
 from .pipeline import PerceptionPipeline
 
 CAMERAS = ('overhead_camera', 'hand_camera')
-PAIRING_WAIT_S = 0.2   # longest wait for a frame's in-hand view and robot state
+PAIRING_WAIT_S = 0.5   # longest wait for a frame's in-hand view and robot state (1 MB frames lag under load)
 
 
 def image_to_array(msg: Image):
@@ -169,6 +169,9 @@ class PerceptionNode(Node):
         else:
             ee_p, ee_q, width = robot.ee_position, robot.ee_quaternion, robot.gripper_width
         result = self.pipeline.update(overhead, hand, ee_p, ee_q, width, stamp=overhead.stamp)
+        if hand is None and self.latest_hand is not None:
+            result.problems.append(f'hand_camera: no frame taken with this overhead frame within {PAIRING_WAIT_S} s; '
+                                   'a held rod is judged from the gripper alone')
         # stamped with the frame's time: when the world looked like this
         sec = int(overhead.stamp)
         msg = ros_convert.state_to_msg(result.state, stamp=Time(sec=sec, nanosec=int(round((overhead.stamp - sec) * 1e9))))
