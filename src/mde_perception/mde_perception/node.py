@@ -96,6 +96,7 @@ class PerceptionNode(Node):
         self.robot = None                      # the latest robot state
         self.robot_stamps: list[float] = []    # sorted; robot_states in the same order
         self.robot_states: list = []
+        self.frames_carry_robot_state = False  # learnt from the first frame whose stamp a robot state shares
         self.last_msg = None
         self.last_problems: tuple[str, ...] = ()
         group = MutuallyExclusiveCallbackGroup()
@@ -123,6 +124,10 @@ class PerceptionNode(Node):
         self.robot_states.insert(i, self.robot)
         del self.robot_stamps[:-200], self.robot_states[:-200]
         self.try_perceive()
+
+    def _has_robot_state_at(self, stamp: float) -> bool:
+        i = bisect.bisect_left(self.robot_stamps, stamp - 1e-6)
+        return i < len(self.robot_stamps) and abs(self.robot_stamps[i] - stamp) < 1e-6
 
     def robot_at(self, stamp: float):
         """The robot state taken with a frame: the one with the frame's stamp (the emulated
@@ -156,7 +161,13 @@ class PerceptionNode(Node):
             return
         overhead, since = self.pending
         hand = self._hand_for(overhead)
-        robot_ready = bool(self.robot_stamps) and self.robot_stamps[-1] >= overhead.stamp - 1e-6
+        exact = self._has_robot_state_at(overhead.stamp)
+        self.frames_carry_robot_state |= exact
+        # the emulated bridge publishes a robot state with each frame's stamp: wait for that one
+        # (its simulation runs faster than the clock, so a neighbour may be centimetres off);
+        # otherwise any robot state at or after the frame will do
+        robot_ready = exact or (not self.frames_carry_robot_state and bool(self.robot_stamps)
+                                and self.robot_stamps[-1] >= overhead.stamp - 1e-6)
         if (hand is not None and robot_ready) or time.monotonic() - since > PAIRING_WAIT_S:
             self.pending = None
             self.perceive(overhead, hand)
