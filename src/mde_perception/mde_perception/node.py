@@ -91,9 +91,8 @@ class PerceptionNode(Node):
         for cam in colour_only:
             if cam in self.assemblers:
                 self.assemblers[cam].has_depth = False
-        self.latest_hand: Frame | None = None
-        self.pending: tuple[Frame, float] | None = None   # overhead frame waiting for its hand frame
-        self.robot = None                      # the latest robot state
+        self.hand_frames: dict[float, Frame] = {}   # recent in-hand frames by stamp
+        self.pending: list[tuple[Frame, float]] = []   # overhead frames waiting for their partners, oldest first
         self.robot_stamps: list[float] = []    # sorted; robot_states in the same order
         self.robot_states: list = []
         self.frames_carry_robot_state = False  # learnt from the first frame whose stamp a robot state shares
@@ -117,11 +116,11 @@ class PerceptionNode(Node):
         self.assemblers[cam].info = msg
 
     def on_robot(self, msg) -> None:
-        self.robot = ros_convert.state_from_msg(msg)
+        robot = ros_convert.state_from_msg(msg)
         # messages of two publishers may arrive out of stamp order: keep the history sorted
-        i = bisect.bisect_right(self.robot_stamps, self.robot.stamp)
-        self.robot_stamps.insert(i, self.robot.stamp)
-        self.robot_states.insert(i, self.robot)
+        i = bisect.bisect_right(self.robot_stamps, robot.stamp)
+        self.robot_stamps.insert(i, robot.stamp)
+        self.robot_states.insert(i, robot)
         del self.robot_stamps[:-200], self.robot_states[:-200]
         self.try_perceive()
 
@@ -133,43 +132,46 @@ class PerceptionNode(Node):
         """The robot state taken with a frame: the one with the frame's stamp (the emulated
         bridge publishes both together), else the latest one not after it, else the latest."""
         i = bisect.bisect_right(self.robot_stamps, stamp + 1e-6)
-        return self.robot_states[i - 1] if i > 0 else self.robot
+        if i > 0:
+            return self.robot_states[i - 1]
+        return self.robot_states[-1] if self.robot_states else None
 
     def on_part(self, cam: str, kind: str, msg) -> None:
         frame = self.assemblers[cam].add(kind, msg)
         if frame is None:
             return
         if cam == 'hand_camera':
-            self.latest_hand = frame
+            self.hand_frames[frame.stamp] = frame
+            while len(self.hand_frames) > 8:
+                del self.hand_frames[min(self.hand_frames)]
         else:
-            if self.pending is not None:   # a newer overhead frame: the older one goes as it is
-                self.perceive(self.pending[0], self._hand_for(self.pending[0]))
-            self.pending = (frame, time.monotonic())
+            self.pending.append((frame, time.monotonic()))
+            self.pending.sort(key=lambda p: p[0].stamp)
         self.try_perceive()
 
     def _hand_for(self, overhead: Frame) -> Frame | None:
         """The in-hand frame taken with this overhead frame (both cameras share a stamp)."""
-        hand = self.latest_hand
-        return hand if hand is not None and abs(hand.stamp - overhead.stamp) < 1e-6 else None
+        return self.hand_frames.get(overhead.stamp)
 
     def try_perceive(self) -> None:
-        """Perceive the pending overhead frame once its in-hand frame and a robot state taken at
+        """Perceive each pending overhead frame once its in-hand frame and a robot state taken at
         (or after) it have arrived, or after PAIRING_WAIT_S without them: messages of different
         topics arrive in any order, and a frame paired with a stale robot state or in-hand view
         misplaces a held rod."""
-        if self.pending is None:
-            return
-        overhead, since = self.pending
-        hand = self._hand_for(overhead)
-        exact = self._has_robot_state_at(overhead.stamp)
-        self.frames_carry_robot_state |= exact
-        # the emulated bridge publishes a robot state with each frame's stamp: wait for that one
-        # (its simulation runs faster than the clock, so a neighbour may be centimetres off);
-        # otherwise any robot state at or after the frame will do
-        robot_ready = exact or (not self.frames_carry_robot_state and bool(self.robot_stamps)
-                                and self.robot_stamps[-1] >= overhead.stamp - 1e-6)
-        if (hand is not None and robot_ready) or time.monotonic() - since > PAIRING_WAIT_S:
-            self.pending = None
+        # in stamp order: the pipeline tracks rods from frame to frame
+        while self.pending:
+            overhead, since = self.pending[0]
+            hand = self._hand_for(overhead)
+            exact = self._has_robot_state_at(overhead.stamp)
+            self.frames_carry_robot_state |= exact
+            # the emulated bridge publishes a robot state with each frame's stamp: wait for that one
+            # (its simulation runs faster than the clock, so a neighbour may be centimetres off);
+            # otherwise any robot state at or after the frame will do
+            robot_ready = exact or (not self.frames_carry_robot_state and bool(self.robot_stamps)
+                                    and self.robot_stamps[-1] >= overhead.stamp - 1e-6)
+            if not ((hand is not None and robot_ready) or time.monotonic() - since > PAIRING_WAIT_S):
+                return
+            self.pending.pop(0)
             self.perceive(overhead, hand)
 
     def perceive(self, overhead: Frame, hand: Frame | None) -> None:
@@ -180,7 +182,7 @@ class PerceptionNode(Node):
         else:
             ee_p, ee_q, width = robot.ee_position, robot.ee_quaternion, robot.gripper_width
         result = self.pipeline.update(overhead, hand, ee_p, ee_q, width, stamp=overhead.stamp)
-        if hand is None and self.latest_hand is not None:
+        if hand is None and self.hand_frames:
             result.problems.append(f'hand_camera: no frame taken with this overhead frame within {PAIRING_WAIT_S} s; '
                                    'a held rod is judged from the gripper alone')
         # stamped with the frame's time: when the world looked like this

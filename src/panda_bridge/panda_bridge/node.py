@@ -134,8 +134,10 @@ class PandaBridge(Node):
     def render_cameras(self) -> None:
         """Both cameras and the robot state of one instant, published with one time stamp, so
         perception can pair each frame with where the gripper was when it was taken."""
-        state, frames = self.backend.capture(list(self.camera_pubs))
+        # stamped when the world is read, not after rendering: a frame must never carry a time
+        # later than the scene it shows (a reset during rendering would otherwise look older)
         stamp = self.get_clock().now().to_msg()
+        state, frames = self.backend.capture(list(self.camera_pubs))
         robot = WorldState(state.ee_position, state.ee_quaternion, state.gripper_width, [])
         self.robot_state_pub.publish(ros_convert.state_to_msg(robot, stamp=stamp))
         for cam, (img_pub, depth_pub, info_pub, pose_pub) in self.camera_pubs.items():
