@@ -207,6 +207,30 @@ def test_state_can_be_read_while_a_skill_runs(world):
     assert stamps[-1] > stamps[0]                   # the readers saw the simulation advance
 
 
+def test_renderers_are_built_without_holding_the_physics_lock():
+    """Building a renderer takes hundreds of milliseconds; done under the physics lock it stalled
+    the state publisher for a third of a second after each task switch (a CI failure)."""
+    world = EmulatedWorld('rod_in_box', camera_width=64, camera_height=48)
+    built = []
+    make = world._make_renderer
+
+    def watched(model):
+        built.append(world._lock.locked())
+        return make(model)
+    world._make_renderer = watched
+    try:
+        world.capture()
+        world.reset('rod_in_drawer', 1)
+        world.capture()
+        world.reset('rod_in_box', 1)
+        world.capture()                      # back to the first scene: its renderers are kept
+        assert built == [False] * 4, built   # two cameras, two scenes, each built once, unlocked
+        state, frames = world.capture()
+        assert state.object('box') is not None and frames['overhead_camera'][0].shape == (48, 64, 3)
+    finally:
+        world.close_renderers()
+
+
 @pytest.mark.slow
 def test_open_drawer_opens_only_when_the_handle_is_caught():
     world = EmulatedWorld('rod_in_drawer')

@@ -98,7 +98,7 @@ class EmulatedWorld:
         self._lock = threading.Lock()          # guards the MjData
         self._exec_lock = threading.Lock()     # one skill (or reset) at a time
         self._readers_waiting = 0
-        self._count_lock = threading.Lock()
+        self._readers_in = threading.Condition()  # guards the count; signals a reader got the lock
         self._local = threading.local()        # per-thread renderers (GL contexts are thread-bound)
         self._scenes: dict[str, _Scene] = {}
         self._generation = 0
@@ -177,17 +177,23 @@ class EmulatedWorld:
             self._exec_lock.release()
 
     def _enter(self) -> None:
-        # Python locks are not fair: the count lets the control loop yield to a waiting reader
-        with self._count_lock:
+        """Take the physics lock as a reader (state, joints, cameras). Python locks are not fair:
+        the control loop releases and retakes the lock every step, and a waiting reader could starve
+        for a third of a second on a loaded machine. The count makes the loop hand the lock over."""
+        with self._readers_in:
             self._readers_waiting += 1
-        self._lock.acquire()
-        with self._count_lock:
-            self._readers_waiting -= 1
+        try:
+            self._lock.acquire()
+        finally:
+            with self._readers_in:
+                self._readers_waiting -= 1
+                self._readers_in.notify_all()
 
     def close_renderers(self) -> None:
         """Release this thread's renderers (their GL contexts)."""
-        for r in getattr(self._local, 'renderers', {}).values():
-            r.close()
+        for per_camera in getattr(self._local, 'renderers', {}).values():
+            for r in per_camera.values():
+                r.close()
         self._local.renderers = {}
 
     def true_state(self) -> WorldState:
@@ -280,20 +286,19 @@ class EmulatedWorld:
         # MuJoCo samples pixel i at i + 0.5: the OpenCV principal point is W/2 - 0.5.
         return CameraModel(w, h, f, f, w / 2.0 - 0.5, h / 2.0 - 0.5, pos, rot, name=camera)
 
-    def _renderer(self, camera: str) -> mujoco.Renderer:
-        """This thread's renderer for a camera (GL contexts are thread-bound; one renderer per
-        camera so that several cameras can be posed at one instant and drawn afterwards)."""
-        loc = self._local
-        if getattr(loc, 'generation', None) != self._scene.generation:
-            for old in getattr(loc, 'renderers', {}).values():
-                old.close()
-            loc.renderers, loc.generation = {}, self._scene.generation
-        r = loc.renderers.get(camera)
-        if r is None:
-            r = mujoco.Renderer(self.model, self.camera_height, self.camera_width)
-            r.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
-            r.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
-            loc.renderers[camera] = r
+    def _renderers(self, scene: '_Scene') -> dict[str, mujoco.Renderer]:
+        """This thread's renderers for a scene, one per camera (GL contexts are thread-bound; one
+        per camera so that several cameras can be posed at one instant and drawn afterwards). Kept
+        per scene: switching tasks back and forth does not rebuild them."""
+        by_scene = getattr(self._local, 'renderers', None)
+        if by_scene is None:
+            by_scene = self._local.renderers = {}
+        return by_scene.setdefault(scene.generation, {})
+
+    def _make_renderer(self, model: mujoco.MjModel) -> mujoco.Renderer:
+        r = mujoco.Renderer(model, self.camera_height, self.camera_width)
+        r.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
+        r.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
         return r
 
     def render(self, camera: str) -> tuple[np.ndarray, np.ndarray]:
@@ -305,11 +310,25 @@ class EmulatedWorld:
     def capture(self, cameras: Sequence[str] = CAMERAS) -> tuple[WorldState, dict[str, tuple[np.ndarray, np.ndarray, CameraModel]]]:
         """The true state and each camera's images and model, all of one instant: the moving hand
         camera's pose, the robot state and the images agree even while a skill runs."""
-        self._enter()
-        try:
+        for cam in cameras:
+            self._check_camera(cam)
+        while True:
+            self._enter()
             # under the lock: a reset may swap the scene (and its model) at any other moment
+            scene = self._scene
+            renderers = self._renderers(scene)
+            missing = [cam for cam in cameras if cam not in renderers]
+            if not missing:
+                break
+            # Building a renderer takes a few hundred milliseconds (GL context, model upload) and
+            # needs only the model, which never changes: build it without holding up the physics
+            # and the state readers, then look again (the scene may have been swapped meanwhile).
+            self._lock.release()
+            for cam in missing:
+                renderers[cam] = self._make_renderer(scene.model)
+        try:
             ids = {cam: self._check_camera(cam) for cam in cameras}
-            renderers = {cam: self._renderer(cam) for cam in cameras}
+            renderers = {cam: renderers[cam] for cam in cameras}
             for cam, cid in ids.items():
                 renderers[cam].update_scene(self.data, camera=cid)
             models = {cam: self._camera_model_now(cam, cid) for cam, cid in ids.items()}
@@ -439,7 +458,9 @@ class EmulatedWorld:
         else:
             self._qdot_ref = np.zeros(7)
         if self._readers_waiting:
-            time.sleep(0)  # let a waiting reader take the lock
+            # hand the lock over: wait (briefly, never forever) until each waiting reader has it
+            with self._readers_in:
+                self._readers_in.wait_for(lambda: self._readers_waiting == 0, timeout=0.05)
         with self._lock:
             self._apply_ctrl()
             mujoco.mj_step(s.model, s.data)
