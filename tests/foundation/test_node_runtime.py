@@ -1,0 +1,71 @@
+"""The process entry every node shares (mde_models.ros_runtime.run): SIGINT and SIGTERM end a node
+with exit code 0 and no Python traceback, also when they arrive while the executor is busy or while
+the node is still being built.
+
+With Python's default SIGINT handler the KeyboardInterrupt landed at an arbitrary line, now and then
+inside rclpy (a wait set built on a context already shut down, exit code 1): about one stop in
+fifteen with a busy executor. Several processes are stopped at staggered moments here.
+"""
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import pytest
+
+pytestmark = [pytest.mark.graph]
+pytest.importorskip('rclpy', reason='the ROS workspace environment is needed (./mde test)')
+
+NODE = textwrap.dedent('''
+    import sys, time
+    from rclpy.node import Node
+    from mde_models.ros_runtime import run
+
+    class Busy(Node):
+        def __init__(self):
+            super().__init__('busy_' + sys.argv[1])
+            print('building', flush=True)
+            time.sleep(float(sys.argv[2]))            # a slow start (the bridge loads MuJoCo and EGL)
+            for _ in range(8):                         # keep the executor making tasks all the time
+                self.create_timer(0.001, lambda: sum(range(200)))
+            print('ready', flush=True)
+
+    sys.exit(run(Busy))
+''')
+
+
+def _wait_for(p, word, timeout=20.0):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        line = p.stdout.readline()
+        if line.strip() == word:
+            return
+        if not line and p.poll() is not None:
+            break
+    raise AssertionError(f'the node never printed {word!r}: {p.stderr.read() if p.poll() is not None else ""}')
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_stops_a_node_cleanly_at_any_moment(sig):
+    # (build time, the line to wait for, then the delay before the signal): stopped while the node
+    # is being built, right after it is, and at a few moments of a busy executor
+    plan = [(1.0, 'building', 0.3), (0.0, 'ready', 0.0), (0.0, 'ready', 0.15), (0.0, 'ready', 0.4),
+            (0.0, 'ready', 0.7)]
+    procs = [subprocess.Popen([sys.executable, '-c', NODE, str(i), str(build)], stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True) for i, (build, _, _) in enumerate(plan)]
+    try:
+        for (_, word, after), p in zip(plan, procs):
+            _wait_for(p, word)
+            time.sleep(after)
+            p.send_signal(sig)
+        for i, p in enumerate(procs):
+            _, err = p.communicate(timeout=10)
+            assert p.returncode == 0, f'node {i} exited with {p.returncode}:\n{err}'
+            # (DDS may log its own transport warnings there; Python's traces are what must not be)
+            assert 'Traceback' not in err and 'Exception ignored' not in err, f'node {i} stopped with:\n{err}'
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                os.kill(p.pid, signal.SIGKILL)
