@@ -1,4 +1,6 @@
-"""Benchmark of the emulated Panda: wall time and real-time factor per skill, rendering fps.
+"""Benchmark of the emulated Panda: wall time and real-time factor per skill, rendering fps, and how
+long a state read waits while a skill runs beside a camera thread (with task switches, which make
+the camera thread build new renderers).
 
     MUJOCO_GL=egl .venv/bin/python bench/bench_bridge.py [--seeds 3] [--out bench/results/bridge.md]
 """
@@ -12,6 +14,7 @@ import pathlib
 import platform
 import statistics
 import sys
+import threading
 import time
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
@@ -30,10 +33,55 @@ def timed(world, call):
     return r, time.perf_counter() - t0
 
 
+def state_read_latency(rounds: int) -> tuple[list[float], list[float]]:
+    """Milliseconds per state read while skills run, a camera thread captures, and tasks switch."""
+    world = EmulatedWorld('rod_in_box')
+    reads: list[float] = []
+    builds: list[float] = []
+    make = world._make_renderer
+
+    def timed_make(model):
+        t0 = time.perf_counter()
+        r = make(model)
+        builds.append(1e3 * (time.perf_counter() - t0))
+        return r
+    world._make_renderer = timed_make
+    stop = threading.Event()
+
+    def reader():
+        while not stop.is_set():
+            t0 = time.perf_counter()
+            world.true_state()
+            world.joint_state()
+            reads.append(1e3 * (time.perf_counter() - t0))
+            time.sleep(0.05)
+
+    def cameras():
+        while not stop.is_set():
+            world.capture()
+            time.sleep(0.1)
+        world.close_renderers()
+    threads = [threading.Thread(target=reader), threading.Thread(target=cameras)]
+    for t in threads:
+        t.start()
+    try:
+        for i in range(rounds):
+            world.reset('rod_in_drawer', i)
+            time.sleep(0.3)
+            s = world.reset('rod_in_box', i)
+            world.execute(pick_calls(s, 'rod_0')[0])
+    finally:
+        stop.set()
+        for t in threads:
+            t.join()
+    return reads, builds
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument('--seeds', type=int, default=3)
     ap.add_argument('--frames', type=int, default=30)
+    ap.add_argument('--rounds', type=int, default=6, help='picks in the state-read measurement')
     ap.add_argument('--out', default=str(ROOT / 'bench/results/bridge.md'))
     args = ap.parse_args()
     rows: dict[str, list[tuple[float, float, bool]]] = {}
@@ -67,6 +115,8 @@ def main() -> None:
             box.render(cam)
         fps[cam] = args.frames / (time.perf_counter() - t0)
 
+    reads, builds = state_read_latency(args.rounds)
+
     lines = [
         '# panda_bridge emulator benchmark',
         '',
@@ -85,6 +135,15 @@ def main() -> None:
     lines += [f'| {cam} | {f:.0f} |' for cam, f in fps.items()]
     lines += ['', 'Pitch of the held rod after pick (deg): '
               + '; '.join(f'{k} {", ".join(f"{p:.1f}" for p in v)}' for k, v in pitches.items()), '']
+    q = statistics.quantiles(reads, n=100)
+    lines += ["State reads (true state and joint state, as the node's 20 Hz publisher makes them) during "
+              f'{args.rounds} picks, each after switching to rod_in_drawer and back, with a camera thread '
+              'capturing both cameras every 0.1 s:', '',
+              '| reads | median ms | p99 ms | max ms | over 50 ms |', '|---|---|---|---|---|',
+              f'| {len(reads)} | {statistics.median(reads):.2f} | {q[98]:.1f} | {max(reads):.1f} | '
+              f'{sum(r > 50.0 for r in reads)} |', '',
+              f'Renderers built by the camera thread: {len(builds)}, {min(builds):.0f}-{max(builds):.0f} ms each '
+              '(outside the physics lock: reads do not wait for them).', '']
     text = '\n'.join(lines)
     print(text)
     out = pathlib.Path(args.out)
