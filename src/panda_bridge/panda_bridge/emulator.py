@@ -178,8 +178,8 @@ class EmulatedWorld:
 
     def _enter(self) -> None:
         """Take the physics lock as a reader (state, joints, cameras). Python locks are not fair:
-        the control loop releases and retakes the lock every step, and a waiting reader could starve
-        for a third of a second on a loaded machine. The count makes the loop hand the lock over."""
+        the control loop releases and retakes the lock every step and could keep taking it before a
+        waiting reader wakes up. The count makes the loop hand the lock over."""
         with self._readers_in:
             self._readers_waiting += 1
         try:
@@ -320,8 +320,8 @@ class EmulatedWorld:
             missing = [cam for cam in cameras if cam not in renderers]
             if not missing:
                 break
-            # Building a renderer takes a few hundred milliseconds (GL context, model upload) and
-            # needs only the model, which never changes: build it without holding up the physics
+            # Building a renderer takes 60 ms to 0.45 s (GL context, model upload; the more the
+            # machine is loaded, the longer) and needs only the model, which never changes: build it without holding up the physics
             # and the state readers, then look again (the scene may have been swapped meanwhile).
             self._lock.release()
             for cam in missing:
