@@ -22,6 +22,8 @@ def test_demo_puts_the_rod_in_the_box_and_shuts_down():
     assert re.search(r'step 1: pick\(rod_\d', out) and re.search(r'step 2: lift_and_drop\(box', out)
     assert 'IN the box' in out
     assert 'graph shut down' in out
+    # a clean run and a clean stop: no node logged an error or died with a traceback
+    assert not [line for line in out.splitlines() if '[ERROR]' in line or 'Traceback' in line], out
     pids = [int(p) for p in re.findall(r'started \S+ \(pid (\d+)\)', out)]
     assert len(pids) == 5
     for pid in pids:

@@ -21,6 +21,7 @@ pytest.importorskip('rclpy', reason='the ROS workspace environment is needed (./
 NODE = textwrap.dedent('''
     import sys, time
     from rclpy.node import Node
+    from std_msgs.msg import String
     from mde_models.ros_runtime import run
 
     class Busy(Node):
@@ -28,8 +29,15 @@ NODE = textwrap.dedent('''
             super().__init__('busy_' + sys.argv[1])
             print('building', flush=True)
             time.sleep(float(sys.argv[2]))            # a slow start (the bridge loads MuJoCo and EGL)
-            for _ in range(8):                         # keep the executor making tasks all the time
-                self.create_timer(0.001, lambda: sum(range(200)))
+            pub = self.create_publisher(String, '~/chatter', 10)
+            for _ in range(8):   # keep the executor busy, publishing (also at the moment of the stop)
+                self.create_timer(0.001, lambda: pub.publish(String(data=str(sum(range(200))))))
+            self.create_timer(0.01, self.slow)   # a callback that is usually in flight at the stop
+            self.pub = pub
+
+        def slow(self):
+            time.sleep(0.03)                     # (perception takes about 10 ms per frame)
+            self.pub.publish(String(data='slow'))
             print('ready', flush=True)
 
     sys.exit(run(Busy))

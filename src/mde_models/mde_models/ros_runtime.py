@@ -41,8 +41,13 @@ def run(make_node: Callable[[], Node], *, threads: int = 4, argv: list[str] | No
                     executor.spin()
                 except ExternalShutdownException:
                     pass
-                except BaseException as exc:  # a callback raised: the node dies with it, loudly
-                    failure.append(exc)
+                except BaseException as exc:
+                    # A callback raised: the node dies with it, loudly. Not when it is the stop
+                    # itself: the context shut down under a callback in flight (its publish
+                    # fails), or between the executor's check of the context and its building of
+                    # the next wait set (RCLError "context is not valid", about one stop in 25).
+                    if not stop.is_set():
+                        failure.append(exc)
 
             spinner = threading.Thread(target=spin, name='executor', daemon=True)
             spinner.start()

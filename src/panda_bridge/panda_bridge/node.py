@@ -127,6 +127,8 @@ class PandaBridge(Node):
             try:
                 self.render_cameras()
             except Exception as exc:
+                if not self.context.ok():  # shutting down: the publishers went first
+                    break
                 self.get_logger().error(f'rendering failed: {exc}')
                 time.sleep(1.0)
         self.backend.close_renderers()  # GL contexts belong to this thread
