@@ -13,6 +13,28 @@ import time
 from .launcher import LaunchError, Launcher, load_stack
 
 
+class ErrorsOnly:
+    """Passes on the launcher's own lines and the nodes' errors, each traceback whole (it comes
+    line by line, its frames indented, and ends with the exception's line); the nodes' info and
+    warnings stay out of the way."""
+
+    def __init__(self, out):
+        self.out = out
+        self.in_traceback: set[str] = set()   # nodes whose traceback is being passed on
+
+    def __call__(self, line: str) -> None:
+        node, _, text = line.partition('] ')
+        if line.startswith('[mde up]') or '[ERROR]' in line or '[FATAL]' in line:
+            self.out(line, flush=True)
+        elif text.startswith('Traceback'):
+            self.in_traceback.add(node)
+            self.out(line, flush=True)
+        elif node in self.in_traceback:
+            self.out(line, flush=True)
+            if not text.startswith((' ', '\t')) and text.strip():   # the exception's line: the end
+                self.in_traceback.discard(node)
+
+
 def run_demo(config: str, *, seed: int = 0) -> int:
     from mde_models import skills
     from mde_models.tasks import load_task
@@ -21,11 +43,7 @@ def run_demo(config: str, *, seed: int = 0) -> int:
     stack = load_stack(config)
     # The demo needs the bridge; the other nodes come up too, as a user's graph would.
     print(f'[demo] bringing up {len(stack.nodes)} nodes from {config}', flush=True)
-    def quiet(line: str) -> None:
-        # the launcher's own lines and node errors; the nodes' info and warnings stay out of the way
-        if line.startswith('[mde up]') or '[ERROR]' in line or '[FATAL]' in line or 'Traceback' in line:
-            print(line, flush=True)
-    launcher = Launcher(stack, out=quiet)
+    launcher = Launcher(stack, out=ErrorsOnly(print))
     signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
     try:
         launcher.start()

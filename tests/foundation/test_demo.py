@@ -29,3 +29,25 @@ def test_demo_puts_the_rod_in_the_box_and_shuts_down():
     for pid in pids:
         assert not pathlib.Path(f'/proc/{pid}').exists() or \
             pathlib.Path(f'/proc/{pid}/stat').read_text().split()[2] == 'Z'
+
+
+def test_demo_output_passes_a_node_traceback_whole_and_hides_info():
+    from mdecli.demo import ErrorsOnly
+    shown = []
+    f = ErrorsOnly(lambda line, **_: shown.append(line))
+    for line in ['[mde up] started perception (pid 7)',
+                 '[perception] [INFO] [1.0] [perception]: waiting for camera frames',
+                 '[perception] Traceback (most recent call last):',
+                 '[panda_bridge] [INFO] [1.1] [panda_bridge]: executing pick',
+                 '[perception]   File "node.py", line 3, in main',
+                 '[perception]     run(PerceptionNode)',
+                 '[perception] RuntimeError: no camera',
+                 '[perception] [WARN] [1.2] [perception]: hand_camera: no frame',
+                 '[panda_bridge] [ERROR] [1.3] [panda_bridge]: rendering failed: x']:
+        f(line)
+    assert shown == ['[mde up] started perception (pid 7)',
+                     '[perception] Traceback (most recent call last):',
+                     '[perception]   File "node.py", line 3, in main',
+                     '[perception]     run(PerceptionNode)',
+                     '[perception] RuntimeError: no camera',
+                     '[panda_bridge] [ERROR] [1.3] [panda_bridge]: rendering failed: x']
