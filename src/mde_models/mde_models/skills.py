@@ -17,8 +17,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .tasks import Task
-from .world import BOX, DRAWER, ROD, SkillCall, WorldState, held_object, rod_offset, wrap_half_turn
+from .tasks import Task, rod_corners, task_for_state
+from .world import (BOX, DRAWER, ROD, SkillCall, WorldState, held_object, quat_from_yaw, quat_multiply, rod_offset,
+                    wrap_half_turn, yaw_of)
 
 GRIPPER_OPEN = 0.08      # the Panda hand's full opening (m)
 DROP_RELEASE_WIDTH = 0.035  # lift_and_drop opens the fingers to this width (paper)
@@ -136,12 +137,28 @@ def skill_cost(state: WorldState, call: SkillCall, task: Task) -> float:
 
 
 # --- task-oriented parameter generators -------------------------------------------------------
+# Their counts and offsets live in the task file's `generators:` section (they set the planner's
+# branching); `n` overrides a count.
 
-def pick_calls(state: WorldState, rod_name: str, *, n: int = 5) -> list[SkillCall]:
-    """Grasps across the rod: at its centre, near each end, and (n=5) half way out."""
+def _generator(task: Task, skill: str) -> dict:
+    try:
+        return task.raw['generators'][skill]
+    except KeyError:
+        raise SkillError(f'task {task.name} has no generators.{skill} section in its task file') from None
+
+
+def _count(cfg: dict, n: int | None, available: int) -> int:
+    return max(1, min(available, int(cfg['count']) if n is None else int(n)))
+
+
+def pick_calls(state: WorldState, rod_name: str, *, n: int | None = None, task: Task | None = None) -> list[SkillCall]:
+    """Grasps across the rod: at its centre, near each end, and half way out each side."""
+    cfg = _generator(task or task_for_state(state), 'pick')
     rod = state.object(rod_name)
     half = rod.size[0] / 2.0
-    offsets = [0.0, half - 0.01, -(half - 0.01), half / 2.0, -half / 2.0][:max(1, n)]
+    end = half - float(cfg['end_inset'])
+    offsets = [0.0, end, -end, half / 2.0, -half / 2.0]
+    offsets = offsets[:_count(cfg, n, len(offsets))]
     yaw = wrap_half_turn(rod.yaw)
     axis = np.array([math.cos(rod.yaw), math.sin(rod.yaw)])
     calls = []
@@ -151,43 +168,85 @@ def pick_calls(state: WorldState, rod_name: str, *, n: int = 5) -> list[SkillCal
     return calls
 
 
-def drop_calls(state: WorldState, task: Task, *, n: int = 5, drop_height: float = 0.06) -> list[SkillCall]:
-    """Release poses around the container centre, rod axis along the container's long side."""
-    container = task.container_object(state)
-    c = container.position
-    if container.kind == BOX:
-        centre = np.array([c[0], c[1]])
-        z = task.box['size'][2] + drop_height
-        yaw = 0.0
-        spread = [(0.0, 0.0), (0.03, 0.0), (-0.03, 0.0), (0.0, 0.025), (0.0, -0.025)]
-    else:
-        lo, hi = task.drawer_exposed_y(container.joint_position)
-        centre = np.array([c[0], (lo + hi) / 2.0])
-        z = task.drawer['chest_size'][2] + drop_height
-        yaw = 0.0
-        spread = [(0.0, 0.0), (0.03, 0.0), (-0.03, 0.0), (0.0, 0.02), (0.0, -0.02)]
-    return [SkillCall('lift_and_drop', container.name, [centre[0] + dx, centre[1] + dy, z, yaw])
-            for dx, dy in spread[:max(1, n)]]
+def drop_region(state: WorldState, task: Task) -> tuple[np.ndarray, np.ndarray, float, str]:
+    """Where a dropped rod should come down: the container's open region in the table plane (low
+    and high xy corners; for the drawer the part of the tray outside the chest), its rim height
+    and the container's name."""
+    lo, hi, name = task.container_inner(state)
+    lo, hi = lo.copy(), hi.copy()
+    if name == DRAWER:
+        ylo, yhi = task.drawer_exposed_y(state.object(DRAWER).joint_position)
+        lo[1], hi[1] = max(lo[1], ylo), min(hi[1], yhi)
+    return lo[:2], hi[:2], float(hi[2]), name
 
 
-def drawer_calls(state: WorldState, task: Task, *, n: int = 3) -> list[SkillCall]:
-    """Pulls of the drawer handle by 0.14 to 0.17 m (paper), at the handle's current place."""
+def drop_calls(state: WorldState, task: Task, *, n: int | None = None) -> list[SkillCall]:
+    """Release poses that place the held rod, not the gripper: from the rod's pose relative to
+    the grasp frame in this state, each candidate puts the rod's centre at or around the centre of
+    the container's open region, its axis along the region's long side, its lowest point just
+    above the rim (generators.drop: offsets, heights). Candidates whose rod or fingers would not
+    fit inside the region are left out (a closed drawer gets none)."""
+    cfg = _generator(task, 'drop')
+    held = held_object(state)
+    if held is None:
+        raise SkillError('drop_calls needs a rod between the fingers')
+    lo, hi, rim, container = drop_region(state, task)
+    margin, reach = float(cfg['edge_margin']), float(cfg['finger_reach'])
+    if np.any(hi - lo <= 2 * margin):
+        return []
+    # The held rod in the gripper's heading frame (z up, x along the grasp frame's x): valid for
+    # any gripper pointing down, whichever quaternion convention the state's source uses.
+    ee_yaw = state.ee_yaw
+    rel_pos = _rot_z(-ee_yaw) @ (held.position - state.ee_position)
+    rel_quat = quat_multiply(quat_from_yaw(-ee_yaw), held.quaternion)
+    long_yaw = 0.0 if hi[0] - lo[0] >= hi[1] - lo[1] else math.pi / 2.0
+    # Of the headings that lay the rod along the long side, the one nearest the gripper's own.
+    base = long_yaw - yaw_of(rel_quat)
+    yaw = base + math.pi * round((ee_yaw - base) / math.pi)
+    yaw = math.atan2(math.sin(yaw), math.cos(yaw))
+    rot = _rot_z(yaw)
+    rod_quat = quat_multiply(quat_from_yaw(yaw), rel_quat)
+    body = rod_corners(held.copy(position=np.zeros(3), quaternion=rod_quat))
+    fingers = np.array([rot @ [0.0, reach, 0.0], rot @ [0.0, -reach, 0.0]])[:, :2]
+    centre = (lo + hi) / 2.0
+    calls = []
+    for h in cfg['heights']:
+        rod_z = rim + float(h) - float(body[:, 2].min())
+        for dx, dy in cfg['offsets']:
+            rod_pos = np.array([centre[0] + dx, centre[1] + dy, rod_z])
+            ee = rod_pos - rot @ rel_pos
+            pts = np.vstack([body[:, :2] + rod_pos[:2], fingers + ee[:2]])
+            if np.any(pts < lo + margin) or np.any(pts > hi - margin) or task.in_workspace(ee):
+                continue
+            calls.append(SkillCall('lift_and_drop', container, [ee[0], ee[1], ee[2], yaw]))
+    return calls[:_count(cfg, n, len(calls))] if calls else []
+
+
+def _rot_z(yaw: float) -> np.ndarray:
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def drawer_calls(state: WorldState, task: Task, *, n: int | None = None) -> list[SkillCall]:
+    """Pulls of the drawer handle (generators.open_drawer.pulls), at the handle's current place."""
+    cfg = _generator(task, 'open_drawer')
     drawer = state.object(DRAWER)
     handle = task.drawer_handle_position(drawer.joint_position)
-    pulls = [0.15, 0.14, 0.17, 0.16, 0.155][:max(1, n)]
+    pulls = [float(d) for d in cfg['pulls']]
+    pulls = pulls[:_count(cfg, n, len(pulls))]
     return [SkillCall('open_drawer', DRAWER, [handle[0], handle[1], handle[2], 0.0, handle[1] + d]) for d in pulls]
 
 
-def generate_calls(state: WorldState, task: Task, *, n: int = 5) -> list[SkillCall]:
+def generate_calls(state: WorldState, task: Task, *, n: int | None = None) -> list[SkillCall]:
     """All candidate skill calls for a state: what a planner expands (every rod may need
-    moving, so picks of every rod are offered)."""
+    moving, so picks of every rod are offered). `n` overrides every generator's count."""
     calls: list[SkillCall] = []
     held = held_object(state)
     if held is None:
         for rod in [r.name for r in state.rods()]:
-            calls += pick_calls(state, rod, n=n)
+            calls += pick_calls(state, rod, n=n, task=task)
         if 'open_drawer' in task.skills and state.get(DRAWER) is not None:
-            calls += drawer_calls(state, task, n=min(n, 3))
+            calls += drawer_calls(state, task, n=n)
     elif 'lift_and_drop' in task.skills:
         calls += drop_calls(state, task, n=n)
     return calls

@@ -14,9 +14,13 @@ from typing import Any
 import numpy as np
 import yaml
 
-from .world import BOX, DRAWER, ObjectState, WorldState, gripper_down_quat, quat_from_yaw
+from .world import (BOX, DRAWER, ObjectState, WorldState, gripper_down_quat, held_object, pitch_of_axis,
+                    quat_from_yaw, quat_to_matrix)
 
 TASK_NAMES = ('rod_in_box', 'rod_in_drawer')
+# A rod resting against a wall or on the floor overlaps it by up to a few millimetres (soft
+# contacts); the goal test forgives that much.
+GOAL_CONTACT_TOL = 0.003
 
 
 class TaskError(ValueError):
@@ -133,24 +137,53 @@ class Task:
             return state.object(self.container)
         return self.box_object() if self.box is not None else self.drawer_object(0.0)
 
-    def in_container(self, state: WorldState, rod_name: str, *, margin: float = 0.0) -> bool:
-        """Goal test: the rod's centre lies inside the container's inner footprint, below its rim."""
-        rod = state.object(rod_name)
-        p = rod.position
+    # --- the goal test ---------------------------------------------------------------------
+    def container_inner(self, state: WorldState | None = None) -> tuple[np.ndarray, np.ndarray, str]:
+        """The container's inner volume as an axis-aligned box (low corner, high corner; the high
+        z is the rim) and the container's name, for the drawer at the state's opening."""
         if self.box is not None:
             b = self.box
-            half_x = b['size'][0] / 2.0 - b['wall'] - margin
-            half_y = b['size'][1] / 2.0 - b['wall'] - margin
             cx, cy = b['center']
-            return abs(p[0] - cx) <= half_x and abs(p[1] - cy) <= half_y and p[2] < b['size'][2]
+            hx, hy = b['size'][0] / 2.0 - b['wall'], b['size'][1] / 2.0 - b['wall']
+            return (np.array([cx - hx, cy - hy, self.box_floor_thickness()]),
+                    np.array([cx + hx, cy + hy, float(b['size'][2])]), BOX)
         d = self.drawer
-        drawer = state.get(DRAWER)
-        opening = drawer.joint_position if drawer is not None else 0.0
-        c = self.drawer_tray_center(opening)
-        half_x = d['inner_size'][0] / 2.0 - margin
-        half_y = d['inner_size'][1] / 2.0 - margin
-        top = d['bottom_z'] + d['inner_size'][2]
-        return abs(p[0] - c[0]) <= half_x and abs(p[1] - c[1]) <= half_y and p[2] < top
+        drawer = state.get(DRAWER) if state is not None else None
+        c = self.drawer_tray_center(drawer.joint_position if drawer is not None else 0.0)
+        hx, hy = d['inner_size'][0] / 2.0, d['inner_size'][1] / 2.0
+        return (np.array([c[0] - hx, c[1] - hy, float(d['bottom_z'])]),
+                np.array([c[0] + hx, c[1] + hy, float(d['bottom_z'] + d['inner_size'][2])]), DRAWER)
+
+    def goal_problem(self, state: WorldState, rod_name: str, *, margin: float = 0.0) -> str:
+        """Why the rod does not lie in the container ('' when it does): every corner of the rod's
+        body (from its pose and size, tilt included) must lie inside the container's inner volume,
+        below its rim, and the rod must not be held. `margin` shrinks the inner volume's sides;
+        GOAL_CONTACT_TOL allows for a rod pressed against a wall or the floor (contact penetration)."""
+        rod = state.object(rod_name)
+        held = held_object(state)
+        if rod.held or (held is not None and held.name == rod_name):
+            return f'{rod_name} is held by the gripper'
+        lo, hi, name = self.container_inner(state)
+        corners = rod_corners(rod)
+        tol = GOAL_CONTACT_TOL - margin
+        above = float(np.max(corners[:, 2]) - hi[2])
+        if above > 0.0:
+            return f'{rod_name} reaches {above:.3f} m above the {name} rim (pitch {math.degrees(pitch_of_axis(rod.quaternion)):.0f} deg)'
+        for axis, label in ((0, 'x'), (1, 'y')):
+            out_lo = float(lo[axis] - np.min(corners[:, axis])) - tol
+            out_hi = float(np.max(corners[:, axis]) - hi[axis]) - tol
+            if out_lo > 0.0 or out_hi > 0.0:
+                side, by = ('-', out_lo) if out_lo >= out_hi else ('+', out_hi)
+                return f'{rod_name} reaches {by:.3f} m beyond the {name}\'s {side}{label} inner wall'
+        below = float(lo[2] - np.min(corners[:, 2])) - GOAL_CONTACT_TOL
+        if below > 0.0:
+            return f'{rod_name} lies {below:.3f} m below the {name} floor'
+        return ''
+
+    def in_container(self, state: WorldState, rod_name: str, *, margin: float = 0.0) -> bool:
+        """Goal test: the rod lies in the container, its whole body inside the inner volume and
+        below the rim (goal_problem says why not)."""
+        return self.goal_problem(state, rod_name, margin=margin) == ''
 
     def box_floor_thickness(self) -> float:
         b = self.box
@@ -211,6 +244,75 @@ class Task:
                 best = s
         return best
 
+    # --- where rods may start ----------------------------------------------------------------
+    def keep_out(self) -> list[tuple[str, tuple[float, float], tuple[float, float]]]:
+        """Table-plane rectangles (name, x range, y range) that no start rod, nor the hand that
+        picks it, may overlap: the box; or the chest and the drawer's tray, front panel and handle
+        at the slide's full opening (the drawer sweeps all of it while it opens, and the lifted rod
+        rises straight up from where it lay)."""
+        if self.box is not None:
+            b = self.box
+            (cx, cy), (sx, sy, _) = b['center'], b['size']
+            return [('box', (cx - sx / 2, cx + sx / 2), (cy - sy / 2, cy + sy / 2))]
+        d = self.drawer
+        (cx, cy), (sx, sy, _) = d['chest_center'], d['chest_size']
+        full = float(d['slide'][1])
+        tc = self.drawer_tray_center(full)
+        ix, iy, w = d['inner_size'][0] / 2.0, d['inner_size'][1] / 2.0, d['wall']
+        tray_front = tc[1] + iy + w
+        panel_front = tray_front + d['front_size'][1]
+        handle = self.drawer_handle_position(full)
+        return [('chest', (cx - sx / 2, cx + sx / 2), (cy - sy / 2, cy + sy / 2)),
+                ('drawer_tray', (tc[0] - ix - w, tc[0] + ix + w), (tc[1] - iy - w, tray_front)),
+                ('drawer_front', (tc[0] - d['front_size'][0] / 2, tc[0] + d['front_size'][0] / 2), (tray_front, panel_front)),
+                ('drawer_handle', (tc[0] - d['handle_size'][0] / 2, tc[0] + d['handle_size'][0] / 2),
+                 (panel_front, float(handle[1] + d['handle_size'][1] / 2)))]
+
+    def pick_footprint(self, x: float, y: float, yaw: float, spec: RodSpec) -> np.ndarray:
+        """Corners (4, 2) of what a pick of a rod lying at (x, y, yaw) covers in the table plane:
+        the hand (start.hand_footprint: its extent along and across the rod) at any grasp point
+        along the rod, and the rod itself."""
+        along, across = (float(v) for v in self.start['hand_footprint'])
+        hl = spec.size[0] / 2.0 + along / 2.0
+        hw = max(across, spec.size[1]) / 2.0
+        c, s = math.cos(yaw), math.sin(yaw)
+        u, v = np.array([c, s]), np.array([-s, c])
+        return np.array([[x, y] + a * hl * u + b * hw * v for a, b in ((1, 1), (-1, 1), (-1, -1), (1, -1))])
+
+    def overhead_view(self, z: float) -> tuple[tuple[float, float], tuple[float, float]]:
+        """The x and y range of the plane at height z that the overhead camera sees (it looks
+        straight down, image right = world -y, so its wide image axis runs along y)."""
+        cam = self.raw['cameras']['overhead']
+        (px, py, pz), t = cam['pos'], math.tan(math.radians(float(cam['fovy'])) / 2.0)
+        hx = (pz - z) * t
+        hy = hx * float(cam.get('aspect', 4.0 / 3.0))
+        return (px - hx, px + hx), (py - hy, py + hy)
+
+    def start_problem(self, x: float, y: float, yaw: float, spec: RodSpec) -> str:
+        """'' when a rod may start at (x, y, yaw); otherwise why not: its pick footprint overlaps
+        a keep-out rectangle, or the rod is not fully in the overhead camera's view (less
+        start.view_margin)."""
+        gap, near = self.start_clearance(x, y, yaw, spec)
+        if gap < 0.0:
+            return f'{spec.name}: a pick at ({x:.3f}, {y:.3f}, yaw {yaw:.2f}) would overlap the {near}'
+        (x0, x1), (y0, y1) = self.overhead_view(float(spec.size[2]))
+        m = float(self.start.get('view_margin', 0.0))
+        ends = np.array([[x, y]]) + np.outer([-1.0, 1.0], [math.cos(yaw), math.sin(yaw)]) * spec.size[0] / 2.0
+        if ends[:, 0].min() < x0 + m or ends[:, 0].max() > x1 - m or ends[:, 1].min() < y0 + m or ends[:, 1].max() > y1 - m:
+            return f'{spec.name}: an end of the rod at ({x:.3f}, {y:.3f}, yaw {yaw:.2f}) is out of the overhead view'
+        return ''
+
+    def start_clearance(self, x: float, y: float, yaw: float, spec: RodSpec) -> tuple[float, str]:
+        """The smallest gap (m; negative: they overlap) between a rod's pick footprint and the
+        keep-out rectangles, and the rectangle it is nearest to."""
+        fp = self.pick_footprint(x, y, yaw, spec)
+        best, name = math.inf, ''
+        for n, (x0, x1), (y0, y1) in self.keep_out():
+            gap = _polygon_gap(fp, np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]]))
+            if gap < best:
+                best, name = gap, n
+        return best, name
+
     def start_state(self, rng: np.random.Generator) -> WorldState:
         """A world state drawn from the task's start distribution: rods lying level on the table
         (kept apart), the container, the drawer at a sampled opening, the gripper open at its
@@ -262,11 +364,15 @@ def load_task(name: str) -> Task:
 
 
 def sample_rod_layout(task: Task, rng: np.random.Generator, *, max_tries: int = 1000) -> list[tuple[float, float, float]]:
-    """Sample (x, y, yaw) for every rod from the task's start distribution, rods kept apart."""
+    """Sample (x, y, yaw) for every rod from the task's start distribution: uniform in the ranges,
+    rods kept apart, and rejected where a rod or the hand picking it would overlap the container
+    (Task.keep_out) or a rod is not fully in the overhead view (Task.start_problem)."""
     s = task.start
     for _ in range(max_tries):
         poses = [(rng.uniform(*s['rod_x']), rng.uniform(*s['rod_y']), rng.uniform(*s['rod_yaw']))
                  for _ in task.rods]
+        if any(task.start_problem(*pose, spec) for pose, spec in zip(poses, task.rods)):
+            continue
         if all(_segment_gap(poses[i], task.rods[i].size[0], poses[j], task.rods[j].size[0]) >= s['min_rod_gap']
                for i in range(len(poses)) for j in range(i + 1, len(poses))):
             return poses
@@ -280,3 +386,34 @@ def _segment_gap(a, la, b, lb, samples: int = 21) -> float:
     pa = np.stack([a[0] + ta * math.cos(a[2]), a[1] + ta * math.sin(a[2])], axis=1)
     pb = np.stack([b[0] + tb * math.cos(b[2]), b[1] + tb * math.sin(b[2])], axis=1)
     return float(np.min(np.linalg.norm(pa[:, None, :] - pb[None, :, :], axis=2)))
+
+
+def rod_corners(rod: ObjectState) -> np.ndarray:
+    """The 8 corners of a rod's body (a box of its size at its pose), world frame, shape (8, 3)."""
+    half = rod.size / 2.0
+    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
+    return rod.position + (signs * half) @ quat_to_matrix(rod.quaternion).T
+
+
+def _polygon_gap(a: np.ndarray, b: np.ndarray) -> float:
+    """Distance between two convex polygons (corners in order, shape (n, 2)); -1 when they overlap
+    (separating-axis test)."""
+    for poly in (a, b):
+        for i in range(len(poly)):
+            edge = poly[(i + 1) % len(poly)] - poly[i]
+            normal = np.array([-edge[1], edge[0]])
+            pa, pb = a @ normal, b @ normal
+            if pa.max() < pb.min() or pb.max() < pa.min():
+                break
+        else:
+            continue
+        break
+    else:
+        return -1.0
+
+    def point_segment(p, q0, q1):
+        d = q1 - q0
+        t = float(np.clip(np.dot(p - q0, d) / max(float(np.dot(d, d)), 1e-18), 0.0, 1.0))
+        return float(np.linalg.norm(p - (q0 + t * d)))
+    return min(point_segment(p, poly[i], poly[(i + 1) % len(poly)])
+               for src, poly in ((a, b), (b, a)) for p in src for i in range(len(poly)))

@@ -24,7 +24,7 @@ import yaml
 from mde_models import skills as skill_defs
 from mde_models.scene_mjcf import build_scene_xml, physics_options
 from mde_models.tasks import TASK_NAMES, Task, TaskError, load_task
-from mde_models.world import DRAWER, ROD, ObjectState, SkillCall, WorldState, yaw_of
+from mde_models.world import DRAWER, ROD, ObjectState, SkillCall, WorldState, held_object, yaw_of
 
 from .arm import (ARM_ACTUATORS, ARM_JOINTS, FINGER_ACTUATORS, FINGER_JOINTS, GRASP_SITE, HAND_CAMERA,
                   JOINT_OFFSETS, ArmConfig, panda_parts)
@@ -361,7 +361,7 @@ class EmulatedWorld:
             ok, why = skill_defs.precondition(call, state, self.task)
             if not ok:
                 return SkillResult(False, f'precondition of {call.skill} does not hold: {why}', state, 0.0)
-            run = _Run(self, feedback, should_cancel)
+            run = _Run(self, feedback, should_cancel, target=call.target)
             t0 = self.sim_time
             try:
                 getattr(self, f'_skill_{call.skill}')(run, *[float(v) for v in call.params])
@@ -370,7 +370,11 @@ class EmulatedWorld:
                 return SkillResult(False, f'{call.skill} canceled during {run.phase}', self.true_state(),
                                    self.sim_time - t0, canceled=True)
             run.report(run.phase, 1.0)
-            return SkillResult(True, f'{call.skill} completed', self.true_state(), self.sim_time - t0)
+            final = self.true_state()
+            if run.problem:
+                # the controller ran every phase, but the rod it should hold is not held: say so
+                return SkillResult(False, run.problem, final, self.sim_time - t0, outcome=run.outcome)
+            return SkillResult(True, f'{call.skill} completed', final, self.sim_time - t0)
         finally:
             self._exec_lock.release()
 
@@ -383,14 +387,19 @@ class EmulatedWorld:
         run.move('transit', [x, y, max(h, z)], yaw, self._ctl['transit_speed'])
         run.move('descend', [x, y, z], yaw, self._ctl['approach_speed'])
         run.grip('grasp', 0.0)
+        run.expect_held(run.target, after='grasp')
         run.move('lift', [x, y, max(h, z)], yaw, self._ctl['lift_speed'])
 
     def _skill_lift_and_drop(self, run: '_Run', x: float, y: float, z: float, yaw: float) -> None:
         h = self.task.transit_height
-        yaw = self._reachable_yaw(yaw)
+        # No half turn here: the held rod turns with the hand, so yaw + pi would put an off-centre
+        # rod somewhere else than the call says. The generators keep the turn under a quarter.
+        held = held_object(self.true_state())      # the precondition made sure there is one
+        run.expect_held(held.name, after='start')
         self._rise_to(run, 'lift', h)
         run.move('transit', [x, y, max(h, z)], yaw, self._ctl['transit_speed'])
         run.move('descend', [x, y, z], yaw, self._ctl['approach_speed'])
+        run.watch = None          # from here on the rod is meant to leave the fingers
         run.grip('release', skill_defs.DROP_RELEASE_WIDTH)
         run.move('rise', [x, y, max(h, z)], yaw, self._ctl['lift_speed'])
 
@@ -499,14 +508,47 @@ def _wrap_pi(a: float) -> float:
 class _Run:
     """One execution: phases, feedback, cancellation, pacing."""
 
-    def __init__(self, world: EmulatedWorld, feedback: Feedback | None, should_cancel: ShouldCancel | None):
+    # A held rod counts as lost once both pads have been off it this long (a bounce of one pad
+    # must not count).
+    LOST_AFTER_S = 0.04
+
+    def __init__(self, world: EmulatedWorld, feedback: Feedback | None, should_cancel: ShouldCancel | None,
+                 *, target: str = ''):
         self.w = world
         self.feedback = feedback
         self.should_cancel = should_cancel
+        self.target = target
         self.phase = 'start'
         self.wall0 = time.perf_counter()
         self.sim0 = world.sim_time
         self.steps = 0
+        self.watch: str | None = None    # the rod that must stay between the fingers
+        self.missing_s = 0.0
+        self.problem = ''                # what went wrong although every phase ran
+        self.outcome = ''
+
+    def expect_held(self, rod: str, *, after: str) -> None:
+        """From now on `rod` must stay between the fingers; if it is not there now, the grasp
+        closed on nothing."""
+        if rod in self.w._held_rods():
+            self.watch, self.missing_s = rod, 0.0
+        elif not self.problem:
+            self.problem = (f'{self.target} is not between the fingers after the {after}: the fingers closed on nothing'
+                            if after == 'grasp' else f'{rod} is not between the fingers at the {after}')
+            self.outcome = 'missed' if after == 'grasp' else 'lost'
+
+    def _check_held(self, dt: float) -> None:
+        if self.watch is None:
+            return
+        if self.watch in self.w._held_rods():
+            self.missing_s = 0.0
+            return
+        self.missing_s += dt
+        if self.missing_s >= self.LOST_AFTER_S:
+            if not self.problem:
+                self.problem = f'{self.watch} was lost from the fingers during {self.phase}'
+                self.outcome = 'lost'
+            self.watch = None
 
     def report(self, phase: str, progress: float) -> None:
         self.phase = phase
@@ -519,6 +561,8 @@ class _Run:
     def tick(self, phase: str, progress: float) -> None:
         """Bookkeeping after each control step: cancel polling, feedback, real-time pacing."""
         self.steps += 1
+        if self.watch is not None and self.steps % 10 == 0:
+            self._check_held(10 * self.w.model.opt.timestep)
         if self.steps % 5 == 0 and self.should_cancel is not None and self.should_cancel():
             raise SkillCanceled()
         if self.steps % 25 == 0:

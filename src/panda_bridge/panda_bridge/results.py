@@ -14,3 +14,6 @@ class SkillResult:
     final_state: WorldState
     duration_s: float       # emulation: simulated seconds; hardware: wall seconds
     canceled: bool = False
+    # '' when nothing went wrong; 'missed': a pick's fingers closed on nothing; 'lost': the rod
+    # that should stay held left the fingers (the message says when). Both come with success False.
+    outcome: str = ''

@@ -21,9 +21,21 @@ start:                # start-state distribution of reset_scene
   rod_x: [0.40, 0.60]
   rod_y: [0.02, 0.20]
   rod_yaw: [-1.5708, 1.5708]
+  hand_footprint: [0.064, 0.208]   # the Panda hand's collision extent along / across a grasped rod (arm model; a test checks it)
+  view_margin: 0.03              # rods lie this far inside the overhead camera's view
   min_rod_gap: 0.05            # closest approach of the two rods' axes
   ee_position: [0.30, 0.0, 0.40]   # grasp frame at the start: above the table, out of the overhead view of the rods
   gripper_width: 0.08             # open
+generators:          # the task-oriented skill parameters (skills.py); they set the planner's branching
+  pick:
+    count: 5                     # grasp points: the centre, each end (less end_inset), half way out each side
+    end_inset: 0.01
+  drop:                          # release poses that place the held rod (its offset in the hand included)
+    count: 5                     # candidates: offsets x heights, heights-major, the first `count`
+    offsets: [[0.0, 0.0], [0.03, 0.0], [-0.03, 0.0], [0.0, 0.025], [0.0, -0.025]]   # rod centre from the box centre (m)
+    heights: [0.015, 0.04]       # the rod's lowest point this far above the rim (m)
+    finger_reach: 0.035          # the closed fingers' outer faces from the rod's axis: they stay inside the box too
+    edge_margin: 0.005           # the rod's and the fingers' footprint keep this far inside the box's walls
 physics:             # the emulated world's physics set (scene_mjcf.py; see src/panda_bridge/README.md)
   timestep: 0.002
   integrator: implicitfast
@@ -36,6 +48,6 @@ physics:             # the emulated world's physics set (scene_mjcf.py; see src/
   grip_force: 20.0             # N per finger at the force limit: holds a centre grasp, lets an end grasp pivot
   wood_density: 600.0          # kg/m^3 of the drawer tray
 cameras:
-  overhead: {pos: [0.50, -0.12, 1.00], fovy: 45.0}   # straight down, image right = world -y
+  overhead: {pos: [0.50, -0.12, 1.00], fovy: 45.0, aspect: 1.3333}   # straight down, image right = world -y; aspect of 640 x 480
 models: [analytical_pick_place, simulator]
 skills: [pick, lift_and_drop]

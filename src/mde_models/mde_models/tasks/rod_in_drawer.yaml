@@ -29,12 +29,29 @@ drawer:
   damping: 8.0                     # N s/m
 start:
   rod_x: [0.40, 0.62]
-  rod_y: [0.06, 0.22]
+  rod_y: [0.12, 0.32]            # sampled uniformly, then rejected where a rod or the hand picking it would
+                                 # overlap the chest or the drawer at full opening (Task.keep_out): the handle
+                                 # then reaches y = 0.079, so only rods lying along x start near y = 0.12
   rod_yaw: [-1.5708, 1.5708]
+  hand_footprint: [0.064, 0.208]   # the Panda hand's collision extent along / across a grasped rod (arm model; a test checks it)
+  view_margin: 0.03              # rods lie this far inside the overhead camera's view
   min_rod_gap: 0.05
   ee_position: [0.30, 0.0, 0.40]   # grasp frame at the start: above the table, out of the overhead view of the rods
   gripper_width: 0.08             # open
   drawer_opening: [0.0, 0.04]
+generators:          # the task-oriented skill parameters (skills.py); they set the planner's branching
+  pick:
+    count: 5                     # grasp points: the centre, each end (less end_inset), half way out each side
+    end_inset: 0.01
+  drop:                          # release poses that place the held rod (its offset in the hand included)
+    count: 5                     # candidates: offsets x heights, heights-major, the first `count`
+    offsets: [[0.0, 0.0], [0.03, 0.0], [-0.03, 0.0], [0.0, 0.02], [0.0, -0.02]]   # rod centre from the region's centre (m)
+    heights: [0.015, 0.04]       # the rod's lowest point this far above the rim (m)
+    finger_reach: 0.035          # the closed fingers' outer faces from the rod's axis: they stay inside the region too
+    edge_margin: 0.005           # the rod's and the fingers' footprint keep this far inside the region
+  open_drawer:
+    count: 3
+    pulls: [0.15, 0.14, 0.17, 0.16, 0.155]   # pull lengths (paper: 0.14-0.17 m), the first `count`
 physics:             # the emulated world's physics set (scene_mjcf.py; see src/panda_bridge/README.md)
   timestep: 0.002
   integrator: implicitfast
@@ -47,6 +64,6 @@ physics:             # the emulated world's physics set (scene_mjcf.py; see src/
   grip_force: 20.0             # N per finger at the force limit: holds a centre grasp, lets an end grasp pivot
   wood_density: 600.0          # kg/m^3 of the drawer tray
 cameras:
-  overhead: {pos: [0.50, -0.12, 1.00], fovy: 45.0}   # straight down, image right = world -y
+  overhead: {pos: [0.50, -0.12, 1.00], fovy: 45.0, aspect: 1.3333}   # straight down, image right = world -y; aspect of 640 x 480
 models: [analytical_pick_place, analytical_drawer, simulator]
 skills: [pick, lift_and_drop, open_drawer]
