@@ -41,7 +41,10 @@ def box_episodes(world, seeds: int, progress) -> list[Transition]:
                 out += run(world, 'rod_in_box', s0, pick, f'box-{seed}-{rod}-{grasp}', 0, progress)
                 if not out[-1].skill_succeeded:
                     continue
-                drop = skills.drop_calls(out[-1].next_state, task)[(seed + grasp) % 5]
+                drops = skills.drop_calls(out[-1].next_state, task)
+                if not drops:
+                    continue
+                drop = drops[(seed + grasp) % len(drops)]
                 out += run(world, 'rod_in_box', out[-1].next_state, drop, f'box-{seed}-{rod}-{grasp}', 1, progress)
     return out
 
@@ -61,7 +64,10 @@ def drawer_episodes(world, seeds: int, progress) -> list[Transition]:
                 out += run(world, 'rod_in_drawer', s1, pick, ep, 1, progress)
                 if not out[-1].skill_succeeded:
                     continue
-                drop = skills.drop_calls(out[-1].next_state, task)[seed % 5]
+                drops = skills.drop_calls(out[-1].next_state, task)
+                if not drops:       # the pull did not open the drawer far enough for any drop
+                    continue
+                drop = drops[seed % len(drops)]
                 out += run(world, 'rod_in_drawer', out[-1].next_state, drop, ep, 2, progress)
     return out
 

@@ -57,9 +57,9 @@ def run_demo(config: str, *, seed: int = 0) -> int:
             print(f'[demo] reset rod_in_box (seed {seed}); target {rod.name} at '
                   f'({rod.position[0]:.3f}, {rod.position[1]:.3f}), yaw {rod.yaw:.2f} rad', flush=True)
             print('[demo] the planner is not there yet: this episode is scripted '
-                  '(a centre pick, then a lift_and_drop above the box centre).', flush=True)
+                  '(a centre pick, then a lift_and_drop that puts the rod over the box centre).', flush=True)
             steps = [lambda s: skills.pick_calls(s, rod.name, n=1)[0],   # grasp across the rod's centre
-                     lambda s: skills.drop_calls(s, task, n=1)[0]]       # release above the box centre
+                     lambda s: skills.drop_calls(s, task, n=1)[0]]       # the rod's centre over the box centre
             ok = True
             for i, make_call in enumerate(steps, 1):
                 call = make_call(state)
@@ -77,10 +77,11 @@ def run_demo(config: str, *, seed: int = 0) -> int:
                     break
                 state = outcome.final_state
             final = arm.latest_state('/panda_bridge/true_state', timeout=5.0) or state
-            inside = task.in_container(final, rod.name)
+            problem = task.goal_problem(final, rod.name)     # the strict goal test: its whole body in the box
+            inside = problem == ''
             p = final.object(rod.name).position
             print(f'[demo] {rod.name} ended at ({p[0]:.3f}, {p[1]:.3f}, {p[2]:.3f}): '
-                  f'{"IN the box" if inside else "NOT in the box"} ({time.monotonic() - t0:.1f} s)', flush=True)
+                  f'{"IN the box" if inside else "NOT in the box: " + problem} ({time.monotonic() - t0:.1f} s)', flush=True)
         return 0 if ok and inside else 1
     except (LaunchError, BridgeUnavailable, ValueError) as exc:
         print(f'[demo] {exc}', file=sys.stderr, flush=True)

@@ -98,6 +98,18 @@ def test_bad_goals_abort_with_a_message_and_nothing_moves(bridge, call, message)
         assert np.allclose(o.position, after.object(o.name).position, atol=2e-3)
 
 
+def test_a_pick_that_closes_on_nothing_is_aborted_with_the_reason(bridge):
+    from action_msgs.msg import GoalStatus
+    from mde_models import skills
+    from mde_models.world import SkillCall
+    state = bridge.reset('rod_in_box', 3)
+    centre = skills.pick_calls(state, 'rod_0', n=1)[0]
+    out = bridge.execute(SkillCall('pick', 'rod_0', [*centre.params[:2], 0.07, centre.params[3]]))
+    assert not out.success and not out.canceled and out.status == GoalStatus.STATUS_ABORTED
+    assert 'closed on nothing' in out.message, out.message
+    assert not out.final_state.object('rod_0').held and out.duration_s > 1.0
+
+
 def test_cancel_stops_the_arm_and_a_second_goal_is_refused(bridge):
     from action_msgs.msg import GoalStatus
     from mde_models import skills

@@ -260,3 +260,75 @@ def test_real_time_factor_paces_the_simulation(world):
         world.real_time_factor = 0.0
     assert r.success
     assert wall >= 0.9 * r.duration_s / 20.0
+
+
+# --- honest results: a skill whose rod is not where it should be says so -----------------------
+
+def test_pick_that_closes_on_nothing_says_so(world):
+    s = world.reset('rod_in_box', 3)
+    centre = pick_calls(s, 'rod_0')[0]
+    above = SkillCall('pick', 'rod_0', [*centre.params[:2], 0.07, centre.params[3]])   # pads 4 cm over the rod
+    r = world.execute(above)
+    assert not r.success and not r.canceled and r.outcome == 'missed'
+    assert 'closed on nothing' in r.message and 'rod_0' in r.message, r.message
+    assert r.duration_s > 1.0                                 # every phase ran: the arm is back up
+    assert r.final_state.ee_position[2] > world.task.transit_height - 0.01
+    assert not r.final_state.object('rod_0').held
+    assert r.final_state.gripper_width < 0.005                 # closed on air
+    from mde_models.world import Transition
+    t = Transition(s, above, r.final_state, skill_succeeded=r.success)
+    assert not t.skill_succeeded
+
+
+def test_rod_knocked_out_of_the_fingers_during_the_transit_is_reported_lost(world):
+    s = world.reset('rod_in_box', 3)
+    r = world.execute(pick_calls(s, 'rod_0')[0])
+    assert r.success and r.outcome == ''
+    drop = drop_calls(r.final_state, world.task)[0]
+    body = world.model.body('rod_0').id
+    knocked = {'steps': 0}
+
+    def knock(phase, _progress):
+        # a disturbance from outside (as if the rod hit something): 150 N down on the rod for
+        # 0.1 s of the transit, far above what 2 x 20 N of grip with friction 1 holds
+        if phase == 'transit' and knocked['steps'] < 10:
+            world.data.xfrc_applied[body, 2] = -150.0
+            knocked['steps'] += 1
+        else:
+            world.data.xfrc_applied[body, :] = 0.0
+    try:
+        r2 = world.execute(drop, feedback=knock)
+    finally:
+        world.data.xfrc_applied[body, :] = 0.0
+    assert knocked['steps'] == 10
+    assert not r2.success and r2.outcome == 'lost', r2.message
+    assert 'rod_0 was lost from the fingers during transit' in r2.message
+    assert not world.task.in_container(r2.final_state, 'rod_0')
+
+
+def test_hand_footprint_of_the_task_files_covers_the_arm_model():
+    """The start distribution keeps the hand's footprint (task file) clear of the container: it
+    must cover the hand and the open fingers of the arm model, seen from above."""
+    import mujoco
+    from mde_models.tasks import load_task
+    w = EmulatedWorld('rod_in_box', camera_width=64, camera_height=48)
+    w.reset('rod_in_box', 0)
+    m, d = w.model, w.data
+    site = m.site('grasp').id
+    R, p = d.site_xmat[site].reshape(3, 3), d.site_xpos[site]
+    lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
+    for body in ('panda_hand', 'panda_leftfinger', 'panda_rightfinger'):
+        b = m.body(body).id
+        for g in np.flatnonzero((m.geom_bodyid == b) & (m.geom_contype > 0)):
+            gx, gp = d.geom_xmat[g].reshape(3, 3), d.geom_xpos[g]
+            if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_MESH:
+                mid = m.geom_dataid[g]
+                local = m.mesh_vert[m.mesh_vertadr[mid]:m.mesh_vertadr[mid] + m.mesh_vertnum[mid]]
+            else:
+                local = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * m.geom_size[g]
+            pts = (R.T @ ((gx @ local.T).T + gp - p).T).T      # in the grasp frame: x along the rod, y across
+            lo, hi = np.minimum(lo, pts.min(0)), np.maximum(hi, pts.max(0))
+    for name in ('rod_in_box', 'rod_in_drawer'):
+        along, across = load_task(name).start['hand_footprint']
+        assert along >= hi[0] - lo[0] and across >= hi[1] - lo[1]
+        assert along - (hi[0] - lo[0]) < 0.005 and across - (hi[1] - lo[1]) < 0.005   # and not much more

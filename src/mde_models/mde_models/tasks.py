@@ -292,9 +292,10 @@ class Task:
         """'' when a rod may start at (x, y, yaw); otherwise why not: its pick footprint overlaps
         a keep-out rectangle, or the rod is not fully in the overhead camera's view (less
         start.view_margin)."""
-        gap, near = self.start_clearance(x, y, yaw, spec)
-        if gap < 0.0:
-            return f'{spec.name}: a pick at ({x:.3f}, {y:.3f}, yaw {yaw:.2f}) would overlap the {near}'
+        fp = self.pick_footprint(x, y, yaw, spec)
+        for near, (x0, x1), (y0, y1) in self.keep_out():
+            if _polygons_overlap(fp, np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])):
+                return f'{spec.name}: a pick at ({x:.3f}, {y:.3f}, yaw {yaw:.2f}) would overlap the {near}'
         (x0, x1), (y0, y1) = self.overhead_view(float(spec.size[2]))
         m = float(self.start.get('view_margin', 0.0))
         ends = np.array([[x, y]]) + np.outer([-1.0, 1.0], [math.cos(yaw), math.sin(yaw)]) * spec.size[0] / 2.0
@@ -368,11 +369,18 @@ def sample_rod_layout(task: Task, rng: np.random.Generator, *, max_tries: int = 
     rods kept apart, and rejected where a rod or the hand picking it would overlap the container
     (Task.keep_out) or a rod is not fully in the overhead view (Task.start_problem)."""
     s = task.start
+
+    def one(spec: RodSpec) -> tuple[float, float, float]:
+        # each rod's own constraints do not depend on the other rod: rejecting them one rod at a
+        # time gives the same distribution as rejecting whole layouts, far faster
+        for _ in range(max_tries):
+            pose = (rng.uniform(*s['rod_x']), rng.uniform(*s['rod_y']), rng.uniform(*s['rod_yaw']))
+            if not task.start_problem(*pose, spec):
+                return pose
+        raise TaskError(f'no start pose of {spec.name} in {task.name} keeps clear of the container and in view '
+                        f'in {max_tries} tries: {task.start_problem(*pose, spec)}')
     for _ in range(max_tries):
-        poses = [(rng.uniform(*s['rod_x']), rng.uniform(*s['rod_y']), rng.uniform(*s['rod_yaw']))
-                 for _ in task.rods]
-        if any(task.start_problem(*pose, spec) for pose, spec in zip(poses, task.rods)):
-            continue
+        poses = [one(spec) for spec in task.rods]
         if all(_segment_gap(poses[i], task.rods[i].size[0], poses[j], task.rods[j].size[0]) >= s['min_rod_gap']
                for i in range(len(poses)) for j in range(i + 1, len(poses))):
             return poses
@@ -395,20 +403,18 @@ def rod_corners(rod: ObjectState) -> np.ndarray:
     return rod.position + (signs * half) @ quat_to_matrix(rod.quaternion).T
 
 
+def _polygons_overlap(a: np.ndarray, b: np.ndarray) -> bool:
+    """Whether two convex polygons (corners in order, shape (n, 2)) overlap: no edge normal of
+    either separates them (separating-axis test)."""
+    edges = np.vstack([a[list(range(1, len(a))) + [0]] - a, b[list(range(1, len(b))) + [0]] - b])
+    normals = np.stack([-edges[:, 1], edges[:, 0]], axis=1)
+    pa, pb = a @ normals.T, b @ normals.T
+    return not bool(np.any((pa.max(axis=0) < pb.min(axis=0)) | (pb.max(axis=0) < pa.min(axis=0))))
+
+
 def _polygon_gap(a: np.ndarray, b: np.ndarray) -> float:
-    """Distance between two convex polygons (corners in order, shape (n, 2)); -1 when they overlap
-    (separating-axis test)."""
-    for poly in (a, b):
-        for i in range(len(poly)):
-            edge = poly[(i + 1) % len(poly)] - poly[i]
-            normal = np.array([-edge[1], edge[0]])
-            pa, pb = a @ normal, b @ normal
-            if pa.max() < pb.min() or pb.max() < pa.min():
-                break
-        else:
-            continue
-        break
-    else:
+    """Distance between two convex polygons (corners in order, shape (n, 2)); -1 when they overlap."""
+    if _polygons_overlap(a, b):
         return -1.0
 
     def point_segment(p, q0, q1):

@@ -378,6 +378,20 @@ class EmulatedWorld:
         finally:
             self._exec_lock.release()
 
+    def settle(self, duration_s: float) -> WorldState:
+        """Let the world run for duration_s of simulated time with the arm holding still (rods
+        that are still sliding or bouncing come to rest); returns the true state then. For
+        judging an outcome: a skill ends when the arm is done, not when the world is."""
+        if not self._exec_lock.acquire(blocking=False):
+            raise RuntimeError('cannot settle while a skill runs')
+        try:
+            self._qdot_ref = np.zeros(7)
+            for _ in range(max(0, int(round(duration_s / self.model.opt.timestep)))):
+                self._control_step(None, None)
+            return self.true_state()
+        finally:
+            self._exec_lock.release()
+
     # skill scripts: the paper's structure (transit at the transit height, move over, descend, act)
     def _skill_pick(self, run: '_Run', x: float, y: float, z: float, yaw: float) -> None:
         h = self.task.transit_height
