@@ -87,6 +87,14 @@ def run_episode(world: EmulatedWorld, task_name: str, seed: int, grasp: str = 'c
     return ep
 
 
+def _drawer_note(ep: dict) -> str:
+    """The drawer's opening after the pull and at the end: a rod that swings through the drawer's
+    front during the transit drags it shut."""
+    if 'drawer_opening' not in ep['final'] or not ep['steps']:
+        return ''
+    return f"; drawer opened to {ep['steps'][0]['drawer_opening']}, {ep['final']['drawer_opening']} at the end"
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument('--seeds', type=int, default=20)
@@ -126,7 +134,7 @@ def main() -> None:
     fails = [e for e in episodes if not e['goal_reached']]
     lines += ['', f'Failures ({len(fails)}):', '']
     lines += [f"- {e['task']}, {e['grasp']} grasp, seed {e['seed']} ({e['rod']}, start x y yaw {e['start']}): {e['failure']}; "
-              f"rod at {e['final']['position']}, pitch {e['final']['pitch_deg']} deg" for e in fails] or ['- none']
+              f"rod at {e['final']['position']}, pitch {e['final']['pitch_deg']} deg{_drawer_note(e)}" for e in fails] or ['- none']
     skill_fail = [(e, s) for e in episodes for s in e['steps'] if not s['success']]
     lines += ['', f'Skills that reported failure: {len(skill_fail)} of {sum(len(e["steps"]) for e in episodes)} steps.', '']
     text = '\n'.join(lines)

@@ -193,3 +193,36 @@ def test_mujoco_backend_delegates_to_the_emulator():
     assert b.emulated and b.state() == 'state' and b.reset('rod_in_box', 3) == 'state'
     assert b.execute(SkillCall('pick', 'rod_0', [0, 0, 0, 0])) == 'result'
     assert w.log == [('reset', 'rod_in_box', 3), ('execute', 'pick')]
+
+
+class EmptyHandedArm(FakeFrankaArm):
+    """A hand that closes fully: the rod was not where perception said (or slipped out)."""
+
+    def __init__(self, close_to=0.0, lose_on_lift=False):
+        super().__init__()
+        self.close_to, self.lose_on_lift = close_to, lose_on_lift
+        self.grasped = False
+
+    def goto_gripper(self, width, grasp=False, **kw):
+        super().goto_gripper(width, grasp=grasp, **kw)
+        if grasp:
+            self.width, self.grasped = self.close_to if not self.lose_on_lift else width, True
+
+    def goto_pose(self, tool_pose, **kw):
+        super().goto_pose(tool_pose, **kw)
+        if self.lose_on_lift and self.grasped:
+            self.width = 0.0
+
+
+def test_franka_pick_that_closes_on_nothing_or_loses_the_rod_says_so():
+    state = perceived_state(FakeFrankaArm())
+    call = pick_calls(state, 'rod_0')[0]
+    arm = EmptyHandedArm()
+    r = FrankaInterfaceBackend('rod_in_box', arm=arm).execute(call, state=state)
+    assert not r.success and r.outcome == 'missed' and 'closed on nothing' in r.message, r.message
+    assert [c[0] for c in arm.calls][-1] == 'goto_pose'          # it still lifted back up
+    arm = EmptyHandedArm(lose_on_lift=True)
+    r = FrankaInterfaceBackend('rod_in_box', arm=arm).execute(call, state=state)
+    assert not r.success and r.outcome == 'lost' and 'after the lift' in r.message, r.message
+    ok = FrankaInterfaceBackend('rod_in_box', arm=FakeFrankaArm()).execute(call, state=state)
+    assert ok.success and ok.outcome == ''

@@ -16,9 +16,13 @@ import numpy as np
 
 from mde_models import skills as skill_defs
 from mde_models.tasks import Task, load_task
-from mde_models.world import SkillCall, WorldState, gripper_down_quat, quat_from_matrix, quat_to_matrix
+from mde_models.world import SkillCall, WorldState, gripper_down_quat, held_object, quat_from_matrix, quat_to_matrix
 
 from .results import CameraModel, SkillResult
+
+# A gripper that closed this far below the rod's width has nothing between its fingers (the
+# Panda hand's width reading is good to about a millimetre).
+HELD_WIDTH_TOL = 0.005
 
 Feedback = Callable[[str, float], None]
 ShouldCancel = Callable[[], bool]
@@ -185,6 +189,7 @@ class FrankaInterfaceBackend(ArmBackend):
                 skill_defs.validate_params(call, self.task)
         except (skill_defs.SkillError, ValueError, TypeError) as exc:
             return SkillResult(False, str(exc), own, 0.0)
+        self._problem: tuple[str, str] | None = None
         steps = self._plan(call, state, own)
         try:
             for i, (phase, fn) in enumerate(steps):
@@ -200,6 +205,9 @@ class FrankaInterfaceBackend(ArmBackend):
             return SkillResult(False, f'{call.skill} failed: {exc}', self.state(), time.time() - t0)
         if feedback is not None:
             feedback(steps[-1][0], 1.0)
+        if self._problem:
+            outcome, message = self._problem
+            return SkillResult(False, message, self.state(), time.time() - t0, outcome=outcome)
         return SkillResult(True, f'{call.skill} completed', self.state(), time.time() - t0)
 
     def _plan(self, call: SkillCall, state: WorldState | None, own: WorldState) -> list[tuple[str, Callable]]:
@@ -225,6 +233,17 @@ class FrankaInterfaceBackend(ArmBackend):
             if here[2] < h - 0.005:
                 goto(phase, [here[0], here[1], h], yaw_now, c.approach_speed)
 
+        def still_held(rod: str, width: float, after: str, outcome: str) -> None:
+            """The fingers stopped well short of the rod's width: nothing is between them."""
+            def check(cancel) -> None:
+                w = float(self.arm.get_gripper_width())
+                if self._problem is None and w < width - HELD_WIDTH_TOL:
+                    what = 'the fingers closed on nothing' if outcome == 'missed' else f'{rod} was lost from the fingers'
+                    self._problem = (outcome, f'{rod} is not between the fingers after the {after} '
+                                              f'(width {w:.3f} m, the rod is {width:.3f} m): {what}')
+            if width > 0.0:
+                steps.append((after, check))
+
         if call.skill == 'pick':
             x, y, z, yaw = p
             rod_width = 0.0
@@ -235,12 +254,17 @@ class FrankaInterfaceBackend(ArmBackend):
             goto('transit', [x, y, max(h, z)], yaw, c.transit_speed)
             goto('descend', [x, y, z], yaw, c.approach_speed)
             gripper('grasp', rod_width, grasp=True)
+            still_held(call.target, rod_width, 'grasp', 'missed')
             goto('lift', [x, y, max(h, z)], yaw, c.approach_speed)
+            still_held(call.target, rod_width, 'lift', 'lost')
         elif call.skill == 'lift_and_drop':
             x, y, z, yaw = p
+            held = held_object(state) if state is not None else None
             rise('lift')
             goto('transit', [x, y, max(h, z)], yaw, c.transit_speed)
             goto('descend', [x, y, z], yaw, c.approach_speed)
+            if held is not None:
+                still_held(held.name, float(min(held.size[1:])), 'descend', 'lost')
             gripper('release', skill_defs.DROP_RELEASE_WIDTH)
             goto('rise', [x, y, max(h, z)], yaw, c.approach_speed)
         elif call.skill == 'open_drawer':
