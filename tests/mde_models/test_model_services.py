@@ -89,3 +89,67 @@ def test_bad_requests_are_answered_and_the_service_keeps_serving(services):
 
     res = wait(services['analytical_drawer'].call_async(request([state], [bad[-1]])))
     assert res.success and res.applicable[0]
+
+
+def test_packed_requests_with_a_task_give_what_the_nested_ones_give(services):
+    """The planner's form (packed, task named) and the contract's (nested) through the same node."""
+    from mde_interfaces.srv import PredictTransitions
+    from mde_models import ros_convert, skills
+    from mde_models.tasks import load_task
+    from mde_models.world import SkillCall
+    from helpers import rod, scene
+
+    task = load_task('rod_in_drawer')
+    state = scene(task, [rod(task, 'rod_0', 0.50, 0.10, 0.3), rod(task, 'rod_1', 0.45, 0.18, -0.4)], opening=0.03)
+    calls = skills.pick_calls(state, 'rod_0') + skills.drawer_calls(state, task) + \
+        [SkillCall('pick', 'rod_0', [0.5, 0.1, 0.01])]
+    for name, client in services.items():
+        req = ros_convert.fill_predict_request(PredictTransitions.Request(), [state] * len(calls), calls, 'rod_in_drawer')
+        packed = ros_convert.read_predict_response(wait(client.call_async(req)))
+        nested_res = wait(client.call_async(request([state] * len(calls), calls)))
+        nested = ros_convert.read_predict_response(nested_res)
+        assert len(packed) == len(nested) == len(calls)
+        assert [p.applicable for p in packed] == [p.applicable for p in nested] == [True] * 8 + [False]
+        assert list(nested_res.model_failed) == [False] * len(calls)
+        for a, b in zip(packed, nested):
+            assert a.cost == pytest.approx(b.cost, abs=1e-12) and a.reason == b.reason
+            for oa, ob in zip(a.next_state.objects, b.next_state.objects):
+                assert oa.position == pytest.approx(ob.position, abs=1e-12)
+        if name == 'analytical_drawer':
+            assert packed[5].next_state.object('drawer').joint_position > 0.15   # a pull at the handle opened it
+
+    bad = ros_convert.fill_predict_request(PredictTransitions.Request(), [state], calls[:1], 'rod_in_cupboard')
+    res = wait(services['analytical_pick_place'].call_async(bad))
+    assert not res.success and "unknown task 'rod_in_cupboard'" in res.message
+    short = ros_convert.fill_predict_request(PredictTransitions.Request(), [state], calls[:1], 'rod_in_drawer')
+    short.packed_states = short.packed_states[:-2]
+    res = wait(services['analytical_pick_place'].call_async(short))
+    assert not res.success and 'packed states hold' in res.message
+    res = wait(services['analytical_pick_place'].call_async(req))     # and it keeps serving
+    assert res.success and len(res.costs) == len(calls)
+
+
+
+def test_the_simulator_service_spreads_a_batch_over_workers_and_stops_cleanly(launch, ros_node):
+    from mde_interfaces.srv import PredictTransitions
+    from mde_models import ros_convert, skills
+    from mde_models.models import make_model
+    from mde_models.tasks import load_task
+    from helpers import rod, scene
+
+    graph = launch([NodeSpec(name='simulator', package='mde_models', executable='model_service', namespace='models',
+                             parameters={'workers': 2}, services=['/models/simulator/predict'])])
+    client = ros_node.create_client(PredictTransitions, '/models/simulator/predict')
+    assert client.wait_for_service(timeout_sec=10.0)
+    task = load_task('rod_in_box')
+    state = scene(task, [rod(task, 'rod_0', 0.50, 0.10, 0.3), rod(task, 'rod_1', 0.45, 0.25, -0.4)])
+    calls = skills.pick_calls(state, 'rod_0', n=3) + skills.pick_calls(state, 'rod_1', n=1)
+    req = ros_convert.fill_predict_request(PredictTransitions.Request(), [state] * 4, calls, 'rod_in_box')
+    got = ros_convert.read_predict_response(wait(client.call_async(req), 120.0))
+    want = make_model('simulator', workers=1).predict([state] * 4, calls, task)
+    assert [p.applicable for p in got] == [p.applicable for p in want] == [True] * 4
+    for a, b in zip(got, want):
+        for oa, ob in zip(a.next_state.objects, b.next_state.objects):
+            assert oa.position == pytest.approx(ob.position, abs=1e-9)
+    graph.stop()
+    assert not [line for line in graph.lines if 'Traceback' in line or 'Error' in line], graph.lines[-20:]

@@ -102,3 +102,40 @@ def test_simulator_bad_input_and_batch(sim):
     assert 'NaN' in preds[1].reason and 'empty gripper' in preds[2].reason
     with pytest.raises(ValueError):
         sim.predict([s], calls, BOX)
+
+
+def test_a_batch_spread_over_worker_processes_equals_serial(sim):
+    """workers=3: this process and two workers, each with its own MuJoCo scenes; the results are
+    those of one process for the same inputs, in the input's order; a single prediction never
+    starts a worker."""
+    s = scene(BOX, [rod(BOX, 'rod_0', 0.50, 0.10, 0.3), rod(BOX, 'rod_1', 0.42, 0.22, 0.0)])
+    r = s.object('rod_0')
+    held = holding(BOX, 'rod_1', [0.45, 0.10, BOX.transit_height], yaw=0.4)
+    c = BOX.box['center']
+    states = [s, s, held, s, held, s, s]
+    calls = [call('pick', 'rod_0', r.position[0], r.position[1], r.position[2], 0.3),
+             call('pick', 'rod_0', 0.5 + 0.09 * math.cos(0.3), 0.1 + 0.09 * math.sin(0.3), r.position[2], 0.3),
+             call('lift_and_drop', 'box', c[0], c[1], 0.16, 0.0),
+             call('pick', 'rod_0', 0.5, math.nan, 0.01, 0.0),
+             call('lift_and_drop', 'box', c[0] + 0.05, c[1], 0.16, 0.5),
+             call('pick', 'rod_1', 0.42, 0.22, 0.009, 0.0),
+             call('lift_and_drop', 'box', c[0], c[1], 0.16, 0.0)]
+    pooled = make_model('simulator', workers=3)
+    try:
+        one = pooled.predict_one(s, calls[0], BOX)
+        assert pooled._pool is None
+        got = pooled.predict(states, calls, BOX)
+        assert pooled._pool is not None
+    finally:
+        pooled.close()
+    serial = make_model('simulator', workers=1).predict(states, calls, BOX)
+    assert len(got) == len(serial) == len(calls)
+    assert [p.applicable for p in got] == [p.applicable for p in serial] == [True, True, True, False, True, True, False]
+    for a, b in zip(got, serial):
+        assert (a.reason, a.model_error, a.cost) == (b.reason, b.model_error, b.cost)
+        np.testing.assert_array_equal(a.next_state.ee_position, b.next_state.ee_position)
+        for oa, ob in zip(a.next_state.objects, b.next_state.objects):
+            np.testing.assert_array_equal(oa.position, ob.position)
+            np.testing.assert_array_equal(oa.quaternion, ob.quaternion)
+    np.testing.assert_array_equal(one.next_state.object('rod_0').position, serial[0].next_state.object('rod_0').position)
+    assert got[0].next_state.object('rod_0').position[2] > 0.1     # the picks lifted the rod

@@ -198,7 +198,7 @@ def test_state_can_be_read_while_a_skill_runs(world):
     stamps = []
     deadline = time.monotonic() + 0.3
     while t.is_alive() and time.monotonic() < deadline:
-        stamps.append(world.true_state().stamp)
+        stamps.append(world.true_state().sim_time)   # simulated seconds (stamp is the ROS time)
         time.sleep(0.005)
     stop.set()
     t.join(timeout=30)

@@ -18,7 +18,7 @@ import threading
 from typing import Callable
 
 import rclpy
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
@@ -33,7 +33,8 @@ def run(make_node: Callable[[], Node], *, threads: int = 4, argv: list[str] | No
     try:
         node = make_node()
         if not stop.is_set():
-            executor = MultiThreadedExecutor(num_threads=threads)
+            # threads=1: a SingleThreadedExecutor (no hand-off to a pool thread per callback)
+            executor = SingleThreadedExecutor() if threads == 1 else MultiThreadedExecutor(num_threads=threads)
             executor.add_node(node)
 
             def spin() -> None:

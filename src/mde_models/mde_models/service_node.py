@@ -1,22 +1,27 @@
 """Model service node: `/models/<model>/predict` (PredictTransitions), one process per model.
 
 The node name is the model name and its namespace is `models`, so the service `~/predict`
-resolves to `/models/<model>/predict`. A request is a batch: states[i] with skills[i]. The task
-(scene geometry) of each pair follows from its state (a drawer in the state: RodInDrawer).
+resolves to `/models/<model>/predict`. A request is a batch: states[i] with skills[i], nested or
+packed (ros_convert); the answer comes in the request's form. The request names its task; an
+empty task is inferred from each state (a drawer in the state: RodInDrawer), with a deprecation
+line in the log.
+
+One thread serves the requests (a SingleThreadedExecutor, ros_runtime.run(threads=1)): the model
+answers one request at a time anyway (the simulator owns its MuJoCo data), and a thread pool's
+hand-off per call cost more than it gave (bench/results/model_services.md).
 """
 from __future__ import annotations
 
 import time
 import traceback
 
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 
 from mde_interfaces.srv import PredictTransitions
 
 from . import ros_convert
 from .models import MODEL_NAMES, make_model
-from .tasks import task_for_state
+from .tasks import TASK_NAMES, TaskError, load_task, task_for_state
 
 
 class ModelService(Node):
@@ -25,48 +30,66 @@ class ModelService(Node):
         name = self.declare_parameter('model', self.get_name()).value
         if name not in MODEL_NAMES:
             raise SystemExit(f'model_service: unknown model {name!r}; expected one of {", ".join(MODEL_NAMES)}')
-        self.model = make_model(name)
+        options = {}
+        if name == 'simulator':
+            # worker processes for a batch: 0 = one per core (models.yaml), 1 = serial
+            options['workers'] = int(self.declare_parameter('workers', -1).value)
+            if options['workers'] < 0:
+                del options['workers']
+        self.model = make_model(name, **options)
+        if name == 'simulator':
+            # workers started and scenes compiled before the service is announced, not on the first call
+            self.model.start_workers([load_task(t) for t in TASK_NAMES])
         self.calls = 0
-        # one request at a time: the simulator model owns a single MuJoCo data buffer
-        self.create_service(PredictTransitions, '~/predict', self.predict,
-                            callback_group=MutuallyExclusiveCallbackGroup())
+        self.create_service(PredictTransitions, '~/predict', self.predict)
         self.get_logger().info(f'model {name} serving {self.resolve_service_name("~/predict")}')
 
     def predict(self, req: PredictTransitions.Request, res: PredictTransitions.Response) -> PredictTransitions.Response:
         self.calls += 1
-        if len(req.states) != len(req.skills):
-            res.success = False
-            res.message = f'{len(req.states)} states but {len(req.skills)} skills: the arrays must have the same length'
+        try:
+            task_name, states, calls, packed = ros_convert.read_predict_request(req)
+            task = load_task(task_name) if task_name else None
+        except (ValueError, TaskError) as exc:
+            res.success, res.message = False, str(exc)
             self.get_logger().warn(res.message)
             return res
+        if task is None:
+            self.get_logger().warn('PredictTransitions request without a task: inferred from each state (deprecated; '
+                                   'set the request\'s task)', once=True)
         try:
-            states = [ros_convert.state_from_msg(m) for m in req.states]
-            calls = [ros_convert.skill_from_msg(m) for m in req.skills]
             t0 = time.perf_counter()
-            predictions = [None] * len(states)
-            by_task: dict[str, list[int]] = {}
-            for i, s in enumerate(states):
-                by_task.setdefault(task_for_state(s).name, []).append(i)
-            for task, idx in by_task.items():
-                out = self.model.predict([states[i] for i in idx], [calls[i] for i in idx], task)
-                for i, p in zip(idx, out):
-                    predictions[i] = p
+            if packed:
+                result = self.model.predict_batch(states, calls, task or _inferred(states))
+            else:
+                result = self._predict_nested(states, calls, task)
             res.compute_time_s = time.perf_counter() - t0
+            ros_convert.fill_predict_response(res, result, packed=packed)
         except Exception as exc:
             self.get_logger().error(traceback.format_exc())
             res.success, res.message = False, f'{self.model.name} failed: {exc}'
-            return res
-        stamp = self.get_clock().now().to_msg()
-        res.next_states = [ros_convert.state_to_msg(p.next_state, stamp=stamp) for p in predictions]
-        res.costs = [float(p.cost) for p in predictions]
-        res.applicable = [bool(p.applicable) for p in predictions]
-        res.reasons = [p.reason for p in predictions]
-        res.success = True
-        bad = sum(not p.applicable for p in predictions)
-        res.message = f'{len(predictions)} predicted' + (f', {bad} not applicable' if bad else '')
         return res
+
+    def close(self) -> None:
+        self.model.close()
+
+    def _predict_nested(self, states, calls, task):
+        if task is not None:
+            return self.model.predict(states, calls, task)
+        predictions = [None] * len(states)
+        by_task: dict[str, list[int]] = {}
+        for i, s in enumerate(states):
+            by_task.setdefault(task_for_state(s).name, []).append(i)
+        for name, idx in by_task.items():
+            for i, p in zip(idx, self.model.predict([states[i] for i in idx], [calls[i] for i in idx], name)):
+                predictions[i] = p
+        return predictions
+
+
+def _inferred(states):
+    """A packed batch's states all hold the same objects: the first one tells the task."""
+    return task_for_state(states.state(0)) if len(states) else load_task('rod_in_box')
 
 
 def main() -> int:
     from .ros_runtime import run
-    return run(ModelService, threads=2)
+    return run(ModelService, threads=1)

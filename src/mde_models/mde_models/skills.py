@@ -135,6 +135,31 @@ def skill_cost(state: WorldState, call: SkillCall, task: Task) -> float:
     return path_length(nominal_ee_path(state, call, task))
 
 
+def nominal_ee_paths(start: np.ndarray, skills: np.ndarray, params: np.ndarray, task: Task) -> np.ndarray:
+    """nominal_ee_path over a batch: start (N, 3) ee positions, skills (N,) True where the call is
+    an open_drawer, params (N, 5) (NaN-padded). (N, 6, 3) way-points; a pick or lift_and_drop
+    repeats its last one (a segment of length 0)."""
+    h = task.transit_height
+    n = start.shape[0]
+    pts = np.empty((n, 6, 3))
+    pts[:, 0] = start
+    pts[:, 1, :2], pts[:, 1, 2] = start[:, :2], np.maximum(h, start[:, 2])
+    lifted = np.maximum(h, params[:, 2])
+    pts[:, 2, 0], pts[:, 2, 1], pts[:, 2, 2] = params[:, 0], params[:, 1], lifted
+    pts[:, 3] = params[:, :3]
+    drawer = np.asarray(skills, dtype=bool)
+    end_y = np.where(drawer, params[:, 4], params[:, 1])
+    pts[:, 4, 0], pts[:, 4, 1], pts[:, 4, 2] = params[:, 0], end_y, np.where(drawer, params[:, 2], lifted)
+    pts[:, 5, 0], pts[:, 5, 1], pts[:, 5, 2] = params[:, 0], end_y, lifted
+    return pts
+
+
+def skill_costs(start: np.ndarray, skills: np.ndarray, params: np.ndarray, task: Task) -> np.ndarray:
+    """skill_cost over a batch (arguments as nominal_ee_paths): (N,) path lengths."""
+    pts = nominal_ee_paths(start, skills, params, task)
+    return np.sum(np.linalg.norm(pts[:, 1:] - pts[:, :-1], axis=2), axis=1)
+
+
 # --- task-oriented parameter generators -------------------------------------------------------
 
 def pick_calls(state: WorldState, rod_name: str, *, n: int = 5) -> list[SkillCall]:

@@ -137,7 +137,11 @@ class WorldState:
     ee_quaternion: np.ndarray
     gripper_width: float
     objects: list[ObjectState] = field(default_factory=list)
+    # ROS time (s) of the observation, 0 where unknown; ros_convert carries it as header.stamp
+    # (the system clock, time.time(), where a backend has no ROS clock at hand)
     stamp: float = 0.0
+    # the emulator's simulated time (s) at the observation; 0 elsewhere; not sent over ROS
+    sim_time: float = 0.0
 
     def __post_init__(self) -> None:
         self.ee_position = np.asarray(self.ee_position, dtype=float).reshape(3)
@@ -172,7 +176,7 @@ class WorldState:
 
     def copy(self) -> 'WorldState':
         return WorldState(self.ee_position.copy(), self.ee_quaternion.copy(), self.gripper_width,
-                          [o.copy() for o in self.objects], self.stamp)
+                          [o.copy() for o in self.objects], self.stamp, self.sim_time)
 
     def check_finite(self) -> None:
         """Raise ValueError naming the first non-finite number."""

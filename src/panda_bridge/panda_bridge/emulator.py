@@ -222,7 +222,7 @@ class EmulatedWorld:
             obj.position = d.body(DRAWER).xpos.copy()
             objects.append(obj)
         return WorldState(d.site_xpos[s.site].copy(), ee_quat if ee_quat[0] >= 0 else -ee_quat,
-                          self._gripper_width(), objects, stamp=float(d.time))
+                          self._gripper_width(), objects, stamp=time.time(), sim_time=float(d.time))
 
     def _gripper_width(self) -> float:
         return float(np.sum(self._scene.data.qpos[self._scene.finger_qadr]))

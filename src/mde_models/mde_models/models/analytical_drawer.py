@@ -11,44 +11,65 @@ lift_and_drop
 What it gets wrong by design: rods never move, whatever the skill (a picked rod stays on the
 table, a dropped one stays where it was, a rod lying in the drawer stays behind when the drawer
 opens), and the gripper's pull is not limited by the drawer's slide friction or end stop.
+
+Vectorised: a batch is predicted with array operations (models/vector.py); the scalar
+implementation it replaced is kept as the test's reference (tests/mde_models/reference_analytical.py).
 """
 from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from ..tasks import Task
-from ..world import SkillCall, WorldState, wrap_half_turn
-from .base import TransitionModel, commanded_end, released
+from ..world import SkillCall
+from . import vector as V
+from .base import TransitionModel
+from .batch import CallBatch, StateBatch
 
 
 class AnalyticalDrawer(TransitionModel):
     name = 'analytical_drawer'
 
-    def _predict_valid(self, state: WorldState, call: SkillCall, task: Task) -> WorldState:
-        nxt = state.copy()
-        ee_pos, ee_quat, width = commanded_end(state, call, task)
-        if call.skill == 'open_drawer' and task.drawer is not None:
-            drawer = nxt.object(call.target)
+    def _predict_rows(self, states: StateBatch, calls: CallBatch, task: Task) -> np.ndarray:
+        out = states.rows.copy()
+        nxt = StateBatch(out, states.names, states.kinds)
+        code = V.skill_codes(calls)
+        target = V.target_indices(states, calls)
+        ee_pos, ee_quat, width = V.commanded_end(states, calls, code, target, task)
+        pull = np.flatnonzero(code == V.OPEN)
+        if pull.size and task.drawer is not None:
+            k = target[pull]
+            block = nxt.objects
+            joint = block[pull, k, 10]
+            p = calls.params[pull]
             # Fingers not at the handle close on nothing: the pull leaves the drawer where it was.
-            if self.at_handle(call, drawer.joint_position, task):
-                lo, hi = (float(v) for v in task.drawer['slide'])
-                opening = min(hi, max(lo, drawer.joint_position + float(call.params[4] - call.params[1])))
-                # the drawer slides along world +y: its pose moves by as much as its joint
-                drawer.position = drawer.position + [0.0, opening - drawer.joint_position, 0.0]
-                drawer.joint_position = opening
-        if call.skill == 'lift_and_drop':
-            nxt.objects = released(nxt.objects)
-        nxt.ee_position, nxt.ee_quaternion, nxt.gripper_width = ee_pos, ee_quat, width
-        return nxt
+            at = self.at_handle_rows(p, joint, task)
+            lo, hi = (float(v) for v in task.drawer['slide'])
+            opening = np.where(at, np.minimum(hi, np.maximum(lo, joint + (p[:, 4] - p[:, 1]))), joint)
+            # the drawer slides along world +y: its pose moves by as much as its joint
+            block[pull, k, 1] = block[pull, k, 1] + (opening - joint)
+            block[pull, k, 10] = opening
+        V.release(nxt, np.flatnonzero(code == V.DROP))
+        out[:, 1:4], out[:, 4:8], out[:, 8] = ee_pos, ee_quat, width
+        return out
+
+    def at_handle_rows(self, params: np.ndarray, opening: np.ndarray, task: Task) -> np.ndarray:
+        """at_handle over a batch: params (N, 5), openings (N,)."""
+        d = task.drawer
+        # the handle moves with the opening along +y: linear in it (Task.drawer_handle_position)
+        h0 = task.drawer_handle_position(0.0)
+        dh = task.drawer_handle_position(1.0) - h0
+        handle = h0 + opening[:, None] * dh
+        x, start_y, z, yaw = params[:, 0], params[:, 1], params[:, 2], params[:, 3]
+        return ((np.abs(x - handle[:, 0]) <= d['handle_size'][0] / 2.0)
+                & (np.abs(start_y - handle[:, 1]) <= self.options['handle_tolerance_y'])
+                & (np.abs(z - handle[:, 2]) <= self.options['handle_tolerance_z'])
+                # the bar lies along x, so the grasp frame's x must lie along it too (mod pi)
+                & (np.abs(V.wrap_half_turn(yaw)) <= self.options['handle_tolerance_yaw'] + 1e-12)
+                & np.isfinite(opening))
 
     def at_handle(self, call: SkillCall, opening: float, task: Task) -> bool:
         """Whether an open_drawer call's grasp closes on the handle at this opening."""
-        d = task.drawer
-        handle = task.drawer_handle_position(opening)
-        x, start_y, z, yaw = (float(v) for v in call.params[:4])
-        return (abs(x - handle[0]) <= d['handle_size'][0] / 2.0
-                and abs(start_y - handle[1]) <= self.options['handle_tolerance_y']
-                and abs(z - handle[2]) <= self.options['handle_tolerance_z']
-                # the bar lies along x, so the grasp frame's x must lie along it too (mod pi)
-                and abs(wrap_half_turn(yaw)) <= self.options['handle_tolerance_yaw'] + 1e-12
-                and math.isfinite(opening))
+        params = np.asarray(call.params, dtype=float)[None, :5]
+        return bool(self.at_handle_rows(params, np.array([opening]), task)[0]) and math.isfinite(opening)

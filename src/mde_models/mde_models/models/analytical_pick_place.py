@@ -12,81 +12,127 @@ open_drawer    not modelled: only the end effector and fingers move.
 
 What it gets wrong by design (the paper's Figure 6a): a rod grasped off centre pivots or slips in
 a real grasp, and a falling rod tips, bounces and slides; here neither happens.
+
+Vectorised: a batch is predicted with array operations (models/vector.py); the scalar
+implementation it replaced is kept as the test's reference (tests/mde_models/reference_analytical.py).
 """
 from __future__ import annotations
 
-import math
+from collections import OrderedDict
 
 import numpy as np
 
 from ..tasks import Task
-from ..world import DRAWER, ObjectState, SkillCall, WorldState, held_object, quat_from_yaw, yaw_of
-from ..world import compose_pose, relative_pose, rod_offset
-from .base import TransitionModel, commanded_end, heading_frame, released
+from ..world import DRAWER, ROD
+from . import vector as V
+from .base import TransitionModel
+from .batch import CallBatch, StateBatch
 
 
 class AnalyticalPickPlace(TransitionModel):
     name = 'analytical_pick_place'
 
-    def _predict_valid(self, state: WorldState, call: SkillCall, task: Task) -> WorldState:
-        nxt = state.copy()
-        ee_pos, ee_quat, width = commanded_end(state, call, task)
-        if call.skill == 'pick':
-            rod = nxt.object(call.target)
-            rod.position, rod.quaternion = self._attached(state, call, ee_pos, ee_quat)
-        elif call.skill == 'lift_and_drop':
-            held = held_object(state)
-            assert held is not None  # the skill precondition guarantees it
-            rel = relative_pose(*heading_frame(state.ee_position, state.ee_quaternion), held.position, held.quaternion)
-            pos, quat = compose_pose(*heading_frame(ee_pos, ee_quat), *rel)
-            pos, quat = self._fall(nxt, held.name, pos, quat, task)
-            rod = nxt.object(held.name)
-            rod.position, rod.quaternion = pos, quat
-            nxt.objects = released(nxt.objects)
-        nxt.ee_position, nxt.ee_quaternion, nxt.gripper_width = ee_pos, ee_quat, width
-        return nxt
+    def __init__(self, **options) -> None:
+        super().__init__(**options)
+        self._surfaces: OrderedDict = OrderedDict()   # (task, drawer opening) -> surface arrays
+
+    def _predict_rows(self, states: StateBatch, calls: CallBatch, task: Task) -> np.ndarray:
+        out = states.rows.copy()
+        nxt = StateBatch(out, states.names, states.kinds)
+        code = V.skill_codes(calls)
+        target = V.target_indices(states, calls)
+        ee_pos, ee_quat, width = V.commanded_end(states, calls, code, target, task)
+        p = calls.params
+        pick = np.flatnonzero(code == V.PICK)
+        if pick.size:
+            k = target[pick]
+            obj = states.objects[pick]
+            rod_pos, rod_quat = obj[np.arange(pick.size), k, 0:3], obj[np.arange(pick.size), k, 3:7]
+            pos, quat = self._attached(rod_pos, rod_quat, p[pick], ee_pos[pick], ee_quat[pick])
+            block = nxt.objects
+            block[pick, k, 0:3] = pos
+            block[pick, k, 3:7] = quat
+        drop = np.flatnonzero(code == V.DROP)
+        if drop.size:
+            sub = states.take(drop)
+            held = V.held_index(sub)   # >= 0: the skill precondition guarantees it
+            obj = sub.objects
+            j = np.arange(drop.size)
+            h_pos, h_quat = obj[j, held, 0:3], obj[j, held, 3:7]
+            rel = V.relative_pose(sub.ee_pos, V.quat_from_yaw(V.yaw_of(sub.ee_quat)), h_pos, h_quat)
+            pos, quat = V.compose_pose(ee_pos[drop], V.quat_from_yaw(V.yaw_of(ee_quat[drop])), *rel)
+            pos, quat = self._fall(sub, held, pos, quat, task)
+            block = nxt.objects
+            block[drop, held, 0:3] = pos
+            block[drop, held, 3:7] = quat
+            V.release(nxt, drop)
+        out[:, 1:4], out[:, 4:8], out[:, 8] = ee_pos, ee_quat, width
+        return out
 
     @staticmethod
-    def _attached(state: WorldState, call: SkillCall, ee_pos: np.ndarray, ee_quat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The rod's pose once grasped and carried to the end pose of the pick."""
-        rod = state.object(call.target)
-        grasp = np.array(call.params[:3])
-        yaw = float(call.params[3])
-        closing = np.array([-math.sin(yaw), math.cos(yaw), 0.0])  # the grasp frame's y axis
-        axis = rod.axis
+    def _attached(rod_pos, rod_quat, params, ee_pos, ee_quat) -> tuple[np.ndarray, np.ndarray]:
+        """The rods' poses once grasped and carried to the end pose of the pick."""
+        grasp = params[:, :3]
+        yaw = params[:, 3]
+        closing = np.stack([-np.sin(yaw), np.cos(yaw), np.zeros_like(yaw)], axis=1)  # the grasp frame's y axis
+        axis = V.axis_of(rod_quat)
         # Slide the rod along the closing direction until its axis passes through the grasp point
         # (seen from above): parallel jaws centre what they close on.
-        rel = rod.position - grasp
-        cross_closing = axis[0] * closing[1] - axis[1] * closing[0]
-        if abs(cross_closing) > 1e-6:
-            t = -(axis[0] * rel[1] - axis[1] * rel[0]) / cross_closing
-            centred = rod.position + t * closing
-        else:
-            centred = rod.position.copy()
-        rel_pos, rel_quat = relative_pose(grasp, quat_from_yaw(yaw), centred, rod.quaternion)
-        return compose_pose(*heading_frame(ee_pos, ee_quat), rel_pos, rel_quat)
+        rel = rod_pos - grasp
+        cross = axis[:, 0] * closing[:, 1] - axis[:, 1] * closing[:, 0]
+        slides = np.abs(cross) > 1e-6
+        t = np.where(slides, -(axis[:, 0] * rel[:, 1] - axis[:, 1] * rel[:, 0]) / np.where(slides, cross, 1.0), 0.0)
+        centred = rod_pos + t[:, None] * closing
+        rel_pos, rel_quat = V.relative_pose(grasp, V.quat_from_yaw(yaw), centred, rod_quat)
+        return V.compose_pose(ee_pos, V.quat_from_yaw(V.yaw_of(ee_quat)), rel_pos, rel_quat)
 
-    def _fall(self, state: WorldState, rod_name: str, pos: np.ndarray, quat: np.ndarray, task: Task) -> tuple[np.ndarray, np.ndarray]:
-        """Straight down from (pos, quat), level, onto the highest thing under the rod's centre."""
-        rod = state.object(rod_name)
-        half_h = float(rod.size[2]) / 2.0
-        bottom = float(pos[2]) - half_h
+    def _fall(self, states: StateBatch, held: np.ndarray, pos: np.ndarray, quat: np.ndarray, task: Task
+              ) -> tuple[np.ndarray, np.ndarray]:
+        """Straight down from (pos, quat), level, onto the highest thing under each rod's centre."""
+        n = len(states)
+        j = np.arange(n)
+        obj = states.objects
+        half_h = obj[j, held, 9] / 2.0
+        bottom = pos[:, 2] - half_h
         tol = float(self.options['support_tolerance'])
-        drawer = state.get(DRAWER)
-        opening = drawer.joint_position if drawer is not None else 0.0
-        top = task.support_below(float(pos[0]), float(pos[1]), bottom, opening, tolerance=tol).top
-        for other in state.rods():
-            if other.name != rod_name:
-                other_top = _rod_top_under(other, float(pos[0]), float(pos[1]))
-                if other_top is not None and top < other_top <= bottom + tol:
-                    top = other_top
-        yaw = yaw_of(quat)
-        return np.array([pos[0], pos[1], top + half_h]), quat_from_yaw(yaw)
+        d = states.index(DRAWER)
+        opening = states.joint(d) if d >= 0 else np.zeros(n)
+        top = self._support_top(task, pos[:, 0], pos[:, 1], bottom, opening, tol)
+        for k, kind in enumerate(states.kinds):
+            if kind != ROD:
+                continue
+            other = held != k
+            along, lateral = V.rod_offset(states.pos(k), states.quat(k), np.stack([pos[:, 0], pos[:, 1], np.zeros(n)], axis=1),
+                                          planar=True)
+            size = states.size(k)
+            over = other & (np.abs(along) <= size[:, 0] / 2.0) & (lateral <= size[:, 1] / 2.0)
+            other_top = states.pos(k)[:, 2] + size[:, 2] / 2.0
+            top = np.where(over & (top < other_top) & (other_top <= bottom + tol), other_top, top)
+        return np.stack([pos[:, 0], pos[:, 1], top + half_h], axis=1), V.quat_from_yaw(V.yaw_of(quat))
 
+    def _support_top(self, task: Task, x, y, z, opening, tol) -> np.ndarray:
+        """tasks.Task.support_below(...).top over a batch: the surfaces come from the task itself,
+        once per distinct drawer opening (a planner's batch shares a few)."""
+        top = np.zeros(len(x))
+        for value in np.unique(opening):
+            rows = opening == value
+            x0, x1, y0, y1, tops = self._surface_arrays(task, float(value))
+            for s in range(len(tops)):
+                # the scalar loop: a later surface wins ties (>=), the table's plane (top 0) to start
+                inside = (x0[s] <= x) & (x <= x1[s]) & (y0[s] <= y) & (y <= y1[s])
+                hit = rows & inside & (tops[s] <= z + tol) & (tops[s] >= top)
+                top = np.where(hit, tops[s], top)
+        return top
 
-def _rod_top_under(rod: ObjectState, x: float, y: float) -> float | None:
-    """Top of a (level) rod's footprint at (x, y), None if (x, y) is not over it."""
-    along, lateral = rod_offset(rod.position, rod.quaternion, [x, y, 0.0], planar=True)
-    if abs(along) <= rod.size[0] / 2.0 and lateral <= rod.size[1] / 2.0:
-        return float(rod.position[2] + rod.size[2] / 2.0)
-    return None
+    def _surface_arrays(self, task: Task, opening: float):
+        key = (task.name, id(task), opening)
+        hit = self._surfaces.get(key)
+        if hit is None:
+            surfaces = task.support_surfaces(opening)
+            hit = tuple(np.array(v, dtype=float) for v in (
+                [s.x[0] for s in surfaces], [s.x[1] for s in surfaces], [s.y[0] for s in surfaces],
+                [s.y[1] for s in surfaces], [s.top for s in surfaces]))
+            self._surfaces[key] = hit
+            if len(self._surfaces) > 256:
+                self._surfaces.popitem(last=False)
+        return hit

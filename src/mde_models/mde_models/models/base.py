@@ -6,8 +6,14 @@ Every model shares the input handling here, so that each one only writes its phy
   success false);
 - a malformed call (unknown skill or target, wrong parameter count, NaN, outside the workspace) or
   a non-finite state gives `applicable=False` with the reason, never an exception;
-- a valid call whose skill precondition fails (skills.precondition) gives `applicable=False` too.
-Plain Python: no ROS imports (the service node is a thin adapter over `predict`).
+- a valid call whose skill precondition fails (skills.precondition) gives `applicable=False` too;
+- the model itself failing on an entry (an exception, a non-finite result) gives
+  `applicable=False` with `model_error` set: the planner can tell a model's bug from a skill
+  that does not apply;
+- `predict` returns exactly one Prediction per input, in the input's order.
+Models compute on batches of arrays (batch.StateBatch, batch.CallBatch): `predict_batch` is what the
+service node calls with a packed request; `predict` converts WorldState lists to it and back.
+Plain Python: no ROS imports (the service node is a thin adapter over them).
 """
 from __future__ import annotations
 
@@ -19,9 +25,11 @@ from typing import Any, Sequence
 import numpy as np
 import yaml
 
-from ..skills import DROP_RELEASE_WIDTH, GRIPPER_OPEN, SkillError, nominal_ee_path, precondition, skill_cost, validate
+from ..skills import DROP_RELEASE_WIDTH, GRIPPER_OPEN, SkillError, nominal_ee_path, precondition, skill_costs, validate
 from ..tasks import Task, load_task
 from ..world import ObjectState, SkillCall, WorldState, quat_from_yaw, quat_multiply, yaw_of
+from . import vector
+from .batch import CallBatch, StateBatch
 
 # A not-applicable transition has no successor: its cost is infinite so that a caller that forgets
 # to look at `applicable` cannot pick it as a cheap edge.
@@ -30,11 +38,37 @@ NOT_APPLICABLE_COST = math.inf
 
 @dataclass
 class Prediction:
-    """One predicted transition. `next_state` is a copy of the input state when not applicable."""
+    """One predicted transition. `next_state` is a copy of the input state when not applicable.
+    `model_error` is '' unless the model itself failed on this entry (then `applicable` is False
+    and `reason` holds the same message)."""
     next_state: WorldState
     cost: float
     applicable: bool
     reason: str = ''
+    model_error: str = ''
+
+
+@dataclass
+class BatchPrediction:
+    """The predictions of one batch as arrays: `next` holds the input row where there is none."""
+    next: StateBatch
+    cost: np.ndarray
+    applicable: np.ndarray
+    reasons: list[str]
+    model_failed: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.reasons)
+
+    def prediction(self, i: int) -> Prediction:
+        reason = self.reasons[i]
+        return Prediction(self.next.state(i), float(self.cost[i]), bool(self.applicable[i]), reason,
+                          reason if self.model_failed[i] else '')
+
+    def predictions(self) -> list[Prediction]:
+        states = self.next.states()
+        cost, ok, failed = self.cost.tolist(), self.applicable.tolist(), self.model_failed.tolist()
+        return [Prediction(s, c, a, r, r if f else '') for s, c, a, r, f in zip(states, cost, ok, self.reasons, failed)]
 
 
 def model_options(name: str) -> dict[str, Any]:
@@ -45,8 +79,8 @@ def model_options(name: str) -> dict[str, Any]:
 
 
 class TransitionModel:
-    """Base class. Subclasses set `name` and implement `_predict_valid` (and may override
-    `_predict_batch` to share work across a batch)."""
+    """Base class. Subclasses set `name` and implement either `_predict_valid` (one state at a
+    time) or `_predict_rows` (a whole batch of valid, applicable rows as arrays)."""
 
     name: str = ''
 
@@ -60,44 +94,121 @@ class TransitionModel:
 
     # --- public API ----------------------------------------------------------------------------
     def predict(self, states: Sequence[WorldState], calls: Sequence[SkillCall], task: Task | str) -> list[Prediction]:
-        """Predict one transition per (state, call) pair."""
+        """Predict one transition per (state, call) pair: exactly one Prediction per input."""
         if len(states) != len(calls):
             raise ValueError(f'{len(states)} states but {len(calls)} skill calls: the lists must have the same length')
         task = load_task(task) if isinstance(task, str) else task
+        # a batch's arrays need the same objects in every state: group by the objects' names
+        groups: dict[tuple[str, ...], list[int]] = {}
+        for i, s in enumerate(states):
+            groups.setdefault(tuple(o.name for o in s.objects), []).append(i)
         out: list[Prediction | None] = [None] * len(states)
-        todo: list[int] = []
-        for i, (state, call) in enumerate(zip(states, calls)):
-            problem = self._check(state, call, task)
-            if problem:
-                out[i] = Prediction(state.copy(), NOT_APPLICABLE_COST, False, problem)
+        for idx in groups.values():
+            if len(groups) == 1:
+                sub_states, sub_calls = states, calls
             else:
-                todo.append(i)
-        if todo:
-            results = self._predict_batch([states[i] for i in todo], [calls[i] for i in todo], task)
-            for i, (next_state, error) in zip(todo, results):
-                if error:
-                    out[i] = Prediction(states[i].copy(), NOT_APPLICABLE_COST, False, error)
-                else:
-                    out[i] = Prediction(next_state, skill_cost(states[i], calls[i], task), True, '')
-        return [p for p in out if p is not None]
+                sub_states, sub_calls = [states[i] for i in idx], [calls[i] for i in idx]
+            result = self.predict_batch(StateBatch.from_states(sub_states), CallBatch.from_calls(sub_calls), task)
+            for i, p in zip(idx, result.predictions()):
+                out[i] = p
+        assert all(p is not None for p in out)
+        return out  # type: ignore[return-value]
 
     def predict_one(self, state: WorldState, call: SkillCall, task: Task | str) -> Prediction:
         return self.predict([state], [call], task)[0]
 
+    def predict_batch(self, states: StateBatch, calls: CallBatch, task: Task | str) -> BatchPrediction:
+        """Predict a batch given as arrays (one row per entry, rows in the input's order)."""
+        if len(states) != len(calls):
+            raise ValueError(f'{len(states)} states but {len(calls)} skill calls: the lists must have the same length')
+        task = load_task(task) if isinstance(task, str) else task
+        n = len(states)
+        ok, reasons = self._check_batch(states, calls, task)
+        nxt = states.copy()
+        cost = np.full(n, NOT_APPLICABLE_COST)
+        failed = np.zeros(n, dtype=bool)
+        idx = np.flatnonzero(ok)
+        if idx.size:
+            sub_states, sub_calls = (states, calls) if idx.size == n else (states.take(idx), calls.take(idx))
+            rows, errors = self._predict_rows_guarded(sub_states, sub_calls, task)
+            good = np.array([not e for e in errors], dtype=bool)
+            nxt.rows[idx[good]] = rows[good]
+            drawer = np.array([s == 'open_drawer' for s in sub_calls.skills], dtype=bool)
+            costs = skill_costs(sub_states.ee_pos, drawer, sub_calls.params, task)
+            cost[idx[good]] = costs[good]
+            for j in np.flatnonzero(~good):
+                reasons[idx[j]] = errors[j]
+                failed[idx[j]] = True
+            ok[idx[~good]] = False
+        return BatchPrediction(nxt, cost, ok, reasons, failed)
+
     # --- for subclasses -------------------------------------------------------------------------
-    def _predict_batch(self, states: list[WorldState], calls: list[SkillCall], task: Task) -> list[tuple[WorldState, str]]:
-        """(next state, '') per valid, applicable call; (anything, message) where the model itself
-        failed (its message says so)."""
-        results = []
-        for state, call in zip(states, calls):
-            try:
-                results.append((self._predict_valid(state, call, task), ''))
-            except Exception as exc:  # a model bug or a physics blow-up must not take the service down
-                results.append((state, f'{self.name} failed on {call}: {type(exc).__name__}: {exc}'))
-        return results
+    def _predict_rows(self, states: StateBatch, calls: CallBatch, task: Task) -> np.ndarray:
+        """The next-state rows of a batch of valid, applicable entries, for a vectorised model.
+        An exception fails the batch; `_predict_rows_guarded` then finds the entries that caused it.
+        A model that predicts one state at a time implements `_predict_valid` instead."""
+        raise NotImplementedError
 
     def _predict_valid(self, state: WorldState, call: SkillCall, task: Task) -> WorldState:
         raise NotImplementedError
+
+    def _vectorised(self) -> bool:
+        return type(self)._predict_rows is not TransitionModel._predict_rows
+
+    def _predict_each(self, states: StateBatch, calls: CallBatch, task: Task) -> tuple[np.ndarray, list[str]]:
+        """`_predict_valid` one entry at a time: (rows, errors)."""
+        rows, errors = np.array(states.rows), []
+        for i in range(len(states)):
+            try:
+                rows[i] = self._row_of(self._predict_valid(states.state(i), calls.call(i), task), states)
+                errors.append('')
+            except Exception as exc:
+                errors.append(f'{self.name} failed on {calls.call(i)}: {type(exc).__name__}: {exc}')
+        return rows, errors
+
+    def _predict_rows_guarded(self, states: StateBatch, calls: CallBatch, task: Task) -> tuple[np.ndarray, list[str]]:
+        """(rows, errors): errors[i] is '' or what went wrong inside the model on entry i (a model
+        bug or a physics blow-up must not take the service down, nor hide among the
+        not-applicable entries)."""
+        if not self._vectorised():
+            rows, errors = self._predict_each(states, calls, task)
+        else:
+            try:
+                rows = self._predict_rows(states, calls, task)
+                errors = [''] * len(states)
+            except Exception:
+                rows, errors = np.array(states.rows), []
+                for i in range(len(states)):   # one at a time: which entries fail
+                    try:
+                        rows[i] = self._predict_rows(states.take([i]), calls.take([i]), task)[0]
+                        errors.append('')
+                    except Exception as exc:
+                        errors.append(f'{self.name} failed on {calls.call(i)}: {type(exc).__name__}: {exc}')
+        bad = ~np.all(np.isfinite(rows[:, 1:]), axis=1)
+        for i in np.flatnonzero(bad):
+            if not errors[i]:
+                errors[i] = f'{self.name} failed on {calls.call(i)}: its prediction holds NaN or infinite values'
+        return rows, errors
+
+    def close(self) -> None:
+        """Release what the model holds beyond memory (worker processes); it may be used again."""
+
+    @staticmethod
+    def _row_of(state: WorldState, like: StateBatch) -> np.ndarray:
+        one = StateBatch.from_states([state])
+        if one.names != like.names:
+            raise ValueError(f'the predicted state holds {list(one.names)}, the input {list(like.names)}')
+        return one.rows[0]
+
+    def _check_batch(self, states: StateBatch, calls: CallBatch, task: Task) -> tuple[np.ndarray, list[str]]:
+        """(ok, reasons): ok where the call is valid and its precondition holds; the reason
+        otherwise, from the scalar `_check` (which decides where the two disagree at a boundary)."""
+        ok = vector.check_mask(states, calls, task)
+        reasons = [''] * len(states)
+        for i in np.flatnonzero(~ok):
+            reasons[i] = self._check(states.state(i), calls.call(i), task)
+            ok[i] = not reasons[i]
+        return ok, reasons
 
     @staticmethod
     def _check(state: WorldState, call: SkillCall, task: Task) -> str:

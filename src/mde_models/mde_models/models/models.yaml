@@ -10,6 +10,9 @@ analytical_drawer:
   handle_tolerance_z: 0.02   # m
   handle_tolerance_yaw: 0.5236  # rad (30 deg): the fingers must close across the bar
 simulator:
+  # Processes a batch is spread over, this one included: 0 = one per core, 1 = serial (no
+  # worker processes). A batch of one always runs in the calling process.
+  workers: 0
   # Cheaper and less faithful than the emulated world (see simulator.py): these are its numbers.
   timestep: 0.005          # s (the emulated world: 0.002)
   solver_iterations: 30

@@ -16,10 +16,17 @@ the emulated arm (transit height from the task, descend, close, lift / release /
 the resulting world state back. Its errors come from those simplifications (soft, creeping
 pyramidal contacts, a grasp that starts already settled, a palm that passes through the scene),
 never from noise added on purpose.
+
+A batch is spread over worker processes (option `workers`: 0 = one per core, 1 = serial), each
+with its own compiled scenes; this process works on one share itself, so a batch of one never
+leaves it. Every prediction starts from mj_resetData, so where an entry runs does not change its
+result (tests/mde_models/test_simulator.py compares with serial).
 """
 from __future__ import annotations
 
 import math
+import os
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 
 import mujoco
@@ -30,6 +37,7 @@ from ..skills import DROP_RELEASE_WIDTH, GRIPPER_OPEN
 from ..tasks import Task
 from ..world import DRAWER, SkillCall, WorldState, held_object, yaw_of
 from .base import TransitionModel, released, turned_to
+from .batch import CallBatch, StateBatch
 
 # Gripper geometry (grasp frame: z up, fingers close along y). Pads like the Panda's fingertips,
 # a little shorter so that a grasp at a rod's centre height keeps them off the table.
@@ -224,6 +232,63 @@ class SimulatorModel(TransitionModel):
     def __init__(self, **options) -> None:
         super().__init__(**options)
         self._scenes: dict[str, _Scene] = {}
+        self._pool: ProcessPoolExecutor | None = None
+
+    @property
+    def workers(self) -> int:
+        """Processes a batch is spread over, this one included."""
+        n = int(self.options['workers'])
+        if n < 0:
+            raise ValueError(f'simulator: workers must be 0 (one per core) or more, got {n}')
+        return n if n > 0 else _cores()
+
+    def _predict_each(self, states: StateBatch, calls: CallBatch, task: Task) -> tuple[np.ndarray, list[str]]:
+        shares = min(self.workers, len(states))
+        if shares <= 1:
+            return super()._predict_each(states, calls, task)
+        pool = self._workers(shares - 1)
+        # contiguous shares in the input's order; this process takes the first
+        bounds = np.linspace(0, len(states), shares + 1).round().astype(int)
+        options = {k: v for k, v in self.options.items() if k != 'workers'}
+        futures = [pool.submit(_predict_share, options, task, states.take(range(a, b)), calls.take(range(a, b)))
+                   for a, b in zip(bounds[1:-1], bounds[2:])]
+        rows, errors = super()._predict_each(states.take(range(bounds[0], bounds[1])), calls.take(range(bounds[0], bounds[1])), task)
+        parts, errs = [rows], [errors]
+        for f in futures:
+            r, e = f.result()
+            parts.append(r)
+            errs.append(e)
+        return np.concatenate(parts), [e for part in errs for e in part]
+
+    def _workers(self, n: int) -> ProcessPoolExecutor:
+        if self._pool is None or self._pool_size < n:
+            self.close()
+            import multiprocessing
+            # spawn, not fork: the service node's process runs DDS threads that a fork would copy mid-flight
+            self._pool = ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context('spawn'),
+                                             initializer=_ignore_stop_signals)
+            self._pool_size = n
+        return self._pool
+
+    def start_workers(self, tasks: list[Task] = ()) -> None:
+        """Start the worker processes now and build their scenes of `tasks` (the first batch
+        would otherwise wait for both)."""
+        n = self.workers - 1
+        if n < 1:
+            for task in tasks:
+                self.scene(task)
+            return
+        pool = self._workers(n)
+        options = {k: v for k, v in self.options.items() if k != 'workers'}
+        for f in [pool.submit(_warm, options, list(tasks)) for _ in range(n)]:
+            f.result()
+        for task in tasks:
+            self.scene(task)
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
 
     def scene(self, task: Task) -> _Scene:
         """The task's compiled scene, built on first use and kept."""
@@ -283,3 +348,41 @@ def _centred_in_grasp(state: WorldState, rod_name: str, ee_yaw: float) -> WorldS
     closing = np.array([-math.sin(ee_yaw), math.cos(ee_yaw), 0.0])
     rod.position = rod.position - float(np.dot(rod.position - state.ee_position, closing)) * closing
     return out
+
+
+def _cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+# --- in the worker processes ------------------------------------------------------------------
+_WORKER_MODELS: dict = {}
+
+
+def _ignore_stop_signals() -> None:
+    # the launcher signals a node's whole process group: the node stops its workers itself (close)
+    import signal
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+
+
+def _worker_model(options: dict) -> SimulatorModel:
+    key = tuple(sorted(options.items()))
+    model = _WORKER_MODELS.get(key)
+    if model is None:
+        model = _WORKER_MODELS[key] = SimulatorModel(**options, workers=1)
+    return model
+
+
+def _predict_share(options: dict, task: Task, states: StateBatch, calls: CallBatch) -> tuple[np.ndarray, list[str]]:
+    return _worker_model(options)._predict_each(states, calls, task)
+
+
+def _warm(options: dict, tasks: list[Task]) -> None:
+    import time
+    model = _worker_model(options)
+    for task in tasks:
+        model.scene(task)
+    time.sleep(0.05)   # keep this worker busy so that the next warm-up goes to another one

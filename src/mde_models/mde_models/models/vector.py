@@ -1,0 +1,228 @@
+"""Batch versions of the world's geometry (world.py) and of the skills' checks (skills.py): the same
+formulas on (N, ...) arrays, so that a model predicts a whole batch with array operations.
+
+Each function mirrors one scalar function, named in its docstring; the models' tests compare the
+vectorised models with the scalar implementation they replaced (tests/mde_models/reference_analytical.py).
+Quaternions (w, x, y, z), as in world.py.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..skills import DROP_RELEASE_WIDTH, GRIPPER_OPEN, PICK_LATERAL_TOL, SKILLS
+from ..tasks import Task
+from ..world import ROD
+from .batch import CallBatch, StateBatch
+
+SKILL_NAMES = tuple(SKILLS)
+PICK, DROP, OPEN = (SKILL_NAMES.index(s) for s in ('pick', 'lift_and_drop', 'open_drawer'))
+N_PARAMS = np.array([len(SKILLS[s].params) for s in SKILL_NAMES] + [-1])   # index -1: unknown skill
+
+
+def _norm(v: np.ndarray) -> np.ndarray:
+    return np.sqrt(np.add.reduce(v * v, axis=-1))
+
+
+def normalised(q: np.ndarray) -> np.ndarray:
+    return q / np.maximum(_norm(q), 1e-12)[..., None]
+
+
+def quat_to_matrix(q: np.ndarray) -> np.ndarray:
+    """world.quat_to_matrix over (..., 4) -> (..., 3, 3)."""
+    q = normalised(q)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    r = np.empty(q.shape[:-1] + (3, 3))
+    r[..., 0, 0] = 1 - 2 * (y * y + z * z)
+    r[..., 0, 1] = 2 * (x * y - z * w)
+    r[..., 0, 2] = 2 * (x * z + y * w)
+    r[..., 1, 0] = 2 * (x * y + z * w)
+    r[..., 1, 1] = 1 - 2 * (x * x + z * z)
+    r[..., 1, 2] = 2 * (y * z - x * w)
+    r[..., 2, 0] = 2 * (x * z - y * w)
+    r[..., 2, 1] = 2 * (y * z + x * w)
+    r[..., 2, 2] = 1 - 2 * (x * x + y * y)
+    return r
+
+
+def axis_of(q: np.ndarray) -> np.ndarray:
+    """world.axis_of: the body's x axis, (..., 3)."""
+    q = normalised(q)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    a = np.empty(q.shape[:-1] + (3,))
+    a[..., 0] = 1 - 2 * (y * y + z * z)
+    a[..., 1] = 2 * (x * y + z * w)
+    a[..., 2] = 2 * (x * z - y * w)
+    return a
+
+
+def yaw_of(q: np.ndarray) -> np.ndarray:
+    """world.yaw_of."""
+    q = normalised(q)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    return np.arctan2(2 * (x * y + z * w), 1 - 2 * (y * y + z * z))
+
+
+def quat_from_yaw(yaw: np.ndarray) -> np.ndarray:
+    """world.quat_from_yaw."""
+    yaw = np.asarray(yaw, dtype=float)
+    q = np.zeros(yaw.shape + (4,))
+    q[..., 0] = np.cos(yaw / 2.0)
+    q[..., 3] = np.sin(yaw / 2.0)
+    return q
+
+
+def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """world.quat_multiply."""
+    aw, ax, ay, az = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
+    bw, bx, by, bz = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = aw * bw - ax * bx - ay * by - az * bz
+    out[..., 1] = aw * bx + ax * bw + ay * bz - az * by
+    out[..., 2] = aw * by - ax * bz + ay * bw + az * bx
+    out[..., 3] = aw * bz + ax * by - ay * bx + az * bw
+    return out
+
+
+_CONJ = np.array([1.0, -1.0, -1.0, -1.0])
+
+
+def relative_pose(frame_pos, frame_quat, pos, quat) -> tuple[np.ndarray, np.ndarray]:
+    """world.relative_pose."""
+    r = quat_to_matrix(frame_quat)
+    inv = frame_quat * _CONJ / np.add.reduce(frame_quat * frame_quat, axis=-1)[..., None]
+    return np.einsum('nji,nj->ni', r, pos - frame_pos), quat_multiply(inv, quat)
+
+
+def compose_pose(frame_pos, frame_quat, rel_pos, rel_quat) -> tuple[np.ndarray, np.ndarray]:
+    """world.compose_pose."""
+    q = quat_multiply(frame_quat, rel_quat)
+    return frame_pos + np.einsum('nij,nj->ni', quat_to_matrix(frame_quat), rel_pos), q / _norm(q)[..., None]
+
+
+def turned_to(quat: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+    """models.base.turned_to."""
+    q = quat_multiply(quat_from_yaw(yaw - yaw_of(quat)), quat)
+    return q / _norm(q)[..., None]
+
+
+def wrap_half_turn(angle: np.ndarray) -> np.ndarray:
+    """world.wrap_half_turn (numpy's % takes the divisor's sign, as Python's does)."""
+    return np.mod(angle + math.pi / 2.0, math.pi) - math.pi / 2.0
+
+
+def rod_offset(position: np.ndarray, quaternion: np.ndarray, point: np.ndarray, *, planar: bool = False
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """world.rod_offset: (along, lateral) of points relative to rod axes, each (N,)."""
+    axis = axis_of(quaternion)
+    rel = point[..., :3] - position[..., :3]
+    if planar:
+        axis, rel = axis[..., :2], rel[..., :2]
+        n = _norm(axis)
+        flat = n <= 1e-9
+        axis = axis / np.where(flat, 1.0, n)[..., None]
+        if flat.any():
+            axis[flat] = (1.0, 0.0)
+    along = np.add.reduce(rel * axis, axis=-1)
+    return along, _norm(rel - along[..., None] * axis)
+
+
+def held_index(states: StateBatch, *, lateral_tol: float = 0.025, width_margin: float = 0.012) -> np.ndarray:
+    """world.held_object: the object index of the rod between the fingers, -1 where none."""
+    n = len(states)
+    rods = [k for k, kind in enumerate(states.kinds) if kind == ROD]
+    flagged = np.full(n, -1)
+    geometric = np.full(n, -1)
+    # walk the rods backwards so that the first one in the state's order wins, as in the scalar loop
+    for k in reversed(rods):
+        flagged = np.where(states.held(k), k, flagged)
+        size = states.size(k)
+        width = np.minimum(size[:, 1], size[:, 2])
+        along, lateral = rod_offset(states.pos(k), states.quat(k), states.ee_pos)
+        ok = ~(states.width > width + width_margin) & (np.abs(along) <= size[:, 0] / 2.0) & (lateral <= lateral_tol)
+        geometric = np.where(ok, k, geometric)
+    return np.where(flagged >= 0, flagged, geometric)
+
+
+def skill_codes(calls: CallBatch) -> np.ndarray:
+    return np.array([SKILL_NAMES.index(s) if s in SKILLS else -1 for s in calls.skills], dtype=int)
+
+
+def target_indices(states: StateBatch, calls: CallBatch) -> np.ndarray:
+    where = {name: k for k, name in enumerate(states.names)}
+    return np.array([where.get(t, -1) for t in calls.targets], dtype=int)
+
+
+def gather(values: np.ndarray, idx: np.ndarray) -> np.ndarray:
+    """values[i, idx[i]] for (N, K, ...) values; rows with idx -1 get object 0's (mask them)."""
+    return values[np.arange(values.shape[0]), np.maximum(idx, 0)]
+
+
+def check_mask(states: StateBatch, calls: CallBatch, task: Task) -> np.ndarray:
+    """True where base.TransitionModel._check would pass (finite state, valid call, the skill's own
+    precondition holds). The reasons of the others come from the scalar check itself."""
+    n = len(states)
+    rows, obj = states.rows, states.objects
+    ok = np.all(np.isfinite(rows[:, 1:9]), axis=1)
+    if obj.shape[1]:
+        ok &= np.all(np.isfinite(obj[:, :, :11]), axis=(1, 2))
+        ok &= np.all(np.linalg.norm(obj[:, :, 3:7], axis=2) >= 1e-9, axis=1)
+    code = skill_codes(calls)
+    count = calls.n_params
+    ok &= (code >= 0) & (count == N_PARAMS[code])
+    p = calls.params
+    with np.errstate(invalid='ignore'):
+        finite4 = np.all(np.isfinite(p[:, :4]), axis=1)
+        ok &= finite4 & ((code != OPEN) | np.isfinite(p[:, 4]))
+        ws = task.workspace
+        lo = np.array([ws['x'][0], ws['y'][0], ws['z'][0]])
+        hi = np.array([ws['x'][1], ws['y'][1], ws['z'][1]])
+        ok &= np.all((lo <= p[:, :3]) & (p[:, :3] <= hi), axis=1)
+        second = np.stack([p[:, 0], p[:, 4], p[:, 2]], axis=1)
+        ok &= (code != OPEN) | np.all((lo <= second) & (second <= hi), axis=1)
+    target = target_indices(states, calls)
+    ok &= target >= 0
+    kinds = np.array(states.kinds + ('',))
+    target_kind = kinds[target]     # -1 reads the '' sentinel
+    for c, name in enumerate(SKILL_NAMES):
+        ok &= (code != c) | np.isin(target_kind, SKILLS[name].target_kinds)
+    # the skills' own preconditions (skills.precondition)
+    held = held_index(states)
+    if n and obj.shape[1]:
+        rod_pos, rod_quat, rod_size = gather(obj[:, :, 0:3], target), gather(obj[:, :, 3:7], target), gather(obj[:, :, 7:10], target)
+        point = np.stack([p[:, 0], p[:, 1], np.zeros(n)], axis=1)
+        with np.errstate(invalid='ignore'):
+            along, lateral = rod_offset(rod_pos, rod_quat, point, planar=True)
+            on_rod = (np.abs(along) <= rod_size[:, 0] / 2.0) & (lateral <= PICK_LATERAL_TOL)
+            across = np.abs(wrap_half_turn(p[:, 3] - yaw_of(rod_quat))) <= math.radians(30)
+        pick_ok = (held < 0) & on_rod & across
+    else:
+        pick_ok = np.zeros(n, dtype=bool)
+    with np.errstate(invalid='ignore'):
+        open_ok = (held < 0) & (p[:, 4] > p[:, 1])
+    ok &= np.where(code == PICK, pick_ok, np.where(code == DROP, held >= 0, np.where(code == OPEN, open_ok, False)))
+    return ok
+
+
+def commanded_end(states: StateBatch, calls: CallBatch, code: np.ndarray, target: np.ndarray, task: Task
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """models.base.commanded_end over a batch of valid calls: (ee positions, quaternions, widths)."""
+    from ..skills import nominal_ee_paths
+    p = calls.params
+    pos = nominal_ee_paths(states.ee_pos, code == OPEN, p, task)[:, -1]
+    quat = turned_to(states.ee_quat, p[:, 3])
+    obj = states.objects
+    if obj.shape[1]:
+        size = gather(obj[:, :, 7:10], target)
+        rod_width = np.minimum(size[:, 1], size[:, 2])
+    else:
+        rod_width = np.full(len(states), GRIPPER_OPEN)
+    width = np.where(code == PICK, rod_width, np.where(code == DROP, DROP_RELEASE_WIDTH, GRIPPER_OPEN))
+    return pos, quat, width
+
+
+def release(states: StateBatch, rows: np.ndarray) -> None:
+    """models.base.released, in place on the given rows: every 'held' flag cleared."""
+    if states.objects.shape[1]:
+        states.objects[rows, :, 12] = 0.0
