@@ -37,5 +37,12 @@ physics:             # the emulated world's physics set (scene_mjcf.py; see src/
   wood_density: 600.0          # kg/m^3 of the drawer tray
 cameras:
   overhead: {pos: [0.50, -0.12, 1.00], fovy: 45.0}   # straight down, image right = world -y
-models: [analytical_pick_place, simulator]
+models: [simulator, analytical_pick_place]   # slowest to fastest: the planner's order (anchor first)
 skills: [pick, lift_and_drop]
+planner:             # the multi-queue planner's settings for this task (src/mde_planner)
+  weights: [10.0, 1.0]         # one per model above, decreasing: how much slower models are penalised (paper)
+  eps: 5.0                     # heuristic inflation (paper: 5 in RodInBox)
+  timeout_s: 300.0             # a goal's default time limit (PlanTask timeout_s 0)
+  max_expansions: 10000
+  duplicate_tolerance: 0.05    # states closer than this in every position (m) and axis are one node (paper)
+  d_max: {pick: 0.03, lift_and_drop: 0.08, open_drawer: 0.06}   # precondition: d_hat < d_max (paper)

@@ -48,5 +48,13 @@ physics:             # the emulated world's physics set (scene_mjcf.py; see src/
   wood_density: 600.0          # kg/m^3 of the drawer tray
 cameras:
   overhead: {pos: [0.50, -0.12, 1.00], fovy: 45.0}   # straight down, image right = world -y
-models: [analytical_pick_place, analytical_drawer, simulator]
+models: [simulator, analytical_pick_place, analytical_drawer]   # slowest to fastest: the planner's order (anchor first)
 skills: [pick, lift_and_drop, open_drawer]
+planner:
+  weights: [10.0, 1.1, 1.0]
+  eps: 10.0                    # paper: 10 in RodInDrawer
+  timeout_s: 300.0
+  max_expansions: 10000
+  duplicate_tolerance: 0.05
+  d_max: {pick: 0.03, lift_and_drop: 0.08, open_drawer: 0.06}
+  drawer_open_target: 0.14     # the heuristic counts how far the drawer still is from this opening (m)
