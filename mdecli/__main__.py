@@ -28,11 +28,16 @@ def _parser() -> argparse.ArgumentParser:
     d.add_argument('--seed', type=int, default=0)
 
     pl = sub.add_parser('plan', help='send a PlanTask goal to a running graph')
-    pl.add_argument('--task', required=True)
-    pl.add_argument('--method', default='multi_queue')
-    pl.add_argument('--execute', action='store_true')
+    pl.add_argument('--task', required=True, help='rod_in_box | rod_in_drawer')
+    pl.add_argument('--method', default='multi_queue', help='multi_queue | one_queue | random | single_model')
+    pl.add_argument('--models', nargs='*', help="models to use (default: the task's); single_model takes one")
+    pl.add_argument('--rod', default='', help='target rod (default: chosen by the seed)')
+    pl.add_argument('--execute', action='store_true', help='execute the plan on the arm')
+    pl.add_argument('--record', action='store_true', help='publish executed steps on /mde/transitions')
     pl.add_argument('--seed', type=int, default=0)
-    pl.add_argument('--timeout', type=float, default=0.0)
+    pl.add_argument('--timeout', type=float, default=0.0, help='planning time limit in s (0: the task default)')
+    pl.add_argument('--explain', action='store_true', help="summarise the goal's search record")
+    pl.add_argument('--no-reset', action='store_true', help='plan from the scene as it is (no reset_scene)')
 
     c = sub.add_parser('collect', help='record executed transitions into a bag')
     c.add_argument('--task', required=True)
@@ -83,6 +88,9 @@ def main(argv: list[str] | None = None) -> int:
         except LaunchError as exc:
             print(f'mde up: {exc}', file=sys.stderr)
             return 2
+    if args.command == 'plan':
+        from .plan import run_plan
+        return run_plan(args)
     if args.command == 'demo':
         from .demo import run_demo
         return run_demo(args.config, seed=args.seed)

@@ -1,8 +1,8 @@
 """`./mde demo`: the graph up, one rod_in_box episode on the emulated arm, the graph down.
 
-Until the planner arrives, the episode is scripted: a centre pick of the target rod, then a
-lift_and_drop above the box centre, both sent through the bridge's execute_skill action. The
-demo says so plainly, and reports from the true state whether the rod ended in the box.
+The episode goes through the planner action with `execute`: multi_queue where the stack serves
+the MDEs, the simulator alone otherwise (the demo says which and why). It prints the plan, the
+model per step and the figures, and whether the rod ended in the box, perceived and true.
 """
 from __future__ import annotations
 
@@ -35,13 +35,21 @@ class ErrorsOnly:
                 self.in_traceback.discard(node)
 
 
+def demo_method(stack) -> tuple[str, list[str]]:
+    """multi_queue where the stack serves the MDEs (the models' learned preconditions); otherwise
+    the simulator alone, which needs none."""
+    serves_mde = any('/mde/estimate_deviation' in n.services for n in stack.nodes)
+    return ('multi_queue', []) if serves_mde else ('single_model', ['simulator'])
+
+
 def run_demo(config: str, *, seed: int = 0) -> int:
-    from mde_models import skills
     from mde_models.tasks import load_task
+    from mde_planner.client import PlannerClient, PlannerUnavailable
     from panda_bridge.client import BridgeClient, BridgeUnavailable
 
+    from .plan import _feedback_printer
+
     stack = load_stack(config)
-    # The demo needs the bridge; the other nodes come up too, as a user's graph would.
     print(f'[demo] bringing up {len(stack.nodes)} nodes from {config}', flush=True)
     launcher = Launcher(stack, out=ErrorsOnly(print))
     signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
@@ -50,39 +58,37 @@ def run_demo(config: str, *, seed: int = 0) -> int:
         launcher.wait_ready()
         print('[demo] graph is up', flush=True)
         task = load_task('rod_in_box')
-        with BridgeClient() as arm:
+        method, models = demo_method(stack)
+        why = ('the stack serves the MDEs' if method == 'multi_queue'
+               else 'no MDE service in this stack, so no learned preconditions: the simulator alone')
+        with BridgeClient() as arm, PlannerClient() as planner:
             t0 = time.monotonic()
             state = arm.reset('rod_in_box', seed)
-            rod = state.rods()[seed % len(state.rods())]
-            print(f'[demo] reset rod_in_box (seed {seed}); target {rod.name} at '
-                  f'({rod.position[0]:.3f}, {rod.position[1]:.3f}), yaw {rod.yaw:.2f} rad', flush=True)
-            print('[demo] the planner is not there yet: this episode is scripted '
-                  '(a centre pick, then a lift_and_drop above the box centre).', flush=True)
-            steps = [lambda s: skills.pick_calls(s, rod.name, n=1)[0],   # grasp across the rod's centre
-                     lambda s: skills.drop_calls(s, task, n=1)[0]]       # release above the box centre
-            ok = True
-            for i, make_call in enumerate(steps, 1):
-                call = make_call(state)
-                print(f'[demo] step {i}: {call}', flush=True)
-                phases: list[str] = []
-
-                def on_feedback(phase: str, _progress: float) -> None:
-                    if not phases or phases[-1] != phase:
-                        phases.append(phase)
-                outcome = arm.execute(call, on_feedback=on_feedback)
-                print(f'[demo]   {"done" if outcome.success else "FAILED"} ({outcome.duration_s:.2f} s of arm time) '
-                      f'(phases: {" > ".join(phases)}): {outcome.message}', flush=True)
-                if not outcome.success:
-                    ok = False
-                    break
-                state = outcome.final_state
-            final = arm.latest_state('/panda_bridge/true_state', timeout=5.0) or state
-            inside = task.in_container(final, rod.name)
-            p = final.object(rod.name).position
-            print(f'[demo] {rod.name} ended at ({p[0]:.3f}, {p[1]:.3f}, {p[2]:.3f}): '
-                  f'{"IN the box" if inside else "NOT in the box"} ({time.monotonic() - t0:.1f} s)', flush=True)
-        return 0 if ok and inside else 1
-    except (LaunchError, BridgeUnavailable, ValueError) as exc:
+            rod = sorted(r.name for r in state.rods())[seed % len(state.rods())]
+            p = state.object(rod).position
+            print(f'[demo] reset rod_in_box (seed {seed}); target {rod} at ({p[0]:.3f}, {p[1]:.3f})', flush=True)
+            print(f'[demo] planning with {method}{" (" + ", ".join(models) + ")" if models else ""}: {why}', flush=True)
+            outcome = planner.plan('rod_in_box', method=method, models=models, execute=True, seed=seed,
+                                   target_rod=rod, on_feedback=_feedback_printer(sys.stdout))
+            print('', flush=True)
+            if not outcome.plan_found:
+                print(f'[demo] no plan: {outcome.status}: {outcome.message}', flush=True)
+                return 1
+            print(f'[demo] plan ({outcome.plan_time_s:.2f} s of planning, {outcome.expansions} expansions, '
+                  f'evaluations: {", ".join(f"{m} {n}" for m, n in outcome.evaluations.items())}):', flush=True)
+            for i, (call, model) in enumerate(zip(outcome.plan, outcome.plan_models), 1):
+                print(f'[demo]   {i}. {call}  <- {model}', flush=True)
+            print(f'[demo] {outcome.message}', flush=True)
+            final = arm.latest_state('/panda_bridge/true_state', timeout=5.0)
+            inside = final is not None and task.in_container(final, rod)
+            if final is not None:
+                q = final.object(rod).position
+                print(f'[demo] true state: {rod} at ({q[0]:.3f}, {q[1]:.3f}, {q[2]:.3f}): '
+                      f'{"IN the box" if inside else "NOT in the box"}; perceived: '
+                      f'{"in the box" if outcome.goal_reached else "not in the box"} '
+                      f'({time.monotonic() - t0:.1f} s)', flush=True)
+        return 0 if outcome.goal_reached and inside else 1
+    except (LaunchError, BridgeUnavailable, PlannerUnavailable, ValueError) as exc:
         print(f'[demo] {exc}', file=sys.stderr, flush=True)
         return 1
     except KeyboardInterrupt:

@@ -39,3 +39,9 @@ nodes:
     params: config/params/perception.yaml
     respawn: true
     ready: {topics: [/perception/world_state]}
+  - name: mde_planner
+    package: mde_planner
+    executable: planner
+    params: config/params/planner.yaml
+    respawn: true
+    ready: {actions: [/mde_planner/plan_task]}

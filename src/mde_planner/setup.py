@@ -16,5 +16,5 @@ setup(
     maintainer='MDE planner maintainers',
     maintainer_email='maintainers@mde-planner.org',
     license='Apache-2.0',
-    entry_points={'console_scripts': []},
+    entry_points={'console_scripts': ['planner = mde_planner.node:main']},
 )

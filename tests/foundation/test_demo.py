@@ -1,6 +1,6 @@
-"""`./mde demo` end to end, as a user runs it: the whole default graph comes up, a scripted
-centre pick and lift_and_drop run through the bridge's action, the rod ends in the box, and the
-graph shuts down leaving no process behind."""
+"""`./mde demo` end to end, as a user runs it: the whole default graph comes up, a goal goes
+through the planner action with execution, the plan runs on the emulated arm, the rod ends in
+the box, and the graph shuts down leaving no process behind."""
 import os
 import pathlib
 import re
@@ -18,14 +18,14 @@ def test_demo_puts_the_rod_in_the_box_and_shuts_down():
                        env=dict(os.environ))
     out = r.stdout + r.stderr
     assert r.returncode == 0, out
-    assert 'the planner is not there yet' in out
-    assert re.search(r'step 1: pick\(rod_\d', out) and re.search(r'step 2: lift_and_drop\(box', out)
-    assert 'IN the box' in out
+    assert re.search(r'planning with (multi_queue|single_model \(simulator\))', out), out
+    assert re.search(r'1\. pick\(rod_\d.*<- \w+', out) and re.search(r'\d\. lift_and_drop\(box.*<- \w+', out), out
+    assert 'IN the box' in out and 'perceived: in the box' in out
     assert 'graph shut down' in out
     # a clean run and a clean stop: no node logged an error or died with a traceback
     assert not [line for line in out.splitlines() if '[ERROR]' in line or 'Traceback' in line], out
     pids = [int(p) for p in re.findall(r'started \S+ \(pid (\d+)\)', out)]
-    assert len(pids) == 5
+    assert len(pids) == 6   # bridge, three models, perception, planner
     for pid in pids:
         assert not pathlib.Path(f'/proc/{pid}').exists() or \
             pathlib.Path(f'/proc/{pid}/stat').read_text().split()[2] == 'Z'

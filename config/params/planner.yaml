@@ -1,0 +1,8 @@
+/**:
+  ros__parameters:
+    preconditions: service     # service: /mde/estimate_deviation; rule_oracle: the hand-written oracle (tests)
+    model_timeout_s: 30.0      # a model or MDE call with no answer by then aborts the goal, naming the model
+    state_timeout_s: 3.0       # no fresh perceived state by then (at a goal's start, after a step): abort
+    skill_timeout_s: 120.0     # a skill the arm has not finished by then is canceled and the goal aborted
+    service_wait_s: 2.0        # how long a goal waits for a service to appear
+    record_dir: runs/search    # one search record (JSON) per goal

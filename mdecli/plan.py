@@ -1,0 +1,74 @@
+"""`./mde plan`: a PlanTask goal against a running graph, with live feedback.
+
+In emulation the scene is first reset to the task with the goal's seed (`--no-reset` plans from
+the scene as it is; on real hardware there is no reset). Prints the plan, the model per step and
+the figures; `--explain` summarises the goal's search record.
+"""
+from __future__ import annotations
+
+import sys
+from typing import Any
+
+
+def _feedback_printer(out: Any) -> Any:
+    last = {'phase': None}
+
+    def on_feedback(fb: Any) -> None:
+        if fb.phase == 'planning':
+            evals = ', '.join(str(v) for v in fb.model_evaluations)
+            out.write(f'\r[plan] planning {fb.elapsed_s:6.2f} s, {fb.expansions} expansions, evaluations [{evals}]   ')
+        else:
+            if last['phase'] == 'planning':
+                out.write('\n')
+            out.write(f'[plan] executing {fb.status}\n')
+        out.flush()
+        last['phase'] = fb.phase
+    return on_feedback
+
+
+def run_plan(args: Any) -> int:
+    from mde_planner.client import PlannerClient, PlannerUnavailable
+    from mde_planner.record import load, summarize
+    out = sys.stdout
+    try:
+        if not args.no_reset:
+            from panda_bridge.client import BridgeClient, BridgeUnavailable
+            try:
+                with BridgeClient(wait_s=5.0) as arm:
+                    arm.reset(args.task, args.seed)
+                print(f'[plan] scene reset to {args.task} with seed {args.seed}', flush=True)
+            except BridgeUnavailable:
+                print('[plan] no /panda_bridge/reset_scene (real hardware?): planning from the scene as it is', flush=True)
+            except ValueError as exc:
+                print(f'[plan] reset refused: {exc}', file=sys.stderr)
+                return 2
+        with PlannerClient() as planner:
+            outcome = planner.plan(args.task, method=args.method, models=args.models or [], execute=args.execute,
+                                   record=args.record, seed=args.seed, timeout_s=args.timeout, target_rod=args.rod,
+                                   on_feedback=_feedback_printer(out))
+    except PlannerUnavailable as exc:
+        print(f'\n[plan] {exc}', file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print('\n[plan] interrupted', file=sys.stderr)
+        return 130
+    out.write('\n')
+    if not outcome.accepted or outcome.aborted:
+        print(f'[plan] goal {outcome.status or "aborted"}: {outcome.message}', file=sys.stderr)
+        return 2
+    print(f'[plan] {outcome.status}: {outcome.message}')
+    for i, (call, model) in enumerate(zip(outcome.plan, outcome.plan_models), 1):
+        print(f'[plan]   {i}. {call}  <- {model}')
+    evals = ', '.join(f'{m} {n}' for m, n in outcome.evaluations.items())
+    print(f'[plan] plan time {outcome.plan_time_s:.3f} s, {outcome.expansions} expansions, evaluations: {evals} '
+          f'({outcome.evaluations_per_s:.1f}/s), cost {outcome.plan_cost:.3f} m')
+    if args.execute:
+        print(f'[plan] goal {"REACHED" if outcome.goal_reached else "NOT reached"}')
+    print(f'[plan] search record: {outcome.search_record}')
+    if args.explain and outcome.search_record:
+        try:
+            print(summarize(load(outcome.search_record)))
+        except (OSError, ValueError) as exc:
+            print(f'[plan] cannot read the search record: {exc}', file=sys.stderr)
+    ok = outcome.plan_found and (outcome.goal_reached or not args.execute)
+    return 0 if ok else 1

@@ -1,0 +1,115 @@
+"""A client facade for `/mde_planner/plan_task`, for `./mde plan`, the demo, collection and tests.
+
+    with PlannerClient() as planner:
+        outcome = planner.plan('rod_in_box', method='single_model', models=['simulator'],
+                               execute=True, on_feedback=print)
+        print(outcome.plan_found, outcome.goal_reached, outcome.message)
+
+It owns its rclpy context and node, spun in a background thread. A goal that cannot be served
+comes back as a value with its message; only a missing action server raises PlannerUnavailable.
+"""
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass, field
+from typing import Any, Callable, Sequence
+
+import rclpy
+from action_msgs.msg import GoalStatus
+from rclpy.action import ActionClient
+from rclpy.context import Context
+from rclpy.executors import MultiThreadedExecutor
+
+from mde_interfaces.action import PlanTask
+from mde_models import ros_convert
+from mde_models.world import SkillCall
+from panda_bridge.client import wait_future
+
+
+class PlannerUnavailable(RuntimeError):
+    pass
+
+
+@dataclass
+class PlanOutcome:
+    accepted: bool
+    status: str                 # the planner's status (goal, time_limit, invalid, ...), or the action's
+    plan_found: bool = False
+    goal_reached: bool = False
+    message: str = ''
+    plan: list[SkillCall] = field(default_factory=list)
+    plan_models: list[str] = field(default_factory=list)
+    plan_time_s: float = 0.0
+    plan_cost: float = 0.0
+    expansions: int = 0
+    evaluations: dict[str, int] = field(default_factory=dict)
+    evaluations_per_s: float = 0.0
+    search_record: str = ''
+    action_status: int = GoalStatus.STATUS_UNKNOWN
+
+    @property
+    def aborted(self) -> bool:
+        return self.action_status == GoalStatus.STATUS_ABORTED
+
+
+def outcome_from_result(r: Any, action_status: int) -> PlanOutcome:
+    return PlanOutcome(True, r.status or ('aborted' if action_status == GoalStatus.STATUS_ABORTED else ''),
+                       r.plan_found, r.goal_reached, r.message, [ros_convert.skill_from_msg(m) for m in r.plan],
+                       list(r.plan_models), r.plan_time_s, r.plan_cost, r.expansions,
+                       dict(zip(r.model_names, (int(v) for v in r.model_evaluations))), r.model_evaluations_per_s,
+                       r.search_record, action_status)
+
+
+class PlannerClient:
+    def __init__(self, *, action: str = '/mde_planner/plan_task', node_name: str = 'planner_client',
+                 wait_s: float = 30.0) -> None:
+        self.context = Context()
+        rclpy.init(context=self.context, args=['--ros-args', '--log-level', 'warn'])
+        self.node = rclpy.create_node(node_name, context=self.context)
+        self.executor = MultiThreadedExecutor(num_threads=2, context=self.context)
+        self.executor.add_node(self.node)
+        self._thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self._thread.start()
+        self.action_name = action
+        self.wait_s = wait_s
+        self._action = ActionClient(self.node, PlanTask, action)
+
+    def send(self, task: str, *, method: str = '', models: Sequence[str] = (), execute: bool = False,
+             record: bool = False, seed: int = 0, timeout_s: float = 0.0, target_rod: str = '',
+             on_feedback: Callable[[Any], None] | None = None) -> Any:
+        """Send a goal; returns its handle (None when it was rejected)."""
+        if not self._action.wait_for_server(timeout_sec=self.wait_s):
+            raise PlannerUnavailable(f'{self.action_name} is not available (is the graph up? ./mde up)')
+        goal = PlanTask.Goal(task=task, method=method, models=list(models), execute=execute, record=record,
+                             seed=int(seed), timeout_s=float(timeout_s), target_rod=target_rod)
+        fb = (lambda m: on_feedback(m.feedback)) if on_feedback else None
+        handle = wait_future(self._action.send_goal_async(goal, feedback_callback=fb), 10.0)
+        return handle if handle is not None and handle.accepted else None
+
+    def result(self, handle: Any, *, timeout: float = 900.0) -> PlanOutcome:
+        res = wait_future(handle.get_result_async(), timeout)
+        if res is None:
+            return PlanOutcome(True, 'no_result', message=f'no result from {self.action_name} in {timeout:.0f} s')
+        return outcome_from_result(res.result, res.status)
+
+    def plan(self, task: str, *, timeout: float = 900.0, **goal: Any) -> PlanOutcome:
+        handle = self.send(task, **goal)
+        if handle is None:
+            return PlanOutcome(False, 'rejected', message='the planner rejected the goal')
+        return self.result(handle, timeout=timeout)
+
+    def cancel(self, handle: Any, *, timeout: float = 10.0) -> bool:
+        res = wait_future(handle.cancel_goal_async(), timeout)
+        return res is not None and len(res.goals_canceling) > 0
+
+    def close(self) -> None:
+        self.executor.shutdown(timeout_sec=2.0)
+        self._thread.join(timeout=2.0)
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+    def __enter__(self) -> 'PlannerClient':
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()

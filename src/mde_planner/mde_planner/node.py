@@ -1,0 +1,407 @@
+"""`mde_planner` node: the action `/mde_planner/plan_task` (PlanTask), a thin adapter over the search.
+
+A goal is checked (task, method, models, target rod, timeout), then the planner takes the latest
+world state from perception, searches (search.MultiModelSearch over problem.RodTaskProblem),
+writes the goal's search record, and with `execute` sends each plan step to
+`/panda_bridge/execute_skill`, each step starting from the state perception reports after the
+last one. With `record`, each executed step goes out as a Transition on `/mde/transitions`.
+
+Model predictions go to `/models/<model>/predict`, predicted deviations (the models'
+preconditions) to `/mde/estimate_deviation`: one request per model and expansion, the requests
+to different services in flight at once. One goal at a time: a goal that arrives while one runs is
+aborted with a message saying so. A goal the planner cannot serve is aborted with a message that
+names the problem; the node keeps serving.
+"""
+from __future__ import annotations
+
+import pathlib
+import threading
+import time
+import traceback
+import uuid
+from typing import Any
+
+import numpy as np
+from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.node import Node
+
+from mde_interfaces.action import ExecuteSkill, PlanTask
+from mde_interfaces.msg import Transition as TransitionMsg
+from mde_interfaces.msg import WorldState as WorldStateMsg
+from mde_interfaces.srv import EstimateDeviation, PredictTransitions
+from mde_models import ros_convert
+from mde_models.models import MODEL_NAMES
+from mde_models.skills import SkillError, precondition, validate
+from mde_models.world import BOX, DRAWER, SkillCall, WorldState, held_object
+
+from .problem import RodTaskProblem, RuleOracle, outcome_of, plan_request
+from .record import SearchLog
+from .search import ModelFailure, MultiModelSearch, Outcome, PlannerError, SearchResult
+
+
+class GoalAborted(Exception):
+    """The goal cannot go on; the message says why."""
+
+    def __init__(self, message: str, status: str = 'aborted') -> None:
+        super().__init__(message)
+        self.status = status
+
+
+class _Latest:
+    """The latest WorldState of a topic, with a wait for one observed after a given time (its header
+    stamp is the ROS time of the observation: a state computed late from an old camera frame is old)."""
+
+    def __init__(self) -> None:
+        self.msg: Any = None
+        self.stamp = 0.0
+        self.cond = threading.Condition()
+
+    def put(self, msg: Any) -> None:
+        with self.cond:
+            self.msg, self.stamp = msg, msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+            self.cond.notify_all()
+
+    def wait_newer(self, after: float, timeout: float) -> Any:
+        deadline = time.monotonic() + timeout
+        with self.cond:
+            while self.msg is None or self.stamp <= after:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return None
+                self.cond.wait(left)
+            return self.msg
+
+
+def _wait_all(futures: dict[str, Any], timeout: float) -> dict[str, Any]:
+    """The results of futures that complete in the executor's other threads; None for a future with
+    no answer by the deadline."""
+    done = threading.Event()
+    pending = [len(futures)]
+    lock = threading.Lock()
+
+    def one_done(_f: Any) -> None:
+        with lock:
+            pending[0] -= 1
+            if pending[0] <= 0:
+                done.set()
+    for f in futures.values():
+        f.add_done_callback(one_done)
+    done.wait(timeout)
+    return {k: (f.result() if f.done() else None) for k, f in futures.items()}
+
+
+class ServiceEvaluator:
+    """The search's Evaluator over the model services and the MDE service."""
+
+    def __init__(self, node: 'PlannerNode', task: str) -> None:
+        self.node = node
+        self.task = task
+
+    def _states(self, states: list[WorldState]) -> list[WorldStateMsg]:
+        # a batch holds one expansion's state many times: convert it once
+        cache: dict[int, WorldStateMsg] = {}
+        out = []
+        for s in states:
+            if id(s) not in cache:
+                cache[id(s)] = ros_convert.state_to_msg(s)
+            out.append(cache[id(s)])
+        return out
+
+    def predict(self, batches: dict[str, tuple[list[WorldState], list[SkillCall]]]) -> dict[str, list[Outcome]]:
+        futures = {}
+        for model, (states, calls) in batches.items():
+            client = self.node.model_clients[model]
+            if not client.service_is_ready():
+                raise ModelFailure(model, f'the model service {client.srv_name} is not available')
+            req = PredictTransitions.Request()
+            req.states = self._states(states)
+            req.skills = [ros_convert.skill_to_msg(c) for c in calls]
+            if hasattr(req, 'task'):
+                req.task = self.task
+            futures[model] = client.call_async(req)
+        answers = _wait_all(futures, self.node.model_timeout)
+        out = {}
+        for model, res in answers.items():
+            name = self.node.model_clients[model].srv_name
+            if res is None:
+                raise ModelFailure(model, f'{name} did not answer within {self.node.model_timeout:g} s')
+            if not res.success:
+                raise ModelFailure(model, f'{name} refused the request: {res.message}')
+            failed = list(getattr(res, 'model_failed', []) or [])
+            outcomes = []
+            for i, m in enumerate(res.next_states):
+                reason = res.reasons[i] if i < len(res.reasons) else ''
+                bad = bool(failed[i]) if i < len(failed) else False
+                outcomes.append(Outcome(ros_convert.state_from_msg(m), float(res.costs[i]),
+                                        bool(res.applicable[i]) and not bad, reason, failed=bad))
+            out[model] = outcomes
+        return out
+
+    def deviations(self, batches: dict[str, tuple[list[WorldState], list[SkillCall]]]) -> dict[str, np.ndarray]:
+        oracle = self.node.oracle
+        if oracle is not None:
+            return {m: oracle.deviations(m, s, c, self.task) for m, (s, c) in batches.items()}
+        client = self.node.mde_client
+        if not client.service_is_ready():
+            raise ModelFailure('mde', f'the deviation estimator {client.srv_name} is not available')
+        futures = {}
+        for model, (states, calls) in batches.items():
+            req = EstimateDeviation.Request(model=model)
+            req.states = self._states(states)
+            req.skills = [ros_convert.skill_to_msg(c) for c in calls]
+            if hasattr(req, 'task'):
+                req.task = self.task
+            futures[model] = client.call_async(req)
+        answers = _wait_all(futures, self.node.model_timeout)
+        out = {}
+        for model, res in answers.items():
+            if res is None:
+                raise ModelFailure('mde', f'{client.srv_name} did not answer within {self.node.model_timeout:g} s')
+            if not res.success:
+                raise ModelFailure('mde', f'{client.srv_name} refused the request for {model}: {res.message}')
+            out[model] = np.asarray(res.deviations, dtype=float)
+        return out
+
+
+class PlannerNode(Node):
+    def __init__(self) -> None:
+        super().__init__('mde_planner')
+        p = self.declare_parameter
+        self.model_timeout = float(p('model_timeout_s', 30.0).value)
+        self.state_timeout = float(p('state_timeout_s', 3.0).value)
+        self.skill_timeout = float(p('skill_timeout_s', 120.0).value)
+        self.service_wait = float(p('service_wait_s', 2.0).value)
+        mode = str(p('preconditions', 'service').value)
+        if mode not in ('service', 'rule_oracle'):
+            raise SystemExit(f"mde_planner: preconditions must be 'service' or 'rule_oracle', got {mode!r}")
+        # the rule oracle is for tests: the graph's default asks the MDE service
+        self.oracle = RuleOracle() if mode == 'rule_oracle' else None
+        self.record_dir = pathlib.Path(str(p('record_dir', 'runs/search').value))
+        bridge = str(p('bridge_namespace', '/panda_bridge').value)
+        cb = ReentrantCallbackGroup()
+        self.model_clients = {m: self.create_client(PredictTransitions, f'/models/{m}/predict', callback_group=cb)
+                              for m in MODEL_NAMES}
+        self.mde_client = self.create_client(EstimateDeviation, '/mde/estimate_deviation', callback_group=cb)
+        self.skill_client = ActionClient(self, ExecuteSkill, f'{bridge}/execute_skill', callback_group=cb)
+        self.perceived = _Latest()
+        self.true_state = _Latest()
+        self.create_subscription(WorldStateMsg, str(p('state_topic', '/perception/world_state').value),
+                                 self.perceived.put, 10, callback_group=cb)
+        self.create_subscription(WorldStateMsg, f'{bridge}/true_state', self.true_state.put, 10, callback_group=cb)
+        self.transitions = self.create_publisher(TransitionMsg, '/mde/transitions', 50)
+        self._busy = threading.Lock()
+        self.goals = 0
+        self.server = ActionServer(self, PlanTask, '~/plan_task', execute_callback=self.execute,
+                                   goal_callback=lambda _g: GoalResponse.ACCEPT,
+                                   cancel_callback=lambda _g: CancelResponse.ACCEPT, callback_group=cb)
+        self.get_logger().info(f'planning on {self.resolve_topic_name("~/plan_task")} '
+                               f'(preconditions from {"the rule oracle" if self.oracle else self.mde_client.srv_name})')
+
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    # --- the action -------------------------------------------------------------------------------
+    def execute(self, goal_handle: Any) -> PlanTask.Result:
+        result = PlanTask.Result()
+        if not self._busy.acquire(blocking=False):
+            result.status, result.message = 'busy', 'another goal is running: one goal at a time (this one was not started)'
+            self.get_logger().warn(result.message)
+            goal_handle.abort()
+            return result
+        try:
+            self.goals += 1
+            return self._serve(goal_handle, result)
+        except GoalAborted as exc:
+            result.status = result.status or exc.status
+            result.message = str(exc)
+            self.get_logger().warn(f'goal aborted: {exc}')
+            goal_handle.abort()
+            return result
+        except Exception as exc:  # a bug must not take the node down; say what happened
+            self.get_logger().error(traceback.format_exc())
+            result.status, result.message = 'error', f'planner error: {type(exc).__name__}: {exc}'
+            goal_handle.abort()
+            return result
+        finally:
+            self._busy.release()
+
+    def _serve(self, goal_handle: Any, result: PlanTask.Result) -> PlanTask.Result:
+        g = goal_handle.request
+        t_goal = self._now()
+        # a state perceived after the goal arrived: never one from before a scene reset
+        start_msg = self.perceived.wait_newer(t_goal, self.state_timeout)
+        if start_msg is None:
+            raise GoalAborted(f'no world state from /perception/world_state within {self.state_timeout:g} s: '
+                              'is perception running?', 'no_state')
+        start = ros_convert.state_from_msg(start_msg)
+        try:
+            req = plan_request(task=g.task, method=g.method, models=list(g.models), timeout_s=g.timeout_s,
+                               target_rod=g.target_rod, seed=g.seed, rods=[r.name for r in start.rods()],
+                               available_models=MODEL_NAMES)
+        except PlannerError as exc:
+            raise GoalAborted(str(exc), 'invalid') from None
+        need = BOX if req.task.box is not None else DRAWER
+        if start.get(need) is None:
+            raise GoalAborted(f'{g.task} needs a {need}, and the perceived world has {start.names()}: '
+                              f'reset the scene to {g.task} first', 'invalid')
+        if req.needs_preconditions and self.oracle is None and not self.mde_client.wait_for_service(timeout_sec=self.service_wait):
+            raise GoalAborted(f'{req.config.method} needs model preconditions from {self.mde_client.srv_name}, which is '
+                              'not running: start the MDE service, or use method single_model or random', 'invalid')
+        for m in req.config.models:
+            client = self.model_clients[m]
+            if not client.wait_for_service(timeout_sec=self.service_wait):
+                raise GoalAborted(f'the model service {client.srv_name} is not available', 'model_failure')
+
+        goal_id = f'{time.strftime("%Y%m%d-%H%M%S")}-{uuid.uuid4().hex[:6]}'
+        models = list(req.config.models)
+        log = SearchLog({'task': g.task, 'method': req.config.method, 'target_rod': req.target_rod, 'seed': int(g.seed),
+                         'models': models, 'timeout_s': req.config.time_limit_s, 'execute': bool(g.execute),
+                         'goal_id': goal_id})
+        last_feedback = [0.0]
+
+        def progress(search: MultiModelSearch) -> None:
+            now = time.monotonic()
+            if now - last_feedback[0] >= 0.2:
+                last_feedback[0] = now
+                fb = PlanTask.Feedback(phase='planning', elapsed_s=search.elapsed(), expansions=search.expansions,
+                                       model_evaluations=[search.evaluations[m] for m in models],
+                                       status=f'{search.expansions} expansions, {len(search.nodes)} nodes')
+                goal_handle.publish_feedback(fb)
+
+        problem = RodTaskProblem(req.task, start, req.target_rod)
+        search = MultiModelSearch(problem, ServiceEvaluator(self, g.task), req.config, record=log,
+                                  should_stop=lambda: goal_handle.is_cancel_requested, on_progress=progress)
+        found = search.run()
+        path = log.write(self.record_dir, goal_id, found, models=models)
+        self._fill(result, found, models, path)
+        self.get_logger().info(f'{g.task} {req.config.method}: {found.message} ({found.plan_time_s:.2f} s); record {path}')
+        if found.status == 'canceled':
+            goal_handle.canceled()
+            return result
+        if found.status == 'model_failure':
+            raise GoalAborted(found.message, 'model_failure')
+        if g.execute and found.plan_found:
+            self._execute_plan(goal_handle, result, req, found, start, goal_id, bool(g.record))
+            if result.status == 'canceled':
+                goal_handle.canceled()
+                return result
+        goal_handle.succeed()
+        return result
+
+    @staticmethod
+    def _fill(result: PlanTask.Result, found: SearchResult, models: list[str], path: pathlib.Path) -> None:
+        result.plan_found = found.plan_found
+        result.status = found.status
+        result.message = found.message
+        result.plan = [ros_convert.skill_to_msg(s.action) for s in found.steps]
+        result.plan_models = [s.model for s in found.steps]
+        result.plan_time_s = float(found.plan_time_s)
+        result.plan_cost = float(found.cost) if found.plan_found else 0.0
+        result.expansions = int(found.expansions)
+        result.model_names = models
+        result.model_evaluations = [int(found.evaluations.get(m, 0)) for m in models]
+        total = sum(found.evaluations.values())
+        result.model_evaluations_per_s = total / found.plan_time_s if found.plan_time_s > 0 else 0.0
+        result.search_record = str(path)
+
+    # --- execution ----------------------------------------------------------------------------------
+    def _execute_plan(self, goal_handle: Any, result: PlanTask.Result, req: Any, found: SearchResult,
+                      start: WorldState, goal_id: str, record: bool) -> None:
+        task = req.task
+        if not self.skill_client.wait_for_server(timeout_sec=self.service_wait):
+            raise GoalAborted(f'{self.skill_client._action_name} is not available: the plan was not executed', 'no_arm')
+        state = start
+        steps = len(found.steps)
+        for k, step in enumerate(found.steps, 1):
+            call = step.action
+            if goal_handle.is_cancel_requested:
+                result.status, result.message = 'canceled', f'canceled before step {k} of {steps}'
+                return
+            goal_handle.publish_feedback(PlanTask.Feedback(phase='executing', step=k, steps=steps,
+                                                           status=f'step {k} of {steps}: {call}'))
+            if k > 1 and held_object(state) is None and task.in_container(state, req.target_rod):
+                result.message = f'{result.message}; the goal was reached after step {k - 1} of {steps}: the rest is not needed'
+                break
+            try:
+                validate(call, state, task)
+                holds, why = precondition(call, state, task)
+            except (SkillError, KeyError) as exc:
+                holds, why = False, str(exc)
+            if not holds:
+                result.message = (f'{result.message}; stopped before step {k} of {steps} ({call}): the perceived state '
+                                  f'does not meet its precondition: {why}')
+                break
+            true_before = self.true_state.msg   # published at the bridge's state rate: fresh
+            outcome = self._run_skill(goal_handle, call)
+            if outcome is None:
+                result.status, result.message = 'canceled', f'canceled during step {k} of {steps}'
+                return
+            succeeded, text = outcome
+            t_done = self._now()
+            after = self.perceived.wait_newer(t_done, self.state_timeout)
+            if after is None:
+                raise GoalAborted(f'perception gave no new world state within {self.state_timeout:g} s after step {k} '
+                                  f'of {steps}: not acting on a stale state', 'no_state')
+            nxt = ros_convert.state_from_msg(after)
+            if record:
+                true_after = self.true_state.wait_newer(t_done, 1.0) if self.true_state.msg is not None else None
+                self._publish_transition(goal_id, k, task.name, state, call, nxt, step, succeeded, true_before, true_after)
+            state = nxt
+            if not succeeded:
+                result.message = f'{result.message}; step {k} of {steps} ({call}) failed on the arm: {text}'
+                break
+        else:
+            result.message = f'{result.message}; executed {steps} steps'
+        target = req.target_rod
+        result.goal_reached = bool(held_object(state) is None and task.in_container(state, target))
+        result.message += (f'; {target} is in the {task.container}' if result.goal_reached
+                           else f'; {target} is NOT in the {task.container}')
+
+    def _run_skill(self, goal_handle: Any, call: SkillCall) -> tuple[bool, str] | None:
+        """Executes one skill on the arm: (success, message), None when the goal was canceled."""
+        send = self.skill_client.send_goal_async(ExecuteSkill.Goal(skill=ros_convert.skill_to_msg(call)))
+        handle = _wait_all({'goal': send}, 10.0)['goal']
+        if handle is None:
+            raise GoalAborted(f'{self.skill_client._action_name} did not answer a goal within 10 s', 'no_arm')
+        if not handle.accepted:
+            return False, 'the arm rejected the skill'
+        res_future = handle.get_result_async()
+        deadline = time.monotonic() + self.skill_timeout
+        while not res_future.done():
+            if goal_handle.is_cancel_requested:
+                handle.cancel_goal_async()
+                _wait_all({'r': res_future}, 10.0)
+                return None
+            if time.monotonic() > deadline:
+                handle.cancel_goal_async()
+                raise GoalAborted(f'the arm did not finish {call} within {self.skill_timeout:g} s', 'no_arm')
+            time.sleep(0.01)
+        res = res_future.result().result
+        return bool(res.success), str(res.message)
+
+    def _publish_transition(self, episode: str, step: int, task: str, state: WorldState, call: SkillCall,
+                            nxt: WorldState, plan_step: Any, succeeded: bool, true_before: Any, true_after: Any) -> None:
+        m = TransitionMsg()
+        m.header.stamp = self.get_clock().now().to_msg()
+        m.header.frame_id = 'world'
+        m.episode_id, m.step, m.task = episode, int(step), task
+        m.state = ros_convert.state_to_msg(state)
+        m.skill = ros_convert.skill_to_msg(call)
+        m.next_state = ros_convert.state_to_msg(nxt)
+        m.model = plan_step.model
+        m.predicted_next_state = ros_convert.state_to_msg(plan_step.predicted)
+        m.skill_succeeded = bool(succeeded)
+        if true_before is not None:
+            m.true_state = true_before
+        if true_after is not None:
+            m.true_next_state = true_after
+        self.transitions.publish(m)
+
+
+def main() -> int:
+    from mde_models.ros_runtime import run
+    return run(PlannerNode, threads=6)
+
+
+__all__ = ['PlannerNode', 'ServiceEvaluator', 'main', 'outcome_of']

@@ -1,0 +1,128 @@
+"""The search record: for every goal, what the planner did and why, in a file a person can read.
+
+One JSON document per goal: the goal and the search settings, then every expansion in order
+(queue, node, g, h, f) with every action of it (the model that evaluated it and its predicted
+deviation, or why it was left unevaluated: which model's d_hat was above d_max), then the result
+(the plan, the model per step, the figures). `summarize` turns it into the few lines that
+`./mde plan --explain` prints.
+"""
+from __future__ import annotations
+
+import json
+import math
+import pathlib
+import time
+from collections import Counter
+from typing import Any
+
+from .search import SearchResult
+
+
+def _clean(value: Any) -> Any:
+    """JSON has no infinities or NaNs: write them as strings."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return str(value)
+    if isinstance(value, dict):
+        return {str(k): _clean(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_clean(v) for v in value]
+    if hasattr(value, 'item') and callable(value.item):   # numpy scalars
+        return _clean(value.item())
+    return value
+
+
+class SearchLog:
+    """Collects a goal's search events (the search calls `expansion`) and writes them once."""
+
+    def __init__(self, goal: dict[str, Any]) -> None:
+        self.goal = goal
+        self.events: list[dict[str, Any]] = []
+        self.created = time.time()
+
+    def expansion(self, **info: Any) -> None:
+        self.events.append(info)
+
+    def document(self, result: SearchResult, *, models: list[str], extra: dict[str, Any] | None = None) -> dict[str, Any]:
+        expansions: list[dict[str, Any]] = []
+        for e in self.events:
+            if e.get('kind') == 'expand':
+                expansions.append({k: v for k, v in e.items() if k != 'kind'})
+            elif e.get('kind') == 'actions' and expansions and expansions[-1]['node'] == e['node']:
+                expansions[-1]['actions'] = e['actions']
+        return _clean({
+            'goal': self.goal,
+            'models': models,
+            'expansions': expansions,
+            'result': {
+                'plan_found': result.plan_found, 'status': result.status, 'message': result.message,
+                'plan': [{'action': str(s.action), 'model': s.model, 'cost': s.cost, 'deviation': s.deviation}
+                         for s in result.steps],
+                'cost': result.cost, 'expansions': result.expansions, 'nodes': result.nodes,
+                'evaluations': result.evaluations,
+                'evaluations_by_skill': {f'{k[0]}/{k[1]}': v for k, v in sorted(result.evaluations_by_skill.items())},
+                'deviation_queries': result.deviation_queries,
+                'plan_time_s': result.plan_time_s, 'model_time_s': result.model_time_s,
+                'precondition_time_s': result.precondition_time_s, 'overhead_s': result.overhead_s,
+            },
+            **(extra or {}),
+        })
+
+    def write(self, directory: str | pathlib.Path, name: str, result: SearchResult, *, models: list[str],
+              extra: dict[str, Any] | None = None) -> pathlib.Path:
+        path = pathlib.Path(directory) / f'{name}.json'
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix('.json.tmp')
+        tmp.write_text(json.dumps(self.document(result, models=models, extra=extra), indent=1))
+        tmp.replace(path)
+        return path
+
+
+def load(path: str | pathlib.Path) -> dict[str, Any]:
+    p = pathlib.Path(path)
+    try:
+        return json.loads(p.read_text())
+    except FileNotFoundError:
+        raise FileNotFoundError(f'no search record at {p}') from None
+    except json.JSONDecodeError as exc:
+        raise ValueError(f'{p} is not a search record (bad JSON: {exc})') from None
+
+
+def summarize(doc: dict[str, Any], *, top: int = 6) -> str:
+    """A short text: the goal, the queues expanded, who evaluated what, what was skipped and why."""
+    goal, res = doc.get('goal', {}), doc.get('result', {})
+    lines = [f"goal: {goal.get('task')} {goal.get('method')} target {goal.get('target_rod')} "
+             f"(models {', '.join(doc.get('models', []))})",
+             f"result: {res.get('status')}: {res.get('message')}"]
+    queues = Counter(e.get('queue') for e in doc.get('expansions', []))
+    models = doc.get('models', [])
+
+    def qname(q: Any) -> str:
+        if not isinstance(q, int) or len(models) <= 1 and q == 0:
+            return f'queue {q}'
+        return 'anchor' if q == 0 else f'queue {q} ({models[q]})'
+    lines.append('expansions by queue: ' + ', '.join(f'{qname(q)} {n}' for q, n in sorted(queues.items(), key=lambda kv: str(kv[0]))))
+    lines.append('evaluations by skill and model: ' + ', '.join(
+        f'{k} {v}' for k, v in res.get('evaluations_by_skill', {}).items()) or 'none')
+    skipped: Counter[str] = Counter()
+    deferred: Counter[str] = Counter()
+    for e in doc.get('expansions', []):
+        for a in e.get('actions', []):
+            skill = str(a.get('action', '')).split('(')[0]
+            if a.get('result') == 'skipped':
+                skipped[skill] += 1
+            elif a.get('result') == 'deferred':
+                reason = str(a.get('reason', ''))
+                deferred[f"{skill}: {reason.split(' d_hat')[0]}"] += 1
+    if deferred:
+        lines.append('left for slower queues (d_hat >= d_max): ' + ', '.join(f'{k} x{v}' for k, v in deferred.most_common(top)))
+    if skipped:
+        lines.append('no model trusted (no successor): ' + ', '.join(f'{k} x{v}' for k, v in skipped.most_common(top)))
+    for i, step in enumerate(res.get('plan', []), 1):
+        dev = step.get('deviation')
+        dev_text = f', d_hat {dev:.3f}' if isinstance(dev, (int, float)) else ''
+        lines.append(f"step {i}: {step.get('action')} by {step.get('model')} (cost {step.get('cost', 0):.3f}{dev_text})")
+    t = res.get('plan_time_s', 0.0)
+    lines.append(f"plan time {t:.3f} s: models {res.get('model_time_s', 0):.3f} s, preconditions "
+                 f"{res.get('precondition_time_s', 0):.3f} s, planner {res.get('overhead_s', 0):.3f} s; "
+                 f"{res.get('expansions')} expansions, {res.get('nodes')} nodes")
+    return '\n'.join(lines)

@@ -1,0 +1,193 @@
+"""The planner node across real processes: the emulated arm, perception, the three model services
+and the planner, each its own process. Goals go through `/mde_planner/plan_task` as a user's would."""
+from __future__ import annotations
+
+import json
+import pathlib
+import time
+
+import pytest
+
+from mdecli.launcher import NodeSpec
+
+pytestmark = [pytest.mark.graph, pytest.mark.slow]
+
+
+def bridge(**params):
+    return NodeSpec(name='panda_bridge', package='panda_bridge', executable='bridge',
+                    params_file='config/params/panda_bridge.yaml', parameters=params,
+                    services=['/panda_bridge/reset_scene'], actions=['/panda_bridge/execute_skill'],
+                    topics=['/panda_bridge/true_state'])
+
+
+def model(name):
+    return NodeSpec(name=name, package='mde_models', executable='model_service', namespace='models',
+                    params_file='config/params/models.yaml', services=[f'/models/{name}/predict'])
+
+
+def perception(task):
+    return NodeSpec(name='perception', package='mde_perception', executable='perception',
+                    params_file='config/params/perception.yaml', parameters={'task': task},
+                    topics=['/perception/world_state'])
+
+
+def planner(namespace='', **params):
+    ns = f'/{namespace}' if namespace else ''
+    return NodeSpec(name='mde_planner', package='mde_planner', executable='planner', namespace=namespace,
+                    params_file='config/params/planner.yaml', parameters=params,
+                    actions=[f'{ns}/mde_planner/plan_task'])
+
+
+MODELS = ('analytical_pick_place', 'analytical_drawer', 'simulator')
+
+
+@pytest.fixture(scope='module')
+def box_graph(tmp_path_factory):
+    from mdecli.launcher import Launcher, StackSpec
+    from mde_planner.client import PlannerClient
+    from panda_bridge.client import BridgeClient
+    records = tmp_path_factory.mktemp('records')
+    nodes = [bridge(), perception('rod_in_box'), *[model(m) for m in MODELS],
+             planner(record_dir=str(records), state_timeout_s=5.0),
+             planner('oracle', preconditions='rule_oracle', record_dir=str(records), model_timeout_s=4.0)]
+    with Launcher(StackSpec('planner', nodes, 180.0), out=print) as launcher:
+        launcher.wait_ready(180.0)
+        with BridgeClient(node_name='planner_test_arm') as arm, PlannerClient(node_name='planner_test') as pl, \
+                PlannerClient(action='/oracle/mde_planner/plan_task', node_name='planner_test_oracle') as oracle:
+            yield arm, pl, oracle, launcher
+
+
+def test_single_model_and_random_find_plans_for_rod_in_box(box_graph):
+    arm, pl, _, _ = box_graph
+    for seed in (1, 2):
+        for method, models in [('single_model', ['simulator']), ('single_model', ['analytical_pick_place']),
+                               ('random', [])]:
+            arm.reset('rod_in_box', seed)
+            feedback = []
+            out = pl.plan('rod_in_box', method=method, models=models, seed=seed, on_feedback=feedback.append)
+            assert out.plan_found, (method, models, out.message)
+            assert out.status == 'goal' and out.plan and len(out.plan) == len(out.plan_models)
+            assert out.plan[0].skill == 'pick' and any(c.skill == 'lift_and_drop' for c in out.plan)
+            used = set(out.plan_models)
+            assert used <= set(models or ['simulator', 'analytical_pick_place'])
+            assert sum(out.evaluations.values()) > 0 and out.expansions >= 1 and out.plan_time_s > 0
+            assert out.evaluations_per_s == pytest.approx(sum(out.evaluations.values()) / out.plan_time_s, rel=1e-6)
+            record = json.loads(pathlib.Path(out.search_record).read_text())
+            assert record['result']['evaluations'] == out.evaluations
+            assert record['goal']['method'] == method
+
+
+def test_multi_queue_needs_the_mde_service_and_says_so(box_graph):
+    arm, pl, _, _ = box_graph
+    arm.reset('rod_in_box', 3)
+    for method in ('multi_queue', 'one_queue', ''):
+        out = pl.plan('rod_in_box', method=method, seed=3)
+        assert out.aborted and not out.plan_found
+        assert '/mde/estimate_deviation' in out.message and 'single_model' in out.message
+
+
+def test_multi_queue_with_the_oracle_uses_the_fast_model_where_trusted(box_graph):
+    arm, _, oracle, _ = box_graph
+    arm.reset('rod_in_box', 4)
+    out = oracle.plan('rod_in_box', method='multi_queue', seed=4)
+    assert out.plan_found, out.message
+    # the oracle trusts Analytical (Pick & Place) away from the rods' ends: no simulation was needed
+    assert out.evaluations['analytical_pick_place'] > 0
+    assert out.evaluations['simulator'] <= out.evaluations['analytical_pick_place']
+    one = oracle.plan('rod_in_box', method='one_queue', seed=4)
+    assert one.plan_found and one.evaluations['simulator'] >= out.evaluations['simulator']
+
+
+def test_simulator_plans_executed_on_the_arm_mostly_reach_the_goal(box_graph):
+    arm, pl, _, _ = box_graph
+    reached, tried, lines, disagree = 0, 0, [], []
+    for seed in (5, 6, 7):
+        arm.reset('rod_in_box', seed)
+        steps = []
+        out = pl.plan('rod_in_box', method='single_model', models=['simulator'], seed=seed, execute=True,
+                      on_feedback=lambda fb: steps.append((fb.phase, fb.step, fb.steps)))
+        assert out.plan_found, out.message
+        assert ('executing', 1, len(out.plan)) in steps
+        tried += 1
+        reached += out.goal_reached
+        true = arm.latest_state('/panda_bridge/true_state', timeout=5.0)
+        lines.append(f'seed {seed}: {out.message}')
+        rod = sorted(r.name for r in true.rods())[seed % 2]
+        from mde_models.tasks import load_task
+        if load_task('rod_in_box').in_container(true, rod) != out.goal_reached:
+            disagree.append(seed)
+    print(f'simulator-only plans executed: {reached} of {tried} reached the goal (perceived); perception and the '
+          f'true state disagreed on seeds {disagree}', *lines, sep='\n')
+    assert reached >= 2, lines
+
+
+@pytest.mark.parametrize('goal, text', [
+    (dict(task='rod_in_cupboard'), 'unknown task'),
+    (dict(task='rod_in_box', method='greedy'), 'unknown method'),
+    (dict(task='rod_in_box', method='single_model', models=['physics_engine']), 'unknown model'),
+    (dict(task='rod_in_box', method='single_model', models=['simulator', 'analytical_pick_place']), 'exactly one model'),
+    (dict(task='rod_in_box', method='single_model', models=[]), 'exactly one model'),
+    (dict(task='rod_in_box', method='random', target_rod='rod_7'), 'unknown target rod'),
+    (dict(task='rod_in_box', method='random', timeout_s=-1.0), 'timeout_s'),
+    (dict(task='rod_in_drawer', method='random'), 'needs a drawer'),
+])
+def test_bad_goals_are_aborted_with_a_message_and_the_next_goal_succeeds(box_graph, goal, text):
+    arm, pl, _, _ = box_graph
+    arm.reset('rod_in_box', 8)
+    task = goal.pop('task')
+    out = pl.plan(task, **goal)
+    assert out.aborted and not out.plan_found and text in out.message, out.message
+    ok = pl.plan('rod_in_box', method='single_model', models=['analytical_pick_place'], seed=8)
+    assert ok.plan_found, ok.message
+
+
+def test_a_goal_while_another_runs_is_aborted_and_the_running_one_is_not_disturbed(box_graph):
+    arm, pl, _, _ = box_graph
+    from mde_planner.client import PlannerClient
+    arm.reset('rod_in_box', 9)
+    first = pl.send('rod_in_box', method='single_model', models=['simulator'], seed=9, execute=True)
+    assert first is not None
+    time.sleep(1.5)
+    with PlannerClient(node_name='planner_test_second') as other:
+        second = other.plan('rod_in_box', method='random', seed=9)
+    assert second.aborted and 'another goal is running' in second.message
+    done = pl.result(first)
+    assert done.plan_found and not done.aborted, done.message
+
+
+def test_cancel_during_planning_and_execution_is_prompt(box_graph):
+    arm, pl, _, _ = box_graph
+    arm.reset('rod_in_box', 10)
+    handle = pl.send('rod_in_box', method='single_model', models=['simulator'], seed=10, execute=True)
+    time.sleep(3.0)
+    t0 = time.monotonic()
+    assert pl.cancel(handle)
+    out = pl.result(handle, timeout=30.0)
+    assert time.monotonic() - t0 < 10.0
+    assert out.status == 'canceled' or 'canceled' in out.message, out.message
+    # the node keeps serving
+    arm.reset('rod_in_box', 10)
+    assert pl.plan('rod_in_box', method='single_model', models=['analytical_pick_place'], seed=10).plan_found
+
+
+def test_a_missing_or_silent_model_service_aborts_the_goal_naming_it(box_graph):
+    import os
+    import signal
+    arm, _, oracle, launcher = box_graph
+    arm.reset('rod_in_box', 11)
+    # a planner looking for its models where there are none
+    out = oracle.plan('rod_in_box', method='single_model', models=['nowhere_model'], seed=11)
+    assert out.aborted and 'unknown model' in out.message
+    child = next(c for c in launcher.children if c.spec.name == 'simulator')
+    os.kill(child.proc.pid, signal.SIGSTOP)    # up, but it answers nothing
+    try:
+        t0 = time.monotonic()
+        out = oracle.plan('rod_in_box', method='single_model', models=['simulator'], seed=11)
+        waited = time.monotonic() - t0
+    finally:
+        os.kill(child.proc.pid, signal.SIGCONT)
+    assert out.aborted and '/models/simulator/predict' in out.message and 'did not answer' in out.message, out.message
+    assert waited < 4.0 + 10.0
+    # it answers again: the next goal is served
+    arm.reset('rod_in_box', 11)
+    assert oracle.plan('rod_in_box', method='single_model', models=['simulator'], seed=11).plan_found
