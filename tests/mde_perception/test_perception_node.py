@@ -108,3 +108,22 @@ def test_a_picked_rod_is_perceived_held_in_the_gripper(graph):
     assert np.linalg.norm(rod.position - truth.position) < 0.01
     assert np.linalg.norm(rod.position - seen.ee_position) < 0.03, 'the held rod is placed in the gripper'
     assert not seen.object('rod_0').held
+
+
+def test_perception_follows_task_switches(graph):
+    """The bridge announces each reset's task; the first state from a frame taken after the reset
+    names the new scene's objects, with the rods and the drawer where they are."""
+    for task, seed in (('rod_in_drawer', 2), ('rod_in_box', 4), ('rod_in_drawer', 7), ('rod_in_box', 9)):
+        truth = graph.reset(task, seed)
+        t0 = time.monotonic()
+        seen = graph.latest_state('/perception/world_state', timeout=5.0, newer_than=truth.stamp)
+        assert seen is not None, f'{task}: no world state after the reset'
+        assert time.monotonic() - t0 < 1.0, f'{task}: the fresh state came {time.monotonic() - t0:.2f} s after the reset'
+        expected = {'rod_0', 'rod_1', 'drawer' if task == 'rod_in_drawer' else 'box'}
+        assert set(seen.names()) == expected, f'{task}: perceived {seen.names()}'
+        for rod in truth.rods():
+            err = np.linalg.norm(seen.object(rod.name).position - rod.position)
+            assert err < 0.004, f'{task} seed {seed}: {rod.name} off by {err * 1e3:.1f} mm'
+        if task == 'rod_in_drawer':
+            opening, true_opening = seen.object('drawer').joint_position, truth.object('drawer').joint_position
+            assert abs(opening - true_opening) < 0.005, f'drawer opening {opening:.4f}, true {true_opening:.4f}'

@@ -7,6 +7,11 @@ pose with one time stamp have arrived; each complete overhead frame gives a new 
 the latest state is republished at `rate_hz` in between. What perception doubts (a rod at the
 image border, crossing rods, an unreadable image, a missing camera_info) goes to the log once per
 change, onto `/perception/problems`, and into the objects' confidence. Nothing stops the node.
+
+The scene model (which rods, box or drawer) is the `task` parameter at start; where the bridge
+announces its scene on `/panda_bridge/task` (latched; the emulated bridge sends it at start and on
+every reset), perception switches to that task and forgets what it tracked. On the real arm no
+announcement comes and the parameter stands.
 """
 from __future__ import annotations
 
@@ -17,12 +22,13 @@ import numpy as np
 from geometry_msgs.msg import PoseStamped
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, Image
 from builtin_interfaces.msg import Time
 from std_msgs.msg import String
 
 from mde_models import ros_convert
+from mde_models.tasks import TaskError, load_task
 from mde_models.world import quat_to_matrix
 
 from .camera import CameraModel, Frame
@@ -86,7 +92,8 @@ class PerceptionNode(Node):
         rate = float(self.declare_parameter('rate_hz', 2.0).value)
         # cameras without a depth image: rods are placed with the table plane (less accurate)
         colour_only = [c.strip() for c in self.declare_parameter('colour_only_cameras', '').value.split(',') if c.strip()]
-        self.pipeline = PerceptionPipeline(self.task)
+        self.pipelines: dict[str, PerceptionPipeline] = {}   # one per task, built once
+        self.pipeline = self._pipeline_for(self.task)
         self.assemblers = {cam: _FrameAssembler() for cam in CAMERAS}
         for cam in colour_only:
             if cam in self.assemblers:
@@ -106,11 +113,33 @@ class PerceptionNode(Node):
             self.create_subscription(PoseStamped, f'/{cam}/pose', lambda m, c=cam: self.on_part(c, 'pose', m), reliable, callback_group=group)
             self.create_subscription(CameraInfo, f'/{cam}/camera_info', lambda m, c=cam: self.on_info(c, m), reliable, callback_group=group)
         self.create_subscription(ros_convert.WorldStateMsg, '/panda_bridge/robot_state', self.on_robot, 10, callback_group=group)
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.create_subscription(String, '/panda_bridge/task', self.on_task, latched, callback_group=group)
         self.pub = self.create_publisher(ros_convert.WorldStateMsg, '/perception/world_state', 10)
         self.problems_pub = self.create_publisher(String, '/perception/problems', 10)
         self.create_timer(1.0 / max(rate, 0.1), self.republish, callback_group=group)
         self.create_timer(0.05, self.try_perceive, callback_group=group)
         self.get_logger().info(f'perception for {self.task}: waiting for camera frames')
+
+    def _pipeline_for(self, task: str) -> PerceptionPipeline:
+        if task not in self.pipelines:
+            self.pipelines[task] = PerceptionPipeline(load_task(task))
+        return self.pipelines[task]
+
+    def on_task(self, msg: String) -> None:
+        """The bridge reset its scene (maybe to another task): perceive the new scene from scratch.
+        Frames still waiting are kept: one taken after the reset may have overtaken the
+        announcement, and one from before only refreshes tracks the next frame replaces."""
+        task = msg.data.strip()
+        try:
+            pipeline = self._pipeline_for(task)
+        except (TaskError, OSError, ValueError, KeyError) as exc:
+            self.report((f'/panda_bridge/task announced an unknown task ({exc}); keeping {self.task}',))
+            return
+        if task != self.task:
+            self.get_logger().info(f'scene switched from {self.task} to {task}')
+        self.task, self.pipeline = task, pipeline
+        pipeline.reset()
 
     def on_info(self, cam: str, msg: CameraInfo) -> None:
         self.assemblers[cam].info = msg

@@ -8,6 +8,8 @@ Offers (names in shared/CONTRACT.md):
   ~/reset_scene    service ResetScene    (emulation only)
   ~/true_state     topic   WorldState    (emulation only, for evaluation; steady rate + after events)
   ~/robot_state    topic   WorldState    (ee pose and gripper width only: what perception may use)
+  ~/task           topic   std_msgs/String (emulation only, transient local: the scene's task, sent
+                                            at start and after every reset, before its first frame)
   /joint_states    topic   JointState
   /<camera>/image_raw, /<camera>/depth/image_raw, /<camera>/camera_info, /<camera>/pose
 """
@@ -22,8 +24,9 @@ from geometry_msgs.msg import PoseStamped
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, Image, JointState
+from std_msgs.msg import String
 
 from mde_interfaces.action import ExecuteSkill
 from mde_interfaces.srv import ResetScene
@@ -83,7 +86,12 @@ class PandaBridge(Node):
             self._camera_thread = threading.Thread(target=self._camera_loop, daemon=True, name='cameras')
 
         self.perceived = None   # on the real arm: the world as perception last saw it
+        self.task_pub = None
         if self.emulated:
+            # latched: a subscriber that comes later (perception respawned) still learns the scene
+            latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                                 durability=DurabilityPolicy.TRANSIENT_LOCAL)
+            self.task_pub = self.create_publisher(String, '~/task', latched)
             self.create_service(ResetScene, '~/reset_scene', self.reset_scene, callback_group=events)
         else:
             self.create_subscription(ros_convert.WorldStateMsg, '/perception/world_state',
@@ -96,6 +104,7 @@ class PandaBridge(Node):
         if self.emulated:
             state = self.backend.reset(self.task, seed)
             self.get_logger().info(f'scene {self.task} reset with seed {seed}: {_describe(state)}')
+            self.task_pub.publish(String(data=self.task))
             if self.publish_cameras:
                 self._camera_thread.start()
                 self._render_now.set()
@@ -179,6 +188,9 @@ class PandaBridge(Node):
             task = req.task or self.task
             state = self.backend.reset(task, int(req.seed))
             self.task = task
+            # announced on every reset (a same-task reset moves the rods too), before the
+            # reset's first frame is rendered (after_event below)
+            self.task_pub.publish(String(data=task))
             res.success, res.message = True, f'{task} reset with seed {req.seed}'
             res.true_state = ros_convert.state_to_msg(state, stamp=self.get_clock().now().to_msg())
             self.get_logger().info(f'{res.message}: {_describe(state)}')
