@@ -1,9 +1,13 @@
 """Transition models in process: time per prediction, and accuracy against observed transitions.
 
-    .venv/bin/python bench/bench_models.py [--repeats N] [--out bench/results/models_inprocess.md]
+    eval "$(./mde env)" && python bench/bench_models.py [--repeats N] [--out bench/results/models_inprocess.md]
 
 timing: per model, task and skill, the wall time of one `predict` call over a batch of 1, 8 and 64
-(state, call) pairs from seeded start states, divided by the batch size (median of the repeats).
+(state, call) pairs from seeded start states, divided by the batch size (median of the repeats),
+side by side in one run with: the scalar implementation the analytical models replaced
+(tests/mde_models/reference_analytical.py, "before"), `predict_batch` on arrays (what the service
+node calls with a packed request), and the simulator serial (workers=1) against its default (one
+process per core).
 accuracy_table(transitions): the paper's Table 1 shape, the deviation d between each model's
 prediction and the observed next state, per skill and model (filled once the emulated arm records
 transitions).
@@ -12,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import datetime
+import os
 import pathlib
 import platform
 import statistics
@@ -61,32 +66,61 @@ def sample_inputs(task: Task, skill: str, n: int, seed: int = 0) -> tuple[list[W
     return states[:n], calls[:n]
 
 
-def time_per_prediction(model: TransitionModel, task: Task, skill: str, batch: int, repeats: int) -> float:
-    states, calls = sample_inputs(task, skill, batch)
-    model.predict(states[:1], calls[:1], task)  # warm up (the simulator compiles its scene once)
+def _median_time(fn, batch: int, repeats: int) -> float:
     times = []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        preds = model.predict(states, calls, task)
+        fn()
         times.append((time.perf_counter() - t0) / batch)
-        assert all(p.applicable for p in preds), [p.reason for p in preds if not p.applicable][:3]
     return statistics.median(times)
+
+
+def time_per_prediction(model: TransitionModel, task: Task, skill: str, batch: int, repeats: int) -> dict[str, float]:
+    """Seconds per prediction: 'predict' (WorldState lists), and where they apply 'arrays'
+    (predict_batch), 'before' (the scalar reference implementation)."""
+    from mde_models.models.batch import CallBatch, StateBatch
+    states, calls = sample_inputs(task, skill, batch)
+    model.predict(states[:1], calls[:1], task)  # warm up (the simulator compiles its scene once)
+    preds = model.predict(states, calls, task)
+    assert all(p.applicable for p in preds), [p.reason for p in preds if not p.applicable][:3]
+    out = {'predict': _median_time(lambda: model.predict(states, calls, task), batch, repeats)}
+    if model.name != 'simulator':
+        sb, cb = StateBatch.from_states(states), CallBatch.from_calls(calls)
+        out['arrays'] = _median_time(lambda: model.predict_batch(sb, cb, task), batch, repeats)
+        reference = _reference()
+        out['before'] = _median_time(lambda: reference.reference_predict(model, states, calls, task), batch, repeats)
+    return out
+
+
+def _reference():
+    """The scalar analytical models as they were (kept beside the tests that compare with them)."""
+    import importlib.util
+    sys.path.insert(0, str(ROOT / 'tests' / 'mde_models'))
+    spec = importlib.util.spec_from_file_location('reference_analytical', ROOT / 'tests' / 'mde_models' / 'reference_analytical.py')
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
 
 
 def timing_table(repeats: int, models: Sequence[str] = MODEL_NAMES) -> list[dict]:
     rows = []
     for name in models:
-        model = make_model(name)
-        for task_name, skill in CASES[name]:
-            task = load_task(task_name)
-            row = {'model': name, 'task': task_name, 'skill': skill}
-            for b in BATCHES:
-                # the simulator's batch is a loop: fewer repeats of the big batch keep the run short
-                r = repeats if (name != 'simulator' or b < 64) else max(1, repeats // 2)
-                row[b] = time_per_prediction(model, task, skill, b, r)
-            rows.append(row)
-            print(f'{name:22s} {task_name:14s} {skill:14s} ' + ' '.join(f'{row[b] * 1e3:8.3f}' for b in BATCHES),
-                  flush=True)
+        variants = [(name, {})] if name != 'simulator' else [('simulator (serial)', {'workers': 1}),
+                                                             ('simulator (one process per core)', {})]
+        for label, options in variants:
+            model = make_model(name, **options)
+            for task_name, skill in CASES[name]:
+                task = load_task(task_name)
+                row = {'model': label, 'task': task_name, 'skill': skill}
+                for b in BATCHES:
+                    # the simulator's batch is a loop: fewer repeats of the big batch keep the run short
+                    r = repeats if (name != 'simulator' or b < 64) else max(1, repeats // 2)
+                    row[b] = time_per_prediction(model, task, skill, b, r)
+                rows.append(row)
+                print(f'{label:34s} {task_name:14s} {skill:14s} ' + '  '.join(
+                    '/'.join(f'{row[b][k] * 1e6:.1f}' for k in ('before', 'predict', 'arrays') if k in row[b]) for b in BATCHES)
+                    + ' us', flush=True)
+            model.close()
     return rows
 
 
@@ -130,20 +164,42 @@ def accuracy_markdown(rows: list[dict]) -> str:
 
 
 def timing_markdown(rows: list[dict], repeats: int) -> str:
+    load = os.getloadavg()
     out = [
         '# Transition models in process: time per prediction',
         '',
-        f'{datetime.date.today().isoformat()}, Python {platform.python_version()}, {platform.machine()}, '
-        f'one process, median of {repeats} repeats (the simulator\'s batch of 64: {max(1, repeats // 2)}). '
-        'Each figure is the wall time of one `predict` call over the batch divided by the batch size, '
-        'in milliseconds. Inputs: seeded start states of the task and the skill\'s parameter generators '
-        '(lift_and_drop from a centre grasp of rod_0). Written by `bench/bench_models.py`.',
+        f'{datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M} UTC, Python {platform.python_version()}, '
+        f'{platform.machine()}, {len(os.sched_getaffinity(0))} cores, one process (the simulator\'s workers '
+        f'aside), median of {repeats} repeats (the simulator\'s batch of 64: {max(1, repeats // 2)}). Each figure '
+        'is the wall time of one call over the batch divided by the batch size, in microseconds. Inputs: seeded '
+        'start states of the task and the skill\'s parameter generators (lift_and_drop from a centre grasp of '
+        'rod_0). Written by `bench/bench_models.py`; reproduce with '
+        '`eval "$(./mde env)" && python bench/bench_models.py`.',
         '',
-        '| model | task | skill | batch 1 | batch 8 | batch 64 |',
-        '|---|---|---|---|---|---|',
+        f'Load average at the end of the run: {load[0]:.1f} (1 min): the machine is shared with other agents, so the '
+        'figures are noisy; the columns of one row were measured in the same run, minutes apart at most.',
+        '',
+        '- before: the scalar implementation the analytical models replaced (reference_analytical.py), same inputs;',
+        '- predict: `model.predict(states, calls, task)`, WorldState lists in and Predictions out;',
+        '- arrays: `model.predict_batch` on a StateBatch / CallBatch (what the service node runs for a packed request).',
+        '',
+        '| model | task | skill | batch 1: before / predict / arrays | batch 8 | batch 64 | speed-up at 64 (before / predict) |',
+        '|---|---|---|---|---|---|---:|',
     ]
     for r in rows:
-        out.append(f"| {r['model']} | {r['task']} | {r['skill']} | " + ' | '.join(f'{r[b] * 1e3:.3f}' for b in BATCHES) + ' |')
+        cells = []
+        for b in BATCHES:
+            v = r[b]
+            cells.append(' / '.join(f'{v[k] * 1e6:.1f}' for k in ('before', 'predict', 'arrays') if k in v))
+        v = r[64]
+        speed = f"{v['before'] / v['predict']:.1f}x" if 'before' in v else ''
+        out.append(f"| {r['model']} | {r['task']} | {r['skill']} | " + ' | '.join(cells) + f' | {speed} |')
+    sims = [r for r in rows if r['model'].startswith('simulator')]
+    if len(sims) >= 2:
+        out += ['', '| simulator, task, skill | speed-up of one process per core over serial: batch 1 / 8 / 64 |', '|---|---|']
+        half = len(sims) // 2
+        for a, b in zip(sims[:half], sims[half:]):
+            out.append(f"| {a['task']} {a['skill']} | " + ' / '.join(f"{a[n]['predict'] / b[n]['predict']:.2f}x" for n in BATCHES) + ' |')
     return '\n'.join(out) + '\n'
 
 

@@ -33,6 +33,7 @@ def run(make_node: Callable[[], Node], *, threads: int = 4, argv: list[str] | No
     try:
         node = make_node()
         if not stop.is_set():
+            threads = int(getattr(node, 'executor_threads', threads))   # a node may choose (a parameter)
             # threads=1: a SingleThreadedExecutor (no hand-off to a pool thread per callback)
             executor = SingleThreadedExecutor() if threads == 1 else MultiThreadedExecutor(num_threads=threads)
             executor.add_node(node)

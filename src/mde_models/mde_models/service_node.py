@@ -36,6 +36,8 @@ class ModelService(Node):
             options['workers'] = int(self.declare_parameter('workers', -1).value)
             if options['workers'] < 0:
                 del options['workers']
+        # 1: a SingleThreadedExecutor; more: a MultiThreadedExecutor of that many (for comparison)
+        self.executor_threads = int(self.declare_parameter('executor_threads', 1).value)
         self.model = make_model(name, **options)
         if name == 'simulator':
             # workers started and scenes compiled before the service is announced, not on the first call

@@ -100,8 +100,12 @@ class TransitionModel:
         task = load_task(task) if isinstance(task, str) else task
         # a batch's arrays need the same objects in every state: group by the objects' names
         groups: dict[tuple[str, ...], list[int]] = {}
+        keys: dict[int, tuple[str, ...]] = {}
         for i, s in enumerate(states):
-            groups.setdefault(tuple(o.name for o in s.objects), []).append(i)
+            key = keys.get(id(s))
+            if key is None:
+                key = keys[id(s)] = tuple([o.name for o in s.objects])
+            groups.setdefault(key, []).append(i)
         out: list[Prediction | None] = [None] * len(states)
         for idx in groups.values():
             if len(groups) == 1:

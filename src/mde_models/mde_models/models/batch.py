@@ -110,6 +110,7 @@ class StateBatch:
         names = tuple(o.name for o in first)
         kinds = tuple(o.kind for o in first)
         k = len(names)
+        name_list = list(names)
         seen: dict[int, int] = {}
         flat: list[float] = []
         which = []
@@ -117,7 +118,7 @@ class StateBatch:
             j = seen.get(id(s))
             if j is None:
                 j = seen[id(s)] = len(seen)
-                if len(s.objects) != k or any(o.name != nm for o, nm in zip(s.objects, names)):
+                if [o.name for o in s.objects] != name_list:
                     raise ValueError(f'a batch needs the same objects in every state: {list(names)} vs {s.names()}')
                 flat.append(s.stamp)
                 flat += s.ee_position.tolist()
@@ -227,19 +228,23 @@ class CallBatch:
 def _object(name, kind, position, quaternion, size, joint_position, confidence, held) -> ObjectState:
     # the arrays are already float64 of the right shapes: skip __post_init__'s conversions
     # (building objects is most of a batch's cost otherwise)
-    o = object.__new__(ObjectState)
-    o.__dict__.update(name=name, kind=kind, position=position, quaternion=quaternion, size=size,
-                      joint_position=joint_position, confidence=confidence, held=held)
+    o = _new(ObjectState)
+    o.__dict__ = {'name': name, 'kind': kind, 'position': position, 'quaternion': quaternion, 'size': size,
+                  'joint_position': joint_position, 'confidence': confidence, 'held': held}
     return o
 
 
 def _world(ee_position, ee_quaternion, gripper_width, objects, stamp) -> WorldState:
-    s = object.__new__(WorldState)
-    s.__dict__.update(ee_position=ee_position, ee_quaternion=ee_quaternion, gripper_width=gripper_width,
-                      objects=objects, stamp=stamp)
+    s = _new(WorldState)
+    d = {'ee_position': ee_position, 'ee_quaternion': ee_quaternion, 'gripper_width': gripper_width,
+         'objects': objects, 'stamp': stamp}
     for name, default, factory in _WORLD_EXTRA:   # WorldState's other fields (sim_time, ...): defaults
-        s.__dict__[name] = factory() if factory is not None else default
+        d[name] = factory() if factory is not None else default
+    s.__dict__ = d
     return s
+
+
+_new = object.__new__
 
 
 def _world_extra() -> list[tuple[str, object, object]]:

@@ -182,11 +182,12 @@ def check_mask(states: StateBatch, calls: CallBatch, task: Task) -> np.ndarray:
         second = np.stack([p[:, 0], p[:, 4], p[:, 2]], axis=1)
         ok &= (code != OPEN) | np.all((lo <= second) & (second <= hi), axis=1)
     target = target_indices(states, calls)
-    ok &= target >= 0
-    kinds = np.array(states.kinds + ('',))
-    target_kind = kinds[target]     # -1 reads the '' sentinel
+    # may skill c act on object k: a (skills + 1, objects + 1) table, the last row and column for
+    # an unknown skill or target
+    allowed = np.zeros((len(SKILL_NAMES) + 1, len(states.kinds) + 1), dtype=bool)
     for c, name in enumerate(SKILL_NAMES):
-        ok &= (code != c) | np.isin(target_kind, SKILLS[name].target_kinds)
+        allowed[c, :-1] = [kind in SKILLS[name].target_kinds for kind in states.kinds]
+    ok &= allowed[code, target]     # -1 (unknown) reads the last row or column
     # the skills' own preconditions (skills.precondition)
     held = held_index(states)
     if n and obj.shape[1]:
