@@ -192,7 +192,7 @@ def test_partly_hidden_rod_is_placed_from_its_visible_end():
 def test_internal_error_is_reported_not_raised(world, monkeypatch):
     p = PerceptionPipeline('rod_in_box')
     perceive(p, world)
-    monkeypatch.setattr(p.detector, 'detect', lambda *a, **k: 1 / 0)
+    monkeypatch.setattr(p.detector, 'detect_views', lambda *a, **k: 1 / 0)
     r = perceive(p, world)
     assert any('perception failed' in s and 'ZeroDivisionError' in s for s in r.problems)
     monkeypatch.undo()

@@ -34,7 +34,8 @@ def test_pick_then_drop_into_box(box_world, hand):
     _, r, truth = log[-1]
     assert truth.object('rod_0').held                          # the emulator really holds it
     rod = r.state.object('rod_0')
-    assert rod.held and r.sources['rod_0'] == 'gripper_relative'
+    # placed from the cameras where they see one end of it, else relative to the gripper
+    assert rod.held and r.sources['rod_0'] in ('gripper_relative', 'overhead_partial')
     assert held_object(r.state) is rod
     assert rod.confidence < 0.9
     assert np.linalg.norm(rod.position - truth.object('rod_0').position) < 0.004

@@ -1,8 +1,21 @@
-"""Rod detection in the overhead camera: segmentation, back-projection, fit, and the checks that
-keep a wrong estimate from passing silently (rod cut by the image border, hidden in part, merged
-with another object of its colour, split by something lying across it)."""
+"""Rod detection from one or more calibrated cameras (the overhead one, and the in-hand one where
+it sees the rod): segmentation, back-projection of every view into the world frame, one 3D fit to
+all the points, and the checks that keep a wrong estimate from passing silently (rod cut by an
+image border, hidden in part by the arm, a wall or the chest, merged with another object of its
+colour, split by something lying across it).
+
+Why all views in one fit: after a skill the arm stands over the rod it just moved and hides most of
+it from the overhead camera, while the in-hand camera looks straight at it; the views together see
+both ends where neither does alone. The points of every view are world points, so they simply add.
+
+Confidence is computed from the evidence, not set per case: how much of the rod's length was
+measured and whether its ends are real ends, how well the points fit a bar of the rod's size
+(residual across the axis, points outside the fitted bar), whether the views agree, and how many
+points there were. `bench/bench_perception.py` checks it against the error it should predict.
+"""
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -31,6 +44,9 @@ class RodDetectorConfig:
     conf_no_end: float = 0.2
     conf_merged: float = 0.3
     conf_plane: float = 0.8         # factor when no depth image (table-plane fallback)
+    max_points_per_view: int = 5000 # a close in-hand view holds tens of thousands: thinned by a stride
+    inlier_tol: float = 0.003       # a point farther than this outside the fitted bar disagrees with it (m)
+    few_points: int = 150           # below this many points the confidence shrinks in proportion
 
 
 @dataclass
@@ -44,6 +60,9 @@ class RodObservation:
     ends: tuple[str, str]
     pieces: int
     problems: list[str] = field(default_factory=list)
+    views: tuple[str, ...] = ()     # the cameras whose points went into the fit
+    free_ends: int = 0              # ends measured as real ends (0, 1 or 2)
+    evidence: dict = field(default_factory=dict)   # what the confidence was computed from
 
     @property
     def yaw(self) -> float:
@@ -58,70 +77,179 @@ class OverheadRodDetector:
         self.config = config or RodDetectorConfig()
 
     def detect(self, frame: CheckedFrame, label: str = 'overhead') -> dict[str, RodObservation | None]:
-        """One observation per rod name (None where the rod's colour is not in the image)."""
-        hsv = to_hsv(frame.rgb)
-        return {spec.name: self._detect_one(frame, hsv, spec, label) for spec in self.rods}
+        """One observation per rod name from one camera (None where the rod's colour is not seen)."""
+        return self.detect_views([(label, frame)])
 
-    def _detect_one(self, frame: CheckedFrame, hsv: np.ndarray, spec: RodSpec, label: str) -> RodObservation | None:
+    def detect_views(self, views: list[tuple[str, CheckedFrame]]) -> dict[str, RodObservation | None]:
+        """One observation per rod name from all the views together."""
+        prepared = [(label, frame, to_hsv(frame.rgb)) for label, frame in views if frame is not None]
+        return {spec.name: self._detect_one(prepared, spec) for spec in self.rods}
+
+    def _points(self, frame: CheckedFrame, hsv: np.ndarray, spec: RodSpec):
         cfg = self.config
         blobs = significant_blobs(color_mask(hsv, spec.color, self.color_ranges), min_area=max(4, cfg.min_pixels // 4))
         if blobs is None or len(blobs.u) < cfg.min_pixels:
-            return None
-        size = np.array(spec.size)
+            return None, None
+        # thinned by a fixed stride: the extent (what places the centre) loses well under a pixel
+        step = max(1, -(-len(blobs.u) // cfg.max_points_per_view))
+        v, u = blobs.v[::step], blobs.u[::step]
         if frame.depth is not None:
-            d = frame.depth[blobs.v, blobs.u]
+            d = frame.depth[v, u]
             ok = valid_depth(d)
-            pts = frame.camera.back_project(blobs.u[ok], blobs.v[ok], d[ok])
+            pts = frame.camera.back_project(u[ok], v[ok], d[ok])
         else:
             # No depth: assume the rod lies on the table, so its top face is at z = height.
-            pts = frame.camera.intersect_plane_z(blobs.u, blobs.v, float(size[2]))
-        fit = fit_rod(pts, size)
+            pts = frame.camera.intersect_plane_z(u, v, float(spec.size[2]))
+        return pts, blobs
+
+    def _detect_one(self, views, spec: RodSpec) -> RodObservation | None:
+        size = np.array(spec.size)
+        clouds, used, pieces, border = [], [], 0, False
+        for label, frame, hsv in views:
+            pts, blobs = self._points(frame, hsv, spec)
+            if pts is None or len(pts) < 10:
+                continue
+            clouds.append(pts)
+            used.append((label, frame, len(pts)))
+            if label == views[0][0]:
+                pieces, border = blobs.pieces, blobs.touches_border
+        if not clouds:
+            return None
+        raw = np.concatenate(clouds)
+        fit = fit_rod(raw, size)
         if fit is None:
             return None
-        return self._judge(frame, spec, fit, blobs.pieces, blobs.touches_border, label)
+        return self._judge(used, spec, fit, max(pieces, 1), border, raw)
 
     # --- checks ---------------------------------------------------------------------------
-    def _judge(self, frame: CheckedFrame, spec: RodSpec, fit: RodFit, pieces: int, touches_border: bool,
-               label: str) -> RodObservation:
+    def _judge(self, used, spec: RodSpec, fit: RodFit, pieces: int, touches_border: bool,
+               raw: np.ndarray) -> RodObservation:
         cfg = self.config
         length, width = float(spec.size[0]), float(min(spec.size[1], spec.size[2]))
-        who = f'{label}: {spec.name} ({spec.color})'
-        ends = (self._end_state(frame, fit, 0, spec), self._end_state(frame, fit, 1, spec))
-        position, conf, complete, problems = fit.position.copy(), cfg.conf_clean, True, []
+        labels = tuple(label for label, _, _ in used)
+        who = f'{"+".join(labels)}: {spec.name} ({spec.color})'
+        frames = [frame for _, frame, _ in used]
+        ends = (self._combined_end_state(frames, fit, 0, spec), self._combined_end_state(frames, fit, 1, spec))
+        position, complete, problems = fit.position.copy(), True, []
         dl = fit.length - length
+        free = [i for i in (0, 1) if ends[i] in (FREE, UNKNOWN)]
+
+        # --- the evidence ---------------------------------------------------------------
+        inside, per_view = self._inliers(fit, spec, used, raw)
+        visible = min(fit.length / length, 1.0)
+        resid = fit.spread / width            # about 0.3 for a bar's top face, 0.5 with one side face
+        n_points = int(fit.n_points)
+        g_fit = float(np.clip((inside - 0.90) / 0.08, 0.0, 1.0))
+        g_fit *= float(np.clip((0.75 - resid) / 0.2, 0.0, 1.0)) if resid > 0.55 else 1.0
+        g_views = float(np.clip((min(per_view.values()) - 0.8) / 0.15, 0.0, 1.0)) if len(per_view) > 1 else 1.0
+        g_points = min(1.0, n_points / cfg.few_points)
+        evidence = dict(visible=round(visible, 3), free_ends=len(free), inliers=round(inside, 3),
+                        residual=round(resid, 3), views={k: round(v, 3) for k, v in per_view.items()},
+                        points=n_points, length_error_mm=round(dl * 1e3, 1))
 
         if fit.width > width + cfg.width_tol or dl > cfg.length_tol:
             problems.append(f'{who}: mask is {fit.length * 1e3:.0f} x {fit.width * 1e3:.0f} mm but the rod is '
                             f'{length * 1e3:.0f} x {width * 1e3:.0f} mm: merged with another object or crossing '
                             f'rods; pose unreliable')
-            conf, complete = cfg.conf_merged, False
+            base, complete = cfg.conf_merged, False
         elif dl < -cfg.length_tol:
-            free = [i for i in (0, 1) if ends[i] == FREE]
             why = ', '.join(f'{"low" if i == 0 else "high"} end {ends[i]}' for i in (0, 1) if ends[i] != FREE)
+            complete = False
             if len(free) == 1:
                 # The visible end is a real end: the centre lies half a rod length from it.
                 e, other = fit.ends[free[0]], fit.ends[1 - free[0]]
                 direction = (other - e) / max(np.linalg.norm(other - e), 1e-9)
                 position = e + direction * (length / 2.0)
-                short = fit.length < 0.4 * length
-                conf = cfg.conf_short if short else cfg.conf_one_end
+                # the direction, and so the centre, is as good as the length it was measured over
+                base = cfg.conf_one_end + (cfg.conf_clean - cfg.conf_one_end) * float(np.clip((visible - 0.5) / 0.3, 0, 1))
+                if visible < 0.4:
+                    base = cfg.conf_short
                 problems.append(f'{who}: only {fit.length * 1e3:.0f} of {length * 1e3:.0f} mm visible ({why}); '
-                                f'centre placed from its visible end' + ('; direction uncertain' if short else ''))
+                                f'centre placed from its visible end' + ('; direction uncertain' if visible < 0.4 else ''))
             else:
-                conf = cfg.conf_no_end
+                base = cfg.conf_no_end
                 problems.append(f'{who}: only {fit.length * 1e3:.0f} of {length * 1e3:.0f} mm visible '
                                 f'({why or "no end hidden: unexplained"}); centre unreliable')
-            complete = False
-        if touches_border:
+        elif len(free) == 1 and ends[1 - free[0]] != UNKNOWN:
+            # The extent is about complete, but one end touches something nearer to a camera (the
+            # arm over it, a wall it lies against): up to length_tol of the rod may hide there, so
+            # the centre comes from the real end.
+            e, other = fit.ends[free[0]], fit.ends[1 - free[0]]
+            direction = (other - e) / max(np.linalg.norm(other - e), 1e-9)
+            position = e + direction * (length / 2.0)
+            base = cfg.conf_clean
+        elif not free:
+            problems.append(f'{who}: both ends touch something nearer to a camera; centre from the extent')
+            base = cfg.conf_split
+        else:
+            base = cfg.conf_clean
+        if touches_border and not complete:
             problems.append(f'{who}: mask touches the image border (rod partly out of view)')
-            conf, complete = min(conf, cfg.conf_border), False
+            base = min(base, cfg.conf_border)
         if pieces > 1 and complete:
             problems.append(f'{who}: mask split into {pieces} pieces (something lies across the rod: crossing '
                             f'rod or the arm); extent still complete')
-            conf = min(conf, cfg.conf_split)
-        if frame.depth is None:
+        if g_fit < 1.0:
+            problems.append(f'{who}: points fit a bar of its size poorly ({(1 - inside) * 100:.0f} % outside, '
+                            f'residual {resid:.2f} of its width)')
+        if g_views < 1.0:
+            problems.append(f'{who}: the cameras disagree about it (points inside the fit per view: '
+                            + ', '.join(f'{k} {v:.2f}' for k, v in per_view.items()) + ')')
+        conf = base * g_fit * g_views * g_points
+        if all(f.depth is None for f in frames):
             conf *= cfg.conf_plane
-        return RodObservation(spec.name, position, axis_quaternion(fit.axis), conf, complete, fit, ends, pieces, problems)
+        return RodObservation(spec.name, position, axis_quaternion(fit.axis), float(conf), complete, fit, ends, pieces,
+                              problems, labels, len(free), evidence)
+
+    def _inliers(self, fit: RodFit, spec: RodSpec, used, raw: np.ndarray) -> tuple[float, dict[str, float]]:
+        """Fraction of all the rod-coloured points (the fit's outliers included) inside the fitted bar
+        (a cylinder round its axis through its corners, so the bar's unknown roll does not matter),
+        and how far each view confirms the bar."""
+        pts = raw[np.all(np.isfinite(raw), axis=1)]
+        if len(pts) == 0:
+            return 0.0, {}
+        rel = pts - fit.position
+        along = rel @ fit.axis
+        across = np.linalg.norm(rel - along[:, None] * fit.axis, axis=1)
+        radius = math.hypot(spec.size[1], spec.size[2]) / 2.0 + self.config.inlier_tol
+        half = max(spec.size[0], fit.length) / 2.0 + self.config.inlier_tol
+        ok = (across <= radius) & (np.abs(along) <= half)
+        views = {label: self._view_inliers(fit, spec, frame) for label, frame, _ in used} if len(used) > 1 else {}
+        return float(ok.mean()), views
+
+    def _view_inliers(self, fit: RodFit, spec: RodSpec, frame: CheckedFrame) -> float:
+        """How far one view confirms the fitted bar: of the bar's top-face centre line (sampled) where
+        it lies inside that image and nothing nearer hides it, the fraction at the depth the view
+        measures; the rest the view sees through (a bar that is not there)."""
+        if frame.depth is None:
+            return 1.0
+        t = np.linspace(-0.45, 0.45, 19) * fit.length
+        lift = np.cross(fit.axis, np.cross([0.0, 0.0, 1.0], fit.axis))
+        n = np.linalg.norm(lift)
+        lift = lift / n if n > 1e-6 else np.array([0.0, 0.0, 1.0])
+        line = fit.position + t[:, None] * fit.axis + lift * spec.size[2] / 2.0
+        u, v, z = frame.camera.project(line)
+        c, r = np.round(u), np.round(v)
+        ok = np.isfinite(c) & np.isfinite(r) & (z > 0) & (c >= 0) & (c < frame.camera.width) & (r >= 0) & (r < frame.camera.height)
+        if ok.sum() < 3:
+            return 1.0
+        d = frame.depth[r[ok].astype(int), c[ok].astype(int)]
+        good = valid_depth(d)
+        zz = z[ok]
+        agree = good & (np.abs(d - zz) <= 0.01)
+        hidden = good & (d < zz - 0.01)          # something nearer: says nothing about the rod
+        seen = ~hidden
+        if seen.sum() < 3:
+            return 1.0
+        return float(agree[seen].mean())
+
+    def _combined_end_state(self, frames: list[CheckedFrame], fit: RodFit, which: int, spec: RodSpec) -> str:
+        """An end is real (free) if any view sees past it; hidden if a view shows something nearer."""
+        states = [self._end_state(f, fit, which, spec) for f in frames]
+        for s in (FREE, UNKNOWN, OCCLUDED):
+            if s in states:
+                return s
+        return BORDER
 
     def _end_state(self, frame: CheckedFrame, fit: RodFit, which: int, spec: RodSpec) -> str:
         """What lies just beyond one end of the measured extent: table (free), something nearer to

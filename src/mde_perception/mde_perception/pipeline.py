@@ -51,6 +51,7 @@ class PerceptionConfig:
     conf_covered: float = 0.5          # not seen, but its last pose is covered by something nearer
     conf_never: float = 0.0            # never seen: a placeholder pose
     cross_margin: float = 0.003        # rods closer than half their widths + this: crossing/touching
+    fuse_hand_view: bool = True        # fit rods to the in-hand camera's points too (False: overhead only)
 
 
 @dataclass
@@ -133,7 +134,11 @@ class PerceptionPipeline:
             hand_frame = None
         problems += hand_problems
 
-        obs: dict[str, RodObservation | None] = self.detector.detect(top) if top is not None else {}
+        # the in-hand view joins the overhead one wherever it sees a rod (it looks straight at the
+        # rod the arm hides from above after a skill)
+        views = [(label, f) for label, f in (('overhead', top), ('hand', hand_frame if cfg.fuse_hand_view else None))
+                 if f is not None]
+        obs: dict[str, RodObservation | None] = self.detector.detect_views(views) if views else {}
         in_hand: dict[str, InHandObservation] = (
             detect_in_hand(hand_frame, self.task.rods, ee_p, ee_q, width, region=cfg.fingers,
                            color_ranges=self.color_ranges) if hand_frame is not None else {})
@@ -220,6 +225,14 @@ class PerceptionPipeline:
             problems += ob.problems
             return self._object(track, ob.confidence, held), SRC_OVERHEAD, problems
 
+        if held and ob is not None and ob.free_ends == 1 and ob.confidence >= cfg.conf_held:
+            # Held, and one real end seen with most of the rod: the cameras place it better than
+            # the grasp-frame pose kept since the grasp (a rod grasped near an end pivots).
+            track.position, track.quaternion, track.seen, track.full = ob.position, ob.quaternion, True, False
+            track.rel = relative_pose(ee_p, ee_q, ob.position, ob.quaternion)
+            problems += ob.problems
+            return self._object(track, ob.confidence, True), SRC_PARTIAL, problems
+
         if held:
             if track.rel is None:
                 # Just closed on it: it has not moved since it was last seen, so its grasp-frame
@@ -227,8 +240,9 @@ class PerceptionPipeline:
                 track.rel = relative_pose(ee_p, ee_q, track.position, track.quaternion)
             track.position, track.quaternion = compose_pose(ee_p, ee_q, *track.rel)
             track.full = False
-            if ih is not None and ih.fit is not None:
-                self._refine_from_hand(track, ih, ee_p, ee_q)
+            line = self._held_line(track, ob, ih)
+            if line is not None:
+                self._pivot_onto(track, line, ee_p, ee_q)
             if not track.seen:
                 problems.append(f'{who}: held but never seen from above; pose along the fingers unknown')
             return self._object(track, conf_held if track.seen else cfg.conf_never, True), SRC_GRIPPER, problems
@@ -290,14 +304,22 @@ class PerceptionPipeline:
         nearer = valid_depth(d) & (d < z[inside] - 0.01)
         return bool(nearer.mean() >= 0.8)
 
-    def _refine_from_hand(self, track: _RodTrack, ih: InHandObservation, ee_p, ee_q) -> None:
-        """The hand camera sees the rod near the fingers: take its axis line (direction, height and
-        position across the fingers) from there; keep the position along the axis, which the
-        hand camera cannot measure (the rod runs out of its view), from the grasp-frame pose."""
-        fit = ih.fit
-        axis = fit.axis if fit.axis @ quat_to_matrix(track.quaternion)[:, 0] >= 0 else -fit.axis
-        along = float((track.position - fit.position) @ axis)
-        track.position = fit.position + along * axis
+    def _held_line(self, track: _RodTrack, ob: RodObservation | None, ih: InHandObservation | None):
+        """The held rod's axis line as the cameras see it: the fit to all views where it covers a
+        good part of the rod, else the in-hand fit near the fingers (None: neither)."""
+        if ob is not None and ob.fit.length >= 0.25 * track.spec.size[0] and ob.evidence.get('inliers', 0) >= 0.95:
+            return ob.fit
+        return ih.fit if ih is not None and ih.fit is not None else None
+
+    def _pivot_onto(self, track: _RodTrack, line, ee_p, ee_q) -> None:
+        """Put the held rod on the seen axis line, held at the same place along it as when grasped: a
+        rod grasped off centre pivots about the grasp point (and neither camera may see an end),
+        but the part of the rod between the fingers stays the same."""
+        rel_p, rel_q = track.rel
+        along = -float(rel_p @ quat_to_matrix(rel_q)[:, 0])   # the grasp point's offset from the centre, along the rod
+        axis = line.axis if line.axis @ quat_to_matrix(track.quaternion)[:, 0] >= 0 else -line.axis
+        at_fingers = line.position + float((np.asarray(ee_p) - line.position) @ axis) * axis
+        track.position = at_fingers - along * axis
         track.quaternion = axis_quaternion(axis)
         track.rel = relative_pose(ee_p, ee_q, track.position, track.quaternion)
 
