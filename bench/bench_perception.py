@@ -247,6 +247,7 @@ def post_skill_summary(rows: list[dict], method: str) -> dict:
                   false_held=sum(x['held'] and not x['true_held'] for x in rods),
                   missed_held=sum(x['true_held'] and not x['held'] for x in rods)),
         drawer_mm=stats([r['drawer_err_mm'] for r in drawer]) if drawer else None,
+        drawer_sources={src: sum(r['drawer_source'] == src for r in drawer) for src in sorted({r['drawer_source'] for r in drawer})},
         update_ms=stats([r['update_ms'] for r in rows]),
         worst=sorted(({**x, 'task': r['task'], 'seed': r['seed'], 'skill': r['skill']} for r in rows for x in r['rods']
                       if x['reported']), key=lambda x: -x['pos_mm'])[:8],
@@ -389,7 +390,8 @@ def post_skill_report(s: dict) -> list[str]:
     if main['drawer_mm']:
         d = main['drawer_mm']
         lines.append(f'Drawer opening after each skill of the drawer episodes: mean error {d["mean"]:.2f} mm, '
-                     f'max {d["max"]:.2f} mm over {d["n"]} states.')
+                     f'max {d["max"]:.2f} mm over {d["n"]} states (measured from: '
+                     + ', '.join(f'{k} {v}' for k, v in main['drawer_sources'].items()) + ').')
     lines += [f'Pipeline update on these states: median {main["update_ms"]["median"]:.1f} ms, p95 {main["update_ms"]["p95"]:.1f} ms.',
               '', '### Error per confidence band (post-skill rods)', '',
               '| confidence | method | rods | within 5 mm | mean (mm) | max (mm) |', '|---|---|---|---|---|---|']

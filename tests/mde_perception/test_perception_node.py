@@ -127,3 +127,22 @@ def test_perception_follows_task_switches(graph):
         if task == 'rod_in_drawer':
             opening, true_opening = seen.object('drawer').joint_position, truth.object('drawer').joint_position
             assert abs(opening - true_opening) < 0.005, f'drawer opening {opening:.4f}, true {true_opening:.4f}'
+
+
+def test_an_unknown_task_announcement_is_reported_and_ignored(graph, ros_node):
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import String
+    problems = []
+    ros_node.create_subscription(String, '/perception/problems', lambda m: problems.append(m.data), 10)
+    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    pub = ros_node.create_publisher(String, '/panda_bridge/task', latched)
+    truth = graph.reset('rod_in_drawer', 3)
+    deadline = time.monotonic() + 10.0
+    while time.monotonic() < deadline and not any('unknown task' in p for p in problems):
+        pub.publish(String(data='rod_on_moon'))
+        time.sleep(0.3)
+    assert any("announced an unknown task" in p and 'rod_on_moon' in p for p in problems), problems
+    # still perceiving the drawer scene
+    seen = graph.latest_state('/perception/world_state', timeout=5.0, newer_than=graph.now())
+    assert seen is not None and set(seen.names()) == {'rod_0', 'rod_1', 'drawer'}
+    assert np.linalg.norm(seen.object('rod_0').position - truth.object('rod_0').position) < 0.004

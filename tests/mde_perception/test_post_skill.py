@@ -89,17 +89,18 @@ def test_drawer_opening_after_a_pull(drawer_world):
 def test_cameras_that_disagree_lower_the_confidence():
     """Depth agreement between the views is part of the evidence: an in-hand frame showing the rod
     2 cm away from where the overhead frame shows it must not give a confident pose."""
+    from mde_perception.camera import check_frame
     scene = MiniScene()
     scene.set_rod_flat('rod_0', 0.5, 0.3, 0.0)
     scene.set_rod_flat('rod_1', 0.45, -0.2, 0.5)
-    scene.set_hand([0.5, 0.3, 0.25], math.pi / 2, 0.08)
-    p = PerceptionPipeline('rod_in_box')
-    agree = p.update(scene.frame('overhead'), scene.frame('hand'), scene.ee_position, scene.ee_quaternion, 0.08)
-    assert agree.state.object('rod_0').confidence >= 0.9
-    assert np.linalg.norm(agree.state.object('rod_0').position - [0.5, 0.3, 0.01]) < 0.002
-    top = scene.frame('overhead')
+    scene.set_hand([0.5, 0.3, 0.15], math.pi / 2, 0.08)
+    detector = PerceptionPipeline('rod_in_box').detector
+    top, hand = check_frame(scene.frame('overhead'), 'overhead')[0], check_frame(scene.frame('hand'), 'hand')[0]
+    agree = detector.detect_views([('overhead', top), ('hand', hand)], always_fuse=True)['rod_0']
+    assert agree.views == ('overhead', 'hand') and agree.confidence >= 0.9
+    assert np.linalg.norm(agree.position - [0.5, 0.3, 0.01]) < 0.002
     scene.set_rod_flat('rod_0', 0.5, 0.32, 0.0)
-    p.reset()
-    r = p.update(top, scene.frame('hand'), scene.ee_position, scene.ee_quaternion, 0.08)
-    assert r.state.object('rod_0').confidence < 0.8
-    assert any('rod_0' in s and ('disagree' in s or 'poorly' in s) for s in r.problems), r.problems
+    moved = check_frame(scene.frame('hand'), 'hand')[0]
+    ob = detector.detect_views([('overhead', top), ('hand', moved)], always_fuse=True)['rod_0']
+    assert ob.confidence < 0.8
+    assert any('disagree' in s or 'poorly' in s for s in ob.problems), ob.problems

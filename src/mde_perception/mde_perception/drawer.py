@@ -20,8 +20,8 @@ from mde_models.world import ObjectState
 from .camera import CheckedFrame, valid_depth
 from .segment import HsvRange, color_mask, significant_blobs
 
-VISION, VISION_DEPTH, ROBOT, LAST, PRIOR = ('overhead_handle', 'overhead_front_panel', 'robot_state', 'last_estimate',
-                                           'task_prior')
+VISION, VISION_DEPTH, HAND_DEPTH, ROBOT, LAST, PRIOR = (
+    'overhead_handle', 'overhead_front_panel', 'hand_front_panel', 'robot_state', 'last_estimate', 'task_prior')
 
 
 @dataclass
@@ -63,16 +63,23 @@ class DrawerEstimator:
     def handle_y0(self) -> float:
         return float(self.task.drawer_handle_position(0.0)[1])
 
-    def update(self, frame: CheckedFrame | None, hsv: np.ndarray | None, ee_position, gripper_width: float
+    def update(self, frame: CheckedFrame | None, hsv: np.ndarray | None, ee_position, gripper_width: float,
+               *, hand: CheckedFrame | None = None, exclude: dict[str, np.ndarray] | None = None
                ) -> tuple[ObjectState, str, list[str]]:
+        """`hand`: the in-hand frame, used for the front panel where the overhead view misses it
+        (the arm over the panel after a pull or a drop). `exclude`: per camera label ('overhead',
+        'hand'), a mask of pixels that are not the drawer (the rods: one lying on the panel sits at
+        nearly its height)."""
         cfg, problems = self.config, []
+        exclude = exclude or {}
         joint, source = None, None
         if frame is not None and hsv is not None and self.handle_color is not None:
             joint = self._from_image(frame, hsv, problems)
             source = VISION if joint is not None else None
-        if joint is None and frame is not None and frame.depth is not None:
-            joint = self._from_front_panel(frame)
-            source = VISION_DEPTH if joint is not None else None
+        for label, f in (('overhead', frame), ('hand', hand)):
+            if joint is None and f is not None and f.depth is not None:
+                joint = self._from_front_panel(f, exclude.get(label))
+                source = (VISION_DEPTH if label == 'overhead' else HAND_DEPTH) if joint is not None else None
         if joint is None:
             joint = self._from_robot(ee_position, gripper_width)
             source = ROBOT if joint is not None else None
@@ -87,7 +94,8 @@ class DrawerEstimator:
                             f'[{lo * 1e3:.0f}, {hi * 1e3:.0f}] mm; clamped')
         joint = float(np.clip(joint, lo, hi))
         self.joint, self.source = joint, source
-        conf = {VISION: cfg.conf_vision, VISION_DEPTH: cfg.conf_vision_depth, ROBOT: cfg.conf_robot, LAST: cfg.conf_last, PRIOR: cfg.conf_prior}[source]
+        conf = {VISION: cfg.conf_vision, VISION_DEPTH: cfg.conf_vision_depth, HAND_DEPTH: cfg.conf_vision_depth,
+                ROBOT: cfg.conf_robot, LAST: cfg.conf_last, PRIOR: cfg.conf_prior}[source]
         obj = self.task.drawer_object(joint)
         obj.confidence = conf if not problems else min(conf, cfg.conf_last)
         return obj, source, problems
@@ -113,8 +121,9 @@ class DrawerEstimator:
             problems.append('drawer: handle mask touches the image border; opening may be off')
         return 0.5 * (y_lo + y_hi) - self.handle_y0()
 
-    def _from_front_panel(self, frame: CheckedFrame) -> float | None:
-        """The panel's top face: the points at its height in the strip in front of the chest."""
+    def _from_front_panel(self, frame: CheckedFrame, exclude: np.ndarray | None = None) -> float | None:
+        """The panel's top face: the points at its height in the strip in front of the chest
+        (pixels in `exclude` left out)."""
         d, cfg = self.d, self.config
         chest_front = d['chest_center'][1] + d['chest_size'][1] / 2.0
         top = self.task.drawer_front_z()[1]
@@ -135,6 +144,8 @@ class DrawerEstimator:
         vv, uu = np.mgrid[r0:r1, c0:c1]
         depth = frame.depth[r0:r1, c0:c1]
         ok = valid_depth(depth)
+        if exclude is not None:
+            ok &= exclude[r0:r1, c0:c1] == 0
         pts = frame.camera.back_project(uu[ok], vv[ok], depth[ok])
         sel = ((np.abs(pts[:, 2] - top) < cfg.panel_tol_z) & (pts[:, 0] > x0) & (pts[:, 0] < x1)
                & (pts[:, 1] > y0) & (pts[:, 1] < y1))

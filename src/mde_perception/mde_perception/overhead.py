@@ -80,10 +80,25 @@ class OverheadRodDetector:
         """One observation per rod name from one camera (None where the rod's colour is not seen)."""
         return self.detect_views([(label, frame)])
 
-    def detect_views(self, views: list[tuple[str, CheckedFrame]]) -> dict[str, RodObservation | None]:
-        """One observation per rod name from all the views together."""
+    def detect_views(self, views: list[tuple[str, CheckedFrame]], *, always_fuse: bool = False
+                     ) -> dict[str, RodObservation | None]:
+        """One observation per rod name. The first view (the overhead camera, fixed and calibrated
+        once) alone where it sees the whole rod; all views together where it does not and they give
+        the more confident estimate (the in-hand view where it sees more). `always_fuse`: all views
+        together, whatever the first one sees."""
         prepared = [(label, frame, to_hsv(frame.rgb)) for label, frame in views if frame is not None]
-        return {spec.name: self._detect_one(prepared, spec) for spec in self.rods}
+        out = {}
+        for spec in self.rods:
+            if always_fuse:
+                out[spec.name] = self._detect_one(prepared, spec)
+                continue
+            ob = self._detect_one(prepared[:1], spec)
+            if len(prepared) > 1 and (ob is None or not (ob.complete and ob.free_ends == 2)):
+                fused = self._detect_one(prepared, spec)
+                if fused is not None and (ob is None or fused.confidence > ob.confidence):
+                    ob = fused
+            out[spec.name] = ob
+        return out
 
     def _points(self, frame: CheckedFrame, hsv: np.ndarray, spec: RodSpec):
         cfg = self.config
@@ -139,7 +154,7 @@ class OverheadRodDetector:
         visible = min(fit.length / length, 1.0)
         resid = fit.spread / width            # about 0.3 for a bar's top face, 0.5 with one side face
         n_points = int(fit.n_points)
-        g_fit = float(np.clip((inside - 0.90) / 0.08, 0.0, 1.0))
+        g_fit = float(np.clip((inside - 0.80) / 0.15, 0.0, 1.0))
         g_fit *= float(np.clip((0.75 - resid) / 0.2, 0.0, 1.0)) if resid > 0.55 else 1.0
         g_views = float(np.clip((min(per_view.values()) - 0.8) / 0.15, 0.0, 1.0)) if len(per_view) > 1 else 1.0
         g_points = min(1.0, n_points / cfg.few_points)

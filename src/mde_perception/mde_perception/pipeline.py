@@ -28,7 +28,7 @@ from .drawer import DrawerConfig, DrawerEstimator
 from .hand import FingerRegion, InHandObservation, detect_in_hand
 from .overhead import OverheadRodDetector, RodDetectorConfig, RodObservation
 from .rodfit import axis_quaternion
-from .segment import HsvRange, to_hsv
+from .segment import HsvRange, color_mask, to_hsv
 
 # Where an object's pose came from (PerceptionResult.sources).
 SRC_OVERHEAD, SRC_PARTIAL, SRC_CONSISTENT, SRC_GRIPPER, SRC_LAST, SRC_NEVER, SRC_TASK = (
@@ -158,8 +158,9 @@ class PerceptionPipeline:
             objects.append(box)
             sources[BOX] = SRC_TASK
         if self.drawer is not None:
+            exclude = {label: self._rod_pixels(f) for label, f in (('overhead', top), ('hand', hand_frame)) if f is not None}
             drawer, src, drawer_problems = self.drawer.update(top, to_hsv(top.rgb) if top is not None else None,
-                                                              ee_p, width)
+                                                              ee_p, width, hand=hand_frame, exclude=exclude)
             objects.append(drawer)
             sources[DRAWER] = src
             problems += drawer_problems
@@ -318,6 +319,13 @@ class PerceptionPipeline:
         rel_p, rel_q = track.rel
         along = -float(rel_p @ quat_to_matrix(rel_q)[:, 0])   # the grasp point's offset from the centre, along the rod
         axis = line.axis if line.axis @ quat_to_matrix(track.quaternion)[:, 0] >= 0 else -line.axis
+        # the fingers let it turn only about the axis they close along (the grasp frame's y): the
+        # seen axis's component along it is fit error
+        r_ee = quat_to_matrix(ee_q)
+        local = r_ee.T @ axis
+        local[1] = 0.0
+        if np.linalg.norm(local) > 0.5:
+            axis = r_ee @ (local / np.linalg.norm(local))
         at_fingers = line.position + float((np.asarray(ee_p) - line.position) @ axis) * axis
         track.position = at_fingers - along * axis
         track.quaternion = axis_quaternion(axis)
@@ -342,6 +350,14 @@ class PerceptionPipeline:
                     a.confidence = min(a.confidence, self.config.detector.conf_split)
                     b.confidence = min(b.confidence, self.config.detector.conf_split)
         return out
+
+    def _rod_pixels(self, frame: CheckedFrame) -> np.ndarray:
+        """Pixels of any rod's colour (uint8 0/255)."""
+        hsv = to_hsv(frame.rgb)
+        mask = np.zeros(hsv.shape[:2], np.uint8)
+        for spec in self.task.rods:
+            mask |= color_mask(hsv, spec.color, self.color_ranges)
+        return mask
 
     def _placeholder_state(self) -> WorldState:
         objs = [self._object(t, 0.0, False) for t in self.tracks.values()]
