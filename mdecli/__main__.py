@@ -50,9 +50,16 @@ def _parser() -> argparse.ArgumentParser:
     tr.add_argument('--out', required=True)
 
     e = sub.add_parser('eval', help='the evaluation harness')
-    e.add_argument('--tasks', nargs='*')
-    e.add_argument('--methods', nargs='*')
-    e.add_argument('--seeds', type=int, default=10)
+    e.add_argument('--tasks', nargs='*', help='default: rod_in_box rod_in_drawer')
+    e.add_argument('--methods', nargs='*', help="multi_queue one_queue random single_model (each model) or "
+                                                 "single_model:<model>; default: all")
+    e.add_argument('--seeds', type=int, default=10, help='start states per task')
+    e.add_argument('--seed-base', type=int, default=10000, help='first seed (training collections use 0 on)')
+    e.add_argument('--timeout', type=float, default=60.0, help='planning time limit per run (s)')
+    e.add_argument('--no-execute', action='store_true', help='plan only')
+    e.add_argument('--attach', action='store_true', help='use the graph already running instead of starting one')
+    e.add_argument('--config', default='config/stack/emulated.yaml', help='stack to bring up (without --attach)')
+    e.add_argument('--domain', type=int, help='ROS domain for the graph it starts (default: one of its own)')
     e.add_argument('--out', required=True)
     return p
 
@@ -91,6 +98,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.command == 'plan':
         from .plan import run_plan
         return run_plan(args)
+    if args.command == 'eval':
+        from .eval import run_eval
+        return run_eval(args)
     if args.command == 'demo':
         from .demo import run_demo
         return run_demo(args.config, seed=args.seed)

@@ -1,0 +1,247 @@
+"""`./mde eval`: the paper's Table 2 and Figures 4-5 in the emulated world.
+
+For each task and method over N seeded start states, through the graph and the planner action:
+plan time, expansions, model evaluations (per second, per skill and model), the planner's own
+time apart from the models, the MDE and the transport, plan-found rate and, with execution on
+the emulated arm, the goal-reached rate judged on the perceived state and, for the record, on the
+true state. Writes into --out: runs.json (every run), results.md (the tables) and PNG plots.
+
+By default it brings up its own graph (the stack of --config) on a ROS domain of its own and
+shuts it down at the end; --attach uses a graph that is already running. Evaluation start states
+use seeds from --seed-base (10000) on, apart from the seeds `./mde collect` trains on (0 on).
+"""
+from __future__ import annotations
+
+import json
+import os
+import pathlib
+import statistics
+import sys
+import time
+from typing import Any
+
+DEFAULT_TIMEOUT_S = 60.0
+
+
+def methods_for(task: Any, wanted: list[str] | None) -> list[tuple[str, str, list[str]]]:
+    """(label, method, models) for a task. 'single_model' expands to one run per model of the task;
+    'single_model:<model>' names one."""
+    wanted = wanted or ['multi_queue', 'one_queue', 'random', 'single_model']
+    out = []
+    for w in wanted:
+        method, _, model = w.partition(':')
+        if method == 'single_model':
+            for m in ([model] if model else task.default_models):
+                out.append((f'single_model ({m})', 'single_model', [m]))
+        else:
+            out.append((method, method, []))
+    return out
+
+
+def _median(values: list[float]) -> float:
+    return statistics.median(values) if values else float('nan')
+
+
+def summarize_runs(runs: list[dict[str, Any]]) -> dict[str, dict[str, dict[str, Any]]]:
+    """Per task and method: medians over seeds and rates."""
+    table: dict[str, dict[str, dict[str, Any]]] = {}
+    for r in runs:
+        table.setdefault(r['task'], {}).setdefault(r['method'], {'runs': []})['runs'].append(r)
+    for task, rows in table.items():
+        for label, row in rows.items():
+            rs = row['runs']
+            evals = [sum(r['evaluations'].values()) for r in rs]
+            times = [r['plan_time_s'] for r in rs]
+            row.update(n=len(rs), plans_found=sum(r['plan_found'] for r in rs),
+                       executed=sum(r['executed'] for r in rs),
+                       goals_perceived=sum(r['goal_reached'] for r in rs),
+                       goals_true=sum(bool(r['goal_reached_true']) for r in rs),
+                       disagreements=[r['seed'] for r in rs if r['executed'] and r['goal_reached_true'] is not None
+                                      and r['goal_reached'] != r['goal_reached_true']],
+                       median_plan_time_s=_median(times), median_expansions=_median([r['expansions'] for r in rs]),
+                       evaluations_per_s=sum(evals) / sum(times) if sum(times) > 0 else 0.0,
+                       median_overhead_s=_median([r['overhead_s'] for r in rs]),
+                       timeouts=sum(r['status'] == 'time_limit' for r in rs))
+            row.pop('runs')
+    return table
+
+
+def write_tables(table: dict[str, Any], out: pathlib.Path, header: list[str]) -> str:
+    lines = list(header)
+    for task, rows in table.items():
+        lines += ['', f'## {task}', '',
+                  '| method | plans found | goals reached (perceived) | goals reached (true) | median plan time (s) | '
+                  'model evaluations per s | median expansions | median planner overhead (s) | runs at the time limit |',
+                  '|---|---:|---:|---:|---:|---:|---:|---:|---:|']
+        for label, r in rows.items():
+            reached = f"{r['goals_perceived']}/{r['n']}" if r['executed'] else 'not executed'
+            true = f"{r['goals_true']}/{r['n']}" if r['executed'] else '-'
+            lines.append(f"| {label} | {r['plans_found']}/{r['n']} | {reached} | {true} | {r['median_plan_time_s']:.3f} | "
+                         f"{r['evaluations_per_s']:.1f} | {r['median_expansions']:.0f} | {r['median_overhead_s']:.3f} | "
+                         f"{r['timeouts']} |")
+        sim = rows.get('single_model (simulator)')
+        mq = rows.get('multi_queue')
+        oq = rows.get('one_queue')
+        if sim and mq and mq['median_plan_time_s'] > 0:
+            ratio = sim['median_plan_time_s'] / mq['median_plan_time_s']
+            lines.append('')
+            lines.append(f'multi_queue plans {ratio:.1f}x faster than simulator-only (median plan time)'
+                         + (f", {oq['median_plan_time_s'] / mq['median_plan_time_s']:.1f}x faster than one_queue" if oq else '')
+                         + '.')
+        dis = {label: r['disagreements'] for label, r in rows.items() if r['disagreements']}
+        if dis:
+            lines.append('')
+            lines.append('Perceived and true goal judgements disagree on seeds: '
+                         + '; '.join(f'{k}: {v}' for k, v in dis.items()))
+    text = '\n'.join(lines) + '\n'
+    (out / 'results.md').write_text(text)
+    return text
+
+
+def plot(runs: list[dict[str, Any]], table: dict[str, Any], out: pathlib.Path) -> list[pathlib.Path]:
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    written = []
+    tasks = list(table)
+    # Figure 4: evaluations per skill and model, per method
+    fig, axes = plt.subplots(1, len(tasks), figsize=(7 * len(tasks), 4.5), squeeze=False)
+    for ax, task in zip(axes[0], tasks):
+        labels = list(table[task])
+        keys = sorted({k for r in runs if r['task'] == task for k in r['evaluations_by_skill']})
+        bottom = [0.0] * len(labels)
+        for key in keys:
+            vals = [statistics.mean(r['evaluations_by_skill'].get(key, 0) for r in runs
+                                    if r['task'] == task and r['method'] == lab) for lab in labels]
+            ax.bar(range(len(labels)), vals, bottom=bottom, label=key)
+            bottom = [b + v for b, v in zip(bottom, vals)]
+        ax.set_xticks(range(len(labels)), [lab.replace(' (', '\n(') for lab in labels], fontsize=8)
+        ax.set_ylabel('model evaluations per plan (mean)')
+        ax.set_title(f'{task}: evaluations by skill/model')
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    p = out / 'evaluations_by_skill_and_model.png'
+    fig.savefig(p, dpi=110)
+    plt.close(fig)
+    written.append(p)
+    # Figure 5: plans found and goals reached per method
+    fig, axes = plt.subplots(1, len(tasks), figsize=(7 * len(tasks), 4.5), squeeze=False)
+    for ax, task in zip(axes[0], tasks):
+        labels = list(table[task])
+        rows = [table[task][lab] for lab in labels]
+        x = range(len(labels))
+        ax.bar([i - 0.27 for i in x], [r['plans_found'] for r in rows], width=0.27, label='plans found')
+        ax.bar(list(x), [r['goals_perceived'] for r in rows], width=0.27, label='goal reached (perceived)')
+        ax.bar([i + 0.27 for i in x], [r['goals_true'] for r in rows], width=0.27, label='goal reached (true)')
+        ax.set_xticks(list(x), [lab.replace(' (', '\n(') for lab in labels], fontsize=8)
+        ax.set_ylabel(f"of {rows[0]['n']} start states")
+        ax.set_title(task)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    p = out / 'plans_and_goals.png'
+    fig.savefig(p, dpi=110)
+    plt.close(fig)
+    written.append(p)
+    # plan time per method, log axis
+    fig, axes = plt.subplots(1, len(tasks), figsize=(7 * len(tasks), 4.5), squeeze=False)
+    for ax, task in zip(axes[0], tasks):
+        labels = list(table[task])
+        data = [[max(r['plan_time_s'], 1e-4) for r in runs if r['task'] == task and r['method'] == lab] for lab in labels]
+        ax.boxplot(data)
+        ax.set_xticks(range(1, len(labels) + 1), [lab.replace(' (', '\n(') for lab in labels], fontsize=8)
+        ax.set_yscale('log')
+        ax.set_ylabel('plan time (s, log)')
+        ax.set_title(task)
+    fig.tight_layout()
+    p = out / 'plan_time.png'
+    fig.savefig(p, dpi=110)
+    plt.close(fig)
+    written.append(p)
+    return written
+
+
+def _record_figures(path: str) -> dict[str, Any]:
+    try:
+        doc = json.loads(pathlib.Path(path).read_text())
+        return doc.get('result', {})
+    except (OSError, ValueError):
+        return {}
+
+
+def run_eval(args: Any) -> int:
+    out = pathlib.Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    launcher = None
+    if not args.attach:
+        # a domain of its own, before rclpy is loaded: never another graph's bridge
+        os.environ['ROS_DOMAIN_ID'] = str(args.domain if args.domain is not None else 120 + os.getpid() % 100)
+    from tqdm import tqdm
+
+    from mde_models.tasks import load_task
+    from mde_planner.client import PlannerClient, PlannerUnavailable
+    from panda_bridge.client import BridgeClient, BridgeUnavailable
+
+    from .launcher import LaunchError, Launcher, load_stack
+    try:
+        if not args.attach:
+            from .demo import ErrorsOnly
+            stack = load_stack(args.config)
+            print(f'[eval] bringing up {len(stack.nodes)} nodes from {args.config} on ROS domain '
+                  f'{os.environ["ROS_DOMAIN_ID"]}', flush=True)
+            launcher = Launcher(stack, out=ErrorsOnly(print))
+            launcher.start()
+            launcher.wait_ready()
+        tasks = args.tasks or ['rod_in_box', 'rod_in_drawer']
+        plan_list = [(t, s, m) for t in tasks for s in range(args.seed_base, args.seed_base + args.seeds)
+                     for m in methods_for(load_task(t), args.methods)]
+        runs: list[dict[str, Any]] = []
+        t0 = time.time()
+        with BridgeClient(node_name='eval_arm') as arm, PlannerClient(node_name='eval_planner') as planner:
+            bar = tqdm(plan_list, desc='[eval]', unit='run', file=sys.stdout)
+            for task_name, seed, (label, method, models) in bar:
+                bar.set_postfix_str(f'{task_name} {label} seed {seed}')
+                task = load_task(task_name)
+                start = arm.reset(task_name, seed)
+                target = sorted(r.name for r in start.rods())[seed % len(start.rods())]
+                o = planner.plan(task_name, method=method, models=models, execute=not args.no_execute, seed=seed,
+                                 timeout_s=args.timeout, target_rod=target)
+                true_goal = None
+                executed = bool(not args.no_execute and o.plan_found and not o.aborted)
+                if executed:
+                    final = arm.latest_state('/panda_bridge/true_state', timeout=5.0, newer_than=arm.now() - 0.05)
+                    true_goal = bool(final is not None and task.in_container(final, target))
+                fig = _record_figures(o.search_record)
+                runs.append({'task': task_name, 'seed': seed, 'method': label, 'target_rod': target,
+                             'status': o.status, 'message': o.message, 'plan_found': o.plan_found,
+                             'plan': [str(c) for c in o.plan], 'plan_models': o.plan_models,
+                             'plan_time_s': o.plan_time_s if o.status != 'time_limit' else max(o.plan_time_s, args.timeout),
+                             'expansions': o.expansions, 'evaluations': o.evaluations,
+                             'evaluations_by_skill': fig.get('evaluations_by_skill', {}),
+                             'model_time_s': fig.get('model_time_s', 0.0),
+                             'precondition_time_s': fig.get('precondition_time_s', 0.0),
+                             'overhead_s': fig.get('overhead_s', 0.0), 'executed': executed,
+                             'goal_reached': bool(o.goal_reached), 'goal_reached_true': true_goal,
+                             'search_record': o.search_record})
+                (out / 'runs.json').write_text(json.dumps(runs, indent=1))
+        table = summarize_runs(runs)
+        (out / 'summary.json').write_text(json.dumps(table, indent=1))
+        header = ['# ./mde eval: methods side by side in the emulated world', '',
+                  f'{time.strftime("%Y-%m-%d")}, 2 cores; {args.seeds} start states per task (seeds {args.seed_base}-'
+                  f'{args.seed_base + args.seeds - 1}), time limit {args.timeout:g} s per plan (a run at the limit counts '
+                  f'at the limit: ratios over it are lower bounds), {"no execution" if args.no_execute else "plans executed on the emulated arm"}; '
+                  f'run took {time.time() - t0:.0f} s.',
+                  f'Reproduce: `./mde eval --seeds {args.seeds} --timeout {args.timeout:g} --out {args.out}'
+                  f'{" --no-execute" if args.no_execute else ""}`']
+        print(write_tables(table, out, header))
+        for p in plot(runs, table, out):
+            print(f'[eval] wrote {p}')
+        return 0
+    except (LaunchError, BridgeUnavailable, PlannerUnavailable, ValueError) as exc:
+        print(f'[eval] {exc}', file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print('[eval] interrupted: runs so far are in runs.json', file=sys.stderr)
+        return 130
+    finally:
+        if launcher is not None:
+            launcher.stop()
