@@ -65,8 +65,8 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _not_yet(what: str) -> int:
-    print(f'mde: {what} is not there yet: it arrives with the planner and MDE issues. '
-          f'What runs today: ./mde up, ./mde demo (scripted skills), ./mde test.', file=sys.stderr)
+    print(f'mde: {what} is not there yet: it arrives with the MDE issue. '
+          f'What runs today: ./mde up, ./mde demo, ./mde plan, ./mde eval, ./mde test.', file=sys.stderr)
     return 3
 
 
