@@ -165,7 +165,12 @@ def test_drops_put_the_held_rods_centre_at_and_around_the_container_centre(task,
     assert len(calls) == cfg['count']
     lo, hi, rim, container = drop_region(state, task)
     centre = (lo + hi) / 2
-    expect = [(centre + off, h) for h in cfg['heights'] for off in np.array(cfg['offsets'])][:cfg['count']]
+    # a level rod: offsets along +x and +y of the region; those that would put the rod (or the
+    # fingers) over a wall are left out
+    half = state.object('rod_0').size[0] / 2 + 0.005
+    expect = [(centre + off, h) for h in cfg['heights'] for off in np.array(cfg['offsets'])
+              if lo[0] <= centre[0] + off[0] - half and centre[0] + off[0] + half <= hi[0]][:cfg['count']]
+    assert len(expect) == cfg['count'] and len(expect) < len(cfg['heights']) * len(cfg['offsets'])
     for call, (xy, h) in zip(calls, expect):
         assert call.target == container
         pos, q = _placed(state, call)
@@ -187,11 +192,19 @@ def test_drops_of_a_pivoted_rod_keep_its_lower_end_above_the_rim():
     state.objects[0] = r.copy(position=state.ee_position - 0.09 * np.array([math.cos(pivot), 0, math.sin(pivot)]),
                               quaternion=q)
     lo, hi, rim, _ = drop_region(state, BOX)
-    for call in drop_calls(state, BOX):
+    calls = drop_calls(state, BOX)
+    centre = (lo + hi) / 2
+    for call in calls:
         pos, q2 = _placed(state, call)
         body = rod_corners(state.object('rod_0').copy(position=pos, quaternion=q2))
         assert body[:, 2].min() >= rim + 0.01
         assert call.params[2] > pos[2] + 0.05           # the hand is well above the rod's centre
+    # the second candidate moves the rod 5 cm towards its lower end (it topples towards the raised
+    # one): shorter when pivoted, it fits where a level rod would not
+    pos, q2 = _placed(state, calls[1])
+    raised = rod_corners(state.object('rod_0').copy(position=pos, quaternion=q2))
+    high_end_x = raised[np.argmax(raised[:, 2]), 0]
+    assert np.linalg.norm(pos[:2] - centre) == pytest.approx(0.05) and (high_end_x - pos[0]) * (pos[0] - centre[0]) < 0
 
 
 def test_drawer_drops_stay_in_the_exposed_tray_and_a_closed_drawer_gets_none():

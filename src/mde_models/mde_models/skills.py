@@ -18,8 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .tasks import Task, rod_corners, task_for_state
-from .world import (BOX, DRAWER, ROD, SkillCall, WorldState, held_object, quat_from_yaw, quat_multiply, rod_offset,
-                    wrap_half_turn, yaw_of)
+from .world import (BOX, DRAWER, ROD, SkillCall, WorldState, held_object, quat_from_yaw, quat_multiply, quat_to_matrix,
+                    rod_offset, wrap_half_turn, yaw_of)
 
 GRIPPER_OPEN = 0.08      # the Panda hand's full opening (m)
 DROP_RELEASE_WIDTH = 0.035  # lift_and_drop opens the fingers to this width (paper)
@@ -208,8 +208,9 @@ def drop_region(state: WorldState, task: Task) -> tuple[np.ndarray, np.ndarray, 
 def drop_calls(state: WorldState, task: Task, *, n: int | None = None) -> list[SkillCall]:
     """Release poses that place the held rod, not the gripper: from the rod's pose relative to
     the grasp frame in this state, each candidate puts the rod's centre at or around the centre of
-    the container's open region, its axis along the region's long side, its lowest point just
-    above the rim (generators.drop: offsets, heights). Candidates whose rod or fingers would not
+    the container's open region (offsets along and across the rod), its axis along the region's
+    long side, its lowest point just above the rim (generators.drop: offsets, heights), so that
+    the transit at that height carries it over the rim. Candidates whose rod or fingers would not
     fit inside the region are left out (a closed drawer gets none)."""
     cfg = _generator(task, 'drop')
     held = held_object(state)
@@ -234,17 +235,28 @@ def drop_calls(state: WorldState, task: Task, *, n: int | None = None) -> list[S
     body = rod_corners(held.copy(position=np.zeros(3), quaternion=rod_quat))
     fingers = np.array([rot @ [0.0, reach, 0.0], rot @ [0.0, -reach, 0.0]])[:, :2]
     centre = (lo + hi) / 2.0
+    # Offsets are along the rod (towards its raised end, where a rod pivoted in an end grasp
+    # topples to; +x of the region for a level rod) and across it.
+    axis = quat_to_matrix(rod_quat)[:, 0]
+    along = axis[:2] / max(float(np.linalg.norm(axis[:2])), 1e-9)
+    if axis[2] < -LEVEL_SIN or (abs(axis[2]) <= LEVEL_SIN and along[0] < 0.0):
+        along = -along
+    across = np.array([-along[1], along[0]])
     calls = []
     for h in cfg['heights']:
         rod_z = rim + float(h) - float(body[:, 2].min())
-        for dx, dy in cfg['offsets']:
-            rod_pos = np.array([centre[0] + dx, centre[1] + dy, rod_z])
+        for da, dc in cfg['offsets']:
+            xy = centre + float(da) * along + float(dc) * across
+            rod_pos = np.array([xy[0], xy[1], rod_z])
             ee = rod_pos - rot @ rel_pos
             pts = np.vstack([body[:, :2] + rod_pos[:2], fingers + ee[:2]])
             if np.any(pts < lo + margin) or np.any(pts > hi - margin) or task.in_workspace(ee):
                 continue
             calls.append(SkillCall('lift_and_drop', container, [ee[0], ee[1], ee[2], yaw]))
     return calls[:_count(cfg, n, len(calls))] if calls else []
+
+
+LEVEL_SIN = math.sin(math.radians(2.0))   # a rod pitched less than this counts as level
 
 
 def _rot_z(yaw: float) -> np.ndarray:

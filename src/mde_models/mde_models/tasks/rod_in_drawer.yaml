@@ -45,7 +45,8 @@ generators:          # the task-oriented skill parameters (skills.py); they set 
     end_inset: 0.01
   drop:                          # release poses that place the held rod (its offset in the hand included)
     count: 5                     # candidates: offsets x heights, heights-major, the first `count`
-    offsets: [[0.0, 0.0], [0.03, 0.0], [-0.03, 0.0], [0.0, 0.02], [0.0, -0.02]]   # rod centre from the region's centre (m)
+    offsets: [[0.0, 0.0], [-0.05, 0.0], [-0.03, 0.0], [0.03, 0.0], [0.0, 0.02], [0.0, -0.02]]   # rod centre from the region's centre (m), along the rod
+                                 # (+ towards its raised end: a rod pivoted in an end grasp topples that way) and across it
     heights: [0.015, 0.04]       # the rod's lowest point this far above the rim (m)
     finger_reach: 0.035          # the closed fingers' outer faces from the rod's axis: they stay inside the region too
     edge_margin: 0.005           # the rod's and the fingers' footprint keep this far inside the region
