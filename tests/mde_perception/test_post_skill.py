@@ -84,6 +84,12 @@ def test_drawer_opening_after_a_pull(drawer_world):
     assert true_opening > 0.1, 'the emulated pull did not open the drawer'
     assert abs(opening - true_opening) < 0.005 and r.sources['drawer'].startswith('overhead')
     assert set(r.state.names()) == {'rod_0', 'rod_1', 'drawer'}
+    # the arm over the panel hides it from above: the in-hand view measures it then
+    from conftest import HAND, frame
+    alone = PerceptionPipeline(task)
+    r = alone.update(None, frame(drawer_world, HAND), truth.ee_position, truth.ee_quaternion, truth.gripper_width)
+    assert r.sources['drawer'] == 'hand_front_panel'
+    assert abs(r.state.object('drawer').joint_position - true_opening) < 0.005
 
 
 def test_cameras_that_disagree_lower_the_confidence():
