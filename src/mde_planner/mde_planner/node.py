@@ -92,21 +92,12 @@ def _wait_all(futures: dict[str, Any], timeout: float) -> dict[str, Any]:
 
 
 class ServiceEvaluator:
-    """The search's Evaluator over the model services and the MDE service."""
+    """The search's Evaluator over the model services and the MDE service, in the packed wire
+    format (ros_convert.fill_predict_request and friends)."""
 
     def __init__(self, node: 'PlannerNode', task: str) -> None:
         self.node = node
         self.task = task
-
-    def _states(self, states: list[WorldState]) -> list[WorldStateMsg]:
-        # a batch holds one expansion's state many times: convert it once
-        cache: dict[int, WorldStateMsg] = {}
-        out = []
-        for s in states:
-            if id(s) not in cache:
-                cache[id(s)] = ros_convert.state_to_msg(s)
-            out.append(cache[id(s)])
-        return out
 
     def predict(self, batches: dict[str, tuple[list[WorldState], list[SkillCall]]]) -> dict[str, list[Outcome]]:
         futures = {}
@@ -114,11 +105,7 @@ class ServiceEvaluator:
             client = self.node.model_clients[model]
             if not client.service_is_ready():
                 raise ModelFailure(model, f'the model service {client.srv_name} is not available')
-            req = PredictTransitions.Request()
-            req.states = self._states(states)
-            req.skills = [ros_convert.skill_to_msg(c) for c in calls]
-            if hasattr(req, 'task'):
-                req.task = self.task
+            req = ros_convert.fill_predict_request(PredictTransitions.Request(), states, calls, self.task)
             futures[model] = client.call_async(req)
         answers = _wait_all(futures, self.node.model_timeout)
         out = {}
@@ -126,16 +113,11 @@ class ServiceEvaluator:
             name = self.node.model_clients[model].srv_name
             if res is None:
                 raise ModelFailure(model, f'{name} did not answer within {self.node.model_timeout:g} s')
-            if not res.success:
-                raise ModelFailure(model, f'{name} refused the request: {res.message}')
-            failed = list(getattr(res, 'model_failed', []) or [])
-            outcomes = []
-            for i, m in enumerate(res.next_states):
-                reason = res.reasons[i] if i < len(res.reasons) else ''
-                bad = bool(failed[i]) if i < len(failed) else False
-                outcomes.append(Outcome(ros_convert.state_from_msg(m), float(res.costs[i]),
-                                        bool(res.applicable[i]) and not bad, reason, failed=bad))
-            out[model] = outcomes
+            try:
+                predictions = ros_convert.read_predict_response(res)
+            except ros_convert.ServiceError as exc:
+                raise ModelFailure(model, f'{name} refused the request: {exc}') from None
+            out[model] = [outcome_of(p) for p in predictions]
         return out
 
     def deviations(self, batches: dict[str, tuple[list[WorldState], list[SkillCall]]]) -> dict[str, np.ndarray]:
@@ -145,22 +127,17 @@ class ServiceEvaluator:
         client = self.node.mde_client
         if not client.service_is_ready():
             raise ModelFailure('mde', f'the deviation estimator {client.srv_name} is not available')
-        futures = {}
-        for model, (states, calls) in batches.items():
-            req = EstimateDeviation.Request(model=model)
-            req.states = self._states(states)
-            req.skills = [ros_convert.skill_to_msg(c) for c in calls]
-            if hasattr(req, 'task'):
-                req.task = self.task
-            futures[model] = client.call_async(req)
+        futures = {model: client.call_async(ros_convert.fill_deviation_request(
+            EstimateDeviation.Request(), model, states, calls, self.task)) for model, (states, calls) in batches.items()}
         answers = _wait_all(futures, self.node.model_timeout)
         out = {}
         for model, res in answers.items():
             if res is None:
                 raise ModelFailure('mde', f'{client.srv_name} did not answer within {self.node.model_timeout:g} s')
-            if not res.success:
-                raise ModelFailure('mde', f'{client.srv_name} refused the request for {model}: {res.message}')
-            out[model] = np.asarray(res.deviations, dtype=float)
+            try:
+                out[model] = ros_convert.read_deviation_response(res)
+            except ros_convert.ServiceError as exc:
+                raise ModelFailure('mde', f'{client.srv_name} refused the request for {model}: {exc}') from None
         return out
 
 
