@@ -101,7 +101,7 @@ def wrap_half_turn(angle: float) -> float:
     return (angle + math.pi / 2.0) % math.pi - math.pi / 2.0
 
 
-@dataclass
+@dataclass(eq=False)   # numpy fields: the generated __eq__ would raise; see same_object
 class ObjectState:
     name: str
     kind: str
@@ -131,7 +131,7 @@ class ObjectState:
         return dataclasses.replace(self, **base)
 
 
-@dataclass
+@dataclass(eq=False)   # compare with `states_close` (a tolerance) or `==` (exact, below)
 class WorldState:
     ee_position: np.ndarray
     ee_quaternion: np.ndarray
@@ -173,6 +173,17 @@ class WorldState:
 
     def rods(self) -> list[ObjectState]:
         return self.of_kind(ROD)
+
+    def __eq__(self, other: object) -> bool:
+        """Exactly the same world: the same objects with the same numbers (the stamps aside). For
+        "the same within a tolerance", as the planner's duplicate detection needs, use
+        `states_close` or `state_key`."""
+        if not isinstance(other, WorldState):
+            return NotImplemented
+        return (state_signature(self) == state_signature(other)
+                and bool(np.array_equal(state_vector(self), state_vector(other), equal_nan=True)))
+
+    __hash__ = None  # mutable: hash `state_key(state, tolerance)` instead
 
     def copy(self) -> 'WorldState':
         return WorldState(self.ee_position.copy(), self.ee_quaternion.copy(), self.gripper_width,
@@ -254,3 +265,51 @@ def held_object(state: WorldState, *, lateral_tol: float = 0.025, width_margin: 
 
 def rod_names(names: Iterable[str]) -> list[str]:
     return sorted(n for n in names if n.startswith('rod_'))
+
+
+# --- comparing world states ------------------------------------------------------------------
+
+def state_signature(state: WorldState) -> tuple:
+    """What must match exactly for two states to be the same: the objects' names and which rod
+    the fingers hold ('' for none)."""
+    held = held_object(state)
+    return tuple(sorted(state.names())), held.name if held is not None else ''
+
+
+def state_vector(state: WorldState) -> np.ndarray:
+    """The numbers that place everything, in blocks of three compared with one tolerance: the ee
+    position, the gripper width, and per object (by name) its position, its axis (turned to point
+    to +x: a rod, a box and a drawer look the same after half a turn about their axis' normal) and
+    for a drawer its opening."""
+    parts = [state.ee_position, [state.gripper_width, 0.0, 0.0]]
+    for o in sorted(state.objects, key=lambda o: o.name):
+        parts.append(o.position)
+        axis = o.axis
+        if axis[0] < 0 or (axis[0] == 0 and axis[1] < 0):
+            axis = -axis
+        parts.append(axis)
+        if o.kind == DRAWER:
+            parts.append([o.joint_position, 0.0, 0.0])
+    return np.concatenate([np.asarray(p, dtype=float) for p in parts])
+
+
+def vector_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The largest norm over the blocks of three of a - b (rows of b for a matrix b)."""
+    diff = np.atleast_2d(np.asarray(b, dtype=float) - np.asarray(a, dtype=float))
+    return np.linalg.norm(diff.reshape(len(diff), -1, 3), axis=2).max(axis=1)
+
+
+def states_close(a: WorldState, b: WorldState, tolerance: float) -> bool:
+    """The same state within `tolerance`: the same signature, and every position (m), axis and
+    opening within `tolerance` of the other's (the planner's duplicate test; the paper's 0.05)."""
+    return (state_signature(a) == state_signature(b)
+            and float(vector_distance(state_vector(a), state_vector(b))[0]) <= tolerance)
+
+
+def state_key(state: WorldState, tolerance: float) -> tuple:
+    """A hashable key: the signature and the state vector quantised to cells of `tolerance`. Equal
+    keys mean states_close within about tolerance * sqrt(3); close states on either side of a
+    cell's edge get different keys, so a search that must merge every close pair also compares
+    neighbours (mde_planner's index does)."""
+    cells = np.floor(state_vector(state) / tolerance).astype(np.int64)
+    return state_signature(state), tuple(int(c) for c in cells)

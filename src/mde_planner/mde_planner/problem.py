@@ -21,7 +21,7 @@ import numpy as np
 
 from mde_models.skills import generate_calls
 from mde_models.tasks import TASK_NAMES, Task, TaskError, load_task
-from mde_models.world import DRAWER, SkillCall, WorldState, held_object, rod_offset
+from mde_models.world import DRAWER, SkillCall, WorldState, held_object, rod_offset, state_signature, state_vector
 
 from .search import METHODS, Outcome, PlannerError, SearchConfig
 
@@ -54,23 +54,10 @@ class RodTaskProblem:
         return h
 
     def signature(self, state: WorldState) -> tuple:
-        held = held_object(state)
-        return tuple(sorted(state.names())), held.name if held is not None else ''
+        return state_signature(state)
 
     def vector(self, state: WorldState) -> np.ndarray:
-        """3-blocks compared with the duplicate tolerance: the ee position, the gripper width, and per
-        object (by name) its position and its axis (a rod looks the same turned half a turn, so the
-        axis points to +x), the drawer's opening."""
-        parts = [state.ee_position, [state.gripper_width, 0.0, 0.0]]
-        for o in sorted(state.objects, key=lambda o: o.name):
-            parts.append(o.position)
-            axis = o.axis
-            if axis[0] < 0 or (axis[0] == 0 and axis[1] < 0):
-                axis = -axis
-            parts.append(axis)
-            if o.kind == DRAWER:
-                parts.append([o.joint_position, 0.0, 0.0])
-        return np.concatenate([np.asarray(p, dtype=float) for p in parts])
+        return state_vector(state)
 
     def skill_of(self, call: SkillCall) -> str:
         return call.skill

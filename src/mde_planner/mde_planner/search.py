@@ -41,6 +41,8 @@ from typing import Any, Callable, Hashable, Protocol, Sequence
 
 import numpy as np
 
+from mde_models.world import vector_distance
+
 METHODS = ('multi_queue', 'one_queue', 'random', 'single_model')
 
 
@@ -72,8 +74,8 @@ class Problem(Protocol):
     def actions(self, state: Any) -> list[Any]: ...
     def is_goal(self, state: Any) -> bool: ...
     def heuristic(self, state: Any) -> float: ...
-    def signature(self, state: Any) -> Hashable: ...
-    def vector(self, state: Any) -> np.ndarray: ...
+    def signature(self, state: Any) -> Hashable: ...       # must match exactly for two states to be one node
+    def vector(self, state: Any) -> np.ndarray: ...        # blocks of 3 numbers, each within the tolerance
     def skill_of(self, action: Any) -> str: ...
     def d_max(self, model: str, action: Any) -> float: ...
     def describe(self, action: Any) -> str: ...
@@ -202,12 +204,7 @@ class _StateIndex:
         if mat is None or len(mat) != len(vectors):
             mat = np.stack(vectors)
             self._stacked[signature] = mat
-        diff = mat - vector
-        n = len(vector)
-        pad = (-n) % 3
-        if pad:
-            diff = np.pad(diff, ((0, 0), (0, pad)))
-        blocks = np.linalg.norm(diff.reshape(len(ids), -1, 3), axis=2).max(axis=1)
+        blocks = vector_distance(vector, mat)
         best = int(np.argmin(blocks))
         return ids[best] if blocks[best] <= self.tol else None
 
