@@ -29,12 +29,16 @@ def graph():
         try:
             # warm up: the first frames only reach perception once discovery has matched the
             # camera topics; the timing claims below are about a running graph
-            truth = client.reset('rod_in_box', 1)
-            deadline = time.monotonic() + 20.0
-            while time.monotonic() < deadline:
-                seen = client.latest_state('/perception/world_state', timeout=1.0)
-                if seen is not None and np.linalg.norm(seen.object('rod_0').position - truth.object('rod_0').position) < 0.004:
-                    break
+            # (both scenes: the bridge builds a scene's MuJoCo model and GL renderers the first time
+            # it switches to it, a one-time cost of the emulation of up to a second on a loaded machine)
+            for task in ('rod_in_drawer', 'rod_in_box'):
+                truth = client.reset(task, 1)
+                deadline = time.monotonic() + 20.0
+                while time.monotonic() < deadline:
+                    seen = client.latest_state('/perception/world_state', timeout=1.0, newer_than=truth.stamp)
+                    if (seen is not None and seen.get('rod_0') is not None
+                            and np.linalg.norm(seen.object('rod_0').position - truth.object('rod_0').position) < 0.004):
+                        break
             yield client
         finally:
             client.close()

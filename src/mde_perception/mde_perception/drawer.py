@@ -11,6 +11,7 @@ view. `PerceptionResult.sources['drawer']` says which was used; the confidence f
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
@@ -64,21 +65,20 @@ class DrawerEstimator:
         return float(self.task.drawer_handle_position(0.0)[1])
 
     def update(self, frame: CheckedFrame | None, hsv: np.ndarray | None, ee_position, gripper_width: float,
-               *, hand: CheckedFrame | None = None, exclude: dict[str, np.ndarray] | None = None
+               *, hand: CheckedFrame | None = None, exclude: Callable[[str], np.ndarray] | None = None
                ) -> tuple[ObjectState, str, list[str]]:
         """`hand`: the in-hand frame, used for the front panel where the overhead view misses it
-        (the arm over the panel after a pull or a drop). `exclude`: per camera label ('overhead',
+        (the arm over the panel after a pull or a drop). `exclude(label)`: for a camera ('overhead',
         'hand'), a mask of pixels that are not the drawer (the rods: one lying on the panel sits at
         nearly its height)."""
         cfg, problems = self.config, []
-        exclude = exclude or {}
         joint, source = None, None
         if frame is not None and hsv is not None and self.handle_color is not None:
             joint = self._from_image(frame, hsv, problems)
             source = VISION if joint is not None else None
         for label, f in (('overhead', frame), ('hand', hand)):
             if joint is None and f is not None and f.depth is not None:
-                joint = self._from_front_panel(f, exclude.get(label))
+                joint = self._from_front_panel(f, exclude(label) if exclude is not None else None)
                 source = (VISION_DEPTH if label == 'overhead' else HAND_DEPTH) if joint is not None else None
         if joint is None:
             joint = self._from_robot(ee_position, gripper_width)

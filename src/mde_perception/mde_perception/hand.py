@@ -28,8 +28,8 @@ class FingerRegion:
     min_points: int = 25       # rod pixels inside the region needed to say "between the fingers"
     window_x: float = 0.10     # points within this of the grasp point refine the held rod's pose
     min_fit_points: int = 80
-    max_points: int = 20000    # a rod right under the camera fills the image: thin the pixels
-    max_fit_points: int = 4000
+    max_points: int = 8000     # a rod right under the camera fills the image: thin the pixels
+    max_fit_points: int = 2000
 
 
 @dataclass
@@ -42,10 +42,12 @@ class InHandObservation:
 
 def detect_in_hand(frame: CheckedFrame, rods: list[RodSpec], ee_position, ee_quaternion, gripper_width: float,
                    *, region: FingerRegion | None = None,
-                   color_ranges: dict[str, list[HsvRange]] | None = None) -> dict[str, InHandObservation]:
-    """Per rod, whether it lies between the fingers. Needs depth (the caller checks)."""
+                   color_ranges: dict[str, list[HsvRange]] | None = None,
+                   hsv: np.ndarray | None = None) -> dict[str, InHandObservation]:
+    """Per rod, whether it lies between the fingers. Needs depth (the caller checks). `hsv`: the
+    frame's HSV image where already made."""
     region = region or FingerRegion()
-    hsv = to_hsv(frame.rgb)
+    hsv = to_hsv(frame.rgb) if hsv is None else hsv
     rot = quat_to_matrix(ee_quaternion)
     ee = np.asarray(ee_position, float)
     half_y = max(float(gripper_width), 0.0) / 2.0 + region.margin_y

@@ -28,7 +28,7 @@ from builtin_interfaces.msg import Time
 from std_msgs.msg import String
 
 from mde_models import ros_convert
-from mde_models.tasks import TaskError, load_task
+from mde_models.tasks import TASK_NAMES, TaskError, load_task
 from mde_models.world import quat_to_matrix
 
 from .camera import CameraModel, Frame
@@ -94,6 +94,8 @@ class PerceptionNode(Node):
         colour_only = [c.strip() for c in self.declare_parameter('colour_only_cameras', '').value.split(',') if c.strip()]
         self.pipelines: dict[str, PerceptionPipeline] = {}   # one per task, built once
         self.pipeline = self._pipeline_for(self.task)
+        for task in TASK_NAMES:   # built now, not on the first switch to them
+            self._pipeline_for(task)
         self.assemblers = {cam: _FrameAssembler() for cam in CAMERAS}
         for cam in colour_only:
             if cam in self.assemblers:

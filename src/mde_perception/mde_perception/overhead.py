@@ -44,7 +44,7 @@ class RodDetectorConfig:
     conf_no_end: float = 0.2
     conf_merged: float = 0.3
     conf_plane: float = 0.8         # factor when no depth image (table-plane fallback)
-    max_points_per_view: int = 5000 # a close in-hand view holds tens of thousands: thinned by a stride
+    max_points_per_view: int = 2500 # a close in-hand view holds tens of thousands: thinned by a stride
     inlier_tol: float = 0.003       # a point farther than this outside the fitted bar disagrees with it (m)
     few_points: int = 150           # below this many points the confidence shrinks in proportion
 
@@ -80,21 +80,24 @@ class OverheadRodDetector:
         """One observation per rod name from one camera (None where the rod's colour is not seen)."""
         return self.detect_views([(label, frame)])
 
-    def detect_views(self, views: list[tuple[str, CheckedFrame]], *, always_fuse: bool = False
-                     ) -> dict[str, RodObservation | None]:
+    def detect_views(self, views: list[tuple[str, CheckedFrame]], *, always_fuse: bool = False,
+                     hsv: dict[str, np.ndarray] | None = None) -> dict[str, RodObservation | None]:
         """One observation per rod name. The first view (the overhead camera, fixed and calibrated
         once) alone where it sees the whole rod; all views together where it does not and they give
         the more confident estimate (the in-hand view where it sees more). `always_fuse`: all views
-        together, whatever the first one sees."""
-        prepared = [(label, frame, to_hsv(frame.rgb)) for label, frame in views if frame is not None]
+        together, whatever the first one sees. `hsv`: the views' HSV images where already made."""
+        hsv = hsv or {}
+        prepared = [(label, frame, hsv[label] if label in hsv else to_hsv(frame.rgb))
+                    for label, frame in views if frame is not None]
         out = {}
+        points: dict = {}     # (view, rod) -> its points: a view is segmented once per rod
         for spec in self.rods:
             if always_fuse:
-                out[spec.name] = self._detect_one(prepared, spec)
+                out[spec.name] = self._detect_one(prepared, spec, points)
                 continue
-            ob = self._detect_one(prepared[:1], spec)
+            ob = self._detect_one(prepared[:1], spec, points)
             if len(prepared) > 1 and (ob is None or not (ob.complete and ob.free_ends == 2)):
-                fused = self._detect_one(prepared, spec)
+                fused = self._detect_one(prepared, spec, points)
                 if fused is not None and (ob is None or fused.confidence > ob.confidence):
                     ob = fused
             out[spec.name] = ob
@@ -117,11 +120,14 @@ class OverheadRodDetector:
             pts = frame.camera.intersect_plane_z(u, v, float(spec.size[2]))
         return pts, blobs
 
-    def _detect_one(self, views, spec: RodSpec) -> RodObservation | None:
+    def _detect_one(self, views, spec: RodSpec, memo: dict | None = None) -> RodObservation | None:
         size = np.array(spec.size)
         clouds, used, pieces, border = [], [], 0, False
+        memo = {} if memo is None else memo
         for label, frame, hsv in views:
-            pts, blobs = self._points(frame, hsv, spec)
+            if (label, spec.name) not in memo:
+                memo[label, spec.name] = self._points(frame, hsv, spec)
+            pts, blobs = memo[label, spec.name]
             if pts is None or len(pts) < 10:
                 continue
             clouds.append(pts)

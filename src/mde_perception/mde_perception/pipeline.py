@@ -136,12 +136,13 @@ class PerceptionPipeline:
 
         # the in-hand view joins the overhead one wherever it sees a rod (it looks straight at the
         # rod the arm hides from above after a skill)
+        hsv = {label: to_hsv(f.rgb) for label, f in (('overhead', top), ('hand', hand_frame)) if f is not None}
         views = [(label, f) for label, f in (('overhead', top), ('hand', hand_frame if cfg.fuse_hand_view else None))
                  if f is not None]
-        obs: dict[str, RodObservation | None] = self.detector.detect_views(views) if views else {}
+        obs: dict[str, RodObservation | None] = self.detector.detect_views(views, hsv=hsv) if views else {}
         in_hand: dict[str, InHandObservation] = (
             detect_in_hand(hand_frame, self.task.rods, ee_p, ee_q, width, region=cfg.fingers,
-                           color_ranges=self.color_ranges) if hand_frame is not None else {})
+                           color_ranges=self.color_ranges, hsv=hsv['hand']) if hand_frame is not None else {})
 
         objects: list[ObjectState] = []
         for name, track in self.tracks.items():
@@ -158,9 +159,8 @@ class PerceptionPipeline:
             objects.append(box)
             sources[BOX] = SRC_TASK
         if self.drawer is not None:
-            exclude = {label: self._rod_pixels(f) for label, f in (('overhead', top), ('hand', hand_frame)) if f is not None}
-            drawer, src, drawer_problems = self.drawer.update(top, to_hsv(top.rgb) if top is not None else None,
-                                                              ee_p, width, hand=hand_frame, exclude=exclude)
+            drawer, src, drawer_problems = self.drawer.update(top, hsv.get('overhead'), ee_p, width, hand=hand_frame,
+                                                              exclude=lambda label: self._rod_pixels(hsv[label]))
             objects.append(drawer)
             sources[DRAWER] = src
             problems += drawer_problems
@@ -351,9 +351,8 @@ class PerceptionPipeline:
                     b.confidence = min(b.confidence, self.config.detector.conf_split)
         return out
 
-    def _rod_pixels(self, frame: CheckedFrame) -> np.ndarray:
+    def _rod_pixels(self, hsv: np.ndarray) -> np.ndarray:
         """Pixels of any rod's colour (uint8 0/255)."""
-        hsv = to_hsv(frame.rgb)
         mask = np.zeros(hsv.shape[:2], np.uint8)
         for spec in self.task.rods:
             mask |= color_mask(hsv, spec.color, self.color_ranges)
