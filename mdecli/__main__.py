@@ -16,6 +16,8 @@ def _parser() -> argparse.ArgumentParser:
     s = sub.add_parser('setup', help='create .venv, install pinned packages, build ros_ws')
     s.add_argument('--rebuild', action='store_true', help='rebuild the workspace even if nothing changed')
     s.add_argument('--relock', action='store_true', help='re-resolve requirements.in into requirements.lock')
+    s.add_argument('--deps-only', action='store_true',
+                   help='only the virtual environment and its packages, not the workspace (Docker dependency layer)')
 
     t = sub.add_parser('test', help='run the test suite (extra arguments go to pytest)')
     t.add_argument('pytest_args', nargs=argparse.REMAINDER)
@@ -58,8 +60,31 @@ def _not_yet(what: str) -> int:
     return 3
 
 
+def _user_error(exc: BaseException) -> str | None:
+    """The one line to print for a mistake a user can fix (a missing or malformed file, a stack
+    file that is wrong), or None for anything else, which keeps its traceback."""
+    launcher = sys.modules.get(f'{__package__}.launcher')   # not imported: it raised nothing
+    if launcher is not None and isinstance(exc, launcher.LaunchError):
+        return str(exc)
+    if isinstance(exc, (FileNotFoundError, IsADirectoryError, NotADirectoryError, PermissionError)) and exc.filename:
+        return f'{exc.strerror}: {exc.filename}'
+    return None
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Every subcommand reports a user's small mistake the same way: one line, exit code 2."""
     argv = sys.argv[1:] if argv is None else argv
+    try:
+        return _main(argv)
+    except Exception as exc:
+        line = _user_error(exc)
+        if line is None:
+            raise
+        print(f'mde {argv[0]}: {line}' if argv else f'mde: {line}', file=sys.stderr)
+        return 2
+
+
+def _main(argv: list[str]) -> int:
     if argv[:1] == ['test']:
         # everything after `test` belongs to pytest, options included
         import subprocess
@@ -71,7 +96,7 @@ def main(argv: list[str] | None = None) -> int:
         try:
             if args.relock:
                 setup_env.relock()
-            setup_env.setup(force_build=args.rebuild)
+            setup_env.setup(force_build=args.rebuild, deps_only=args.deps_only)
         except setup_env.SetupError as exc:
             print(f'mde setup: {exc}', file=sys.stderr)
             return 1

@@ -23,7 +23,14 @@ LOCK = ROOT / 'requirements.lock'
 PACKAGE_DIRS = [WS / 'src', ROOT / 'src']
 # Debian packages needed for headless MuJoCo rendering (EGL through Mesa's llvmpipe).
 APT_PACKAGES = ['libegl1', 'libegl-mesa0', 'libgl1-mesa-dri', 'libgbm1']
-EGL_LIBRARY = 'libEGL.so.1'
+# What those packages provide, looked up the way the dynamic loader finds them (any architecture):
+# the EGL dispatch library, Mesa's EGL vendor library, GBM, and the DRI drivers' directory.
+EGL_LIBRARIES = ['EGL', 'EGL_mesa', 'gbm']
+LIBRARY_ROOTS = ['/usr/lib', '/usr/lib64', '/lib', '/lib64']
+# Where torch comes from. Unset: from wherever pip finds the pinned version (on PyPI that is the
+# CUDA build for Linux x86-64; on the development machines a local CPU wheel). Set to a PyTorch
+# wheel index (https://download.pytorch.org/whl/cpu, .../cu128) to take that build instead.
+TORCH_INDEX_ENV = 'MDE_TORCH_INDEX'
 
 
 class SetupError(RuntimeError):
@@ -74,14 +81,43 @@ def ensure_venv() -> None:
     _run([str(venv_python()), '-m', 'pip', 'install', '-q', '--upgrade', 'pip'])
 
 
+def torch_index() -> str:
+    return os.environ.get(TORCH_INDEX_ENV, '').strip()
+
+
+def _packages_digest() -> str:
+    digest = _hash_files([LOCK])
+    index = torch_index()
+    # the index is part of what was installed: switching CPU <-> CUDA reinstalls torch
+    return digest if not index else hashlib.sha256(f'{digest} torch from {index}'.encode()).hexdigest()
+
+
+def pip_install_commands(python: str, lock: pathlib.Path, index: str) -> list[list[str]]:
+    """The pip calls that install the lock. With a torch index, torch comes from it first (its
+    version is the lock's pin; a `+cpu`/`+cu128` local build satisfies that pin), then the rest of
+    the lock from the usual sources, which then finds torch already there."""
+    pip = [python, '-m', 'pip', 'install', '-q', '--disable-pip-version-check', '--no-deps']
+    cmds = []
+    if index:
+        pins = [ln.strip() for ln in lock.read_text().splitlines() if re.match(r'torch==', ln.strip())]
+        if not pins:
+            raise SetupError(f'{TORCH_INDEX_ENV} is set but requirements.lock pins no torch')
+        cmds.append(pip + ['--index-url', index, pins[0]])
+    cmds.append(pip + ['-r', str(lock)])
+    return cmds
+
+
 def ensure_packages() -> bool:
     stamp = VENV / '.mde-requirements'
-    digest = _hash_files([LOCK])
+    digest = _packages_digest()
     if _stamp_ok(stamp, digest):
         return False
-    log('installing pinned packages from requirements.lock (first run: about 2 minutes)')
+    index = torch_index()
+    log('installing pinned packages from requirements.lock (first run: about 2 minutes)'
+        + (f'; torch from {index}' if index else ''))
     t0 = time.time()
-    _run([str(venv_python()), '-m', 'pip', 'install', '-q', '--disable-pip-version-check', '--no-deps', '-r', str(LOCK)])
+    for cmd in pip_install_commands(str(venv_python()), LOCK, index):
+        _run(cmd)
     patch_cmake_exports()
     stamp.write_text(digest)
     log(f'packages installed in {time.time() - t0:.0f} s')
@@ -108,10 +144,29 @@ def patch_cmake_exports() -> None:
     log(f'patched {count} CMake export files to {py_include} and the venv numpy')
 
 
+def dri_dirs(roots: list[str] | None = None) -> list[pathlib.Path]:
+    """Mesa's DRI driver directories: <libdir>/dri or <libdir>/<multiarch triplet>/dri."""
+    found = []
+    for root in roots if roots is not None else LIBRARY_ROOTS:
+        base = pathlib.Path(root)
+        found += [d for d in [base / 'dri', *sorted(base.glob('*/dri'))] if d.is_dir()]
+    return found
+
+
+def egl_missing(find_library=None, roots: list[str] | None = None) -> list[str]:
+    """The pieces of headless EGL rendering that this machine lacks (empty: all there)."""
+    if find_library is None:
+        import ctypes.util
+        find_library = ctypes.util.find_library
+    missing = [f'lib{name}' for name in EGL_LIBRARIES if not find_library(name)]
+    if not dri_dirs(roots):
+        missing.append('Mesa DRI drivers')
+    return missing
+
+
 def ensure_apt() -> None:
     """Mesa's EGL for headless rendering; installed with apt when missing (root only)."""
-    import ctypes.util
-    if ctypes.util.find_library('EGL') and pathlib.Path('/usr/lib/x86_64-linux-gnu/dri').exists():
+    if not egl_missing():
         return
     if os.geteuid() != 0 or not shutil.which('apt-get'):
         log(f'warning: EGL not found; install {" ".join(APT_PACKAGES)} for camera rendering')
@@ -189,20 +244,21 @@ def relock() -> None:
     log(f'requirements.lock: {len(pins) + len(no_deps)} pins')
 
 
-def setup(force_build: bool = False) -> None:
+def setup(force_build: bool = False, *, deps_only: bool = False) -> None:
     t0 = time.time()
     if not LOCK.is_file():
         raise SetupError('requirements.lock is missing')
     ensure_venv()
     ensure_packages()
     ensure_apt()
-    ensure_workspace(force=force_build)
+    if not deps_only:   # --deps-only: the Docker image's dependency layer, before the code is there
+        ensure_workspace(force=force_build)
     log(f'ready ({time.time() - t0:.1f} s)')
 
 
 def is_ready() -> bool:
     try:
-        return (_stamp_ok(VENV / '.mde-requirements', _hash_files([LOCK]))
+        return (_stamp_ok(VENV / '.mde-requirements', _packages_digest())
                 and _stamp_ok(WS / '.mde-build', _hash_files(workspace_inputs() + [LOCK])))
     except OSError:
         return False

@@ -16,7 +16,7 @@ def test_dockerfile_parses_and_runs_the_same_setup():
     kinds = [c.cmd for c in cmds]
     assert kinds[0] == 'FROM' and 'python:3.11' in cmds[0].value[0]
     runs = [c.value[0] for c in cmds if c.cmd == 'RUN']
-    assert './mde setup' in runs
+    assert any(r.rstrip().endswith('./mde setup') for r in runs)
     for c in cmds:
         if c.cmd == 'COPY':
             for src in c.value[:-1]:
