@@ -31,6 +31,7 @@ from mde_models import ros_convert
 from mde_models.world import WorldState, quat_from_matrix
 
 from .backends import make_backend
+from .domain_guard import live_action_server
 
 CAMERAS = ('overhead_camera', 'hand_camera')
 
@@ -38,6 +39,7 @@ CAMERAS = ('overhead_camera', 'hand_camera')
 class PandaBridge(Node):
     def __init__(self) -> None:
         super().__init__('panda_bridge')
+        created = time.monotonic()
         p = self.declare_parameter
         self.backend_name = p('backend', 'mujoco').value
         self.task = p('task', 'rod_in_box').value
@@ -88,6 +90,7 @@ class PandaBridge(Node):
         else:
             self.create_subscription(ros_convert.WorldStateMsg, '/perception/world_state',
                                      lambda m: setattr(self, 'perceived', m), 2, callback_group=timers)
+        self._refuse_a_second_arm(since=created)
         # Every goal is accepted and a malformed or concurrent one is then aborted with a message:
         # a rejected goal cannot tell the client why.
         self.action = ActionServer(self, ExecuteSkill, '~/execute_skill', self.execute_skill,
@@ -99,6 +102,19 @@ class PandaBridge(Node):
             if self.publish_cameras:
                 self._camera_thread.start()
                 self._render_now.set()
+
+    def _refuse_a_second_arm(self, *, since: float) -> None:
+        """Another graph's bridge on this domain would get this graph's skills: do not start."""
+        name = self.resolve_service_name('~/execute_skill')   # actions resolve as services do
+        found = live_action_server(self, name, ExecuteSkill, since=since)
+        domain = self.context.get_domain_id()
+        if found:
+            raise SystemExit(f'panda_bridge: another {name} server is running on ROS_DOMAIN_ID={domain}: a second '
+                             f'bridge there would take the other graph\'s resets and skills. Stop that graph, or start '
+                             f'this one on a domain of its own (ROS_DOMAIN_ID=<n> ./mde up)')
+        if found is False:
+            self.get_logger().warn(f'{name} is still listed on ROS_DOMAIN_ID={domain} but does not answer: '
+                                   f'the leftover of a bridge that died; starting')
 
     # --- state and cameras ------------------------------------------------------------------
     def publish_state(self) -> None:
