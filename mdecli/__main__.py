@@ -28,6 +28,8 @@ def _parser() -> argparse.ArgumentParser:
     d = sub.add_parser('demo', help='the main job on the emulated Panda')
     d.add_argument('--config', default='config/stack/emulated.yaml')
     d.add_argument('--seed', type=int, default=0)
+    d.add_argument('--domain', type=int, default=None,
+                   help='ROS domain id (default: a free one of its own, so it never drives another graph)')
 
     pl = sub.add_parser('plan', help='send a PlanTask goal to a running graph')
     pl.add_argument('--task', required=True)
@@ -110,6 +112,8 @@ def _main(argv: list[str]) -> int:
             return 2
     if args.command == 'demo':
         from .demo import run_demo
+        from .domains import use_demo_domain
+        use_demo_domain(args.domain)
         return run_demo(args.config, seed=args.seed)
     return _not_yet(f'./mde {args.command}')
 

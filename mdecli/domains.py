@@ -1,0 +1,61 @@
+"""A ROS domain of its own for `./mde demo`.
+
+Two graphs on one ROS_DOMAIN_ID share every name: a demo next to a running `./mde up` (or a second
+demo) would send its resets and skills to the other graph's arm. The demo therefore runs on a
+domain that no other participant on this machine uses, unless it is told which (`--domain N`).
+Candidates are the domain ids that keep Fast DDS's ports below Linux's ephemeral range, apart
+from 0 (a user's default) and 20-89 (the test suite's).
+"""
+from __future__ import annotations
+
+import os
+import time
+
+CANDIDATES = list(range(90, 102)) + list(range(215, 233))
+
+
+def domain_in_use(domain: int, *, listen_s: float = 1.5) -> bool:
+    """Whether any other ROS node answers discovery on `domain` within `listen_s` (localhost)."""
+    import rclpy
+    from rclpy.context import Context
+    context = Context()
+    rclpy.init(context=context, domain_id=domain, args=['--ros-args', '--disable-rosout-logs', '--log-level', 'error'])
+    try:
+        node = rclpy.create_node('mde_domain_probe', context=context, enable_rosout=False,
+                                 start_parameter_services=False)
+        try:
+            deadline = time.monotonic() + listen_s
+            while time.monotonic() < deadline:
+                if [n for n, _ in node.get_node_names_and_namespaces() if n != 'mde_domain_probe']:
+                    return True
+                time.sleep(0.05)
+            return False
+        finally:
+            node.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)
+
+
+def own_domain(candidates: list[int] | None = None, *, start: int | None = None) -> int:
+    """The first free domain among the candidates, starting from a pid-derived one (two demos
+    started together rarely probe the same id first)."""
+    candidates = CANDIDATES if candidates is None else candidates
+    first = (os.getpid() if start is None else start) % len(candidates)
+    for domain in candidates[first:] + candidates[:first]:
+        if not domain_in_use(domain):
+            return domain
+    raise RuntimeError(f'every ROS domain the demo may use ({candidates[0]}-{candidates[-1]}) has nodes on it; '
+                       f'choose one with --domain N')
+
+
+def use_demo_domain(requested: int | None, out=print) -> int:
+    """Set ROS_DOMAIN_ID for the demo and the nodes it starts (before rclpy is initialised) and
+    say which it is."""
+    if requested is not None:
+        domain, why = requested, 'as asked'
+    else:
+        domain, why = own_domain(), 'a domain of its own; --domain N chooses one'
+    os.environ['ROS_DOMAIN_ID'] = str(domain)
+    out(f'[demo] on ROS_DOMAIN_ID={domain} ({why}), discovery '
+        f'{os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "SUBNET")}', flush=True)
+    return domain
