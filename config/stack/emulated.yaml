@@ -8,6 +8,7 @@ nodes:
     package: panda_bridge
     executable: bridge
     params: config/params/panda_bridge.yaml
+    respawn: true            # a new bridge starts with seed 0's scene: reset it before the next goal
     ready:
       services: [/panda_bridge/reset_scene]
       actions: [/panda_bridge/execute_skill]

@@ -172,6 +172,9 @@ class PlannerNode(Node):
         self.state_timeout = float(p('state_timeout_s', 3.0).value)
         self.skill_timeout = float(p('skill_timeout_s', 120.0).value)
         self.service_wait = float(p('service_wait_s', 2.0).value)
+        # a bridge that dies mid-skill never sends the skill's result, and DDS keeps listing its action
+        # for about 20 s: the planner notices the silence of the arm's state topic instead
+        self.arm_silence = float(p('arm_silence_s', 3.0).value)
         mode = str(p('preconditions', 'service').value)
         if mode not in ('service', 'rule_oracle'):
             raise SystemExit(f"mde_planner: preconditions must be 'service' or 'rule_oracle', got {mode!r}")
@@ -189,6 +192,10 @@ class PlannerNode(Node):
         self.create_subscription(WorldStateMsg, str(p('state_topic', '/perception/world_state').value),
                                  self.perceived.put, 10, callback_group=cb)
         self.create_subscription(WorldStateMsg, f'{bridge}/true_state', self.true_state.put, 10, callback_group=cb)
+        self.robot_state_topic = f'{bridge}/robot_state'   # published at the bridge's state rate, real arm too
+        self.arm_heard = time.monotonic()
+        self.create_subscription(WorldStateMsg, self.robot_state_topic,
+                                 lambda _m: setattr(self, 'arm_heard', time.monotonic()), 10, callback_group=cb)
         self.transitions = self.create_publisher(TransitionMsg, '/mde/transitions', 50)
         self._busy = threading.Lock()
         self.goals = 0
@@ -376,6 +383,10 @@ class PlannerNode(Node):
             if time.monotonic() > deadline:
                 handle.cancel_goal_async()
                 raise GoalAborted(f'the arm did not finish {call} within {self.skill_timeout:g} s', 'no_arm')
+            silent = time.monotonic() - self.arm_heard
+            if silent > self.arm_silence:
+                raise GoalAborted(f'the arm went silent during {call}: nothing on {self.robot_state_topic} for '
+                                  f'{silent:.1f} s (the bridge died or hangs); the skill\'s outcome is unknown', 'no_arm')
             time.sleep(0.01)
         res = res_future.result().result
         return bool(res.success), str(res.message)
