@@ -154,6 +154,7 @@ def test_a_model_service_killed_mid_plan_aborts_the_goal_naming_it_and_its_respa
     waited = time.monotonic() - t0
     assert out.aborted and not out.plan_found, out.message
     assert '/models/simulator/predict' in out.message and 'did not answer' in out.message, out.message
+    print(f'model service killed mid-plan: goal aborted {waited:.1f} s later (model_timeout_s {MODEL_TIMEOUT:g})')
     assert waited < MODEL_TIMEOUT + 5.0, waited   # the call timeout, not a hang
     # the launcher respawns it; once it answers, the next goal uses it
     _respawned(launcher, 'simulator', old)
@@ -177,6 +178,7 @@ def test_the_bridge_killed_during_execution_aborts_the_goal_in_bounded_time_and_
     waited = time.monotonic() - t0
     assert out.aborted, out.message
     assert 'the arm went silent' in out.message or 'execute_skill' in out.message, out.message
+    print(f'bridge killed during a skill: goal aborted {waited:.1f} s later (arm_silence_s {ARM_SILENCE:g})')
     assert waited < 10.0 + 2.0, waited   # the bound the README states
     # the rest of the graph stayed up
     for name in ('perception', 'mde_planner', *MODELS):
@@ -184,6 +186,7 @@ def test_the_bridge_killed_during_execution_aborts_the_goal_in_bounded_time_and_
     # the launcher respawns the bridge: a reset, then a new goal, executed, succeed
     _respawned(launcher, 'panda_bridge', old, timeout=90.0)
     state = _reset(arm, 23)
+    print(f'bridge respawned: a reset answered {time.monotonic() - t0:.1f} s after the kill')
     assert len(state.rods()) == 2
     n_lines = len(launcher.lines)
     done = pl.plan('rod_in_box', method='single_model', models=['simulator'], seed=23, execute=True, timeout=240.0)
@@ -220,6 +223,7 @@ def test_perception_going_silent_during_execution_stops_the_plan_after_the_state
     assert 'not acting on a stale state' in out.message and f'{STATE_TIMEOUT:g} s' in out.message, out.message
     # the step under way finished; no further step went to the arm on a state from before it
     assert steps == [1] and len(skills_sent) == 1, (steps, skills_sent)
+    print(f'perception stopped during a skill: goal aborted {waited:.1f} s later (state_timeout_s {STATE_TIMEOUT:g})')
     assert waited < 30.0 + STATE_TIMEOUT
     # perception is back: the next goal is served
     _reset(arm, 24)
@@ -252,3 +256,16 @@ def test_goals_arriving_while_one_runs_are_aborted_with_a_message_never_interlea
     assert len(served) == 1 and len(busy) == n - 1, [o.message for o in outs]
     # the served goal's search was not disturbed by the others
     assert served[0].evaluations['simulator'] > 0
+
+
+def test_without_the_mde_service_goals_that_need_it_are_refused_and_single_model_goals_work(graph):
+    """This graph has no MDE service (as when it died and is not back yet)."""
+    arm, pl, _ = graph
+    _reset(arm, 26)
+    t0 = time.monotonic()
+    out = pl.plan('rod_in_box', method='multi_queue', seed=26)
+    assert out.aborted and not out.plan_found
+    assert '/mde/estimate_deviation' in out.message and 'single_model' in out.message, out.message
+    assert time.monotonic() - t0 < 15.0
+    ok = pl.plan('rod_in_box', method='single_model', models=['analytical_pick_place'], seed=26)
+    assert ok.plan_found and not ok.aborted, ok.message
