@@ -166,10 +166,11 @@ def egl_missing(find_library=None, roots: list[str] | None = None) -> list[str]:
 
 def ensure_apt() -> None:
     """Mesa's EGL for headless rendering; installed with apt when missing (root only)."""
-    if not egl_missing():
+    missing = egl_missing()
+    if not missing:
         return
     if os.geteuid() != 0 or not shutil.which('apt-get'):
-        log(f'warning: EGL not found; install {" ".join(APT_PACKAGES)} for camera rendering')
+        log(f'warning: no {", ".join(missing)} found; install {" ".join(APT_PACKAGES)} for camera rendering')
         return
     log(f'installing {" ".join(APT_PACKAGES)} with apt-get')
     env = dict(os.environ, DEBIAN_FRONTEND='noninteractive')
