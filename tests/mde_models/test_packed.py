@@ -192,8 +192,14 @@ class _FragileVectorised(type(make_model('analytical_pick_place'))):
             raise FloatingPointError('blew up')
         return super()._predict_rows(states, calls, task)
 
+    def _predict_valid(self, state, call, task):   # batches below scalar_below
+        if call.params[0] > 0.55:
+            raise FloatingPointError('blew up')
+        return super()._predict_valid(state, call, task)
 
-@pytest.mark.parametrize('model', [_Fragile(), _FragileVectorised()], ids=['per_state', 'vectorised'])
+
+@pytest.mark.parametrize('model', [_Fragile(), _FragileVectorised(scalar_below=1), _FragileVectorised(scalar_below=10)],
+                         ids=['per_state', 'vectorised', 'vectorised_small_batch'])
 def test_a_model_failing_on_one_entry_is_a_model_error_not_a_missing_result(model):
     from mde_interfaces.srv import PredictTransitions
     from mde_models import ros_convert

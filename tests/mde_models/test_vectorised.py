@@ -119,14 +119,25 @@ def test_vectorised_models_equal_the_scalar_implementation(name, task_name):
     assert ties <= len(states) // 100, ties
 
 
-def test_batch_and_one_by_one_agree():
-    """A batch's rows do not influence each other."""
+def test_a_batch_is_its_rows_and_small_batches_go_the_scalar_way():
+    """A batch's rows do not influence each other (the whole batch equals it cut in pieces), and a
+    batch below scalar_below is predicted by the scalar implementation itself."""
     task = load_task('rod_in_drawer')
     states, calls = seeded_transitions(task, seed=3, n_states=3)
     for name in ('analytical_pick_place', 'analytical_drawer'):
         model = make_model(name)
+        assert model.options['scalar_below'] > 1
         batch = model.predict(states, calls, task)
-        for i in range(0, len(states), 7):
+        step = model.options['scalar_below'] + 3
+        pieces = [p for i in range(0, len(states) - step, step) for p in model.predict(states[i:i + step], calls[i:i + step], task)]
+        for a, b in zip(pieces, batch):
+            assert (a.applicable, a.reason, a.cost) == (b.applicable, b.reason, b.cost)
+            for oa, ob in zip(a.next_state.objects, b.next_state.objects):
+                np.testing.assert_array_equal(oa.position, ob.position)
+        for i in range(0, len(states), 5):
             one = model.predict_one(states[i], calls[i], task)
-            assert (one.applicable, one.reason) == (batch[i].applicable, batch[i].reason)
-            np.testing.assert_array_equal(one.next_state.object('rod_0').position, batch[i].next_state.object('rod_0').position)
+            ref = reference_predict(model, [states[i]], [calls[i]], task)[0]
+            assert (one.applicable, one.reason, one.cost) == (ref[2], ref[3], ref[1])
+            for oa, ob in zip(one.next_state.objects, ref[0].objects):
+                np.testing.assert_array_equal(oa.position, ob.position)
+            assert not differences(one, ref)

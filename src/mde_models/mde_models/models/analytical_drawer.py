@@ -12,12 +12,11 @@ What it gets wrong by design: rods never move, whatever the skill (a picked rod 
 table, a dropped one stays where it was, a rod lying in the drawer stays behind when the drawer
 opens), and the gripper's pull is not limited by the drawer's slide friction or end stop.
 
-Vectorised: a batch is predicted with array operations (models/vector.py); the scalar
-implementation it replaced is kept as the test's reference (tests/mde_models/reference_analytical.py).
+Vectorised: a batch is predicted with array operations (models/vector.py). The scalar
+implementation it replaced (analytical_scalar.py) predicts batches below `scalar_below` and is the
+reference the tests compare with.
 """
 from __future__ import annotations
-
-import math
 
 import numpy as np
 
@@ -25,11 +24,19 @@ from ..tasks import Task
 from ..world import SkillCall
 from . import vector as V
 from .base import TransitionModel
+from .analytical_scalar import ScalarDrawer
 from .batch import CallBatch, StateBatch
 
 
 class AnalyticalDrawer(TransitionModel):
     name = 'analytical_drawer'
+
+    def __init__(self, **options) -> None:
+        super().__init__(**options)
+        self._scalar = ScalarDrawer(self.options)
+
+    def _predict_valid(self, state, call, task: Task):
+        return self._scalar._predict_valid(state, call, task)
 
     def _predict_rows(self, states: StateBatch, calls: CallBatch, task: Task) -> np.ndarray:
         out = states.rows.copy()
@@ -71,5 +78,4 @@ class AnalyticalDrawer(TransitionModel):
 
     def at_handle(self, call: SkillCall, opening: float, task: Task) -> bool:
         """Whether an open_drawer call's grasp closes on the handle at this opening."""
-        params = np.asarray(call.params, dtype=float)[None, :5]
-        return bool(self.at_handle_rows(params, np.array([opening]), task)[0]) and math.isfinite(opening)
+        return self._scalar.at_handle(call, opening, task)

@@ -13,8 +13,9 @@ open_drawer    not modelled: only the end effector and fingers move.
 What it gets wrong by design (the paper's Figure 6a): a rod grasped off centre pivots or slips in
 a real grasp, and a falling rod tips, bounces and slides; here neither happens.
 
-Vectorised: a batch is predicted with array operations (models/vector.py); the scalar
-implementation it replaced is kept as the test's reference (tests/mde_models/reference_analytical.py).
+Vectorised: a batch is predicted with array operations (models/vector.py). The scalar
+implementation it replaced (analytical_scalar.py) predicts batches below `scalar_below` and is the
+reference the tests compare with.
 """
 from __future__ import annotations
 
@@ -26,6 +27,7 @@ from ..tasks import Task
 from ..world import DRAWER, ROD
 from . import vector as V
 from .base import TransitionModel
+from .analytical_scalar import ScalarPickPlace
 from .batch import CallBatch, StateBatch
 
 
@@ -35,6 +37,10 @@ class AnalyticalPickPlace(TransitionModel):
     def __init__(self, **options) -> None:
         super().__init__(**options)
         self._surfaces: OrderedDict = OrderedDict()   # (task, drawer opening) -> surface arrays
+        self._scalar = ScalarPickPlace(self.options)
+
+    def _predict_valid(self, state, call, task: Task):
+        return self._scalar._predict_valid(state, call, task)
 
     def _predict_rows(self, states: StateBatch, calls: CallBatch, task: Task) -> np.ndarray:
         out = states.rows.copy()

@@ -25,7 +25,8 @@ from typing import Any, Sequence
 import numpy as np
 import yaml
 
-from ..skills import DROP_RELEASE_WIDTH, GRIPPER_OPEN, SkillError, nominal_ee_path, precondition, skill_costs, validate
+from ..skills import (DROP_RELEASE_WIDTH, GRIPPER_OPEN, SkillError, nominal_ee_path, precondition, skill_cost, skill_costs,
+                      validate)
 from ..tasks import Task, load_task
 from ..world import ObjectState, SkillCall, WorldState, quat_from_yaw, quat_multiply, yaw_of
 from . import vector
@@ -98,6 +99,8 @@ class TransitionModel:
         if len(states) != len(calls):
             raise ValueError(f'{len(states)} states but {len(calls)} skill calls: the lists must have the same length')
         task = load_task(task) if isinstance(task, str) else task
+        if len(states) < self._scalar_below():
+            return [self._predict_scalar(s, c, task) for s, c in zip(states, calls)]
         # a batch's arrays need the same objects in every state: group by the objects' names
         groups: dict[tuple[str, ...], list[int]] = {}
         keys: dict[int, tuple[str, ...]] = {}
@@ -127,6 +130,11 @@ class TransitionModel:
             raise ValueError(f'{len(states)} states but {len(calls)} skill calls: the lists must have the same length')
         task = load_task(task) if isinstance(task, str) else task
         n = len(states)
+        if 0 < n < self._scalar_below():
+            preds = [self._predict_scalar(states.state(i), calls.call(i), task) for i in range(n)]
+            return BatchPrediction(StateBatch.from_states([p.next_state for p in preds]),
+                                   np.array([p.cost for p in preds]), np.array([p.applicable for p in preds]),
+                                   [p.reason for p in preds], np.array([bool(p.model_error) for p in preds]))
         ok, reasons = self._check_batch(states, calls, task)
         nxt = states.copy()
         cost = np.full(n, NOT_APPLICABLE_COST)
@@ -155,6 +163,31 @@ class TransitionModel:
 
     def _predict_valid(self, state: WorldState, call: SkillCall, task: Task) -> WorldState:
         raise NotImplementedError
+
+    def _scalar_below(self) -> int:
+        """Batches smaller than this go one state at a time (`_predict_valid`): the array path's
+        fixed cost outweighs its gain there (option scalar_below of a vectorised model)."""
+        return int(self.options.get('scalar_below', 0)) if self._vectorised() else 0
+
+    def _predict_scalar(self, state: WorldState, call: SkillCall, task: Task) -> Prediction:
+        problem = self._check(state, call, task)
+        if problem:
+            return Prediction(state.copy(), NOT_APPLICABLE_COST, False, problem)
+        try:
+            nxt = self._predict_valid(state, call, task)
+            error = ''
+            if [o.name for o in nxt.objects] != [o.name for o in state.objects]:
+                error = f'{self.name} failed on {call}: the predicted state holds {nxt.names()}, the input {state.names()}'
+            else:
+                try:
+                    nxt.check_finite()
+                except ValueError as exc:
+                    error = f'{self.name} failed on {call}: its prediction holds NaN or infinite values ({exc})'
+        except Exception as exc:
+            error = f'{self.name} failed on {call}: {type(exc).__name__}: {exc}'
+        if error:
+            return Prediction(state.copy(), NOT_APPLICABLE_COST, False, error, error)
+        return Prediction(nxt, skill_cost(state, call, task), True, '')
 
     def _vectorised(self) -> bool:
         return type(self)._predict_rows is not TransitionModel._predict_rows

@@ -1,9 +1,13 @@
 # Options of the transition models (defaults; make_model(name, **options) overrides them).
 analytical_pick_place:
+  # Batches smaller than this are predicted one state at a time (the scalar implementation,
+  # analytical_scalar.py): below it the arrays' fixed cost is more than they save.
+  scalar_below: 4
   # A rod released this far below a surface's top still lands on top of it (the release pose is
   # a little low, or the rod rests on a rim it was lowered onto).
   support_tolerance: 0.02
 analytical_drawer:
+  scalar_below: 4          # as for analytical_pick_place
   # The fingers are "at the handle" (the drawer front is rigidly attached to the gripper) when the
   # grasp point lies within the handle's length along x and within these of its axis.
   handle_tolerance_y: 0.02   # m; the open fingers span 0.08, the bar is 0.014 thick
