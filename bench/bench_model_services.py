@@ -2,7 +2,7 @@
 
 Starts the service nodes (separate processes, DDS on this machine), sends batched
 PredictTransitions requests of pick calls from seeded rod_in_box states, and compares, side by side
-in one run:
+in one run (interleaved: each repeat runs every variant once):
 - in process: `model.predict(states, calls, task)` (WorldState lists in and out);
 - nested: the contract's WorldState[] form through the service, with the client this benchmark
   used before (a MultiThreadedExecutor spinning in a thread, the caller polling the future);
@@ -76,6 +76,18 @@ def timed(fn, repeats: int) -> list[float]:
     return times
 
 
+def interleaved(fns: dict, repeats: int) -> dict[str, list[float]]:
+    """Each function timed `repeats` times, round-robin: a burst of load from the machine's other
+    users falls on all of them alike, so their ratios hold better than their absolute values."""
+    out: dict[str, list[float]] = {k: [] for k in fns}
+    for _ in range(repeats):
+        for k, fn in fns.items():
+            t0 = time.perf_counter()
+            fn()
+            out[k].append(time.perf_counter() - t0)
+    return out
+
+
 def median(times: list[float]) -> float:
     return statistics.median(times)
 
@@ -143,6 +155,9 @@ def main() -> int:
         nodes.append(spec('pick_place_multithreaded', 'analytical_pick_place', executor_threads=2))
     if 'simulator' in args.models:
         nodes.append(spec('simulator_serial', 'simulator', workers=1))
+    echo_modes = ('single', 'multi', 'loop')
+    nodes += [NodeSpec(name=f'bench_echo_{m}', command=['python', str(ROOT / 'bench' / 'echo_service.py'), m],
+                       services=[f'/bench_echo/{m}']) for m in echo_modes]
     task, states, calls = seeded_states(max(BATCHES))
     cores = len(os.sched_getaffinity(0))
     load_before = os.getloadavg()
@@ -155,6 +170,8 @@ def main() -> int:
         clients = {}
         try:
             for n in nodes:
+                if n.name.startswith('bench_echo'):
+                    continue
                 for side in (old, new):
                     c = side.node.create_client(PredictTransitions, f'/models/{n.name}/predict')
                     assert c.wait_for_service(timeout_sec=60.0), n.name
@@ -187,9 +204,9 @@ def main() -> int:
                     assert all(np.allclose(g.next_state.object('rod_0').position, w.next_state.object('rod_0').position,
                                            atol=1e-9) for g, w in zip(got, want))
                     nested_call(m, s, c)
-                    in_proc = median(timed(lambda: model.predict(s, c, task), reps))
-                    nested = median(timed(lambda: nested_call(m, s, c), reps))
-                    packed = median(timed(lambda: packed_call(m, s, c), reps))
+                    got = interleaved({'in_proc': lambda: model.predict(s, c, task), 'nested': lambda: nested_call(m, s, c),
+                                       'packed': lambda: packed_call(m, s, c)}, reps)
+                    in_proc, nested, packed = (median(got[k]) for k in ('in_proc', 'nested', 'packed'))
                     rows.append((m, b, in_proc / b * 1e3, nested / b * 1e3, packed / b * 1e3, (packed - in_proc) * 1e3,
                                  (packed - in_proc) / b * 1e3))
                     print(f'{m:22s} batch {b:3d}: in process {in_proc / b * 1e3:7.3f} ms/pred, nested {nested / b * 1e3:7.3f}, '
@@ -201,18 +218,14 @@ def main() -> int:
                 s, c = states[:1], calls[:1]
                 reps = max(args.repeats, 41)
                 model = make_model('analytical_pick_place')
-                in_proc = timed(lambda: model.predict(s, c, task), reps)
-                trips.append(('in process (no service)', in_proc))
-                trips.append(('nested form, old client (multi-threaded executor, polling caller), single-threaded server',
-                              timed(lambda: nested_call('analytical_pick_place', s, c), reps)))
-                trips.append(('packed, old client (multi-threaded executor, polling caller)',
-                              timed(lambda: packed_call('analytical_pick_place', s, c, call_polling, False), reps)))
-                trips.append(('packed, multi-threaded client executor, caller woken by the future',
-                              timed(lambda: packed_call('analytical_pick_place', s, c, call_event, False), reps)))
-                trips.append(('packed, single-threaded client executor, caller woken by the future (the default)',
-                              timed(lambda: packed_call('analytical_pick_place', s, c), reps)))
-                trips.append(('packed, as the default, server on a multi-threaded executor (2 threads)',
-                              timed(lambda: packed_call('pick_place_multithreaded', s, c), reps)))
+                empty = PredictTransitions.Request()
+                variants = {'in process (no service)': lambda: model.predict(s, c, task)}
+                for mode, what in (('single', 'SingleThreadedExecutor'), ('multi', 'MultiThreadedExecutor (2 threads)'),
+                                   ('loop', 'a dedicated wait loop (bench/echo_service.py)')):
+                    echo = new.node.create_client(PredictTransitions, f'/bench_echo/{mode}')
+                    assert echo.wait_for_service(timeout_sec=30.0)
+                    variants[f'empty request to an empty service on {what}: the bare round trip'] = \
+                        (lambda e: lambda: call_event(e, empty))(echo)
                 # spin_until_future_complete in the calling thread: no executor thread at all
                 own = rclpy.create_node('bench_own_thread', context=ctx)
                 own_client = own.create_client(PredictTransitions, '/models/analytical_pick_place/predict')
@@ -225,21 +238,38 @@ def main() -> int:
                     f = own_client.call_async(reused)
                     ex.spin_until_future_complete(f, timeout_sec=30.0)
                     assert len(ros_convert.read_predict_response(f.result())) == 1
-                trips.append(('packed, spin_until_future_complete in the calling thread', timed(in_caller_thread, reps)))
-                fresh = timed(lambda: ros_convert.read_predict_response(call_event(
-                    clients[('analytical_pick_place', True)],
-                    ros_convert.fill_predict_request(PredictTransitions.Request(), s, c, task.name))), reps)
-                trips.append(('packed, as the default, a new request object per call', fresh))
+
+                variants.update({
+                    'nested form, old client (multi-threaded executor, polling caller)':
+                        lambda: nested_call('analytical_pick_place', s, c),
+                    'packed, old client (multi-threaded executor, polling caller)':
+                        lambda: packed_call('analytical_pick_place', s, c, call_polling, False),
+                    'packed, multi-threaded client executor, caller woken by the future':
+                        lambda: packed_call('analytical_pick_place', s, c, call_event, False),
+                    'packed, single-threaded client executor, caller woken by the future (the default)':
+                        lambda: packed_call('analytical_pick_place', s, c),
+                    'packed, as the default, service node on a multi-threaded executor (2 threads)':
+                        lambda: packed_call('pick_place_multithreaded', s, c),
+                    'packed, spin_until_future_complete in the calling thread': in_caller_thread,
+                    'packed, as the default, a new request object per call':
+                        lambda: ros_convert.read_predict_response(call_event(
+                            clients[('analytical_pick_place', True)],
+                            ros_convert.fill_predict_request(PredictTransitions.Request(), s, c, task.name))),
+                })
+                for f in variants.values():
+                    f()   # warm every connection
+                trips = list(interleaved(variants, reps).items())
                 ex.shutdown()
                 own.destroy_node()
-                for what, t in trips:
-                    print(f'round trip batch 1: {what}: median {median(t) * 1e3:.2f} ms, p90 {p90(t) * 1e3:.2f} ms', flush=True)
+                for what, tt in trips:
+                    print(f'round trip batch 1: {what}: median {median(tt) * 1e3:.2f} ms, p90 {p90(tt) * 1e3:.2f} ms', flush=True)
 
             if 'simulator' in args.models:
                 for b in BATCHES:
                     s, c = states[:b], calls[:b]
-                    serial = median(timed(lambda: packed_call('simulator_serial', s, c), args.sim_repeats))
-                    spread = median(timed(lambda: packed_call('simulator', s, c), args.sim_repeats))
+                    got = interleaved({'serial': lambda: packed_call('simulator_serial', s, c),
+                                       'spread': lambda: packed_call('simulator', s, c)}, args.sim_repeats)
+                    serial, spread = median(got['serial']), median(got['spread'])
                     sim_rows.append((b, serial / b * 1e3, spread / b * 1e3, serial / spread))
                     print(f'simulator service batch {b:3d}: serial {serial / b * 1e3:.3f} ms/pred, '
                           f'{cores} processes {spread / b * 1e3:.3f} ms/pred, {serial / spread:.2f}x', flush=True)

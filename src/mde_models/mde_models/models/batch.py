@@ -154,19 +154,22 @@ class StateBatch:
 
     def states(self) -> list[WorldState]:
         """Every row as a WorldState (copies). The batch's hot path on the way out: one copy of
-        the rows, then views into it."""
+        the rows, then views into it, made in bulk (iterating an array yields its rows as views)."""
         rows = self.rows.copy()
         n, k = len(self), len(self.names)
-        obj = rows[:, HEAD:].reshape(n, k, OBJ)
-        pos, quat, size = obj[:, :, 0:3], obj[:, :, 3:7], obj[:, :, 7:10]
-        joint, conf, held = obj[:, :, 10].tolist(), obj[:, :, 11].tolist(), (obj[:, :, 12] != 0.0).tolist()
-        ee_pos, ee_quat = rows[:, 1:4], rows[:, 4:8]
+        obj = rows[:, HEAD:].reshape(n * k, OBJ)
+        pos, quat, size = list(obj[:, 0:3]), list(obj[:, 3:7]), list(obj[:, 7:10])
+        joint, conf, held = obj[:, 10].tolist(), obj[:, 11].tolist(), (obj[:, 12] != 0.0).tolist()
+        ee_pos, ee_quat = list(rows[:, 1:4]), list(rows[:, 4:8])
         stamp, width = rows[:, 0].tolist(), rows[:, 8].tolist()
-        named = list(enumerate(zip(self.names, self.kinds)))
+        named = list(zip(self.names, self.kinds))
         out = []
+        j = 0
         for i in range(n):
-            pi, qi, si, ji, ci, hi = pos[i], quat[i], size[i], joint[i], conf[i], held[i]
-            objects = [_object(name, kind, pi[j], qi[j], si[j], ji[j], ci[j], hi[j]) for j, (name, kind) in named]
+            objects = []
+            for name, kind in named:
+                objects.append(_object(name, kind, pos[j], quat[j], size[j], joint[j], conf[j], held[j]))
+                j += 1
             out.append(_world(ee_pos[i], ee_quat[i], width[i], objects, stamp[i]))
         return out
 
