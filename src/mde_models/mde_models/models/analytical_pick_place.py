@@ -123,11 +123,12 @@ class AnalyticalPickPlace(TransitionModel):
         for value in np.unique(opening):
             rows = opening == value
             x0, x1, y0, y1, tops = self._surface_arrays(task, float(value))
-            for s in range(len(tops)):
-                # the scalar loop: a later surface wins ties (>=), the table's plane (top 0) to start
-                inside = (x0[s] <= x) & (x <= x1[s]) & (y0[s] <= y) & (y <= y1[s])
-                hit = rows & inside & (tops[s] <= z + tol) & (tops[s] >= top)
-                top = np.where(hit, tops[s], top)
+            # the scalar loop keeps the highest surface reached (a later one wins a tie, which
+            # changes its name, not its top): the table's plane (0) or the highest hit
+            hit = ((x0[:, None] <= x) & (x <= x1[:, None]) & (y0[:, None] <= y) & (y <= y1[:, None])
+                   & (tops[:, None] <= z + tol))
+            best = np.max(np.where(hit, tops[:, None], 0.0), axis=0)
+            top = np.where(rows, np.maximum(best, 0.0), top)
         return top
 
     def _surface_arrays(self, task: Task, opening: float):

@@ -129,7 +129,16 @@ def rod_offset(position: np.ndarray, quaternion: np.ndarray, point: np.ndarray, 
 
 
 def held_index(states: StateBatch, *, lateral_tol: float = 0.025, width_margin: float = 0.012) -> np.ndarray:
-    """world.held_object: the object index of the rod between the fingers, -1 where none."""
+    """world.held_object: the object index of the rod between the fingers, -1 where none.
+    Kept on the batch (the check and the prediction both ask; a batch's rows are not changed)."""
+    key = ('held', lateral_tol, width_margin)
+    cache = states.__dict__.setdefault('_cache', {})
+    if key not in cache:
+        cache[key] = _held_index(states, lateral_tol, width_margin)
+    return cache[key]
+
+
+def _held_index(states: StateBatch, lateral_tol: float, width_margin: float) -> np.ndarray:
     n = len(states)
     rods = [k for k, kind in enumerate(states.kinds) if kind == ROD]
     flagged = np.full(n, -1)
