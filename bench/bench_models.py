@@ -66,13 +66,16 @@ def sample_inputs(task: Task, skill: str, n: int, seed: int = 0) -> tuple[list[W
     return states[:n], calls[:n]
 
 
-def _median_time(fn, batch: int, repeats: int) -> float:
-    times = []
+def _interleaved(fns: dict, batch: int, repeats: int) -> dict[str, float]:
+    """Median seconds per prediction of each function, timed round-robin (a burst of load from the
+    machine's other users falls on every variant alike)."""
+    times: dict[str, list[float]] = {k: [] for k in fns}
     for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append((time.perf_counter() - t0) / batch)
-    return statistics.median(times)
+        for k, fn in fns.items():
+            t0 = time.perf_counter()
+            fn()
+            times[k].append((time.perf_counter() - t0) / batch)
+    return {k: statistics.median(v) for k, v in times.items()}
 
 
 def time_per_prediction(model: TransitionModel, task: Task, skill: str, batch: int, repeats: int) -> dict[str, float]:
@@ -83,13 +86,13 @@ def time_per_prediction(model: TransitionModel, task: Task, skill: str, batch: i
     model.predict(states[:1], calls[:1], task)  # warm up (the simulator compiles its scene once)
     preds = model.predict(states, calls, task)
     assert all(p.applicable for p in preds), [p.reason for p in preds if not p.applicable][:3]
-    out = {'predict': _median_time(lambda: model.predict(states, calls, task), batch, repeats)}
+    fns = {'predict': lambda: model.predict(states, calls, task)}
     if model.name != 'simulator':
         sb, cb = StateBatch.from_states(states), CallBatch.from_calls(calls)
-        out['arrays'] = _median_time(lambda: model.predict_batch(sb, cb, task), batch, repeats)
         reference = _reference()
-        out['before'] = _median_time(lambda: reference.reference_predict(model, states, calls, task), batch, repeats)
-    return out
+        fns['arrays'] = lambda: model.predict_batch(sb, cb, task)
+        fns['before'] = lambda: reference.reference_predict(model, states, calls, task)
+    return _interleaved(fns, batch, repeats)
 
 
 def _reference():

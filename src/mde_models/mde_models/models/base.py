@@ -72,6 +72,14 @@ class BatchPrediction:
         return [Prediction(s, c, a, r, r if f else '') for s, c, a, r, f in zip(states, cost, ok, self.reasons, failed)]
 
 
+def _all_finite(s: WorldState) -> bool:
+    # a NaN or an infinity anywhere makes the sum non-finite: one check instead of one per array
+    total = float(s.ee_position.sum() + s.ee_quaternion.sum()) + s.gripper_width
+    for o in s.objects:
+        total += float(o.position.sum() + o.quaternion.sum()) + o.joint_position
+    return math.isfinite(total)
+
+
 def model_options(name: str) -> dict[str, Any]:
     """The defaults of one model's options, from models.yaml (the numbers live there)."""
     path = pathlib.Path(__file__).with_name('models.yaml')
@@ -178,11 +186,8 @@ class TransitionModel:
             error = ''
             if [o.name for o in nxt.objects] != [o.name for o in state.objects]:
                 error = f'{self.name} failed on {call}: the predicted state holds {nxt.names()}, the input {state.names()}'
-            else:
-                try:
-                    nxt.check_finite()
-                except ValueError as exc:
-                    error = f'{self.name} failed on {call}: its prediction holds NaN or infinite values ({exc})'
+            elif not _all_finite(nxt):
+                error = f'{self.name} failed on {call}: its prediction holds NaN or infinite values'
         except Exception as exc:
             error = f'{self.name} failed on {call}: {type(exc).__name__}: {exc}'
         if error:
