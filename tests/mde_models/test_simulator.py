@@ -139,3 +139,24 @@ def test_a_batch_spread_over_worker_processes_equals_serial(sim):
             np.testing.assert_array_equal(oa.quaternion, ob.quaternion)
     np.testing.assert_array_equal(one.next_state.object('rod_0').position, serial[0].next_state.object('rod_0').position)
     assert got[0].next_state.object('rod_0').position[2] > 0.1     # the picks lifted the rod
+
+
+def test_a_worker_that_dies_costs_its_share_not_the_batch():
+    import os
+    import signal
+    s = holding(BOX, 'rod_0', [0.45, 0.10, BOX.transit_height])
+    c = BOX.box['center']
+    calls = [call('lift_and_drop', 'box', c[0] + dx, c[1], 0.16, 0.0) for dx in (0.0, 0.02, -0.02, 0.04)]
+    model = make_model('simulator', workers=2)
+    try:
+        first = model.predict([s] * 4, calls, BOX)
+        for pid in list(model._pool._processes):
+            os.kill(pid, signal.SIGKILL)
+        again = model.predict([s] * 4, calls, BOX)     # the dead worker's share ran here
+        assert [p.applicable for p in again] == [True] * 4
+        for a, b in zip(first, again):
+            np.testing.assert_array_equal(a.next_state.object('rod_0').position, b.next_state.object('rod_0').position)
+        assert model._pool is None                      # a fresh pool for the next batch
+        assert all(p.applicable for p in model.predict([s] * 4, calls, BOX))
+    finally:
+        model.close()

@@ -27,6 +27,7 @@ from __future__ import annotations
 import math
 import os
 from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 
 import mujoco
@@ -250,14 +251,28 @@ class SimulatorModel(TransitionModel):
         # contiguous shares in the input's order; this process takes the first
         bounds = np.linspace(0, len(states), shares + 1).round().astype(int)
         options = {k: v for k, v in self.options.items() if k != 'workers'}
-        futures = [pool.submit(_predict_share, options, task, states.take(range(a, b)), calls.take(range(a, b)))
-                   for a, b in zip(bounds[1:-1], bounds[2:])]
+        def submit(pool):
+            return [pool.submit(_predict_share, options, task, states.take(range(a, b)), calls.take(range(a, b)))
+                    for a, b in zip(bounds[1:-1], bounds[2:])]
+        try:
+            futures = submit(pool)
+        except BrokenProcessPool:   # it broke while idle: start it again
+            self.close()
+            futures = submit(self._workers(shares - 1))
         rows, errors = super()._predict_each(states.take(range(bounds[0], bounds[1])), calls.take(range(bounds[0], bounds[1])), task)
         parts, errs = [rows], [errors]
-        for f in futures:
-            r, e = f.result()
+        broken = False
+        for f, a, b in zip(futures, bounds[1:-1], bounds[2:]):
+            try:
+                r, e = f.result()
+            except BrokenProcessPool:
+                # a worker died (killed, out of memory): this share here, a fresh pool next time
+                broken = True
+                r, e = super()._predict_each(states.take(range(a, b)), calls.take(range(a, b)), task)
             parts.append(r)
             errs.append(e)
+        if broken:
+            self.close()
         return np.concatenate(parts), [e for part in errs for e in part]
 
     def _workers(self, n: int) -> ProcessPoolExecutor:
@@ -287,8 +302,11 @@ class SimulatorModel(TransitionModel):
 
     def close(self) -> None:
         if self._pool is not None:
-            self._pool.shutdown(wait=True, cancel_futures=True)
-            self._pool = None
+            pool, self._pool = self._pool, None
+            try:
+                pool.shutdown(wait=True, cancel_futures=True)
+            except BrokenProcessPool:
+                pass
 
     def scene(self, task: Task) -> _Scene:
         """The task's compiled scene, built on first use and kept."""
