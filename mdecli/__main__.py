@@ -22,6 +22,8 @@ def _parser() -> argparse.ArgumentParser:
 
     u = sub.add_parser('up', help='bring the node graph up in the foreground')
     u.add_argument('--config', default='config/stack/emulated.yaml', help='stack file (YAML)')
+    u.add_argument('--without', default='', metavar='NODE[,NODE]',
+                   help='leave these nodes of the stack out, e.g. --without foxglove,viz')
 
     d = sub.add_parser('demo', help='the main job on the emulated Panda')
     d.add_argument('--config', default='config/stack/emulated.yaml')
@@ -84,7 +86,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.command == 'up':
         from .launcher import LaunchError, run_stack
         try:
-            return run_stack(args.config)
+            return run_stack(args.config, without=[n.strip() for n in args.without.split(',') if n.strip()])
         except LaunchError as exc:
             print(f'mde up: {exc}', file=sys.stderr)
             return 2

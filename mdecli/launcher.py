@@ -18,7 +18,7 @@ import subprocess
 import sys
 import threading
 import time
-from typing import Any, Callable, TextIO
+from typing import Any, Callable, Iterable, TextIO
 
 import yaml
 
@@ -101,7 +101,9 @@ def resolve_executable(package: str, executable: str, *, node: str = '') -> path
 _NODE_KEYS = {f.name for f in dataclasses.fields(NodeSpec)} | {'ready', 'params'}
 
 
-def load_stack(path: str | os.PathLike, *, check_executables: bool = True) -> StackSpec:
+def load_stack(path: str | os.PathLike, *, check_executables: bool = True, without: Iterable[str] = ()) -> StackSpec:
+    """`without`: names of nodes to leave out (`./mde up --without foxglove`); a name the stack does
+    not have is an error, so a typo does not start what it meant to leave out."""
     p = _resolve(str(path), pathlib.Path.cwd())
     if not p.is_file():
         raise LaunchError(f'stack file {path} not found')
@@ -132,9 +134,17 @@ def load_stack(path: str | os.PathLike, *, check_executables: bool = True) -> St
         spec.env = {k: str(v) for k, v in spec.env.items()}
         if spec.params_file and not _resolve(spec.params_file, ROOT).is_file():
             raise LaunchError(f'stack file {path}: node {spec.name!r}: parameter file {spec.params_file} not found')
-        if check_executables and not spec.command:
+        if check_executables and not spec.command and spec.name not in set(without):
             resolve_executable(spec.package, spec.executable, node=spec.name)
         nodes.append(spec)
+    left_out = set(without)
+    unknown_names = left_out - {n.name for n in nodes}
+    if unknown_names:
+        raise LaunchError(f'stack file {path} has no node {", ".join(sorted(unknown_names))} to leave out '
+                          f'(it has: {", ".join(n.name for n in nodes)})')
+    nodes = [n for n in nodes if n.name not in left_out]
+    if not nodes:
+        raise LaunchError(f'stack file {path}: every node was left out')
     return StackSpec(raw.get('name', p.stem), nodes, float(raw.get('ready_timeout', 60.0)), p)
 
 
@@ -330,9 +340,9 @@ def _printer(stream: TextIO) -> Callable[[str], None]:
     return out
 
 
-def run_stack(config: str) -> int:
+def run_stack(config: str, *, without: Iterable[str] = ()) -> int:
     """`./mde up`: foreground, until Ctrl-C / SIGTERM or a node dies for good."""
-    stack = load_stack(config)
+    stack = load_stack(config, without=without)
     stop = threading.Event()
 
     def on_signal(signum, _frame):

@@ -45,3 +45,16 @@ nodes:
     params: config/params/planner.yaml
     respawn: true
     ready: {actions: [/mde_planner/plan_task]}
+  # what a person sees: markers and frames, and the Foxglove WebSocket server
+  # (`./mde up --without foxglove,viz` leaves them out)
+  - name: viz
+    package: mde_planner
+    executable: viz
+    params: config/params/viz.yaml
+    respawn: true
+    ready: {topics: [/mde/scene]}
+  - name: foxglove
+    package: mde_planner
+    executable: foxglove
+    params: config/params/foxglove.yaml
+    respawn: true

@@ -38,3 +38,16 @@ nodes:
     params: config/params/perception.yaml
     respawn: true
     ready: {topics: [/perception/world_state]}
+  # what a person sees: markers and frames, and the Foxglove WebSocket server
+  # (`./mde up --config config/stack/hardware.yaml --without foxglove,viz` leaves them out)
+  - name: viz
+    package: mde_planner
+    executable: viz
+    params: config/params/viz.yaml
+    respawn: true
+    ready: {topics: [/mde/scene]}
+  - name: foxglove
+    package: mde_planner
+    executable: foxglove
+    params: config/params/foxglove.yaml
+    respawn: true

@@ -16,5 +16,6 @@ setup(
     maintainer='MDE planner maintainers',
     maintainer_email='maintainers@mde-planner.org',
     license='Apache-2.0',
-    entry_points={'console_scripts': ['planner = mde_planner.node:main']},
+    entry_points={'console_scripts': ['planner = mde_planner.node:main', 'viz = mde_planner.viz_node:main',
+                                    'foxglove = mde_planner.foxglove_node:main']},
 )

@@ -25,6 +25,8 @@ import numpy as np
 from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile
+from std_msgs.msg import String
 
 from mde_interfaces.action import ExecuteSkill, PlanTask
 from mde_interfaces.msg import Transition as TransitionMsg
@@ -38,6 +40,7 @@ from mde_models.world import BOX, DRAWER, SkillCall, WorldState, held_object
 from .problem import RodTaskProblem, RuleOracle, outcome_of, plan_request
 from .record import SearchLog
 from .search import ModelFailure, MultiModelSearch, Outcome, PlannerError, SearchResult
+from .viz import search_graph
 
 
 class GoalAborted(Exception):
@@ -190,6 +193,9 @@ class PlannerNode(Node):
                                  self.perceived.put, 10, callback_group=cb)
         self.create_subscription(WorldStateMsg, f'{bridge}/true_state', self.true_state.put, 10, callback_group=cb)
         self.transitions = self.create_publisher(TransitionMsg, '/mde/transitions', 50)
+        # each goal's search record path, latched: viz_node draws it (markers, PNG)
+        self.record_pub = self.create_publisher(
+            String, '~/search_record', QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
         self._busy = threading.Lock()
         self.goals = 0
         self.server = ActionServer(self, PlanTask, '~/plan_task', execute_callback=self.execute,
@@ -273,7 +279,9 @@ class PlannerNode(Node):
         search = MultiModelSearch(problem, ServiceEvaluator(self, g.task), req.config, record=log,
                                   should_stop=lambda: goal_handle.is_cancel_requested, on_progress=progress)
         found = search.run()
-        path = log.write(self.record_dir, goal_id, found, models=models)
+        # the graph (every node's state and edge) lets viz_node and `./mde plan --explain` draw the search
+        path = log.write(self.record_dir, goal_id, found, models=models, extra={'graph': search_graph(search)})
+        self.record_pub.publish(String(data=str(path.resolve())))
         self._fill(result, found, models, path)
         self.get_logger().info(f'{g.task} {req.config.method}: {found.message} ({found.plan_time_s:.2f} s); record {path}')
         if found.status == 'canceled':
