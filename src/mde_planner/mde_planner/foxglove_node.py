@@ -61,7 +61,7 @@ class FoxgloveNode(Node):
         self.lock = threading.Lock()
         self.channels: dict[str, Channel] = {}
         self.types: dict[str, str] = {}
-        self.clients: dict[str, int] = {}      # topic -> subscribed clients
+        self.watchers: dict[str, int] = {}      # topic -> subscribed clients
         self.subs: dict[str, Any] = {}         # topic -> raw ROS subscription
         self.latched: dict[str, bytes] = {}    # last message of a transient-local topic, for late clients
         self.forwarded = 0
@@ -99,12 +99,12 @@ class FoxgloveNode(Node):
     def client_subscribed(self, topic: str, delta: int) -> None:
         """Called from the server's thread."""
         with self.lock:
-            self.clients[topic] = max(0, self.clients.get(topic, 0) + delta)
+            self.watchers[topic] = max(0, self.watchers.get(topic, 0) + delta)
         self.wake.trigger()
 
     def sync_subscriptions(self) -> None:
         with self.lock:
-            wanted = {t for t, n in self.clients.items() if n > 0}
+            wanted = {t for t, n in self.watchers.items() if n > 0}
         for topic in wanted - set(self.subs):
             self.subs[topic] = self.create_subscription(_import_type(self.types[topic]), topic,
                                                         lambda data, t=topic: self.forward(t, data),

@@ -1,0 +1,131 @@
+"""The Foxglove server in a real graph (the emulated arm, perception, viz and foxglove, each its own
+process), seen through an independent client of the protocol (foxglove_client.py): the scene markers,
+the overhead image, its camera info and /tf_static decode with the schemas the server advertised,
+and they match the graph: the rod markers are where perception put the rods, and that spot of the
+image, projected through the advertised camera frame and intrinsics, shows the rod's red paint."""
+from __future__ import annotations
+
+import socket
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from mdecli.launcher import NodeSpec
+from mde_models.world import quat_to_matrix
+
+from .foxglove_client import SUBPROTOCOLS, FoxgloveClient
+
+pytestmark = [pytest.mark.graph]
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(('127.0.0.1', 0))
+        return s.getsockname()[1]
+
+
+def nodes(port: int) -> list[NodeSpec]:
+    return [
+        NodeSpec(name='panda_bridge', package='panda_bridge', executable='bridge',
+                 params_file='config/params/panda_bridge.yaml', parameters={'task': 'rod_in_box', 'seed': 4},
+                 services=['/panda_bridge/reset_scene'], topics=['/overhead_camera/image_raw']),
+        NodeSpec(name='perception', package='mde_perception', executable='perception',
+                 params_file='config/params/perception.yaml', parameters={'task': 'rod_in_box'},
+                 topics=['/perception/world_state']),
+        NodeSpec(name='viz', package='mde_planner', executable='viz', params_file='config/params/viz.yaml',
+                 topics=['/mde/scene', '/tf_static']),
+        NodeSpec(name='foxglove', package='mde_planner', executable='foxglove',
+                 params_file='config/params/foxglove.yaml', parameters={'port': port, 'discovery_period_s': 0.5}),
+    ]
+
+
+@pytest.fixture(scope='module')
+def graph():
+    from mdecli.launcher import Launcher, StackSpec
+    port = free_port()
+    with Launcher(StackSpec('foxglove', nodes(port), 120.0), out=print) as launcher:
+        launcher.wait_ready(120.0)
+        yield port
+
+
+def wait_for(predicate, timeout: float, what: str) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return
+        time.sleep(0.1)
+    pytest.fail(f'{what} within {timeout} s')
+
+
+def test_scene_markers_and_the_overhead_image_over_foxglove_match_the_graph(graph, ros_node):
+    from mde_interfaces.msg import WorldState
+    perceived, lock = {}, threading.Lock()
+
+    def keep(m):
+        with lock:
+            perceived[(m.header.stamp.sec, m.header.stamp.nanosec)] = m
+    ros_node.create_subscription(WorldState, '/perception/world_state', keep, 50)
+    # nobody asked for the scene yet: the server holds no ROS subscription on it
+    assert ros_node.count_subscribers('/mde/scene') == 0
+
+    with FoxgloveClient(f'ws://127.0.0.1:{graph}') as fx:
+        assert fx.subprotocol in SUBPROTOCOLS
+        scene_ch = fx.channel('/mde/scene')
+        image_ch = fx.channel('/overhead_camera/image_raw')
+        info_ch = fx.channel('/overhead_camera/camera_info')
+        tf_ch = fx.channel('/tf_static')
+        assert (scene_ch['encoding'], scene_ch['schemaName'], scene_ch['schemaEncoding']) == \
+            ('cdr', 'visualization_msgs/msg/MarkerArray', 'ros2msg')
+        assert image_ch['schemaName'] == 'sensor_msgs/msg/Image'
+        assert tf_ch['schemaName'] == 'tf2_msgs/msg/TFMessage'
+        scene_sub, image_sub, info_sub, tf_sub = (fx.subscribe(c) for c in (scene_ch, image_ch, info_ch, tf_ch))
+        wait_for(lambda: ros_node.count_subscribers('/mde/scene') == 1, 10.0,
+                 'the server did not subscribe to /mde/scene when a client did')
+
+        # a scene whose stamp is one of perception's states: the markers of exactly that state
+        state = rods = None
+        for _, arr in fx.messages(scene_sub, 40.0):
+            rods = [m for m in arr.markers if m.ns == 'perceived/rod']
+            stamp = (arr.markers[0].header.stamp.sec, arr.markers[0].header.stamp.nanosec)
+            with lock:
+                state = perceived.get(stamp)
+            if state is not None and rods:
+                break
+        assert state is not None, 'no scene markers of a perceived state came through'
+        perceived_rods = [o for o in state.objects if o.kind == 'rod']
+        assert len(rods) == len(perceived_rods) == 2
+        for marker, obj in zip(rods, perceived_rods):
+            assert marker.header.frame_id == 'world'
+            assert (marker.pose.position.x, marker.pose.position.y, marker.pose.position.z) == \
+                (obj.pose.position.x, obj.pose.position.y, obj.pose.position.z)
+            assert (marker.scale.x, marker.scale.y, marker.scale.z) == (obj.size.x, obj.size.y, obj.size.z)
+
+        _, tf = next(fx.messages(tf_sub, 20.0))
+        cam, = [t for t in tf.transforms if t.child_frame_id == 'overhead_camera_optical_frame']
+        assert cam.header.frame_id == 'world'
+        _, info = next(fx.messages(info_sub, 20.0))
+        _, image = next(fx.messages(image_sub, 20.0))
+        assert image.header.frame_id == 'overhead_camera_optical_frame' and image.encoding == 'rgb8'
+        assert (image.width, image.height) == (info.width, info.height)
+        assert len(image.data) == image.height * image.step == image.height * image.width * 3
+
+    # the rod_0 marker's centre, through the advertised frame and intrinsics, lands on red paint
+    rod0 = next(o for o in perceived_rods if o.name == 'rod_0')
+    p = np.array([rod0.pose.position.x, rod0.pose.position.y, rod0.pose.position.z])
+    r = cam.transform.rotation
+    rot = quat_to_matrix([r.w, r.x, r.y, r.z])
+    t = cam.transform.translation
+    x, y, z = rot.T @ (p - np.array([t.x, t.y, t.z]))
+    k = np.asarray(info.k, dtype=float).reshape(3, 3)
+    u, v = int(round(k[0, 0] * x / z + k[0, 2])), int(round(k[1, 1] * y / z + k[1, 2]))
+    assert 2 <= u < image.width - 2 and 2 <= v < image.height - 2
+    rgb = np.frombuffer(bytes(image.data), dtype=np.uint8).reshape(image.height, image.width, 3)
+    patch = rgb[v - 1:v + 2, u - 1:u + 2].reshape(-1, 3).astype(int)
+    red, green, blue = np.median(patch, axis=0)
+    assert red > green + 60 and red > blue + 60, f'pixel ({u}, {v}) under rod_0 is {red, green, blue}, not red'
+
+    # the client is gone: so is the server's ROS subscription
+    wait_for(lambda: ros_node.count_subscribers('/mde/scene') == 0, 10.0,
+             'the server kept its subscription to /mde/scene after the client left')
