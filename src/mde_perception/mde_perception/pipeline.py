@@ -28,7 +28,7 @@ from .drawer import DrawerConfig, DrawerEstimator
 from .hand import FingerRegion, InHandObservation, detect_in_hand
 from .overhead import OverheadRodDetector, RodDetectorConfig, RodObservation
 from .rodfit import axis_quaternion
-from .segment import HsvRange, to_hsv
+from .segment import HsvRange, color_mask, to_hsv
 
 # Where an object's pose came from (PerceptionResult.sources).
 SRC_OVERHEAD, SRC_PARTIAL, SRC_CONSISTENT, SRC_GRIPPER, SRC_LAST, SRC_NEVER, SRC_TASK = (
@@ -51,6 +51,7 @@ class PerceptionConfig:
     conf_covered: float = 0.5          # not seen, but its last pose is covered by something nearer
     conf_never: float = 0.0            # never seen: a placeholder pose
     cross_margin: float = 0.003        # rods closer than half their widths + this: crossing/touching
+    fuse_hand_view: bool = True        # fit rods to the in-hand camera's points too (False: overhead only)
 
 
 @dataclass
@@ -133,7 +134,11 @@ class PerceptionPipeline:
             hand_frame = None
         problems += hand_problems
 
-        obs: dict[str, RodObservation | None] = self.detector.detect(top) if top is not None else {}
+        # the in-hand view joins the overhead one wherever it sees a rod (it looks straight at the
+        # rod the arm hides from above after a skill)
+        views = [(label, f) for label, f in (('overhead', top), ('hand', hand_frame if cfg.fuse_hand_view else None))
+                 if f is not None]
+        obs: dict[str, RodObservation | None] = self.detector.detect_views(views) if views else {}
         in_hand: dict[str, InHandObservation] = (
             detect_in_hand(hand_frame, self.task.rods, ee_p, ee_q, width, region=cfg.fingers,
                            color_ranges=self.color_ranges) if hand_frame is not None else {})
@@ -153,8 +158,9 @@ class PerceptionPipeline:
             objects.append(box)
             sources[BOX] = SRC_TASK
         if self.drawer is not None:
+            exclude = {label: self._rod_pixels(f) for label, f in (('overhead', top), ('hand', hand_frame)) if f is not None}
             drawer, src, drawer_problems = self.drawer.update(top, to_hsv(top.rgb) if top is not None else None,
-                                                              ee_p, width)
+                                                              ee_p, width, hand=hand_frame, exclude=exclude)
             objects.append(drawer)
             sources[DRAWER] = src
             problems += drawer_problems
@@ -220,6 +226,14 @@ class PerceptionPipeline:
             problems += ob.problems
             return self._object(track, ob.confidence, held), SRC_OVERHEAD, problems
 
+        if held and ob is not None and ob.free_ends == 1 and ob.confidence >= cfg.conf_held:
+            # Held, and one real end seen with most of the rod: the cameras place it better than
+            # the grasp-frame pose kept since the grasp (a rod grasped near an end pivots).
+            track.position, track.quaternion, track.seen, track.full = ob.position, ob.quaternion, True, False
+            track.rel = relative_pose(ee_p, ee_q, ob.position, ob.quaternion)
+            problems += ob.problems
+            return self._object(track, ob.confidence, True), SRC_PARTIAL, problems
+
         if held:
             if track.rel is None:
                 # Just closed on it: it has not moved since it was last seen, so its grasp-frame
@@ -227,8 +241,9 @@ class PerceptionPipeline:
                 track.rel = relative_pose(ee_p, ee_q, track.position, track.quaternion)
             track.position, track.quaternion = compose_pose(ee_p, ee_q, *track.rel)
             track.full = False
-            if ih is not None and ih.fit is not None:
-                self._refine_from_hand(track, ih, ee_p, ee_q)
+            line = self._held_line(track, ob, ih)
+            if line is not None:
+                self._pivot_onto(track, line, ee_p, ee_q)
             if not track.seen:
                 problems.append(f'{who}: held but never seen from above; pose along the fingers unknown')
             return self._object(track, conf_held if track.seen else cfg.conf_never, True), SRC_GRIPPER, problems
@@ -290,14 +305,29 @@ class PerceptionPipeline:
         nearer = valid_depth(d) & (d < z[inside] - 0.01)
         return bool(nearer.mean() >= 0.8)
 
-    def _refine_from_hand(self, track: _RodTrack, ih: InHandObservation, ee_p, ee_q) -> None:
-        """The hand camera sees the rod near the fingers: take its axis line (direction, height and
-        position across the fingers) from there; keep the position along the axis, which the
-        hand camera cannot measure (the rod runs out of its view), from the grasp-frame pose."""
-        fit = ih.fit
-        axis = fit.axis if fit.axis @ quat_to_matrix(track.quaternion)[:, 0] >= 0 else -fit.axis
-        along = float((track.position - fit.position) @ axis)
-        track.position = fit.position + along * axis
+    def _held_line(self, track: _RodTrack, ob: RodObservation | None, ih: InHandObservation | None):
+        """The held rod's axis line as the cameras see it: the fit to all views where it covers a
+        good part of the rod, else the in-hand fit near the fingers (None: neither)."""
+        if ob is not None and ob.fit.length >= 0.25 * track.spec.size[0] and ob.evidence.get('inliers', 0) >= 0.95:
+            return ob.fit
+        return ih.fit if ih is not None and ih.fit is not None else None
+
+    def _pivot_onto(self, track: _RodTrack, line, ee_p, ee_q) -> None:
+        """Put the held rod on the seen axis line, held at the same place along it as when grasped: a
+        rod grasped off centre pivots about the grasp point (and neither camera may see an end),
+        but the part of the rod between the fingers stays the same."""
+        rel_p, rel_q = track.rel
+        along = -float(rel_p @ quat_to_matrix(rel_q)[:, 0])   # the grasp point's offset from the centre, along the rod
+        axis = line.axis if line.axis @ quat_to_matrix(track.quaternion)[:, 0] >= 0 else -line.axis
+        # the fingers let it turn only about the axis they close along (the grasp frame's y): the
+        # seen axis's component along it is fit error
+        r_ee = quat_to_matrix(ee_q)
+        local = r_ee.T @ axis
+        local[1] = 0.0
+        if np.linalg.norm(local) > 0.5:
+            axis = r_ee @ (local / np.linalg.norm(local))
+        at_fingers = line.position + float((np.asarray(ee_p) - line.position) @ axis) * axis
+        track.position = at_fingers - along * axis
         track.quaternion = axis_quaternion(axis)
         track.rel = relative_pose(ee_p, ee_q, track.position, track.quaternion)
 
@@ -320,6 +350,14 @@ class PerceptionPipeline:
                     a.confidence = min(a.confidence, self.config.detector.conf_split)
                     b.confidence = min(b.confidence, self.config.detector.conf_split)
         return out
+
+    def _rod_pixels(self, frame: CheckedFrame) -> np.ndarray:
+        """Pixels of any rod's colour (uint8 0/255)."""
+        hsv = to_hsv(frame.rgb)
+        mask = np.zeros(hsv.shape[:2], np.uint8)
+        for spec in self.task.rods:
+            mask |= color_mask(hsv, spec.color, self.color_ranges)
+        return mask
 
     def _placeholder_state(self) -> WorldState:
         objs = [self._object(t, 0.0, False) for t in self.tracks.values()]
