@@ -95,6 +95,14 @@ class FoxgloveClient:
             else:
                 self._pump(0.2)
 
+    def drain(self, duration: float) -> list[tuple[int, int, bytes]]:
+        """Every Message Data frame that arrives within `duration` s (and any pending), undecoded."""
+        deadline = time.monotonic() + duration
+        while time.monotonic() < deadline:
+            self._pump(max(0.01, min(0.1, deadline - time.monotonic())))
+        out, self.pending = self.pending, []
+        return out
+
     def decode(self, channel_id: int, payload: bytes) -> Any:
         ch = self.channels[channel_id]
         if ch['encoding'] != 'cdr':

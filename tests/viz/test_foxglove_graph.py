@@ -6,6 +6,7 @@ image, projected through the advertised camera frame and intrinsics, shows the r
 from __future__ import annotations
 
 import socket
+import struct
 import threading
 import time
 
@@ -84,16 +85,38 @@ def test_scene_markers_and_the_overhead_image_over_foxglove_match_the_graph(grap
         wait_for(lambda: ros_node.count_subscribers('/mde/scene') == 1, 10.0,
                  'the server did not subscribe to /mde/scene when a client did')
 
-        # a scene whose stamp is one of perception's states: the markers of exactly that state
-        state = rods = None
-        for _, arr in fx.messages(scene_sub, 40.0):
-            rods = [m for m in arr.markers if m.ns == 'perceived/rod']
-            stamp = (arr.markers[0].header.stamp.sec, arr.markers[0].header.stamp.nanosec)
+        _, tf = next(fx.messages(tf_sub, 20.0))
+        cam, = [t for t in tf.transforms if t.child_frame_id == 'overhead_camera_optical_frame']
+        assert cam.header.frame_id == 'world'
+        _, info = next(fx.messages(info_sub, 20.0))
+
+        # a scene and an image of the same instant: perception stamps its state with the frame's stamp,
+        # viz stamps the markers with the state's
+        scenes, images, found = {}, {}, None
+        deadline = time.monotonic() + 40.0
+        while found is None and time.monotonic() < deadline:
+            for sub, _, payload in fx.drain(0.5):
+                # images are big: keyed by the stamp at the start of their CDR (encapsulation header,
+                # then Header.stamp: int32 sec, uint32 nanosec), decoded only when one is used
+                if sub == image_sub:
+                    images[struct.unpack_from('<iI', payload, 4)] = payload
+                elif sub == scene_sub:
+                    msg = fx.decode(scene_ch['id'], payload)
+                    head = msg.markers[0].header
+                    scenes[(head.stamp.sec, head.stamp.nanosec)] = msg
             with lock:
-                state = perceived.get(stamp)
-            if state is not None and rods:
-                break
-        assert state is not None, 'no scene markers of a perceived state came through'
+                common = [k for k in scenes if k in perceived]
+            for k in reversed(common):
+                # perception carries the frame's stamp through a float of seconds: equal to within 1 us
+                frame = min(images, key=lambda i: abs((i[0] - k[0]) + 1e-9 * (i[1] - k[1])), default=None)
+                if frame is not None and abs((frame[0] - k[0]) + 1e-9 * (frame[1] - k[1])) < 1e-6:
+                    found = (k, frame)
+                    break
+        assert found is not None, (f'no scene, image and perceived state of one instant came through '
+                                   f'({len(scenes)} scenes, {len(images)} images, {len(perceived)} states; last stamps: scene '
+                                   f'{sorted(scenes)[-3:]}, image {sorted(images)[-3:]}, state {sorted(perceived)[-3:]})')
+        arr, image, state = scenes[found[0]], fx.decode(image_ch['id'], images[found[1]]), perceived[found[0]]
+        rods = [m for m in arr.markers if m.ns == 'perceived/rod']
         perceived_rods = [o for o in state.objects if o.kind == 'rod']
         assert len(rods) == len(perceived_rods) == 2
         for marker, obj in zip(rods, perceived_rods):
@@ -101,12 +124,6 @@ def test_scene_markers_and_the_overhead_image_over_foxglove_match_the_graph(grap
             assert (marker.pose.position.x, marker.pose.position.y, marker.pose.position.z) == \
                 (obj.pose.position.x, obj.pose.position.y, obj.pose.position.z)
             assert (marker.scale.x, marker.scale.y, marker.scale.z) == (obj.size.x, obj.size.y, obj.size.z)
-
-        _, tf = next(fx.messages(tf_sub, 20.0))
-        cam, = [t for t in tf.transforms if t.child_frame_id == 'overhead_camera_optical_frame']
-        assert cam.header.frame_id == 'world'
-        _, info = next(fx.messages(info_sub, 20.0))
-        _, image = next(fx.messages(image_sub, 20.0))
         assert image.header.frame_id == 'overhead_camera_optical_frame' and image.encoding == 'rgb8'
         assert (image.width, image.height) == (info.width, info.height)
         assert len(image.data) == image.height * image.step == image.height * image.width * 3
@@ -124,7 +141,8 @@ def test_scene_markers_and_the_overhead_image_over_foxglove_match_the_graph(grap
     rgb = np.frombuffer(bytes(image.data), dtype=np.uint8).reshape(image.height, image.width, 3)
     patch = rgb[v - 1:v + 2, u - 1:u + 2].reshape(-1, 3).astype(int)
     red, green, blue = np.median(patch, axis=0)
-    assert red > green + 60 and red > blue + 60, f'pixel ({u}, {v}) under rod_0 is {red, green, blue}, not red'
+    assert red > green + 60 and red > blue + 60, \
+        f'pixel ({u}, {v}) under rod_0 (perceived at {p.round(4)}) is {red, green, blue}, not red'
 
     # the client is gone: so is the server's ROS subscription
     wait_for(lambda: ros_node.count_subscribers('/mde/scene') == 0, 10.0,
