@@ -26,6 +26,20 @@ def _feedback_printer(out: Any) -> Any:
     return on_feedback
 
 
+def _search_picture(record: str, doc: Any) -> str:
+    """The PNG of the search beside its record: the viz node writes it after each goal; drawn here
+    when it is not there (a graph without viz, or not yet)."""
+    from mde_planner.search_png import draw_search, picture_path
+    from mde_planner.viz import RecordError
+    png = picture_path(record)
+    if not png.is_file():
+        try:
+            draw_search(doc, png)
+        except (OSError, RecordError) as exc:
+            return f'none ({exc})'
+    return str(png)
+
+
 def run_plan(args: Any) -> int:
     from mde_planner.client import PlannerClient, PlannerUnavailable
     from mde_planner.record import load, summarize
@@ -67,8 +81,11 @@ def run_plan(args: Any) -> int:
     print(f'[plan] search record: {outcome.search_record}')
     if args.explain and outcome.search_record:
         try:
-            print(summarize(load(outcome.search_record)))
+            doc = load(outcome.search_record)
+            print(summarize(doc))
         except (OSError, ValueError) as exc:
             print(f'[plan] cannot read the search record: {exc}', file=sys.stderr)
+        else:
+            print(f'[plan] search picture: {_search_picture(outcome.search_record, doc)}')
     ok = outcome.plan_found and (outcome.goal_reached or not args.execute)
     return 0 if ok else 1
