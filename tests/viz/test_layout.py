@@ -1,0 +1,34 @@
+"""The committed Foxglove layout is the one foxglove_layout.py builds, and it names the graph's topics."""
+import json
+
+from mdecli.launcher import ROOT
+from mde_planner import foxglove_layout
+
+LAYOUT = ROOT / 'config' / 'foxglove' / 'mde_layout.json'
+
+
+def _strings(node):
+    if isinstance(node, dict):
+        for v in node.values():
+            yield from _strings(v)
+        for k in node:
+            yield k
+    elif isinstance(node, list):
+        for v in node:
+            yield from _strings(v)
+    elif isinstance(node, str):
+        yield node
+
+
+def test_committed_layout_is_the_generated_one():
+    assert json.loads(LAYOUT.read_text()) == json.loads(foxglove_layout.layout_json())
+
+
+def test_layout_shows_scene_search_both_cameras_and_the_planner_feedback():
+    doc = json.loads(LAYOUT.read_text())
+    topics = {s for s in _strings(doc) if s.startswith('/')}
+    assert topics == {'/mde/scene', '/mde_planner/search', '/overhead_camera/image_raw', '/overhead_camera/camera_info',
+                      '/hand_camera/image_raw', '/hand_camera/camera_info', '/perception/world_state',
+                      '/mde_planner/plan_task/_action/feedback'}
+    panels = [s for s in _strings(doc)]
+    assert 'ThreeDee' in panels and panels.count('Image') == 2 and panels.count('RawMessages') == 2
