@@ -29,6 +29,18 @@ services:
   mde_planner:
     <<: *node
     command: [up, --config, docker/stacks/mde_planner.yaml]
+    volumes: [search-records:/mde/runs]
+  viz:
+    <<: *node
+    command: [up, --config, docker/stacks/viz.yaml]
+    volumes: [search-records:/mde/runs]   # reads the planner's records, writes their PNGs beside them
+  foxglove:
+    <<: *node
+    command: [up, --config, docker/stacks/foxglove.yaml]
+    ports: ["127.0.0.1:8765:8765"]
 
 networks:
   mde: {}
+
+volumes:
+  search-records: {}

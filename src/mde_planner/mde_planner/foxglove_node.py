@@ -72,7 +72,7 @@ class FoxgloveNode(Node):
             self.server = foxglove.start_server(name='mde', host=self.host, port=self.port,
                                                 server_listener=_Listener(self))
         except Exception as exc:
-            self.get_logger().error(f'cannot start the Foxglove server on {self.host}:{self.port}: {exc} '
+            self.get_logger().warn(f'cannot start the Foxglove server on {self.host}:{self.port}: {exc} '
                                     '(is the port taken? set the parameter `port`): going on without it')
             return
         self.get_logger().info(f'Foxglove WebSocket server on ws://{self.host}:{self.server.port}')
