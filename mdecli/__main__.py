@@ -28,6 +28,7 @@ def _parser() -> argparse.ArgumentParser:
     d = sub.add_parser('demo', help='the main job on the emulated Panda')
     d.add_argument('--config', default='config/stack/emulated.yaml')
     d.add_argument('--seed', type=int, default=0)
+    d.add_argument('--without', default='', metavar='NODE[,NODE]', help='leave these nodes out, e.g. foxglove,viz')
 
     pl = sub.add_parser('plan', help='send a PlanTask goal to a running graph')
     pl.add_argument('--task', required=True, help='rod_in_box | rod_in_drawer')
@@ -105,7 +106,12 @@ def main(argv: list[str] | None = None) -> int:
         return run_eval(args)
     if args.command == 'demo':
         from .demo import run_demo
-        return run_demo(args.config, seed=args.seed)
+        from .launcher import LaunchError
+        try:
+            return run_demo(args.config, seed=args.seed, without=[n.strip() for n in args.without.split(',') if n.strip()])
+        except LaunchError as exc:
+            print(f'mde demo: {exc}', file=sys.stderr)
+            return 2
     return _not_yet(f'./mde {args.command}')
 
 

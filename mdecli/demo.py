@@ -42,14 +42,14 @@ def demo_method(stack) -> tuple[str, list[str]]:
     return ('multi_queue', []) if serves_mde else ('single_model', ['simulator'])
 
 
-def run_demo(config: str, *, seed: int = 0) -> int:
+def run_demo(config: str, *, seed: int = 0, without: list[str] | tuple[str, ...] = ()) -> int:
     from mde_models.tasks import load_task
     from mde_planner.client import PlannerClient, PlannerUnavailable
     from panda_bridge.client import BridgeClient, BridgeUnavailable
 
     from .plan import _feedback_printer
 
-    stack = load_stack(config)
+    stack = load_stack(config, without=without)
     print(f'[demo] bringing up {len(stack.nodes)} nodes from {config}', flush=True)
     launcher = Launcher(stack, out=ErrorsOnly(print))
     signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))

@@ -25,7 +25,7 @@ def test_demo_puts_the_rod_in_the_box_and_shuts_down():
     # a clean run and a clean stop: no node logged an error or died with a traceback
     assert not [line for line in out.splitlines() if '[ERROR]' in line or 'Traceback' in line], out
     pids = [int(p) for p in re.findall(r'started \S+ \(pid (\d+)\)', out)]
-    assert len(pids) == 6   # bridge, three models, perception, planner
+    assert len(pids) == 8   # bridge, three models, perception, planner, viz, foxglove
     for pid in pids:
         assert not pathlib.Path(f'/proc/{pid}').exists() or \
             pathlib.Path(f'/proc/{pid}/stat').read_text().split()[2] == 'Z'

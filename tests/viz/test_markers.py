@@ -145,3 +145,16 @@ def test_search_png_is_written_beside_the_record(drawer_record, tmp_path):
     assert out == tmp_path / 'goal.png'
     data = out.read_bytes()
     assert data[:8] == b'\x89PNG\r\n\x1a\n' and len(data) > 10_000
+
+
+def test_plan_explain_names_the_picture_and_draws_it_when_missing(drawer_record, tmp_path):
+    import json
+
+    from mdecli.plan import _search_picture
+    doc, _, _ = drawer_record
+    record = tmp_path / 'goal.json'
+    record.write_text(json.dumps(doc))
+    assert _search_picture(str(record), doc) == str(tmp_path / 'goal.png')
+    assert (tmp_path / 'goal.png').read_bytes()[:4] == b'\x89PNG'
+    old = tmp_path / 'old.json'
+    assert _search_picture(str(old), {'goal': {}, 'expansions': []}).startswith('none (the search record has no graph')
