@@ -13,8 +13,9 @@ open_drawer    not modelled: only the end effector and fingers move.
 What it gets wrong by design (the paper's Figure 6a): a rod grasped off centre pivots or slips in
 a real grasp, and a falling rod tips, bounces and slides; here neither happens.
 
-Vectorised: a batch is predicted with array operations (models/vector.py); the scalar
-implementation it replaced is kept as the test's reference (tests/mde_models/reference_analytical.py).
+Vectorised: a batch is predicted with array operations (models/vector.py). The scalar
+implementation it replaced (analytical_scalar.py) predicts batches below `scalar_below` and is the
+reference the tests compare with.
 """
 from __future__ import annotations
 
@@ -26,6 +27,7 @@ from ..tasks import Task
 from ..world import DRAWER, ROD
 from . import vector as V
 from .base import TransitionModel
+from .analytical_scalar import ScalarPickPlace
 from .batch import CallBatch, StateBatch
 
 
@@ -35,6 +37,10 @@ class AnalyticalPickPlace(TransitionModel):
     def __init__(self, **options) -> None:
         super().__init__(**options)
         self._surfaces: OrderedDict = OrderedDict()   # (task, drawer opening) -> surface arrays
+        self._scalar = ScalarPickPlace(self.options)
+
+    def _predict_valid(self, state, call, task: Task):
+        return self._scalar._predict_valid(state, call, task)
 
     def _predict_rows(self, states: StateBatch, calls: CallBatch, task: Task) -> np.ndarray:
         out = states.rows.copy()
@@ -117,11 +123,12 @@ class AnalyticalPickPlace(TransitionModel):
         for value in np.unique(opening):
             rows = opening == value
             x0, x1, y0, y1, tops = self._surface_arrays(task, float(value))
-            for s in range(len(tops)):
-                # the scalar loop: a later surface wins ties (>=), the table's plane (top 0) to start
-                inside = (x0[s] <= x) & (x <= x1[s]) & (y0[s] <= y) & (y <= y1[s])
-                hit = rows & inside & (tops[s] <= z + tol) & (tops[s] >= top)
-                top = np.where(hit, tops[s], top)
+            # the scalar loop keeps the highest surface reached (a later one wins a tie, which
+            # changes its name, not its top): the table's plane (0) or the highest hit
+            hit = ((x0[:, None] <= x) & (x <= x1[:, None]) & (y0[:, None] <= y) & (y <= y1[:, None])
+                   & (tops[:, None] <= z + tol))
+            best = np.max(np.where(hit, tops[:, None], 0.0), axis=0)
+            top = np.where(rows, np.maximum(best, 0.0), top)
         return top
 
     def _surface_arrays(self, task: Task, opening: float):
