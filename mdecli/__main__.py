@@ -24,10 +24,13 @@ def _parser() -> argparse.ArgumentParser:
 
     u = sub.add_parser('up', help='bring the node graph up in the foreground')
     u.add_argument('--config', default='config/stack/emulated.yaml', help='stack file (YAML)')
+    u.add_argument('--without', default='', metavar='NODE[,NODE]',
+                   help='leave these nodes of the stack out, e.g. --without foxglove,viz')
 
     d = sub.add_parser('demo', help='the main job on the emulated Panda')
     d.add_argument('--config', default='config/stack/emulated.yaml')
     d.add_argument('--seed', type=int, default=0)
+    d.add_argument('--without', default='', metavar='NODE[,NODE]', help='leave these nodes out, e.g. foxglove,viz')
     d.add_argument('--domain', type=int, default=None,
                    help='ROS domain id (default: a free one of its own, so it never drives another graph)')
 
@@ -118,7 +121,7 @@ def _main(argv: list[str]) -> int:
     if args.command == 'up':
         from .launcher import LaunchError, run_stack
         try:
-            return run_stack(args.config)
+            return run_stack(args.config, without=[n.strip() for n in args.without.split(',') if n.strip()])
         except LaunchError as exc:
             print(f'mde up: {exc}', file=sys.stderr)
             return 2
@@ -131,8 +134,13 @@ def _main(argv: list[str]) -> int:
     if args.command == 'demo':
         from .demo import run_demo
         from .domains import use_demo_domain
+        from .launcher import LaunchError
         use_demo_domain(args.domain)
-        return run_demo(args.config, seed=args.seed)
+        try:
+            return run_demo(args.config, seed=args.seed, without=[n.strip() for n in args.without.split(',') if n.strip()])
+        except LaunchError as exc:
+            print(f'mde demo: {exc}', file=sys.stderr)
+            return 2
     return _not_yet(f'./mde {args.command}')
 
 
