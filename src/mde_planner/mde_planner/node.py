@@ -25,6 +25,8 @@ import numpy as np
 from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile
+from std_msgs.msg import String
 
 from mde_interfaces.action import ExecuteSkill, PlanTask
 from mde_interfaces.msg import Transition as TransitionMsg
@@ -38,6 +40,7 @@ from mde_models.world import BOX, DRAWER, SkillCall, WorldState, held_object
 from .problem import RodTaskProblem, RuleOracle, outcome_of, plan_request
 from .record import SearchLog
 from .search import ModelFailure, MultiModelSearch, Outcome, PlannerError, SearchResult
+from .viz import search_graph
 
 
 class GoalAborted(Exception):
@@ -92,21 +95,12 @@ def _wait_all(futures: dict[str, Any], timeout: float) -> dict[str, Any]:
 
 
 class ServiceEvaluator:
-    """The search's Evaluator over the model services and the MDE service."""
+    """The search's Evaluator over the model services and the MDE service, in the packed wire
+    format (ros_convert.fill_predict_request and friends)."""
 
     def __init__(self, node: 'PlannerNode', task: str) -> None:
         self.node = node
         self.task = task
-
-    def _states(self, states: list[WorldState]) -> list[WorldStateMsg]:
-        # a batch holds one expansion's state many times: convert it once
-        cache: dict[int, WorldStateMsg] = {}
-        out = []
-        for s in states:
-            if id(s) not in cache:
-                cache[id(s)] = ros_convert.state_to_msg(s)
-            out.append(cache[id(s)])
-        return out
 
     def predict(self, batches: dict[str, tuple[list[WorldState], list[SkillCall]]]) -> dict[str, list[Outcome]]:
         futures = {}
@@ -114,11 +108,7 @@ class ServiceEvaluator:
             client = self.node.model_clients[model]
             if not client.service_is_ready():
                 raise ModelFailure(model, f'the model service {client.srv_name} is not available')
-            req = PredictTransitions.Request()
-            req.states = self._states(states)
-            req.skills = [ros_convert.skill_to_msg(c) for c in calls]
-            if hasattr(req, 'task'):
-                req.task = self.task
+            req = ros_convert.fill_predict_request(PredictTransitions.Request(), states, calls, self.task)
             futures[model] = client.call_async(req)
         answers = _wait_all(futures, self.node.model_timeout)
         out = {}
@@ -126,16 +116,11 @@ class ServiceEvaluator:
             name = self.node.model_clients[model].srv_name
             if res is None:
                 raise ModelFailure(model, f'{name} did not answer within {self.node.model_timeout:g} s')
-            if not res.success:
-                raise ModelFailure(model, f'{name} refused the request: {res.message}')
-            failed = list(getattr(res, 'model_failed', []) or [])
-            outcomes = []
-            for i, m in enumerate(res.next_states):
-                reason = res.reasons[i] if i < len(res.reasons) else ''
-                bad = bool(failed[i]) if i < len(failed) else False
-                outcomes.append(Outcome(ros_convert.state_from_msg(m), float(res.costs[i]),
-                                        bool(res.applicable[i]) and not bad, reason, failed=bad))
-            out[model] = outcomes
+            try:
+                predictions = ros_convert.read_predict_response(res)
+            except ros_convert.ServiceError as exc:
+                raise ModelFailure(model, f'{name} refused the request: {exc}') from None
+            out[model] = [outcome_of(p) for p in predictions]
         return out
 
     def deviations(self, batches: dict[str, tuple[list[WorldState], list[SkillCall]]]) -> dict[str, np.ndarray]:
@@ -145,22 +130,17 @@ class ServiceEvaluator:
         client = self.node.mde_client
         if not client.service_is_ready():
             raise ModelFailure('mde', f'the deviation estimator {client.srv_name} is not available')
-        futures = {}
-        for model, (states, calls) in batches.items():
-            req = EstimateDeviation.Request(model=model)
-            req.states = self._states(states)
-            req.skills = [ros_convert.skill_to_msg(c) for c in calls]
-            if hasattr(req, 'task'):
-                req.task = self.task
-            futures[model] = client.call_async(req)
+        futures = {model: client.call_async(ros_convert.fill_deviation_request(
+            EstimateDeviation.Request(), model, states, calls, self.task)) for model, (states, calls) in batches.items()}
         answers = _wait_all(futures, self.node.model_timeout)
         out = {}
         for model, res in answers.items():
             if res is None:
                 raise ModelFailure('mde', f'{client.srv_name} did not answer within {self.node.model_timeout:g} s')
-            if not res.success:
-                raise ModelFailure('mde', f'{client.srv_name} refused the request for {model}: {res.message}')
-            out[model] = np.asarray(res.deviations, dtype=float)
+            try:
+                out[model] = ros_convert.read_deviation_response(res)
+            except ros_convert.ServiceError as exc:
+                raise ModelFailure('mde', f'{client.srv_name} refused the request for {model}: {exc}') from None
         return out
 
 
@@ -172,6 +152,9 @@ class PlannerNode(Node):
         self.state_timeout = float(p('state_timeout_s', 3.0).value)
         self.skill_timeout = float(p('skill_timeout_s', 120.0).value)
         self.service_wait = float(p('service_wait_s', 2.0).value)
+        # a bridge that dies mid-skill never sends the skill's result, and DDS keeps listing its action
+        # for about 20 s: the planner notices the silence of the arm's state topic instead
+        self.arm_silence = float(p('arm_silence_s', 3.0).value)
         mode = str(p('preconditions', 'service').value)
         if mode not in ('service', 'rule_oracle'):
             raise SystemExit(f"mde_planner: preconditions must be 'service' or 'rule_oracle', got {mode!r}")
@@ -189,7 +172,14 @@ class PlannerNode(Node):
         self.create_subscription(WorldStateMsg, str(p('state_topic', '/perception/world_state').value),
                                  self.perceived.put, 10, callback_group=cb)
         self.create_subscription(WorldStateMsg, f'{bridge}/true_state', self.true_state.put, 10, callback_group=cb)
+        self.robot_state_topic = f'{bridge}/robot_state'   # published at the bridge's state rate, real arm too
+        self.arm_heard = time.monotonic()
+        self.create_subscription(WorldStateMsg, self.robot_state_topic,
+                                 lambda _m: setattr(self, 'arm_heard', time.monotonic()), 10, callback_group=cb)
         self.transitions = self.create_publisher(TransitionMsg, '/mde/transitions', 50)
+        # each goal's search record path, latched: viz_node draws it (markers, PNG)
+        self.record_pub = self.create_publisher(
+            String, '~/search_record', QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
         self._busy = threading.Lock()
         self.goals = 0
         self.server = ActionServer(self, PlanTask, '~/plan_task', execute_callback=self.execute,
@@ -273,7 +263,9 @@ class PlannerNode(Node):
         search = MultiModelSearch(problem, ServiceEvaluator(self, g.task), req.config, record=log,
                                   should_stop=lambda: goal_handle.is_cancel_requested, on_progress=progress)
         found = search.run()
-        path = log.write(self.record_dir, goal_id, found, models=models)
+        # the graph (every node's state and edge) lets viz_node and `./mde plan --explain` draw the search
+        path = log.write(self.record_dir, goal_id, found, models=models, extra={'graph': search_graph(search)})
+        self.record_pub.publish(String(data=str(path.resolve())))
         self._fill(result, found, models, path)
         self.get_logger().info(f'{g.task} {req.config.method}: {found.message} ({found.plan_time_s:.2f} s); record {path}')
         if found.status == 'canceled':
@@ -376,6 +368,10 @@ class PlannerNode(Node):
             if time.monotonic() > deadline:
                 handle.cancel_goal_async()
                 raise GoalAborted(f'the arm did not finish {call} within {self.skill_timeout:g} s', 'no_arm')
+            silent = time.monotonic() - self.arm_heard
+            if silent > self.arm_silence:
+                raise GoalAborted(f'the arm went silent during {call}: nothing on {self.robot_state_topic} for '
+                                  f'{silent:.1f} s (the bridge died or hangs); the skill\'s outcome is unknown', 'no_arm')
             time.sleep(0.01)
         res = res_future.result().result
         return bool(res.success), str(res.message)
