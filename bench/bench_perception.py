@@ -155,8 +155,18 @@ def episode_calls(task, seed: int):
     if task.drawer is not None:
         calls.append(('drawer_pull', lambda s: skills.drawer_calls(s, task)[seed % 3]))
     calls.append((f'pick_{label}', lambda s: skills.pick_calls(s, rod)[grasp]))
-    calls.append((f'drop_{task.container}', lambda s: skills.drop_calls(s, task)[seed % 5]))
+    calls.append((f'drop_{task.container}', lambda s: _drop(s, task, seed)))
     return calls
+
+
+def _drop(state, task, seed: int):
+    """One of the drops that place the held rod; None where there is none (nothing in the hand,
+    or the drawer not open far enough for the rod)."""
+    try:
+        drops = skills.drop_calls(state, task)
+    except skills.SkillError:
+        return None
+    return drops[seed % len(drops)] if drops else None
 
 
 def post_skill_runs(task_name: str, seeds: range, methods: dict[str, PerceptionConfig]) -> list[dict]:
@@ -179,6 +189,8 @@ def post_skill_runs(task_name: str, seeds: range, methods: dict[str, PerceptionC
         look()
         for step, (label, make) in enumerate(episode_calls(task, seed)):
             call = make(world.true_state())
+            if call is None:
+                break
             last = [None]
 
             def feedback(phase, progress):
