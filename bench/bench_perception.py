@@ -13,7 +13,8 @@ after each skill; the state after each skill is scored against the emulator's tr
 case (held, flat on the table / box floor / drawer floor, tilted: leaning on a wall or across a
 rim), position and tilt error, the held flag, every rod reported, the drawer opening, and the error
 per confidence band. The same frames also go through an overhead-only pipeline
-(`fuse_hand_view=False`), side by side. Part 3: a few pick-and-drop episodes sampled at every phase.
+(`fuse_hand_view=False`), side by side. Part 3: a few pick-and-drop episodes sampled at every phase. Part 4: task switches on a
+running graph (the bridge and perception nodes in their own processes).
 Writes bench/results/perception.md, perception.json, perception_errors.png and
 perception_confidence.png.
 """
@@ -254,6 +255,46 @@ def post_skill_summary(rows: list[dict], method: str) -> dict:
     )
 
 
+def task_switches(n: int) -> list[dict]:
+    """The bridge and perception as real nodes (own processes, a ROS domain of their own): reset
+    to alternating tasks and seeds; per switch, the wall time from the reset's answer to the first
+    perceived state from a frame taken after it, whether that state names the new scene's objects,
+    and its rod and drawer errors. The first switch into each scene is a warm-up (the bridge builds
+    that scene's model and renderers once) and is not counted."""
+    sys.path.insert(0, str(ROOT))
+    from mdecli.domains import own_domain
+    os.environ['ROS_DOMAIN_ID'] = str(own_domain())
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    from mdecli.launcher import Launcher, NodeSpec, StackSpec
+    from panda_bridge.client import BridgeClient
+    nodes = [NodeSpec(name='panda_bridge', package='panda_bridge', executable='bridge',
+                      params_file='config/params/panda_bridge.yaml', services=['/panda_bridge/reset_scene']),
+             NodeSpec(name='perception', package='mde_perception', executable='perception',
+                      params_file='config/params/perception.yaml', topics=['/perception/world_state'])]
+    rows = []
+    with Launcher(StackSpec('bench_perception', nodes, 120.0), out=lambda line: None):
+        with BridgeClient(node_name='bench_perception_client') as arm:
+            plan = [('rod_in_drawer', 100), ('rod_in_box', 100)] + [
+                (('rod_in_drawer', 'rod_in_box')[k % 2], k) for k in range(n)]
+            for k, (task, seed) in enumerate(plan):
+                truth = arm.reset(task, seed)
+                t0 = time.monotonic()
+                seen = arm.latest_state('/perception/world_state', timeout=10.0, newer_than=truth.stamp)
+                waited = time.monotonic() - t0
+                if k < 2:
+                    continue
+                row = dict(task=task, seed=seed, waited_s=waited, fresh=seen is not None)
+                if seen is not None:
+                    row['names_ok'] = set(seen.names()) == set(truth.names())
+                    row['rod_mm'] = max(float(np.linalg.norm(seen.object(r.name).position - r.position)) * 1e3
+                                        for r in truth.rods() if seen.get(r.name) is not None) if row['names_ok'] else None
+                    if task == 'rod_in_drawer' and seen.get('drawer') is not None:
+                        row['drawer_mm'] = abs(seen.object('drawer').joint_position
+                                               - truth.object('drawer').joint_position) * 1e3
+                rows.append(row)
+    return rows
+
+
 def stats(values) -> dict:
     v = np.asarray(values, float)
     return dict(n=int(v.size), mean=float(v.mean()), median=float(np.median(v)), p95=float(np.percentile(v, 95)),
@@ -273,6 +314,7 @@ def main() -> None:
     ap.add_argument('--picks', type=int, default=5, help='pick-and-drop episodes for the held-rod part')
     ap.add_argument('--box-episodes', type=int, default=30, help='rod_in_box post-skill episodes (2 skills each)')
     ap.add_argument('--drawer-episodes', type=int, default=22, help='rod_in_drawer post-skill episodes (up to 3 skills)')
+    ap.add_argument('--switches', type=int, default=12, help='task switches across the bridge and perception nodes')
     args = ap.parse_args()
     RESULTS.mkdir(parents=True, exist_ok=True)
 
@@ -289,6 +331,7 @@ def main() -> None:
     if args.drawer_episodes:
         post += post_skill_runs('rod_in_drawer', range(args.drawer_episodes), methods)
     post_summary = {m: post_skill_summary(post, m) for m in methods} if post else {}
+    switches = task_switches(args.switches) if args.switches else []
 
     rod_rows = [r for r in rows if r['rod'] != 'drawer']
     drawer_rows = [r for r in rows if r['rod'] == 'drawer']
@@ -310,8 +353,15 @@ def main() -> None:
     )
     summary['post_skill'] = post_summary
     summary['post_skill_episodes'] = dict(rod_in_box=args.box_episodes, rod_in_drawer=args.drawer_episodes)
+    if switches:
+        summary['task_switches'] = dict(
+            n=len(switches), fresh=sum(r['fresh'] for r in switches), names_ok=sum(bool(r.get('names_ok')) for r in switches),
+            waited_s=stats([r['waited_s'] for r in switches]),
+            rod_mm=stats([r['rod_mm'] for r in switches if r.get('rod_mm') is not None]),
+            drawer_mm=stats([r['drawer_mm'] for r in switches if 'drawer_mm' in r]) if any('drawer_mm' in r for r in switches) else None)
     summary['wall_s'] = time.time() - t_start
-    (RESULTS / 'perception.json').write_text(json.dumps(dict(summary=summary, rows=rows, held=held, post_skill=post), indent=1))
+    (RESULTS / 'perception.json').write_text(json.dumps(dict(summary=summary, rows=rows, held=held, post_skill=post,
+                                                             task_switches=switches), indent=1))
     plot(pos, yaw, RESULTS / 'perception_errors.png')
     if post:
         plot_confidence(post, RESULTS / 'perception_confidence.png')
@@ -444,6 +494,17 @@ def report(s: dict, held: list[dict]) -> str:
     lines += [f'| {r["task"]} | {r["seed"]} | {r["rod"]} | {r["pos_mm"]:.3f} | {r["yaw_deg"]:.3f} | '
               f'{r["confidence"]:.2f} | {r["source"]} |' for r in s['worst']]
     lines += post_skill_report(s)
+    ts = s.get('task_switches')
+    if ts:
+        w = ts['waited_s']
+        lines += ['', '## Task switches (bridge and perception nodes)', '',
+                  f'{ts["n"]} resets alternating between `rod_in_drawer` and `rod_in_box` on a running graph (the bridge '
+                  'and perception in their own processes, camera rate 2 Hz; the first switch into each scene, where the '
+                  'bridge builds its model and renderers, not counted): a fresh state (from a frame taken after the '
+                  f'reset) came after {ts["fresh"]} of them, naming the new scene\'s objects in {ts["names_ok"]}; '
+                  f'wait from the reset\'s answer to it: median {w["median"]:.2f} s, max {w["max"]:.2f} s; '
+                  f'rods in it off by at most {ts["rod_mm"]["max"]:.2f} mm'
+                  + (f', the drawer opening by at most {ts["drawer_mm"]["max"]:.2f} mm.' if ts['drawer_mm'] else '.')]
     lines += ['', '## Worst 5 rods by yaw error (start layouts)', '',
               '| task | seed | rod | position (mm) | yaw (deg) |', '|---|---|---|---|---|']
     lines += [f'| {r["task"]} | {r["seed"]} | {r["rod"]} | {r["pos_mm"]:.3f} | {r["yaw_deg"]:.3f} |' for r in s['worst_yaw']]

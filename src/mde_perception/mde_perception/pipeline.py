@@ -1,12 +1,13 @@
 """The perception pipeline: camera frames plus the robot's own state in, a WorldState out.
 
 Per rod, in order of trust:
-  1. the overhead camera saw the whole rod (both ends measured): its pose;
+  1. the cameras saw the whole rod (both ends measured; the overhead view alone where it suffices,
+     joined by the in-hand view where it does not): its pose;
   2. the rod is between the closed fingers (in-hand camera, or the gripper geometry when there is
-     no usable hand image) and the overhead view is incomplete: the rod keeps the pose relative to
-     the gripper that it had when last seen (refined across the fingers by the hand camera), and
-     is marked held;
-  3. the overhead camera saw part of it: the partial estimate (placed from its visible end);
+     no usable hand image) and is marked held: placed from the cameras where they see one real end
+     of it, else on the axis line they see at the place along it where the fingers hold it, else
+     with the pose relative to the gripper it had when last seen;
+  3. the cameras saw part of it: the partial estimate (placed from its visible end);
   4. not seen: its last pose, at low confidence.
 Everything that makes an estimate doubtful is reported in `problems` and lowers that object's
 confidence; nothing raises.
