@@ -107,24 +107,112 @@ def precondition(call: SkillCall, state: WorldState, task: Task) -> tuple[bool, 
     return False, f'unknown skill {call.skill!r}'
 
 
+# --- the skills' phases, defined once ------------------------------------------------------------
+# Every executor of a skill (the emulated arm's controllers, the franka-interface backend, the
+# simulator model) and its cost (the nominal path) read these phases; none writes its own.
+# A move's target names, per axis, a parameter of the call (or 'ee.x' / 'ee.y' / 'ee.z': where the
+# grasp frame was when the skill began); `lifted` raises it to at least the task's transit height.
+# A move's speed names the executor's speed setting (transit, approach, lift, pull); a grip's
+# width names a width (open: GRIPPER_OPEN, pregrasp: the executor's drawer pre-grasp width,
+# release: DROP_RELEASE_WIDTH, closed: squeeze). `rise` moves only when the hand starts more than
+# RISE_SLACK below the transit height (the path's corner is there either way).
+
+RISE_SLACK = 0.005
+
+
+@dataclass(frozen=True)
+class Phase:
+    name: str                      # the phase as feedback names it
+    action: str                    # 'move' | 'grip'
+    to: tuple[str, str, str] = ()  # move: the target's x, y, z sources
+    lifted: bool = False           # move: z at least the transit height
+    speed: str = ''                # move: which speed setting
+    yaw: str = 'yaw'               # move: 'yaw' (the call's) or 'current' (keep the hand's heading)
+    rise: bool = False             # move: only when starting below the transit height
+    width: str = ''                # grip: which width
+    grasp: bool = False            # grip: squeeze (the target must be held from here on)
+    release: bool = False          # grip: the hand lets go of what it holds or pulls
+
+
+_RISE = ('ee.x', 'ee.y', 'ee.z')
+PHASES: dict[str, tuple[Phase, ...]] = {
+    'pick': (
+        Phase('open', 'grip', width='open'),
+        Phase('transit', 'move', _RISE, lifted=True, speed='lift', yaw='current', rise=True),
+        Phase('transit', 'move', ('x', 'y', 'z'), lifted=True, speed='transit'),
+        Phase('descend', 'move', ('x', 'y', 'z'), speed='approach'),
+        Phase('grasp', 'grip', width='closed', grasp=True),
+        Phase('lift', 'move', ('x', 'y', 'z'), lifted=True, speed='lift'),
+    ),
+    # starts holding a rod; no half turn of the yaw: the held rod turns with the hand
+    'lift_and_drop': (
+        Phase('lift', 'move', _RISE, lifted=True, speed='lift', yaw='current', rise=True),
+        Phase('transit', 'move', ('x', 'y', 'z'), lifted=True, speed='transit'),
+        Phase('descend', 'move', ('x', 'y', 'z'), speed='approach'),
+        Phase('release', 'grip', width='release', release=True),
+        Phase('rise', 'move', ('x', 'y', 'z'), lifted=True, speed='lift'),
+    ),
+    'open_drawer': (
+        Phase('open', 'grip', width='pregrasp'),
+        Phase('transit', 'move', _RISE, lifted=True, speed='lift', yaw='current', rise=True),
+        Phase('transit', 'move', ('x', 'start_y', 'z'), lifted=True, speed='transit'),
+        Phase('descend', 'move', ('x', 'start_y', 'z'), speed='approach'),
+        Phase('grasp', 'grip', width='closed', grasp=True),
+        Phase('pull', 'move', ('x', 'end_y', 'z'), speed='pull'),
+        Phase('release', 'grip', width='pregrasp', release=True),
+        Phase('rise', 'move', ('x', 'end_y', 'z'), lifted=True, speed='lift'),
+        Phase('open', 'grip', width='open'),
+    ),
+}
+STARTS_HOLDING = frozenset({'lift_and_drop'})   # skills that begin with a rod between the fingers
+HALF_TURN_GRASP = frozenset({'pick', 'open_drawer'})  # yaw and yaw + pi grasp alike
+WIDTHS = {'open': GRIPPER_OPEN, 'release': DROP_RELEASE_WIDTH, 'closed': 0.0}
+
+
+@dataclass(frozen=True)
+class Step:
+    """One phase of one call, resolved: a move's target point (world, grasp frame) or a grip."""
+    phase: Phase
+    point: np.ndarray | None = None
+    yaw: float | None = None          # None: keep the hand's current heading
+
+    @property
+    def name(self) -> str:
+        return self.phase.name
+
+
+def steps(call: SkillCall, start: np.ndarray, task: Task) -> list[Step]:
+    """The call's phases with their targets resolved, from the grasp frame's start position."""
+    spec = SKILLS[call.skill]
+    values = dict(zip(spec.params, (float(v) for v in call.params)))
+    values.update({'ee.x': float(start[0]), 'ee.y': float(start[1]), 'ee.z': float(start[2])})
+    h = task.transit_height
+    out = []
+    for ph in PHASES[call.skill]:
+        if ph.action != 'move':
+            out.append(Step(ph))
+            continue
+        x, y, z = (values[k] for k in ph.to)
+        out.append(Step(ph, np.array([x, y, max(h, z) if ph.lifted else z]),
+                        None if ph.yaw == 'current' else values['yaw']))
+    return out
+
+
+def executed(call: SkillCall, start: np.ndarray, task: Task) -> list[Step]:
+    """The steps an executor runs: all of them but a rise that is not needed."""
+    h = task.transit_height
+    return [s for s in steps(call, start, task) if not (s.phase.rise and start[2] >= h - RISE_SLACK)]
+
+
+def width_of(phase: Phase, pregrasp: float) -> float:
+    return pregrasp if phase.width == 'pregrasp' else WIDTHS[phase.width]
+
+
 def nominal_ee_path(state: WorldState, call: SkillCall, task: Task) -> list[np.ndarray]:
     """Way-points of the grasp frame as the skill's controller drives it (the paper's structure:
-    rise to the transit height, move over, descend, act)."""
-    h = task.transit_height
+    rise to the transit height, move over, descend, act): the start and every move's target."""
     start = state.ee_position.copy()
-    p = call.params
-    if call.skill == 'open_drawer':
-        above = np.array([p[0], p[1], max(h, p[2])])
-        grasp = np.array([p[0], p[1], p[2]])
-        pulled = np.array([p[0], p[4], p[2]])
-        return [start, np.array([start[0], start[1], max(h, start[2])]), above, grasp, pulled,
-                np.array([p[0], p[4], max(h, p[2])])]
-    target = np.array([p[0], p[1], p[2]])
-    up = np.array([start[0], start[1], max(h, start[2])])
-    above = np.array([p[0], p[1], max(h, p[2])])
-    # pick lifts the rod back to the transit height; lift_and_drop releases at its target pose
-    # and rises clear of the container
-    return [start, up, above, target, above]
+    return [start] + [s.point for s in steps(call, start, task) if s.phase.action == 'move']
 
 
 def path_length(points: list[np.ndarray]) -> float:
@@ -136,22 +224,47 @@ def skill_cost(state: WorldState, call: SkillCall, task: Task) -> float:
     return path_length(nominal_ee_path(state, call, task))
 
 
+def _path_table(skill: str) -> tuple[np.ndarray, np.ndarray]:
+    """A skill's move targets as gather indices for the batch form: (moves, 3) column indices into
+    [params (5 columns), start (3 columns)] and (moves,) lifted flags."""
+    cols = {name: i for i, name in enumerate(SKILLS[skill].params)}
+    cols.update({'ee.x': 5, 'ee.y': 6, 'ee.z': 7})
+    ms = [ph for ph in PHASES[skill] if ph.action == 'move']
+    idx = np.array([[cols[k] for k in ph.to] for ph in ms])
+    return idx, np.array([ph.lifted for ph in ms])
+
+
+_BATCH_POINTS = 6   # the most way-points of any skill (open_drawer: start + 5 moves)
+# pick and lift_and_drop share their path (one batch table serves both); open_drawer has its own
+assert all((a == b).all() for a, b in zip(_path_table('pick'), _path_table('lift_and_drop')))
+
+
+def _padded(skill: str) -> tuple[np.ndarray, np.ndarray]:
+    idx, lifted = _path_table(skill)
+    pad = _BATCH_POINTS - 1 - len(idx)   # a shorter path repeats its last way-point
+    return np.vstack([idx, np.repeat(idx[-1:], pad, 0)]), np.concatenate([lifted, np.repeat(lifted[-1:], pad)])
+
+
+_TABLE = {False: _padded('pick'), True: _padded('open_drawer')}
+
+
 def nominal_ee_paths(start: np.ndarray, skills: np.ndarray, params: np.ndarray, task: Task) -> np.ndarray:
     """nominal_ee_path over a batch: start (N, 3) ee positions, skills (N,) True where the call is
     an open_drawer, params (N, 5) (NaN-padded). (N, 6, 3) way-points; a pick or lift_and_drop
     repeats its last one (a segment of length 0)."""
     h = task.transit_height
     n = start.shape[0]
-    pts = np.empty((n, 6, 3))
-    pts[:, 0] = start
-    pts[:, 1, :2], pts[:, 1, 2] = start[:, :2], np.maximum(h, start[:, 2])
-    lifted = np.maximum(h, params[:, 2])
-    pts[:, 2, 0], pts[:, 2, 1], pts[:, 2, 2] = params[:, 0], params[:, 1], lifted
-    pts[:, 3] = params[:, :3]
+    src = np.empty((n, 8))
+    src[:, :5], src[:, 5:] = params[:, :5], start
     drawer = np.asarray(skills, dtype=bool)
-    end_y = np.where(drawer, params[:, 4], params[:, 1])
-    pts[:, 4, 0], pts[:, 4, 1], pts[:, 4, 2] = params[:, 0], end_y, np.where(drawer, params[:, 2], lifted)
-    pts[:, 5, 0], pts[:, 5, 1], pts[:, 5, 2] = params[:, 0], end_y, lifted
+    (pi, pl), (di, dl) = _TABLE[False], _TABLE[True]
+    idx = np.where(drawer[:, None, None], di, pi)            # (N, 5, 3)
+    lifted = np.where(drawer[:, None], dl, pl)               # (N, 5)
+    pts = np.empty((n, _BATCH_POINTS, 3))
+    pts[:, 0] = start
+    pts[:, 1:] = src[np.arange(n)[:, None, None], idx]
+    z = pts[:, 1:, 2]
+    pts[:, 1:, 2] = np.where(lifted, np.maximum(h, z), z)
     return pts
 
 

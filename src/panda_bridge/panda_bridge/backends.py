@@ -16,7 +16,7 @@ import numpy as np
 
 from mde_models import skills as skill_defs
 from mde_models.tasks import Task, load_task
-from mde_models.world import SkillCall, WorldState, gripper_down_quat, held_object, quat_from_matrix, quat_to_matrix
+from mde_models.world import ROD, SkillCall, WorldState, gripper_down_quat, held_object, quat_from_matrix, quat_to_matrix
 
 from .results import CameraModel, SkillResult
 
@@ -134,6 +134,7 @@ class FrankaSkillConfig:
     transit_speed: float = 0.15      # m/s average for goto_pose durations (hardware: slower than emulation)
     approach_speed: float = 0.08
     pull_speed: float = 0.05
+    lift_speed: float = 0.08
     min_duration: float = 1.0        # s, the shortest goto_pose
     grip_force: float = 20.0         # N, the task's physics set
     gripper_speed: float = 0.04      # m/s, frankapy's default
@@ -211,11 +212,12 @@ class FrankaInterfaceBackend(ArmBackend):
         return SkillResult(True, f'{call.skill} completed', self.state(), time.time() - t0)
 
     def _plan(self, call: SkillCall, state: WorldState | None, own: WorldState) -> list[tuple[str, Callable]]:
-        """The skill as a list of (phase, action): the same structure as the emulated controllers."""
-        h, c = self.task.transit_height, self.cfg
-        p = [float(v) for v in call.params]
+        """The skill as a list of (phase, action), read from the skill's phases (skills.PHASES),
+        as the emulated controllers read them."""
+        c = self.cfg
         here = own.ee_position.copy()
         yaw_now = own.ee_yaw
+        speeds = {'transit': c.transit_speed, 'approach': c.approach_speed, 'lift': c.lift_speed, 'pull': c.pull_speed}
         steps: list[tuple[str, Callable]] = []
         cursor = {'pos': here}
 
@@ -226,12 +228,11 @@ class FrankaInterfaceBackend(ArmBackend):
             steps.append((phase, lambda cancel, g=goal, d=duration: self._goto(tool_pose(g, yaw), d, cancel)))
 
         def gripper(phase: str, width: float, grasp: bool = False) -> None:
+            if width == skill_defs.GRIPPER_OPEN and not grasp:
+                steps.append((phase, lambda cancel: self.arm.open_gripper()))
+                return
             steps.append((phase, lambda cancel: self.arm.goto_gripper(
                 width, grasp=grasp, speed=c.gripper_speed, force=c.grip_force if grasp else 0.0)))
-
-        def rise(phase: str) -> None:
-            if here[2] < h - 0.005:
-                goto(phase, [here[0], here[1], h], yaw_now, c.approach_speed)
 
         def still_held(rod: str, width: float, after: str, outcome: str) -> None:
             """The fingers stopped well short of the rod's width: nothing is between them."""
@@ -244,40 +245,36 @@ class FrankaInterfaceBackend(ArmBackend):
             if width > 0.0:
                 steps.append((after, check))
 
-        if call.skill == 'pick':
-            x, y, z, yaw = p
-            rod_width = 0.0
-            if state is not None and state.get(call.target) is not None:
-                rod_width = float(min(state.object(call.target).size[1:]))
-            steps.append(('open', lambda cancel: self.arm.open_gripper()))
-            rise('transit')
-            goto('transit', [x, y, max(h, z)], yaw, c.transit_speed)
-            goto('descend', [x, y, z], yaw, c.approach_speed)
-            gripper('grasp', rod_width, grasp=True)
-            still_held(call.target, rod_width, 'grasp', 'missed')
-            goto('lift', [x, y, max(h, z)], yaw, c.approach_speed)
-            still_held(call.target, rod_width, 'lift', 'lost')
-        elif call.skill == 'lift_and_drop':
-            x, y, z, yaw = p
+        # the rod between the fingers (if any), and its width: the grasp squeezes to it and the
+        # width reading tells whether it is still there
+        rod, rod_width = '', 0.0
+        if call.skill in skill_defs.STARTS_HOLDING:
             held = held_object(state) if state is not None else None
-            rise('lift')
-            goto('transit', [x, y, max(h, z)], yaw, c.transit_speed)
-            goto('descend', [x, y, z], yaw, c.approach_speed)
             if held is not None:
-                still_held(held.name, float(min(held.size[1:])), 'descend', 'lost')
-            gripper('release', skill_defs.DROP_RELEASE_WIDTH)
-            goto('rise', [x, y, max(h, z)], yaw, c.approach_speed)
-        elif call.skill == 'open_drawer':
-            x, y0, z, yaw, y1 = p
-            gripper('open', c.drawer_pregrasp_width)
-            rise('transit')
-            goto('transit', [x, y0, max(h, z)], yaw, c.transit_speed)
-            goto('descend', [x, y0, z], yaw, c.approach_speed)
-            gripper('grasp', 0.0, grasp=True)
-            goto('pull', [x, y1, z], yaw, c.pull_speed)
-            gripper('release', c.drawer_pregrasp_width)
-            goto('rise', [x, y1, max(h, z)], yaw, c.approach_speed)
-            steps.append(('open', lambda cancel: self.arm.open_gripper()))
+                rod, rod_width = held.name, float(min(held.size[1:]))
+        elif state is not None and state.get(call.target) is not None and state.object(call.target).kind == ROD:
+            rod, rod_width = call.target, float(min(state.object(call.target).size[1:]))
+        holding = call.skill in skill_defs.STARTS_HOLDING
+        plan = skill_defs.executed(call, here, self.task)
+        for i, step in enumerate(plan):
+            ph = step.phase
+            if ph.action == 'move':
+                goto(ph.name, step.point, yaw_now if step.yaw is None else step.yaw, speeds[ph.speed])
+                # checked once the hand is about to let go (or the skill ends): a width check
+                # after every move would stop the arm between them
+                last_held = holding and (i + 1 == len(plan) or plan[i + 1].phase.release)
+                if last_held:
+                    still_held(rod, rod_width, ph.name, 'lost')
+                continue
+            if ph.grasp:
+                gripper(ph.name, rod_width if rod else 0.0, grasp=True)
+                if rod:
+                    still_held(rod, rod_width, ph.name, 'missed')
+                    holding = True
+            else:
+                gripper(ph.name, skill_defs.width_of(ph, c.drawer_pregrasp_width))
+                if ph.release:
+                    holding = False
         return steps
 
     def _goto(self, pose: Any, duration: float, should_cancel: ShouldCancel | None) -> None:

@@ -364,7 +364,7 @@ class EmulatedWorld:
             run = _Run(self, feedback, should_cancel, target=call.target)
             t0 = self.sim_time
             try:
-                getattr(self, f'_skill_{call.skill}')(run, *[float(v) for v in call.params])
+                self._run_skill(run, call)
             except SkillCanceled:
                 self._hold_after_cancel()
                 return SkillResult(False, f'{call.skill} canceled during {run.phase}', self.true_state(),
@@ -392,49 +392,38 @@ class EmulatedWorld:
         finally:
             self._exec_lock.release()
 
-    # skill scripts: the paper's structure (transit at the transit height, move over, descend, act)
-    def _skill_pick(self, run: '_Run', x: float, y: float, z: float, yaw: float) -> None:
-        h = self.task.transit_height
-        yaw = self._reachable_yaw(yaw)
-        run.grip('open', skill_defs.GRIPPER_OPEN)
-        self._rise_to(run, 'transit', h)
-        run.move('transit', [x, y, max(h, z)], yaw, self._ctl['transit_speed'])
-        run.move('descend', [x, y, z], yaw, self._ctl['approach_speed'])
-        run.grip('grasp', 0.0)
-        run.expect_held(run.target, after='grasp')
-        run.move('lift', [x, y, max(h, z)], yaw, self._ctl['lift_speed'])
-
-    def _skill_lift_and_drop(self, run: '_Run', x: float, y: float, z: float, yaw: float) -> None:
-        h = self.task.transit_height
-        # No half turn here: the held rod turns with the hand, so yaw + pi would put an off-centre
-        # rod somewhere else than the call says. The generators keep the turn under a quarter.
-        held = held_object(self.true_state())      # the precondition made sure there is one
-        run.expect_held(held.name, after='start')
-        self._rise_to(run, 'lift', h)
-        run.move('transit', [x, y, max(h, z)], yaw, self._ctl['transit_speed'])
-        run.move('descend', [x, y, z], yaw, self._ctl['approach_speed'])
-        run.watch = None          # from here on the rod is meant to leave the fingers
-        run.grip('release', skill_defs.DROP_RELEASE_WIDTH)
-        run.move('rise', [x, y, max(h, z)], yaw, self._ctl['lift_speed'])
-
-    def _skill_open_drawer(self, run: '_Run', x: float, start_y: float, z: float, yaw: float, end_y: float) -> None:
-        h = self.task.transit_height
-        yaw = self._reachable_yaw(yaw)
-        pre = self._ctl['drawer_pregrasp_width']
-        run.grip('open', pre)
-        self._rise_to(run, 'transit', h)
-        run.move('transit', [x, start_y, max(h, z)], yaw, self._ctl['transit_speed'])
-        run.move('descend', [x, start_y, z], yaw, self._ctl['approach_speed'])
-        run.grip('grasp', 0.0)
-        run.move('pull', [x, end_y, z], yaw, self._ctl['pull_speed'])
-        run.grip('release', pre)
-        run.move('rise', [x, end_y, max(h, z)], yaw, self._ctl['lift_speed'])
-        run.grip('open', skill_defs.GRIPPER_OPEN)
-
-    def _rise_to(self, run: '_Run', phase: str, h: float) -> None:
-        p = self.true_state().ee_position
-        if p[2] < h - 0.005:
-            run.move(phase, [p[0], p[1], h], self._current_yaw(), self._ctl['lift_speed'])
+    def _run_skill(self, run: '_Run', call: SkillCall) -> None:
+        """Drive the skill's phases (skills.PHASES: the paper's structure, transit at the transit
+        height, move over, descend, act) with the arm's controllers."""
+        h, ctl = self.task.transit_height, self._ctl
+        yaw = float(call.params[3])
+        if call.skill in skill_defs.HALF_TURN_GRASP:
+            # No half turn for a carried rod: it turns with the hand, so yaw + pi would put an
+            # off-centre rod somewhere else than the call says (the generators keep the turn
+            # under a quarter).
+            yaw = self._reachable_yaw(yaw)
+        if call.skill in skill_defs.STARTS_HOLDING:
+            held = held_object(self.true_state())      # the precondition made sure there is one
+            run.expect_held(held.name, after='start')
+        grips_rod = ROD in skill_defs.SKILLS[call.skill].target_kinds
+        plan = skill_defs.steps(call, self.true_state().ee_position, self.task)
+        for i, step in enumerate(plan):
+            ph = step.phase
+            if ph.action == 'move':
+                if ph.rise:
+                    # from where the hand is now, and only when it is below the transit height
+                    here = self.true_state().ee_position
+                    if here[2] >= h - skill_defs.RISE_SLACK:
+                        continue
+                    step = skill_defs.steps(call, here, self.task)[i]
+                run.move(ph.name, step.point, self._current_yaw() if step.yaw is None else yaw,
+                         ctl[f'{ph.speed}_speed'])
+            else:
+                if ph.release:
+                    run.watch = None          # from here on the rod is meant to leave the fingers
+                run.grip(ph.name, skill_defs.width_of(ph, ctl['drawer_pregrasp_width']))
+                if ph.grasp and grips_rod:
+                    run.expect_held(run.target, after=ph.name)
 
     def _current_yaw(self) -> float:
         q = self.true_state().ee_quaternion

@@ -34,7 +34,7 @@ import mujoco
 import numpy as np
 
 from .. import scene_mjcf
-from ..skills import DROP_RELEASE_WIDTH, GRIPPER_OPEN
+from ..skills import GRIPPER_OPEN, STARTS_HOLDING, steps, width_of
 from ..tasks import Task
 from ..world import DRAWER, SkillCall, WorldState, held_object, yaw_of
 from .base import TransitionModel, released, turned_to
@@ -315,46 +315,48 @@ class SimulatorModel(TransitionModel):
         return self._scenes[task.name]
 
     def _predict_valid(self, state: WorldState, call: SkillCall, task: Task) -> WorldState:
+        """Run the skill's phases (skills.PHASES) with the simulator's simplifications: an empty
+        gripper starts at the first way-point at the transit height, fully open, instead of flying
+        there; a release opens the fingers at once to the widest opening the skill still has to
+        come (the drawer's pre-grasp width and final opening are one); after the release of a
+        carried rod the rod falls while the hand stays (no rise: settle instead)."""
         sim = self.scene(task)
         o = self.options
-        h = task.transit_height
-        p = [float(v) for v in call.params]
-        if call.skill == 'pick':
-            x, y, z, yaw = p
-            # empty gripper: placed above the grasp, open, instead of flying there
-            sim.set_state(state, ee_xyz=np.array([x, y, max(h, z)]), ee_yaw=yaw, width=GRIPPER_OPEN)
-            sim.move([x, y, z])
-            sim.grip(0.0, o['close_time'])
-            sim.move([x, y, max(h, z)])
-            sim.settle(o['settle_time'])
-        elif call.skill == 'lift_and_drop':
-            x, y, z, yaw = p
+        plan = steps(call, state.ee_position, task)
+        carried = call.skill in STARTS_HOLDING
+        if carried:
             held = held_object(state)
             width = float(min(held.size[1], held.size[2]))
-            ee_yaw = yaw_of(state.ee_quaternion)
-            start = _centred_in_grasp(state, held.name, ee_yaw)
-            sim.set_state(start, ee_xyz=state.ee_position, ee_yaw=ee_yaw, width=width, holding=held.name)
+            yaw_now = yaw_of(state.ee_quaternion)
+            start = _centred_in_grasp(state, held.name, yaw_now)
+            sim.set_state(start, ee_xyz=state.ee_position, ee_yaw=yaw_now, width=width, holding=held.name)
             sim.grip(0.0, o['hold_time'])
-            ee = state.ee_position
-            sim.move([ee[0], ee[1], max(h, ee[2])])
-            sim.move([x, y, max(h, z)], yaw)
-            sim.move([x, y, z])
-            sim.grip(DROP_RELEASE_WIDTH, o['release_time'])
-            sim.settle(o['max_fall_time'])
-        elif call.skill == 'open_drawer':
-            x, y0, z, yaw, y1 = p
-            sim.set_state(state, ee_xyz=np.array([x, y0, max(h, z)]), ee_yaw=yaw, width=GRIPPER_OPEN)
-            sim.move([x, y0, z])
-            sim.grip(0.0, o['close_time'])
-            sim.move([x, y1, z])
-            sim.grip(GRIPPER_OPEN, o['release_time'])
-            sim.move([x, y1, max(h, z)])
-            sim.settle(o['settle_time'])
+        else:
+            first = next(i for i, st in enumerate(plan) if st.phase.action == 'move' and st.yaw is not None)
+            yaw_now = plan[first].yaw
+            sim.set_state(state, ee_xyz=plan[first].point, ee_yaw=yaw_now, width=GRIPPER_OPEN)
+            plan = plan[first + 1:]
+        for i, st in enumerate(plan):
+            ph = st.phase
+            if ph.action == 'move':
+                turn = st.yaw is not None and st.yaw != yaw_now
+                sim.move(st.point, st.yaw if turn else None)
+                yaw_now = st.yaw if turn else yaw_now
+            elif ph.grasp:
+                sim.grip(0.0, o['close_time'])
+            elif ph.release:
+                sim.grip(max(width_of(q.phase, GRIPPER_OPEN) for q in plan[i:] if q.phase.action == 'grip'),
+                         o['release_time'])
+                if not carried:
+                    for q in plan[i + 1:]:
+                        if q.phase.action == 'move':
+                            sim.move(q.point, None)
+                break
+        sim.settle(o['max_fall_time'] if carried else o['settle_time'])
         nxt = sim.read_state(state)
-        if call.skill == 'lift_and_drop':
+        if carried:
             nxt.objects = released(nxt.objects)
         return nxt
-
 
 
 def _centred_in_grasp(state: WorldState, rod_name: str, ee_yaw: float) -> WorldState:
