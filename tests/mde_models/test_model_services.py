@@ -153,3 +153,32 @@ def test_the_simulator_service_spreads_a_batch_over_workers_and_stops_cleanly(la
             assert oa.position == pytest.approx(ob.position, abs=1e-9)
     graph.stop()
     assert not [line for line in graph.lines if 'Traceback' in line or 'Error' in line], graph.lines[-20:]
+
+
+def test_model_options_come_from_the_stack_s_parameter_file(launch, ros_node, tmp_path):
+    """config/params/models.yaml reaches the model: an option set in a node's parameter file
+    changes its predictions exactly as make_model(**options) does."""
+    from mde_interfaces.srv import PredictTransitions
+    from mde_models import ros_convert, skills
+    from mde_models.models import make_model
+    from mde_models.tasks import load_task
+    from helpers import rod, scene
+
+    params = tmp_path / 'models.yaml'
+    params.write_text('/**:\n  ros__parameters:\n    workers: 1\n    timestep: 0.004\n    close_time: 0.3\n')
+    launch([NodeSpec(name='simulator', package='mde_models', executable='model_service', namespace='models',
+                     params_file=str(params), services=['/models/simulator/predict'])])
+    client = ros_node.create_client(PredictTransitions, '/models/simulator/predict')
+    assert client.wait_for_service(timeout_sec=10.0)
+    task = load_task('rod_in_box')
+    state = scene(task, [rod(task, 'rod_0', 0.50, 0.10, 0.3), rod(task, 'rod_1', 0.45, 0.25, -0.4)])
+    calls = skills.pick_calls(state, 'rod_0', n=1)
+    req = ros_convert.fill_predict_request(PredictTransitions.Request(), [state], calls, 'rod_in_box')
+    got = ros_convert.read_predict_response(wait(client.call_async(req), 120.0))[0]
+    want = make_model('simulator', workers=1, timestep=0.004, close_time=0.3).predict([state], calls, task)[0]
+    default = make_model('simulator', workers=1).predict([state], calls, task)[0]
+    assert got.applicable and want.applicable
+    held = [o for o in want.next_state.objects if o.name == 'rod_0'][0].position
+    other = [o for o in default.next_state.objects if o.name == 'rod_0'][0].position
+    assert [o for o in got.next_state.objects if o.name == 'rod_0'][0].position == pytest.approx(held, abs=1e-9)
+    assert max(abs(a - b) for a, b in zip(held, other)) > 1e-6   # the options did change the physics

@@ -2,7 +2,9 @@
 
 The static and object part of the world, without any robot: the emulated Panda (panda_bridge)
 adds its arm, the simulator model can add a floating gripper instead. All numbers come from the
-task YAML (`geometry` sections and the `physics` set); `options` overrides physics entries.
+task YAML (its geometry sections) and the emulated world's physics set and overhead camera
+(panda_bridge/config/world.yaml, through Task.physics / Task.cameras); `options` overrides
+physics entries.
 
 Names other code relies on: bodies and geoms `rod_0`, `rod_1` (free joints `rod_0`, `rod_1`),
 body `box`, body `drawer` (the tray) on slide joint `drawer_slide`, static body `chest`,
@@ -32,14 +34,6 @@ CHEST_RGBA = (0.45, 0.33, 0.22, 1.0)
 DRAWER_RGBA = (0.70, 0.55, 0.36, 1.0)
 HANDLE_RGBA = (0.2, 0.2, 0.2, 1.0)
 
-DEFAULT_PHYSICS: dict[str, Any] = {
-    'timestep': 0.002, 'integrator': 'implicitfast', 'cone': 'elliptic', 'impratio': 10,
-    'noslip_iterations': 20, 'rod_friction': [1.0, 0.005, 0.0001], 'pad_friction': [1.0, 0.005, 0.0001],
-    'surface_friction': [0.5, 0.005, 0.0001], 'grip_force': 20.0, 'wood_density': 600.0,
-    'offscreen_width': 640, 'offscreen_height': 480,
-}
-
-
 @dataclass
 class MjcfParts:
     """Fragments another builder adds to the scene (a robot, a floating gripper)."""
@@ -55,9 +49,8 @@ class MjcfParts:
 
 
 def physics_options(task: Task, options: dict | None = None) -> dict[str, Any]:
-    """The task's physics set, defaults filled in, `options` on top."""
-    out = dict(DEFAULT_PHYSICS)
-    out.update(task.raw.get('physics') or {})
+    """The emulated world's physics set (the bridge's world.yaml), `options` on top."""
+    out = task.physics
     out.update(options or {})
     return out
 
@@ -183,7 +176,7 @@ def _chest_and_drawer(task: Task, phys: dict) -> str:
 
 
 def _overhead_camera(task: Task) -> str:
-    cam = (task.raw.get('cameras') or {}).get('overhead') or {'pos': [0.5, -0.1, 1.0], 'fovy': 45.0}
+    cam = task.cameras['overhead']
     # Straight down; image right = world -y, image up = world +x (away from the robot).
     return (f'<camera name="overhead_camera" mode="fixed" pos="{_v(cam["pos"])}" '
             f'xyaxes="0 -1 0 1 0 0" fovy="{cam["fovy"]}"/>')
@@ -195,7 +188,7 @@ def build_scene_xml(task: Task, *, gripper_xml: str = '', parts: Sequence[MjcfPa
 
     gripper_xml: bodies to put into the worldbody as they are (e.g. a floating gripper).
     parts: fragments (assets, defaults, bodies, actuators, ...) of a robot, merged in.
-    options: physics entries overriding the task's `physics` set (see DEFAULT_PHYSICS).
+    options: physics entries overriding the emulated world's set (panda_bridge/config/world.yaml).
     """
     phys = physics_options(task, options)
     parts = list(parts) + ([MjcfParts(worldbody=gripper_xml)] if gripper_xml else [])

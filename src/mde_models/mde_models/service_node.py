@@ -15,12 +15,14 @@ from __future__ import annotations
 import time
 import traceback
 
+from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 
 from mde_interfaces.srv import PredictTransitions
 
 from . import ros_convert
 from .models import MODEL_NAMES, make_model
+from .models.base import model_options
 from .tasks import TASK_NAMES, TaskError, load_task, task_for_state
 
 
@@ -30,12 +32,16 @@ class ModelService(Node):
         name = self.declare_parameter('model', self.get_name()).value
         if name not in MODEL_NAMES:
             raise SystemExit(f'model_service: unknown model {name!r}; expected one of {", ".join(MODEL_NAMES)}')
+        # Every model option is a parameter of the node, its default from the package's models.yaml:
+        # a stack sets its own in config/params/models.yaml (or a launch's parameters).
         options = {}
-        if name == 'simulator':
-            # worker processes for a batch: 0 = one per core (models.yaml), 1 = serial
-            options['workers'] = int(self.declare_parameter('workers', -1).value)
-            if options['workers'] < 0:
-                del options['workers']
+        for key, default in model_options(name).items():
+            value = self.declare_parameter(key, default, ParameterDescriptor(dynamic_typing=True)).value
+            try:
+                options[key] = type(default)(value)
+            except (TypeError, ValueError):
+                raise SystemExit(f'model_service {name}: option {key} must be a {type(default).__name__}, '
+                                 f'got {value!r}') from None
         # 1: a SingleThreadedExecutor; more: a MultiThreadedExecutor of that many (for comparison)
         self.executor_threads = int(self.declare_parameter('executor_threads', 1).value)
         self.model = make_model(name, **options)

@@ -1,7 +1,10 @@
 """Task definitions: scene geometry, start distribution, goal test. Loaded from YAML files.
 
-The YAML files in `mde_models/tasks/` are the single source of the scene's numbers: the emulated
-world, the simulator model, the analytical models and the planner all read them from here.
+The YAML files in `mde_models/tasks/` are the single source of the task's numbers (geometry,
+start distribution, goal, models, skills, generators, planner): the emulated world, the simulator
+model, the analytical models and the planner all read them from here. What both tasks share is
+written once in `tasks/common.yaml`, which each task file includes. The emulated world's physics
+and cameras are the bridge's (panda_bridge/config/world.yaml), read through world_config().
 """
 from __future__ import annotations
 
@@ -69,6 +72,16 @@ class Task:
     @property
     def drawer(self) -> dict[str, Any] | None:
         return self.raw.get('drawer')
+
+    @property
+    def physics(self) -> dict[str, Any]:
+        """The emulated world's physics set (the bridge's world.yaml: one set for every task)."""
+        return dict(world_config()['physics'])
+
+    @property
+    def cameras(self) -> dict[str, Any]:
+        """The emulated world's fixed cameras (the bridge's world.yaml)."""
+        return dict(world_config()['cameras'])
 
     @property
     def start(self) -> dict[str, Any]:
@@ -282,7 +295,7 @@ class Task:
     def overhead_view(self, z: float) -> tuple[tuple[float, float], tuple[float, float]]:
         """The x and y range of the plane at height z that the overhead camera sees (it looks
         straight down, image right = world -y, so its wide image axis runs along y)."""
-        cam = self.raw['cameras']['overhead']
+        cam = self.cameras['overhead']
         (px, py, pz), t = cam['pos'], math.tan(math.radians(float(cam['fovy'])) / 2.0)
         hx = (pz - z) * t
         hy = hx * float(cam.get('aspect', 4.0 / 3.0))
@@ -347,6 +360,43 @@ def task_dir() -> pathlib.Path:
 
 
 _CACHE: dict[str, Task] = {}
+_WORLD: dict[str, Any] = {}
+
+
+def world_config() -> dict[str, Any]:
+    """The emulated world's physics and cameras: panda_bridge/config/world.yaml, their one home
+    (the bridge's file; read here, as data, by the task geometry and the simulator model)."""
+    if not _WORLD:
+        try:
+            text = (importlib.resources.files('panda_bridge') / 'config' / 'world.yaml').read_text()
+        except (ModuleNotFoundError, FileNotFoundError) as exc:
+            raise TaskError(f'the emulated world\'s physics and cameras (panda_bridge/config/world.yaml) '
+                            f'cannot be read: {exc}') from None
+        _WORLD.update(yaml.safe_load(text))
+    return _WORLD
+
+
+def _merged(base: dict, over: dict) -> dict:
+    """`over` on top of `base`: mappings merge key by key, anything else is replaced whole."""
+    out = dict(base)
+    for k, v in over.items():
+        out[k] = _merged(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def _read_task_file(path: pathlib.Path, seen: tuple = ()) -> dict[str, Any]:
+    """A task file with the files it includes (`include:`, relative to it) merged under it."""
+    if path in seen:
+        raise TaskError(f'task file {path.name} includes itself')
+    raw = yaml.safe_load(path.read_text()) or {}
+    includes = raw.pop('include', None) or []
+    base: dict[str, Any] = {}
+    for inc in [includes] if isinstance(includes, str) else includes:
+        inc_path = path.parent / inc
+        if not inc_path.is_file():
+            raise TaskError(f'task file {path.name} includes {inc!r}, which does not exist')
+        base = _merged(base, _read_task_file(inc_path, seen + (path,)))
+    return _merged(base, raw)
 
 
 def load_task(name: str) -> Task:
@@ -356,7 +406,7 @@ def load_task(name: str) -> Task:
     path = pathlib.Path(name) if name.endswith('.yaml') else task_dir() / f'{name}.yaml'
     if not path.is_file():
         raise TaskError(f'unknown task {name!r}: expected one of {", ".join(TASK_NAMES)}')
-    raw = yaml.safe_load(path.read_text())
+    raw = _read_task_file(path)
     rods = [RodSpec(r['name'], r['color'], tuple(float(v) for v in r['size']), float(r['mass']))
             for r in raw['rods']]
     task = Task(raw['name'], raw, rods)

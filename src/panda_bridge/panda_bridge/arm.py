@@ -20,12 +20,14 @@ model and are added when joint states are reported (JOINT_OFFSETS).
 """
 from __future__ import annotations
 
+import importlib.resources
 import importlib.util
 import pathlib
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 
 import numpy as np
+import yaml
 
 from mde_models.scene_mjcf import ROBOT_CONAFFINITY, ROBOT_CONTYPE, MjcfParts
 
@@ -54,19 +56,29 @@ def franka_assets_dir() -> pathlib.Path:
     return d
 
 
+def load_arm_config() -> dict:
+    """panda_bridge/config/arm.yaml: the emulated Panda's servos (`model`) and controllers (`control`)."""
+    text = (importlib.resources.files('panda_bridge') / 'config' / 'arm.yaml').read_text()
+    return yaml.safe_load(text)
+
+
 @dataclass
 class ArmConfig:
-    """Servo and finger numbers (config/arm.yaml `model`)."""
-    arm_kp: tuple = (870, 870, 870, 870, 120, 120, 120)
-    arm_force: tuple = (87, 87, 87, 87, 12, 12, 12)
-    arm_damping: tuple = (100, 100, 100, 100, 10, 10, 10)
-    arm_armature: float = 0.1
-    finger_kp: float = 5000.0
-    finger_damping: float = 60.0
-    finger_armature: float = 0.02
-    pad_half: tuple = (0.009, 0.005, 0.0095)
-    pad_solref: tuple = (0.01, 1.0)
-    pad_solimp: tuple = (0.95, 0.99, 0.001)
+    """Servo and finger numbers; their values live in config/arm.yaml `model` (from_yaml)."""
+    arm_kp: tuple
+    arm_force: tuple
+    arm_damping: tuple
+    arm_armature: float
+    finger_kp: float
+    finger_damping: float
+    finger_armature: float
+    pad_half: tuple
+    pad_solref: tuple
+    pad_solimp: tuple
+
+    @classmethod
+    def from_yaml(cls) -> 'ArmConfig':
+        return cls(**load_arm_config()['model'])
 
 
 def _v(values) -> str:
@@ -75,7 +87,7 @@ def _v(values) -> str:
 
 def panda_parts(grip_force: float, pad_friction, cfg: ArmConfig | None = None) -> MjcfParts:
     """The Panda arm, hand and fingers mounted at the world origin (the table top)."""
-    cfg = cfg or ArmConfig()
+    cfg = cfg or ArmConfig.from_yaml()
     root_dir = franka_assets_dir()
     meshes = root_dir / 'meshes'
     chain = ET.parse(root_dir / 'chain.xml').getroot()

@@ -8,11 +8,13 @@ grasp frame and gripper width only, and the node merges perception's objects in.
 from __future__ import annotations
 
 import abc
+import importlib.resources
 import time
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
 import numpy as np
+import yaml
 
 from mde_models import skills as skill_defs
 from mde_models.tasks import Task, load_task
@@ -131,14 +133,23 @@ def tool_pose(xyz, yaw: float) -> Any:
 
 @dataclass
 class FrankaSkillConfig:
-    transit_speed: float = 0.15      # m/s average for goto_pose durations (hardware: slower than emulation)
-    approach_speed: float = 0.08
-    pull_speed: float = 0.05
-    lift_speed: float = 0.08
-    min_duration: float = 1.0        # s, the shortest goto_pose
-    grip_force: float = 20.0         # N, the task's physics set
-    gripper_speed: float = 0.04      # m/s, frankapy's default
-    drawer_pregrasp_width: float = 0.045
+    """The real arm's skill numbers; their values live in panda_bridge/config/franka.yaml
+    (from_yaml), the grip force in the emulated world's physics set (world.yaml)."""
+    transit_speed: float             # m/s average for goto_pose durations
+    approach_speed: float
+    lift_speed: float
+    pull_speed: float
+    min_duration: float              # s, the shortest goto_pose
+    grip_force: float                # N
+    gripper_speed: float             # m/s
+    drawer_pregrasp_width: float
+
+    @classmethod
+    def from_yaml(cls, **overrides: float) -> 'FrankaSkillConfig':
+        text = (importlib.resources.files('panda_bridge') / 'config' / 'franka.yaml').read_text()
+        values = dict(yaml.safe_load(text)['skills'])
+        values.update(overrides)
+        return cls(**values)
 
 
 class FrankaInterfaceBackend(ArmBackend):
@@ -155,8 +166,7 @@ class FrankaInterfaceBackend(ArmBackend):
             arm = FrankaArm()
         self.arm = arm
         self.task: Task = load_task(task)
-        phys = self.task.raw.get('physics') or {}
-        self.cfg = config or FrankaSkillConfig(grip_force=float(phys.get('grip_force', 20.0)))
+        self.cfg = config or FrankaSkillConfig.from_yaml(grip_force=float(self.task.physics['grip_force']))
 
     # --- state -------------------------------------------------------------------------------
     def state(self) -> WorldState:

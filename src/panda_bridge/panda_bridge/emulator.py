@@ -11,7 +11,6 @@ takes for one control step at a time.
 """
 from __future__ import annotations
 
-import importlib.resources
 import math
 import threading
 import time
@@ -19,7 +18,6 @@ from typing import Callable, Sequence
 
 import mujoco
 import numpy as np
-import yaml
 
 from mde_models import skills as skill_defs
 from mde_models.scene_mjcf import build_scene_xml, physics_options
@@ -27,7 +25,7 @@ from mde_models.tasks import TASK_NAMES, Task, TaskError, load_task
 from mde_models.world import DRAWER, ROD, ObjectState, SkillCall, WorldState, held_object, yaw_of
 
 from .arm import (ARM_ACTUATORS, ARM_JOINTS, FINGER_ACTUATORS, FINGER_JOINTS, GRASP_SITE, HAND_CAMERA,
-                  JOINT_OFFSETS, ArmConfig, panda_parts)
+                  JOINT_OFFSETS, ArmConfig, load_arm_config, panda_parts)
 from .controllers import CartesianTrajectory, PandaKinematics, down_quat, quat_error
 from .results import CameraModel, SkillResult
 
@@ -38,11 +36,6 @@ ShouldCancel = Callable[[], bool]
 
 class SkillCanceled(Exception):
     pass
-
-
-def load_arm_config() -> dict:
-    text = (importlib.resources.files('panda_bridge') / 'config' / 'arm.yaml').read_text()
-    return yaml.safe_load(text)
 
 
 class _Scene:
