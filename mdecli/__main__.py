@@ -39,10 +39,14 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument('--episodes', type=int, required=True)
     c.add_argument('--out', required=True)
     c.add_argument('--seed', type=int, default=0)
+    c.add_argument('--direct', action='store_true',
+                   help='execute generated skill calls on the emulated arm in process (no planner)')
 
     tr = sub.add_parser('train', help='train the MDEs from bags')
     tr.add_argument('--bags', nargs='+', required=True)
     tr.add_argument('--out', required=True)
+    tr.add_argument('--test-bags', nargs='+', help='a separate collection run to report accuracy on')
+    tr.add_argument('--repair', action='store_true', help='first rewrite bags whose recorder was killed')
 
     e = sub.add_parser('eval', help='the evaluation harness')
     e.add_argument('--tasks', nargs='*')
@@ -86,6 +90,12 @@ def main(argv: list[str] | None = None) -> int:
     if args.command == 'demo':
         from .demo import run_demo
         return run_demo(args.config, seed=args.seed)
+    if args.command == 'train':
+        from .train import main as train_main
+        return train_main(args)
+    if args.command == 'collect':
+        from .collect import main as collect_main
+        return collect_main(args)
     return _not_yet(f'./mde {args.command}')
 
 

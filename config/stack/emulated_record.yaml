@@ -1,0 +1,46 @@
+# The default stack with the transition recorder: /mde/transitions into a new bag under bags/
+# (./mde up --config config/stack/emulated_record.yaml). Otherwise the same as emulated.yaml.
+# Each node runs in its own process. `ready` lists what must be discoverable before the node
+# counts as up. `respawn: true` restarts a node that dies (the launcher stops the stack otherwise).
+name: emulated_record
+ready_timeout: 120
+nodes:
+  - name: panda_bridge
+    package: panda_bridge
+    executable: bridge
+    params: config/params/panda_bridge.yaml
+    ready:
+      services: [/panda_bridge/reset_scene]
+      actions: [/panda_bridge/execute_skill]
+      topics: [/panda_bridge/true_state, /joint_states]
+  - name: analytical_pick_place
+    package: mde_models
+    executable: model_service
+    namespace: models
+    params: config/params/models.yaml
+    respawn: true
+    ready: {services: [/models/analytical_pick_place/predict]}
+  - name: analytical_drawer
+    package: mde_models
+    executable: model_service
+    namespace: models
+    params: config/params/models.yaml
+    respawn: true
+    ready: {services: [/models/analytical_drawer/predict]}
+  - name: simulator
+    package: mde_models
+    executable: model_service
+    namespace: models
+    params: config/params/models.yaml
+    respawn: true
+    ready: {services: [/models/simulator/predict]}
+  - name: perception
+    package: mde_perception
+    executable: perception
+    params: config/params/perception.yaml
+    respawn: true
+    ready: {topics: [/perception/world_state]}
+  - name: transition_recorder
+    package: mde_models
+    executable: transition_recorder
+    params: config/params/mde.yaml

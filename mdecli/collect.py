@@ -1,0 +1,168 @@
+"""`./mde collect`: record executed transitions into a rosbag2 (MCAP) directory.
+
+    ./mde collect --task rod_in_box --episodes 100 --out bags/box_train --seed 0 --direct
+
+`--direct` (what exists today): episodes on the emulated Panda in this process, no graph. From a
+seeded start state each episode executes skill calls drawn from the skills' parameter generators
+(`mde_models.skills`: centre and end grasps, drops around the container, pulls of the handle) and
+from wider perturbations of them (grasps anywhere along the rod and a little off its axis, drops
+over the rims and beside the container, pulls beside and above the handle that miss it), so the
+collection holds, for every skill, transitions each model gets right and ones it gets wrong.
+The states are the emulator's true states (there is no camera in this loop): perceived and true
+states are the same in such a bag.
+
+Collection through the planner action (plans with every single model and at random, `record`)
+comes with the planner; until then `--direct` is the only source and the command says so.
+"""
+from __future__ import annotations
+
+import math
+import pathlib
+import sys
+import time
+from typing import Iterator
+
+import numpy as np
+
+STEPS = {'rod_in_box': 4, 'rod_in_drawer': 5}
+
+
+def _perturbed_pick(state, rng: np.random.Generator, rod_name: str):
+    from mde_models.world import SkillCall, wrap_half_turn
+    rod = state.object(rod_name)
+    half = rod.size[0] / 2.0
+    along = rng.uniform(-(half - 0.005), half - 0.005)
+    lateral = rng.normal(0.0, 0.006)
+    axis = np.array([math.cos(rod.yaw), math.sin(rod.yaw)])
+    normal = np.array([-axis[1], axis[0]])
+    xy = rod.position[:2] + along * axis + lateral * normal
+    yaw = wrap_half_turn(rod.yaw + rng.normal(0.0, 0.12))
+    return SkillCall('pick', rod_name, [xy[0], xy[1], rod.position[2] + rng.normal(0.0, 0.003), yaw])
+
+
+def _perturbed_drop(state, task, rng: np.random.Generator):
+    from mde_models import skills
+    from mde_models.world import SkillCall
+    base = skills.drop_calls(state, task, n=1)[0]
+    x, y, z, _ = base.params
+    return SkillCall('lift_and_drop', base.target, [x + rng.uniform(-0.14, 0.14), y + rng.uniform(-0.11, 0.11),
+                                                    z + rng.uniform(-0.02, 0.05), rng.normal(0.0, 0.35)])
+
+
+def _perturbed_pull(state, task, rng: np.random.Generator):
+    from mde_models import skills
+    from mde_models.world import SkillCall
+    base = skills.drawer_calls(state, task, n=1)[0]
+    x, y0, z, yaw, _ = base.params
+    y0 += rng.normal(0.0, 0.012)
+    return SkillCall('open_drawer', base.target, [x + rng.uniform(-0.13, 0.13), y0, z + rng.uniform(-0.035, 0.03),
+                                                  yaw + rng.normal(0.0, 0.15), y0 + rng.uniform(0.10, 0.18)])
+
+
+def choose_call(state, task, rng: np.random.Generator, step: int):
+    """One skill call for this state: half the time from the skill's generator, half perturbed."""
+    from mde_models import skills
+    from mde_models.world import held_object
+    held = held_object(state)
+    if held is not None:
+        if rng.random() < 0.5:
+            return skills.drop_calls(state, task)[int(rng.integers(5))]
+        return _perturbed_drop(state, task, rng)
+    if 'open_drawer' in task.skills and step in (0, 3):
+        if rng.random() < 0.5:
+            return skills.drawer_calls(state, task, n=5)[int(rng.integers(5))]
+        return _perturbed_pull(state, task, rng)
+    rods = [r.name for r in state.rods() if not task.in_container(state, r.name)] or [r.name for r in state.rods()]
+    rod = rods[int(rng.integers(len(rods)))]
+    if rng.random() < 0.5:
+        return skills.pick_calls(state, rod)[int(rng.integers(5))]
+    return _perturbed_pick(state, rng, rod)
+
+
+def _valid(call, state, task) -> bool:
+    from mde_models import skills
+    try:
+        skills.validate(call, state, task)
+    except skills.SkillError:
+        return False
+    return skills.precondition(call, state, task)[0]
+
+
+def direct_episodes(task_name: str, episodes: int, seed: int, *, progress=None) -> Iterator:
+    """(Transition, skill result) for each executed step of `episodes` seeded episodes."""
+    from mde_models.tasks import load_task
+    from mde_models.world import Transition
+    from panda_bridge.emulator import EmulatedWorld
+    task = load_task(task_name)
+    world = EmulatedWorld(task_name)
+    for ep in range(episodes):
+        ep_seed = seed + ep
+        rng = np.random.default_rng([ep_seed, 7])
+        state = world.reset(task_name, ep_seed)
+        episode_id = f'{task_name}-direct-{ep_seed}'
+        for step in range(STEPS[task_name]):
+            call = None
+            for _ in range(20):
+                c = choose_call(state, task, rng, step)
+                if _valid(c, state, task):
+                    call = c
+                    break
+            if call is None:
+                break
+            result = world.execute(call)
+            yield Transition(state, call, result.final_state, model='random', skill_succeeded=result.success,
+                             task=task_name, episode_id=episode_id, step=step), result
+            state = result.final_state
+            if progress:
+                progress()
+
+
+def collect_direct(task: str, episodes: int, out: str, seed: int = 0, *, quiet: bool = False) -> int:
+    from tqdm import tqdm
+
+    from mde_models.bags import BagError, TransitionBagWriter
+    from rclpy.serialization import serialize_message
+
+    from mde_models.ros_convert import state_to_msg, transition_to_msg
+    if task not in STEPS:
+        print(f'mde collect: unknown task {task!r}: expected one of {", ".join(STEPS)}', file=sys.stderr)
+        return 2
+    t0 = time.time()
+    counts: dict[str, int] = {}
+    try:
+        bag = TransitionBagWriter(out)
+    except BagError as exc:
+        print(f'mde collect: {exc}', file=sys.stderr)
+        return 2
+    bar = tqdm(total=episodes * STEPS[task], desc=f'{task} (direct)', unit='skill', disable=quiet)
+    with bag:
+        for tr, _result in direct_episodes(task, episodes, seed, progress=bar.update):
+            msg = transition_to_msg(tr)
+            if hasattr(msg, 'true_state'):   # these states are the emulator's own
+                msg.true_state = state_to_msg(tr.state)
+                msg.true_next_state = state_to_msg(tr.next_state)
+            bag.write(serialize_message(msg), time.time_ns())
+            counts[tr.skill.skill] = counts.get(tr.skill.skill, 0) + 1
+    bar.close()
+    print(f'mde collect: {bag.count} transitions into {out} in {time.time() - t0:.0f} s '
+          f'({", ".join(f"{k} {v}" for k, v in sorted(counts.items()))})')
+    return 0
+
+
+def main(args) -> int:
+    if not getattr(args, 'direct', False):
+        print('mde collect: collection through the planner action arrives with the planner; '
+              'use --direct for episodes executed on the emulated arm in process', file=sys.stderr)
+        return 3
+    return collect_direct(args.task, args.episodes, args.out, args.seed)
+
+
+if __name__ == '__main__':
+    import argparse
+    ap = argparse.ArgumentParser()
+    ap.add_argument('--task', required=True)
+    ap.add_argument('--episodes', type=int, required=True)
+    ap.add_argument('--out', required=True)
+    ap.add_argument('--seed', type=int, default=0)
+    ap.add_argument('--direct', action='store_true')
+    sys.exit(main(ap.parse_args()))

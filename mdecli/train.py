@@ -1,0 +1,307 @@
+"""`./mde train --bags DIR... --out DIR [--test-bags DIR...]`: train the MDEs from bags.
+
+1. read every transition of the bags (`mde_models.bags`; `--repair` first rewrites bags whose
+   recorder was killed);
+2. for every transition and model: the model's prediction from the recorded (perceived) state,
+   batched through the model's `predict`, and the label d(s', M(s, a)); where the bag holds the
+   emulator's true states, the same from the true states;
+3. one MLP per skill and model (`mde_models.mde`), on executed transitions the model could predict
+   with d < 0.5 m;
+4. the artifacts (weights.safetensors, metadata.json) and, on the test bags (a different
+   collection run), the accuracy table: accuracy.md, accuracy.json and accuracy.png beside them.
+
+Without `--test-bags`, a fifth of the episodes (by episode id) is held out as the test set, and
+the table says so.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import pathlib
+import sys
+import time
+from typing import Sequence
+
+import numpy as np
+
+
+def _label_rows(records, models, built, bar, *, truth: bool):
+    from mde_models.mde import label_transitions
+    from mde_models.world import Transition
+    if truth:
+        trs = [Transition(r.true_state, r.transition.skill, r.true_next_state, task=r.transition.task,
+                          episode_id=r.transition.episode_id, step=r.transition.step) for r in records]
+    else:
+        trs = [r.transition for r in records]
+    return label_transitions(trs, models, built=built, progress=bar.update if bar else None)
+
+
+def _dataset(records, rows):
+    """{(skill, model): (record indices, d)} of executed transitions the model predicted, d < cutoff."""
+    from mde_models.mde import LABEL_CUTOFF
+    data: dict = {}
+    dropped: dict = {}
+    na: dict = {}
+    for r in rows:
+        key = (r['skill'], r['model'])
+        rec = records[r['index']]
+        if not rec.transition.skill_succeeded:
+            continue
+        if not r['applicable']:
+            na[key] = na.get(key, 0) + 1
+            continue
+        if not r['d'] < LABEL_CUTOFF:
+            dropped[key] = dropped.get(key, 0) + 1
+            continue
+        data.setdefault(key, ([], []))
+        data[key][0].append(r['index'])
+        data[key][1].append(r['d'])
+    return {k: (np.asarray(v[0]), np.asarray(v[1])) for k, v in data.items()}, dropped, na
+
+
+def _features_for(records, idx, skill):
+    from mde_models.mde import features
+    by_task: dict = {}
+    for j, i in enumerate(idx):
+        by_task.setdefault(records[i].transition.task or 'rod_in_box', []).append(j)
+    n_feat = None
+    out = None
+    for task, js in by_task.items():
+        f = features([records[idx[j]].transition.state for j in js], [records[idx[j]].transition.skill for j in js], task)
+        _, x = f[skill]
+        if out is None:
+            n_feat = x.shape[1]
+            out = np.empty((len(idx), n_feat))
+        out[js] = x
+    return out
+
+
+def _grasp_frac(state, call) -> float:
+    from mde_models.world import rod_offset
+    rod = state.object(call.target)
+    along, _ = rod_offset(rod.position, rod.quaternion, [call.params[0], call.params[1], 0.0], planar=True)
+    return abs(along) / (rod.size[0] / 2.0)
+
+
+def accuracy(estimator, records, data, d_max, truth_data=None) -> list[dict]:
+    """The paper's Table 1 per skill and model on the given labelled set."""
+    rows = []
+    for (skill, model), (idx, d) in sorted(data.items()):
+        if (skill, model) not in estimator._nets:
+            continue
+        x_states = [records[i].transition.state for i in idx]
+        x_calls = [records[i].transition.skill for i in idx]
+        tasks = [records[i].transition.task or 'rod_in_box' for i in idx]
+        d_hat = np.empty(len(idx))
+        for task in set(tasks):
+            js = [j for j, t in enumerate(tasks) if t == task]
+            d_hat[js] = estimator.predict(model, [x_states[j] for j in js], [x_calls[j] for j in js], task)
+        dm = d_max[(skill, model)]
+        under = d_hat < d
+        false_hold = (d_hat < dm) & (d >= dm)
+        row = {'skill': skill, 'model': model, 'n': int(len(d)), 'd_max': dm,
+               'mae': float(np.mean(np.abs(d_hat - d))), 'mean_d': float(np.mean(d)), 'std_d': float(np.std(d)),
+               'mean_d_hat': float(np.mean(d_hat)),
+               'underestimates': float(np.mean(under)), 'false_holds': int(false_hold.sum()),
+               'false_hold_rate': float(np.mean(false_hold)), 'holds': int((d_hat < dm).sum()),
+               'true_holds': int((d < dm).sum()),
+               'd': d.tolist(), 'd_hat': d_hat.tolist()}
+        if truth_data is not None and (skill, model) in truth_data:
+            tidx, td = truth_data[(skill, model)]
+            pos = {i: k for k, i in enumerate(idx)}
+            common = [(pos[i], dv) for i, dv in zip(tidx, td) if i in pos]
+            if common:
+                k = np.array([c[0] for c in common])
+                dt = np.array([c[1] for c in common])
+                row.update({'n_true': int(len(k)), 'mae_true': float(np.mean(np.abs(d_hat[k] - dt))),
+                            'mean_d_true': float(np.mean(dt)), 'std_d_true': float(np.std(dt)),
+                            'underestimates_true': float(np.mean(d_hat[k] < dt)),
+                            'false_holds_true': int(((d_hat[k] < dm) & (dt >= dm)).sum())})
+        rows.append(row)
+    return rows
+
+
+def end_vs_centre(estimator, records) -> dict:
+    """Held-out lift_and_drops after an end grasp against those after a centre grasp: in what
+    fraction of (end, centre) pairs the Pick & Place MDE predicts more deviation for the end one."""
+    by_ep = {(r.transition.episode_id, r.transition.step): r for r in records}
+    groups: dict[str, list[float]] = {'end': [], 'centre': []}
+    for r in records:
+        t = r.transition
+        if t.skill.skill != 'lift_and_drop' or not t.skill_succeeded:
+            continue
+        prev = by_ep.get((t.episode_id, t.step - 1))
+        if prev is None or prev.transition.skill.skill != 'pick':
+            continue
+        frac = _grasp_frac(prev.transition.state, prev.transition.skill)
+        kind = 'end' if frac > 0.75 else 'centre' if frac < 0.25 else None
+        if kind is None:
+            continue
+        groups[kind].append(float(estimator.predict('analytical_pick_place', [t.state], [t.skill], t.task or 'rod_in_box')[0]))
+    e, c = np.array(groups['end']), np.array(groups['centre'])
+    frac = float(np.mean(e[:, None] > c[None, :])) if len(e) and len(c) else float('nan')
+    return {'n_end': len(e), 'n_centre': len(c), 'fraction_end_higher': frac,
+            'mean_d_hat_end': float(e.mean()) if len(e) else float('nan'),
+            'mean_d_hat_centre': float(c.mean()) if len(c) else float('nan')}
+
+
+def _markdown(rows, extra: dict, title_note: str) -> str:
+    has_true = any('mae_true' in r for r in rows)
+    head = ('| skill | model | n | d_max (m) | MAE of d_hat (m) | mean d (m) | std d (m) | underestimates | '
+            'false "holds" (d_hat < d_max <= d) |')
+    sep = '|---|---|---:|---:|---:|---:|---:|---:|---:|'
+    if has_true:
+        head += ' MAE, true labels (m) | mean d, true (m) | false "holds", true |'
+        sep += '---:|---:|---:|'
+    lines = [head, sep]
+    for r in rows:
+        line = (f"| {r['skill']} | {r['model']} | {r['n']} | {r['d_max']:.2f} | {r['mae']:.4f} | {r['mean_d']:.4f} | "
+                f"{r['std_d']:.4f} | {100 * r['underestimates']:.0f}% | {r['false_holds']} of {r['n']} "
+                f"({100 * r['false_hold_rate']:.1f}%) |")
+        if has_true:
+            if 'mae_true' in r:
+                line += f" {r['mae_true']:.4f} | {r['mean_d_true']:.4f} | {r['false_holds_true']} of {r['n_true']} |"
+            else:
+                line += ' - | - | - |'
+        lines.append(line)
+    ev = extra.get('end_vs_centre', {})
+    out = ['# MDE accuracy on the held-out collection', '', title_note, '', *lines, '']
+    if ev:
+        out += [f"lift_and_drop after an end grasp vs after a centre grasp (Analytical (Pick & Place) MDE): "
+                f"{ev['n_end']} end, {ev['n_centre']} centre transitions; the end one gets the higher d_hat in "
+                f"{100 * ev['fraction_end_higher']:.0f}% of the pairs (mean d_hat {ev['mean_d_hat_end']:.3f} vs "
+                f"{ev['mean_d_hat_centre']:.3f} m).", '']
+    return '\n'.join(out)
+
+
+def _plot(rows, path: pathlib.Path) -> None:
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    skills = sorted({r['skill'] for r in rows})
+    models = sorted({r['model'] for r in rows})
+    fig, axes = plt.subplots(len(skills), len(models), figsize=(4 * len(models), 3.6 * len(skills)), squeeze=False)
+    for i, s in enumerate(skills):
+        for j, m in enumerate(models):
+            ax = axes[i][j]
+            r = next((r for r in rows if r['skill'] == s and r['model'] == m), None)
+            ax.set_title(f'{s} / {m}', fontsize=9)
+            if r is None:
+                ax.axis('off')
+                continue
+            d, dh = np.array(r['d']), np.array(r['d_hat'])
+            hi = max(float(d.max()), float(dh.max()), r['d_max']) * 1.05
+            ax.scatter(d, dh, s=6, alpha=0.6)
+            ax.plot([0, hi], [0, hi], 'k-', lw=0.6)
+            ax.axhline(r['d_max'], color='r', lw=0.6, ls='--')
+            ax.axvline(r['d_max'], color='r', lw=0.6, ls='--')
+            ax.set_xlim(0, hi)
+            ax.set_ylim(0, hi)
+            ax.set_xlabel('d (m)', fontsize=8)
+            ax.set_ylabel('d_hat (m)', fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
+
+
+def _split_by_episode(records, fraction: float = 0.2):
+    eps = sorted({r.transition.episode_id for r in records})
+    test = {e for e in eps if int(hashlib.sha256(e.encode()).hexdigest(), 16) % 100 < fraction * 100}
+    return [r for r in records if r.transition.episode_id not in test], [r for r in records if r.transition.episode_id in test]
+
+
+def train(bags: Sequence[str], out: str, *, test_bags: Sequence[str] = (), repair: bool = False,
+          models: Sequence[str] | None = None, quiet: bool = False, config=None) -> int:
+    from tqdm import tqdm
+
+    from mde_models import bags as bagmod
+    from mde_models.mde import (DEFAULT_D_MAX, ArtifactError, DeviationEstimator, TrainConfig, save_artifacts,
+                                train_net)
+    from mde_models.models import MODEL_NAMES, make_model
+    t0 = time.time()
+    models = list(models or MODEL_NAMES)
+    all_paths = [*bags, *test_bags]
+    if repair:
+        for p in all_paths:
+            if bagmod.is_unclosed(p):
+                kept = bagmod.repair_bag(p)
+                print(f'mde train: repaired {p} ({kept} messages kept)')
+    try:
+        train_records = bagmod.read_transitions(bags)
+        test_records = bagmod.read_transitions(test_bags) if test_bags else []
+    except bagmod.BagError as exc:
+        print(f'mde train: {exc}', file=sys.stderr)
+        return 2
+    note = f'test set: the bags {", ".join(str(b) for b in test_bags)} (a separate collection run)'
+    if not test_bags:
+        train_records, test_records = _split_by_episode(train_records)
+        note = 'test set: a fifth of the episodes of the training bags, held out by episode id (no --test-bags given)'
+    built = {m: make_model(m) for m in models}
+    has_truth = all(r.true_state is not None for r in train_records + test_records)
+    n_label = (len(train_records) + len(test_records)) * len(models) * (2 if has_truth else 1)
+    bar = tqdm(total=n_label, desc='labels', unit='pred', disable=quiet)
+    rows_train = _label_rows(train_records, models, built, bar, truth=False)
+    rows_test = _label_rows(test_records, models, built, bar, truth=False)
+    truth_train = _label_rows(train_records, models, built, bar, truth=True) if has_truth else None
+    truth_test = _label_rows(test_records, models, built, bar, truth=True) if has_truth else None
+    bar.close()
+    data, dropped, na = _dataset(train_records, rows_train)
+    test_data, _, _ = _dataset(test_records, rows_test)
+    test_truth = _dataset(test_records, truth_test)[0] if truth_test is not None else None
+    cfg = config or TrainConfig()
+    nets = []
+    bar = tqdm(total=len(data), desc='training', unit='net', disable=quiet)
+    for (skill, model), (idx, d) in sorted(data.items()):
+        if len(d) < 10:
+            print(f'mde train: {skill}/{model}: only {len(d)} samples, no MDE', file=sys.stderr)
+            bar.update()
+            continue
+        x = _features_for(train_records, idx, skill)
+        nets.append(train_net(skill, model, x, d, cfg))
+        bar.update()
+    bar.close()
+    if not nets:
+        print('mde train: no (skill, model) has enough samples to train on', file=sys.stderr)
+        return 2
+    counts: dict[str, int] = {}
+    for r in train_records:
+        if r.transition.skill_succeeded:
+            counts[r.transition.skill.skill] = counts.get(r.transition.skill.skill, 0) + 1
+    data_meta = {'bags': [pathlib.Path(b).name for b in bags], 'bags_sha256': bagmod.bag_hash(bags),
+                 'test_bags': [pathlib.Path(b).name for b in test_bags],
+                 'test_bags_sha256': bagmod.bag_hash(test_bags) if test_bags else '',
+                 'transitions': len(train_records), 'executed_per_skill': counts,
+                 'dropped_d_ge_cutoff': {f'{k[0]}/{k[1]}': v for k, v in dropped.items()},
+                 'not_applicable': {f'{k[0]}/{k[1]}': v for k, v in na.items()},
+                 'labels_from': 'perceived states (the recorded state and next_state)',
+                 'true_states_in_bags': has_truth}
+    d_max = {s: {m: DEFAULT_D_MAX[s] for m in models} for s in DEFAULT_D_MAX}
+    outdir = save_artifacts(out, nets, cfg, d_max=d_max, data=data_meta)
+    try:
+        est = DeviationEstimator.load(outdir)
+    except ArtifactError as exc:
+        print(f'mde train: the artifacts just written do not load: {exc}', file=sys.stderr)
+        return 1
+    dm = {(tn.skill, tn.model): est.d_max(tn.skill, tn.model) for tn in nets}
+    rows = accuracy(est, test_records, test_data, dm, test_truth)
+    extra = {'end_vs_centre': end_vs_centre(est, test_records) if 'analytical_pick_place' in models else {},
+             'note': note, 'weights_sha256': est.hash, 'train_seconds': time.time() - t0,
+             'train_transitions': len(train_records), 'test_transitions': len(test_records)}
+    note_full = (f'{note}. {len(test_records)} test transitions, {len(train_records)} training transitions; '
+                 f'labels d from the recorded (perceived) states' +
+                 ('; the "true" columns label the same pairs from the emulator\'s true states' if has_truth else
+                  '; the bags hold no true states') +
+                 f'. Artifacts {est.hash[:12]}. An underestimate is d_hat < d; a false "holds" is an underestimate '
+                 'that crosses d_max (the precondition holds where the model is wrong).')
+    (outdir / 'accuracy.md').write_text(_markdown(rows, extra, note_full))
+    (outdir / 'accuracy.json').write_text(json.dumps({'rows': rows, **extra}, indent=1) + '\n')
+    _plot(rows, outdir / 'accuracy.png')
+    if not quiet:
+        print(_markdown(rows, extra, note_full))
+    print(f'mde train: {len(nets)} MDEs into {outdir} in {time.time() - t0:.0f} s (artifacts {est.hash[:12]})')
+    return 0
+
+
+def main(args) -> int:
+    return train(args.bags, args.out, test_bags=args.test_bags or (), repair=args.repair)

@@ -1,0 +1,88 @@
+"""The network, the asymmetric loss, labelling and the trainer on recorded transitions."""
+import json
+import math
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip('torch')
+
+
+def test_asymmetric_loss_charges_underestimates_more():
+    from mde_models.mde import asymmetric_loss
+    d = torch.tensor([1.0])
+    under = float(asymmetric_loss(torch.tensor([0.5]), d))
+    over = float(asymmetric_loss(torch.tensor([1.5]), d))
+    assert under == pytest.approx(3 * 0.25) and over == pytest.approx(0.25)
+    assert float(asymmetric_loss(d, d)) == 0.0
+
+
+def test_c1_above_c2_makes_a_net_underestimate_less_often():
+    """On noisy labels, the asymmetric loss moves the fit up: fewer underestimates than with c1 = c2."""
+    from mde_models.mde import TrainConfig, train_net
+    rng = np.random.default_rng(0)
+    x = rng.uniform(-1, 1, (600, 3))
+    d = 0.05 + 0.03 * np.abs(x[:, 0]) + rng.normal(0, 0.01, 600)
+    rates = {}
+    for c1 in (1.0, 3.0):
+        tn = train_net('pick', 'm', x, d, TrainConfig(c1=c1, c2=1.0, max_epochs=60, patience=15, noise_copies=0))
+        with torch.no_grad():
+            out = tn.net(torch.tensor((x - tn.x_mean) / tn.x_std, dtype=torch.float32)).squeeze(1).numpy()
+        rates[c1] = float(np.mean(out * tn.y_std + tn.y_mean < d))
+    assert rates[3.0] < rates[1.0] - 0.1, rates
+
+
+def test_labels_are_the_deviation_of_each_models_prediction(small_bags):
+    from mde_models.bags import read_transitions
+    from mde_models.deviation import state_deviation
+    from mde_models.mde import label_transitions
+    from mde_models.models import make_model
+    trs = [r.transition for r in read_transitions([small_bags[1]])][:12]
+    rows = label_transitions(trs, ['analytical_pick_place', 'analytical_drawer'])
+    assert len(rows) == 2 * len(trs)
+    model = make_model('analytical_pick_place')
+    for r in rows:
+        if r['model'] != 'analytical_pick_place':
+            continue
+        t = trs[r['index']]
+        p = model.predict_one(t.state, t.skill, t.task)
+        assert r['applicable'] == p.applicable
+        if p.applicable:
+            assert r['d'] == pytest.approx(state_deviation(p.next_state, t.next_state))
+        else:
+            assert math.isnan(r['d'])
+
+
+def test_train_writes_artifacts_and_the_accuracy_table(trained, small_bags):
+    from mde_models.bags import bag_hash
+    from mde_models.mde import DeviationEstimator
+    meta = json.loads((trained / 'metadata.json').read_text())
+    assert meta['training_data']['bags_sha256'] == bag_hash([small_bags[0]])
+    assert {(e['skill'], e['model']) for e in meta['estimators']} >= {('pick', 'simulator'), ('lift_and_drop', 'simulator')}
+    assert meta['features']['pick'][0] == 'xy_ee_rod'
+    est = DeviationEstimator.load(trained)
+    assert est.d_max('lift_and_drop', 'analytical_pick_place') == pytest.approx(0.08)
+    table = (trained / 'accuracy.md').read_text()
+    assert '| pick | analytical_pick_place |' in table and 'false "holds"' in table
+    acc = json.loads((trained / 'accuracy.json').read_text())
+    row = next(r for r in acc['rows'] if r['skill'] == 'lift_and_drop' and r['model'] == 'analytical_drawer')
+    # the drawer model does not move a dropped rod: its MDE must say so on held-out transitions
+    assert row['mean_d'] > 0.1 and row['mean_d_hat'] > row['d_max']
+    assert (trained / 'accuracy.png').stat().st_size > 10_000
+
+
+def test_predictions_match_after_a_reload_and_refuse_unknown_names(trained, small_bags):
+    from mde_models.bags import read_transitions
+    from mde_models.mde import DeviationEstimator, MdeError
+    recs = read_transitions([small_bags[1]])
+    states = [r.transition.state for r in recs]
+    calls = [r.transition.skill for r in recs]
+    a = DeviationEstimator.load(trained).predict('simulator', states, calls, 'rod_in_box')
+    b = DeviationEstimator.load(trained).predict('simulator', states, calls, 'rod_in_box')
+    assert a.shape == (len(recs),) and np.all(a >= 0) and np.array_equal(a, b)
+    est = DeviationEstimator.load(trained)
+    with pytest.raises(MdeError, match="no MDE for model 'physics'"):
+        est.predict('physics', states, calls, 'rod_in_box')
+    from mde_models.world import SkillCall
+    with pytest.raises(MdeError, match="no MDE for skill 'open_drawer'"):
+        est.predict('simulator', states[:1], [SkillCall('open_drawer', 'drawer', [0.5, 0, 0.09, 0, 0.15])], 'rod_in_box')
