@@ -94,22 +94,14 @@ def accuracy_table(transitions: Iterable[Transition], models: Sequence[str] = MO
     """Per skill and model: the deviation d (metres) between the model's prediction and the observed
     next state, over the transitions the model can predict (mean, standard deviation, count), and
     how many it could not (its own check said not applicable). Transitions carry their task name."""
-    transitions = list(transitions)
-    built = {name: make_model(name) for name in models}
+    from mde_models.mde import label_transitions  # the labelling the MDE trainer uses
     d = defaultdict(list)
     skipped = defaultdict(int)
-    by_task = defaultdict(list)
-    for tr in transitions:
-        by_task[tr.task or 'rod_in_box'].append(tr)
-    for task_name, trs in by_task.items():
-        task = load_task(task_name)
-        for name, model in built.items():
-            preds = model.predict([t.state for t in trs], [t.skill for t in trs], task)
-            for tr, p in zip(trs, preds):
-                if p.applicable:
-                    d[(tr.skill.skill, name)].append(state_deviation(p.next_state, tr.next_state))
-                else:
-                    skipped[(tr.skill.skill, name)] += 1
+    for r in label_transitions(transitions, models):
+        if r['applicable']:
+            d[(r['skill'], r['model'])].append(r['d'])
+        else:
+            skipped[(r['skill'], r['model'])] += 1
     rows = []
     for key in sorted(set(d) | set(skipped)):
         v = d.get(key, [])

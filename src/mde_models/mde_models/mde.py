@@ -112,35 +112,39 @@ class _StateArrays:
 
 def _state_arrays(states: Sequence[WorldState], task: Task) -> _StateArrays:
     S = len(states)
-    ee = np.empty((S, 3))
-    eq = np.empty((S, 4))
-    width = np.empty(S)
-    rod_pos = np.zeros((S, 2, 3))
-    rod_quat = np.zeros((S, 2, 4))
-    rod_quat[..., 0] = 1.0
-    rod_len = np.zeros((S, 2))
+    # np.concatenate of many small arrays is several times faster than np.array of a list of them
+    ee = np.concatenate([s.ee_position for s in states]).reshape(S, 3)
+    eq = np.concatenate([s.ee_quaternion for s in states]).reshape(S, 4)
+    width = np.fromiter((s.gripper_width for s in states), dtype=float, count=S)
+    unit = np.array([1.0, 0.0, 0.0, 0.0])
+    zero3 = np.zeros(3)
+    pos: list[list] = [[], []]
+    quat: list[list] = [[], []]
+    length: list[list] = [[], []]
     opening = np.zeros(S)
-    has_drawer = task.drawer is not None
     for i, s in enumerate(states):
-        ee[i] = s.ee_position
-        eq[i] = s.ee_quaternion
-        width[i] = s.gripper_width
+        found = [None, None]
         for o in s.objects:
-            if o.name == 'rod_0' or o.name == 'rod_1':
-                k = 0 if o.name == 'rod_0' else 1
-                rod_pos[i, k] = o.position
-                rod_quat[i, k] = o.quaternion
-                rod_len[i, k] = o.size[0]
+            if o.name == 'rod_0':
+                found[0] = o
+            elif o.name == 'rod_1':
+                found[1] = o
             elif o.kind == DRAWER:
                 opening[i] = o.joint_position
-    if has_drawer:
+        for k in (0, 1):
+            o = found[k]
+            pos[k].append(zero3 if o is None else o.position)
+            quat[k].append(unit if o is None else o.quaternion)
+            length[k].append(0.0 if o is None else o.size[0])
+    rod_pos = np.stack([np.concatenate(pos[0]).reshape(S, 3), np.concatenate(pos[1]).reshape(S, 3)], axis=1)
+    rod_quat = np.stack([np.concatenate(quat[0]).reshape(S, 4), np.concatenate(quat[1]).reshape(S, 4)], axis=1)
+    rod_len = np.stack([np.array(length[0], dtype=float), np.array(length[1], dtype=float)], axis=1)
+    if task.drawer is not None:
         d = task.drawer
-        base = task.drawer_tray_center(0.0)
-        container = np.tile(base, (S, 1))
+        container = np.tile(task.drawer_tray_center(0.0), (S, 1))
         container[:, 1] += opening
         container[:, 2] = d['chest_size'][2]
-        h0 = task.drawer_handle_position(0.0)
-        handle = np.tile(h0, (S, 1))
+        handle = np.tile(task.drawer_handle_position(0.0), (S, 1))
         handle[:, 1] += opening
     else:
         b = task.box
@@ -205,36 +209,41 @@ def _skill_features(skill: str, st: _StateArrays, si: np.ndarray, params: np.nda
     return np.stack(cols, axis=1)
 
 
+_SKILL_CODE = {name: k for k, name in enumerate(SKILL_NAMES)}
+_N_PARAMS = {'pick': 4, 'lift_and_drop': 4, 'open_drawer': 5}
+
+
 def features(states: Sequence[WorldState], calls: Sequence[SkillCall], task: Task | str) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """phi(s, a) per skill: {skill: (indices into the batch, feature rows)}. A state object shared
     by several calls (what a planner's expansion sends) is read once."""
-    if len(states) != len(calls):
-        raise MdeError(f'{len(states)} states but {len(calls)} skill calls: the lists must have the same length')
+    n = len(calls)
+    if len(states) != n:
+        raise MdeError(f'{len(states)} states but {n} skill calls: the lists must have the same length')
     task = load_task(task) if isinstance(task, str) else task
-    rows: dict[int, int] = {}
-    uniq: list[WorldState] = []
-    si = np.empty(len(states), dtype=np.int64)
-    params = np.zeros((len(calls), 5))
-    target = np.zeros(len(calls), dtype=np.int64)
-    by_skill: dict[str, list[int]] = {}
-    for i, (s, c) in enumerate(zip(states, calls)):
-        r = rows.get(id(s))
-        if r is None:
-            r = rows[id(s)] = len(uniq)
-            uniq.append(s)
-        si[i] = r
-        p = c.params
-        params[i, :len(p)] = p[:5]
-        target[i] = 1 if c.target == 'rod_1' else 0
-        by_skill.setdefault(c.skill, []).append(i)
-    unknown = sorted(set(by_skill) - set(SKILL_NAMES))
-    if unknown:
-        raise MdeError(f'unknown skill {unknown[0]!r}: expected one of {", ".join(SKILL_NAMES)}')
-    st = _state_arrays(uniq, task)
+    if n == 0:
+        return {}
+    # the batch's distinct state objects, found without a Python loop per pair
+    ids = np.fromiter(map(id, states), dtype=np.int64, count=n)
+    _, first, si = np.unique(ids, return_index=True, return_inverse=True)
+    codes = np.fromiter((_SKILL_CODE.get(c.skill, -1) for c in calls), dtype=np.int64, count=n)
+    if (codes < 0).any():
+        bad = calls[int(np.argmax(codes < 0))].skill
+        raise MdeError(f'unknown skill {bad!r}: expected one of {", ".join(SKILL_NAMES)}')
+    target = np.fromiter((c.target == 'rod_1' for c in calls), dtype=bool, count=n).astype(np.int64)
+    st = _state_arrays([states[i] for i in first.tolist()], task)
     out = {}
-    for skill, idx in by_skill.items():
-        ix = np.asarray(idx, dtype=np.int64)
-        out[skill] = (ix, _skill_features(skill, st, si[ix], params[ix], target[ix]))
+    for k, skill in enumerate(SKILL_NAMES):
+        ix = np.flatnonzero(codes == k)
+        if not len(ix):
+            continue
+        plist = [calls[i].params for i in ix.tolist()]
+        want = _N_PARAMS[skill]
+        if any(len(p) != want for p in plist):
+            raise MdeError(f'{skill} takes {want} params; some calls of this batch have another count')
+        params = np.concatenate(plist).reshape(len(ix), want)
+        if params.shape[1] < 5:
+            params = np.pad(params, ((0, 0), (0, 5 - params.shape[1])))
+        out[skill] = (ix, _skill_features(skill, st, si[ix], params, target[ix]))
     return out
 
 
@@ -458,6 +467,7 @@ class DeviationEstimator:
         self.hash = meta['weights_sha256']
         self.models = sorted({m for _, m in nets})
         self.skills = sorted({s for s, _ in nets})
+        self.threads = 1     # torch intra-op threads during predict
 
     @classmethod
     def load(cls, directory: str | pathlib.Path | None = None) -> 'DeviationEstimator':
@@ -518,9 +528,19 @@ class DeviationEstimator:
         for c in {c.skill for c in calls}:
             self._check(model, c)
         out = np.empty(len(calls))
-        with torch.inference_mode():
-            for skill, (idx, x) in features(states, calls, task).items():
-                out[idx] = self._forward(self._nets[(skill, model)], x)
+        feats = features(states, calls, task)
+        # a 3-layer, 32-unit MLP runs faster on one thread than it takes to wake others (on a
+        # loaded 2-core machine, 2 threads made a batch of 10,000 100 times slower)
+        threads = torch.get_num_threads()
+        if threads != self.threads:
+            torch.set_num_threads(self.threads)
+        try:
+            with torch.inference_mode():
+                for skill, (idx, x) in feats.items():
+                    out[idx] = self._forward(self._nets[(skill, model)], x)
+        finally:
+            if threads != self.threads:
+                torch.set_num_threads(threads)
         return np.maximum(out, 0.0)
 
     @staticmethod
