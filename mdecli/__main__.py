@@ -28,11 +28,16 @@ def _parser() -> argparse.ArgumentParser:
     d.add_argument('--seed', type=int, default=0)
 
     pl = sub.add_parser('plan', help='send a PlanTask goal to a running graph')
-    pl.add_argument('--task', required=True)
-    pl.add_argument('--method', default='multi_queue')
-    pl.add_argument('--execute', action='store_true')
+    pl.add_argument('--task', required=True, help='rod_in_box | rod_in_drawer')
+    pl.add_argument('--method', default='multi_queue', help='multi_queue | one_queue | random | single_model')
+    pl.add_argument('--models', nargs='*', help="models to use (default: the task's); single_model takes one")
+    pl.add_argument('--rod', default='', help='target rod (default: chosen by the seed)')
+    pl.add_argument('--execute', action='store_true', help='execute the plan on the arm')
+    pl.add_argument('--record', action='store_true', help='publish executed steps on /mde/transitions')
     pl.add_argument('--seed', type=int, default=0)
-    pl.add_argument('--timeout', type=float, default=0.0)
+    pl.add_argument('--timeout', type=float, default=0.0, help='planning time limit in s (0: the task default)')
+    pl.add_argument('--explain', action='store_true', help="summarise the goal's search record")
+    pl.add_argument('--no-reset', action='store_true', help='plan from the scene as it is (no reset_scene)')
 
     c = sub.add_parser('collect', help='record executed transitions into a bag')
     c.add_argument('--task', required=True)
@@ -49,16 +54,23 @@ def _parser() -> argparse.ArgumentParser:
     tr.add_argument('--repair', action='store_true', help='first rewrite bags whose recorder was killed')
 
     e = sub.add_parser('eval', help='the evaluation harness')
-    e.add_argument('--tasks', nargs='*')
-    e.add_argument('--methods', nargs='*')
-    e.add_argument('--seeds', type=int, default=10)
+    e.add_argument('--tasks', nargs='*', help='default: rod_in_box rod_in_drawer')
+    e.add_argument('--methods', nargs='*', help="multi_queue one_queue random single_model (each model) or "
+                                                 "single_model:<model>; default: all")
+    e.add_argument('--seeds', type=int, default=10, help='start states per task')
+    e.add_argument('--seed-base', type=int, default=10000, help='first seed (training collections use 0 on)')
+    e.add_argument('--timeout', type=float, default=60.0, help='planning time limit per run (s)')
+    e.add_argument('--no-execute', action='store_true', help='plan only')
+    e.add_argument('--attach', action='store_true', help='use the graph already running instead of starting one')
+    e.add_argument('--config', default='config/stack/emulated.yaml', help='stack to bring up (without --attach)')
+    e.add_argument('--domain', type=int, help='ROS domain for the graph it starts (default: one of its own)')
     e.add_argument('--out', required=True)
     return p
 
 
 def _not_yet(what: str) -> int:
-    print(f'mde: {what} is not there yet: it arrives with the planner and MDE issues. '
-          f'What runs today: ./mde up, ./mde demo (scripted skills), ./mde test.', file=sys.stderr)
+    print(f'mde: {what} is not there yet: it arrives with the MDE issue. '
+          f'What runs today: ./mde up, ./mde demo, ./mde plan, ./mde eval, ./mde test.', file=sys.stderr)
     return 3
 
 
@@ -87,6 +99,12 @@ def main(argv: list[str] | None = None) -> int:
         except LaunchError as exc:
             print(f'mde up: {exc}', file=sys.stderr)
             return 2
+    if args.command == 'plan':
+        from .plan import run_plan
+        return run_plan(args)
+    if args.command == 'eval':
+        from .eval import run_eval
+        return run_eval(args)
     if args.command == 'demo':
         from .demo import run_demo
         return run_demo(args.config, seed=args.seed)
