@@ -1,8 +1,18 @@
 """`./mde collect`: record executed transitions into a rosbag2 (MCAP) directory.
 
+    ./mde collect --task rod_in_box --episodes 10 --out bags/box_graph --seed 0 [--methods ...]
     ./mde collect --task rod_in_box --episodes 100 --out bags/box_train --seed 0 --direct
 
-`--direct` (what exists today): episodes on the emulated Panda in this process, no graph. From a
+Through the planner (the default): brings up the emulated graph (`--config`, default
+config/stack/emulated.yaml) with the transition recorder writing into `--out`, and for every
+episode resets the scene with seed S + episode and sends one PlanTask goal per method with
+`execute` and `record`: by default `single_model` with each of the task's models and `random`
+(`--methods random single_model:simulator multi_queue ...`; `single_model` alone means each
+model). What the planner executes goes out on `/mde/transitions` with the perceived states, the
+model's prediction and the emulator's true states, and the recorder writes it. The graph goes down
+at the end, which closes the bag.
+
+`--direct`: episodes on the emulated Panda in this process, no graph. From a
 seeded start state each episode executes skill calls drawn from the skills' parameter generators
 (`mde_models.skills`: centre and end grasps, drops around the container, pulls of the handle) and
 from wider perturbations of them (grasps anywhere along the rod and a little off its axis, drops
@@ -11,8 +21,6 @@ collection holds, for every skill, transitions each model gets right and ones it
 The states are the emulator's true states (there is no camera in this loop): perceived and true
 states are the same in such a bag.
 
-Collection through the planner action (plans with every single model and at random, `record`)
-comes with the planner; until then `--direct` is the only source and the command says so.
 """
 from __future__ import annotations
 
@@ -149,12 +157,92 @@ def collect_direct(task: str, episodes: int, out: str, seed: int = 0, *, quiet: 
     return 0
 
 
+def expand_methods(methods, task) -> list[tuple[str, list[str]]]:
+    """(method, models) goals per episode from names like random, single_model, single_model:simulator."""
+    out = []
+    for m in methods:
+        name, _, model = m.partition(':')
+        if name == 'single_model':
+            out += [('single_model', [x]) for x in ([model] if model else task.default_models)]
+        else:
+            out.append((name, []))
+    return out
+
+
+def collect_planned(task_name: str, episodes: int, out: str, seed: int = 0, *, methods=('single_model', 'random'),
+                    config: str = 'config/stack/emulated.yaml', timeout_s: float = 60.0, quiet: bool = False) -> int:
+    from tqdm import tqdm
+
+    from mde_models.tasks import TaskError, load_task
+    from mde_planner.client import PlannerClient
+    from panda_bridge.client import BridgeClient
+
+    from .launcher import LaunchError, Launcher, NodeSpec, load_stack
+    try:
+        task = load_task(task_name)
+    except TaskError as exc:
+        print(f'mde collect: {exc}', file=sys.stderr)
+        return 2
+    goals = expand_methods(methods, task)
+    path = pathlib.Path(out).resolve()
+    if path.exists():
+        print(f'mde collect: {path}: already exists (a bag is written into a new directory)', file=sys.stderr)
+        return 2
+    stack = load_stack(config)
+    stack.nodes = [n for n in stack.nodes if n.name != 'transition_recorder']
+    stack.nodes.append(NodeSpec(name='transition_recorder', package='mde_models', executable='transition_recorder',
+                                parameters={'bag_dir': str(path.parent), 'bag_name': path.name}))
+    recorded = {'n': 0}
+
+    def on_line(line: str) -> None:
+        if line.startswith('[transition_recorder]') and 'recorded ' in line:
+            try:
+                recorded['n'] = int(line.split('recorded ')[1].split()[0])
+            except (IndexError, ValueError):
+                pass
+        elif '[ERROR]' in line or '[FATAL]' in line or line.startswith('[mde up]'):
+            print(line, file=sys.stderr, flush=True)
+
+    t0 = time.time()
+    launcher = Launcher(stack, out=on_line)
+    outcomes: dict[str, list[int]] = {}
+    try:
+        launcher.start()
+        launcher.wait_ready()
+        bar = tqdm(total=episodes * len(goals), desc=f'{task_name} (planner)', unit='goal', disable=quiet)
+        with BridgeClient() as arm, PlannerClient() as planner:
+            for ep in range(episodes):
+                for method, models in goals:
+                    arm.reset(task_name, seed + ep)
+                    o = planner.plan(task_name, method=method, models=models, execute=True, record=True,
+                                     seed=seed + ep, timeout_s=timeout_s)
+                    key = method + (f':{models[0]}' if models else '')
+                    stats = outcomes.setdefault(key, [0, 0, 0])
+                    stats[0] += 1
+                    stats[1] += int(o.plan_found)
+                    stats[2] += int(o.goal_reached)
+                    bar.set_postfix(recorded=recorded['n'])
+                    bar.update()
+        bar.close()
+        time.sleep(1.0)   # the last transitions reach the recorder
+    except (LaunchError, KeyboardInterrupt) as exc:
+        print(f'mde collect: stopped: {exc}', file=sys.stderr)
+        return 1
+    finally:
+        launcher.stop()   # the recorder closes the bag on its way down
+    print(f'mde collect: {recorded["n"]} transitions into {path} in {time.time() - t0:.0f} s; goals '
+          + ', '.join(f'{k}: {v[1]}/{v[0]} plans found, {v[2]} reached the goal' for k, v in outcomes.items()))
+    return 0
+
+
 def main(args) -> int:
-    if not getattr(args, 'direct', False):
-        print('mde collect: collection through the planner action arrives with the planner; '
-              'use --direct for episodes executed on the emulated arm in process', file=sys.stderr)
-        return 3
-    return collect_direct(args.task, args.episodes, args.out, args.seed)
+    if getattr(args, 'direct', False):
+        return collect_direct(args.task, args.episodes, args.out, args.seed)
+    kw = {}
+    if getattr(args, 'methods', None):
+        kw['methods'] = args.methods
+    return collect_planned(args.task, args.episodes, args.out, args.seed, config=args.config,
+                           timeout_s=args.timeout, **kw)
 
 
 if __name__ == '__main__':
@@ -165,4 +253,7 @@ if __name__ == '__main__':
     ap.add_argument('--out', required=True)
     ap.add_argument('--seed', type=int, default=0)
     ap.add_argument('--direct', action='store_true')
+    ap.add_argument('--methods', nargs='*')
+    ap.add_argument('--config', default='config/stack/emulated.yaml')
+    ap.add_argument('--timeout', type=float, default=60.0)
     sys.exit(main(ap.parse_args()))

@@ -27,14 +27,20 @@ import numpy as np
 
 
 def _label_rows(records, models, built, bar, *, truth: bool):
+    """Labels of every (record, model); with `truth`, from the emulator's true states, for the
+    records that hold them (their indices stay those of `records`)."""
     from mde_models.mde import label_transitions
     from mde_models.world import Transition
-    if truth:
-        trs = [Transition(r.true_state, r.transition.skill, r.true_next_state, task=r.transition.task,
-                          episode_id=r.transition.episode_id, step=r.transition.step) for r in records]
-    else:
-        trs = [r.transition for r in records]
-    return label_transitions(trs, models, built=built, progress=bar.update if bar else None)
+    if not truth:
+        return label_transitions([r.transition for r in records], models, built=built,
+                                 progress=bar.update if bar else None)
+    keep = [i for i, r in enumerate(records) if r.true_state is not None and r.true_next_state is not None]
+    trs = [Transition(records[i].true_state, records[i].transition.skill, records[i].true_next_state,
+                      task=records[i].transition.task) for i in keep]
+    rows = label_transitions(trs, models, built=built, progress=bar.update if bar else None)
+    for r in rows:
+        r['index'] = keep[r['index']]
+    return rows
 
 
 def _dataset(records, rows):
@@ -115,6 +121,10 @@ def accuracy(estimator, records, data, d_max, truth_data=None) -> list[dict]:
                 k = np.array([c[0] for c in common])
                 dt = np.array([c[1] for c in common])
                 row.update({'n_true': int(len(k)), 'mae_true': float(np.mean(np.abs(d_hat[k] - dt))),
+                            'mae_perceived_same': float(np.mean(np.abs(d_hat[k] - d[k]))),
+                            'mean_d_perceived_same': float(np.mean(d[k])),
+                            'false_holds_perceived_same': int(((d_hat[k] < dm) & (d[k] >= dm)).sum()),
+                            'label_gap_mean': float(np.mean(np.abs(d[k] - dt))),
                             'mean_d_true': float(np.mean(dt)), 'std_d_true': float(np.std(dt)),
                             'underestimates_true': float(np.mean(d_hat[k] < dt)),
                             'false_holds_true': int(((d_hat[k] < dm) & (dt >= dm)).sum())})
@@ -147,26 +157,26 @@ def end_vs_centre(estimator, records) -> dict:
 
 
 def _markdown(rows, extra: dict, title_note: str) -> str:
-    has_true = any('mae_true' in r for r in rows)
-    head = ('| skill | model | n | d_max (m) | MAE of d_hat (m) | mean d (m) | std d (m) | underestimates | '
-            'false "holds" (d_hat < d_max <= d) |')
-    sep = '|---|---|---:|---:|---:|---:|---:|---:|---:|'
-    if has_true:
-        head += ' MAE, true labels (m) | mean d, true (m) | false "holds", true |'
-        sep += '---:|---:|---:|'
-    lines = [head, sep]
+    lines = ['| skill | model | n | d_max (m) | MAE of d_hat (m) | mean d (m) | std d (m) | underestimates | '
+             'false "holds" (d_hat < d_max <= d) |', '|---|---|---:|---:|---:|---:|---:|---:|---:|']
     for r in rows:
-        line = (f"| {r['skill']} | {r['model']} | {r['n']} | {r['d_max']:.2f} | {r['mae']:.4f} | {r['mean_d']:.4f} | "
-                f"{r['std_d']:.4f} | {100 * r['underestimates']:.0f}% | {r['false_holds']} of {r['n']} "
-                f"({100 * r['false_hold_rate']:.1f}%) |")
-        if has_true:
-            if 'mae_true' in r:
-                line += f" {r['mae_true']:.4f} | {r['mean_d_true']:.4f} | {r['false_holds_true']} of {r['n_true']} |"
-            else:
-                line += ' - | - | - |'
-        lines.append(line)
+        lines.append(f"| {r['skill']} | {r['model']} | {r['n']} | {r['d_max']:.2f} | {r['mae']:.4f} | {r['mean_d']:.4f} | "
+                     f"{r['std_d']:.4f} | {100 * r['underestimates']:.0f}% | {r['false_holds']} of {r['n']} "
+                     f"({100 * r['false_hold_rate']:.1f}%) |")
     ev = extra.get('end_vs_centre', {})
     out = ['# MDE accuracy on the held-out collection', '', title_note, '', *lines, '']
+    truth = [r for r in rows if 'mae_true' in r]
+    if truth:
+        out += ['Labels from perceived and from true states, on the test transitions that carry the emulator\'s '
+                'true states (d_hat from the perceived state in both; |label gap|: mean |d_perceived - d_true|):', '',
+                '| skill | model | n | MAE, perceived labels (m) | MAE, true labels (m) | mean d perceived (m) | '
+                'mean d true (m) | mean label gap (m) | false "holds" perceived | false "holds" true |',
+                '|---|---|---:|---:|---:|---:|---:|---:|---:|---:|']
+        for r in truth:
+            out.append(f"| {r['skill']} | {r['model']} | {r['n_true']} | {r['mae_perceived_same']:.4f} | {r['mae_true']:.4f} | "
+                       f"{r['mean_d_perceived_same']:.4f} | {r['mean_d_true']:.4f} | {r['label_gap_mean']:.4f} | "
+                       f"{r['false_holds_perceived_same']} | {r['false_holds_true']} |")
+        out.append('')
     if ev:
         out += [f"lift_and_drop after an end grasp vs after a centre grasp (Analytical (Pick & Place) MDE): "
                 f"{ev['n_end']} end, {ev['n_centre']} centre transitions; the end one gets the higher d_hat in "
@@ -238,12 +248,12 @@ def train(bags: Sequence[str], out: str, *, test_bags: Sequence[str] = (), repai
         train_records, test_records = _split_by_episode(train_records)
         note = 'test set: a fifth of the episodes of the training bags, held out by episode id (no --test-bags given)'
     built = {m: make_model(m) for m in models}
-    has_truth = all(r.true_state is not None for r in train_records + test_records)
-    n_label = (len(train_records) + len(test_records)) * len(models) * (2 if has_truth else 1)
+    n_true_test = sum(r.true_state is not None for r in test_records)
+    has_truth = n_true_test > 0
+    n_label = (len(train_records) + len(test_records) + n_true_test) * len(models)
     bar = tqdm(total=n_label, desc='labels', unit='pred', disable=quiet)
     rows_train = _label_rows(train_records, models, built, bar, truth=False)
     rows_test = _label_rows(test_records, models, built, bar, truth=False)
-    truth_train = _label_rows(train_records, models, built, bar, truth=True) if has_truth else None
     truth_test = _label_rows(test_records, models, built, bar, truth=True) if has_truth else None
     bar.close()
     data, dropped, na = _dataset(train_records, rows_train)
@@ -275,7 +285,8 @@ def train(bags: Sequence[str], out: str, *, test_bags: Sequence[str] = (), repai
                  'dropped_d_ge_cutoff': {f'{k[0]}/{k[1]}': v for k, v in dropped.items()},
                  'not_applicable': {f'{k[0]}/{k[1]}': v for k, v in na.items()},
                  'labels_from': 'perceived states (the recorded state and next_state)',
-                 'true_states_in_bags': has_truth}
+                 'train_transitions_with_true_states': sum(r.true_state is not None for r in train_records),
+                 'test_transitions_with_true_states': n_true_test}
     d_max = {s: {m: DEFAULT_D_MAX[s] for m in models} for s in DEFAULT_D_MAX}
     outdir = save_artifacts(out, nets, cfg, d_max=d_max, data=data_meta)
     try:
@@ -290,8 +301,9 @@ def train(bags: Sequence[str], out: str, *, test_bags: Sequence[str] = (), repai
              'train_transitions': len(train_records), 'test_transitions': len(test_records)}
     note_full = (f'{note}. {len(test_records)} test transitions, {len(train_records)} training transitions; '
                  f'labels d from the recorded (perceived) states' +
-                 ('; the "true" columns label the same pairs from the emulator\'s true states' if has_truth else
-                  '; the bags hold no true states') +
+                 (f'; the "true" columns label the {n_true_test} test transitions that carry the emulator\'s true '
+                  'states from those (d_hat still from the perceived state)' if has_truth else
+                  '; the test bags hold no true states') +
                  f'. Artifacts {est.hash[:12]}. An underestimate is d_hat < d; a false "holds" is an underestimate '
                  'that crosses d_max (the precondition holds where the model is wrong).')
     (outdir / 'accuracy.md').write_text(_markdown(rows, extra, note_full))

@@ -25,6 +25,7 @@ In process (the planner's interface):
     d_hat = mde.predict('simulator', states, calls, 'rod_in_box')   # np.ndarray, metres
     holds = d_hat < mde.d_max_for('simulator', [c.skill for c in calls])
     mde.d_max('lift_and_drop', 'simulator')              # from metadata.json
+    mde.deviations(model, states, calls, task)           # = predict: mde_planner's Preconditions protocol
 
 `predict` raises `MdeError` for an unknown model or skill (its message lists what the artifacts
 serve) and for lists of different lengths. Plain Python (numpy, torch): no ROS imports.
@@ -542,6 +543,10 @@ class DeviationEstimator:
             if threads != self.threads:
                 torch.set_num_threads(threads)
         return np.maximum(out, 0.0)
+
+    def deviations(self, model: str, states: Sequence[WorldState], calls: Sequence[SkillCall], task: Task | str) -> np.ndarray:
+        """The same as `predict` (the name mde_planner's `Preconditions` protocol uses)."""
+        return self.predict(model, states, calls, task)
 
     @staticmethod
     def _forward(n: _Loaded, x: np.ndarray) -> np.ndarray:
