@@ -169,6 +169,20 @@ def expand_methods(methods, task) -> list[tuple[str, list[str]]]:
     return out
 
 
+def _reset(arm, task: str, seed: int, wait_s: float = 120.0) -> None:
+    """Reset the scene; a goal that ended (aborted) while its skill still runs leaves the arm busy
+    for a while: retry until it is free."""
+    deadline = time.monotonic() + wait_s
+    while True:
+        try:
+            arm.reset(task, seed)
+            return
+        except ValueError as exc:
+            if 'while a skill runs' not in str(exc) or time.monotonic() > deadline:
+                raise
+            time.sleep(1.0)
+
+
 def collect_planned(task_name: str, episodes: int, out: str, seed: int = 0, *, methods=('single_model', 'random'),
                     config: str = 'config/stack/emulated.yaml', timeout_s: float = 60.0, quiet: bool = False) -> int:
     from tqdm import tqdm
@@ -213,7 +227,7 @@ def collect_planned(task_name: str, episodes: int, out: str, seed: int = 0, *, m
         with BridgeClient() as arm, PlannerClient() as planner:
             for ep in range(episodes):
                 for method, models in goals:
-                    arm.reset(task_name, seed + ep)
+                    _reset(arm, task_name, seed + ep)
                     o = planner.plan(task_name, method=method, models=models, execute=True, record=True,
                                      seed=seed + ep, timeout_s=timeout_s)
                     key = method + (f':{models[0]}' if models else '')
