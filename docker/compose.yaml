@@ -26,6 +26,9 @@ services:
   perception:
     <<: *node
     command: [up, --config, docker/stacks/perception.yaml]
+  mde:
+    <<: *node
+    command: [up, --config, docker/stacks/mde.yaml]
   mde_planner:
     <<: *node
     command: [up, --config, docker/stacks/mde_planner.yaml]

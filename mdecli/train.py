@@ -157,12 +157,14 @@ def end_vs_centre(estimator, records) -> dict:
 
 
 def _markdown(rows, extra: dict, title_note: str) -> str:
-    lines = ['| skill | model | n | d_max (m) | MAE of d_hat (m) | mean d (m) | std d (m) | underestimates | '
-             'false "holds" (d_hat < d_max <= d) |', '|---|---|---:|---:|---:|---:|---:|---:|---:|']
+    lines = ['| skill | model | n | d_max (m) | MAE of d_hat (m) | mean d (m) | std d (m) | mean d_hat (m) | '
+             'underestimates | false "holds" (d_hat < d_max <= d) | d_hat >= d_max |',
+             '|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|']
     for r in rows:
         lines.append(f"| {r['skill']} | {r['model']} | {r['n']} | {r['d_max']:.2f} | {r['mae']:.4f} | {r['mean_d']:.4f} | "
-                     f"{r['std_d']:.4f} | {100 * r['underestimates']:.0f}% | {r['false_holds']} of {r['n']} "
-                     f"({100 * r['false_hold_rate']:.1f}%) |")
+                     f"{r['std_d']:.4f} | {r['mean_d_hat']:.4f} | {100 * r['underestimates']:.0f}% | "
+                     f"{r['false_holds']} of {r['n']} ({100 * r['false_hold_rate']:.1f}%) | "
+                     f"{100 * (1 - r['holds'] / max(r['n'], 1)):.0f}% |")
     ev = extra.get('end_vs_centre', {})
     out = ['# MDE accuracy on the held-out collection', '', title_note, '', *lines, '']
     truth = [r for r in rows if 'mae_true' in r]

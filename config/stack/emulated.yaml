@@ -1,4 +1,5 @@
-# The default stack: the MuJoCo-emulated Panda, the three model services and perception.
+# The default stack: the MuJoCo-emulated Panda, the three model services, perception, the MDE
+# service (the shipped artifacts unless config/params/mde.yaml names others) and the planner.
 # Each node runs in its own process. `ready` lists what must be discoverable before the node
 # counts as up. `respawn: true` restarts a node that dies (the launcher stops the stack otherwise).
 name: emulated
@@ -39,6 +40,12 @@ nodes:
     params: config/params/perception.yaml
     respawn: true
     ready: {topics: [/perception/world_state]}
+  - name: mde
+    package: mde_models
+    executable: mde_service
+    params: config/params/mde.yaml
+    respawn: true
+    ready: {services: [/mde/estimate_deviation]}
   - name: mde_planner
     package: mde_planner
     executable: planner

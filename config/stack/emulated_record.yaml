@@ -1,7 +1,5 @@
-# The default stack with the transition recorder: /mde/transitions into a new bag under bags/
-# (./mde up --config config/stack/emulated_record.yaml). Otherwise the same as emulated.yaml.
-# Each node runs in its own process. `ready` lists what must be discoverable before the node
-# counts as up. `respawn: true` restarts a node that dies (the launcher stops the stack otherwise).
+# The default stack with the transition recorder: every Transition on /mde/transitions into a new
+# bag under bags/ (./mde up --config config/stack/emulated_record.yaml). Otherwise emulated.yaml.
 name: emulated_record
 ready_timeout: 120
 nodes:
@@ -40,6 +38,18 @@ nodes:
     params: config/params/perception.yaml
     respawn: true
     ready: {topics: [/perception/world_state]}
+  - name: mde
+    package: mde_models
+    executable: mde_service
+    params: config/params/mde.yaml
+    respawn: true
+    ready: {services: [/mde/estimate_deviation]}
+  - name: mde_planner
+    package: mde_planner
+    executable: planner
+    params: config/params/planner.yaml
+    respawn: true
+    ready: {actions: [/mde_planner/plan_task]}
   - name: transition_recorder
     package: mde_models
     executable: transition_recorder

@@ -18,14 +18,15 @@ def test_demo_puts_the_rod_in_the_box_and_shuts_down():
                        env=dict(os.environ))
     out = r.stdout + r.stderr
     assert r.returncode == 0, out
-    assert re.search(r'planning with (multi_queue|single_model \(simulator\))', out), out
+    # the default graph serves the shipped MDEs: the demo plans with the models' learned preconditions
+    assert re.search(r'planning with multi_queue', out), out
     assert re.search(r'1\. pick\(rod_\d.*<- \w+', out) and re.search(r'\d\. lift_and_drop\(box.*<- \w+', out), out
     assert 'IN the box' in out and 'perceived: in the box' in out
     assert 'graph shut down' in out
     # a clean run and a clean stop: no node logged an error or died with a traceback
     assert not [line for line in out.splitlines() if '[ERROR]' in line or 'Traceback' in line], out
     pids = [int(p) for p in re.findall(r'started \S+ \(pid (\d+)\)', out)]
-    assert len(pids) == 6   # bridge, three models, perception, planner
+    assert len(pids) == 7   # bridge, three models, perception, MDE service, planner
     for pid in pids:
         assert not pathlib.Path(f'/proc/{pid}').exists() or \
             pathlib.Path(f'/proc/{pid}/stat').read_text().split()[2] == 'Z'
