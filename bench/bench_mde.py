@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import datetime
+import os
 import pathlib
 import platform
 import statistics
@@ -52,16 +53,19 @@ def planner_batch(task_name: str, n: int, seed: int = 0, *, distinct: bool = Fal
     return states[:n], calls[:n]
 
 
-def time_in_process(est: DeviationEstimator, task: str, n: int, repeats: int, distinct: bool) -> float:
+def time_in_process(est: DeviationEstimator, task: str, n: int, repeats: int, distinct: bool) -> tuple[float, float]:
+    """(wall, CPU) seconds of one predict call over the batch, medians. The CPU time of this
+    process leaves out the time spent waiting for a core on a shared machine."""
     states, calls = planner_batch(task, n, distinct=distinct)
     est.predict(MODEL, states[:8], calls[:8], task)
-    times = []
+    wall, cpu = [], []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         d = est.predict(MODEL, states, calls, task)
-        times.append(time.perf_counter() - t0)
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
         assert d.shape == (n,) and np.all(np.isfinite(d))
-    return statistics.median(times)
+    return statistics.median(wall), statistics.median(cpu)
 
 
 def time_service(artifacts: pathlib.Path | None, sizes, calls_per_size: int) -> dict[int, float]:
@@ -129,26 +133,31 @@ def main() -> int:
     for task in ('rod_in_box', 'rod_in_drawer'):
         for distinct in (False, True):
             for n in sizes:
-                t = time_in_process(est, task, n, args.repeats if n < 100_000 else 3, distinct)
+                t, c = time_in_process(est, task, n, args.repeats if n < 100_000 else 3, distinct)
                 rows.append((task, 'own state object per pair' if distinct else 'planner expansion (shared states)',
-                             n, t))
+                             n, t, c))
                 print(f'in process {task:14s} {"distinct" if distinct else "shared  "} {n:7d}: '
-                      f'{t * 1e3:9.2f} ms, {n / t:10.0f} pairs/s', flush=True)
+                      f'{t * 1e3:9.2f} ms, {n / t:10.0f} pairs/s (CPU {c * 1e3:9.2f} ms, {n / max(c, 1e-9):10.0f} pairs/s)',
+                      flush=True)
     service = {} if args.no_service else time_service(pathlib.Path(args.artifacts) if args.artifacts else None,
                                                       [1, 64, 1024], args.service_calls)
     for n, t in service.items():
         print(f'service rod_in_box {n:5d}: {t * 1e3:8.2f} ms, {n / t:8.0f} pairs/s', flush=True)
-    inproc = {n: t for task, kind, n, t in rows if task == 'rod_in_box' and kind.startswith('planner')}
+    inproc = {n: t for task, kind, n, t, _ in rows if task == 'rod_in_box' and kind.startswith('planner')}
+    load = os.getloadavg()[0]
     lines = [
         '# MDE inference: pairs per second, in process and through the service', '',
         f'{datetime.date.today().isoformat()}, Python {platform.python_version()}, torch {torch.__version__} '
         f'(CPU, {torch.get_num_threads()} threads), {platform.machine()}, a 2-core machine shared with other jobs. '
         f'Artifacts {est.hash[:12]} (`{est.directory.name}`), model `{MODEL}` (every model\'s MDE has the same shape). '
-        f'Median of {args.repeats} runs (3 at 100,000), wall time of one `predict` call over the whole batch. '
+        f'Median of {args.repeats} runs (3 at 100,000) of one `predict` call over the whole batch: wall time, and '
+        f'the CPU time of this process (without the waits for a core; the load average was {load:.1f} at the end '
+        'of the in-process part). '
         'Reproduce: `eval "$(./mde env)" && python bench/bench_mde.py`.', '',
-        '| task | batch | pairs | time per batch (ms) | pairs/s |', '|---|---|---:|---:|---:|']
-    for task, kind, n, t in rows:
-        lines.append(f'| {task} | {kind} | {n} | {t * 1e3:.2f} | {n / t:,.0f} |')
+        '| task | batch | pairs | wall per batch (ms) | pairs/s (wall) | CPU per batch (ms) | pairs/s (CPU) |',
+        '|---|---|---:|---:|---:|---:|---:|']
+    for task, kind, n, t, c in rows:
+        lines.append(f'| {task} | {kind} | {n} | {t * 1e3:.2f} | {n / t:,.0f} | {c * 1e3:.2f} | {n / max(c, 1e-9):,.0f} |')
     if service:
         lines += ['', f'Through `/mde/estimate_deviation` (service node in its own process, client here, nested '
                   f'WorldState messages, rod_in_box planner batches, median of {args.service_calls} calls), beside '
