@@ -16,16 +16,23 @@ def _parser() -> argparse.ArgumentParser:
     s = sub.add_parser('setup', help='create .venv, install pinned packages, build ros_ws')
     s.add_argument('--rebuild', action='store_true', help='rebuild the workspace even if nothing changed')
     s.add_argument('--relock', action='store_true', help='re-resolve requirements.in into requirements.lock')
+    s.add_argument('--deps-only', action='store_true',
+                   help='only the virtual environment and its packages, not the workspace (Docker dependency layer)')
 
     t = sub.add_parser('test', help='run the test suite (extra arguments go to pytest)')
     t.add_argument('pytest_args', nargs=argparse.REMAINDER)
 
     u = sub.add_parser('up', help='bring the node graph up in the foreground')
     u.add_argument('--config', default='config/stack/emulated.yaml', help='stack file (YAML)')
+    u.add_argument('--without', default='', metavar='NODE[,NODE]',
+                   help='leave these nodes of the stack out, e.g. --without foxglove,viz')
 
     d = sub.add_parser('demo', help='the main job on the emulated Panda')
     d.add_argument('--config', default='config/stack/emulated.yaml')
     d.add_argument('--seed', type=int, default=0)
+    d.add_argument('--without', default='', metavar='NODE[,NODE]', help='leave these nodes out, e.g. foxglove,viz')
+    d.add_argument('--domain', type=int, default=None,
+                   help='ROS domain id (default: a free one of its own, so it never drives another graph)')
 
     pl = sub.add_parser('plan', help='send a PlanTask goal to a running graph')
     pl.add_argument('--task', required=True, help='rod_in_box | rod_in_drawer')
@@ -77,8 +84,31 @@ def _not_yet(what: str) -> int:
     return 3
 
 
+def _user_error(exc: BaseException) -> str | None:
+    """The one line to print for a mistake a user can fix (a missing or malformed file, a stack
+    file that is wrong), or None for anything else, which keeps its traceback."""
+    launcher = sys.modules.get(f'{__package__}.launcher')   # not imported: it raised nothing
+    if launcher is not None and isinstance(exc, launcher.LaunchError):
+        return str(exc)
+    if isinstance(exc, (FileNotFoundError, IsADirectoryError, NotADirectoryError, PermissionError)) and exc.filename:
+        return f'{exc.strerror}: {exc.filename}'
+    return None
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Every subcommand reports a user's small mistake the same way: one line, exit code 2."""
     argv = sys.argv[1:] if argv is None else argv
+    try:
+        return _main(argv)
+    except Exception as exc:
+        line = _user_error(exc)
+        if line is None:
+            raise
+        print(f'mde {argv[0]}: {line}' if argv else f'mde: {line}', file=sys.stderr)
+        return 2
+
+
+def _main(argv: list[str]) -> int:
     if argv[:1] == ['test']:
         # everything after `test` belongs to pytest, options included
         import subprocess
@@ -90,7 +120,7 @@ def main(argv: list[str] | None = None) -> int:
         try:
             if args.relock:
                 setup_env.relock()
-            setup_env.setup(force_build=args.rebuild)
+            setup_env.setup(force_build=args.rebuild, deps_only=args.deps_only)
         except setup_env.SetupError as exc:
             print(f'mde setup: {exc}', file=sys.stderr)
             return 1
@@ -98,7 +128,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.command == 'up':
         from .launcher import LaunchError, run_stack
         try:
-            return run_stack(args.config)
+            return run_stack(args.config, without=[n.strip() for n in args.without.split(',') if n.strip()])
         except LaunchError as exc:
             print(f'mde up: {exc}', file=sys.stderr)
             return 2
@@ -110,7 +140,14 @@ def main(argv: list[str] | None = None) -> int:
         return run_eval(args)
     if args.command == 'demo':
         from .demo import run_demo
-        return run_demo(args.config, seed=args.seed)
+        from .domains import use_demo_domain
+        from .launcher import LaunchError
+        use_demo_domain(args.domain)
+        try:
+            return run_demo(args.config, seed=args.seed, without=[n.strip() for n in args.without.split(',') if n.strip()])
+        except LaunchError as exc:
+            print(f'mde demo: {exc}', file=sys.stderr)
+            return 2
     if args.command == 'train':
         from .train import main as train_main
         return train_main(args)

@@ -4,7 +4,8 @@
     ./mde collect --task rod_in_box --episodes 100 --out bags/box_train --seed 0 --direct
 
 Through the planner (the default): brings up the emulated graph (`--config`, default
-config/stack/emulated.yaml) with the transition recorder writing into `--out`, and for every
+config/stack/emulated.yaml, without its viz and foxglove nodes) with the transition recorder
+writing into `--out`, and for every
 episode resets the scene with seed S + episode and sends one PlanTask goal per method with
 `execute` and `record`: by default `single_model` with each of the task's models and `random`
 (`--methods random single_model:simulator multi_queue ...`; `single_model` alone means each
@@ -203,7 +204,8 @@ def collect_planned(task_name: str, episodes: int, out: str, seed: int = 0, *, m
         print(f'mde collect: {path}: already exists (a bag is written into a new directory)', file=sys.stderr)
         return 2
     stack = load_stack(config)
-    stack.nodes = [n for n in stack.nodes if n.name != 'transition_recorder']
+    # the recorder goes in with this bag's path; what only draws for a viewer stays out
+    stack.nodes = [n for n in stack.nodes if n.name not in ('transition_recorder', 'viz', 'foxglove')]
     stack.nodes.append(NodeSpec(name='transition_recorder', package='mde_models', executable='transition_recorder',
                                 parameters={'bag_dir': str(path.parent), 'bag_name': path.name}))
     recorded = {'n': 0}

@@ -7,6 +7,7 @@ nodes:
     package: panda_bridge
     executable: bridge
     params: config/params/panda_bridge.yaml
+    respawn: true            # a new bridge starts with seed 0's scene: reset it before the next goal
     ready:
       services: [/panda_bridge/reset_scene]
       actions: [/panda_bridge/execute_skill]
@@ -50,6 +51,19 @@ nodes:
     params: config/params/planner.yaml
     respawn: true
     ready: {actions: [/mde_planner/plan_task]}
+  # what a person sees: markers and frames, and the Foxglove WebSocket server
+  # (`./mde up --without foxglove,viz` leaves them out)
+  - name: viz
+    package: mde_planner
+    executable: viz
+    params: config/params/viz.yaml
+    respawn: true
+    ready: {topics: [/mde/scene]}
+  - name: foxglove
+    package: mde_planner
+    executable: foxglove
+    params: config/params/foxglove.yaml
+    respawn: true
   - name: transition_recorder
     package: mde_models
     executable: transition_recorder

@@ -1,15 +1,22 @@
 # Options of the transition models (defaults; make_model(name, **options) overrides them).
 analytical_pick_place:
+  # Batches smaller than this are predicted one state at a time (the scalar implementation,
+  # analytical_scalar.py): below it the arrays' fixed cost is more than they save.
+  scalar_below: 4
   # A rod released this far below a surface's top still lands on top of it (the release pose is
   # a little low, or the rod rests on a rim it was lowered onto).
   support_tolerance: 0.02
 analytical_drawer:
+  scalar_below: 4          # as for analytical_pick_place
   # The fingers are "at the handle" (the drawer front is rigidly attached to the gripper) when the
   # grasp point lies within the handle's length along x and within these of its axis.
   handle_tolerance_y: 0.02   # m; the open fingers span 0.08, the bar is 0.014 thick
   handle_tolerance_z: 0.02   # m
   handle_tolerance_yaw: 0.5236  # rad (30 deg): the fingers must close across the bar
 simulator:
+  # Processes a batch is spread over, this one included: 0 = one per core, 1 = serial (no
+  # worker processes). A batch of one always runs in the calling process.
+  workers: 0
   # Cheaper and less faithful than the emulated world (see simulator.py): these are its numbers.
   timestep: 0.005          # s (the emulated world: 0.002)
   solver_iterations: 30
