@@ -1,12 +1,13 @@
 """The perception pipeline: camera frames plus the robot's own state in, a WorldState out.
 
 Per rod, in order of trust:
-  1. the overhead camera saw the whole rod (both ends measured): its pose;
+  1. the cameras saw the whole rod (both ends measured; the overhead view alone where it suffices,
+     joined by the in-hand view where it does not): its pose;
   2. the rod is between the closed fingers (in-hand camera, or the gripper geometry when there is
-     no usable hand image) and the overhead view is incomplete: the rod keeps the pose relative to
-     the gripper that it had when last seen (refined across the fingers by the hand camera), and
-     is marked held;
-  3. the overhead camera saw part of it: the partial estimate (placed from its visible end);
+     no usable hand image) and is marked held: placed from the cameras where they see one real end
+     of it, else on the axis line they see at the place along it where the fingers hold it, else
+     with the pose relative to the gripper it had when last seen;
+  3. the cameras saw part of it: the partial estimate (placed from its visible end);
   4. not seen: its last pose, at low confidence.
 Everything that makes an estimate doubtful is reported in `problems` and lowers that object's
 confidence; nothing raises.
@@ -136,12 +137,13 @@ class PerceptionPipeline:
 
         # the in-hand view joins the overhead one wherever it sees a rod (it looks straight at the
         # rod the arm hides from above after a skill)
+        hsv = {label: to_hsv(f.rgb) for label, f in (('overhead', top), ('hand', hand_frame)) if f is not None}
         views = [(label, f) for label, f in (('overhead', top), ('hand', hand_frame if cfg.fuse_hand_view else None))
                  if f is not None]
-        obs: dict[str, RodObservation | None] = self.detector.detect_views(views) if views else {}
+        obs: dict[str, RodObservation | None] = self.detector.detect_views(views, hsv=hsv) if views else {}
         in_hand: dict[str, InHandObservation] = (
             detect_in_hand(hand_frame, self.task.rods, ee_p, ee_q, width, region=cfg.fingers,
-                           color_ranges=self.color_ranges) if hand_frame is not None else {})
+                           color_ranges=self.color_ranges, hsv=hsv['hand']) if hand_frame is not None else {})
 
         objects: list[ObjectState] = []
         for name, track in self.tracks.items():
@@ -158,9 +160,8 @@ class PerceptionPipeline:
             objects.append(box)
             sources[BOX] = SRC_TASK
         if self.drawer is not None:
-            exclude = {label: self._rod_pixels(f) for label, f in (('overhead', top), ('hand', hand_frame)) if f is not None}
-            drawer, src, drawer_problems = self.drawer.update(top, to_hsv(top.rgb) if top is not None else None,
-                                                              ee_p, width, hand=hand_frame, exclude=exclude)
+            drawer, src, drawer_problems = self.drawer.update(top, hsv.get('overhead'), ee_p, width, hand=hand_frame,
+                                                              exclude=lambda label: self._rod_pixels(hsv[label]))
             objects.append(drawer)
             sources[DRAWER] = src
             problems += drawer_problems
@@ -351,9 +352,8 @@ class PerceptionPipeline:
                     b.confidence = min(b.confidence, self.config.detector.conf_split)
         return out
 
-    def _rod_pixels(self, frame: CheckedFrame) -> np.ndarray:
+    def _rod_pixels(self, hsv: np.ndarray) -> np.ndarray:
         """Pixels of any rod's colour (uint8 0/255)."""
-        hsv = to_hsv(frame.rgb)
         mask = np.zeros(hsv.shape[:2], np.uint8)
         for spec in self.task.rods:
             mask |= color_mask(hsv, spec.color, self.color_ranges)
