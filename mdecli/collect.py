@@ -52,19 +52,22 @@ def _perturbed_pick(state, rng: np.random.Generator, rod_name: str):
 def _perturbed_drop(state, task, rng: np.random.Generator):
     from mde_models import skills
     from mde_models.world import SkillCall
-    base = skills.drop_calls(state, task, n=1)[0]
-    x, y, z, _ = base.params
-    return SkillCall('lift_and_drop', base.target, [x + rng.uniform(-0.14, 0.14), y + rng.uniform(-0.11, 0.11),
-                                                    z + rng.uniform(-0.02, 0.05), rng.normal(0.0, 0.35)])
+    c = task.container_object(state)
+    # around the container's centre (the drawer: its open region), from just above the rim
+    lo_hi = task.drawer_exposed_y(c.joint_position) if c.kind == 'drawer' else None
+    cx, cy = c.position[0], (sum(lo_hi) / 2.0 if lo_hi else c.position[1])
+    top = task.drawer['chest_size'][2] if c.kind == 'drawer' else task.box['size'][2]
+    return SkillCall('lift_and_drop', c.name, [cx + rng.uniform(-0.14, 0.14), cy + rng.uniform(-0.11, 0.11),
+                                               top + rng.uniform(0.04, 0.11), rng.normal(0.0, 0.35)])
 
 
 def _perturbed_pull(state, task, rng: np.random.Generator):
     from mde_models import skills
     from mde_models.world import SkillCall
-    base = skills.drawer_calls(state, task, n=1)[0]
-    x, y0, z, yaw, _ = base.params
+    x, y0, z = task.drawer_handle_position(state.object('drawer').joint_position)
+    yaw = 0.0
     y0 += rng.normal(0.0, 0.012)
-    return SkillCall('open_drawer', base.target, [x + rng.uniform(-0.13, 0.13), y0, z + rng.uniform(-0.035, 0.03),
+    return SkillCall('open_drawer', 'drawer', [x + rng.uniform(-0.13, 0.13), y0, z + rng.uniform(-0.035, 0.03),
                                                   yaw + rng.normal(0.0, 0.15), y0 + rng.uniform(0.10, 0.18)])
 
 
@@ -73,19 +76,19 @@ def choose_call(state, task, rng: np.random.Generator, step: int):
     from mde_models import skills
     from mde_models.world import held_object
     held = held_object(state)
+    def one_of(calls):
+        return calls[int(rng.integers(len(calls)))] if calls else None
+
     if held is not None:
-        if rng.random() < 0.5:
-            return skills.drop_calls(state, task)[int(rng.integers(5))]
-        return _perturbed_drop(state, task, rng)
+        c = one_of(skills.drop_calls(state, task)) if rng.random() < 0.5 else None
+        return c or _perturbed_drop(state, task, rng)
     if 'open_drawer' in task.skills and step in (0, 3):
-        if rng.random() < 0.5:
-            return skills.drawer_calls(state, task, n=5)[int(rng.integers(5))]
-        return _perturbed_pull(state, task, rng)
+        c = one_of(skills.drawer_calls(state, task, n=5)) if rng.random() < 0.5 else None
+        return c or _perturbed_pull(state, task, rng)
     rods = [r.name for r in state.rods() if not task.in_container(state, r.name)] or [r.name for r in state.rods()]
     rod = rods[int(rng.integers(len(rods)))]
-    if rng.random() < 0.5:
-        return skills.pick_calls(state, rod)[int(rng.integers(5))]
-    return _perturbed_pick(state, rng, rod)
+    c = one_of(skills.pick_calls(state, rod, task=task)) if rng.random() < 0.5 else None
+    return c or _perturbed_pick(state, rng, rod)
 
 
 def _valid(call, state, task) -> bool:

@@ -58,8 +58,8 @@ def test_a_drop_after_an_end_grasp_is_predicted_worse_than_after_a_centre_grasp(
     for _ in range(10):
         s = task.start_state(rng)
         centre, end = skills.pick_calls(s, 'rod_0', n=2)
-        drop = skills.drop_calls(s, task, n=1)[0]
         hc = grasp.predict_one(s, centre, task).next_state
+        drop = skills.drop_calls(hc, task, n=1)[0]   # the same release pose after either grasp
         # an end grasp: the rod pivots in the fingers; perceived as hanging tilted from the grasp point
         he = grasp.predict_one(s, end, task).next_state
         rod = he.object('rod_0')
