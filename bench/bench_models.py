@@ -78,15 +78,20 @@ def _interleaved(fns: dict, batch: int, repeats: int) -> dict[str, float]:
     return {k: statistics.median(v) for k, v in times.items()}
 
 
-def time_per_prediction(model: TransitionModel, task: Task, skill: str, batch: int, repeats: int) -> dict[str, float]:
+def time_per_prediction(model: TransitionModel, task: Task, skill: str, batch: int, repeats: int,
+                        serial: TransitionModel | None = None) -> dict[str, float]:
     """Seconds per prediction: 'predict' (WorldState lists), and where they apply 'arrays'
-    (predict_batch), 'before' (the scalar reference implementation)."""
+    (predict_batch), 'before' (the scalar reference implementation), 'serial' (the same model
+    with workers=1)."""
     from mde_models.models.batch import CallBatch, StateBatch
     states, calls = sample_inputs(task, skill, batch)
     model.predict(states[:1], calls[:1], task)  # warm up (the simulator compiles its scene once)
     preds = model.predict(states, calls, task)
     assert all(p.applicable for p in preds), [p.reason for p in preds if not p.applicable][:3]
     fns = {'predict': lambda: model.predict(states, calls, task)}
+    if serial is not None:
+        serial.predict(states[:1], calls[:1], task)
+        fns['serial'] = lambda: serial.predict(states, calls, task)
     if model.name != 'simulator':
         sb, cb = StateBatch.from_states(states), CallBatch.from_calls(calls)
         reference = _reference()
@@ -108,22 +113,20 @@ def _reference():
 def timing_table(repeats: int, models: Sequence[str] = MODEL_NAMES) -> list[dict]:
     rows = []
     for name in models:
-        variants = [(name, {})] if name != 'simulator' else [('simulator (serial)', {'workers': 1}),
-                                                             ('simulator (one process per core)', {})]
-        for label, options in variants:
-            model = make_model(name, **options)
-            for task_name, skill in CASES[name]:
-                task = load_task(task_name)
-                row = {'model': label, 'task': task_name, 'skill': skill}
-                for b in BATCHES:
-                    # the simulator's batch is a loop: fewer repeats of the big batch keep the run short
-                    r = repeats if (name != 'simulator' or b < 64) else max(1, repeats // 2)
-                    row[b] = time_per_prediction(model, task, skill, b, r)
-                rows.append(row)
-                print(f'{label:34s} {task_name:14s} {skill:14s} ' + '  '.join(
-                    '/'.join(f'{row[b][k] * 1e6:.1f}' for k in ('before', 'predict', 'arrays') if k in row[b]) for b in BATCHES)
-                    + ' us', flush=True)
-            model.close()
+        model = make_model(name)
+        serial = make_model(name, workers=1) if name == 'simulator' else None
+        for task_name, skill in CASES[name]:
+            task = load_task(task_name)
+            row = {'model': name, 'task': task_name, 'skill': skill}
+            for b in BATCHES:
+                # the simulator's batch is a loop: fewer repeats of the big batch keep the run short
+                r = repeats if (name != 'simulator' or b < 64) else max(1, repeats // 2)
+                row[b] = time_per_prediction(model, task, skill, b, r, serial)
+            rows.append(row)
+            keys = ('before', 'serial', 'predict', 'arrays')
+            print(f'{name:22s} {task_name:14s} {skill:14s} ' + '  '.join(
+                '/'.join(f'{row[b][k] * 1e6:.1f}' for k in keys if k in row[b]) for b in BATCHES) + ' us', flush=True)
+        model.close()
     return rows
 
 
@@ -190,19 +193,23 @@ def timing_markdown(rows: list[dict], repeats: int) -> str:
         '|---|---|---|---|---|---|---:|',
     ]
     for r in rows:
+        if r['model'] == 'simulator':
+            continue
         cells = []
         for b in BATCHES:
             v = r[b]
             cells.append(' / '.join(f'{v[k] * 1e6:.1f}' for k in ('before', 'predict', 'arrays') if k in v))
         v = r[64]
-        speed = f"{v['before'] / v['predict']:.1f}x" if 'before' in v else ''
-        out.append(f"| {r['model']} | {r['task']} | {r['skill']} | " + ' | '.join(cells) + f' | {speed} |')
-    sims = [r for r in rows if r['model'].startswith('simulator')]
-    if len(sims) >= 2:
-        out += ['', '| simulator, task, skill | speed-up of one process per core over serial: batch 1 / 8 / 64 |', '|---|---|']
-        half = len(sims) // 2
-        for a, b in zip(sims[:half], sims[half:]):
-            out.append(f"| {a['task']} {a['skill']} | " + ' / '.join(f"{a[n]['predict'] / b[n]['predict']:.2f}x" for n in BATCHES) + ' |')
+        out.append(f"| {r['model']} | {r['task']} | {r['skill']} | " + ' | '.join(cells) + f" | {v['before'] / v['predict']:.1f}x |")
+    sims = [r for r in rows if r['model'] == 'simulator']
+    if sims:
+        out += ['', f'The simulator, serial (workers=1) / over one process per core ({len(os.sched_getaffinity(0))}), '
+                'microseconds per prediction, and the speed-up:', '',
+                '| task | skill | batch 1 | batch 8 | batch 64 |', '|---|---|---|---|---|']
+        for r in sims:
+            out.append(f"| {r['task']} | {r['skill']} | " + ' | '.join(
+                f"{r[b]['serial'] * 1e6:.0f} / {r[b]['predict'] * 1e6:.0f} ({r[b]['serial'] / r[b]['predict']:.2f}x)"
+                for b in BATCHES) + ' |')
     return '\n'.join(out) + '\n'
 
 
