@@ -75,7 +75,9 @@ def _interleaved(fns: dict, batch: int, repeats: int) -> dict[str, float]:
             t0 = time.perf_counter()
             fn()
             times[k].append((time.perf_counter() - t0) / batch)
-    return {k: statistics.median(v) for k, v in times.items()}
+    out = {k: statistics.median(v) for k, v in times.items()}
+    out.update({f'{k}_min': min(v) for k, v in times.items()})   # the least disturbed repeat
+    return out
 
 
 def time_per_prediction(model: TransitionModel, task: Task, skill: str, batch: int, repeats: int,
@@ -187,10 +189,11 @@ def timing_markdown(rows: list[dict], repeats: int) -> str:
         '',
         '- before: the scalar implementation the analytical models replaced (reference_analytical.py), same inputs;',
         '- predict: `model.predict(states, calls, task)`, WorldState lists in and Predictions out;',
-        '- arrays: `model.predict_batch` on a StateBatch / CallBatch (what the service node runs for a packed request).',
+        '- arrays: `model.predict_batch` on a StateBatch / CallBatch (what the service node runs for a packed request);',
+        '- batch 64, fastest repeat: the least disturbed of the repeats (the other users of the machine add to every other one).',
         '',
-        '| model | task | skill | batch 1: before / predict / arrays | batch 8 | batch 64 | speed-up at 64 (before / predict) |',
-        '|---|---|---|---|---|---|---:|',
+        '| model | task | skill | batch 1: before / predict / arrays | batch 8 | batch 64 | batch 64, fastest repeat | speed-up at 64 (before / predict) |',
+        '|---|---|---|---|---|---|---|---:|',
     ]
     for r in rows:
         if r['model'] == 'simulator':
@@ -200,7 +203,9 @@ def timing_markdown(rows: list[dict], repeats: int) -> str:
             v = r[b]
             cells.append(' / '.join(f'{v[k] * 1e6:.1f}' for k in ('before', 'predict', 'arrays') if k in v))
         v = r[64]
-        out.append(f"| {r['model']} | {r['task']} | {r['skill']} | " + ' | '.join(cells) + f" | {v['before'] / v['predict']:.1f}x |")
+        fastest = ' / '.join(f"{v[k + '_min'] * 1e6:.1f}" for k in ('before', 'predict', 'arrays'))
+        out.append(f"| {r['model']} | {r['task']} | {r['skill']} | " + ' | '.join(cells)
+                   + f" | {fastest} | {v['before'] / v['predict']:.1f}x |")
     sims = [r for r in rows if r['model'] == 'simulator']
     if sims:
         out += ['', f'The simulator, serial (workers=1) / over one process per core ({len(os.sched_getaffinity(0))}), '
