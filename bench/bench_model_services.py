@@ -207,8 +207,9 @@ def main() -> int:
                     got = interleaved({'in_proc': lambda: model.predict(s, c, task), 'nested': lambda: nested_call(m, s, c),
                                        'packed': lambda: packed_call(m, s, c)}, reps)
                     in_proc, nested, packed = (median(got[k]) for k in ('in_proc', 'nested', 'packed'))
+                    fast_overhead = min(got['packed']) - min(got['in_proc'])   # the least disturbed repeats
                     rows.append((m, b, in_proc / b * 1e3, nested / b * 1e3, packed / b * 1e3, (packed - in_proc) * 1e3,
-                                 (packed - in_proc) / b * 1e3))
+                                 (packed - in_proc) / b * 1e3, fast_overhead * 1e3, fast_overhead / b * 1e3))
                     print(f'{m:22s} batch {b:3d}: in process {in_proc / b * 1e3:7.3f} ms/pred, nested {nested / b * 1e3:7.3f}, '
                           f'packed {packed / b * 1e3:7.3f} ms/pred, packed overhead {(packed - in_proc) * 1e3:6.2f} ms/call',
                           flush=True)
@@ -270,7 +271,7 @@ def main() -> int:
                     got = interleaved({'serial': lambda: packed_call('simulator_serial', s, c),
                                        'spread': lambda: packed_call('simulator', s, c)}, args.sim_repeats)
                     serial, spread = median(got['serial']), median(got['spread'])
-                    sim_rows.append((b, serial / b * 1e3, spread / b * 1e3, serial / spread))
+                    sim_rows.append((b, serial / b * 1e3, spread / b * 1e3, serial / spread, min(got['serial']) / min(got['spread'])))
                     print(f'simulator service batch {b:3d}: serial {serial / b * 1e3:.3f} ms/pred, '
                           f'{cores} processes {spread / b * 1e3:.3f} ms/pred, {serial / spread:.2f}x', flush=True)
         finally:
@@ -288,22 +289,25 @@ def main() -> int:
              '- in process: `model.predict` on WorldState lists; nested: WorldState[] requests with the old client '
              '(multi-threaded executor, caller polling every 5 ms); packed: `ros_convert.fill_predict_request` / '
              '`read_predict_response` (conversions included), single-threaded client executor, caller woken by the '
-             'future; overhead = packed - in process. "before": the same benchmark on the previous implementation '
+             'future; overhead = packed - in process (medians; "fastest repeats": the least disturbed repeat of each). '
+             '"before": the same benchmark on the previous implementation '
              '(nested requests, multi-threaded service node, scalar models), 2026-12-13.', '',
              '| model | batch | in process (ms/pred) | nested (ms/pred) | packed (ms/pred) | packed overhead (ms/call) | '
-             'packed overhead (ms/pred) | before: service (ms/pred) | before: overhead (ms/call) |',
-             '|---|---:|---:|---:|---:|---:|---:|---:|---:|']
-    for m, b, a, nst, pk, o, op in rows:
+             'packed overhead (ms/pred) | fastest repeats: overhead (ms/call) | (ms/pred) | before: service (ms/pred) | '
+             'before: overhead (ms/call) |',
+             '|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|']
+    for m, b, a, nst, pk, o, op, fo, fop in rows:
         bs, bo = BEFORE.get((m, b), (float('nan'), float('nan')))
-        lines.append(f'| {m} | {b} | {a:.3f} | {nst:.3f} | {pk:.3f} | {o:.2f} | {op:.3f} | {bs:.3f} | {bo:.2f} |')
+        lines.append(f'| {m} | {b} | {a:.3f} | {nst:.3f} | {pk:.3f} | {o:.2f} | {op:.3f} | {fo:.2f} | {fop:.3f} | {bs:.3f} | {bo:.2f} |')
     if trips:
         lines += ['', '## One round trip at batch 1 (analytical_pick_place): what the executors and the caller add', '',
-                  '| variant | median (ms) | p90 (ms) |', '|---|---:|---:|']
-        lines += [f'| {what} | {median(t) * 1e3:.2f} | {p90(t) * 1e3:.2f} |' for what, t in trips]
+                  '| variant | median (ms) | p90 (ms) | fastest (ms) |', '|---|---:|---:|---:|']
+        lines += [f'| {what} | {median(t) * 1e3:.2f} | {p90(t) * 1e3:.2f} | {min(t) * 1e3:.2f} |' for what, t in trips]
     if sim_rows:
         lines += ['', f'## The simulator service: a batch over {cores} processes against serial (packed requests)', '',
-                  '| batch | serial (ms/pred) | spread (ms/pred) | speed-up |', '|---:|---:|---:|---:|']
-        lines += [f'| {b} | {s:.3f} | {p:.3f} | {r:.2f}x |' for b, s, p, r in sim_rows]
+                  '| batch | serial (ms/pred) | spread (ms/pred) | speed-up (medians) | speed-up (fastest repeats) |',
+                  '|---:|---:|---:|---:|---:|']
+        lines += [f'| {b} | {s:.3f} | {p:.3f} | {r:.2f}x | {fr:.2f}x |' for b, s, p, r, fr in sim_rows]
     out = pathlib.Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text('\n'.join(lines) + '\n')
