@@ -84,7 +84,7 @@ def run_demo(config: str, *, seed: int = 0, without: list[str] | tuple[str, ...]
             if final is not None:
                 q = final.object(rod).position
                 print(f'[demo] true state: {rod} at ({q[0]:.3f}, {q[1]:.3f}, {q[2]:.3f}): '
-                      f'{"IN the box" if inside else "NOT in the box"}; perceived: '
+                      f'{"IN the box" if inside else "NOT in the box: " + task.goal_problem(final, rod)}; perceived: '
                       f'{"in the box" if outcome.goal_reached else "not in the box"} '
                       f'({time.monotonic() - t0:.1f} s)', flush=True)
         return 0 if outcome.goal_reached and inside else 1
