@@ -51,10 +51,17 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument('--episodes', type=int, required=True)
     c.add_argument('--out', required=True)
     c.add_argument('--seed', type=int, default=0)
+    c.add_argument('--direct', action='store_true',
+                   help='execute generated skill calls on the emulated arm in process (no planner)')
+    c.add_argument('--methods', nargs='+', help='random, single_model (each model), single_model:NAME, multi_queue, ...')
+    c.add_argument('--config', default='config/stack/emulated.yaml', help='stack file of the graph to collect with')
+    c.add_argument('--timeout', type=float, default=60.0, help='planning time limit per goal (s)')
 
     tr = sub.add_parser('train', help='train the MDEs from bags')
     tr.add_argument('--bags', nargs='+', required=True)
     tr.add_argument('--out', required=True)
+    tr.add_argument('--test-bags', nargs='+', help='a separate collection run to report accuracy on')
+    tr.add_argument('--repair', action='store_true', help='first rewrite bags whose recorder was killed')
 
     e = sub.add_parser('eval', help='the evaluation harness')
     e.add_argument('--tasks', nargs='*', help='default: rod_in_box rod_in_drawer')
@@ -141,6 +148,12 @@ def _main(argv: list[str]) -> int:
         except LaunchError as exc:
             print(f'mde demo: {exc}', file=sys.stderr)
             return 2
+    if args.command == 'train':
+        from .train import main as train_main
+        return train_main(args)
+    if args.command == 'collect':
+        from .collect import main as collect_main
+        return collect_main(args)
     return _not_yet(f'./mde {args.command}')
 
 
