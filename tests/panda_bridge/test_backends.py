@@ -83,7 +83,7 @@ def test_pick_becomes_the_frankapy_sequence():
     assert abs(above[2] - yaw) < 1e-9 and abs(grasp[2] - yaw) < 1e-9
     assert grasp[3] >= above[3] * 0 + 1.0              # at least the minimum duration
     _, width, grasp_flag, force = arm.calls[3]
-    assert grasp_flag and abs(width - 0.02) < 1e-9 and force == pytest.approx(TASK.raw['physics']['grip_force'])
+    assert grasp_flag and abs(width - 0.02) < 1e-9 and force == pytest.approx(TASK.physics['grip_force'])
     assert list(dict.fromkeys(phases)) == ['open', 'transit', 'descend', 'grasp', 'lift']
     # the real arm knows no rods: its state is the grasp frame and the width
     st = backend.state()
