@@ -257,14 +257,15 @@ def nominal_ee_paths(start: np.ndarray, skills: np.ndarray, params: np.ndarray, 
     src = np.empty((n, 8))
     src[:, :5], src[:, 5:] = params[:, :5], start
     drawer = np.asarray(skills, dtype=bool)
-    (pi, pl), (di, dl) = _TABLE[False], _TABLE[True]
-    idx = np.where(drawer[:, None, None], di, pi)            # (N, 5, 3)
-    lifted = np.where(drawer[:, None], dl, pl)               # (N, 5)
     pts = np.empty((n, _BATCH_POINTS, 3))
     pts[:, 0] = start
-    pts[:, 1:] = src[np.arange(n)[:, None, None], idx]
-    z = pts[:, 1:, 2]
-    pts[:, 1:, 2] = np.where(lifted, np.maximum(h, z), z)
+    kinds = [k for k in (False, True) if (drawer if k else ~drawer).any()]
+    for kind in kinds:            # a batch is mostly of one skill: one gather per kind present
+        idx, lifted = _TABLE[kind]
+        rows = slice(None) if len(kinds) == 1 else (drawer if kind else ~drawer)
+        moves = src[rows][:, idx]                       # (rows, 5, 3)
+        moves[:, lifted, 2] = np.maximum(h, moves[:, lifted, 2])
+        pts[rows, 1:] = moves
     return pts
 
 
