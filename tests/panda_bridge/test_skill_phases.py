@@ -123,6 +123,9 @@ def test_the_simulator_visits_the_nominal_way_points_from_its_start(runs):
 
 
 def test_the_batch_cost_walks_the_same_way_points(runs):
+    # the batch form serves pick and lift_and_drop with one table: their paths must be alike
+    for a, b in zip(S._path_table('pick'), S._path_table('lift_and_drop')):
+        np.testing.assert_array_equal(a, b)
     for task, state, call, _ in runs:
         path = np.array(S.nominal_ee_path(state, call, task))
         params = np.full((1, 5), np.nan)

@@ -210,9 +210,21 @@ def width_of(phase: Phase, pregrasp: float) -> float:
 
 def nominal_ee_path(state: WorldState, call: SkillCall, task: Task) -> list[np.ndarray]:
     """Way-points of the grasp frame as the skill's controller drives it (the paper's structure:
-    rise to the transit height, move over, descend, act): the start and every move's target."""
-    start = state.ee_position.copy()
-    return [start] + [s.point for s in steps(call, start, task) if s.phase.action == 'move']
+    rise to the transit height, move over, descend, act): the start and every move's target,
+    as skills.steps resolves them."""
+    return [state.ee_position.copy()] + [np.array(p) for p in _path_points(state.ee_position, call, task)[1:]]
+
+
+def _path_points(start, call: SkillCall, task: Task) -> list[tuple[float, float, float]]:
+    """The start and the move targets as plain floats: this is the planner's cost, called per
+    edge, where numpy's per-call overhead on 3-vectors would dominate."""
+    src = [float(v) for v in call.params] + [0.0] * (5 - len(call.params)) + [float(v) for v in start]
+    h = task.transit_height
+    pts = [(src[5], src[6], src[7])]
+    for ix, iy, iz, lifted in _path_rows(call.skill):
+        z = src[iz]
+        pts.append((src[ix], src[iy], max(h, z) if lifted else z))
+    return pts
 
 
 def path_length(points: list[np.ndarray]) -> float:
@@ -221,37 +233,64 @@ def path_length(points: list[np.ndarray]) -> float:
 
 def skill_cost(state: WorldState, call: SkillCall, task: Task) -> float:
     """The paper's cost: the end-effector path length of the skill."""
-    return path_length(nominal_ee_path(state, call, task))
+    pts = _path_points(state.ee_position, call, task)
+    return sum(math.dist(a, b) for a, b in zip(pts[:-1], pts[1:]))
+
+
+def _path_rows(skill: str) -> list[tuple[int, int, int, bool]]:
+    idx, lifted = _path_table(skill)
+    hit = _ROWS.get(skill)
+    if hit is not None and hit[0] is idx:
+        return hit[1]
+    rows = [(int(a), int(b), int(c), bool(f)) for (a, b, c), f in zip(idx, lifted)]
+    _ROWS[skill] = (idx, rows)
+    return rows
+
+
+_ROWS: dict[str, tuple] = {}
+_TABLES: dict[str, tuple] = {}
 
 
 def _path_table(skill: str) -> tuple[np.ndarray, np.ndarray]:
-    """A skill's move targets as gather indices for the batch form: (moves, 3) column indices into
-    [params (5 columns), start (3 columns)] and (moves,) lifted flags."""
+    """A skill's move targets as gather indices: (moves, 3) column indices into [params (5
+    columns), start (3 columns)] and (moves,) lifted flags. Built from PHASES, rebuilt if the
+    skill's phases are replaced."""
+    phases = PHASES[skill]
+    hit = _TABLES.get(skill)
+    if hit is not None and hit[0] is phases:
+        return hit[1]
     cols = {name: i for i, name in enumerate(SKILLS[skill].params)}
     cols.update({'ee.x': 5, 'ee.y': 6, 'ee.z': 7})
-    ms = [ph for ph in PHASES[skill] if ph.action == 'move']
-    idx = np.array([[cols[k] for k in ph.to] for ph in ms])
-    return idx, np.array([ph.lifted for ph in ms])
+    ms = [ph for ph in phases if ph.action == 'move']
+    table = (np.array([[cols[k] for k in ph.to] for ph in ms]), np.array([ph.lifted for ph in ms]))
+    _TABLES[skill] = (phases, table)
+    return table
 
 
 _BATCH_POINTS = 6   # the most way-points of any skill (open_drawer: start + 5 moves)
-# pick and lift_and_drop share their path (one batch table serves both); open_drawer has its own
-assert all((a == b).all() for a, b in zip(_path_table('pick'), _path_table('lift_and_drop')))
 
 
 def _padded(skill: str) -> tuple[np.ndarray, np.ndarray]:
-    idx, lifted = _path_table(skill)
-    pad = _BATCH_POINTS - 1 - len(idx)   # a shorter path repeats its last way-point
-    return np.vstack([idx, np.repeat(idx[-1:], pad, 0)]), np.concatenate([lifted, np.repeat(lifted[-1:], pad)])
+    """The batch form's table: a shorter path repeats its last way-point."""
+    table = _path_table(skill)
+    hit = _PADDED.get(skill)
+    if hit is not None and hit[0] is table:
+        return hit[1]
+    idx, lifted = table
+    pad = _BATCH_POINTS - 1 - len(idx)
+    padded = np.vstack([idx, np.repeat(idx[-1:], pad, 0)]), np.concatenate([lifted, np.repeat(lifted[-1:], pad)])
+    _PADDED[skill] = (table, padded)
+    return padded
 
 
-_TABLE = {False: _padded('pick'), True: _padded('open_drawer')}
+_PADDED: dict[str, tuple] = {}
 
 
 def nominal_ee_paths(start: np.ndarray, skills: np.ndarray, params: np.ndarray, task: Task) -> np.ndarray:
     """nominal_ee_path over a batch: start (N, 3) ee positions, skills (N,) True where the call is
     an open_drawer, params (N, 5) (NaN-padded). (N, 6, 3) way-points; a pick or lift_and_drop
-    repeats its last one (a segment of length 0)."""
+    repeats its last one (a segment of length 0). pick and lift_and_drop share their path (one
+    table serves both; test_skill_phases checks it), open_drawer has its own."""
     h = task.transit_height
     n = start.shape[0]
     src = np.empty((n, 8))
@@ -261,7 +300,7 @@ def nominal_ee_paths(start: np.ndarray, skills: np.ndarray, params: np.ndarray, 
     pts[:, 0] = start
     kinds = [k for k in (False, True) if (drawer if k else ~drawer).any()]
     for kind in kinds:            # a batch is mostly of one skill: one gather per kind present
-        idx, lifted = _TABLE[kind]
+        idx, lifted = _padded('open_drawer' if kind else 'pick')
         rows = slice(None) if len(kinds) == 1 else (drawer if kind else ~drawer)
         moves = src[rows][:, idx]                       # (rows, 5, 3)
         moves[:, lifted, 2] = np.maximum(h, moves[:, lifted, 2])
