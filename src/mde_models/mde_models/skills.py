@@ -298,13 +298,20 @@ def nominal_ee_paths(start: np.ndarray, skills: np.ndarray, params: np.ndarray, 
     drawer = np.asarray(skills, dtype=bool)
     pts = np.empty((n, _BATCH_POINTS, 3))
     pts[:, 0] = start
-    kinds = [k for k in (False, True) if (drawer if k else ~drawer).any()]
-    for kind in kinds:            # a batch is mostly of one skill: one gather per kind present
-        idx, lifted = _padded('open_drawer' if kind else 'pick')
-        rows = slice(None) if len(kinds) == 1 else (drawer if kind else ~drawer)
-        moves = src[rows][:, idx]                       # (rows, 5, 3)
+    n_drawer = int(np.count_nonzero(drawer))
+    if n_drawer in (0, n):            # a batch of one path shape (the usual case): one gather
+        idx, lifted = _padded('open_drawer' if n_drawer else 'pick')
+        moves = src[:, idx]                              # (N, 5, 3)
         moves[:, lifted, 2] = np.maximum(h, moves[:, lifted, 2])
-        pts[rows, 1:] = moves
+    else:                             # mixed: the pick table, then the cells where open_drawer's differs
+        (pi, pl), (di, dl) = _padded('pick'), _padded('open_drawer')
+        moves = src[:, pi]
+        for k, j in zip(*np.nonzero(pi != di)):
+            moves[:, k, j] = np.where(drawer, src[:, di[k, j]], moves[:, k, j])
+        lifted = np.where(drawer[:, None], dl, pl) if (pl != dl).any() else pl
+        z = moves[:, :, 2]
+        moves[:, :, 2] = np.where(lifted, np.maximum(h, z), z)
+    pts[:, 1:] = moves
     return pts
 
 

@@ -11,9 +11,10 @@ drawer), but cheaper and less faithful, the way a planning simulator is:
   at the transit height).
 
 Each prediction sets the world to the given state (rod poses, drawer joint, gripper pose and
-width; a held rod lies between closed fingers), runs the skill with the same phase structure as
-the emulated arm (transit height from the task, descend, close, lift / release / pull) and reads
-the resulting world state back. Its errors come from those simplifications (soft, creeping
+width; a held rod lies between closed fingers), runs the skill's phases as the emulated arm
+does, from their one definition (mde_models.skills.PHASES: transit height from the task, descend,
+close, lift / release / pull; the shortcuts are in _predict_valid) and reads the resulting world
+state back. Its errors come from those simplifications (soft, creeping
 pyramidal contacts, a grasp that starts already settled, a palm that passes through the scene),
 never from noise added on purpose.
 
