@@ -17,7 +17,7 @@ from mdecli.launcher import Launcher, NodeSpec, StackSpec
 pytestmark = [pytest.mark.graph, pytest.mark.slow]
 
 MODEL_TIMEOUT = 5.0
-STATE_TIMEOUT = 3.0
+STATE_TIMEOUT = 5.0
 ARM_SILENCE = 3.0
 MODELS = ('analytical_pick_place', 'analytical_drawer', 'simulator')
 
@@ -37,7 +37,9 @@ def _nodes(records):
                        parameters={'record_dir': str(records), 'model_timeout_s': MODEL_TIMEOUT,
                                    'state_timeout_s': STATE_TIMEOUT, 'arm_silence_s': ARM_SILENCE},
                        actions=['/mde_planner/plan_task'])
-    return [bridge, perception, *models, planner]
+    mde = NodeSpec(name='mde', package='mde_models', executable='mde_service', respawn=True,
+                   params_file='config/params/mde.yaml', services=['/mde/estimate_deviation'])
+    return [bridge, perception, *models, mde, planner]
 
 
 @pytest.fixture(scope='module')
@@ -258,14 +260,39 @@ def test_goals_arriving_while_one_runs_are_aborted_with_a_message_never_interlea
     assert served[0].evaluations['simulator'] > 0
 
 
-def test_without_the_mde_service_goals_that_need_it_are_refused_and_single_model_goals_work(graph):
-    """This graph has no MDE service (as when it died and is not back yet)."""
-    arm, pl, _ = graph
+
+def test_the_mde_service_killed_mid_plan_aborts_what_needs_it_single_model_goes_on_and_the_respawn_serves(graph):
+    arm, pl, launcher = graph
     _reset(arm, 26)
-    t0 = time.monotonic()
-    out = pl.plan('rod_in_box', method='multi_queue', seed=26)
-    assert out.aborted and not out.plan_found
-    assert '/mde/estimate_deviation' in out.message and 'single_model' in out.message, out.message
-    assert time.monotonic() - t0 < 15.0
-    ok = pl.plan('rod_in_box', method='single_model', models=['analytical_pick_place'], seed=26)
-    assert ok.plan_found and not ok.aborted, ok.message
+    mde = _child(launcher, 'mde')
+    mde.spec.respawn_delay = 25.0   # a window in which it is gone
+    try:
+        planning = threading.Event()
+        handle = _send_until(pl, planning, method='multi_queue', seed=26,
+                             on_feedback=lambda fb: fb.phase == 'planning' and fb.expansions > 0 and planning.set())
+        old = _kill(launcher, 'mde')
+        t0 = time.monotonic()
+        out = pl.result(handle, timeout=MODEL_TIMEOUT + 30.0)
+        waited = time.monotonic() - t0
+        print(f'MDE service killed mid-plan: goal aborted {waited:.1f} s later (model_timeout_s {MODEL_TIMEOUT:g})')
+        assert out.aborted and not out.plan_found, out.message
+        assert '/mde/estimate_deviation' in out.message, out.message
+        assert waited < MODEL_TIMEOUT + 5.0, waited
+        # while it is gone: goals that need it are aborted with a message, single_model goals are served
+        assert _child(launcher, 'mde').poll() is not None
+        _reset(arm, 26)
+        ok = pl.plan('rod_in_box', method='single_model', models=['analytical_pick_place'], seed=26)
+        assert ok.plan_found and not ok.aborted, ok.message
+        refused = pl.plan('rod_in_box', method='multi_queue', seed=26, timeout=MODEL_TIMEOUT + 30.0)
+        assert refused.aborted and '/mde/estimate_deviation' in refused.message, refused.message
+    finally:
+        mde.spec.respawn_delay = 1.0
+    # once the respawned MDE service answers, multi_queue goals are served again
+    _respawned(launcher, 'mde', old, timeout=90.0)
+    deadline = time.monotonic() + 60.0
+    while True:
+        _reset(arm, 26)
+        again = pl.plan('rod_in_box', method='multi_queue', seed=26, timeout=120.0)
+        if again.plan_found or time.monotonic() > deadline:
+            break
+    assert again.plan_found and again.evaluations.get('analytical_pick_place', 0) > 0, again.message
