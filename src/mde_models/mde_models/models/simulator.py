@@ -24,6 +24,7 @@ result (tests/mde_models/test_simulator.py compares with serial).
 """
 from __future__ import annotations
 
+import logging
 import math
 import os
 from concurrent.futures import ProcessPoolExecutor
@@ -39,6 +40,8 @@ from ..tasks import Task
 from ..world import DRAWER, SkillCall, WorldState, held_object, yaw_of
 from .base import TransitionModel, released, turned_to
 from .batch import CallBatch, StateBatch
+
+_LOG = logging.getLogger(__name__)
 
 # Gripper geometry (grasp frame: z up, fingers close along y). Pads like the Panda's fingertips,
 # a little shorter so that a grasp at a rod's centre height keeps them off the table.
@@ -266,7 +269,10 @@ class SimulatorModel(TransitionModel):
             try:
                 r, e = f.result()
             except BrokenProcessPool:
-                # a worker died (killed, out of memory): this share here, a fresh pool next time
+                # a worker died (killed, out of memory, failed to start): this share here, a fresh
+                # pool next time; said, since a pool that never works is otherwise only slow
+                if not broken:
+                    _LOG.warning('simulator: a worker process died; its share of the batch ran in this process')
                 broken = True
                 r, e = super()._predict_each(states.take(range(a, b)), calls.take(range(a, b)), task)
             parts.append(r)
