@@ -1,0 +1,278 @@
+"""`./mde collect`: record executed transitions into a rosbag2 (MCAP) directory.
+
+    ./mde collect --task rod_in_box --episodes 10 --out bags/box_graph --seed 0 [--methods ...]
+    ./mde collect --task rod_in_box --episodes 100 --out bags/box_train --seed 0 --direct
+
+Through the planner (the default): brings up the emulated graph (`--config`, default
+config/stack/emulated.yaml, without its viz and foxglove nodes) with the transition recorder
+writing into `--out`, and for every
+episode resets the scene with seed S + episode and sends one PlanTask goal per method with
+`execute` and `record`: by default `single_model` with each of the task's models and `random`
+(`--methods random single_model:simulator multi_queue ...`; `single_model` alone means each
+model). What the planner executes goes out on `/mde/transitions` with the perceived states, the
+model's prediction and the emulator's true states, and the recorder writes it. The graph goes down
+at the end, which closes the bag.
+
+`--direct`: episodes on the emulated Panda in this process, no graph. From a
+seeded start state each episode executes skill calls drawn from the skills' parameter generators
+(`mde_models.skills`: centre and end grasps, drops around the container, pulls of the handle) and
+from wider perturbations of them (grasps anywhere along the rod and a little off its axis, drops
+over the rims and beside the container, pulls beside and above the handle that miss it), so the
+collection holds, for every skill, transitions each model gets right and ones it gets wrong.
+The states are the emulator's true states (there is no camera in this loop): perceived and true
+states are the same in such a bag.
+
+"""
+from __future__ import annotations
+
+import math
+import pathlib
+import sys
+import time
+from typing import Iterator
+
+import numpy as np
+
+STEPS = {'rod_in_box': 4, 'rod_in_drawer': 5}
+
+
+def _perturbed_pick(state, rng: np.random.Generator, rod_name: str):
+    from mde_models.world import SkillCall, wrap_half_turn
+    rod = state.object(rod_name)
+    half = rod.size[0] / 2.0
+    along = rng.uniform(-(half - 0.005), half - 0.005)
+    lateral = rng.normal(0.0, 0.006)
+    axis = np.array([math.cos(rod.yaw), math.sin(rod.yaw)])
+    normal = np.array([-axis[1], axis[0]])
+    xy = rod.position[:2] + along * axis + lateral * normal
+    yaw = wrap_half_turn(rod.yaw + rng.normal(0.0, 0.12))
+    return SkillCall('pick', rod_name, [xy[0], xy[1], rod.position[2] + rng.normal(0.0, 0.003), yaw])
+
+
+def _perturbed_drop(state, task, rng: np.random.Generator):
+    from mde_models import skills
+    from mde_models.world import SkillCall
+    c = task.container_object(state)
+    # around the container's centre (the drawer: its open region), from just above the rim
+    lo_hi = task.drawer_exposed_y(c.joint_position) if c.kind == 'drawer' else None
+    cx, cy = c.position[0], (sum(lo_hi) / 2.0 if lo_hi else c.position[1])
+    top = task.drawer['chest_size'][2] if c.kind == 'drawer' else task.box['size'][2]
+    return SkillCall('lift_and_drop', c.name, [cx + rng.uniform(-0.14, 0.14), cy + rng.uniform(-0.11, 0.11),
+                                               top + rng.uniform(0.04, 0.11), rng.normal(0.0, 0.35)])
+
+
+def _perturbed_pull(state, task, rng: np.random.Generator):
+    from mde_models import skills
+    from mde_models.world import SkillCall
+    x, y0, z = task.drawer_handle_position(state.object('drawer').joint_position)
+    yaw = 0.0
+    y0 += rng.normal(0.0, 0.012)
+    return SkillCall('open_drawer', 'drawer', [x + rng.uniform(-0.13, 0.13), y0, z + rng.uniform(-0.035, 0.03),
+                                                  yaw + rng.normal(0.0, 0.15), y0 + rng.uniform(0.10, 0.18)])
+
+
+def choose_call(state, task, rng: np.random.Generator, step: int):
+    """One skill call for this state: half the time from the skill's generator, half perturbed."""
+    from mde_models import skills
+    from mde_models.world import held_object
+    held = held_object(state)
+    def one_of(calls):
+        return calls[int(rng.integers(len(calls)))] if calls else None
+
+    if held is not None:
+        c = one_of(skills.drop_calls(state, task)) if rng.random() < 0.5 else None
+        return c or _perturbed_drop(state, task, rng)
+    if 'open_drawer' in task.skills and step in (0, 3):
+        c = one_of(skills.drawer_calls(state, task, n=5)) if rng.random() < 0.5 else None
+        return c or _perturbed_pull(state, task, rng)
+    rods = [r.name for r in state.rods() if not task.in_container(state, r.name)] or [r.name for r in state.rods()]
+    rod = rods[int(rng.integers(len(rods)))]
+    c = one_of(skills.pick_calls(state, rod, task=task)) if rng.random() < 0.5 else None
+    return c or _perturbed_pick(state, rng, rod)
+
+
+def _valid(call, state, task) -> bool:
+    from mde_models import skills
+    try:
+        skills.validate(call, state, task)
+    except skills.SkillError:
+        return False
+    return skills.precondition(call, state, task)[0]
+
+
+def direct_episodes(task_name: str, episodes: int, seed: int, *, progress=None) -> Iterator:
+    """(Transition, skill result) for each executed step of `episodes` seeded episodes."""
+    from mde_models.tasks import load_task
+    from mde_models.world import Transition
+    from panda_bridge.emulator import EmulatedWorld
+    task = load_task(task_name)
+    world = EmulatedWorld(task_name)
+    for ep in range(episodes):
+        ep_seed = seed + ep
+        rng = np.random.default_rng([ep_seed, 7])
+        state = world.reset(task_name, ep_seed)
+        episode_id = f'{task_name}-direct-{ep_seed}'
+        for step in range(STEPS[task_name]):
+            call = None
+            for _ in range(20):
+                c = choose_call(state, task, rng, step)
+                if _valid(c, state, task):
+                    call = c
+                    break
+            if call is None:
+                break
+            result = world.execute(call)
+            yield Transition(state, call, result.final_state, model='random', skill_succeeded=result.success,
+                             task=task_name, episode_id=episode_id, step=step), result
+            state = result.final_state
+            if progress:
+                progress()
+
+
+def collect_direct(task: str, episodes: int, out: str, seed: int = 0, *, quiet: bool = False) -> int:
+    from tqdm import tqdm
+
+    from mde_models.bags import BagError, TransitionBagWriter
+    from rclpy.serialization import serialize_message
+
+    from mde_models.ros_convert import state_to_msg, transition_to_msg
+    if task not in STEPS:
+        print(f'mde collect: unknown task {task!r}: expected one of {", ".join(STEPS)}', file=sys.stderr)
+        return 2
+    t0 = time.time()
+    counts: dict[str, int] = {}
+    try:
+        bag = TransitionBagWriter(out)
+    except BagError as exc:
+        print(f'mde collect: {exc}', file=sys.stderr)
+        return 2
+    bar = tqdm(total=episodes * STEPS[task], desc=f'{task} (direct)', unit='skill', disable=quiet)
+    with bag:
+        for tr, _result in direct_episodes(task, episodes, seed, progress=bar.update):
+            msg = transition_to_msg(tr)
+            if hasattr(msg, 'true_state'):   # these states are the emulator's own
+                msg.true_state = state_to_msg(tr.state)
+                msg.true_next_state = state_to_msg(tr.next_state)
+            bag.write(serialize_message(msg), time.time_ns())
+            counts[tr.skill.skill] = counts.get(tr.skill.skill, 0) + 1
+    bar.close()
+    print(f'mde collect: {bag.count} transitions into {out} in {time.time() - t0:.0f} s '
+          f'({", ".join(f"{k} {v}" for k, v in sorted(counts.items()))})')
+    return 0
+
+
+def expand_methods(methods, task) -> list[tuple[str, list[str]]]:
+    """(method, models) goals per episode from names like random, single_model, single_model:simulator."""
+    out = []
+    for m in methods:
+        name, _, model = m.partition(':')
+        if name == 'single_model':
+            out += [('single_model', [x]) for x in ([model] if model else task.default_models)]
+        else:
+            out.append((name, []))
+    return out
+
+
+def _reset(arm, task: str, seed: int, wait_s: float = 120.0) -> None:
+    """Reset the scene; a goal that ended (aborted) while its skill still runs leaves the arm busy
+    for a while: retry until it is free."""
+    deadline = time.monotonic() + wait_s
+    while True:
+        try:
+            arm.reset(task, seed)
+            return
+        except ValueError as exc:
+            if 'while a skill runs' not in str(exc) or time.monotonic() > deadline:
+                raise
+            time.sleep(1.0)
+
+
+def collect_planned(task_name: str, episodes: int, out: str, seed: int = 0, *, methods=('single_model', 'random'),
+                    config: str = 'config/stack/emulated.yaml', timeout_s: float = 60.0, quiet: bool = False) -> int:
+    from tqdm import tqdm
+
+    from mde_models.tasks import TaskError, load_task
+    from mde_planner.client import PlannerClient
+    from panda_bridge.client import BridgeClient
+
+    from .launcher import LaunchError, Launcher, NodeSpec, load_stack
+    try:
+        task = load_task(task_name)
+    except TaskError as exc:
+        print(f'mde collect: {exc}', file=sys.stderr)
+        return 2
+    goals = expand_methods(methods, task)
+    path = pathlib.Path(out).resolve()
+    if path.exists():
+        print(f'mde collect: {path}: already exists (a bag is written into a new directory)', file=sys.stderr)
+        return 2
+    stack = load_stack(config)
+    # the recorder goes in with this bag's path; what only draws for a viewer stays out
+    stack.nodes = [n for n in stack.nodes if n.name not in ('transition_recorder', 'viz', 'foxglove')]
+    stack.nodes.append(NodeSpec(name='transition_recorder', package='mde_models', executable='transition_recorder',
+                                parameters={'bag_dir': str(path.parent), 'bag_name': path.name}))
+    recorded = {'n': 0}
+
+    def on_line(line: str) -> None:
+        if line.startswith('[transition_recorder]') and 'recorded ' in line:
+            try:
+                recorded['n'] = int(line.split('recorded ')[1].split()[0])
+            except (IndexError, ValueError):
+                pass
+        elif '[ERROR]' in line or '[FATAL]' in line or line.startswith('[mde up]'):
+            print(line, file=sys.stderr, flush=True)
+
+    t0 = time.time()
+    launcher = Launcher(stack, out=on_line)
+    outcomes: dict[str, list[int]] = {}
+    try:
+        launcher.start()
+        launcher.wait_ready()
+        bar = tqdm(total=episodes * len(goals), desc=f'{task_name} (planner)', unit='goal', disable=quiet)
+        with BridgeClient() as arm, PlannerClient() as planner:
+            for ep in range(episodes):
+                for method, models in goals:
+                    _reset(arm, task_name, seed + ep)
+                    o = planner.plan(task_name, method=method, models=models, execute=True, record=True,
+                                     seed=seed + ep, timeout_s=timeout_s)
+                    key = method + (f':{models[0]}' if models else '')
+                    stats = outcomes.setdefault(key, [0, 0, 0])
+                    stats[0] += 1
+                    stats[1] += int(o.plan_found)
+                    stats[2] += int(o.goal_reached)
+                    bar.set_postfix(recorded=recorded['n'])
+                    bar.update()
+        bar.close()
+        time.sleep(1.0)   # the last transitions reach the recorder
+    except (LaunchError, KeyboardInterrupt) as exc:
+        print(f'mde collect: stopped: {exc}', file=sys.stderr)
+        return 1
+    finally:
+        launcher.stop()   # the recorder closes the bag on its way down
+    print(f'mde collect: {recorded["n"]} transitions into {path} in {time.time() - t0:.0f} s; goals '
+          + ', '.join(f'{k}: {v[1]}/{v[0]} plans found, {v[2]} reached the goal' for k, v in outcomes.items()))
+    return 0
+
+
+def main(args) -> int:
+    if getattr(args, 'direct', False):
+        return collect_direct(args.task, args.episodes, args.out, args.seed)
+    kw = {}
+    if getattr(args, 'methods', None):
+        kw['methods'] = args.methods
+    return collect_planned(args.task, args.episodes, args.out, args.seed, config=args.config,
+                           timeout_s=args.timeout, **kw)
+
+
+if __name__ == '__main__':
+    import argparse
+    ap = argparse.ArgumentParser()
+    ap.add_argument('--task', required=True)
+    ap.add_argument('--episodes', type=int, required=True)
+    ap.add_argument('--out', required=True)
+    ap.add_argument('--seed', type=int, default=0)
+    ap.add_argument('--direct', action='store_true')
+    ap.add_argument('--methods', nargs='*')
+    ap.add_argument('--config', default='config/stack/emulated.yaml')
+    ap.add_argument('--timeout', type=float, default=60.0)
+    sys.exit(main(ap.parse_args()))
