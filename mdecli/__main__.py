@@ -56,6 +56,8 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument('--methods', nargs='+', help='random, single_model (each model), single_model:NAME, multi_queue, ...')
     c.add_argument('--config', default='config/stack/emulated.yaml', help='stack file of the graph to collect with')
     c.add_argument('--timeout', type=float, default=60.0, help='planning time limit per goal (s)')
+    c.add_argument('--record-visuals', action='store_true',
+                   help='also record camera images, markers and frames (for a replay in Foxglove; large)')
 
     tr = sub.add_parser('train', help='train the MDEs from bags')
     tr.add_argument('--bags', nargs='+', required=True)

@@ -188,7 +188,8 @@ def _reset(arm, task: str, seed: int, wait_s: float = 120.0) -> None:
 
 
 def collect_planned(task_name: str, episodes: int, out: str, seed: int = 0, *, methods=('single_model', 'random'),
-                    config: str = 'config/stack/emulated.yaml', timeout_s: float = 60.0, quiet: bool = False) -> int:
+                    config: str = 'config/stack/emulated.yaml', timeout_s: float = 60.0, quiet: bool = False,
+                    record_visuals: bool = False) -> int:
     from tqdm import tqdm
 
     from mde_models.tasks import TaskError, load_task
@@ -208,9 +209,12 @@ def collect_planned(task_name: str, episodes: int, out: str, seed: int = 0, *, m
         return 2
     stack = load_stack(config)
     # the recorder goes in with this bag's path; what only draws for a viewer stays out
-    stack.nodes = [n for n in stack.nodes if n.name not in ('transition_recorder', 'viz', 'foxglove')]
+    # (with record_visuals the viz node stays: its markers and frames go into the bag too)
+    leave_out = ('transition_recorder', 'foxglove') if record_visuals else ('transition_recorder', 'viz', 'foxglove')
+    stack.nodes = [n for n in stack.nodes if n.name not in leave_out]
     stack.nodes.append(NodeSpec(name='transition_recorder', package='mde_models', executable='transition_recorder',
-                                parameters={'bag_dir': str(path.parent), 'bag_name': path.name}))
+                                parameters={'bag_dir': str(path.parent), 'bag_name': path.name,
+                                            'record_visuals': bool(record_visuals)}))
     recorded = {'n': 0}
 
     def on_line(line: str) -> None:
@@ -261,7 +265,7 @@ def main(args) -> int:
     if getattr(args, 'methods', None):
         kw['methods'] = args.methods
     return collect_planned(args.task, args.episodes, args.out, args.seed, config=args.config,
-                           timeout_s=args.timeout, **kw)
+                           timeout_s=args.timeout, record_visuals=bool(getattr(args, 'record_visuals', False)), **kw)
 
 
 if __name__ == '__main__':

@@ -132,3 +132,35 @@ def test_service_refuses_bad_requests_and_keeps_serving(mde_service, small_bags)
     assert not res.success and 'states[0]' in res.message
     res = wait(client.call_async(_request('simulator', states, calls)))
     assert res.success and len(res.deviations) == 4
+
+
+def test_recorder_with_record_visuals_writes_camera_images_beside_the_transitions(launch, ros_node, tmp_path):
+    """For a replay in Foxglove: the bridge's camera frames go into the bag with the transitions,
+    as ROS 2 messages of their own types; off by default."""
+    from rclpy.serialization import deserialize_message
+    from rosbags.rosbag2 import Reader
+    from sensor_msgs.msg import Image
+
+    from mde_interfaces.msg import Transition
+    bridge = NodeSpec(name='panda_bridge', package='panda_bridge', executable='bridge',
+                      params_file='config/params/panda_bridge.yaml', parameters={'camera_rate_hz': 2.0},
+                      services=['/panda_bridge/reset_scene'], topics=['/overhead_camera/image_raw'])
+    recorder = NodeSpec(name='transition_recorder', package='mde_models', executable='transition_recorder',
+                        parameters={'bag_dir': str(tmp_path), 'bag_name': 'visual', 'record_visuals': True})
+    launcher = launch([bridge, recorder])
+    _wait_line(launcher, 'visual topics')
+    pub = _publisher(ros_node)
+    msg = Transition(episode_id='e1', step=1, task='rod_in_box')
+    pub.publish(msg)
+    time.sleep(6.0)   # a few camera frames at 2 Hz
+    launcher.stop()
+    with Reader(tmp_path / 'visual') as bag:
+        counts = {c.topic: c.msgcount for c in bag.connections}
+        kinds = {c.topic: c.msgtype for c in bag.connections}
+        image = next((raw for c, _, raw in bag.messages() if c.topic == '/overhead_camera/image_raw'), None)
+    assert counts["/mde/transitions"] == 1, counts
+    assert counts['/overhead_camera/image_raw'] >= 2, counts
+    assert kinds['/overhead_camera/image_raw'] == 'sensor_msgs/msg/Image'
+    assert kinds['/mde/scene'] == 'visualization_msgs/msg/MarkerArray' and kinds['/tf'] == 'tf2_msgs/msg/TFMessage'
+    frame = deserialize_message(image, Image)
+    assert (frame.width, frame.height) == (640, 480) and len(frame.data) == 640 * 480 * 3

@@ -73,7 +73,10 @@ def interface_typestore(msg_dir: pathlib.Path | None = None):
 class TransitionBagWriter:
     """A rosbag2 (MCAP) bag of `/mde/transitions`, every message on disk once `write` returns."""
 
-    def __init__(self, path: str | pathlib.Path, *, topic: str = TOPIC, msgtype: str = MSGTYPE, typestore=None):
+    def __init__(self, path: str | pathlib.Path, *, topic: str = TOPIC, msgtype: str = MSGTYPE, typestore=None,
+                 extra_topics: dict[str, str] | None = None):
+        """`extra_topics`: more topics (name -> message type, e.g. camera images and markers for a
+        replay in Foxglove) written beside the transitions with `write(..., topic=name)`."""
         from rosbags.rosbag2 import StoragePlugin, Writer
         self.path = pathlib.Path(path)
         if self.path.exists():
@@ -82,9 +85,17 @@ class TransitionBagWriter:
         self._writer = Writer(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
         self._writer.open()
         store = typestore or interface_typestore()
-        self._conn = self._writer.add_connection(topic, msgtype, typestore=store)
+        self.topic = topic
+        self._conns = {topic: self._writer.add_connection(topic, msgtype, typestore=store)}
+        for name, kind in (extra_topics or {}).items():
+            try:
+                self._conns[name] = self._writer.add_connection(name, kind, typestore=store)
+            except Exception as exc:  # rosbags names the type it does not know
+                raise BagError(f'{self.path}: cannot record {name} ({kind}): {exc}') from None
+        self._conn = self._conns[topic]
         self.count = 0
-        self._flush()   # header, schema and channel on disk before the first message
+        self.extra_count = 0
+        self._flush()   # header, schema and channels on disk before the first message
 
     def _flush(self) -> None:
         storage = self._writer.storage  # rosbags' McapWriter
@@ -92,10 +103,14 @@ class TransitionBagWriter:
             storage.close_chunk()
         storage.bio.flush()
 
-    def write(self, data: bytes, stamp_ns: int) -> None:
-        self._writer.write(self._conn, int(stamp_ns), bytes(data))
+    def write(self, data: bytes, stamp_ns: int, *, topic: str | None = None) -> None:
+        conn = self._conns[topic or self.topic]
+        self._writer.write(conn, int(stamp_ns), bytes(data))
         self._flush()
-        self.count += 1
+        if conn is self._conn:
+            self.count += 1
+        else:
+            self.extra_count += 1
 
     def close(self) -> None:
         if self._writer is not None:
