@@ -196,12 +196,16 @@ class CallBatch:
     @classmethod
     def from_calls(cls, calls: Sequence[SkillCall]) -> 'CallBatch':
         rows = np.full((len(calls), CALL), np.nan)
-        for i, c in enumerate(calls):
-            p = c.params
-            # more parameters than any skill takes: keep the count (validation names it), drop the rest
-            rows[i, 0] = len(p)
-            m = min(len(p), MAX_PARAMS)
-            rows[i, 1:1 + m] = p[:m]
+        counts = [len(c.params) for c in calls]
+        rows[:, 0] = counts
+        # one assignment per parameter count (4 or 5), not one per call; more parameters than any
+        # skill takes: the count stays (validation names it), the rest is dropped
+        by_count: dict[int, list[int]] = {}
+        for i, n in enumerate(counts):
+            by_count.setdefault(min(n, MAX_PARAMS), []).append(i)
+        for m, idx in by_count.items():
+            if m:
+                rows[idx, 1:1 + m] = [calls[i].params[:m] for i in idx]
         return cls([c.skill for c in calls], [c.target for c in calls], rows)
 
     @classmethod
