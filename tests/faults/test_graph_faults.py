@@ -236,7 +236,10 @@ def test_goals_arriving_while_one_runs_are_aborted_with_a_message_never_interlea
     from mde_planner.client import PlannerClient
     arm, pl, launcher = graph
     _reset(arm, 25)
-    n = 5
+    executing = threading.Event()
+    first = _send_until(pl, executing, method='single_model', models=['analytical_pick_place'], seed=25, execute=True,
+                        on_feedback=lambda fb: fb.phase == 'executing' and executing.set())
+    n = 4   # while the first goal runs on the arm, four more arrive at once
     clients = [PlannerClient(node_name=f'faults_rush_{i}') for i in range(n)]
     try:
         start = threading.Barrier(n)
@@ -253,12 +256,10 @@ def test_goals_arriving_while_one_runs_are_aborted_with_a_message_never_interlea
     finally:
         for c in clients:
             c.close()
-    served = [o for o in outs if o.plan_found]
-    busy = [o for o in outs if o.aborted and 'another goal is running' in o.message]
-    assert len(served) == 1 and len(busy) == n - 1, [o.message for o in outs]
-    # the served goal's search was not disturbed by the others
-    assert served[0].evaluations['simulator'] > 0
-
+    assert all(o.aborted and 'another goal is running' in o.message for o in outs), [o.message for o in outs]
+    # the running goal was not disturbed by them
+    done = pl.result(first, timeout=240.0)
+    assert done.plan_found and not done.aborted, done.message
 
 
 def test_the_mde_service_killed_mid_plan_aborts_what_needs_it_single_model_goes_on_and_the_respawn_serves(graph):
