@@ -155,6 +155,7 @@ class PlannerNode(Node):
         # a bridge that dies mid-skill never sends the skill's result, and DDS keeps listing its action
         # for about 20 s: the planner notices the silence of the arm's state topic instead
         self.arm_silence = float(p('arm_silence_s', 3.0).value)
+        self.skill_accept_timeout = float(p('skill_accept_timeout_s', 30.0).value)
         mode = str(p('preconditions', 'service').value)
         if mode not in ('service', 'rule_oracle'):
             raise SystemExit(f"mde_planner: preconditions must be 'service' or 'rule_oracle', got {mode!r}")
@@ -353,9 +354,19 @@ class PlannerNode(Node):
     def _run_skill(self, goal_handle: Any, call: SkillCall) -> tuple[bool, str] | None:
         """Executes one skill on the arm: (success, message), None when the goal was canceled."""
         send = self.skill_client.send_goal_async(ExecuteSkill.Goal(skill=ros_convert.skill_to_msg(call)))
-        handle = _wait_all({'goal': send}, 10.0)['goal']
-        if handle is None:
-            raise GoalAborted(f'{self.skill_client._action_name} did not answer a goal within 10 s', 'no_arm')
+        # a busy arm may take a while to accept (seen: over 10 s on a loaded machine); a dead one
+        # goes silent, and that ends the wait within arm_silence_s
+        deadline = time.monotonic() + self.skill_accept_timeout
+        while not send.done():
+            silent = time.monotonic() - self.arm_heard
+            if silent > self.arm_silence:
+                raise GoalAborted(f'the arm went silent before {call} started: nothing on {self.robot_state_topic} for '
+                                  f'{silent:.1f} s (the bridge died or hangs)', 'no_arm')
+            if time.monotonic() > deadline:
+                raise GoalAborted(f'{self.skill_client._action_name} did not answer a goal within '
+                                  f'{self.skill_accept_timeout:g} s', 'no_arm')
+            time.sleep(0.01)
+        handle = send.result()
         if not handle.accepted:
             return False, 'the arm rejected the skill'
         res_future = handle.get_result_async()
