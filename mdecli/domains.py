@@ -14,26 +14,48 @@ import time
 CANDIDATES = list(range(90, 102)) + list(range(215, 233))
 
 
-def domain_in_use(domain: int, *, listen_s: float = 1.5) -> bool:
-    """Whether any other ROS node answers discovery on `domain` within `listen_s` (localhost)."""
-    import rclpy
-    from rclpy.context import Context
-    context = Context()
-    rclpy.init(context=context, domain_id=domain, args=['--ros-args', '--disable-rosout-logs', '--log-level', 'error'])
-    try:
+_PROBES: dict[int, tuple] = {}   # domain -> (context, node), kept for the life of the process
+
+
+def _probe(domain: int):
+    """One probe node per domain for the life of this process. A probe shut down and made again at
+    once on the same domain did not see the nodes the first one saw within seconds (Fast DDS, seen
+    in 1 of 2 tries); one that stays keeps what discovery found."""
+    if domain not in _PROBES:
+        import atexit
+
+        import rclpy
+        from rclpy.context import Context
+        context = Context()
+        rclpy.init(context=context, domain_id=domain,
+                   args=['--ros-args', '--disable-rosout-logs', '--log-level', 'error'])
         node = rclpy.create_node('mde_domain_probe', context=context, enable_rosout=False,
                                  start_parameter_services=False)
-        try:
-            deadline = time.monotonic() + listen_s
-            while time.monotonic() < deadline:
-                if [n for n, _ in node.get_node_names_and_namespaces() if n != 'mde_domain_probe']:
-                    return True
-                time.sleep(0.05)
+        _PROBES[domain] = (context, node)
+        if len(_PROBES) == 1:
+            atexit.register(close_probes)
+    return _PROBES[domain][1]
+
+
+def close_probes() -> None:
+    import rclpy
+    while _PROBES:
+        _, (context, node) = _PROBES.popitem()
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+
+def domain_in_use(domain: int, *, listen_s: float = 1.5) -> bool:
+    """Whether any other ROS node answers discovery on `domain` within `listen_s` (localhost).
+    Probe nodes (ours and other demos') do not count."""
+    node = _probe(domain)
+    deadline = time.monotonic() + listen_s
+    while True:
+        if [n for n, _ in node.get_node_names_and_namespaces() if n != 'mde_domain_probe']:
+            return True
+        if time.monotonic() >= deadline:
             return False
-        finally:
-            node.destroy_node()
-    finally:
-        rclpy.shutdown(context=context)
+        time.sleep(0.05)
 
 
 def own_domain(candidates: list[int] | None = None, *, start: int | None = None) -> int:
@@ -55,6 +77,7 @@ def use_demo_domain(requested: int | None, out=print) -> int:
         domain, why = requested, 'as asked'
     else:
         domain, why = own_domain(), 'a domain of its own; --domain N chooses one'
+        close_probes()   # the demo's own nodes go on the chosen domain; the probes are done
     os.environ['ROS_DOMAIN_ID'] = str(domain)
     out(f'[demo] on ROS_DOMAIN_ID={domain} ({why}), discovery '
         f'{os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "SUBNET")}', flush=True)
