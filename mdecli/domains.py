@@ -45,9 +45,11 @@ def close_probes() -> None:
         rclpy.try_shutdown(context=context)
 
 
-def domain_in_use(domain: int, *, listen_s: float = 1.5) -> bool:
+def domain_in_use(domain: int, *, listen_s: float = 4.0) -> bool:
     """Whether any other ROS node answers discovery on `domain` within `listen_s` (localhost).
-    Probe nodes (ours and other demos') do not count."""
+    Probe nodes (ours and other demos') do not count. Fast DDS announces a participant in a burst
+    at its start and then every 3 s: a probe that misses the burst sees it only at the next
+    announcement, so it listens for longer than that (1.5 s missed a running node in CI)."""
     node = _probe(domain)
     deadline = time.monotonic() + listen_s
     while True:
