@@ -65,9 +65,12 @@ def own_domain(candidates: list[int] | None = None, *, start: int | None = None)
     started together rarely probe the same id first)."""
     candidates = CANDIDATES if candidates is None else candidates
     first = (os.getpid() if start is None else start) % len(candidates)
-    for domain in candidates[first:] + candidates[:first]:
-        if not domain_in_use(domain):
-            return domain
+    try:
+        for domain in candidates[first:] + candidates[:first]:
+            if not domain_in_use(domain):
+                return domain
+    finally:
+        close_probes()   # no probe outlives the choice (a lingering one stayed on the chosen domain)
     raise RuntimeError(f'every ROS domain the demo may use ({candidates[0]}-{candidates[-1]}) has nodes on it; '
                        f'choose one with --domain N')
 
@@ -79,7 +82,6 @@ def use_demo_domain(requested: int | None, out=print) -> int:
         domain, why = requested, 'as asked'
     else:
         domain, why = own_domain(), 'a domain of its own; --domain N chooses one'
-        close_probes()   # the demo's own nodes go on the chosen domain; the probes are done
     os.environ['ROS_DOMAIN_ID'] = str(domain)
     out(f'[demo] on ROS_DOMAIN_ID={domain} ({why}), discovery '
         f'{os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "SUBNET")}', flush=True)

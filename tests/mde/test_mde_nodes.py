@@ -152,7 +152,13 @@ def test_recorder_with_record_visuals_writes_camera_images_beside_the_transition
     pub = _publisher(ros_node)
     msg = Transition(episode_id='e1', step=1, task='rod_in_box')
     pub.publish(msg)
-    time.sleep(6.0)   # a few camera frames at 2 Hz
+    frames = []
+    ros_node.create_subscription(Image, '/overhead_camera/image_raw', frames.append, 10)
+    deadline = time.monotonic() + 40.0
+    while len(frames) < 3 and time.monotonic() < deadline:   # the bridge is sending frames (2 Hz)
+        time.sleep(0.1)
+    assert len(frames) >= 3, 'the bridge sent no camera frames'
+    time.sleep(1.0)
     launcher.stop()
     with Reader(tmp_path / 'visual') as bag:
         counts = {c.topic: c.msgcount for c in bag.connections}
