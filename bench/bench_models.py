@@ -66,15 +66,22 @@ def sample_inputs(task: Task, skill: str, n: int, seed: int = 0) -> tuple[list[W
     return states[:n], calls[:n]
 
 
-def _interleaved(fns: dict, batch: int, repeats: int) -> dict[str, float]:
+def _interleaved(fns: dict, batch: int, repeats: int, min_sample_s: float = 0.02) -> dict[str, float]:
     """Median seconds per prediction of each function, timed round-robin (a burst of load from the
-    machine's other users falls on every variant alike)."""
+    machine's other users falls on every variant alike). A sample repeats a fast call until it
+    lasts at least `min_sample_s`, so that one timer tick or cache miss does not decide it."""
+    number = {}
+    for k, fn in fns.items():
+        t0 = time.perf_counter()
+        fn()
+        number[k] = max(1, int(min_sample_s / max(time.perf_counter() - t0, 1e-9)))
     times: dict[str, list[float]] = {k: [] for k in fns}
     for _ in range(repeats):
         for k, fn in fns.items():
             t0 = time.perf_counter()
-            fn()
-            times[k].append((time.perf_counter() - t0) / batch)
+            for _ in range(number[k]):
+                fn()
+            times[k].append((time.perf_counter() - t0) / (batch * number[k]))
     out = {k: statistics.median(v) for k, v in times.items()}
     out.update({f'{k}_min': min(v) for k, v in times.items()})   # the least disturbed repeat
     return out
@@ -117,13 +124,13 @@ def timing_table(repeats: int, models: Sequence[str] = MODEL_NAMES) -> list[dict
     for name in models:
         model = make_model(name)
         serial = make_model(name, workers=1) if name == 'simulator' else None
+        if serial is not None:
+            model.start_workers([load_task(t) for t, _ in CASES[name]])   # spawned before the clock starts
         for task_name, skill in CASES[name]:
             task = load_task(task_name)
             row = {'model': name, 'task': task_name, 'skill': skill}
             for b in BATCHES:
-                # the simulator's batch is a loop: fewer repeats of the big batch keep the run short
-                r = repeats if (name != 'simulator' or b < 64) else max(1, repeats // 2)
-                row[b] = time_per_prediction(model, task, skill, b, r, serial)
+                row[b] = time_per_prediction(model, task, skill, b, repeats, serial)
             rows.append(row)
             keys = ('before', 'serial', 'predict', 'arrays')
             print(f'{name:22s} {task_name:14s} {skill:14s} ' + '  '.join(
@@ -170,8 +177,9 @@ def timing_markdown(rows: list[dict], repeats: int) -> str:
         '',
         f'{datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M} UTC, Python {platform.python_version()}, '
         f'{platform.machine()}, {len(os.sched_getaffinity(0))} cores, one process (the simulator\'s workers '
-        f'aside), median of {repeats} repeats (the simulator\'s batch of 64: {max(1, repeats // 2)}). Each figure '
-        'is the wall time of one call over the batch divided by the batch size, in microseconds. Inputs: seeded '
+        f'aside), median of {repeats} repeats, taken round-robin between the variants of a row. Each figure '
+        'is the wall time of calls over the batch divided by the batch size, in microseconds (a repeat calls a fast '
+        'variant as often as it takes to last 20 ms). Inputs: seeded '
         'start states of the task and the skill\'s parameter generators (lift_and_drop from a centre grasp of '
         'rod_0). Written by `bench/bench_models.py`; reproduce with '
         '`eval "$(./mde env)" && python bench/bench_models.py`.',
@@ -212,7 +220,7 @@ def timing_markdown(rows: list[dict], repeats: int) -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument('--repeats', type=int, default=5)
+    ap.add_argument('--repeats', type=int, default=15)
     ap.add_argument('--models', nargs='*', default=list(MODEL_NAMES))
     ap.add_argument('--out', default=str(ROOT / 'bench' / 'results' / 'models_inprocess.md'))
     args = ap.parse_args(argv)

@@ -150,7 +150,7 @@ def test_a_worker_that_dies_costs_its_share_not_the_batch():
     model = make_model('simulator', workers=2)
     try:
         first = model.predict([s] * 4, calls, BOX)
-        for pid in list(model._pool._processes):
+        for pid in model._pool.pids:
             os.kill(pid, signal.SIGKILL)
         again = model.predict([s] * 4, calls, BOX)     # the dead worker's share ran here
         assert [p.applicable for p in again] == [True] * 4
@@ -160,3 +160,32 @@ def test_a_worker_that_dies_costs_its_share_not_the_batch():
         assert all(p.applicable for p in model.predict([s] * 4, calls, BOX))
     finally:
         model.close()
+
+
+def test_a_stalled_worker_does_not_hold_the_batch_up_and_its_late_answers_are_dropped():
+    """A worker that stops answering (SIGSTOP: as if the machine gave it no time) costs this
+    process its chunks, not a wait; once it runs again, the answers it owed are not mistaken for
+    the next batch's."""
+    import os
+    import signal
+    s = holding(BOX, 'rod_0', [0.45, 0.10, BOX.transit_height])
+    c = BOX.box['center']
+    calls = [call('lift_and_drop', 'box', c[0] + dx, c[1], 0.16, 0.0) for dx in (0.0, 0.02, -0.02, 0.04, 0.01, -0.01)]
+    serial = make_model('simulator', workers=1).predict([s] * 6, calls, BOX)
+    model = make_model('simulator', workers=2)
+    try:
+        model.start_workers([BOX])
+        (pid,) = model._pool.pids
+        os.kill(pid, signal.SIGSTOP)
+        try:
+            stalled = model.predict([s] * 6, calls, BOX)
+        finally:
+            os.kill(pid, signal.SIGCONT)
+        assert len(model._pool.flight[0]) == 2   # answers the stalled worker still owes
+        later = model.predict([s] * 6, list(reversed(calls)), BOX)
+        assert model._pool is not None and model._pool.pids == [pid]    # the same worker, not restarted
+    finally:
+        model.close()
+    for got in (stalled, list(reversed(later))):
+        for a, b in zip(got, serial):
+            np.testing.assert_array_equal(a.next_state.object('rod_0').position, b.next_state.object('rod_0').position)

@@ -17,6 +17,8 @@ simulator:
   # Processes a batch is spread over, this one included: 0 = one per core, 1 = serial (no
   # worker processes). A batch of one always runs in the calling process.
   workers: 0
+  chunk_size: 2            # predictions per chunk of a batch (each process takes chunks as it frees up)
+  chunks_per_worker: 4     # a batch is cut in workers x this many chunks, taken as each process frees up
   # Cheaper and less faithful than the emulated world (see simulator.py): these are its numbers.
   timestep: 0.005          # s (the emulated world: 0.002)
   solver_iterations: 30

@@ -19,17 +19,17 @@ pyramidal contacts, a grasp that starts already settled, a palm that passes thro
 never from noise added on purpose.
 
 A batch is spread over worker processes (option `workers`: 0 = one per core, 1 = serial), each
-with its own compiled scenes; this process works on one share itself, so a batch of one never
-leaves it. Every prediction starts from mj_resetData, so where an entry runs does not change its
+with its own compiled scenes, fed chunks of the batch over pipes (_Workers); this process works
+on chunks itself, so a batch of one never leaves it. Every prediction starts from mj_resetData, so where an entry runs does not change its
 result (tests/mde_models/test_simulator.py compares with serial).
 """
 from __future__ import annotations
 
 import logging
 import math
+import multiprocessing
 import os
-from concurrent.futures import ProcessPoolExecutor
-from concurrent.futures.process import BrokenProcessPool
+from collections import deque
 from dataclasses import dataclass
 
 import mujoco
@@ -237,7 +237,7 @@ class SimulatorModel(TransitionModel):
     def __init__(self, **options) -> None:
         super().__init__(**options)
         self._scenes: dict[str, _Scene] = {}
-        self._pool: ProcessPoolExecutor | None = None
+        self._pool: _Workers | None = None
 
     @property
     def workers(self) -> int:
@@ -252,68 +252,43 @@ class SimulatorModel(TransitionModel):
         if shares <= 1:
             return super()._predict_each(states, calls, task)
         pool = self._workers(shares - 1)
-        # contiguous shares in the input's order; this process takes the first
-        bounds = np.linspace(0, len(states), shares + 1).round().astype(int)
-        options = {k: v for k, v in self.options.items() if k != 'workers'}
-        def submit(pool):
-            return [pool.submit(_predict_share, options, task, states.take(range(a, b)), calls.take(range(a, b)))
-                    for a, b in zip(bounds[1:-1], bounds[2:])]
-        try:
-            futures = submit(pool)
-        except BrokenProcessPool:   # it broke while idle: start it again
-            self.close()
-            futures = submit(self._workers(shares - 1))
-        rows, errors = super()._predict_each(states.take(range(bounds[0], bounds[1])), calls.take(range(bounds[0], bounds[1])), task)
-        parts, errs = [rows], [errors]
-        broken = False
-        for f, a, b in zip(futures, bounds[1:-1], bounds[2:]):
-            try:
-                r, e = f.result()
-            except BrokenProcessPool:
-                # a worker died (killed, out of memory, failed to start): this share here, a fresh
-                # pool next time; said, since a pool that never works is otherwise only slow
-                if not broken:
-                    _LOG.warning('simulator: a worker process died; its share of the batch ran in this process')
-                broken = True
-                r, e = super()._predict_each(states.take(range(a, b)), calls.take(range(a, b)), task)
-            parts.append(r)
-            errs.append(e)
-        if broken:
-            self.close()
-        return np.concatenate(parts), [e for part in errs for e in part]
+        # small chunks (a few predictions, milliseconds each): the last ones a worker holds are all
+        # this process can wait for at the end; a small batch is cut in single predictions
+        size = max(1, min(int(self.options['chunk_size']), len(states) // (4 * shares)))
+        bounds = np.arange(0, len(states) + size, size).clip(max=len(states))
+        bounds = np.unique(bounds)
+        spans = list(zip(bounds[:-1].tolist(), bounds[1:].tolist()))
 
-    def _workers(self, n: int) -> ProcessPoolExecutor:
-        if self._pool is None or self._pool_size < n:
+        def here(a: int, b: int):
+            return super(SimulatorModel, self)._predict_each(states.take(range(a, b)), calls.take(range(a, b)), task)
+        parts, broken = pool.run(task, states, calls, spans, here)
+        if broken:
+            # a worker died (killed, out of memory, failed to start): its chunks ran here, and the
+            # next batch gets fresh workers; said, since a pool that never works is otherwise only slow
+            _LOG.warning('simulator: a worker process died; its share of the batch ran in this process')
             self.close()
-            import multiprocessing
-            # spawn, not fork: the service node's process runs DDS threads that a fork would copy mid-flight
-            self._pool = ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context('spawn'),
-                                             initializer=_ignore_stop_signals)
-            self._pool_size = n
+        return np.concatenate([r for r, _ in parts]), [e for _, errs in parts for e in errs]
+
+    def _workers(self, n: int) -> '_Workers':
+        if self._pool is None or len(self._pool) < n:
+            self.close()
+            self._pool = _Workers(n, {k: v for k, v in self.options.items() if k != 'workers'})
         return self._pool
 
     def start_workers(self, tasks: list[Task] = ()) -> None:
         """Start the worker processes now and build their scenes of `tasks` (the first batch
         would otherwise wait for both)."""
         n = self.workers - 1
-        if n < 1:
-            for task in tasks:
-                self.scene(task)
-            return
-        pool = self._workers(n)
-        options = {k: v for k, v in self.options.items() if k != 'workers'}
-        for f in [pool.submit(_warm, options, list(tasks)) for _ in range(n)]:
-            f.result()
+        if n >= 1:
+            if self._workers(n).warm(list(tasks)):
+                self.close()
         for task in tasks:
             self.scene(task)
 
     def close(self) -> None:
         if self._pool is not None:
             pool, self._pool = self._pool, None
-            try:
-                pool.shutdown(wait=True, cancel_futures=True)
-            except BrokenProcessPool:
-                pass
+            pool.close()
 
     def scene(self, task: Task) -> _Scene:
         """The task's compiled scene, built on first use and kept."""
@@ -384,32 +359,178 @@ def _cores() -> int:
         return os.cpu_count() or 1
 
 
-# --- in the worker processes ------------------------------------------------------------------
-_WORKER_MODELS: dict = {}
+# --- the worker processes ----------------------------------------------------------------------
+class _Workers:
+    """Worker processes fed over one pipe each, from the calling thread only.
+
+    Why not concurrent.futures: its pool sends and receives in helper threads of this process,
+    and each hand-off waits for the GIL, which this thread holds while it steps its own share
+    (Python's switch interval is 5 ms, about one prediction): the workers sat idle between chunks.
+    Here the batch is cut into chunks; each worker is kept two chunks ahead from the front of the
+    batch, this process takes chunks from the back between polls, so a process slowed by the
+    machine's other users ends up with less of the batch instead of holding it up (run)."""
+
+    AHEAD = 2   # chunks in flight per worker: the next is waiting when one is done
+
+    def __init__(self, n: int, options: dict) -> None:
+        ctx = multiprocessing.get_context('spawn')   # not fork: a node's DDS threads would be copied mid-flight
+        self.conns, self.procs = [], []
+        for _ in range(n):
+            parent, child = ctx.Pipe()
+            proc = ctx.Process(target=_serve, args=(child, options), daemon=True)
+            proc.start()
+            child.close()
+            self.conns.append(parent)
+            self.procs.append(proc)
+        # per worker, the chunks sent and not answered yet, in order (None: no longer wanted)
+        self.flight: list[deque] = [deque() for _ in self.conns]
+
+    def __len__(self) -> int:
+        return len(self.procs)
+
+    @property
+    def pids(self) -> list[int]:
+        return [p.pid for p in self.procs]
+
+    def warm(self, tasks: list[Task]) -> bool:
+        """Each worker builds the tasks' scenes; True if one of them died."""
+        try:
+            for w, conn in enumerate(self.conns):
+                conn.send(('warm', tasks))
+                self.flight[w].append(None)
+            for w, conn in enumerate(self.conns):
+                while self.flight[w]:
+                    conn.recv()
+                    self.flight[w].popleft()
+        except (EOFError, OSError):
+            return True
+        return False
+
+    def run(self, task: Task, states: StateBatch, calls: CallBatch, spans: list[tuple[int, int]], here):
+        """Every chunk's (rows, errors), in order, and whether a worker died on the way (its
+        chunks then ran here). Once no chunk is left to hand out, this process does not sit idle
+        behind a slow worker: it runs the chunks still queued at a worker itself, and the one a
+        worker is running once that takes half again as long as this process needs for it. The
+        worker's late answer is dropped when it comes (every entry starts from mj_resetData: both
+        answers are equal)."""
+        import time
+        parts: list = [None] * len(spans)
+        todo = deque(range(len(spans)))
+        flight = self.flight
+        started = [time.monotonic()] * len(self.conns)   # when each worker began its current chunk
+        alive = [True] * len(self.conns)
+        spent = [0.0, 0]   # this process's seconds and entries: its pace
+
+        def run_here(i: int) -> None:
+            t0 = time.monotonic()
+            parts[i] = here(*spans[i])
+            spent[0] += time.monotonic() - t0
+            spent[1] += spans[i][1] - spans[i][0]
+
+        def lost(w: int) -> None:
+            alive[w] = False
+            todo.extendleft(reversed([i for i in flight[w] if i is not None and parts[i] is None]))
+            flight[w].clear()
+
+        def feed(w: int) -> None:
+            while alive[w] and todo and len(flight[w]) < self.AHEAD:
+                i = todo.popleft()
+                a, b = spans[i]
+                try:
+                    self.conns[w].send(('predict', task, states.take(range(a, b)), calls.take(range(a, b))))
+                except OSError:
+                    todo.appendleft(i)
+                    lost(w)
+                    return
+                if not flight[w]:
+                    started[w] = time.monotonic()
+                flight[w].append(i)
+
+        def collect(w: int) -> None:
+            try:
+                kind, *result = self.conns[w].recv()
+            except (EOFError, OSError):
+                lost(w)
+                return
+            started[w] = time.monotonic()
+            i = flight[w].popleft()
+            if i is None or parts[i] is not None:   # an earlier batch's, or one this process ran
+                return
+            if kind == 'ok':
+                parts[i] = tuple(result)
+            else:   # its model raised outside the per-entry guard: run the chunk here
+                run_here(i)
+
+        def wanted(i) -> bool:
+            return i is not None and parts[i] is None
+
+        while True:
+            for w in range(len(self.conns)):
+                while alive[w] and flight[w] and self.conns[w].poll():
+                    collect(w)
+                feed(w)
+            if todo:
+                run_here(todo.pop())
+                continue
+            queued = [i for w in range(len(self.conns)) if alive[w] for k, i in enumerate(flight[w]) if k > 0 and wanted(i)]
+            if queued:
+                run_here(queued[-1])
+                continue
+            running = [w for w in range(len(self.conns)) if alive[w] and flight[w] and wanted(flight[w][0])]
+            if not running:
+                break
+            w = min(running, key=lambda w: started[w])
+            i = flight[w][0]
+            entries = spans[i][1] - spans[i][0]
+            pace = spent[0] / spent[1] if spent[1] else math.inf
+            budget = started[w] + 1.5 * pace * entries - time.monotonic()
+            if not self.conns[w].poll(min(budget, 60.0) if budget > 0 else 0):
+                run_here(i)
+        for w in range(len(self.conns)):   # answers still to come belong to no chunk of this batch
+            flight[w] = deque([None] * len(flight[w]))
+        for i in range(len(spans)):
+            if parts[i] is None:
+                run_here(i)
+        return parts, not all(alive)
+
+    def close(self) -> None:
+        for conn in self.conns:
+            try:
+                conn.send(None)
+            except OSError:
+                pass
+        for proc in self.procs:
+            proc.join(timeout=5)
+            if proc.is_alive():
+                proc.kill()
+                proc.join(timeout=5)
+        for conn in self.conns:
+            conn.close()
 
 
-def _ignore_stop_signals() -> None:
-    # the launcher signals a node's whole process group: the node stops its workers itself (close)
+def _serve(conn, options: dict) -> None:
+    """A worker's loop: one simulator of its own (workers=1), chunks in, rows and errors out."""
     import signal
+    # the launcher signals a node's whole process group: the node stops its workers itself (close)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
-
-
-def _worker_model(options: dict) -> SimulatorModel:
-    key = tuple(sorted(options.items()))
-    model = _WORKER_MODELS.get(key)
-    if model is None:
-        model = _WORKER_MODELS[key] = SimulatorModel(**options, workers=1)
-    return model
-
-
-def _predict_share(options: dict, task: Task, states: StateBatch, calls: CallBatch) -> tuple[np.ndarray, list[str]]:
-    return _worker_model(options)._predict_each(states, calls, task)
-
-
-def _warm(options: dict, tasks: list[Task]) -> None:
-    import time
-    model = _worker_model(options)
-    for task in tasks:
-        model.scene(task)
-    time.sleep(0.05)   # keep this worker busy so that the next warm-up goes to another one
+    model = SimulatorModel(**options, workers=1)
+    while True:
+        try:
+            msg = conn.recv()
+        except EOFError:   # the parent went away
+            return
+        if msg is None:
+            return
+        if msg[0] == 'warm':
+            for task in msg[1]:
+                model.scene(task)
+            conn.send(('ok',))
+            continue
+        _, task, states, calls = msg
+        try:
+            rows, errors = model._predict_each(states, calls, task)
+        except Exception as exc:   # noqa: BLE001 - said to the parent, which runs the chunk itself
+            conn.send(('error', repr(exc)))
+            continue
+        conn.send(('ok', rows, errors))
