@@ -135,7 +135,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     ap.add_argument('--models', nargs='+', default=['analytical_pick_place', 'analytical_drawer', 'simulator'])
     ap.add_argument('--repeats', type=int, default=21)
-    ap.add_argument('--sim-repeats', type=int, default=7)
+    ap.add_argument('--sim-repeats', type=int, default=15)
     ap.add_argument('--out', default=str(ROOT / 'bench' / 'results' / 'model_services.md'))
     args = ap.parse_args()
 
