@@ -119,12 +119,12 @@ def main() -> int:
                          streaming, wall, f'{size / wall / 1e6:.2f} MB/s'))
         rss = rss_mb(pids['foxglove'])
     names = list(pids)
-    stamp = datetime.datetime.now(datetime.timezone.utc).strftime('%Y-%m-%d %H:%M UTC')
+    stamp = datetime.datetime.now(datetime.UTC).strftime('%Y-%m-%d %H:%M UTC')
     lines = [f'# The Foxglove server\'s cost ({stamp}, {os.cpu_count()} cores, {args.seconds:g} s per phase)', '',
              'CPU per wall second, % of one core (user + system, /proc), of each process of one graph in one run:',
              'the emulated arm with both cameras at 2 Hz, perception, viz, foxglove. `python bench/bench_foxglove.py`.', '',
              '| phase | ' + ' | '.join(names) + ' | client received |', '|---|' + '---:|' * (len(names) + 1)]
-    for label, cpu, wall, recv in rows:
+    for label, cpu, _, recv in rows:
         lines.append(f'| {label} | ' + ' | '.join(f'{cpu[n]:.1f}' for n in names) + f' | {recv} |')
     fox_idle = rows[0][1]['foxglove']
     lines += ['', f'With no client the server costs {fox_idle:.2f} % of a core '

@@ -61,9 +61,10 @@ def main() -> int:
     from mdecli.domains import own_domain
     os.environ['ROS_DOMAIN_ID'] = str(own_domain())   # before rclpy starts in this process
 
-    from mdecli.launcher import Launcher, StackSpec
     from mde_planner.client import PlannerClient
     from panda_bridge.client import BridgeClient
+
+    from mdecli.launcher import Launcher, StackSpec
 
     checkpoints = sorted(k for k in {1, 10, 25, 50, *range(100, args.goals + 1, 50), args.goals} if k <= args.goals)
     samples: dict[int, dict[str, float]] = {}

@@ -27,11 +27,11 @@ for p in [ROOT, *(ROOT / 'src').iterdir()]:
     sys.path.insert(0, str(p))
 
 import numpy as np  # noqa: E402
-
-from mde_models import skills  # noqa: E402
 from mde_models.mde import DeviationEstimator  # noqa: E402
 from mde_models.models import make_model  # noqa: E402
 from mde_models.tasks import load_task  # noqa: E402
+
+from mde_models import skills  # noqa: E402
 
 MODEL = 'simulator'
 
@@ -73,9 +73,9 @@ def time_service(artifacts: pathlib.Path | None, sizes, calls_per_size: int) -> 
     os.environ.setdefault('ROS_DOMAIN_ID', str(30 + os.getpid() % 60))
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     import rclpy
+    from mde_interfaces.srv import EstimateDeviation
     from rclpy.executors import SingleThreadedExecutor
 
-    from mde_interfaces.srv import EstimateDeviation
     from mde_models import ros_convert
     from mdecli.launcher import Launcher, NodeSpec, StackSpec
     params = {'artifacts': str(artifacts)} if artifacts else {}

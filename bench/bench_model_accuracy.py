@@ -24,10 +24,11 @@ for p in [ROOT / 'bench', *(ROOT / 'src').iterdir()]:
     sys.path.insert(0, str(p))
 
 from bench_models import accuracy_table  # noqa: E402
-from mde_models import skills  # noqa: E402
 from mde_models.models import MODEL_NAMES  # noqa: E402
 from mde_models.tasks import load_task  # noqa: E402
 from mde_models.world import Transition  # noqa: E402
+
+from mde_models import skills  # noqa: E402
 
 
 def box_episodes(world, seeds: int, progress) -> list[Transition]:
@@ -84,9 +85,8 @@ def main() -> int:
     ap.add_argument('--seeds', type=int, default=5)
     ap.add_argument('--out', default=str(ROOT / 'bench' / 'results' / 'model_accuracy'))
     args = ap.parse_args()
-    from tqdm import tqdm
-
     from panda_bridge.emulator import EmulatedWorld
+    from tqdm import tqdm
     world = EmulatedWorld('rod_in_box')
     total = args.seeds * 2 * 4 * 2 + args.seeds * 2 * 2 * 3
     bar = tqdm(total=total, desc='emulated skills', unit='skill')
@@ -129,7 +129,8 @@ def main() -> int:
     out = pathlib.Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.with_suffix('.md').write_text('\n'.join(lines) + '\n')
-    out.with_suffix('.json').write_text(json.dumps({'rows': rows, 'picks_by_grasp': split_rows, 'seeds': args.seeds, 'transitions': len(executed)},
+    out.with_suffix('.json').write_text(json.dumps({'rows': rows, 'picks_by_grasp': split_rows, 'seeds': args.seeds,
+                                                    'transitions': len(executed)},
                                                    indent=1))
     print('\n'.join(lines))
     return 0

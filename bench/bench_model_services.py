@@ -49,9 +49,10 @@ BEFORE = {
 
 
 def seeded_states(n: int, task_name: str = 'rod_in_box'):
-    from mde_models import skills
     from mde_models.tasks import load_task, sample_rod_layout
     from mde_models.world import ObjectState, WorldState, quat_from_yaw
+
+    from mde_models import skills
     task = load_task(task_name)
     rng = np.random.default_rng(0)
     states, calls = [], []
@@ -140,11 +141,12 @@ def main() -> int:
     args = ap.parse_args()
 
     import rclpy
+    from mde_interfaces.srv import PredictTransitions
+    from mde_models.models import make_model
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
-    from mde_interfaces.srv import PredictTransitions
+
     from mde_models import ros_convert
-    from mde_models.models import make_model
 
     def spec(name, model, **params):
         return NodeSpec(name=name, package='mde_models', executable='model_service', namespace='models',
@@ -281,11 +283,11 @@ def main() -> int:
     load_after = os.getloadavg()
 
     lines = ['# Model services: time per prediction, in process vs. through the service', '',
-             f'{datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M} UTC, {cores} cores, median of {args.repeats} calls '
+             f'{datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M} UTC, {cores} cores, median of {args.repeats} calls '
              f'({args.sim_repeats} for the simulator); pick calls from seeded rod_in_box states. '
              f'Load average before / after the run: {load_before[0]:.1f} / {load_after[0]:.1f}: the machine is shared '
              'with other agents\' builds and tests, so figures are noisy (the ratios within this run are what to read).',
-             f'Reproduce: `eval "$(./mde env)" && python bench/bench_model_services.py`', '',
+             'Reproduce: `eval "$(./mde env)" && python bench/bench_model_services.py`', '',
              '- in process: `model.predict` on WorldState lists; nested: WorldState[] requests with the old client '
              '(multi-threaded executor, caller polling every 5 ms); packed: `ros_convert.fill_predict_request` / '
              '`read_predict_response` (conversions included), single-threaded client executor, caller woken by the '

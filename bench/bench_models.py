@@ -23,14 +23,12 @@ import statistics
 import sys
 import time
 from collections import defaultdict
-from typing import Iterable, Sequence
+from collections.abc import Iterable, Sequence
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / 'src' / 'mde_models'))
 
 import numpy as np  # noqa: E402
-
-from mde_models.deviation import state_deviation  # noqa: E402
 from mde_models.models import MODEL_NAMES, TransitionModel, make_model  # noqa: E402
 from mde_models.skills import drawer_calls, drop_calls, pick_calls  # noqa: E402
 from mde_models.tasks import Task, load_task  # noqa: E402
@@ -175,7 +173,7 @@ def timing_markdown(rows: list[dict], repeats: int) -> str:
     out = [
         '# Transition models in process: time per prediction',
         '',
-        f'{datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M} UTC, Python {platform.python_version()}, '
+        f'{datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M} UTC, Python {platform.python_version()}, '
         f'{platform.machine()}, {len(os.sched_getaffinity(0))} cores, one process (the simulator\'s workers '
         f'aside), median of {repeats} repeats, taken round-robin between the variants of a row. Each figure '
         'is the wall time of calls over the batch divided by the batch size, in microseconds (a repeat calls a fast '
@@ -192,7 +190,8 @@ def timing_markdown(rows: list[dict], repeats: int) -> str:
         '- arrays: `model.predict_batch` on a StateBatch / CallBatch (what the service node runs for a packed request);',
         '- batch 64, fastest repeat: the least disturbed of the repeats (the other users of the machine add to every other one).',
         '',
-        '| model | task | skill | batch 1: before / predict / arrays | batch 8 | batch 64 | batch 64, fastest repeat | speed-up at 64 (before / predict) |',
+        '| model | task | skill | batch 1: before / predict / arrays | batch 8 | batch 64 | batch 64, fastest repeat '
+        '| speed-up at 64 (before / predict) |',
         '|---|---|---|---|---|---|---|---:|',
     ]
     for r in rows:

@@ -40,12 +40,12 @@ import matplotlib  # noqa: E402
 matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-
-from mde_models import skills  # noqa: E402
 from mde_models.tasks import load_task  # noqa: E402
 from mde_models.world import pitch_of_axis, wrap_half_turn  # noqa: E402
-from mde_perception import Frame, PerceptionConfig, PerceptionPipeline  # noqa: E402
 from panda_bridge.emulator import EmulatedWorld  # noqa: E402
+
+from mde_models import skills  # noqa: E402
+from mde_perception import Frame, PerceptionConfig, PerceptionPipeline  # noqa: E402
 
 OVERHEAD, HAND = 'overhead_camera', 'hand_camera'
 RESULTS = ROOT / 'bench' / 'results'
@@ -277,8 +277,9 @@ def task_switches(n: int) -> list[dict]:
     from mdecli.domains import own_domain
     os.environ['ROS_DOMAIN_ID'] = str(own_domain())
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    from mdecli.launcher import Launcher, NodeSpec, StackSpec
     from panda_bridge.client import BridgeClient
+
+    from mdecli.launcher import Launcher, NodeSpec, StackSpec
     nodes = [NodeSpec(name='panda_bridge', package='panda_bridge', executable='bridge',
                       params_file='config/params/panda_bridge.yaml', services=['/panda_bridge/reset_scene']),
              NodeSpec(name='perception', package='mde_perception', executable='perception',
@@ -463,7 +464,8 @@ def post_skill_report(s: dict) -> list[str]:
                 continue
             b = m['bands'][k]
             if b['n']:
-                lines.append(f'| {b["lo"]:.1f}-{b["hi"]:.1f} | {name} | {b["n"]} | {b["within_5mm"]} ({100 * b["within_5mm"] / b["n"]:.0f} %) | '
+                lines.append(f'| {b["lo"]:.1f}-{b["hi"]:.1f} | {name} | {b["n"]} | '
+                             f'{b["within_5mm"]} ({100 * b["within_5mm"] / b["n"]:.0f} %) | '
                              f'{b["mean_mm"]:.2f} | {b["max_mm"]:.2f} |')
     hc = main['high_conf']
     if hc['n']:

@@ -21,8 +21,9 @@ import types
 import numpy as np
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
-from mde_models import skills as new  # noqa: E402
 from mde_models.tasks import load_task  # noqa: E402
+
+from mde_models import skills as new  # noqa: E402
 
 
 def old_module(ref: str) -> types.ModuleType:
@@ -81,7 +82,7 @@ def main() -> None:
             rows.append((f'skill_costs, batch {n}, {mix} (per call)', min(res['before']), min(res['now']), diff))
     load = os.getloadavg()[0]
     lines = ['# Skill paths and costs: the phase table against the hand-written functions', '',
-             f'{datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M} UTC, before = `{a.ref}`, '
+             f'{datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M} UTC, before = `{a.ref}`, '
              f'fastest of {a.repeats} alternating repeats, microseconds of this process\'s CPU time. Load average at the end: {load:.1f} '
              '(a shared 2-core machine: figures are noisy). Written by `bench/bench_skill_paths.py`.', '',
              '| what | before | now | now / before | largest difference of the results |', '|---|---:|---:|---:|---:|']

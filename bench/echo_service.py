@@ -16,12 +16,11 @@ import sys
 import threading
 
 import rclpy
+from mde_interfaces.srv import PredictTransitions
 from rclpy.callback_groups import CallbackGroup
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
-
-from mde_interfaces.srv import PredictTransitions
 
 
 class _NotForExecutors(CallbackGroup):

@@ -60,11 +60,10 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     ap.add_argument('--seed', type=int, default=3)
     args = ap.parse_args()
-    from sensor_msgs.msg import Image
-
     from mde_planner.client import PlannerClient
     from mde_planner.search_png import picture_path
     from panda_bridge.client import BridgeClient
+    from sensor_msgs.msg import Image
     records = pathlib.Path(tempfile.mkdtemp(prefix='mde_search_'))
     with Launcher(StackSpec('search_picture', graph(records), 180.0), out=lambda line: None) as launcher:
         launcher.wait_ready(180.0)

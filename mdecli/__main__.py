@@ -114,6 +114,7 @@ def _main(argv: list[str]) -> int:
     if argv[:1] == ['test']:
         # everything after `test` belongs to pytest, options included
         import subprocess
+
         from .setup_env import ROOT
         return subprocess.call([sys.executable, '-m', 'pytest', *argv[1:]], cwd=str(ROOT))
     args = _parser().parse_args(argv)

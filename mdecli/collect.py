@@ -29,7 +29,7 @@ import math
 import pathlib
 import sys
 import time
-from typing import Iterator
+from collections.abc import Iterator
 
 import numpy as np
 
@@ -50,7 +50,6 @@ def _perturbed_pick(state, rng: np.random.Generator, rod_name: str):
 
 
 def _perturbed_drop(state, task, rng: np.random.Generator):
-    from mde_models import skills
     from mde_models.world import SkillCall
     c = task.container_object(state)
     # around the container's centre (the drawer: its open region), from just above the rim
@@ -62,7 +61,6 @@ def _perturbed_drop(state, task, rng: np.random.Generator):
 
 
 def _perturbed_pull(state, task, rng: np.random.Generator):
-    from mde_models import skills
     from mde_models.world import SkillCall
     x, y0, z = task.drawer_handle_position(state.object('drawer').joint_position)
     yaw = 0.0
@@ -73,8 +71,9 @@ def _perturbed_pull(state, task, rng: np.random.Generator):
 
 def choose_call(state, task, rng: np.random.Generator, step: int):
     """One skill call for this state: half the time from the skill's generator, half perturbed."""
-    from mde_models import skills
     from mde_models.world import held_object
+
+    from mde_models import skills
     held = held_object(state)
     def one_of(calls):
         return calls[int(rng.integers(len(calls)))] if calls else None
@@ -130,12 +129,10 @@ def direct_episodes(task_name: str, episodes: int, seed: int, *, progress=None) 
 
 
 def collect_direct(task: str, episodes: int, out: str, seed: int = 0, *, quiet: bool = False) -> int:
-    from tqdm import tqdm
-
     from mde_models.bags import BagError, TransitionBagWriter
-    from rclpy.serialization import serialize_message
-
     from mde_models.ros_convert import state_to_msg, transition_to_msg
+    from rclpy.serialization import serialize_message
+    from tqdm import tqdm
     if task not in STEPS:
         print(f'mde collect: unknown task {task!r}: expected one of {", ".join(STEPS)}', file=sys.stderr)
         return 2
@@ -190,13 +187,12 @@ def _reset(arm, task: str, seed: int, wait_s: float = 120.0) -> None:
 def collect_planned(task_name: str, episodes: int, out: str, seed: int = 0, *, methods=('single_model', 'random'),
                     config: str = 'config/stack/emulated.yaml', timeout_s: float = 60.0, quiet: bool = False,
                     record_visuals: bool = False) -> int:
-    from tqdm import tqdm
-
     from mde_models.tasks import TaskError, load_task
     from mde_planner.client import PlannerClient
     from panda_bridge.client import BridgeClient
+    from tqdm import tqdm
 
-    from .launcher import LaunchError, Launcher, NodeSpec, load_stack
+    from .launcher import Launcher, LaunchError, NodeSpec, load_stack
     try:
         task = load_task(task_name)
     except TaskError as exc:

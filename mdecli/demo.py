@@ -10,7 +10,7 @@ import signal
 import sys
 import time
 
-from .launcher import LaunchError, Launcher, load_stack
+from .launcher import Launcher, LaunchError, load_stack
 
 
 class ErrorsOnly:

@@ -47,8 +47,8 @@ def summarize_runs(runs: list[dict[str, Any]]) -> dict[str, dict[str, dict[str, 
     table: dict[str, dict[str, dict[str, Any]]] = {}
     for r in runs:
         table.setdefault(r['task'], {}).setdefault(r['method'], {'runs': []})['runs'].append(r)
-    for task, rows in table.items():
-        for label, row in rows.items():
+    for rows in table.values():
+        for row in rows.values():
             rs = row['runs']
             evals = [sum(r['evaluations'].values()) for r in rs]
             times = [r['plan_time_s'] for r in rs]
@@ -175,13 +175,12 @@ def run_eval(args: Any) -> int:
     if not args.attach:
         # a domain of its own, before rclpy is loaded: never another graph's bridge
         os.environ['ROS_DOMAIN_ID'] = str(args.domain if args.domain is not None else 120 + os.getpid() % 100)
-    from tqdm import tqdm
-
     from mde_models.tasks import load_task
     from mde_planner.client import PlannerClient, PlannerUnavailable
     from panda_bridge.client import BridgeClient, BridgeUnavailable
+    from tqdm import tqdm
 
-    from .launcher import LaunchError, Launcher, load_stack
+    from .launcher import Launcher, LaunchError, load_stack
     try:
         if not args.attach:
             from .demo import ErrorsOnly
@@ -228,7 +227,8 @@ def run_eval(args: Any) -> int:
         header = ['# ./mde eval: methods side by side in the emulated world', '',
                   f'{time.strftime("%Y-%m-%d")}, 2 cores; {args.seeds} start states per task (seeds {args.seed_base}-'
                   f'{args.seed_base + args.seeds - 1}), time limit {args.timeout:g} s per plan (a run at the limit counts '
-                  f'at the limit: ratios over it are lower bounds), {"no execution" if args.no_execute else "plans executed on the emulated arm"}; '
+                  'at the limit: ratios over it are lower bounds), '
+                  f'{"no execution" if args.no_execute else "plans executed on the emulated arm"}; '
                   f'run took {time.time() - t0:.0f} s.',
                   f'Reproduce: `./mde eval --seeds {args.seeds} --timeout {args.timeout:g} --out {args.out}'
                   f'{" --no-execute" if args.no_execute else ""}`']

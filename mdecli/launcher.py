@@ -18,7 +18,8 @@ import subprocess
 import sys
 import threading
 import time
-from typing import Any, Callable, Iterable, TextIO
+from collections.abc import Callable, Iterable
+from typing import Any, TextIO
 
 import yaml
 
@@ -210,7 +211,7 @@ class Launcher:
     def say(self, msg: str) -> None:
         self._out(f'[mde up] {msg}')
 
-    def __enter__(self) -> 'Launcher':
+    def __enter__(self) -> Launcher:
         try:
             self.start()
             self.wait_ready()
@@ -311,7 +312,7 @@ class Launcher:
 class _GraphProbe:
     """A private rclpy context that lists the graph's services and topics."""
 
-    def __enter__(self) -> '_GraphProbe':
+    def __enter__(self) -> _GraphProbe:
         import rclpy
         from rclpy.context import Context
         self._rclpy = rclpy

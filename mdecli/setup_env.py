@@ -13,7 +13,6 @@ import re
 import shutil
 import subprocess
 import sys
-import sysconfig
 import time
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent

@@ -17,11 +17,10 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
 import pathlib
 import sys
 import time
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -225,12 +224,11 @@ def _split_by_episode(records, fraction: float = 0.2):
 
 def train(bags: Sequence[str], out: str, *, test_bags: Sequence[str] = (), repair: bool = False,
           models: Sequence[str] | None = None, quiet: bool = False, config=None) -> int:
+    from mde_models.mde import DEFAULT_D_MAX, ArtifactError, DeviationEstimator, TrainConfig, save_artifacts, train_net
+    from mde_models.models import MODEL_NAMES, make_model
     from tqdm import tqdm
 
     from mde_models import bags as bagmod
-    from mde_models.mde import (DEFAULT_D_MAX, ArtifactError, DeviationEstimator, TrainConfig, save_artifacts,
-                                train_net)
-    from mde_models.models import MODEL_NAMES, make_model
     t0 = time.time()
     models = list(models or MODEL_NAMES)
     all_paths = [*bags, *test_bags]

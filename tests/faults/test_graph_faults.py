@@ -86,14 +86,14 @@ def _respawned(launcher, name, old_pid, timeout=60.0):
 
 def _model_answers(name, timeout=60.0):
     """Wait until the (respawned) model service answers a real request."""
+    import numpy as np
     import rclpy
+    from mde_interfaces.srv import PredictTransitions
+    from mde_models.tasks import load_task
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
 
-    from mde_interfaces.srv import PredictTransitions
     from mde_models import ros_convert, skills
-    from mde_models.tasks import load_task
-    import numpy as np
     state = load_task('rod_in_box').start_state(np.random.default_rng(0))
     ctx = Context()
     rclpy.init(context=ctx)

@@ -4,9 +4,9 @@ import threading
 import time
 
 import pytest
+from panda_bridge.client import result_of as wait
 
 from mdecli.launcher import NodeSpec
-from panda_bridge.client import result_of as wait
 
 pytestmark = pytest.mark.graph
 
@@ -58,10 +58,9 @@ def test_topic_and_services(peer, ros_node):
 
 def test_actions_feedback_cancel_reject(peer, ros_node):
     from action_msgs.msg import GoalStatus
-    from rclpy.action import ActionClient
-
     from mde_interfaces.action import ExecuteSkill, PlanTask
     from mde_interfaces.msg import SkillCall
+    from rclpy.action import ActionClient
 
     client = ActionClient(ros_node, ExecuteSkill, '/contract/execute')
     assert client.wait_for_server(timeout_sec=10.0)

@@ -7,9 +7,9 @@ import pathlib
 import subprocess
 
 import pytest
+from mde_models.tasks import load_task
 
 from mdecli.eval import methods_for, plot, summarize_runs, write_tables
-from mde_models.tasks import load_task
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 

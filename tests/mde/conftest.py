@@ -16,6 +16,7 @@ def small_bags():
 def trained(tmp_path_factory, small_bags):
     """Artifacts trained by the real pipeline (`mdecli.train.train`) on the small bags, briefly."""
     from mde_models.mde import TrainConfig
+
     from mdecli.train import train
     out = tmp_path_factory.mktemp('mde') / 'artifacts'
     rc = train([str(small_bags[0])], str(out), test_bags=[str(small_bags[1])], quiet=True,

@@ -7,7 +7,6 @@ import subprocess
 import sys
 
 import pytest
-
 from mde_models.mde import ArtifactError, DeviationEstimator, _sha256
 
 

@@ -9,9 +9,9 @@ import sys
 import textwrap
 
 import pytest
+from mde_models.bags import BagError
 
 from mde_models import bags
-from mde_models.bags import BagError
 
 
 def _count_with_mcap(path):

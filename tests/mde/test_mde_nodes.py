@@ -5,9 +5,9 @@ import time
 
 import numpy as np
 import pytest
+from panda_bridge.client import result_of as wait
 
 from mdecli.launcher import NodeSpec
-from panda_bridge.client import result_of as wait
 
 pytestmark = pytest.mark.graph
 
@@ -22,8 +22,8 @@ def _wait_line(launcher, text, timeout=30.0):
 
 
 def _publisher(ros_node):
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
     from mde_interfaces.msg import Transition
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
     pub = ros_node.create_publisher(Transition, '/mde/transitions', QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
     deadline = time.monotonic() + 20
     while pub.get_subscription_count() < 1:
@@ -87,6 +87,7 @@ def mde_service(launch, ros_node, trained):
 
 def _request(model, states, calls, task=None):
     from mde_interfaces.srv import EstimateDeviation
+
     from mde_models import ros_convert
     req = EstimateDeviation.Request()
     req.model = model
@@ -137,11 +138,10 @@ def test_service_refuses_bad_requests_and_keeps_serving(mde_service, small_bags)
 def test_recorder_with_record_visuals_writes_camera_images_beside_the_transitions(launch, ros_node, tmp_path):
     """For a replay in Foxglove: the bridge's camera frames go into the bag with the transitions,
     as ROS 2 messages of their own types; off by default."""
+    from mde_interfaces.msg import Transition
     from rclpy.serialization import deserialize_message
     from rosbags.rosbag2 import Reader
     from sensor_msgs.msg import Image
-
-    from mde_interfaces.msg import Transition
     bridge = NodeSpec(name='panda_bridge', package='panda_bridge', executable='bridge',
                       params_file='config/params/panda_bridge.yaml', parameters={'camera_rate_hz': 2.0},
                       services=['/panda_bridge/reset_scene'], topics=['/overhead_camera/image_raw'])

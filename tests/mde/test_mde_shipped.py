@@ -4,12 +4,12 @@ import math
 
 import numpy as np
 import pytest
-
-from mde_models import skills
 from mde_models.mde import DeviationEstimator
 from mde_models.models import MODEL_NAMES, make_model
 from mde_models.tasks import load_task
 from mde_models.world import quat_from_yaw, quat_multiply
+
+from mde_models import skills
 
 
 @pytest.fixture(scope='module')

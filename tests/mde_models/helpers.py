@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import numpy as np
-
 from mde_models.skills import GRIPPER_OPEN
 from mde_models.tasks import Task
 from mde_models.world import ObjectState, SkillCall, WorldState, quat_from_yaw

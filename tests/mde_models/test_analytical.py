@@ -3,13 +3,11 @@ import math
 
 import numpy as np
 import pytest
-
+from helpers import call, holding, rod, scene
 from mde_models.models import NOT_APPLICABLE_COST, make_model
 from mde_models.skills import DROP_RELEASE_WIDTH, nominal_ee_path, skill_cost
 from mde_models.tasks import load_task
 from mde_models.world import held_object, pitch_of_axis, wrap_half_turn
-
-from helpers import call, holding, rod, scene
 
 BOX = load_task('rod_in_box')
 DRAWER = load_task('rod_in_drawer')

@@ -3,12 +3,10 @@ import importlib.util
 import pathlib
 
 import pytest
-
+from helpers import call, rod, scene
 from mde_models.models import make_model
 from mde_models.tasks import load_task
 from mde_models.world import Transition
-
-from helpers import call, rod, scene
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 

@@ -1,10 +1,8 @@
 import numpy as np
 import pytest
-
+from helpers import rod, scene
 from mde_models.deviation import deviation_terms, state_deviation
 from mde_models.tasks import load_task
-
-from helpers import rod, scene
 
 DRAWER = load_task('rod_in_drawer')
 

@@ -3,9 +3,9 @@ requests get success false or applicable false with a message, and the node keep
 import math
 
 import pytest
+from panda_bridge.client import result_of as wait
 
 from mdecli.launcher import NodeSpec
-from panda_bridge.client import result_of as wait
 
 pytestmark = pytest.mark.graph
 
@@ -25,6 +25,7 @@ def services(launch, ros_node):
 
 def request(states, calls):
     from mde_interfaces.srv import PredictTransitions
+
     from mde_models import ros_convert
     req = PredictTransitions.Request()
     req.states = [ros_convert.state_to_msg(s) for s in states]
@@ -33,10 +34,11 @@ def request(states, calls):
 
 
 def test_batched_predictions_match_the_model_in_process(services):
-    from mde_models import ros_convert, skills
+    from helpers import rod, scene
     from mde_models.models import make_model
     from mde_models.tasks import load_task
-    from helpers import rod, scene
+
+    from mde_models import ros_convert, skills
 
     task = load_task('rod_in_box')
     state = scene(task, [rod(task, 'rod_0', 0.50, 0.10, 0.3), rod(task, 'rod_1', 0.45, 0.18, -0.4)])
@@ -55,9 +57,9 @@ def test_batched_predictions_match_the_model_in_process(services):
 
 
 def test_bad_requests_are_answered_and_the_service_keeps_serving(services):
+    from helpers import rod, scene
     from mde_models.tasks import load_task
     from mde_models.world import SkillCall
-    from helpers import rod, scene
 
     task = load_task('rod_in_box')
     state = scene(task, [rod(task, 'rod_0', 0.50, 0.10, 0.0), rod(task, 'rod_1', 0.45, 0.18, 0.0)])
@@ -93,11 +95,12 @@ def test_bad_requests_are_answered_and_the_service_keeps_serving(services):
 
 def test_packed_requests_with_a_task_give_what_the_nested_ones_give(services):
     """The planner's form (packed, task named) and the contract's (nested) through the same node."""
+    from helpers import rod, scene
     from mde_interfaces.srv import PredictTransitions
-    from mde_models import ros_convert, skills
     from mde_models.tasks import load_task
     from mde_models.world import SkillCall
-    from helpers import rod, scene
+
+    from mde_models import ros_convert, skills
 
     task = load_task('rod_in_drawer')
     state = scene(task, [rod(task, 'rod_0', 0.50, 0.10, 0.3), rod(task, 'rod_1', 0.45, 0.18, -0.4)], opening=0.03)
@@ -131,11 +134,12 @@ def test_packed_requests_with_a_task_give_what_the_nested_ones_give(services):
 
 
 def test_the_simulator_service_spreads_a_batch_over_workers_and_stops_cleanly(launch, ros_node):
+    from helpers import rod, scene
     from mde_interfaces.srv import PredictTransitions
-    from mde_models import ros_convert, skills
     from mde_models.models import make_model
     from mde_models.tasks import load_task
-    from helpers import rod, scene
+
+    from mde_models import ros_convert, skills
 
     graph = launch([NodeSpec(name='simulator', package='mde_models', executable='model_service', namespace='models',
                              parameters={'workers': 2}, services=['/models/simulator/predict'])])
@@ -158,11 +162,12 @@ def test_the_simulator_service_spreads_a_batch_over_workers_and_stops_cleanly(la
 def test_model_options_come_from_the_stack_s_parameter_file(launch, ros_node, tmp_path):
     """config/params/models.yaml reaches the model: an option set in a node's parameter file
     changes its predictions exactly as make_model(**options) does."""
+    from helpers import rod, scene
     from mde_interfaces.srv import PredictTransitions
-    from mde_models import ros_convert, skills
     from mde_models.models import make_model
     from mde_models.tasks import load_task
-    from helpers import rod, scene
+
+    from mde_models import ros_convert, skills
 
     params = tmp_path / 'models.yaml'
     params.write_text('/**:\n  ros__parameters:\n    workers: 1\n    timestep: 0.004\n    close_time: 0.3\n')

@@ -5,14 +5,12 @@ import math
 
 import numpy as np
 import pytest
-
+from helpers import call, holding, rod, scene
 from mde_models.models import make_model
 from mde_models.models.base import TransitionModel
 from mde_models.skills import drawer_calls, pick_calls
 from mde_models.tasks import load_task
 from mde_models.world import SkillCall, WorldState
-
-from helpers import call, holding, rod, scene
 
 pytest.importorskip('mde_interfaces', reason='the ROS workspace environment is needed (./mde test)')
 
@@ -54,6 +52,7 @@ def _round_trip(msg_type, msg):
 @pytest.mark.parametrize('name', ['analytical_pick_place', 'analytical_drawer'])
 def test_packed_and_nested_requests_give_the_same_answers(name):
     from mde_interfaces.srv import PredictTransitions
+
     from mde_models import ros_convert
     model = make_model(name)
     states, calls = _mixed_batch()
@@ -90,6 +89,7 @@ def test_packed_and_nested_requests_give_the_same_answers(name):
 
 def test_deviation_helpers_carry_the_batch_both_ways():
     from mde_interfaces.srv import EstimateDeviation
+
     from mde_models import ros_convert
     states, calls = _mixed_batch()
     req = ros_convert.fill_deviation_request(EstimateDeviation.Request(), 'simulator', states, calls, 'rod_in_drawer')
@@ -119,6 +119,7 @@ def test_deviation_helpers_carry_the_batch_both_ways():
 
 def test_malformed_packed_requests_are_value_errors_naming_the_problem():
     from mde_interfaces.srv import PredictTransitions
+
     from mde_models import ros_convert
     states, calls = _mixed_batch()
     req = ros_convert.fill_predict_request(PredictTransitions.Request(), states[:4], calls[:4], 'rod_in_drawer')
@@ -138,6 +139,7 @@ def test_malformed_packed_requests_are_value_errors_naming_the_problem():
 
 def test_states_with_different_objects_go_nested():
     from mde_interfaces.srv import PredictTransitions
+
     from mde_models import ros_convert
     a = scene(BOX, [rod(BOX, 'rod_0', 0.5, 0.1, 0.0), rod(BOX, 'rod_1', 0.45, 0.2, 0.0)])
     b = scene(BOX, [rod(BOX, 'rod_0', 0.5, 0.1, 0.0)])
@@ -154,6 +156,7 @@ def test_stamps_survive_the_conversion_both_ways():
     from builtin_interfaces.msg import Time
     from mde_interfaces.msg import WorldState as WorldStateMsg
     from mde_interfaces.srv import PredictTransitions
+
     from mde_models import ros_convert
     s = scene(BOX, [rod(BOX, 'rod_0', 0.5, 0.1, 0.0), rod(BOX, 'rod_1', 0.45, 0.2, 0.0)])
     s.stamp, s.sim_time = 1765790123.25, 3.5
@@ -164,9 +167,9 @@ def test_stamps_survive_the_conversion_both_ways():
     # a node that publishes what it reads now stamps it itself
     assert ros_convert.state_to_msg(s, stamp=Time(sec=7)).header.stamp.sec == 7
     assert ros_convert.state_to_msg(WorldState([0, 0, 0], [1, 0, 0, 0], 0.08)).header.stamp.sec == 0
+    pick = SkillCall('pick', 'rod_0', [0.5, 0.1, 0.01, 0.0])
     req = _round_trip(PredictTransitions.Request,
-                      ros_convert.fill_predict_request(PredictTransitions.Request(), [s], [SkillCall('pick', 'rod_0', [0.5, 0.1, 0.01, 0.0])],
-                                                       'rod_in_box'))
+                      ros_convert.fill_predict_request(PredictTransitions.Request(), [s], [pick], 'rod_in_box'))
     _, batch, _, _ = ros_convert.read_predict_request(req)
     assert batch.state(0).stamp == s.stamp
     res = _round_trip(PredictTransitions.Response, _answer(make_model('analytical_pick_place'), req, PredictTransitions.Response()))
@@ -202,6 +205,7 @@ class _FragileVectorised(type(make_model('analytical_pick_place'))):
                          ids=['per_state', 'vectorised', 'vectorised_small_batch'])
 def test_a_model_failing_on_one_entry_is_a_model_error_not_a_missing_result(model):
     from mde_interfaces.srv import PredictTransitions
+
     from mde_models import ros_convert
     s = scene(BOX, [rod(BOX, 'rod_0', 0.50, 0.10, 0.0), rod(BOX, 'rod_1', 0.60, 0.25, 0.0)])
     calls = [call('pick', 'rod_0', 0.50, 0.10, 0.01, 0.0), call('pick', 'rod_1', 0.60, 0.25, 0.009, 0.0),

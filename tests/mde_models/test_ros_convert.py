@@ -2,10 +2,8 @@
 every field survives a round trip, and an unset prediction comes back as None."""
 import numpy as np
 import pytest
-
 from mde_models.tasks import load_task
-from mde_models.world import (ObjectState, SkillCall, Transition, WorldState, gripper_down_quat, quat_from_matrix,
-                              quat_to_matrix)
+from mde_models.world import ObjectState, SkillCall, Transition, WorldState, gripper_down_quat, quat_from_matrix, quat_to_matrix
 
 
 def random_quat(rng):

@@ -1,12 +1,10 @@
 """The shared skills.py / tasks.py functions the models rely on."""
 import numpy as np
 import pytest
-
+from helpers import holding
 from mde_models.skills import drawer_calls, drop_calls, generate_calls, pick_calls, precondition, validate
 from mde_models.tasks import TASK_NAMES, _segment_gap, load_task, sample_rod_layout
 from mde_models.world import held_object, quat_from_matrix, quat_from_yaw, quat_to_matrix
-
-from helpers import holding
 
 
 @pytest.mark.parametrize('task_name', TASK_NAMES)
@@ -37,7 +35,7 @@ def test_layout_sampling_keeps_rods_apart_and_in_range(task_name):
     for _ in range(50):
         poses = sample_rod_layout(task, rng)
         assert len(poses) == len(task.rods)
-        for x, y, yaw in poses:
+        for x, y, _yaw in poses:
             assert s['rod_x'][0] <= x <= s['rod_x'][1] and s['rod_y'][0] <= y <= s['rod_y'][1]
         gap = _segment_gap(poses[0], task.rods[0].size[0], poses[1], task.rods[1].size[0])
         assert gap >= s['min_rod_gap']

@@ -1,7 +1,6 @@
 """World states compared: exact equality, closeness within a tolerance, a hashable key."""
 import numpy as np
 import pytest
-
 from mde_models.tasks import load_task
 from mde_models.world import state_key, state_signature, state_vector, states_close
 

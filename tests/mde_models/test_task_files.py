@@ -5,9 +5,9 @@ import importlib.resources
 
 import pytest
 import yaml
+from mde_models.scene_mjcf import physics_options
 
 from mde_models import tasks as T
-from mde_models.scene_mjcf import physics_options
 
 
 def _file(pkg, *parts):

@@ -3,9 +3,9 @@ import os
 
 os.environ.setdefault('MUJOCO_GL', 'egl')
 
-import pytest  # noqa: E402
+import pytest
 
-from mde_perception import Frame  # noqa: E402
+from mde_perception import Frame
 
 OVERHEAD, HAND = 'overhead_camera', 'hand_camera'
 

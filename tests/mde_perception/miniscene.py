@@ -12,12 +12,11 @@ import os
 
 os.environ.setdefault('MUJOCO_GL', 'egl')
 
-import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
-
-from mde_models.tasks import load_task  # noqa: E402
-from mde_models.world import ObjectState, WorldState, quat_from_yaw  # noqa: E402
-from mde_perception.camera import CameraModel, Frame  # noqa: E402
+import mujoco
+import numpy as np
+from mde_models.tasks import load_task
+from mde_models.world import ObjectState, WorldState, quat_from_yaw
+from mde_perception.camera import CameraModel, Frame
 
 RGBA = {'red': '0.8 0.1 0.1 1', 'blue': '0.1 0.2 0.8 1'}
 W, H = 640, 480

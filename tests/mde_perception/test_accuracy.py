@@ -3,13 +3,12 @@ import math
 
 import numpy as np
 import pytest
-
+from conftest import perceive
 from mde_models.tasks import load_task, sample_rod_layout
 from mde_models.world import wrap_half_turn
-from mde_perception import PerceptionPipeline
-
-from conftest import perceive
 from miniscene import MiniScene
+
+from mde_perception import PerceptionPipeline
 
 
 def _errors(perceived, truth):

@@ -4,12 +4,11 @@ import math
 
 import numpy as np
 import pytest
+from conftest import HAND, OVERHEAD, frame, perceive
+from mde_perception.segment import COLOR_RANGES
+from miniscene import MiniScene
 
 from mde_perception import Frame, PerceptionPipeline
-from mde_perception.segment import COLOR_RANGES
-
-from conftest import HAND, OVERHEAD, frame, perceive
-from miniscene import MiniScene
 
 
 @pytest.fixture()

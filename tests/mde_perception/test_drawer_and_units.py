@@ -2,14 +2,13 @@
 import math
 
 import numpy as np
-
+from conftest import perceive
 from mde_models.tasks import load_task
-from mde_perception import CameraModel, PerceptionPipeline
 from mde_perception.drawer import DrawerEstimator
 from mde_perception.rodfit import axis_quaternion, fit_rod
-
-from conftest import perceive
 from miniscene import MiniScene
+
+from mde_perception import CameraModel, PerceptionPipeline
 
 
 def test_drawer_from_a_coloured_handle():

@@ -1,13 +1,12 @@
 """A picked rod, hidden from the overhead camera by the arm, stays in the gripper in the state."""
 import numpy as np
 import pytest
-
-from mde_models import skills
+from conftest import perceive
 from mde_models.tasks import load_task
 from mde_models.world import held_object
-from mde_perception import PerceptionPipeline
 
-from conftest import perceive
+from mde_models import skills
+from mde_perception import PerceptionPipeline
 
 
 def _run(world, call, pipeline, log, hand=True):

@@ -22,8 +22,9 @@ NODES = [
 
 @pytest.fixture(scope='module')
 def graph():
-    from mdecli.launcher import Launcher, StackSpec
     from panda_bridge.client import BridgeClient
+
+    from mdecli.launcher import Launcher, StackSpec
     with Launcher(StackSpec('perception', NODES, 120.0), out=print):
         client = BridgeClient(node_name='perception_test_client')
         try:
@@ -60,10 +61,10 @@ def test_perceived_state_after_reset_matches_the_true_state(graph):
 
 
 def test_bad_camera_input_is_reported_and_the_node_keeps_publishing(graph, ros_node):
-    from sensor_msgs.msg import Image
-    from std_msgs.msg import String
     from geometry_msgs.msg import PoseStamped
     from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import Image
+    from std_msgs.msg import String
     problems = []
     got = threading.Event()
     ros_node.create_subscription(String, '/perception/problems', lambda m: (problems.append(m.data), got.set()), 10)

@@ -4,15 +4,13 @@ really executing the skill; the pipeline perceives at every phase change, as the
 import math
 
 import numpy as np
-import pytest
-
-from mde_models import skills
+from conftest import perceive
 from mde_models.tasks import load_task
 from mde_models.world import pitch_of_axis
-from mde_perception import PerceptionConfig, PerceptionPipeline
-
-from conftest import perceive
 from miniscene import MiniScene
+
+from mde_models import skills
+from mde_perception import PerceptionConfig, PerceptionPipeline
 
 
 def _run(world, call, pipeline):

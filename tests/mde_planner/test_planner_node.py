@@ -43,9 +43,10 @@ MODELS = ('analytical_pick_place', 'analytical_drawer', 'simulator')
 
 @pytest.fixture(scope='module')
 def box_graph(tmp_path_factory):
-    from mdecli.launcher import Launcher, StackSpec
     from mde_planner.client import PlannerClient
     from panda_bridge.client import BridgeClient
+
+    from mdecli.launcher import Launcher, StackSpec
     records = tmp_path_factory.mktemp('records')
     nodes = [bridge(), perception('rod_in_box'), *[model(m) for m in MODELS],
              planner(record_dir=str(records), state_timeout_s=5.0),
@@ -105,7 +106,7 @@ def test_simulator_plans_executed_on_the_arm_mostly_reach_the_goal(box_graph):
         arm.reset('rod_in_box', seed)
         steps = []
         out = pl.plan('rod_in_box', method='single_model', models=['simulator'], seed=seed, execute=True,
-                      on_feedback=lambda fb: steps.append((fb.phase, fb.step, fb.steps)))
+                      on_feedback=lambda fb: steps.append((fb.phase, fb.step, fb.steps)))  # noqa: B023 - called in this iteration
         assert out.plan_found, out.message
         assert ('executing', 1, len(out.plan)) in steps
         tried += 1

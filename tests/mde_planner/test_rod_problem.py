@@ -6,7 +6,6 @@ import json
 
 import numpy as np
 import pytest
-
 from mde_models.models import make_model
 from mde_models.tasks import load_task
 from mde_planner.problem import InProcessEvaluator, RodTaskProblem, RuleOracle, plan_request

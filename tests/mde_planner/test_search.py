@@ -5,7 +5,6 @@ import math
 
 import numpy as np
 import pytest
-
 from mde_planner.search import MultiModelSearch, Outcome, PlannerError, SearchConfig
 
 
@@ -64,7 +63,7 @@ class CountingEvaluator:
         out = {}
         for m, (states, actions) in batches.items():
             res = []
-            for s, a in zip(states, actions):
+            for _s, a in zip(states, actions):
                 self.predicted.append((m, a))
                 nxt = self.wrong.get((m, *a), a[1]) if hasattr(self, 'wrong') else self.p.wrong.get((m, *a), a[1])
                 res.append(Outcome(nxt, self.p.cost(a), True))
@@ -73,7 +72,7 @@ class CountingEvaluator:
 
     def deviations(self, batches):
         out = {}
-        for m, (states, actions) in batches.items():
+        for m, (_states, actions) in batches.items():
             self.asked += [(m, a) for a in actions]
             out[m] = np.array([self.p.dev.get((m, *a), 0.0) for a in actions])
         return out

@@ -7,14 +7,13 @@ PlanTask actions with feedback and cancel.
 import time
 
 import rclpy
+from mde_interfaces.action import ExecuteSkill, PlanTask
+from mde_interfaces.msg import ObjectState, Transition
+from mde_interfaces.srv import EstimateDeviation, PredictTransitions, ResetScene
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
-
-from mde_interfaces.action import ExecuteSkill, PlanTask
-from mde_interfaces.msg import ObjectState, Transition
-from mde_interfaces.srv import EstimateDeviation, PredictTransitions, ResetScene
 
 
 class ContractPeer(Node):

@@ -20,8 +20,9 @@ BRIDGE = NodeSpec(name='panda_bridge', package='panda_bridge', executable='bridg
 @pytest.fixture(scope='module')
 def bridge():
     """One bridge for the module (starting MuJoCo and EGL takes seconds); each test resets it."""
-    from mdecli.launcher import Launcher, StackSpec
     from panda_bridge.client import BridgeClient
+
+    from mdecli.launcher import Launcher, StackSpec
     launcher = Launcher(StackSpec('bridge', [BRIDGE], 120.0), out=print)
     with launcher:
         client = BridgeClient(node_name='bridge_test_client')
@@ -100,8 +101,9 @@ def test_bad_goals_abort_with_a_message_and_nothing_moves(bridge, call, message)
 
 def test_a_pick_that_closes_on_nothing_is_aborted_with_the_reason(bridge):
     from action_msgs.msg import GoalStatus
-    from mde_models import skills
     from mde_models.world import SkillCall
+
+    from mde_models import skills
     state = bridge.reset('rod_in_box', 3)
     centre = skills.pick_calls(state, 'rod_0', n=1)[0]
     out = bridge.execute(SkillCall('pick', 'rod_0', [*centre.params[:2], 0.07, centre.params[3]]))
@@ -112,6 +114,7 @@ def test_a_pick_that_closes_on_nothing_is_aborted_with_the_reason(bridge):
 
 def test_cancel_stops_the_arm_and_a_second_goal_is_refused(bridge):
     from action_msgs.msg import GoalStatus
+
     from mde_models import skills
     state = bridge.reset('rod_in_box', 4)
     call = skills.pick_calls(state, 'rod_1', n=1)[0]

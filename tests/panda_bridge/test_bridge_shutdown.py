@@ -10,8 +10,9 @@ pytestmark = [pytest.mark.graph, pytest.mark.slow]
 
 
 def test_stop_during_a_skill_exits_cleanly(launch):
-    from mde_models import skills
     from panda_bridge.client import BridgeClient
+
+    from mde_models import skills
     launcher = launch([NodeSpec(name='panda_bridge', package='panda_bridge', executable='bridge',
                                 parameters={'publish_cameras': False, 'real_time_factor': 1.0},
                                 services=['/panda_bridge/reset_scene'], actions=['/panda_bridge/execute_skill'])])

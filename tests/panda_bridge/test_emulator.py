@@ -11,9 +11,9 @@ import pytest
 
 pytest.importorskip('mujoco')
 
-from mde_models.skills import drawer_calls, drop_calls, pick_calls  # noqa: E402
-from mde_models.world import SkillCall, held_object, pitch_of_axis  # noqa: E402
-from panda_bridge.emulator import EmulatedWorld  # noqa: E402
+from mde_models.skills import drawer_calls, drop_calls, pick_calls
+from mde_models.world import SkillCall, held_object, pitch_of_axis
+from panda_bridge.emulator import EmulatedWorld
 
 LEVEL_DEG = 5.0    # a rod held at its centre stays within this pitch while carried
 PIVOT_DEG = 15.0   # a rod held near its end pivots past this pitch

@@ -6,14 +6,14 @@ import pytest
 
 pytest.importorskip('mujoco')
 
-from mde_models import skills as S  # noqa: E402
-from mde_models.models import make_model  # noqa: E402
-from mde_models.models import simulator as simmod  # noqa: E402
-from mde_models.world import gripper_down_quat, quat_to_matrix  # noqa: E402
-from panda_bridge import emulator as emu  # noqa: E402
-from panda_bridge.backends import FrankaInterfaceBackend, SimpleRigidTransform  # noqa: E402
+from mde_models.models import make_model
+from mde_models.models import simulator as simmod
+from mde_models.world import gripper_down_quat, quat_to_matrix
+from panda_bridge.backends import FrankaInterfaceBackend, SimpleRigidTransform
+from test_backends import FakeFrankaArm, perceived_state
 
-from test_backends import FakeFrankaArm, perceived_state  # noqa: E402
+from mde_models import skills as S
+from panda_bridge import emulator as emu
 
 
 @pytest.fixture(scope='module')

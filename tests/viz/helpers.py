@@ -3,7 +3,6 @@ rule oracle as preconditions, the planner's own SearchLog plus the graph viz dra
 from __future__ import annotations
 
 import numpy as np
-
 from mde_models.models import make_model
 from mde_models.tasks import load_task
 from mde_planner.problem import InProcessEvaluator, RodTaskProblem, RuleOracle, plan_request

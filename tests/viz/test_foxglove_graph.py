@@ -12,9 +12,9 @@ import time
 
 import numpy as np
 import pytest
+from mde_models.world import quat_to_matrix
 
 from mdecli.launcher import NodeSpec
-from mde_models.world import quat_to_matrix
 
 from .foxglove_client import SUBPROTOCOLS, FoxgloveClient
 

@@ -1,8 +1,8 @@
 """The committed Foxglove layout is the one foxglove_layout.py builds, and it names the graph's topics."""
 import json
 
-from mdecli.launcher import ROOT
 from mde_planner import foxglove_layout
+from mdecli.launcher import ROOT
 
 LAYOUT = ROOT / 'config' / 'foxglove' / 'mde_layout.json'
 
@@ -11,8 +11,7 @@ def _strings(node):
     if isinstance(node, dict):
         for v in node.values():
             yield from _strings(v)
-        for k in node:
-            yield k
+        yield from node
     elif isinstance(node, list):
         for v in node:
             yield from _strings(v)

@@ -5,7 +5,7 @@ import sys
 
 import pytest
 
-from mdecli.launcher import LaunchError, ROOT, load_stack
+from mdecli.launcher import ROOT, LaunchError, load_stack
 
 VISUAL = {'foxglove', 'viz'}
 

@@ -1,10 +1,10 @@
 """Markers against the states they draw: positions, sizes, colours by model (plain Python, no graph)."""
 import numpy as np
 import pytest
-
 from mde_models.world import ObjectState, SkillCall, WorldState, gripper_down_quat, quat_from_yaw
-from mde_planner import viz
 from mde_planner.search_png import draw_search, picture_path
+
+from mde_planner import viz
 
 from .helpers import record
 

@@ -11,8 +11,8 @@ import time
 
 import pytest
 
-from mdecli.launcher import NodeSpec
 from mde_planner import viz
+from mdecli.launcher import NodeSpec
 
 from .foxglove_client import FoxgloveClient
 from .test_foxglove_graph import free_port, wait_for
@@ -44,12 +44,12 @@ def nodes(records: pathlib.Path, port: int) -> list[NodeSpec]:
 
 
 def test_a_goal_is_drawn_as_search_markers_a_png_and_the_plan_in_the_scene(tmp_path, ros_node):
-    from mdecli.launcher import Launcher, StackSpec
+    from mde_planner.client import PlannerClient
+    from panda_bridge.client import BridgeClient
     from rclpy.qos import DurabilityPolicy, QoSProfile
     from visualization_msgs.msg import MarkerArray
 
-    from mde_planner.client import PlannerClient
-    from panda_bridge.client import BridgeClient
+    from mdecli.launcher import Launcher, StackSpec
     port = free_port()
     search, scenes, lock = [], [], threading.Lock()
     ros_node.create_subscription(MarkerArray, '/mde_planner/search', lambda m: search.append(m),

@@ -24,8 +24,9 @@ import hashlib
 import pathlib
 import shutil
 import struct
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
-from typing import Any, Iterable, Sequence
+from typing import Any
 
 TOPIC = '/mde/transitions'
 MSGTYPE = 'mde_interfaces/msg/Transition'
@@ -117,7 +118,7 @@ class TransitionBagWriter:
             self._writer.close()
             self._writer = None
 
-    def __enter__(self) -> 'TransitionBagWriter':
+    def __enter__(self) -> TransitionBagWriter:
         return self
 
     def __exit__(self, *exc) -> None:
@@ -276,8 +277,7 @@ def repair_bag(path: str | pathlib.Path) -> int:
     """Rewrite a bag whose writer was killed (or whose .mcap was cut short) as a closed bag with
     every complete message. Returns the number of messages kept. The damaged file is replaced."""
     from rosbags.rosbag2 import StoragePlugin, Writer
-    from rosbags.typesys import Stores, get_typestore
-    from rosbags.typesys import get_types_from_msg
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
     path = pathlib.Path(path)
     files = _mcap_files(path) if path.is_dir() else []
     if not files:

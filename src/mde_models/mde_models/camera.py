@@ -36,14 +36,14 @@ class CameraModel:
         self.rotation = np.asarray(self.rotation, dtype=float).reshape(3, 3)
 
     @classmethod
-    def from_any(cls, obj: Any) -> 'CameraModel':
+    def from_any(cls, obj: Any) -> CameraModel:
         """Accept any object with the same attribute names (e.g. the emulator's CameraModel)."""
         if isinstance(obj, cls):
             return obj
         return cls(obj.width, obj.height, obj.fx, obj.fy, obj.cx, obj.cy, obj.position, obj.rotation)
 
     @classmethod
-    def from_fovy(cls, width: int, height: int, fovy_deg: float, position, rotation) -> 'CameraModel':
+    def from_fovy(cls, width: int, height: int, fovy_deg: float, position, rotation) -> CameraModel:
         """A MuJoCo-style camera: square pixels, vertical field of view, centred principal point."""
         f = 0.5 * height / math.tan(math.radians(fovy_deg) / 2.0)
         return cls(width, height, f, f, width / 2.0 - 0.5, height / 2.0 - 0.5, position, rotation)

@@ -36,8 +36,9 @@ import hashlib
 import json
 import math
 import pathlib
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Iterable, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -471,7 +472,7 @@ class DeviationEstimator:
         self.threads = 1     # torch intra-op threads during predict
 
     @classmethod
-    def load(cls, directory: str | pathlib.Path | None = None) -> 'DeviationEstimator':
+    def load(cls, directory: str | pathlib.Path | None = None) -> DeviationEstimator:
         """Load and check artifacts (ArtifactError naming the file on any mismatch). Weights are
         read with safetensors only: no file is ever unpickled."""
         directory = pathlib.Path(directory) if directory else default_artifact_dir()

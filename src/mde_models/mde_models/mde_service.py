@@ -12,11 +12,10 @@ from __future__ import annotations
 import time
 import traceback
 
+from mde_interfaces.srv import EstimateDeviation
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
-
-from mde_interfaces.srv import EstimateDeviation
 
 from . import ros_convert
 from .mde import ArtifactError, DeviationEstimator, MdeError

@@ -16,10 +16,9 @@ import datetime
 import pathlib
 import threading
 
+from mde_interfaces.msg import Transition
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-
-from mde_interfaces.msg import Transition
 
 from .bags import MSGTYPE, TOPIC, BagError, TransitionBagWriter
 
@@ -48,7 +47,7 @@ class TransitionRecorder(Node):
         super().__init__('transition_recorder')
         bag_dir = pathlib.Path(self.declare_parameter('bag_dir', 'bags').value)
         name = self.declare_parameter('bag_name', '').value or \
-            'transitions_' + datetime.datetime.now(datetime.timezone.utc).strftime('%Y%m%d_%H%M%S')
+            'transitions_' + datetime.datetime.now(datetime.UTC).strftime('%Y%m%d_%H%M%S')
         topic = self.declare_parameter('topic', TOPIC).value
         visuals = bool(self.declare_parameter('record_visuals', False).value)
         self.path = bag_dir / name

@@ -16,8 +16,9 @@ touch the scene but not each other.
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Sequence
+from typing import Any
 
 from .tasks import Task
 

@@ -15,10 +15,9 @@ from __future__ import annotations
 import time
 import traceback
 
+from mde_interfaces.srv import PredictTransitions
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
-
-from mde_interfaces.srv import PredictTransitions
 
 from . import ros_convert
 from .models import MODEL_NAMES, make_model

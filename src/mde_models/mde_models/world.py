@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
-from typing import Iterable, Sequence
 
 import numpy as np
 
@@ -125,7 +125,7 @@ class ObjectState:
     def axis(self) -> np.ndarray:
         return axis_of(self.quaternion)
 
-    def copy(self, **changes) -> 'ObjectState':
+    def copy(self, **changes) -> ObjectState:
         base = dict(position=self.position.copy(), quaternion=self.quaternion.copy(), size=self.size.copy())
         base.update(changes)
         return dataclasses.replace(self, **base)
@@ -185,7 +185,7 @@ class WorldState:
 
     __hash__ = None  # mutable: hash `state_key(state, tolerance)` instead
 
-    def copy(self) -> 'WorldState':
+    def copy(self) -> WorldState:
         return WorldState(self.ee_position.copy(), self.ee_quaternion.copy(), self.gripper_width,
                           [o.copy() for o in self.objects], self.stamp, self.sim_time)
 

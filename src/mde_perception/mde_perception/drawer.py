@@ -10,11 +10,10 @@ view. `PerceptionResult.sources['drawer']` says which was used; the confidence f
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
-
 from mde_models.tasks import Task
 from mde_models.world import ObjectState
 

@@ -11,7 +11,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-
 from mde_models.tasks import RodSpec
 from mde_models.world import quat_to_matrix
 

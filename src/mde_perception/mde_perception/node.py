@@ -19,17 +19,17 @@ import bisect
 import time
 
 import numpy as np
+from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped
+from mde_models.tasks import TASK_NAMES, TaskError, load_task
+from mde_models.world import quat_to_matrix
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, Image
-from builtin_interfaces.msg import Time
 from std_msgs.msg import String
 
 from mde_models import ros_convert
-from mde_models.tasks import TASK_NAMES, TaskError, load_task
-from mde_models.world import quat_to_matrix
 
 from .camera import CameraModel, Frame
 from .pipeline import PerceptionPipeline
@@ -109,10 +109,13 @@ class PerceptionNode(Node):
         self.last_problems: tuple[str, ...] = ()
         group = MutuallyExclusiveCallbackGroup()
         reliable = QoSProfile(depth=2, reliability=ReliabilityPolicy.RELIABLE)
+        def part(kind, cam, topic, name):
+            self.create_subscription(kind, f'/{cam}/{topic}', lambda m: self.on_part(cam, name, m), reliable, callback_group=group)
+
         for cam in CAMERAS:
-            self.create_subscription(Image, f'/{cam}/image_raw', lambda m, c=cam: self.on_part(c, 'image', m), reliable, callback_group=group)
-            self.create_subscription(Image, f'/{cam}/depth/image_raw', lambda m, c=cam: self.on_part(c, 'depth', m), reliable, callback_group=group)
-            self.create_subscription(PoseStamped, f'/{cam}/pose', lambda m, c=cam: self.on_part(c, 'pose', m), reliable, callback_group=group)
+            part(Image, cam, 'image_raw', 'image')
+            part(Image, cam, 'depth/image_raw', 'depth')
+            part(PoseStamped, cam, 'pose', 'pose')
             self.create_subscription(CameraInfo, f'/{cam}/camera_info', lambda m, c=cam: self.on_info(c, m), reliable, callback_group=group)
         self.create_subscription(ros_convert.WorldStateMsg, '/panda_bridge/robot_state', self.on_robot, 10, callback_group=group)
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)

@@ -19,7 +19,6 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-
 from mde_models.tasks import RodSpec
 
 from .camera import CheckedFrame, valid_depth

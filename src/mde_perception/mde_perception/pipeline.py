@@ -19,10 +19,19 @@ import traceback
 from dataclasses import dataclass, field
 
 import numpy as np
-
 from mde_models.tasks import RodSpec, Task, load_task
-from mde_models.world import (BOX, DRAWER, ROD, ObjectState, WorldState, compose_pose, quat_from_yaw,
-                              quat_to_matrix, relative_pose, rod_offset)
+from mde_models.world import (
+    BOX,
+    DRAWER,
+    ROD,
+    ObjectState,
+    WorldState,
+    compose_pose,
+    quat_from_yaw,
+    quat_to_matrix,
+    relative_pose,
+    rod_offset,
+)
 
 from .camera import CheckedFrame, Frame, check_frame, valid_depth
 from .drawer import DrawerConfig, DrawerEstimator
@@ -109,7 +118,7 @@ class PerceptionPipeline:
                gripper_width: float, stamp: float | None = None) -> PerceptionResult:
         try:
             return self._update(overhead, hand, ee_position, ee_quaternion, gripper_width, stamp)
-        except Exception as exc:   # noqa: BLE001 - a node must keep publishing; say what broke
+        except Exception as exc:
             where = traceback.extract_tb(exc.__traceback__)[-1]
             problem = f'perception failed on this frame ({type(exc).__name__}: {exc} at {where.name}:{where.lineno}); ' \
                       f'state is the previous one at reduced confidence'

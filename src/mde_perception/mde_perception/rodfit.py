@@ -15,7 +15,6 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-
 from mde_models.world import quat_from_matrix, wrap_half_turn
 
 

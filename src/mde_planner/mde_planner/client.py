@@ -11,19 +11,20 @@ comes back as a value with its message; only a missing action server raises Plan
 from __future__ import annotations
 
 import threading
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Callable, Sequence
+from typing import Any
 
 import rclpy
 from action_msgs.msg import GoalStatus
+from mde_interfaces.action import PlanTask
+from mde_models.world import SkillCall
+from panda_bridge.client import wait_future
 from rclpy.action import ActionClient
 from rclpy.context import Context
 from rclpy.executors import MultiThreadedExecutor
 
-from mde_interfaces.action import PlanTask
 from mde_models import ros_convert
-from mde_models.world import SkillCall
-from panda_bridge.client import wait_future
 
 
 class PlannerUnavailable(RuntimeError):
@@ -108,7 +109,7 @@ class PlannerClient:
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
 
-    def __enter__(self) -> 'PlannerClient':
+    def __enter__(self) -> PlannerClient:
         return self
 
     def __exit__(self, *exc: Any) -> None:

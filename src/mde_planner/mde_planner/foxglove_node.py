@@ -40,7 +40,7 @@ def _import_type(type_name: str) -> Any:
 class _Listener(ServerListener):
     """Counts the clients of each channel; the ROS side follows in the executor (a guard condition)."""
 
-    def __init__(self, node: 'FoxgloveNode') -> None:
+    def __init__(self, node: FoxgloveNode) -> None:
         self.node = node
 
     def on_subscribe(self, client: Any, channel: Any) -> None:

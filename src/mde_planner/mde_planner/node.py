@@ -22,20 +22,20 @@ import uuid
 from typing import Any
 
 import numpy as np
+from mde_interfaces.action import ExecuteSkill, PlanTask
+from mde_interfaces.msg import Transition as TransitionMsg
+from mde_interfaces.msg import WorldState as WorldStateMsg
+from mde_interfaces.srv import EstimateDeviation, PredictTransitions
+from mde_models.models import MODEL_NAMES
+from mde_models.skills import SkillError, precondition, validate
+from mde_models.world import BOX, DRAWER, SkillCall, WorldState, held_object
 from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile
 from std_msgs.msg import String
 
-from mde_interfaces.action import ExecuteSkill, PlanTask
-from mde_interfaces.msg import Transition as TransitionMsg
-from mde_interfaces.msg import WorldState as WorldStateMsg
-from mde_interfaces.srv import EstimateDeviation, PredictTransitions
 from mde_models import ros_convert
-from mde_models.models import MODEL_NAMES
-from mde_models.skills import SkillError, precondition, validate
-from mde_models.world import BOX, DRAWER, SkillCall, WorldState, held_object
 
 from .problem import RodTaskProblem, RuleOracle, outcome_of, plan_request
 from .record import SearchLog
@@ -98,7 +98,7 @@ class ServiceEvaluator:
     """The search's Evaluator over the model services and the MDE service, in the packed wire
     format (ros_convert.fill_predict_request and friends)."""
 
-    def __init__(self, node: 'PlannerNode', task: str) -> None:
+    def __init__(self, node: PlannerNode, task: str) -> None:
         self.node = node
         self.task = task
 

@@ -14,11 +14,11 @@ Plain Python: the node (node.py) swaps the evaluator for one that calls the serv
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Protocol, Sequence
+from typing import Any, Protocol
 
 import numpy as np
-
 from mde_models.skills import generate_calls
 from mde_models.tasks import TASK_NAMES, Task, TaskError, load_task
 from mde_models.world import DRAWER, SkillCall, WorldState, held_object, rod_offset, state_signature, state_vector

@@ -36,11 +36,11 @@ import itertools
 import math
 import random as _random
 import time
+from collections.abc import Callable, Hashable, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Callable, Hashable, Protocol, Sequence
+from typing import Any, Protocol
 
 import numpy as np
-
 from mde_models.world import vector_distance
 
 METHODS = ('multi_queue', 'one_queue', 'random', 'single_model')
@@ -220,7 +220,7 @@ class MultiModelSearch:
     def __init__(self, problem: Problem, evaluator: Evaluator, config: SearchConfig, *,
                  record: SearchRecord | None = None,
                  should_stop: Callable[[], bool] | None = None,
-                 on_progress: Callable[['MultiModelSearch'], None] | None = None,
+                 on_progress: Callable[[MultiModelSearch], None] | None = None,
                  clock: Callable[[], float] = time.perf_counter) -> None:
         config.check()
         self.problem = problem

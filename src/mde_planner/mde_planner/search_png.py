@@ -57,7 +57,7 @@ def draw_search(doc: dict[str, Any], out: str | pathlib.Path, *, title: str | No
             continue
         ax.annotate('', xy=(b[1], b[0]), xytext=(a[1], a[0]),
                     arrowprops=dict(arrowstyle='->', color=model_colour(model), lw=0.9, alpha=0.75, shrinkA=2, shrinkB=2))
-    for k, ((parent, model), n) in enumerate(sorted(rings.items())):
+    for (parent, model), n in sorted(rings.items()):
         a = pic.points[parent]
         size = 90 + 80 * sorted(MODEL_COLOURS).index(model) if model in MODEL_COLOURS else 60
         ax.scatter([a[1]], [a[0]], s=size, facecolors='none', edgecolors=[model_colour(model)], lw=1.2, zorder=2)
@@ -69,7 +69,7 @@ def draw_search(doc: dict[str, Any], out: str | pathlib.Path, *, title: str | No
         for o in pic.end.objects:
             if o.kind == 'drawer':   # where the plan leaves the drawer (opened)
                 _outline(ax, o.position, o.size, o.yaw, color='saddlebrown', lw=1.0, ls=':')
-    for parent, aim, _ in pic.skipped:
+    for _, aim, _ in pic.skipped:
         ax.scatter([aim[1]], [aim[0]], marker='x', s=30, color=SKIPPED_COLOUR, zorder=4)
     if len(pic.plan_nodes) >= 2:
         path = np.array([pic.points[i] for i in pic.plan_nodes])

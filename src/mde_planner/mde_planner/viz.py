@@ -16,11 +16,11 @@ returns `Marker`s, plain mirrors of visualization_msgs/Marker that viz_node.py t
 from __future__ import annotations
 
 import re
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Iterable, Sequence
+from typing import Any
 
 import numpy as np
-
 from mde_models.world import ObjectState, SkillCall, WorldState, quat_to_matrix
 
 WORLD = 'world'
@@ -295,7 +295,7 @@ def search_markers(doc: dict[str, Any]) -> list[Marker]:
     if pic.skipped:
         pts: list[np.ndarray] = []
         s = 0.01
-        for parent, aim, _ in pic.skipped:
+        for _, aim, _ in pic.skipped:
             pts += [aim + [-s, -s, 0.0], aim + [s, s, 0.0], aim + [-s, s, 0.0], aim + [s, -s, 0.0]]
         out.append(Marker('search/skipped', 0, LINE_LIST, scale=(0.002, 0.0, 0.0), colour=SKIPPED_COLOUR, points=pts))
     return out

@@ -28,7 +28,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import yaml
-
 from mde_models.scene_mjcf import ROBOT_CONAFFINITY, ROBOT_CONTYPE, MjcfParts
 
 ARM_JOINTS = [f'panda_joint{i}' for i in range(1, 8)]
@@ -77,7 +76,7 @@ class ArmConfig:
     pad_solimp: tuple
 
     @classmethod
-    def from_yaml(cls) -> 'ArmConfig':
+    def from_yaml(cls) -> ArmConfig:
         return cls(**load_arm_config()['model'])
 
 

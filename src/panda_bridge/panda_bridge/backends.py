@@ -10,15 +10,16 @@ from __future__ import annotations
 import abc
 import importlib.resources
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 import yaml
-
-from mde_models import skills as skill_defs
 from mde_models.tasks import Task, load_task
 from mde_models.world import ROD, SkillCall, WorldState, gripper_down_quat, held_object, quat_from_matrix, quat_to_matrix
+
+from mde_models import skills as skill_defs
 
 from .results import CameraModel, SkillResult
 
@@ -62,7 +63,7 @@ class ArmBackend(abc.ABC):
         """The state and each camera's (rgb, depth, camera model), all of one instant."""
         raise NotImplementedError(f'{type(self).__name__} has no simulated cameras')
 
-    def close_renderers(self) -> None:
+    def close_renderers(self) -> None:  # noqa: B027 - a no-op by default: only the emulation renders
         """Release the calling thread's rendering resources (emulation only)."""
 
 
@@ -145,7 +146,7 @@ class FrankaSkillConfig:
     drawer_pregrasp_width: float
 
     @classmethod
-    def from_yaml(cls, **overrides: float) -> 'FrankaSkillConfig':
+    def from_yaml(cls, **overrides: float) -> FrankaSkillConfig:
         text = (importlib.resources.files('panda_bridge') / 'config' / 'franka.yaml').read_text()
         values = dict(yaml.safe_load(text)['skills'])
         values.update(overrides)

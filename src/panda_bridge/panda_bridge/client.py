@@ -12,20 +12,20 @@ from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import rclpy
 from action_msgs.msg import GoalStatus
+from mde_interfaces.action import ExecuteSkill
+from mde_interfaces.msg import WorldState as WorldStateMsg
+from mde_interfaces.srv import ResetScene
+from mde_models.world import SkillCall, WorldState
 from rclpy.action import ActionClient
 from rclpy.context import Context
 from rclpy.executors import MultiThreadedExecutor
 
-from mde_interfaces.action import ExecuteSkill
-from mde_interfaces.msg import WorldState as WorldStateMsg
-from mde_interfaces.srv import ResetScene
 from mde_models import ros_convert
-from mde_models.world import SkillCall, WorldState
 
 
 class BridgeUnavailable(RuntimeError):
@@ -156,7 +156,7 @@ class BridgeClient:
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
 
-    def __enter__(self) -> 'BridgeClient':
+    def __enter__(self) -> BridgeClient:
         return self
 
     def __exit__(self, *exc) -> None:

@@ -14,7 +14,6 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
-
 from mde_models.world import gripper_down_quat as down_quat  # noqa: F401  (re-exported)
 
 
@@ -110,7 +109,7 @@ class CartesianTrajectory:
     duration: float
 
     @classmethod
-    def plan(cls, p0, q0, p1, q1, *, speed: float, angular_speed: float, min_duration: float = 0.2) -> 'CartesianTrajectory':
+    def plan(cls, p0, q0, p1, q1, *, speed: float, angular_speed: float, min_duration: float = 0.2) -> CartesianTrajectory:
         dist = float(np.linalg.norm(np.asarray(p1) - np.asarray(p0)))
         ang = float(np.linalg.norm(quat_error(np.asarray(q1), np.asarray(q0))))
         # min-jerk peaks at 1.875x the mean speed: size the duration so the peak stays at `speed`.

@@ -14,18 +14,28 @@ from __future__ import annotations
 import math
 import threading
 import time
-from typing import Callable, Sequence
+from collections.abc import Callable, Sequence
 
 import mujoco
 import numpy as np
-
-from mde_models import skills as skill_defs
 from mde_models.scene_mjcf import build_scene_xml, physics_options
 from mde_models.tasks import TASK_NAMES, Task, TaskError, load_task
 from mde_models.world import DRAWER, ROD, ObjectState, SkillCall, WorldState, held_object, yaw_of
 
-from .arm import (ARM_ACTUATORS, ARM_JOINTS, FINGER_ACTUATORS, FINGER_JOINTS, GRASP_SITE, HAND_CAMERA,
-                  JOINT_OFFSETS, ArmConfig, load_arm_config, panda_parts)
+from mde_models import skills as skill_defs
+
+from .arm import (
+    ARM_ACTUATORS,
+    ARM_JOINTS,
+    FINGER_ACTUATORS,
+    FINGER_JOINTS,
+    GRASP_SITE,
+    HAND_CAMERA,
+    JOINT_OFFSETS,
+    ArmConfig,
+    load_arm_config,
+    panda_parts,
+)
 from .controllers import CartesianTrajectory, PandaKinematics, down_quat, quat_error
 from .results import CameraModel, SkillResult
 
@@ -197,7 +207,7 @@ class EmulatedWorld:
             self._lock.release()
 
     def _true_state_locked(self) -> WorldState:
-        s, m, d = self._scene, self._scene.model, self._scene.data
+        s, d = self._scene, self._scene.data
         ee_quat = np.zeros(4)
         mujoco.mju_mat2Quat(ee_quat, d.site_xmat[s.site])
         held = self._held_rods()
@@ -279,7 +289,7 @@ class EmulatedWorld:
         # MuJoCo samples pixel i at i + 0.5: the OpenCV principal point is W/2 - 0.5.
         return CameraModel(w, h, f, f, w / 2.0 - 0.5, h / 2.0 - 0.5, pos, rot, name=camera)
 
-    def _renderers(self, scene: '_Scene') -> dict[str, mujoco.Renderer]:
+    def _renderers(self, scene: _Scene) -> dict[str, mujoco.Renderer]:
         """This thread's renderers for a scene, one per camera (GL contexts are thread-bound; one
         per camera so that several cameras can be posed at one instant and drawn afterwards). Kept
         per scene: switching tasks back and forth does not rebuild them."""
@@ -385,7 +395,7 @@ class EmulatedWorld:
         finally:
             self._exec_lock.release()
 
-    def _run_skill(self, run: '_Run', call: SkillCall) -> None:
+    def _run_skill(self, run: _Run, call: SkillCall) -> None:
         """Drive the skill's phases (skills.PHASES: the paper's structure, transit at the transit
         height, move over, descend, act) with the arm's controllers."""
         h, ctl = self.task.transit_height, self._ctl

@@ -21,6 +21,9 @@ import traceback
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped
+from mde_interfaces.action import ExecuteSkill
+from mde_interfaces.srv import ResetScene
+from mde_models.world import WorldState, quat_from_matrix
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
@@ -28,10 +31,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, Image, JointState
 from std_msgs.msg import String
 
-from mde_interfaces.action import ExecuteSkill
-from mde_interfaces.srv import ResetScene
 from mde_models import ros_convert
-from mde_models.world import WorldState, quat_from_matrix
 
 from .backends import make_backend
 from .domain_guard import live_action_server

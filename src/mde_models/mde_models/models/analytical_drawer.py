@@ -23,8 +23,8 @@ import numpy as np
 from ..tasks import Task
 from ..world import SkillCall
 from . import vector as V
-from .base import TransitionModel
 from .analytical_scalar import ScalarDrawer
+from .base import TransitionModel
 from .batch import CallBatch, StateBatch
 
 

@@ -26,8 +26,8 @@ import numpy as np
 from ..tasks import Task
 from ..world import DRAWER, ROD
 from . import vector as V
-from .base import TransitionModel
 from .analytical_scalar import ScalarPickPlace
+from .base import TransitionModel
 from .batch import CallBatch, StateBatch
 
 

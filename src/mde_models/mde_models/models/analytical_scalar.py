@@ -10,10 +10,20 @@ import math
 import numpy as np
 
 from ..tasks import Task
-from ..world import (DRAWER, ObjectState, SkillCall, WorldState, compose_pose, held_object, quat_from_yaw,
-                     relative_pose, rod_offset, wrap_half_turn, yaw_of)
+from ..world import (
+    DRAWER,
+    ObjectState,
+    SkillCall,
+    WorldState,
+    compose_pose,
+    held_object,
+    quat_from_yaw,
+    relative_pose,
+    rod_offset,
+    wrap_half_turn,
+    yaw_of,
+)
 from .base import commanded_end, heading_frame, released
-
 
 # --- Analytical (Pick & Place) -------------------------------------------------------------------
 

@@ -19,14 +19,14 @@ from __future__ import annotations
 
 import math
 import pathlib
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 import yaml
 
-from ..skills import (DROP_RELEASE_WIDTH, GRIPPER_OPEN, SkillError, nominal_ee_path, precondition, skill_cost, skill_costs,
-                      validate)
+from ..skills import DROP_RELEASE_WIDTH, GRIPPER_OPEN, SkillError, nominal_ee_path, precondition, skill_cost, skill_costs, validate
 from ..tasks import Task, load_task
 from ..world import ObjectState, SkillCall, WorldState, quat_from_yaw, quat_multiply, yaw_of
 from . import vector

@@ -18,8 +18,8 @@ Plain Python (numpy only).
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 
@@ -94,15 +94,15 @@ class StateBatch:
         except ValueError:
             return -1
 
-    def copy(self) -> 'StateBatch':
+    def copy(self) -> StateBatch:
         return StateBatch(self.rows.copy(), self.names, self.kinds)
 
-    def take(self, idx: np.ndarray | Sequence[int]) -> 'StateBatch':
+    def take(self, idx: np.ndarray | Sequence[int]) -> StateBatch:
         return StateBatch(self.rows[np.asarray(idx, dtype=int)], self.names, self.kinds)
 
     # --- to and from the Python vocabulary ------------------------------------------------------
     @classmethod
-    def from_states(cls, states: Sequence[WorldState]) -> 'StateBatch':
+    def from_states(cls, states: Sequence[WorldState]) -> StateBatch:
         """States that all hold the same objects in the same order (ValueError otherwise). A
         state given several times (a planner expanding one state with many calls) is read once."""
         n = len(states)
@@ -136,7 +136,7 @@ class StateBatch:
 
     @classmethod
     def from_packed(cls, packed: Sequence[float] | np.ndarray, names: Sequence[str], kinds: Sequence[str],
-                    n: int) -> 'StateBatch':
+                    n: int) -> StateBatch:
         """n states from a flat float64 array in the layout above (no copy where it can)."""
         names, kinds = tuple(names), tuple(kinds)
         if len(kinds) != len(names):
@@ -194,7 +194,7 @@ class CallBatch:
         return self.rows[:, 1:]
 
     @classmethod
-    def from_calls(cls, calls: Sequence[SkillCall]) -> 'CallBatch':
+    def from_calls(cls, calls: Sequence[SkillCall]) -> CallBatch:
         rows = np.full((len(calls), CALL), np.nan)
         counts = [len(c.params) for c in calls]
         rows[:, 0] = counts
@@ -209,7 +209,7 @@ class CallBatch:
         return cls([c.skill for c in calls], [c.target for c in calls], rows)
 
     @classmethod
-    def from_packed(cls, skills: Sequence[str], targets: Sequence[str], packed: Sequence[float] | np.ndarray) -> 'CallBatch':
+    def from_packed(cls, skills: Sequence[str], targets: Sequence[str], packed: Sequence[float] | np.ndarray) -> CallBatch:
         n = len(skills)
         if len(targets) != n:
             raise LayoutError(f'{n} skill names but {len(targets)} skill targets')
@@ -227,7 +227,7 @@ class CallBatch:
         n = int(self.rows[i, 0])
         return SkillCall(self.skills[i], self.targets[i], self.rows[i, 1:1 + min(n, MAX_PARAMS)].copy())
 
-    def take(self, idx: np.ndarray | Sequence[int]) -> 'CallBatch':
+    def take(self, idx: np.ndarray | Sequence[int]) -> CallBatch:
         idx = np.asarray(idx, dtype=int)
         return CallBatch([self.skills[i] for i in idx], [self.targets[i] for i in idx], self.rows[idx])
 

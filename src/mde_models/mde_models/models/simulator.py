@@ -269,7 +269,7 @@ class SimulatorModel(TransitionModel):
             self.close()
         return np.concatenate([r for r, _ in parts]), [e for _, errs in parts for e in errs]
 
-    def _workers(self, n: int) -> '_Workers':
+    def _workers(self, n: int) -> _Workers:
         if self._pool is None or len(self._pool) < n:
             self.close()
             self._pool = _Workers(n, {k: v for k, v in self.options.items() if k != 'workers'})
@@ -530,7 +530,7 @@ def _serve(conn, options: dict) -> None:
         _, task, states, calls = msg
         try:
             rows, errors = model._predict_each(states, calls, task)
-        except Exception as exc:   # noqa: BLE001 - said to the parent, which runs the chunk itself
+        except Exception as exc:
             conn.send(('error', repr(exc)))
             continue
         conn.send(('ok', rows, errors))
