@@ -6,12 +6,15 @@ MuJoCo does; the ROS adapters convert to geometry_msgs' (x, y, z, w).
 """
 from __future__ import annotations
 
+import builtins
 import dataclasses
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 ROD, BOX, DRAWER = 'rod', 'box', 'drawer'
 KINDS = (ROD, BOX, DRAWER)
@@ -28,7 +31,7 @@ def gripper_down_quat(yaw: float) -> np.ndarray:
     return np.array([0.0, math.cos(yaw / 2.0), math.sin(yaw / 2.0), 0.0])
 
 
-def quat_to_matrix(q: Sequence[float]) -> np.ndarray:
+def quat_to_matrix(q: ArrayLike) -> np.ndarray:
     w, x, y, z = np.asarray(q, dtype=float) / max(np.linalg.norm(q), 1e-12)
     return np.array([
         [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
@@ -42,7 +45,7 @@ def quat_from_matrix(r: np.ndarray) -> np.ndarray:
     t = np.trace(r)
     if t > 0:
         s = 2.0 * math.sqrt(t + 1.0)
-        q = [0.25 * s, (r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s]
+        q: list[float] = [0.25 * s, (r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s]
     else:
         i = int(np.argmax(np.diag(r)))
         j, k = (i + 1) % 3, (i + 2) % 3
@@ -52,11 +55,11 @@ def quat_from_matrix(r: np.ndarray) -> np.ndarray:
         q[1 + i] = 0.25 * s
         q[1 + j] = (r[j, i] + r[i, j]) / s
         q[1 + k] = (r[k, i] + r[i, k]) / s
-    q = np.array(q)
-    return q if q[0] >= 0 else -q
+    out = np.array(q)
+    return out if out[0] >= 0 else -out
 
 
-def quat_multiply(a: Sequence[float], b: Sequence[float]) -> np.ndarray:
+def quat_multiply(a: Sequence[float] | np.ndarray, b: Sequence[float] | np.ndarray) -> np.ndarray:
     aw, ax, ay, az = a
     bw, bx, by, bz = b
     return np.array([
@@ -79,18 +82,18 @@ def compose_pose(frame_pos: np.ndarray, frame_quat: np.ndarray, rel_pos: np.ndar
     return frame_pos + quat_to_matrix(frame_quat) @ rel_pos, q / np.linalg.norm(q)
 
 
-def yaw_of(q: Sequence[float]) -> float:
+def yaw_of(q: ArrayLike) -> float:
     """Heading of the body's x axis projected onto the table plane."""
     r = quat_to_matrix(q)
     return math.atan2(r[1, 0], r[0, 0])
 
 
-def axis_of(q: Sequence[float]) -> np.ndarray:
+def axis_of(q: ArrayLike) -> np.ndarray:
     """The body's x axis in the world frame (a rod's axis)."""
     return quat_to_matrix(q)[:, 0]
 
 
-def pitch_of_axis(q: Sequence[float]) -> float:
+def pitch_of_axis(q: ArrayLike) -> float:
     """Angle between the body's x axis and the table plane (0: level)."""
     a = axis_of(q)
     return math.asin(min(1.0, abs(float(a[2]))))
@@ -101,7 +104,10 @@ def wrap_half_turn(angle: float) -> float:
     return (angle + math.pi / 2.0) % math.pi - math.pi / 2.0
 
 
-@dataclass(eq=False)   # numpy fields: the generated __eq__ would raise; see same_object
+# The vocabulary's constructors are written out (init=False): they take any array-like (a list, a
+# tuple) and store float arrays of the right shape, which a generated __init__ cannot say.
+
+@dataclass(eq=False, init=False)   # numpy fields: the generated __eq__ would raise
 class ObjectState:
     name: str
     kind: str
@@ -112,10 +118,16 @@ class ObjectState:
     confidence: float = 1.0
     held: bool = False
 
-    def __post_init__(self) -> None:
-        self.position = np.asarray(self.position, dtype=float).reshape(3)
-        self.quaternion = np.asarray(self.quaternion, dtype=float).reshape(4)
-        self.size = np.asarray(self.size, dtype=float).reshape(3)
+    def __init__(self, name: str, kind: str, position: ArrayLike, quaternion: ArrayLike, size: ArrayLike,
+                 joint_position: float = 0.0, confidence: float = 1.0, held: bool = False) -> None:
+        self.name = name
+        self.kind = kind
+        self.position = np.asarray(position, dtype=float).reshape(3)
+        self.quaternion = np.asarray(quaternion, dtype=float).reshape(4)
+        self.size = np.asarray(size, dtype=float).reshape(3)
+        self.joint_position = joint_position
+        self.confidence = confidence
+        self.held = held
 
     @property
     def yaw(self) -> float:
@@ -125,13 +137,13 @@ class ObjectState:
     def axis(self) -> np.ndarray:
         return axis_of(self.quaternion)
 
-    def copy(self, **changes) -> ObjectState:
-        base = dict(position=self.position.copy(), quaternion=self.quaternion.copy(), size=self.size.copy())
+    def copy(self, **changes: Any) -> ObjectState:
+        base: dict[str, Any] = dict(position=self.position.copy(), quaternion=self.quaternion.copy(), size=self.size.copy())
         base.update(changes)
         return dataclasses.replace(self, **base)
 
 
-@dataclass(eq=False)   # compare with `states_close` (a tolerance) or `==` (exact, below)
+@dataclass(eq=False, init=False)   # compare with `states_close` (a tolerance) or `==` (exact, below)
 class WorldState:
     ee_position: np.ndarray
     ee_quaternion: np.ndarray
@@ -143,11 +155,14 @@ class WorldState:
     # the emulator's simulated time (s) at the observation; 0 elsewhere; not sent over ROS
     sim_time: float = 0.0
 
-    def __post_init__(self) -> None:
-        self.ee_position = np.asarray(self.ee_position, dtype=float).reshape(3)
-        self.ee_quaternion = np.asarray(self.ee_quaternion, dtype=float).reshape(4)
-        self.gripper_width = float(self.gripper_width)
-        self.objects = list(self.objects)
+    def __init__(self, ee_position: ArrayLike, ee_quaternion: ArrayLike, gripper_width: float,
+                 objects: Iterable[ObjectState] = (), stamp: float = 0.0, sim_time: float = 0.0) -> None:
+        self.ee_position = np.asarray(ee_position, dtype=float).reshape(3)
+        self.ee_quaternion = np.asarray(ee_quaternion, dtype=float).reshape(4)
+        self.gripper_width = float(gripper_width)
+        self.objects = list(objects)
+        self.stamp = stamp
+        self.sim_time = sim_time
 
     @property
     def ee_yaw(self) -> float:
@@ -174,16 +189,16 @@ class WorldState:
     def rods(self) -> list[ObjectState]:
         return self.of_kind(ROD)
 
-    def __eq__(self, other: object) -> bool:
+    # `builtins.object`: in this class, `object` is the method above
+    def __eq__(self, other: builtins.object) -> bool:
         """Exactly the same world: the same objects with the same numbers (the stamps aside). For
         "the same within a tolerance", as the planner's duplicate detection needs, use
-        `states_close` or `state_key`."""
+        `states_close` or `state_key`. Defining __eq__ leaves the class without a __hash__ (Python
+        sets it to None): a state is mutable, hash `state_key(state, tolerance)` instead."""
         if not isinstance(other, WorldState):
             return NotImplemented
         return (state_signature(self) == state_signature(other)
                 and bool(np.array_equal(state_vector(self), state_vector(other), equal_nan=True)))
-
-    __hash__ = None  # mutable: hash `state_key(state, tolerance)` instead
 
     def copy(self) -> WorldState:
         return WorldState(self.ee_position.copy(), self.ee_quaternion.copy(), self.gripper_width,
@@ -203,14 +218,16 @@ class WorldState:
                 raise ValueError(f'object {o.name!r} has a zero quaternion')
 
 
-@dataclass
+@dataclass(init=False)
 class SkillCall:
     skill: str
     target: str
     params: np.ndarray
 
-    def __post_init__(self) -> None:
-        self.params = np.asarray(self.params, dtype=float).reshape(-1)
+    def __init__(self, skill: str, target: str, params: ArrayLike) -> None:
+        self.skill = skill
+        self.target = target
+        self.params = np.asarray(params, dtype=float).reshape(-1)
 
     def __str__(self) -> str:
         return f'{self.skill}({self.target}, [{", ".join(f"{p:.3f}" for p in self.params)}])'
@@ -229,7 +246,7 @@ class Transition:
     step: int = 0
 
 
-def rod_offset(position: Sequence[float], quaternion: Sequence[float], point: Sequence[float], *,
+def rod_offset(position: ArrayLike, quaternion: ArrayLike, point: ArrayLike, *,
                planar: bool = False) -> tuple[float, float]:
     """Where a point lies relative to a rod's axis: (along, lateral), the signed distance along the
     axis from the rod's centre and the distance from the axis; in the table plane when `planar`."""

@@ -233,7 +233,7 @@ class CallBatch:
 
 
 def _object(name, kind, position, quaternion, size, joint_position, confidence, held) -> ObjectState:
-    # the arrays are already float64 of the right shapes: skip __post_init__'s conversions
+    # the arrays are already float64 of the right shapes: skip the constructor's conversions
     # (building objects is most of a batch's cost otherwise)
     o = _new(ObjectState)
     o.__dict__ = {'name': name, 'kind': kind, 'position': position, 'quaternion': quaternion, 'size': size,
