@@ -44,7 +44,7 @@ import numpy as np
 
 from .deviation import state_deviation
 from .tasks import Task, load_task
-from .world import DRAWER, SkillCall, Transition, WorldState
+from .world import DRAWER, ObjectState, SkillCall, Transition, WorldState
 
 SKILL_NAMES = ('pick', 'lift_and_drop', 'open_drawer')
 FORMAT_VERSION = 1
@@ -125,7 +125,7 @@ def _state_arrays(states: Sequence[WorldState], task: Task) -> _StateArrays:
     length: list[list] = [[], []]
     opening = np.zeros(S)
     for i, s in enumerate(states):
-        found = [None, None]
+        found: list[ObjectState | None] = [None, None]
         for o in s.objects:
             if o.name == 'rod_0':
                 found[0] = o
@@ -134,10 +134,10 @@ def _state_arrays(states: Sequence[WorldState], task: Task) -> _StateArrays:
             elif o.kind == DRAWER:
                 opening[i] = o.joint_position
         for k in (0, 1):
-            o = found[k]
-            pos[k].append(zero3 if o is None else o.position)
-            quat[k].append(unit if o is None else o.quaternion)
-            length[k].append(0.0 if o is None else o.size[0])
+            rod = found[k]
+            pos[k].append(zero3 if rod is None else rod.position)
+            quat[k].append(unit if rod is None else rod.quaternion)
+            length[k].append(0.0 if rod is None else rod.size[0])
     rod_pos = np.stack([np.concatenate(pos[0]).reshape(S, 3), np.concatenate(pos[1]).reshape(S, 3)], axis=1)
     rod_quat = np.stack([np.concatenate(quat[0]).reshape(S, 4), np.concatenate(quat[1]).reshape(S, 4)], axis=1)
     rod_len = np.stack([np.array(length[0], dtype=float), np.array(length[1], dtype=float)], axis=1)
@@ -150,6 +150,7 @@ def _state_arrays(states: Sequence[WorldState], task: Task) -> _StateArrays:
         handle[:, 1] += opening
     else:
         b = task.box
+        assert b is not None   # load_task: a task without a drawer has a box
         container = np.tile([b['center'][0], b['center'][1], b['size'][2]], (S, 1)).astype(float)
         handle = np.zeros((S, 3))
     return _StateArrays(ee, _yaw(eq), width, rod_pos, rod_quat, rod_len, container, opening, handle)

@@ -16,7 +16,7 @@ touch the scene but not each other.
 """
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -56,7 +56,7 @@ def physics_options(task: Task, options: dict | None = None) -> dict[str, Any]:
     return out
 
 
-def _v(values: Sequence[float]) -> str:
+def _v(values: Iterable[float]) -> str:
     return ' '.join(f'{float(v):.6g}' for v in values)
 
 
@@ -94,6 +94,7 @@ def _rods(task: Task, phys: dict) -> str:
 def _open_box(task: Task, phys: dict) -> str:
     """Floor and four walls; static (a heavy box on the table)."""
     b = task.box
+    assert b is not None   # build_scene_xml adds a box only for a task that has one
     sx, sy, sz = b['size']
     w = b['wall']
     fl = task.box_floor_thickness() if hasattr(task, 'box_floor_thickness') else w
@@ -114,6 +115,7 @@ def _chest_and_drawer(task: Task, phys: dict) -> str:
     friction and damping. The tray's body frame is the centre of its floor's top face (the
     ObjectState position of `drawer`), at joint position 0 when closed."""
     d = task.drawer
+    assert d is not None   # build_scene_xml adds a drawer only for a task that has one
     f = phys['surface_friction']
     cx, cy = d['chest_center']
     sx, sy, sz = d['chest_size']

@@ -160,6 +160,7 @@ class Task:
             return (np.array([cx - hx, cy - hy, self.box_floor_thickness()]),
                     np.array([cx + hx, cy + hy, float(b['size'][2])]), BOX)
         d = self.drawer
+        assert d is not None   # load_task: a task without a box has a drawer
         drawer = state.get(DRAWER) if state is not None else None
         c = self.drawer_tray_center(drawer.joint_position if drawer is not None else 0.0)
         hx, hy = d['inner_size'][0] / 2.0, d['inner_size'][1] / 2.0
@@ -267,6 +268,7 @@ class Task:
             (cx, cy), (sx, sy, _) = b['center'], b['size']
             return [('box', (cx - sx / 2, cx + sx / 2), (cy - sy / 2, cy + sy / 2))]
         d = self.drawer
+        assert d is not None   # load_task: a task without a box has a drawer
         (cx, cy), (sx, sy, _) = d['chest_center'], d['chest_size']
         full = float(d['slide'][1])
         tc = self.drawer_tray_center(full)
@@ -406,11 +408,18 @@ def load_task(name: str) -> Task:
     if not path.is_file():
         raise TaskError(f'unknown task {name!r}: expected one of {", ".join(TASK_NAMES)}')
     raw = _read_task_file(path)
-    rods = [RodSpec(r['name'], r['color'], tuple(float(v) for v in r['size']), float(r['mass']))
-            for r in raw['rods']]
-    task = Task(raw['name'], raw, rods)
+    if raw.get('box') is None and raw.get('drawer') is None:
+        raise TaskError(f'task file {path.name} has neither a box nor a drawer section')
+    task = Task(raw['name'], raw, [_rod_spec(r, path) for r in raw['rods']])
     _CACHE[name] = task
     return task
+
+
+def _rod_spec(r: dict[str, Any], path: pathlib.Path) -> RodSpec:
+    size = tuple(float(v) for v in r['size'])
+    if len(size) != 3:
+        raise TaskError(f'task file {path.name}: rod {r["name"]!r} has a size of {len(size)} numbers, not 3 (x y z)')
+    return RodSpec(r['name'], r['color'], size, float(r['mass']))
 
 
 def sample_rod_layout(task: Task, rng: np.random.Generator, *, max_tries: int = 1000) -> list[tuple[float, float, float]]:
