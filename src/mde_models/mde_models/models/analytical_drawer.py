@@ -64,6 +64,7 @@ class AnalyticalDrawer(TransitionModel):
     def at_handle_rows(self, params: np.ndarray, opening: np.ndarray, task: Task) -> np.ndarray:
         """at_handle over a batch: params (N, 5), openings (N,)."""
         d = task.drawer
+        assert d is not None   # a drawer task's question (its callers check; drawer_handle_position asserts it too)
         # the handle moves with the opening along +y: linear in it (Task.drawer_handle_position)
         h0 = task.drawer_handle_position(0.0)
         dh = task.drawer_handle_position(1.0) - h0

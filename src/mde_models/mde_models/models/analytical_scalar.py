@@ -121,6 +121,7 @@ class ScalarDrawer:
     def at_handle(self, call: SkillCall, opening: float, task: Task) -> bool:
         """Whether an open_drawer call's grasp closes on the handle at this opening."""
         d = task.drawer
+        assert d is not None   # a drawer task's question (its callers check; drawer_handle_position asserts it too)
         handle = task.drawer_handle_position(opening)
         x, start_y, z, yaw = (float(v) for v in call.params[:4])
         return (abs(x - handle[0]) <= d['handle_size'][0] / 2.0

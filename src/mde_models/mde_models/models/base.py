@@ -227,7 +227,7 @@ class TransitionModel:
                     except Exception as exc:
                         errors.append(f'{self.name} failed on {calls.call(i)}: {type(exc).__name__}: {exc}')
         bad = ~np.all(np.isfinite(rows[:, 1:]), axis=1)
-        for i in np.flatnonzero(bad):
+        for i in np.flatnonzero(bad).tolist():
             if not errors[i]:
                 errors[i] = f'{self.name} failed on {calls.call(i)}: its prediction holds NaN or infinite values'
         return rows, errors
@@ -247,7 +247,7 @@ class TransitionModel:
         otherwise, from the scalar `_check` (which decides where the two disagree at a boundary)."""
         ok = vector.check_mask(states, calls, task)
         reasons = [''] * len(states)
-        for i in np.flatnonzero(~ok):
+        for i in np.flatnonzero(~ok).tolist():
             reasons[i] = self._check(states.state(i), calls.call(i), task)
             ok[i] = not reasons[i]
         return ok, reasons

@@ -18,8 +18,9 @@ Plain Python (numpy only).
 """
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -254,9 +255,9 @@ def _world(ee_position, ee_quaternion, gripper_width, objects, stamp) -> WorldSt
 _new = object.__new__
 
 
-def _world_extra() -> list[tuple[str, object, object]]:
+def _world_extra() -> list[tuple[str, Any, Callable[[], Any] | None]]:
     import dataclasses
-    out = []
+    out: list[tuple[str, Any, Callable[[], Any] | None]] = []
     for f in dataclasses.fields(WorldState):
         if f.name in ('ee_position', 'ee_quaternion', 'gripper_width', 'objects', 'stamp'):
             continue

@@ -30,6 +30,7 @@ import math
 import multiprocessing
 import os
 from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import mujoco
@@ -155,6 +156,7 @@ class _Scene:
             d.qpos[adr + 3:adr + 7] = o.quaternion / np.linalg.norm(o.quaternion)
         if ids.drawer_qpos is not None:
             drawer = state.get(DRAWER)
+            assert self.task.drawer is not None   # a drawer joint is built only for a task with a drawer
             lo, hi = self.task.drawer['slide']
             d.qpos[ids.drawer_qpos] = min(hi, max(lo, drawer.joint_position if drawer is not None else 0.0))
         d.qpos[ids.root_qpos] = [*ee_xyz, ee_yaw]
@@ -275,7 +277,7 @@ class SimulatorModel(TransitionModel):
             self._pool = _Workers(n, {k: v for k, v in self.options.items() if k != 'workers'})
         return self._pool
 
-    def start_workers(self, tasks: list[Task] = ()) -> None:
+    def start_workers(self, tasks: Sequence[Task] = ()) -> None:
         """Start the worker processes now and build their scenes of `tasks` (the first batch
         would otherwise wait for both)."""
         n = self.workers - 1
@@ -308,22 +310,26 @@ class SimulatorModel(TransitionModel):
         carried = call.skill in STARTS_HOLDING
         if carried:
             held = held_object(state)
+            assert held is not None   # their precondition, checked before _predict_valid: a rod is held
             width = float(min(held.size[1], held.size[2]))
             yaw_now = yaw_of(state.ee_quaternion)
             start = _centred_in_grasp(state, held.name, yaw_now)
             sim.set_state(start, ee_xyz=state.ee_position, ee_yaw=yaw_now, width=width, holding=held.name)
             sim.grip(0.0, o['hold_time'])
         else:
-            first = next(i for i, st in enumerate(plan) if st.phase.action == 'move' and st.yaw is not None)
-            yaw_now = plan[first].yaw
-            sim.set_state(state, ee_xyz=plan[first].point, ee_yaw=yaw_now, width=GRIPPER_OPEN)
+            # the first move that sets a heading (every move has its point)
+            first, point, yaw_now = next((i, st.point, st.yaw) for i, st in enumerate(plan)
+                                         if st.phase.action == 'move' and st.point is not None and st.yaw is not None)
+            sim.set_state(state, ee_xyz=point, ee_yaw=yaw_now, width=GRIPPER_OPEN)
             plan = plan[first + 1:]
         for i, st in enumerate(plan):
             ph = st.phase
             if ph.action == 'move':
-                turn = st.yaw is not None and st.yaw != yaw_now
-                sim.move(st.point, st.yaw if turn else None)
-                yaw_now = st.yaw if turn else yaw_now
+                if st.yaw is not None and st.yaw != yaw_now:
+                    sim.move(st.point, st.yaw)
+                    yaw_now = st.yaw
+                else:
+                    sim.move(st.point, None)
             elif ph.grasp:
                 sim.grip(0.0, o['close_time'])
             elif ph.release:
@@ -389,7 +395,7 @@ class _Workers:
         return len(self.procs)
 
     @property
-    def pids(self) -> list[int]:
+    def pids(self) -> list[int | None]:   # None only for a process not started: all start in __init__
         return [p.pid for p in self.procs]
 
     def warm(self, tasks: list[Task]) -> bool:
