@@ -53,7 +53,7 @@ class TransitionRecorder(Node):
         self.path = bag_dir / name
         extra = {t: kind for t, (kind, _) in VISUAL_TOPICS.items()} if visuals else {}
         try:
-            self.bag = TransitionBagWriter(self.path, topic=topic, msgtype=MSGTYPE, extra_topics=extra)
+            self.bag: TransitionBagWriter | None = TransitionBagWriter(self.path, topic=topic, msgtype=MSGTYPE, extra_topics=extra)
         except BagError as exc:
             raise SystemExit(f'transition_recorder: {exc}') from None
         self._lock = threading.Lock()

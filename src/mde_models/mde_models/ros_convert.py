@@ -219,6 +219,8 @@ def read_predict_request(req) -> tuple[str, StateBatch | list[WorldState], CallB
 def fill_predict_response(res, result: BatchPrediction | Sequence[Prediction], *, packed: bool, stamp=None):
     """Answer a PredictTransitions request: the packed form for a packed request. `result` is
     a BatchPrediction (packed) or one Prediction per entry. Returns res."""
+    ok: np.ndarray | list[bool]
+    failed: np.ndarray | list[bool]
     if isinstance(result, BatchPrediction):
         cost, ok, failed, reasons = result.cost, result.applicable, result.model_failed, result.reasons
         if packed:
@@ -278,19 +280,23 @@ def fill_deviation_request(req, model: str, states: Sequence[WorldState], calls:
 def read_deviation_request(req) -> tuple[str, str, list[WorldState], list[SkillCall]]:
     """(model, task, states, calls) of an EstimateDeviation request, either form. ValueError when
     malformed."""
-    states, calls, packed = _read_batch(req)
-    if packed:
-        return req.model, req.task, states.states(), [calls.call(i) for i in range(len(calls))]
+    states, calls, _ = _read_batch(req)
+    if isinstance(states, StateBatch):
+        states = states.states()
+    if isinstance(calls, CallBatch):
+        calls = [calls.call(i) for i in range(len(calls))]
     return req.model, req.task, states, calls
 
 
 def read_deviation_batch(req) -> tuple[str, str, StateBatch, CallBatch]:
     """(model, task, states, calls) as arrays (models/batch.py), for a vectorised MDE. A nested
     request whose states hold different objects: ValueError."""
-    states, calls, packed = _read_batch(req)
-    if packed:
-        return req.model, req.task, states, calls
-    return req.model, req.task, StateBatch.from_states(states), CallBatch.from_calls(calls)
+    states, calls, _ = _read_batch(req)
+    if not isinstance(states, StateBatch):
+        states = StateBatch.from_states(states)
+    if not isinstance(calls, CallBatch):
+        calls = CallBatch.from_calls(calls)
+    return req.model, req.task, states, calls
 
 
 def fill_deviation_response(res, deviations) -> object:

@@ -16,13 +16,15 @@ import time
 import traceback
 
 from mde_interfaces.srv import PredictTransitions
-from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import ParameterDescriptor  # type: ignore[import-untyped]  # a ROS message package: no stubs
 from rclpy.node import Node
 
 from . import ros_convert
 from .models import MODEL_NAMES, make_model
-from .models.base import model_options
-from .tasks import TASK_NAMES, TaskError, load_task, task_for_state
+from .models.base import BatchPrediction, Prediction, model_options
+from .models.batch import CallBatch, StateBatch
+from .tasks import TASK_NAMES, Task, TaskError, load_task, task_for_state
+from .world import SkillCall, WorldState
 
 
 class ModelService(Node):
@@ -45,6 +47,8 @@ class ModelService(Node):
         self.executor_threads = int(self.declare_parameter('executor_threads', 1).value)
         self.model = make_model(name, **options)
         if name == 'simulator':
+            from .models.simulator import SimulatorModel  # loaded by make_model already
+            assert isinstance(self.model, SimulatorModel)   # make_model('simulator') builds one
             # workers started and scenes compiled before the service is announced, not on the first call
             self.model.start_workers([load_task(t) for t in TASK_NAMES])
         self.calls = 0
@@ -65,9 +69,10 @@ class ModelService(Node):
                                    'set the request\'s task)', once=True)
         try:
             t0 = time.perf_counter()
-            if packed:
-                result = self.model.predict_batch(states, calls, task or _inferred(states))
+            if isinstance(states, StateBatch) and isinstance(calls, CallBatch):   # a packed request
+                result: BatchPrediction | list[Prediction] = self.model.predict_batch(states, calls, task or _inferred(states))
             else:
+                assert isinstance(states, list) and isinstance(calls, list)   # a nested request: both lists
                 result = self._predict_nested(states, calls, task)
             res.compute_time_s = time.perf_counter() - t0
             ros_convert.fill_predict_response(res, result, packed=packed)
@@ -79,20 +84,20 @@ class ModelService(Node):
     def close(self) -> None:
         self.model.close()
 
-    def _predict_nested(self, states, calls, task):
+    def _predict_nested(self, states: list[WorldState], calls: list[SkillCall], task: Task | None) -> list[Prediction]:
         if task is not None:
             return self.model.predict(states, calls, task)
-        predictions = [None] * len(states)
         by_task: dict[str, list[int]] = {}
         for i, s in enumerate(states):
             by_task.setdefault(task_for_state(s).name, []).append(i)
+        predictions: dict[int, Prediction] = {}
         for name, idx in by_task.items():
             for i, p in zip(idx, self.model.predict([states[i] for i in idx], [calls[i] for i in idx], name)):
                 predictions[i] = p
-        return predictions
+        return [predictions[i] for i in range(len(states))]
 
 
-def _inferred(states):
+def _inferred(states: StateBatch) -> Task:
     """A packed batch's states all hold the same objects: the first one tells the task."""
     return task_for_state(states.state(0)) if len(states) else load_task('rod_in_box')
 
