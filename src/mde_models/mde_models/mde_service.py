@@ -41,26 +41,11 @@ class MdeService(Node):
             f'{self.estimator.hash[:16]}): models {", ".join(self.estimator.models)}; '
             f'skills {", ".join(self.estimator.skills)}')
 
-    def _read(self, req):
-        if hasattr(ros_convert, 'read_deviation_request'):
-            return ros_convert.read_deviation_request(req)
-        if len(req.states) != len(req.skills):
-            raise MdeError(f'{len(req.states)} states but {len(req.skills)} skills: the arrays must have the same length')
-        states = [ros_convert.state_from_msg(m) for m in req.states]
-        calls = [ros_convert.skill_from_msg(m) for m in req.skills]
-        return req.model, getattr(req, 'task', ''), states, calls
-
-    def _fill(self, res, deviations) -> None:
-        if hasattr(ros_convert, 'fill_deviation_response'):
-            ros_convert.fill_deviation_response(res, deviations)
-        else:
-            res.deviations = [float(v) for v in deviations]
-
     def estimate(self, req: EstimateDeviation.Request, res: EstimateDeviation.Response) -> EstimateDeviation.Response:
         self.calls += 1
         t0 = time.perf_counter()
         try:
-            model, task, states, calls = self._read(req)
+            model, task, states, calls = ros_convert.read_deviation_request(req)
             for i, s in enumerate(states):
                 try:
                     s.check_finite()
@@ -86,7 +71,7 @@ class MdeService(Node):
             self.get_logger().error(traceback.format_exc())
             res.success, res.message = False, f'mde failed: {type(exc).__name__}: {exc}'
             return res
-        self._fill(res, out)
+        ros_convert.fill_deviation_response(res, out)
         res.success = True
         res.message = f'{len(out)} estimated for {model} in {1e3 * (time.perf_counter() - t0):.1f} ms'
         return res

@@ -97,7 +97,7 @@ def _open_box(task: Task, phys: dict) -> str:
     assert b is not None   # build_scene_xml adds a box only for a task that has one
     sx, sy, sz = b['size']
     w = b['wall']
-    fl = task.box_floor_thickness() if hasattr(task, 'box_floor_thickness') else w
+    fl = task.box_floor_thickness()
     f = phys['surface_friction']
     geoms = [
         _box('box_floor', (0, 0, fl / 2), (sx / 2 - w, sy / 2 - w, fl / 2), BOX_RGBA, friction=f),
@@ -136,7 +136,7 @@ def _chest_and_drawer(task: Task, phys: dict) -> str:
     tray_c = task.drawer_tray_center(0.0)
     fx, fy, fz = d['front_size']
     hx, hy, hz = d['handle_size']
-    front_lo, _ = task.drawer_front_z() if hasattr(task, 'drawer_front_z') else (floor_lo, floor_lo + fz)
+    front_lo, _ = task.drawer_front_z()
     wall_h = iz + w                            # tray walls rise from the bottom plate to the rim
     dens = phys['wood_density']
     front_y = iy / 2 + w + fy / 2              # panel centre, tray frame
