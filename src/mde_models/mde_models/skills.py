@@ -136,7 +136,7 @@ RISE_SLACK = 0.005
 class Phase:
     name: str                      # the phase as feedback names it
     action: str                    # 'move' | 'grip'
-    to: tuple[str, str, str] | tuple[()] = ()  # move: the target's x, y, z sources
+    to: tuple[str, str, str] | tuple[()] = ()  # move: the target's x, y, z sources (a grip: none)
     lifted: bool = False           # move: z at least the transit height
     speed: str = ''                # move: which speed setting
     yaw: str = 'yaw'               # move: 'yaw' (the call's) or 'current' (keep the hand's heading)
