@@ -16,7 +16,7 @@ touch the scene but not each other.
 """
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -56,7 +56,7 @@ def physics_options(task: Task, options: dict | None = None) -> dict[str, Any]:
     return out
 
 
-def _v(values: Sequence[float]) -> str:
+def _v(values: Iterable[float]) -> str:
     return ' '.join(f'{float(v):.6g}' for v in values)
 
 
@@ -94,9 +94,10 @@ def _rods(task: Task, phys: dict) -> str:
 def _open_box(task: Task, phys: dict) -> str:
     """Floor and four walls; static (a heavy box on the table)."""
     b = task.box
+    assert b is not None   # build_scene_xml adds a box only for a task that has one
     sx, sy, sz = b['size']
     w = b['wall']
-    fl = task.box_floor_thickness() if hasattr(task, 'box_floor_thickness') else w
+    fl = task.box_floor_thickness()
     f = phys['surface_friction']
     geoms = [
         _box('box_floor', (0, 0, fl / 2), (sx / 2 - w, sy / 2 - w, fl / 2), BOX_RGBA, friction=f),
@@ -114,6 +115,7 @@ def _chest_and_drawer(task: Task, phys: dict) -> str:
     friction and damping. The tray's body frame is the centre of its floor's top face (the
     ObjectState position of `drawer`), at joint position 0 when closed."""
     d = task.drawer
+    assert d is not None   # build_scene_xml adds a drawer only for a task that has one
     f = phys['surface_friction']
     cx, cy = d['chest_center']
     sx, sy, sz = d['chest_size']
@@ -134,7 +136,7 @@ def _chest_and_drawer(task: Task, phys: dict) -> str:
     tray_c = task.drawer_tray_center(0.0)
     fx, fy, fz = d['front_size']
     hx, hy, hz = d['handle_size']
-    front_lo, _ = task.drawer_front_z() if hasattr(task, 'drawer_front_z') else (floor_lo, floor_lo + fz)
+    front_lo, _ = task.drawer_front_z()
     wall_h = iz + w                            # tray walls rise from the bottom plate to the rim
     dens = phys['wood_density']
     front_y = iy / 2 + w + fy / 2              # panel centre, tray frame
