@@ -105,7 +105,7 @@ class EmulatedWorld:
         self._local = threading.local()        # per-thread renderers (GL contexts are thread-bound)
         self._scenes: dict[str, _Scene] = {}
         self._generation = 0
-        self._scene: _Scene | None = None
+        self._scene: _Scene            # set by the reset() below, before anything reads it
         self._q_ref = np.zeros(7)
         self._qdot_ref = np.zeros(7)
         self._ee_bias = np.zeros(3)
@@ -215,8 +215,8 @@ class EmulatedWorld:
         for spec in s.task.rods:
             body = d.body(spec.name)
             q = body.xquat.copy()
-            objects.append(ObjectState(spec.name, ROD, body.xpos.copy(), q if q[0] >= 0 else -q, spec.size,
-                                       held=spec.name in held))
+            objects.append(ObjectState(spec.name, ROD, body.xpos.copy(), q if q[0] >= 0 else -q,
+                                       np.asarray(spec.size, dtype=float), held=spec.name in held))
         if s.task.box is not None:
             objects.append(s.task.box_object())
         if s.task.drawer is not None:
@@ -390,7 +390,7 @@ class EmulatedWorld:
         try:
             self._qdot_ref = np.zeros(7)
             for _ in range(max(0, int(round(duration_s / self.model.opt.timestep)))):
-                self._control_step(None, None)
+                self._control_step(None)
             return self.true_state()
         finally:
             self._exec_lock.release()
@@ -406,7 +406,9 @@ class EmulatedWorld:
             # under a quarter).
             yaw = self._reachable_yaw(yaw)
         if call.skill in skill_defs.STARTS_HOLDING:
-            held = held_object(self.true_state())      # the precondition made sure there is one
+            held = held_object(self.true_state())
+            # the precondition made sure there is one, and nothing has stepped the physics since
+            assert held is not None
             run.expect_held(held.name, after='start')
         grips_rod = ROD in skill_defs.SKILLS[call.skill].target_kinds
         plan = skill_defs.steps(call, self.true_state().ee_position, self.task)
@@ -452,12 +454,13 @@ class EmulatedWorld:
         d.ctrl[s.arm_act] = self._q_ref + s.ff_gain * self._qdot_ref
         d.ctrl[s.finger_act] = self._finger_ref
 
-    def _control_step(self, pos: np.ndarray | None, quat: np.ndarray | None) -> tuple[float, float]:
-        """IK towards (pos, quat) from the joint reference, send it to the servos, step physics.
-        Returns the reference's pose error before the step."""
+    def _control_step(self, pose: tuple[np.ndarray, np.ndarray] | None) -> tuple[float, float]:
+        """IK towards pose = (pos, quat) from the joint reference (None: hold the reference), send
+        it to the servos, step physics. Returns the reference's pose error before the step."""
         s = self._scene
         ep = er = 0.0
-        if pos is not None:
+        if pose is not None:
+            pos, quat = pose
             # Slow integral on the measured position error: cancels the sag of the servos under a
             # held rod's weight (the arm's own weight is gravity-compensated). Clamped, so pressing
             # on a surface cannot wind it up far.
@@ -504,7 +507,7 @@ class EmulatedWorld:
             self._finger_ref = float(np.mean(d.ctrl[s.finger_act]))
         n = int(round(self._ctl['cancel_hold_time'] / s.model.opt.timestep))
         for _ in range(n):
-            self._control_step(None, None)
+            self._control_step(None)
 
 
 def _wrap_pi(a: float) -> float:
@@ -592,8 +595,7 @@ class _Run:
         limit = traj.duration + ctl['settle_time_limit']
         t = 0.0
         while t < limit:
-            p_des, q_des = traj.at(t)
-            w._control_step(p_des, q_des)
+            w._control_step(traj.at(t))
             t += dt
             self.tick(phase, t / traj.duration)
             if t >= traj.duration and self.steps % 10 == 0:
@@ -618,7 +620,7 @@ class _Run:
         while t < ctl['grasp_time_limit']:
             ref = w._finger_ref
             w._finger_ref = ref + float(np.clip(target - ref, -rate, rate))
-            w._control_step(None, None)   # the arm holds its joint reference meanwhile
+            w._control_step(None)   # the arm holds its joint reference meanwhile
             t += dt
             self.tick(phase, 1.0 - abs(target - w._finger_ref) / span)
             if w._finger_ref == target:
