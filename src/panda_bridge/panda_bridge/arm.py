@@ -91,20 +91,22 @@ def panda_parts(grip_force: float, pad_friction, cfg: ArmConfig | None = None) -
     meshes = root_dir / 'meshes'
     chain = ET.parse(root_dir / 'chain.xml').getroot()
     link0 = chain.find('body')
+    if link0 is None:
+        raise RuntimeError(f'{root_dir / "chain.xml"} has no <body>: not the kitchen Panda chain')
     # Rename, and give every body gravity compensation.
     for body in link0.iter('body'):
-        body.set('name', body.get('name').replace('panda0_', 'panda_'))
+        body.set('name', _attr(body, 'name').replace('panda0_', 'panda_'))
         body.set('gravcomp', '1')
     for joint in link0.iter('joint'):
-        joint.set('name', joint.get('name').replace('robot:panda0_', 'panda_'))
+        joint.set('name', _attr(joint, 'name').replace('robot:panda0_', 'panda_'))
     link7 = next(b for b in link0.iter('body') if b.get('name') == 'panda_link7')
     # Drop the kitchen hand, fingers and site; the real-size hand goes in below.
     for child in list(link7):
         if child.tag == 'body' or child.tag == 'site' or (child.tag == 'geom' and child.get('pos')):
             link7.remove(child)
     link7.append(ET.fromstring(_hand_xml(cfg, pad_friction)))
-    for i, joint in enumerate(ARM_JOINTS):
-        j = next(j for j in link0.iter('joint') if j.get('name') == joint)
+    for i, joint_name in enumerate(ARM_JOINTS):
+        j = next(j for j in link0.iter('joint') if j.get('name') == joint_name)
         j.set('damping', str(cfg.arm_damping[i]))
         j.set('armature', str(cfg.arm_armature))
         j.attrib.pop('class', None)
@@ -145,8 +147,16 @@ def panda_parts(grip_force: float, pad_friction, cfg: ArmConfig | None = None) -
                      actuator=actuator, contact=contact)
 
 
+def _attr(el: ET.Element, key: str) -> str:
+    """An attribute the kitchen chain must have: without it the asset is broken."""
+    value = el.get(key)
+    if value is None:
+        raise RuntimeError(f'<{el.tag}> without {key!r} in the kitchen Panda chain')
+    return value
+
+
 def _joint_range(link0: ET.Element, name: str) -> str:
-    return next(j for j in link0.iter('joint') if j.get('name') == name).get('range')
+    return _attr(next(j for j in link0.iter('joint') if j.get('name') == name), 'range')
 
 
 def _hand_xml(cfg: ArmConfig, pad_friction) -> str:
