@@ -107,6 +107,7 @@ class PandaBridge(Node):
         if self.emulated:
             state = self.backend.reset(self.task, seed)
             self.get_logger().info(f'scene {self.task} reset with seed {seed}: {_describe(state)}')
+            assert self.task_pub is not None    # made above for an emulated arm
             self.task_pub.publish(String(data=self.task))
             if self.publish_cameras:
                 self._camera_thread.start()
@@ -206,6 +207,7 @@ class PandaBridge(Node):
             self.task = task
             # announced on every reset (a same-task reset moves the rods too), before the
             # reset's first frame is rendered (after_event below)
+            assert self.task_pub is not None    # the service is offered only on the emulated arm, which has one
             self.task_pub.publish(String(data=task))
             res.success, res.message = True, f'{task} reset with seed {req.seed}'
             res.true_state = ros_convert.state_to_msg(state, stamp=self.get_clock().now().to_msg())
