@@ -154,18 +154,20 @@ class _Child:
         self.spec = spec
         self.out = out
         self.tail: collections.deque[str] = collections.deque(maxlen=15)
-        self.proc: subprocess.Popen | None = None
+        self.proc: subprocess.Popen[str] | None = None
         self.respawns = 0
         self._reader: threading.Thread | None = None
 
-    def start(self) -> None:
+    def start(self) -> subprocess.Popen[str]:
+        """Start the node's process (its output read in a thread); returns the process."""
         env = dict(os.environ, PYTHONUNBUFFERED='1', **self.spec.env)
         self.tail.clear()
-        self.proc = subprocess.Popen(self.spec.argv(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+        self.proc = proc = subprocess.Popen(self.spec.argv(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                      stdin=subprocess.DEVNULL, env=env, cwd=str(ROOT), start_new_session=True, text=True,
                                      errors='replace', bufsize=1)
         self._reader = threading.Thread(target=self._read, daemon=True, name=f'out-{self.spec.name}')
         self._reader.start()
+        return proc
 
     def _read(self) -> None:
         assert self.proc and self.proc.stdout
@@ -225,8 +227,8 @@ class Launcher:
 
     def start(self) -> None:
         for c in self.children:
-            c.start()
-            self.say(f'started {c.spec.name} (pid {c.proc.pid})')
+            proc = c.start()
+            self.say(f'started {c.spec.name} (pid {proc.pid})')
 
     def pids(self) -> list[int]:
         return [c.proc.pid for c in self.children if c.proc]
