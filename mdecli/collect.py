@@ -46,7 +46,7 @@ def _perturbed_pick(state, rng: np.random.Generator, rod_name: str):
     normal = np.array([-axis[1], axis[0]])
     xy = rod.position[:2] + along * axis + lateral * normal
     yaw = wrap_half_turn(rod.yaw + rng.normal(0.0, 0.12))
-    return SkillCall('pick', rod_name, np.array([xy[0], xy[1], rod.position[2] + rng.normal(0.0, 0.003), yaw]))
+    return SkillCall('pick', rod_name, [xy[0], xy[1], rod.position[2] + rng.normal(0.0, 0.003), yaw])
 
 
 def _perturbed_drop(state, task, rng: np.random.Generator):
@@ -56,8 +56,8 @@ def _perturbed_drop(state, task, rng: np.random.Generator):
     lo_hi = task.drawer_exposed_y(c.joint_position) if c.kind == 'drawer' else None
     cx, cy = c.position[0], (sum(lo_hi) / 2.0 if lo_hi else c.position[1])
     top = task.drawer['chest_size'][2] if c.kind == 'drawer' else task.box['size'][2]
-    return SkillCall('lift_and_drop', c.name, np.array([cx + rng.uniform(-0.14, 0.14), cy + rng.uniform(-0.11, 0.11),
-                                                        top + rng.uniform(0.04, 0.11), rng.normal(0.0, 0.35)]))
+    return SkillCall('lift_and_drop', c.name, [cx + rng.uniform(-0.14, 0.14), cy + rng.uniform(-0.11, 0.11),
+                                               top + rng.uniform(0.04, 0.11), rng.normal(0.0, 0.35)])
 
 
 def _perturbed_pull(state, task, rng: np.random.Generator):
@@ -65,8 +65,8 @@ def _perturbed_pull(state, task, rng: np.random.Generator):
     x, y0, z = task.drawer_handle_position(state.object('drawer').joint_position)
     yaw = 0.0
     y0 += rng.normal(0.0, 0.012)
-    return SkillCall('open_drawer', 'drawer', np.array([x + rng.uniform(-0.13, 0.13), y0, z + rng.uniform(-0.035, 0.03),
-                                                           yaw + rng.normal(0.0, 0.15), y0 + rng.uniform(0.10, 0.18)]))
+    return SkillCall('open_drawer', 'drawer', [x + rng.uniform(-0.13, 0.13), y0, z + rng.uniform(-0.035, 0.03),
+                                                  yaw + rng.normal(0.0, 0.15), y0 + rng.uniform(0.10, 0.18)])
 
 
 def choose_call(state, task, rng: np.random.Generator, step: int):

@@ -215,8 +215,8 @@ class EmulatedWorld:
         for spec in s.task.rods:
             body = d.body(spec.name)
             q = body.xquat.copy()
-            objects.append(ObjectState(spec.name, ROD, body.xpos.copy(), q if q[0] >= 0 else -q,
-                                       np.asarray(spec.size, dtype=float), held=spec.name in held))
+            objects.append(ObjectState(spec.name, ROD, body.xpos.copy(), q if q[0] >= 0 else -q, spec.size,
+                                       held=spec.name in held))
         if s.task.box is not None:
             objects.append(s.task.box_object())
         if s.task.drawer is not None:
