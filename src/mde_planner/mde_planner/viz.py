@@ -17,11 +17,12 @@ from __future__ import annotations
 
 import re
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from mde_models.world import ObjectState, SkillCall, WorldState, quat_to_matrix
+from numpy.typing import ArrayLike
 
 WORLD = 'world'
 GRASP_FRAME = 'panda_grasp'
@@ -51,26 +52,34 @@ def model_colour(model: str | None) -> tuple[float, float, float, float]:
     return MODEL_COLOURS.get(model or '', UNKNOWN_MODEL)
 
 
-@dataclass
+@dataclass(init=False)   # takes array-likes (tuples, lists), keeps float arrays
 class Marker:
     """One visualization_msgs/Marker, without ROS. Quaternions (w, x, y, z) as in mde_models."""
     ns: str
     id: int
     type: str
-    position: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    quaternion: np.ndarray = field(default_factory=lambda: np.array([1.0, 0.0, 0.0, 0.0]))
-    scale: np.ndarray = field(default_factory=lambda: np.ones(3))
-    colour: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
-    points: list[np.ndarray] = field(default_factory=list)
-    colours: list[tuple[float, float, float, float]] = field(default_factory=list)   # per point
-    text: str = ''
-    frame_id: str = WORLD
+    position: np.ndarray
+    quaternion: np.ndarray
+    scale: np.ndarray
+    colour: tuple[float, float, float, float]
+    points: list[np.ndarray]
+    colours: list[tuple[float, float, float, float]]   # per point
+    text: str
+    frame_id: str
 
-    def __post_init__(self) -> None:
-        self.position = np.asarray(self.position, dtype=float).reshape(3)
-        self.quaternion = np.asarray(self.quaternion, dtype=float).reshape(4)
-        self.scale = np.asarray(self.scale, dtype=float).reshape(3)
-        self.points = [np.asarray(p, dtype=float).reshape(3) for p in self.points]
+    def __init__(self, ns: str, id: int, type: str, position: ArrayLike = (0.0, 0.0, 0.0),
+                 quaternion: ArrayLike = (1.0, 0.0, 0.0, 0.0), scale: ArrayLike = (1.0, 1.0, 1.0),
+                 colour: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0),
+                 points: Iterable[ArrayLike] = (), colours: Iterable[tuple[float, float, float, float]] = (),
+                 text: str = '', frame_id: str = WORLD) -> None:
+        self.ns, self.id, self.type = ns, id, type
+        self.position = np.asarray(position, dtype=float).reshape(3)
+        self.quaternion = np.asarray(quaternion, dtype=float).reshape(4)
+        self.scale = np.asarray(scale, dtype=float).reshape(3)
+        self.colour = colour
+        self.points = [np.asarray(p, dtype=float).reshape(3) for p in points]
+        self.colours = list(colours)
+        self.text, self.frame_id = text, frame_id
 
 
 def _faded(colour: Sequence[float], alpha: float) -> tuple[float, float, float, float]:
