@@ -94,7 +94,7 @@ class RuleOracle:
         self.calls += 1
         return np.array([self._one(model, s, c) for s, c in zip(states, calls)], dtype=float)
 
-    def _end_grasp(self, state: WorldState, rod_name: str, point: Sequence[float]) -> bool:
+    def _end_grasp(self, state: WorldState, rod_name: str, point: np.ndarray) -> bool:
         rod = state.object(rod_name)
         along, _ = rod_offset(rod.position, rod.quaternion, point, planar=True)
         return abs(along) > self.end_fraction * float(rod.size[0])
