@@ -2,10 +2,12 @@
 import math
 
 import numpy as np
+import pytest
 from conftest import perceive
-from mde_models.tasks import load_task
+from mde_models.tasks import TaskError, load_task
 from mde_perception.drawer import DrawerEstimator
 from mde_perception.rodfit import axis_quaternion, fit_rod
+from mde_perception.segment import color_mask
 from miniscene import MiniScene
 
 from mde_perception import CameraModel, PerceptionPipeline
@@ -80,3 +82,17 @@ def test_fit_rod_on_synthetic_surface_points():
     assert np.linalg.norm(fit.position - centre) < 2e-4
     assert abs(fit.yaw - yaw) < 1e-3 and abs(fit.pitch - pitch) < 1e-3
     assert abs(fit.length - 0.2) < 1e-3 and abs(fit.width - 0.02) < 1e-3
+
+
+def test_colour_mask_joins_a_colours_ranges_and_names_bad_ones():
+    hsv = np.array([[[2, 200, 200], [175, 200, 200], [110, 200, 200], [2, 10, 200]]], np.uint8)
+    assert color_mask(hsv, 'red').tolist() == [[255, 255, 0, 0]]     # both ends of the hue circle; grey not
+    with pytest.raises(KeyError, match='no HSV range'):
+        color_mask(hsv, 'pink')
+    with pytest.raises(ValueError, match='empty list'):
+        color_mask(hsv, 'red', {'red': []})
+
+
+def test_drawer_estimator_needs_a_task_with_a_drawer():
+    with pytest.raises(TaskError, match='no drawer'):
+        DrawerEstimator(load_task('rod_in_box'))

@@ -12,9 +12,10 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
-from mde_models.tasks import Task
+from mde_models.tasks import Task, TaskError
 from mde_models.world import ObjectState
 
 from .camera import CheckedFrame, valid_depth
@@ -41,8 +42,11 @@ class DrawerConfig:
 class DrawerEstimator:
     def __init__(self, task: Task, *, handle_color: str | None = None,
                  color_ranges: dict[str, list[HsvRange]] | None = None, config: DrawerConfig | None = None):
+        drawer = task.drawer
+        if drawer is None:
+            raise TaskError(f'task {task.name} has no drawer to estimate')
         self.task = task
-        self.d = task.drawer
+        self.d: dict[str, Any] = drawer
         self.handle_color = handle_color
         self.color_ranges = color_ranges
         self.config = config or DrawerConfig()
@@ -70,10 +74,11 @@ class DrawerEstimator:
         (the arm over the panel after a pull or a drop). `exclude(label)`: for a camera ('overhead',
         'hand'), a mask of pixels that are not the drawer (the rods: one lying on the panel sits at
         nearly its height)."""
-        cfg, problems = self.config, []
+        cfg = self.config
+        problems: list[str] = []
         joint, source = None, None
         if frame is not None and hsv is not None and self.handle_color is not None:
-            joint = self._from_image(frame, hsv, problems)
+            joint = self._from_image(frame, hsv, self.handle_color, problems)
             source = VISION if joint is not None else None
         for label, f in (('overhead', frame), ('hand', hand)):
             if joint is None and f is not None and f.depth is not None:
@@ -92,6 +97,7 @@ class DrawerEstimator:
             problems.append(f'drawer: estimated opening {joint * 1e3:.0f} mm is outside the slide '
                             f'[{lo * 1e3:.0f}, {hi * 1e3:.0f}] mm; clamped')
         joint = float(np.clip(joint, lo, hi))
+        assert source is not None   # named above wherever the opening was found
         self.joint, self.source = joint, source
         conf = {VISION: cfg.conf_vision, VISION_DEPTH: cfg.conf_vision_depth, HAND_DEPTH: cfg.conf_vision_depth,
                 ROBOT: cfg.conf_robot, LAST: cfg.conf_last, PRIOR: cfg.conf_prior}[source]
@@ -99,8 +105,8 @@ class DrawerEstimator:
         obj.confidence = conf if not problems else min(conf, cfg.conf_last)
         return obj, source, problems
 
-    def _from_image(self, frame: CheckedFrame, hsv: np.ndarray, problems: list[str]) -> float | None:
-        blobs = significant_blobs(color_mask(hsv, self.handle_color, self.color_ranges), min_area=10)
+    def _from_image(self, frame: CheckedFrame, hsv: np.ndarray, handle_color: str, problems: list[str]) -> float | None:
+        blobs = significant_blobs(color_mask(hsv, handle_color, self.color_ranges), min_area=10)
         if blobs is None or len(blobs.u) < self.config.min_pixels:
             return None
         if frame.depth is not None:
@@ -122,7 +128,9 @@ class DrawerEstimator:
 
     def _from_front_panel(self, frame: CheckedFrame, exclude: np.ndarray | None = None) -> float | None:
         """The panel's top face: the points at its height in the strip in front of the chest
-        (pixels in `exclude` left out)."""
+        (pixels in `exclude` left out). Needs depth (the caller checks)."""
+        if frame.depth is None:
+            raise ValueError('the front panel is found in a depth image, and the frame has none')
         d, cfg = self.d, self.config
         chest_front = d['chest_center'][1] + d['chest_size'][1] / 2.0
         top = self.task.drawer_front_z()[1]

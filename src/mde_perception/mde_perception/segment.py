@@ -32,10 +32,12 @@ def color_mask(hsv: np.ndarray, color: str, ranges: dict[str, list[HsvRange]] | 
     table = COLOR_RANGES if ranges is None else ranges
     if color not in table:
         raise KeyError(f'no HSV range for colour {color!r} (have {sorted(table)})')
-    mask = None
-    for lo, hi in table[color]:
-        m = cv2.inRange(hsv, np.array(lo, np.uint8), np.array(hi, np.uint8))
-        mask = m if mask is None else cv2.bitwise_or(mask, m)
+    if not table[color]:
+        raise ValueError(f'the HSV ranges of colour {color!r} are an empty list')
+    (lo, hi), *more = table[color]
+    mask = cv2.inRange(hsv, np.array(lo, np.uint8), np.array(hi, np.uint8))
+    for lo, hi in more:
+        mask = cv2.bitwise_or(mask, cv2.inRange(hsv, np.array(lo, np.uint8), np.array(hi, np.uint8)))
     return mask
 
 
