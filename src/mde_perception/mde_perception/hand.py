@@ -45,6 +45,8 @@ def detect_in_hand(frame: CheckedFrame, rods: list[RodSpec], ee_position, ee_qua
                    hsv: np.ndarray | None = None) -> dict[str, InHandObservation]:
     """Per rod, whether it lies between the fingers. Needs depth (the caller checks). `hsv`: the
     frame's HSV image where already made."""
+    if frame.depth is None:
+        raise ValueError('the rods between the fingers are found in a depth image, and the hand frame has none')
     region = region or FingerRegion()
     hsv = to_hsv(frame.rgb) if hsv is None else hsv
     rot = quat_to_matrix(ee_quaternion)

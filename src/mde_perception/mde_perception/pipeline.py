@@ -326,6 +326,7 @@ class PerceptionPipeline:
         """Put the held rod on the seen axis line, held at the same place along it as when grasped: a
         rod grasped off centre pivots about the grasp point (and neither camera may see an end),
         but the part of the rod between the fingers stays the same."""
+        assert track.rel is not None   # a held rod's grasp-frame pose: _update_rod sets it first
         rel_p, rel_q = track.rel
         along = -float(rel_p @ quat_to_matrix(rel_q)[:, 0])   # the grasp point's offset from the centre, along the rod
         axis = line.axis if line.axis @ quat_to_matrix(track.quaternion)[:, 0] >= 0 else -line.axis
