@@ -13,7 +13,7 @@ import time
 import traceback
 
 from mde_interfaces.srv import EstimateDeviation
-from rcl_interfaces.msg import ParameterDescriptor  # type: ignore[import-untyped]  # a ROS message package: no stubs
+from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 

@@ -16,7 +16,7 @@ import time
 import traceback
 
 from mde_interfaces.srv import PredictTransitions
-from rcl_interfaces.msg import ParameterDescriptor  # type: ignore[import-untyped]  # a ROS message package: no stubs
+from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 
 from . import ros_convert

@@ -119,7 +119,7 @@ class SimpleRigidTransform:
 def make_pose(rotation: np.ndarray, translation: np.ndarray, *, from_frame: str = 'franka_tool',
               to_frame: str = 'world') -> Any:
     try:
-        from autolab_core import RigidTransform  # type: ignore[import-not-found]  # frankapy's pose library: on the real arm's machine only
+        from autolab_core import RigidTransform  # frankapy's pose library: on the real arm's machine only
     except ImportError:
         return SimpleRigidTransform(np.asarray(rotation, float), np.asarray(translation, float), from_frame, to_frame)
     return RigidTransform(rotation=np.asarray(rotation, float), translation=np.asarray(translation, float),

@@ -21,7 +21,7 @@ import math
 import pathlib
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import yaml
@@ -127,7 +127,7 @@ class TransitionModel:
             for i, p in zip(idx, result.predictions()):
                 out[i] = p
         assert all(p is not None for p in out)
-        return out  # type: ignore[return-value]
+        return cast(list[Prediction], out)   # every entry was filled: the groups cover all inputs
 
     def predict_one(self, state: WorldState, call: SkillCall, task: Task | str) -> Prediction:
         return self.predict([state], [call], task)[0]
