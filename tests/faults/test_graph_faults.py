@@ -10,6 +10,7 @@ import signal
 import threading
 import time
 
+import numpy as np
 import pytest
 
 from mdecli.launcher import Launcher, NodeSpec, StackSpec
@@ -235,10 +236,21 @@ def test_perception_going_silent_during_execution_stops_the_plan_after_the_state
 def test_goals_arriving_while_one_runs_are_aborted_with_a_message_never_interleaved(graph):
     from mde_planner.client import PlannerClient
     arm, pl, launcher = graph
-    _reset(arm, 25)
     executing = threading.Event()
-    first = _send_until(pl, executing, method='single_model', models=['analytical_pick_place'], seed=25, execute=True,
-                        on_feedback=lambda fb: fb.phase == 'executing' and executing.set())
+    for attempt in (1, 2):
+        # The first goal must still run when the others arrive. Twice in CI (never alone) it ended
+        # at once, its start already at the goal: the second try, after a fresh reset, says whether
+        # that was a one-off of a loaded machine (printed) or stays (the test fails with both messages).
+        state = _reset(arm, 25)
+        try:
+            first = _send_until(pl, executing, method='single_model', models=['analytical_pick_place'], seed=25, execute=True,
+                                on_feedback=lambda fb: fb.phase == 'executing' and executing.set())
+            break
+        except AssertionError as exc:
+            print(f'attempt {attempt}: {exc}; true start: ' + ', '.join(
+                f'{o.name} at {np.round(o.position, 3).tolist()}' for o in state.objects))
+            if attempt == 2:
+                raise
     n = 4   # while the first goal runs on the arm, four more arrive at once
     clients = [PlannerClient(node_name=f'faults_rush_{i}') for i in range(n)]
     try:
