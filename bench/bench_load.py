@@ -36,7 +36,7 @@ def rss_mb(pid: int) -> float:
     raise RuntimeError(f'no VmRSS for pid {pid}')
 
 
-def nodes(records: str):
+def nodes(records: str, planner_params: dict[str, str]):
     from mdecli.launcher import NodeSpec
     return [
         NodeSpec(name='panda_bridge', package='panda_bridge', executable='bridge',
@@ -49,7 +49,7 @@ def nodes(records: str):
                    params_file='config/params/models.yaml', services=[f'/models/{m}/predict']) for m in MODELS],
         NodeSpec(name='mde_planner', package='mde_planner', executable='planner',
                  params_file='config/params/planner.yaml',
-                 parameters={'preconditions': 'rule_oracle', 'record_dir': records},
+                 parameters={'preconditions': 'rule_oracle', 'record_dir': records, **planner_params},
                  actions=['/mde_planner/plan_task']),
     ]
 
@@ -57,7 +57,15 @@ def nodes(records: str):
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument('--goals', type=int, default=200)
+    ap.add_argument('--planner-param', action='append', default=[], metavar='NAME=VALUE',
+                    help='a planner parameter over config/params/planner.yaml (e.g. result_timeout_s=900.0, rclpy\'s default)')
     args = ap.parse_args()
+    planner_params: dict[str, str] = {}
+    for item in args.planner_param:
+        name, sep, value = item.partition('=')
+        if not sep or not name:
+            ap.error(f'--planner-param takes NAME=VALUE, got {item!r}')
+        planner_params[name] = value
     from mdecli.domains import own_domain
     os.environ['ROS_DOMAIN_ID'] = str(own_domain())   # before rclpy starts in this process
 
@@ -71,7 +79,7 @@ def main() -> int:
     times: list[float] = []
     failures: list[str] = []
     with tempfile.TemporaryDirectory() as records:
-        launcher = Launcher(StackSpec('load', nodes(records), 180.0), out=lambda _l: None)
+        launcher = Launcher(StackSpec('load', nodes(records, planner_params), 180.0), out=lambda _l: None)
         with launcher:
             pids = {c.spec.name: c.proc.pid for c in launcher.children}
             with BridgeClient(node_name='load_arm') as arm, PlannerClient(node_name='load_planner') as pl:
@@ -89,11 +97,12 @@ def main() -> int:
             dead = [c.spec.name for c in launcher.children if c.poll() is not None]
 
     first, last = 10 if args.goals >= 10 else 1, args.goals
+    command = f'python bench/bench_load.py --goals {args.goals}' + ''.join(f' --planner-param {p}' for p in args.planner_param)
     span = last - first
     lines = [
         '# Load: planning goals in a row, memory of the planner and the services',
         '',
-        f'{datetime.date.today().isoformat()}, `python bench/bench_load.py --goals {args.goals}`, one machine '
+        f'{datetime.date.today().isoformat()}, `{command}`, one machine '
         f'({os.cpu_count()} cores, shared). The graph: emulated bridge, perception, three model services, the '
         'planner (rule oracle for the preconditions); goals alternate multi_queue and single_model (simulator), '
         'no execution, one after another, each its own seed. Resident memory (VmRSS) after the goal named.',

@@ -8,3 +8,4 @@
     arm_silence_s: 3.0         # no robot state from the bridge for that long during a skill: abort (bridge died)
     service_wait_s: 2.0        # how long a goal waits for a service to appear
     record_dir: runs/search    # one search record (JSON) per goal
+    result_timeout_s: 60.0     # a finished goal's result is kept this long for its client (rclpy's default: 900 s)

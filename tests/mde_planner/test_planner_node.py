@@ -197,3 +197,47 @@ def test_a_missing_or_silent_model_service_aborts_the_goal_naming_it(box_graph):
     # it answers again: the next goal is served
     arm.reset('rod_in_box', 11)
     assert oracle.plan('rod_in_box', method='single_model', models=['simulator'], seed=11).plan_found
+
+
+def test_a_finished_goal_is_forgotten_after_result_timeout_s(launch, ros_node):
+    """rclpy keeps a finished goal (its handle, its result, its entry in the status array) for the
+    server's result timeout; with rclpy's default of 900 s the planner grew with every goal served
+    back to back (bench/results/load.md). The planner's is result_timeout_s."""
+    from action_msgs.msg import GoalStatus, GoalStatusArray
+    from mde_interfaces.action import PlanTask
+    from panda_bridge.client import result_of
+    from rclpy.action import ActionClient
+    from rclpy.qos import qos_profile_action_status_default
+
+    # no perception: each goal ends at once, aborted for want of a world state
+    launch([planner('forget', state_timeout_s=0.2, result_timeout_s=2.0)])
+    name = '/forget/mde_planner/plan_task'
+    statuses: list = []
+    ros_node.create_subscription(GoalStatusArray, f'{name}/_action/status', statuses.append,
+                                 qos_profile_action_status_default)
+    client = ActionClient(ros_node, PlanTask, name)
+    assert client.wait_for_server(timeout_sec=30.0)
+
+    def goal(seed: int):
+        handle = result_of(client.send_goal_async(PlanTask.Goal(task='rod_in_box', seed=seed)))
+        assert handle.accepted
+        res = result_of(handle.get_result_async())
+        assert res.status == GoalStatus.STATUS_ABORTED and res.result.status == 'no_state', res.result.message
+        return handle
+
+    def ids(array) -> set[bytes]:
+        return {bytes(s.goal_info.goal_id.uuid) for s in array.status_list}
+
+    first = goal(1)
+    first_id = bytes(first.goal_id.uuid)
+    # kept while the timeout runs: its result can be asked for again
+    assert result_of(first.get_result_async()).status == GoalStatus.STATUS_ABORTED
+    time.sleep(4.0)
+    # then forgotten: the server answers as for a goal it never had
+    assert result_of(first.get_result_async()).status == GoalStatus.STATUS_UNKNOWN
+    second = goal(2)
+    deadline = time.monotonic() + 10.0
+    while time.monotonic() < deadline and not (statuses and bytes(second.goal_id.uuid) in ids(statuses[-1])):
+        time.sleep(0.05)
+    assert statuses and bytes(second.goal_id.uuid) in ids(statuses[-1])
+    assert first_id not in ids(statuses[-1]), 'the expired goal is still in the status array'

@@ -14,6 +14,7 @@ names the problem; the node keeps serving.
 """
 from __future__ import annotations
 
+import math
 import pathlib
 import threading
 import time
@@ -183,9 +184,17 @@ class PlannerNode(Node):
             String, '~/search_record', QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
         self._busy = threading.Lock()
         self.goals = 0
+        # rclpy keeps every finished goal (its handle, its result, its entry in the status array sent
+        # with every goal's status change) for result_timeout, 900 s by default: a node serving goals
+        # back to back grows by each one's share for a quarter of an hour. Clients ask for the result
+        # as soon as the goal is accepted, so a short time suffices.
+        result_timeout = float(p('result_timeout_s', 60.0).value)
+        if not (result_timeout > 0 and math.isfinite(result_timeout)):
+            raise SystemExit(f'mde_planner: result_timeout_s must be positive, got {result_timeout}')
         self.server = ActionServer(self, PlanTask, '~/plan_task', execute_callback=self.execute,
                                    goal_callback=lambda _g: GoalResponse.ACCEPT,
-                                   cancel_callback=lambda _g: CancelResponse.ACCEPT, callback_group=cb)
+                                   cancel_callback=lambda _g: CancelResponse.ACCEPT, callback_group=cb,
+                                   result_timeout=result_timeout)
         self.get_logger().info(f'planning on {self.resolve_topic_name("~/plan_task")} '
                                f'(preconditions from {"the rule oracle" if self.oracle else self.mde_client.srv_name})')
 
