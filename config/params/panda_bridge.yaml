@@ -7,5 +7,6 @@
     state_rate_hz: 20.0      # true_state, robot_state and joint_states
     camera_rate_hz: 2.0      # images between events (also rendered after every reset and skill)
     publish_cameras: true
+    publish_arm_frames: true # /tf: panda_link0..8, panda_hand, fingers, panda_hand_tcp from each joint state
     camera_width: 640
     camera_height: 480

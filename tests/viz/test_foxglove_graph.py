@@ -147,3 +147,53 @@ def test_scene_markers_and_the_overhead_image_over_foxglove_match_the_graph(grap
     # the client is gone: so is the server's ROS subscription
     wait_for(lambda: ros_node.count_subscribers('/mde/scene') == 0, 10.0,
              'the server kept its subscription to /mde/scene after the client left')
+
+
+def test_the_arms_links_on_tf_form_a_chain_from_world_to_the_grasp_frame(graph, ros_node):
+    """The bridge publishes the Panda's links (panda_link0..8, panda_hand, fingers, panda_hand_tcp)
+    on /tf with each joint state; walked from the TCP up, the chain reaches `world`, and its end is
+    where viz puts `panda_grasp` (from the perceived state, whose ee pose is the bridge's robot state)."""
+    from panda_bridge.arm_frames import ARM_FRAMES, TCP_FRAME
+    from tf2_msgs.msg import TFMessage
+    latest, lock = {}, threading.Lock()
+
+    def keep(m):
+        with lock:
+            for t in m.transforms:
+                latest[t.child_frame_id] = t
+    ros_node.create_subscription(TFMessage, '/tf', keep, 100)
+    wanted = set(ARM_FRAMES) | {viz_grasp_frame()}
+    wait_for(lambda: wanted <= set(latest), 20.0, f'not every frame of {sorted(wanted)} on /tf')
+    with lock:
+        frames = dict(latest)
+    for name in ARM_FRAMES:
+        assert frames[name].header.frame_id == ARM_FRAMES[name][0], name
+
+    def world_pose(frame):
+        pos, rot, chain = np.zeros(3), np.eye(3), [frame]
+        while frame != 'world':
+            assert frame in frames, f'{frame} (on the chain {chain}) has no transform on /tf'
+            t = frames[frame]
+            q, p = t.transform.rotation, t.transform.translation
+            r = quat_to_matrix([q.w, q.x, q.y, q.z])
+            pos, rot = r @ pos + np.array([p.x, p.y, p.z]), r @ rot
+            frame = t.header.frame_id
+            chain.append(frame)
+            assert len(chain) < 20, f'a loop on /tf: {chain}'
+        return pos, rot, chain
+
+    tcp_pos, tcp_rot, chain = world_pose(TCP_FRAME)
+    assert chain == [TCP_FRAME, 'panda_hand', 'panda_link8'] + [f'panda_link{i}' for i in range(7, -1, -1)] + ['world']
+    for finger in ('panda_leftfinger', 'panda_rightfinger'):
+        assert world_pose(finger)[2][-1] == 'world'
+    grasp_pos, grasp_rot, _ = world_pose(viz_grasp_frame())
+    # the arm stands still at home here; 2 mm / 0.01 covers perception pairing an image with a robot
+    # state a few milliseconds apart and the servos' creep
+    assert np.abs(tcp_pos - grasp_pos).max() < 2e-3, (tcp_pos, grasp_pos)
+    assert np.abs(tcp_rot - grasp_rot).max() < 1e-2
+    assert tcp_rot[2, 2] < -0.99, 'the hand should point down at home'
+
+
+def viz_grasp_frame() -> str:
+    from mde_planner import viz
+    return viz.GRASP_FRAME

@@ -11,6 +11,8 @@ Offers (names in shared/CONTRACT.md):
   ~/task           topic   std_msgs/String (emulation only, transient local: the scene's task, sent
                                             at start and after every reset, before its first frame)
   /joint_states    topic   JointState
+  /tf              topic   tf2_msgs/TFMessage: the arm's links (panda_link0..8, panda_hand, fingers,
+                                            panda_hand_tcp) from each joint state, through arm_frames.py
   /<camera>/image_raw, /<camera>/depth/image_raw, /<camera>/camera_info, /<camera>/pose
 """
 from __future__ import annotations
@@ -20,7 +22,7 @@ import time
 import traceback
 
 import numpy as np
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import PoseStamped, TransformStamped
 from mde_interfaces.action import ExecuteSkill
 from mde_interfaces.srv import ResetScene
 from mde_models.world import WorldState, quat_from_matrix
@@ -30,9 +32,11 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, Image, JointState
 from std_msgs.msg import String
+from tf2_msgs.msg import TFMessage
 
 from mde_models import ros_convert
 
+from .arm_frames import ArmFrames, ArmTransforms
 from .backends import make_backend
 from .domain_guard import live_action_server
 
@@ -50,6 +54,7 @@ class PandaBridge(Node):
         state_rate = float(p('state_rate_hz', 20.0).value)
         self.camera_rate = float(p('camera_rate_hz', 2.0).value)
         self.publish_cameras = bool(p('publish_cameras', True).value)
+        publish_arm_frames = bool(p('publish_arm_frames', True).value)
         emulation = {
             'real_time_factor': float(p('real_time_factor', 0.0).value),
             'camera_width': int(p('camera_width', 640).value),
@@ -72,6 +77,9 @@ class PandaBridge(Node):
         self.robot_state_pub = self.create_publisher(ros_convert.WorldStateMsg, '~/robot_state', 10)
         self.joint_pub = self.create_publisher(JointState, '/joint_states', 10)
         self.true_state_pub = self.create_publisher(ros_convert.WorldStateMsg, '~/true_state', 10) if self.emulated else None
+        # the links from the joint states, the same kinematics for either backend
+        self.arm_frames = ArmFrames() if publish_arm_frames else None
+        self.tf_pub = self.create_publisher(TFMessage, '/tf', 100) if publish_arm_frames else None
         self.create_timer(1.0 / max(state_rate, 0.1), self.publish_state, callback_group=timers)
 
         self.camera_pubs = {}
@@ -139,6 +147,8 @@ class PandaBridge(Node):
             js = JointState(name=list(names), position=[float(v) for v in pos], velocity=[float(v) for v in vel])
             js.header.stamp = stamp
             self.joint_pub.publish(js)
+            if self.arm_frames is not None and self.tf_pub is not None:
+                self.tf_pub.publish(arm_tf_message(self.arm_frames.transforms(names, pos), stamp))
         except Exception as exc:  # a failed read must not stop the timer
             if self.context.ok():  # at shutdown the publishers go first; nothing to report then
                 self.get_logger().error(f'state publishing failed: {exc}')
@@ -283,6 +293,19 @@ class PandaBridge(Node):
         close = getattr(self.backend, 'close', None)
         if close is not None:
             close()
+
+
+def arm_tf_message(t: ArmTransforms, stamp) -> TFMessage:
+    out = TFMessage()
+    for parent, child, (x, y, z), (qw, qx, qy, qz) in zip(t.parents, t.children, t.positions.tolist(),
+                                                           t.quaternions.tolist()):
+        m = TransformStamped()
+        m.header.stamp, m.header.frame_id, m.child_frame_id = stamp, parent, child
+        tr, rot = m.transform.translation, m.transform.rotation
+        tr.x, tr.y, tr.z = x, y, z
+        rot.w, rot.x, rot.y, rot.z = qw, qx, qy, qz
+        out.transforms.append(m)
+    return out
 
 
 def _describe(state: WorldState) -> str:
