@@ -64,6 +64,8 @@ def _parser() -> argparse.ArgumentParser:
     tr.add_argument('--out', required=True)
     tr.add_argument('--test-bags', nargs='+', help='a separate collection run to report accuracy on')
     tr.add_argument('--repair', action='store_true', help='first rewrite bags whose recorder was killed')
+    tr.add_argument('--seed', type=int, default=0,
+                    help='training seed (split, noise copies, initial weights); metadata.json records it')
 
     e = sub.add_parser('eval', help='the evaluation harness')
     e.add_argument('--tasks', nargs='*', help='default: rod_in_box rod_in_drawer')

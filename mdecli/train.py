@@ -224,9 +224,7 @@ def _split_by_episode(records, fraction: float = 0.2):
 
 def train(bags: Sequence[str], out: str, *, test_bags: Sequence[str] = (), repair: bool = False,
           models: Sequence[str] | None = None, quiet: bool = False, config=None) -> int:
-    from mde_models.mde import DEFAULT_D_MAX, ArtifactError, DeviationEstimator, TrainConfig, save_artifacts, train_net
     from mde_models.models import MODEL_NAMES, make_model
-    from tqdm import tqdm
 
     from mde_models import bags as bagmod
     t0 = time.time()
@@ -248,6 +246,18 @@ def train(bags: Sequence[str], out: str, *, test_bags: Sequence[str] = (), repai
         train_records, test_records = _split_by_episode(train_records)
         note = 'test set: a fifth of the episodes of the training bags, held out by episode id (no --test-bags given)'
     built = {m: make_model(m) for m in models}
+    try:
+        return _train(train_records, test_records, bags, test_bags, out, models, built, note, quiet, config, t0)
+    finally:
+        for m in built.values():
+            m.close()   # the simulator's worker processes, which otherwise die noisily at exit
+
+
+def _train(train_records, test_records, bags, test_bags, out, models, built, note, quiet, config, t0) -> int:
+    from mde_models.mde import DEFAULT_D_MAX, ArtifactError, DeviationEstimator, TrainConfig, save_artifacts, train_net
+    from tqdm import tqdm
+
+    from mde_models import bags as bagmod
     n_true_test = sum(r.true_state is not None for r in test_records)
     has_truth = n_true_test > 0
     n_label = (len(train_records) + len(test_records) + n_true_test) * len(models)
@@ -316,4 +326,6 @@ def train(bags: Sequence[str], out: str, *, test_bags: Sequence[str] = (), repai
 
 
 def main(args) -> int:
-    return train(args.bags, args.out, test_bags=args.test_bags or (), repair=args.repair)
+    from mde_models.mde import TrainConfig
+    return train(args.bags, args.out, test_bags=args.test_bags or (), repair=args.repair,
+                 config=TrainConfig(seed=args.seed))

@@ -86,3 +86,15 @@ def test_predictions_match_after_a_reload_and_refuse_unknown_names(trained, smal
     from mde_models.world import SkillCall
     with pytest.raises(MdeError, match="no MDE for skill 'open_drawer'"):
         est.predict('simulator', states[:1], [SkillCall('open_drawer', 'drawer', [0.5, 0, 0.09, 0, 0.15])], 'rod_in_box')
+
+
+def test_the_train_command_takes_a_seed_and_the_metadata_records_it(tmp_path, small_bags):
+    from mde_models.mde import DeviationEstimator
+
+    from mdecli.__main__ import main
+    out = tmp_path / 'seeded'
+    assert main(['train', '--bags', str(small_bags[0]), '--test-bags', str(small_bags[1]), '--out', str(out),
+                 '--seed', '3']) == 0
+    meta = json.loads((out / 'metadata.json').read_text())
+    assert meta['train_config']['seed'] == 3
+    assert DeviationEstimator.load(out).metadata['train_config']['seed'] == 3
