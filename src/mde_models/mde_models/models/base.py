@@ -21,7 +21,7 @@ import math
 import pathlib
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import yaml
@@ -127,7 +127,7 @@ class TransitionModel:
             for i, p in zip(idx, result.predictions()):
                 out[i] = p
         assert all(p is not None for p in out)
-        return out  # type: ignore[return-value]
+        return cast(list[Prediction], out)   # every entry was filled: the groups cover all inputs
 
     def predict_one(self, state: WorldState, call: SkillCall, task: Task | str) -> Prediction:
         return self.predict([state], [call], task)[0]
@@ -227,7 +227,7 @@ class TransitionModel:
                     except Exception as exc:
                         errors.append(f'{self.name} failed on {calls.call(i)}: {type(exc).__name__}: {exc}')
         bad = ~np.all(np.isfinite(rows[:, 1:]), axis=1)
-        for i in np.flatnonzero(bad):
+        for i in np.flatnonzero(bad).tolist():
             if not errors[i]:
                 errors[i] = f'{self.name} failed on {calls.call(i)}: its prediction holds NaN or infinite values'
         return rows, errors
@@ -247,7 +247,7 @@ class TransitionModel:
         otherwise, from the scalar `_check` (which decides where the two disagree at a boundary)."""
         ok = vector.check_mask(states, calls, task)
         reasons = [''] * len(states)
-        for i in np.flatnonzero(~ok):
+        for i in np.flatnonzero(~ok).tolist():
             reasons[i] = self._check(states.state(i), calls.call(i), task)
             ok[i] = not reasons[i]
         return ok, reasons
