@@ -44,6 +44,19 @@ def test_the_task_file_wins_over_what_it_includes_and_a_missing_include_is_named
         T._read_task_file(tmp_path / 'bad.yaml')
 
 
+def test_a_task_file_without_a_container_or_with_a_bad_rod_size_is_refused_by_name(tmp_path):
+    box = T._read_task_file(T.task_dir() / 'rod_in_box.yaml')
+    no_container = {k: v for k, v in box.items() if k not in ('box', 'drawer')}
+    (tmp_path / 'bare.yaml').write_text(yaml.safe_dump(no_container))
+    with pytest.raises(T.TaskError, match='bare.yaml has neither a box nor a drawer section'):
+        T.load_task(str(tmp_path / 'bare.yaml'))
+    flat = dict(box, rods=[dict(box['rods'][0], size=[0.2, 0.02])] + box['rods'][1:])
+    (tmp_path / 'flat.yaml').write_text(yaml.safe_dump(flat))
+    with pytest.raises(T.TaskError, match=r"flat.yaml: rod 'rod_0' has a size of 2 numbers, not 3"):
+        T.load_task(str(tmp_path / 'flat.yaml'))
+    assert T.load_task(str(T.task_dir() / 'rod_in_box.yaml')).box is not None   # the shipped file itself loads by path
+
+
 def test_physics_and_cameras_have_one_home_the_bridge_s_world_file():
     world = _file('panda_bridge', 'config', 'world.yaml')
     for name in T.TASK_NAMES:
