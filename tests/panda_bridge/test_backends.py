@@ -225,3 +225,16 @@ def test_franka_pick_that_closes_on_nothing_or_loses_the_rod_says_so():
     assert not r.success and r.outcome == 'lost' and 'after the lift' in r.message, r.message
     ok = FrankaInterfaceBackend('rod_in_box', arm=FakeFrankaArm()).execute(call, state=state)
     assert ok.success and ok.outcome == ''
+
+
+def test_state_and_joint_state_of_one_instant():
+    """The node reads both through one call: the emulation holds its physics lock once, other
+    backends read one after the other."""
+    class World:
+        def state_and_joints(self):
+            return 'state', (['j'], np.zeros(1), np.zeros(1))
+    assert MujocoBackend(World()).state_and_joint_state()[0] == 'state'
+    arm = FakeFrankaArm()
+    state, (names, q, _) = FrankaInterfaceBackend('rod_in_box', arm=arm).state_and_joint_state()
+    assert np.allclose(state.ee_position, [0.30, 0.0, 0.40]) and names[0] == 'panda_joint1'
+    assert np.allclose(q[:7], arm.get_joints())

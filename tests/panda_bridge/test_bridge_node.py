@@ -79,6 +79,59 @@ def test_centre_pick_through_the_action_with_feedback_and_steady_state_rate(brid
     assert (len(arrivals) - 1) / (arrivals[-1] - arrivals[0]) >= 10.0
 
 
+def test_the_arms_links_on_tf_move_with_the_arm_during_a_skill(bridge):
+    """/tf carries the arm's frames with every state update; walked up from panda_hand_tcp to world,
+    each message's chain puts the TCP where the true state of the same stamp puts the grasp frame,
+    while a pick moves it down to the rod and back up."""
+    from mde_interfaces.msg import WorldState
+    from mde_models.world import quat_to_matrix
+    from panda_bridge.arm_frames import ARM_FRAMES, TCP_FRAME
+    from tf2_msgs.msg import TFMessage
+
+    from mde_models import skills
+    state = bridge.reset('rod_in_box', 6)
+    tcps, ee, lock = {}, {}, threading.Lock()
+
+    def key(stamp):
+        return (stamp.sec, stamp.nanosec)
+
+    def on_tf(m):
+        frames = {t.child_frame_id: t for t in m.transforms}
+        if TCP_FRAME not in frames:
+            return    # another node's frames
+        assert set(frames) == set(ARM_FRAMES) and len({key(t.header.stamp) for t in m.transforms}) == 1
+        frame, pos = TCP_FRAME, np.zeros(3)
+        while frame != 'world':
+            t = frames[frame]
+            q, p = t.transform.rotation, t.transform.translation
+            pos = quat_to_matrix([q.w, q.x, q.y, q.z]) @ pos + np.array([p.x, p.y, p.z])
+            frame = t.header.frame_id
+        with lock:
+            tcps[key(m.transforms[0].header.stamp)] = pos
+
+    def on_state(m):
+        with lock:
+            ee[key(m.header.stamp)] = np.array([m.ee_pose.position.x, m.ee_pose.position.y, m.ee_pose.position.z])
+    subs = [bridge.node.create_subscription(TFMessage, '/tf', on_tf, 100),
+            bridge.node.create_subscription(WorldState, '/panda_bridge/true_state', on_state, 100)]
+    out = bridge.execute(skills.pick_calls(state, 'rod_0', n=1)[0])
+    time.sleep(0.5)
+    for sub in subs:
+        bridge.node.destroy_subscription(sub)
+    assert out.success, out.message
+    with lock:
+        both = sorted(k for k in tcps if k in ee)
+        pairs = [(tcps[k], ee[k]) for k in both]
+    assert len(pairs) > 10, f'{len(tcps)} arm frames and {len(ee)} true states, {len(pairs)} of one stamp'
+    z = np.array([p[2] for p, _ in pairs])
+    assert z.max() - z.min() > 0.1, f'the TCP on /tf did not follow the pick (z {z.min():.3f} .. {z.max():.3f})'
+    # joints and grasp frame are read together; MuJoCo's site pose is the one computed at the start
+    # of the last physics step, so a moving arm's grasp frame lags its joints by one 2 ms step
+    # (0.56 mm seen; 2 mm would be the arm at 1 m/s). Read apart, they differed by up to 17 mm.
+    errors = np.array([np.linalg.norm(p - e) for p, e in pairs])
+    assert np.median(errors) < 2e-4 and errors.max() < 2e-3, (np.median(errors), errors.max())
+
+
 @pytest.mark.parametrize('call, message', [
     (('wave', 'rod_0', [0.5, 0.1, 0.01, 0.0]), "unknown skill 'wave'"),
     (('pick', 'rod_7', [0.5, 0.1, 0.01, 0.0]), "unknown target 'rod_7'"),

@@ -332,3 +332,12 @@ def test_hand_footprint_of_the_task_files_covers_the_arm_model():
         along, across = load_task(name).start['hand_footprint']
         assert along >= hi[0] - lo[0] and across >= hi[1] - lo[1]
         assert along - (hi[0] - lo[0]) < 0.005 and across - (hi[1] - lo[1]) < 0.005   # and not much more
+
+
+def test_state_and_joints_are_one_instant(world):
+    """true_state() and joint_state() in one hold of the lock: the same as reading each at rest."""
+    world.reset('rod_in_box', 4)
+    state, (names, pos, vel) = world.state_and_joints()
+    n2, p2, _ = world.joint_state()
+    assert names == n2 and np.allclose(pos, p2, atol=1e-6)
+    assert np.allclose(state.ee_position, world.true_state().ee_position, atol=1e-6)

@@ -49,6 +49,10 @@ class ArmBackend(abc.ABC):
     def joint_state(self) -> tuple[list[str], np.ndarray, np.ndarray]:
         ...
 
+    def state_and_joint_state(self) -> tuple[WorldState, tuple[list[str], np.ndarray, np.ndarray]]:
+        """state() and joint_state(), of one instant where the backend can read both at once."""
+        return self.state(), self.joint_state()
+
     # emulation only
     def reset(self, task: str, seed: int) -> WorldState:
         raise NotImplementedError(f'{type(self).__name__} cannot reset the scene: only the emulation can')
@@ -87,6 +91,9 @@ class MujocoBackend(ArmBackend):
 
     def joint_state(self):
         return self.world.joint_state()
+
+    def state_and_joint_state(self):
+        return self.world.state_and_joints()
 
     def reset(self, task: str, seed: int) -> WorldState:
         return self.world.reset(task, seed)

@@ -247,12 +247,25 @@ class EmulatedWorld:
         """Names, positions, velocities of the 7 arm joints (real Panda convention) and the 2 fingers."""
         self._enter()
         try:
-            s, d = self._scene, self._scene.data
-            pos = np.concatenate([d.qpos[s.arm_qadr] + JOINT_OFFSETS, d.qpos[s.finger_qadr]])
-            vel = np.concatenate([d.qvel[s.arm_dadr], d.qvel[s.finger_dadr]])
-            return ARM_JOINTS + FINGER_JOINTS, pos.copy(), vel.copy()
+            return self._joint_state_locked()
         finally:
             self._lock.release()
+
+    def state_and_joints(self) -> tuple[WorldState, tuple[list[str], np.ndarray, np.ndarray]]:
+        """true_state() and joint_state() of one instant (one hold of the physics lock): read one
+        after the other, a moving arm can be centimetres on between them on a loaded machine, and
+        the link frames made from the joints would then miss the grasp frame of the same stamp."""
+        self._enter()
+        try:
+            return self._true_state_locked(), self._joint_state_locked()
+        finally:
+            self._lock.release()
+
+    def _joint_state_locked(self) -> tuple[list[str], np.ndarray, np.ndarray]:
+        s, d = self._scene, self._scene.data
+        pos = np.concatenate([d.qpos[s.arm_qadr] + JOINT_OFFSETS, d.qpos[s.finger_qadr]])
+        vel = np.concatenate([d.qvel[s.arm_dadr], d.qvel[s.finger_dadr]])
+        return ARM_JOINTS + FINGER_JOINTS, pos, vel
 
     def ee_velocity(self) -> np.ndarray:
         """Linear velocity of the grasp frame (m/s, world)."""

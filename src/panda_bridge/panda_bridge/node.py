@@ -137,13 +137,13 @@ class PandaBridge(Node):
     # --- state and cameras ------------------------------------------------------------------
     def publish_state(self) -> None:
         try:
-            state = self.backend.state()
+            # one instant: the joint states and the arm's frames match the grasp frame of the same stamp
+            state, (names, pos, vel) = self.backend.state_and_joint_state()
             stamp = self.get_clock().now().to_msg()
             robot = WorldState(state.ee_position, state.ee_quaternion, state.gripper_width, [])
             self.robot_state_pub.publish(ros_convert.state_to_msg(robot, stamp=stamp))
             if self.true_state_pub is not None:
                 self.true_state_pub.publish(ros_convert.state_to_msg(state, stamp=stamp))
-            names, pos, vel = self.backend.joint_state()
             js = JointState(name=list(names), position=[float(v) for v in pos], velocity=[float(v) for v in vel])
             js.header.stamp = stamp
             self.joint_pub.publish(js)
