@@ -51,11 +51,10 @@ def in_process(calls: int) -> dict[str, list[float]]:
                                                    'arm frames: TFMessage build', 'arm frames: total')}
     for _ in range(calls):
         t0 = time.perf_counter()
-        state = world.true_state()
+        state, (names, pos, vel) = world.state_and_joints()   # as the node reads them
         robot = WorldState(state.ee_position, state.ee_quaternion, state.gripper_width, [])
         ros_convert.state_to_msg(robot, stamp=stamp)
         ros_convert.state_to_msg(state, stamp=stamp)
-        names, pos, vel = world.joint_state()
         js = JointState(name=list(names), position=[float(v) for v in pos], velocity=[float(v) for v in vel])
         js.header.stamp = stamp
         t1 = time.perf_counter()
