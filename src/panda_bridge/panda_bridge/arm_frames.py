@@ -90,7 +90,7 @@ class ArmFrames:
                 if site.bodyid[0] != m.body('panda_hand').id:
                     raise RuntimeError(f'the {GRASP_SITE} site is not on panda_hand')
                 self._offset_pos[i], self._offset_quat[i] = site.pos, site.quat
-        # a parent that is not itself in the list is taken from the full table (its world pose is needed)
+        # each frame's parent must be in the list too (its world pose is what the child is relative to)
         self._parent_row = [self.children.index(p) if p in self.children else -1 for p in self.parents]
         missing = [p for p, r in zip(self.parents, self._parent_row) if r < 0 and p != WORLD]
         if missing:

@@ -78,8 +78,13 @@ class PandaBridge(Node):
         self.joint_pub = self.create_publisher(JointState, '/joint_states', 10)
         self.true_state_pub = self.create_publisher(ros_convert.WorldStateMsg, '~/true_state', 10) if self.emulated else None
         # the links from the joint states, the same kinematics for either backend
-        self.arm_frames = ArmFrames() if publish_arm_frames else None
-        self.tf_pub = self.create_publisher(TFMessage, '/tf', 100) if publish_arm_frames else None
+        self.arm_frames: ArmFrames | None = None
+        if publish_arm_frames:
+            try:
+                self.arm_frames = ArmFrames()
+            except RuntimeError as exc:   # the Panda's MJCF (gymnasium-robotics) missing: the arm still works
+                self.get_logger().warn(f'no arm frames on /tf: {exc}')
+        self.tf_pub = self.create_publisher(TFMessage, '/tf', 100) if self.arm_frames is not None else None
         self.create_timer(1.0 / max(state_rate, 0.1), self.publish_state, callback_group=timers)
 
         self.camera_pubs = {}
