@@ -128,8 +128,10 @@ def test_the_arms_links_on_tf_move_with_the_arm_during_a_skill(bridge):
     # joints and grasp frame are read together; MuJoCo's site pose is the one computed at the start
     # of the last physics step, so a moving arm's grasp frame lags its joints by one 2 ms step
     # (0.56 mm seen; 2 mm would be the arm at 1 m/s). Read apart, they differed by up to 17 mm.
+    # Still (after the pick, the world no longer steps) they agree to within the last step's creep
+    # (12 um seen).
     errors = np.array([np.linalg.norm(p - e) for p, e in pairs])
-    assert np.median(errors) < 2e-4 and errors.max() < 2e-3, (np.median(errors), errors.max())
+    assert errors.max() < 2e-3 and errors[-1] < 1e-4, (errors[-1], np.median(errors), errors.max())
 
 
 @pytest.mark.parametrize('call, message', [
