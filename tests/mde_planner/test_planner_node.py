@@ -222,7 +222,10 @@ def test_a_finished_goal_is_forgotten_after_result_timeout_s(launch, ros_node):
         handle = result_of(client.send_goal_async(PlanTask.Goal(task='rod_in_box', seed=seed)))
         assert handle.accepted
         res = result_of(handle.get_result_async())
-        assert res.status == GoalStatus.STATUS_ABORTED and res.result.status == 'no_state', res.result.message
+        # no world state here ('no_state'); a perception node of another test's graph still on the
+        # domain gives one, and then the missing MDE service ends it ('invalid', seen in CI): aborted
+        # either way, which is all this test needs
+        assert res.status == GoalStatus.STATUS_ABORTED and res.result.status in ('no_state', 'invalid'), res.result.message
         return handle
 
     def ids(array) -> set[bytes]:
