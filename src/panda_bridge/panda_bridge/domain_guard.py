@@ -20,14 +20,14 @@ from rclpy.node import Node
 
 
 def live_action_server(node: Node, action: str, action_type, *, since: float,
-                       discovery_s: float = 5.0, probe_s: float = 5.0) -> bool | None:
+                       discovery_s: float = 8.0, probe_s: float = 8.0) -> bool | None:
     """True: another live server of `action` (a fully qualified name) is on this domain. False: one
     is listed but did not answer within `probe_s` (a dead process's leftover). None: none listed
     `discovery_s` after `since` (time.monotonic() when the node was created: discovery of the
     peers already there runs in the background meanwhile, while the backend is built; it took
     0.1 s on an idle machine and 1-2.2 s on a loaded one; a participant whose start-up burst of
     announcements is missed is seen at its next one, 3 s later: at 3 s a running bridge was missed
-    once in CI)."""
+    once in CI, and at 5 s once more, with the bridge's start 1 s longer for the arm's frames)."""
     send_goal = f'{action}/_action/send_goal'
     while send_goal not in {name for name, _ in node.get_service_names_and_types()}:
         if time.monotonic() >= since + discovery_s:
