@@ -331,6 +331,7 @@ class _GraphProbe:
     def __exit__(self, *exc) -> None:
         self.node.destroy_node()
         self._rclpy.shutdown(context=self.context)
+        self.context.destroy()   # the DDS participant goes now, not when the collector finds it
 
 
 def _printer(stream: TextIO) -> Callable[[str], None]:

@@ -2,9 +2,13 @@
 
 - The repository root and the src packages go on sys.path, so plain-Python tests run without a
   built workspace.
-- Graph tests (those that start nodes) get an isolated ROS_DOMAIN_ID with localhost discovery,
-  a `launch` fixture that starts nodes in separate processes through the project's launcher and
-  always tears them down, and a `ros_node` fixture: an rclpy node in the test process.
+- Every test module runs on a ROS domain of its own (`ros_domain`), with localhost discovery: one
+  that no other process on this machine is on or has claimed when the module starts (a second
+  `./mde test` run, a demo, a user's graph), a different one for each module of a run, and given
+  back only once every participant on it is gone (its ports free), so no node of one module
+  ever meets the next module's.
+- A `launch` fixture starts nodes in separate processes through the project's launcher and
+  always tears them down; a `ros_node` fixture is an rclpy node in the test process.
 """
 import os
 import pathlib
@@ -17,22 +21,54 @@ for p in [ROOT, *(ROOT / 'src').iterdir()]:
     if p.is_dir() and str(p) not in sys.path:
         sys.path.insert(0, str(p))
 
-# One domain per test run, away from 0 (the default a user's graph is on); pid-derived so two
-# runs on one machine rarely meet. Set before rclpy is imported anywhere.
-os.environ['ROS_DOMAIN_ID'] = str(os.environ.get('MDE_TEST_DOMAIN_ID') or 20 + os.getpid() % 70)
+from mdecli import domains  # noqa: E402
+
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+# Until the first module claims its own, a domain no graph should be on (a user's is 0): nothing
+# started at collection time may land on a user's graph.
+os.environ['ROS_DOMAIN_ID'] = str(domains.TEST_CANDIDATES[-1])
 os.environ.setdefault('MUJOCO_GL', 'egl')
 os.environ.setdefault('PYOPENGL_PLATFORM', 'egl')
 
 
-@pytest.fixture(scope='session')
-def rclpy_context():
+# after the launcher's SIGINT-SIGTERM-SIGKILL (9 s at most) a node is gone
+EMPTY_TIMEOUT_S = float(os.environ.get('MDE_TEST_EMPTY_TIMEOUT_S', 30.0))
+# where the next module's search for a free domain starts: pid-derived, so that runs side by side
+# look at different domains first (the locks decide anyway)
+_next = [int(os.environ.get('MDE_TEST_DOMAIN_START', os.getpid()))]
+_quarantined: list[domains.DomainClaim] = []   # domains left with participants on them: never reused
+
+
+@pytest.fixture(scope='module', autouse=True)
+def ros_domain(request):
+    """The module's own ROS domain, in ROS_DOMAIN_ID for this process and every node it starts.
+    At the end, every participant on it must be gone (ports free) before it is given back; a
+    module whose nodes outlive it fails, and its domain is never used again by this run."""
+    claim = domains.claim_free_domain(domains.TEST_CANDIDATES, start=_next[0] % len(domains.TEST_CANDIDATES))
+    _next[0] = domains.TEST_CANDIDATES.index(claim.domain) + 1   # the next module takes another one
+    os.environ['ROS_DOMAIN_ID'] = str(claim.domain)
+    yield claim.domain
+    held = domains.wait_until_empty(claim.domain, timeout=EMPTY_TIMEOUT_S)
+    if held:
+        _quarantined.append(claim)
+        who = domains.holders(claim.domain)
+        pytest.fail(f'{request.module.__name__}: participants still on ROS_DOMAIN_ID={claim.domain} '
+                    f'{EMPTY_TIMEOUT_S:.0f} s after its last test (ports {held[:6]}): {who or "unknown processes"}; '
+                    f'the domain is not reused in this run', pytrace=False)
+    claim.release()
+
+
+@pytest.fixture(scope='module')
+def rclpy_context(ros_domain):
+    """rclpy for this process, on the module's domain (one context per module: a context keeps
+    its domain for life)."""
     rclpy = pytest.importorskip('rclpy', reason='the ROS workspace environment is needed (./mde test)')
     from rclpy.context import Context
     ctx = Context()
-    rclpy.init(context=ctx)
+    rclpy.init(context=ctx, domain_id=ros_domain)
     yield ctx
     rclpy.shutdown(context=ctx)
+    ctx.destroy()   # its DDS participant leaves the domain now, not when the collector finds it
 
 
 @pytest.fixture
@@ -49,9 +85,8 @@ def ros_node(rclpy_context, request):
     thread = threading.Thread(target=executor.spin, daemon=True)
     thread.start()
     yield node
-    executor.shutdown(timeout_sec=2.0)
-    thread.join(timeout=2.0)   # no callback may still run when the node goes
-    node.destroy_node()
+    from mde_models.ros_runtime import close_node
+    close_node(node, executor, thread)   # action clients a test made on it included
 
 
 @pytest.fixture

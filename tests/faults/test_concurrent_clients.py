@@ -31,6 +31,7 @@ def test_ten_clients_at_once_each_get_their_own_answer(launch, model):
     import rclpy
     from mde_interfaces.srv import PredictTransitions
     from mde_models.models import make_model
+    from mde_models.ros_runtime import close_node
     from panda_bridge.client import result_of
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
@@ -89,6 +90,4 @@ def test_ten_clients_at_once_each_get_their_own_answer(launch, model):
         assert len({tuple(np.round(scenes[i][0].object('rod_0').position, 4)) for i in range(CLIENTS)}) == CLIENTS
     finally:
         for ctx, node, ex, _ in clients:
-            ex.shutdown(timeout_sec=2.0)
-            node.destroy_node()
-            rclpy.shutdown(context=ctx)
+            close_node(node, ex, context=ctx)

@@ -90,6 +90,7 @@ def _model_answers(name, timeout=60.0):
     import numpy as np
     import rclpy
     from mde_interfaces.srv import PredictTransitions
+    from mde_models.ros_runtime import close_node
     from mde_models.tasks import load_task
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
@@ -113,9 +114,7 @@ def _model_answers(name, timeout=60.0):
                 return
         raise AssertionError(f'/models/{name}/predict did not answer within {timeout:.0f} s')
     finally:
-        ex.shutdown()
-        node.destroy_node()
-        rclpy.shutdown(context=ctx)
+        close_node(node, ex, context=ctx)
 
 
 def _reset(arm, seed, timeout=90.0):

@@ -205,8 +205,8 @@ def test_a_finished_goal_is_forgotten_after_result_timeout_s(launch, ros_node):
     back to back (bench/results/load.md). The planner's is result_timeout_s."""
     from action_msgs.msg import GoalStatus, GoalStatusArray
     from mde_interfaces.action import PlanTask
+    from mde_models.ros_runtime import ActionClient
     from panda_bridge.client import result_of
-    from rclpy.action import ActionClient
     from rclpy.qos import qos_profile_action_status_default
 
     # no perception: each goal ends at once, aborted for want of a world state

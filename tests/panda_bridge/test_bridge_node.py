@@ -64,7 +64,12 @@ def test_centre_pick_through_the_action_with_feedback_and_steady_state_rate(brid
     bridge.node.destroy_subscription(sub)
     assert out.success, out.message
     assert out.duration_s > 0
-    assert phases and phases[-1][1] == pytest.approx(1.0, abs=0.05)
+    # feedback and result travel apart (a topic and a service): the last feedback may arrive after
+    # the result, and callbacks on the client's threads in any order
+    deadline = time.monotonic() + 10.0
+    while not (phases and max(pr for _, pr in phases) > 0.95) and time.monotonic() < deadline:
+        time.sleep(0.02)
+    assert phases and max(pr for _, pr in phases) == pytest.approx(1.0, abs=0.05), phases[-5:]
     assert len({p for p, _ in phases}) >= 3
     rod = out.final_state.object('rod_0')
     assert rod.position[2] > 0.10, 'the picked rod was lifted'

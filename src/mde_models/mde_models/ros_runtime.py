@@ -1,5 +1,6 @@
-"""Process entry helper shared by every node: init, multi-threaded spin, clean shutdown on
-SIGINT/SIGTERM (the launcher stops nodes with SIGINT).
+"""What every node and client shares of rclpy: the process entry helper (init, multi-threaded
+spin, clean shutdown on SIGINT/SIGTERM; the launcher stops nodes with SIGINT), and an action client
+that does not lose answers (ActionClient, below).
 
 Signals are handled here, not by rclpy. With rclpy's handlers a signal shuts the context down at
 once, from a signal handler, and Python's default SIGINT handler then raises KeyboardInterrupt in
@@ -18,6 +19,7 @@ import threading
 from collections.abc import Callable
 
 import rclpy
+from rclpy.action import ActionClient as _RclpyActionClient
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
@@ -69,3 +71,61 @@ def run(make_node: Callable[[], Node], *, threads: int = 4, argv: list[str] | No
     if failure:
         raise failure[0]
     return 0
+
+
+class ActionClient(_RclpyActionClient):
+    """rclpy's ActionClient without its lost-response race (rclpy 7.1, Jazzy).
+
+    rclpy sends a goal, cancel or result request first and files the request's sequence number
+    for its answer only afterwards. With the client's node on a multi-threaded executor, the answer
+    can be taken on an executor thread in between, when the sending thread is preempted: it is
+    then dropped ("Ignoring unexpected goal response. There may be more than one action server"),
+    and the caller waits until it gives up, as if the server had not answered or had rejected the
+    goal. Seen on a loaded machine with one server on the domain. Here a request is sent and filed
+    under one lock, and an answer is matched under the same lock; feedback is delivered outside it
+    (it may call into this client)."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self._requests_lock = threading.RLock()
+
+    def send_goal_async(self, *args, **kwargs):
+        with self._requests_lock:
+            return super().send_goal_async(*args, **kwargs)
+
+    def _cancel_goal_async(self, *args, **kwargs):
+        with self._requests_lock:
+            return super()._cancel_goal_async(*args, **kwargs)
+
+    def _get_result_async(self, *args, **kwargs):
+        with self._requests_lock:
+            return super()._get_result_async(*args, **kwargs)
+
+    async def execute(self, taken_data):
+        answers = {k: v for k, v in taken_data.items() if k in ('goal', 'cancel', 'result', 'status')}
+        if answers:
+            with self._requests_lock:
+                # (without feedback the parent's execute has nothing to await: it runs to its end here)
+                await super().execute(answers)
+        if 'feedback' in taken_data:
+            await super().execute({'feedback': taken_data['feedback']})
+
+
+def close_node(node: Node, executor=None, thread: threading.Thread | None = None, *,
+               context: rclpy.context.Context | None = None) -> None:
+    """Take a node of this process off the graph for good: its executor stopped (and its spin
+    thread joined), its action clients and servers destroyed (rclpy 7.1's destroy_node leaves
+    them, and they keep the node and its context's DDS participant alive), the node destroyed and,
+    where given, its context shut down and destroyed. Without the last step the participant stays
+    on the domain, its UDP ports held, until the garbage collector finds the context."""
+    if executor is not None:
+        executor.shutdown(timeout_sec=2.0)
+    if thread is not None:
+        thread.join(timeout=2.0)   # no callback may still run when the node goes
+    for waitable in list(node.waitables):
+        if hasattr(waitable, 'destroy'):   # ActionClient, ActionServer
+            waitable.destroy()
+    node.destroy_node()
+    if context is not None:
+        rclpy.try_shutdown(context=context)
+        context.destroy()

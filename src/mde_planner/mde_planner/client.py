@@ -18,9 +18,9 @@ from typing import Any
 import rclpy
 from action_msgs.msg import GoalStatus
 from mde_interfaces.action import PlanTask
+from mde_models.ros_runtime import ActionClient, close_node
 from mde_models.world import SkillCall
 from panda_bridge.client import wait_future
-from rclpy.action import ActionClient
 from rclpy.context import Context
 from rclpy.executors import MultiThreadedExecutor
 
@@ -104,10 +104,7 @@ class PlannerClient:
         return res is not None and len(res.goals_canceling) > 0
 
     def close(self) -> None:
-        self.executor.shutdown(timeout_sec=2.0)
-        self._thread.join(timeout=2.0)
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
+        close_node(self.node, self.executor, self._thread, context=self.context)
 
     def __enter__(self) -> PlannerClient:
         return self

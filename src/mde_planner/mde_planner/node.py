@@ -28,9 +28,10 @@ from mde_interfaces.msg import Transition as TransitionMsg
 from mde_interfaces.msg import WorldState as WorldStateMsg
 from mde_interfaces.srv import EstimateDeviation, PredictTransitions
 from mde_models.models import MODEL_NAMES
+from mde_models.ros_runtime import ActionClient
 from mde_models.skills import SkillError, precondition, validate
 from mde_models.world import BOX, DRAWER, SkillCall, WorldState, held_object
-from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile

@@ -20,8 +20,8 @@ from action_msgs.msg import GoalStatus
 from mde_interfaces.action import ExecuteSkill
 from mde_interfaces.msg import WorldState as WorldStateMsg
 from mde_interfaces.srv import ResetScene
+from mde_models.ros_runtime import ActionClient, close_node
 from mde_models.world import SkillCall, WorldState
-from rclpy.action import ActionClient
 from rclpy.context import Context
 from rclpy.executors import MultiThreadedExecutor
 
@@ -151,10 +151,7 @@ class BridgeClient:
 
     # --- lifetime ---------------------------------------------------------------------------------
     def close(self) -> None:
-        self.executor.shutdown(timeout_sec=2.0)
-        self._thread.join(timeout=2.0)   # no callback may still run when the node goes
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
+        close_node(self.node, self.executor, self._thread, context=self.context)
 
     def __enter__(self) -> BridgeClient:
         return self

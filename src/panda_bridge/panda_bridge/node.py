@@ -8,6 +8,8 @@ Offers (names in shared/CONTRACT.md):
   ~/reset_scene    service ResetScene    (emulation only)
   ~/true_state     topic   WorldState    (emulation only, for evaluation; steady rate + after events)
   ~/robot_state    topic   WorldState    (ee pose and gripper width only: what perception may use)
+  ~/alive          topic   std_msgs/String (reliable, transient local: "<host> <pid> <start ns>",
+                                            this bridge's claim on the domain's arm; domain_guard.py)
   ~/task           topic   std_msgs/String (emulation only, transient local: the scene's task, sent
                                             at start and after every reset, before its first frame)
   /joint_states    topic   JointState
@@ -38,7 +40,7 @@ from mde_models import ros_convert
 
 from .arm_frames import ArmFrames, ArmTransforms
 from .backends import make_backend
-from .domain_guard import live_action_server
+from .domain_guard import ArmClaim, Claim
 
 CAMERAS = ('overhead_camera', 'hand_camera')
 
@@ -47,6 +49,7 @@ class PandaBridge(Node):
     def __init__(self) -> None:
         super().__init__('panda_bridge')
         created = time.monotonic()
+        self.arm_claim = ArmClaim(self)   # at once: a bridge starting beside this one sees it meanwhile
         p = self.declare_parameter
         self.backend_name = p('backend', 'mujoco').value
         self.task = p('task', 'rod_in_box').value
@@ -128,16 +131,17 @@ class PandaBridge(Node):
 
     def _refuse_a_second_arm(self, *, since: float) -> None:
         """Another graph's bridge on this domain would get this graph's skills: do not start."""
-        name = self.resolve_service_name('~/execute_skill')   # actions resolve as services do
-        found = live_action_server(self, name, ExecuteSkill, since=since)
+        found = self.arm_claim.earlier_claim(since=since)
         domain = self.context.get_domain_id()
-        if found:
-            raise SystemExit(f'panda_bridge: another {name} server is running on ROS_DOMAIN_ID={domain}: a second '
-                             f'bridge there would take the other graph\'s resets and skills. Stop that graph, or start '
-                             f'this one on a domain of its own (ROS_DOMAIN_ID=<n> ./mde up)')
+        name = self.resolve_service_name('~/execute_skill')   # actions resolve as services do
+        if isinstance(found, Claim):
+            raise SystemExit(f'panda_bridge: another {name} server is running on ROS_DOMAIN_ID={domain} '
+                             f'({found.describe()}, alive on {self.arm_claim.topic}): a second bridge there would '
+                             f'take the other graph\'s resets and skills. Stop that graph, or start this one on a '
+                             f'domain of its own (ROS_DOMAIN_ID=<n> ./mde up)')
         if found is False:
-            self.get_logger().warn(f'{name} is still listed on ROS_DOMAIN_ID={domain} but does not answer: '
-                                   f'the leftover of a bridge that died; starting')
+            self.get_logger().warn(f'a bridge\'s claim is still listed on {self.arm_claim.topic} (ROS_DOMAIN_ID={domain}) '
+                                   f'but nothing holds it: the leftover of a bridge that died; starting')
 
     # --- state and cameras ------------------------------------------------------------------
     def publish_state(self) -> None:
