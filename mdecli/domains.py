@@ -85,7 +85,7 @@ def holders(domain: int) -> list[str]:
 
 def _fd_links(proc: pathlib.Path) -> set[str]:
     """What a process's open files are; an fd closed while it is read (a busy process) is skipped."""
-    links = set()
+    links: set[str] = set()
     try:
         fds = list((proc / 'fd').iterdir())
     except OSError:   # gone meanwhile, or not ours to read

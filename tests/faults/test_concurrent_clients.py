@@ -51,9 +51,10 @@ def test_ten_clients_at_once_each_get_their_own_answer(launch, model):
         node = rclpy.create_node(f'load_client_{i}', context=ctx)
         ex = SingleThreadedExecutor(context=ctx)
         ex.add_node(node)
-        threading.Thread(target=ex.spin, daemon=True).start()
+        spin = threading.Thread(target=ex.spin, daemon=True)
+        spin.start()
         cli = node.create_client(PredictTransitions, f'/models/{model}/predict')
-        clients.append((ctx, node, ex, cli))
+        clients.append((ctx, node, ex, spin, cli))
     try:
         for *_, cli in clients:
             assert cli.wait_for_service(timeout_sec=20.0)
@@ -68,7 +69,7 @@ def test_ten_clients_at_once_each_get_their_own_answer(launch, model):
             req.skills = [ros_convert.skill_to_msg(c) for c in calls]
             start.wait()
             try:
-                answers[i] = result_of(clients[i][3].call_async(req), timeout=60.0)
+                answers[i] = result_of(clients[i][4].call_async(req), timeout=60.0)
             except Exception as exc:   # a lost reply shows as a timeout
                 errors.append(f'client {i}: {exc!r}')
         threads = [threading.Thread(target=call, args=(i,)) for i in range(CLIENTS)]
@@ -89,5 +90,5 @@ def test_ten_clients_at_once_each_get_their_own_answer(launch, model):
         # the scenes differ, so a reply meant for another client could not have passed
         assert len({tuple(np.round(scenes[i][0].object('rod_0').position, 4)) for i in range(CLIENTS)}) == CLIENTS
     finally:
-        for ctx, node, ex, _ in clients:
-            close_node(node, ex, context=ctx)
+        for ctx, node, ex, spin, _ in clients:
+            close_node(node, ex, spin, context=ctx)

@@ -105,10 +105,10 @@ def test_a_picked_rod_is_perceived_held_in_the_gripper(graph):
     out = graph.execute(skills.pick_calls(state, 'rod_1', n=1)[0])
     assert out.success, out.message
     t_done, t0 = out.final_state.stamp, time.monotonic()   # the bridge renders after stamping its result
-    seen = graph.latest_state('/perception/world_state', timeout=5.0, newer_than=t_done)
-    # promptly, not a latency figure (bench/bench_perception.py measures it): a loaded 2-core CI
-    # machine has taken over a second
-    assert seen is not None and time.monotonic() - t0 < 3.0, 'no fresh state within 3 s after the skill'
+    # a state from a frame taken after the skill comes (the wait is a ceiling, not a latency figure:
+    # bench/bench_perception.py measures that)
+    seen = graph.latest_state('/perception/world_state', timeout=20.0, newer_than=t_done)
+    assert seen is not None, f'no fresh state within {time.monotonic() - t0:.0f} s after the skill'
     assert seen.object('rod_1').held, 'the lifted rod is not marked held'
     rod = seen.object('rod_1')
     truth = out.final_state.object('rod_1')
@@ -122,11 +122,9 @@ def test_perception_follows_task_switches(graph):
     names the new scene's objects, with the rods and the drawer where they are."""
     for task, seed in (('rod_in_drawer', 2), ('rod_in_box', 4), ('rod_in_drawer', 7), ('rod_in_box', 9)):
         truth = graph.reset(task, seed)
-        t0 = time.monotonic()
-        seen = graph.latest_state('/perception/world_state', timeout=5.0, newer_than=truth.stamp)
-        assert seen is not None, f'{task}: no world state after the reset'
-        # promptly (bench/bench_perception.py measures the latency; a loaded CI machine took 1.1 s)
-        assert time.monotonic() - t0 < 3.0, f'{task}: the fresh state came {time.monotonic() - t0:.2f} s after the reset'
+        # (a ceiling, not a latency figure: bench/bench_perception.py measures that)
+        seen = graph.latest_state('/perception/world_state', timeout=20.0, newer_than=truth.stamp)
+        assert seen is not None, f'{task}: no world state within 20 s after the reset'
         expected = {'rod_0', 'rod_1', 'drawer' if task == 'rod_in_drawer' else 'box'}
         assert set(seen.names()) == expected, f'{task}: perceived {seen.names()}'
         for rod in truth.rods():

@@ -23,6 +23,7 @@ from rclpy.action import ActionClient as _RclpyActionClient
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
+from rclpy.task import Future
 
 
 def run(make_node: Callable[[], Node], *, threads: int = 4, argv: list[str] | None = None) -> int:
@@ -88,6 +89,47 @@ class ActionClient(_RclpyActionClient):
     def __init__(self, *args, **kwargs) -> None:
         super().__init__(*args, **kwargs)
         self._requests_lock = threading.RLock()
+        self._answered = False
+
+    def wait_until_answering(self, timeout_sec: float) -> bool:
+        """wait_for_server, and then until the server answers this client. A listed server may not
+        yet know this client's reply readers (discovery is slower on a loaded machine); Fast DDS's
+        rmw then waits 100 ms for them and drops the reply, and a first goal sent at once is lost
+        without a word (seen: "goal rejected" for a goal the server never saw answered). So this
+        asks for the result of a goal that does not exist, every half second, until an answer
+        comes: the server answers that at once, with no side effect. Before every goal, since the
+        server may be a new process (a respawned bridge) under the same name."""
+        import time
+        import uuid
+        deadline = time.monotonic() + timeout_sec
+        self._answered = False
+        if not self.wait_for_server(timeout_sec=timeout_sec):
+            return False
+        pending = []
+        while time.monotonic() < deadline:
+            request = self._action_type.Impl.GetResultService.Request()
+            request.goal_id.uuid = list(uuid.uuid4().bytes)
+            with self._requests_lock:
+                sequence = self._client_handle.send_result_request(request)
+                future = Future()
+                self._pending_result_requests[sequence] = future
+                self._result_sequence_number_to_goal_id[sequence] = request.goal_id
+                future.add_done_callback(self._remove_pending_result_request)
+                self.add_future(future)   # (as rclpy's own requests: the callback above expects it)
+            pending.append(future)
+            resend = min(deadline, time.monotonic() + 0.5)
+            while time.monotonic() < resend:
+                if any(f.done() for f in pending):
+                    self._answered = True
+                    break
+                time.sleep(0.01)
+            if self._answered:
+                break
+        with self._requests_lock:
+            for f in pending:   # the unanswered ones are not waited for any more
+                if not f.done():
+                    self._remove_pending_request(f, self._pending_result_requests)
+        return self._answered
 
     def send_goal_async(self, *args, **kwargs):
         with self._requests_lock:

@@ -79,7 +79,7 @@ class PlannerClient:
              record: bool = False, seed: int = 0, timeout_s: float = 0.0, target_rod: str = '',
              on_feedback: Callable[[Any], None] | None = None) -> Any:
         """Send a goal; returns its handle (None when it was rejected)."""
-        if not self._action.wait_for_server(timeout_sec=self.wait_s):
+        if not self._action.wait_until_answering(self.wait_s):
             raise PlannerUnavailable(f'{self.action_name} is not available (is the graph up? ./mde up)')
         goal = PlanTask.Goal(task=task, method=method, models=list(models), execute=execute, record=record,
                              seed=int(seed), timeout_s=float(timeout_s), target_rod=target_rod)

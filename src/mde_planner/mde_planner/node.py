@@ -312,7 +312,7 @@ class PlannerNode(Node):
     def _execute_plan(self, goal_handle: Any, result: PlanTask.Result, req: Any, found: SearchResult,
                       start: WorldState, goal_id: str, record: bool) -> None:
         task = req.task
-        if not self.skill_client.wait_for_server(timeout_sec=self.service_wait):
+        if not self.skill_client.wait_until_answering(self.service_wait):
             raise GoalAborted(f'{self.skill_client._action_name} is not available: the plan was not executed', 'no_arm')
         state = start
         steps = len(found.steps)

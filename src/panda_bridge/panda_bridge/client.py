@@ -27,6 +27,8 @@ from rclpy.executors import MultiThreadedExecutor
 
 from mde_models import ros_convert
 
+RESEND_S = 10.0   # a reset takes 0.1-1 s; one unanswered this long was lost
+
 
 class BridgeUnavailable(RuntimeError):
     pass
@@ -110,7 +112,13 @@ class BridgeClient:
     def reset(self, task: str, seed: int = 0, *, timeout: float = 60.0) -> WorldState:
         if not self._reset.wait_for_service(timeout_sec=self.wait_s):
             raise BridgeUnavailable(f'{self.ns}/reset_scene is not available')
-        res = wait_future(self._reset.call_async(ResetScene.Request(task=task, seed=int(seed))), timeout)
+        # a reset is idempotent: asked again when unanswered, since the first reply to a client the
+        # server has not discovered yet is dropped (see ros_runtime.ActionClient.wait_until_answering)
+        deadline = time.monotonic() + timeout
+        res = None
+        while res is None and time.monotonic() < deadline:
+            res = wait_future(self._reset.call_async(ResetScene.Request(task=task, seed=int(seed))),
+                              min(RESEND_S, max(0.0, deadline - time.monotonic())))
         if res is None:
             raise BridgeUnavailable(f'{self.ns}/reset_scene did not answer in {timeout:.0f} s')
         if not res.success:
@@ -120,7 +128,7 @@ class BridgeClient:
 
     def send(self, call: SkillCall, *, on_feedback: Callable[[str, float], None] | None = None):
         """Send a goal; returns the goal handle (None when rejected)."""
-        if not self._action.wait_for_server(timeout_sec=self.wait_s):
+        if not self._action.wait_until_answering(self.wait_s):
             raise BridgeUnavailable(f'{self.ns}/execute_skill is not available')
         fb = (lambda m: on_feedback(m.feedback.phase, m.feedback.progress)) if on_feedback else None
         handle = wait_future(self._action.send_goal_async(ExecuteSkill.Goal(skill=ros_convert.skill_to_msg(call)),
