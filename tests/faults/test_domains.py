@@ -107,7 +107,7 @@ SUITE = ROOT / 'tests' / 'faults' / 'domain_suite'
 
 
 def _inner_pytest(*modules, env=None):
-    return subprocess.run([sys.executable, '-m', 'pytest', '-p', 'no:cacheprovider', '-s', '-q',
+    return subprocess.run([sys.executable, '-m', 'pytest', '-p', 'no:cacheprovider', '-n', '0', '-s', '-q',
                            '-o', 'python_files=mod_*.py', *[str(SUITE / m) for m in modules]],
                           cwd=ROOT, capture_output=True, text=True, timeout=240, env=dict(os.environ, **(env or {})))
 
