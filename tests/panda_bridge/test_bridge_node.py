@@ -64,13 +64,11 @@ def test_centre_pick_through_the_action_with_feedback_and_steady_state_rate(brid
     bridge.node.destroy_subscription(sub)
     assert out.success, out.message
     assert out.duration_s > 0
-    # feedback and result travel apart (a topic and a service): the last feedback may arrive after
-    # the result, and callbacks on the client's threads in any order
-    deadline = time.monotonic() + 10.0
-    while not (phases and max(pr for _, pr in phases) > 0.95) and time.monotonic() < deadline:
-        time.sleep(0.02)
-    assert phases and max(pr for _, pr in phases) == pytest.approx(1.0, abs=0.05), phases[-5:]
-    assert len({p for p, _ in phases}) >= 3
+    # feedback came through the skill's phases. Not its last message: feedback and result travel
+    # apart (a topic and a service), and rclpy's action client drops a goal's feedback once its
+    # result is in (seen under load: the bridge sent progress 1.0, the client kept 0.925)
+    assert len({p for p, _ in phases}) >= 3, phases
+    assert all(0.0 <= pr <= 1.0 for _, pr in phases) and max(pr for _, pr in phases) > 0.0, phases
     rod = out.final_state.object('rod_0')
     assert rod.position[2] > 0.10, 'the picked rod was lifted'
     # the bridge kept publishing while the skill ran (stamps: when each state was taken): a skill that
