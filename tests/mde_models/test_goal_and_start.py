@@ -125,7 +125,9 @@ def test_1000_start_states_keep_clear_of_the_container_at_full_opening(task_name
             ends = r.position[:2] + np.outer([-r.size[0] / 2, r.size[0] / 2], u)
             assert (ends[:, 0] >= view_x[0] + m).all() and (ends[:, 0] <= view_x[1] - m).all()
             assert (ends[:, 1] >= view_y[0] + m).all() and (ends[:, 1] <= view_y[1] - m).all()
-    assert nearest >= 0.0
+    # and the check had something to bite on: the sampler puts rods (with the hand's footprint)
+    # right up to the keep-out, not only far from it (seen: within 0.05 mm in both tasks)
+    assert nearest < 0.005, f'no start state came within {nearest * 1e3:.1f} mm of a keep-out rectangle'
 
 
 def test_start_problem_names_the_part_in_the_way():

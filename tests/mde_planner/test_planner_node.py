@@ -99,7 +99,7 @@ def test_multi_queue_with_the_oracle_uses_the_fast_model_where_trusted(box_graph
     assert one.plan_found and one.evaluations['simulator'] >= out.evaluations['simulator']
 
 
-def test_simulator_plans_executed_on_the_arm_mostly_reach_the_goal(box_graph):
+def test_simulator_plans_executed_on_the_arm_reach_the_goal_at_least_once_as_perception_and_the_truth_agree(box_graph):
     arm, pl, _, _ = box_graph
     reached, tried, lines, disagree = 0, 0, [], []
     for seed in (5, 6, 7):
@@ -125,6 +125,8 @@ def test_simulator_plans_executed_on_the_arm_mostly_reach_the_goal(box_graph):
     # a rod's end, reached the goal in 1 of 3 (2026-12-15): the pivoted rod leans on the wall and the
     # plan's re-pick from inside the box misses. The lenient centre test counted 2 or more.
     assert reached >= 1, lines
+    # and the goal test on the perceived state said what the true state says, on every seed
+    assert not disagree, f'perception and the true state disagreed on seeds {disagree}: {lines}'
 
 
 @pytest.mark.parametrize('goal, text', [

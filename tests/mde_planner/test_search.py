@@ -159,10 +159,14 @@ def test_partial_expansion_leaves_actions_outside_the_precondition_for_other_que
     assert [start.actions[i] for i in start.pending] == [('s', 'b')]
     assert start.closed == {1}                                    # closed in the fast queue only
     assert res.evaluations == {'slow': 0, 'fast': 1}
-    # the whole search: the anchor later evaluates s->b with the slow model (the fast one is not trusted)
+    # where the goal lies behind s->b, the anchor evaluates it with the slow model (the fast one is
+    # not trusted there), and the plan takes it with the slow model and the rest with the fast one
+    edges = {'s': [('a', 1.0), ('b', 1.0)], 'a': [], 'b': [('g', 1.0)]}
+    problem = GraphProblem(pts, edges, 'g', dev={('fast', 's', 'b'): 0.9})
     search, ev, res = run(problem, weights=(1.0, 1.0))
-    assert res.plan_found
-    assert ('slow', ('s', 'b')) in ev.predicted or res.status == 'goal'
+    assert res.plan_found and res.status == 'goal'
+    assert ('slow', ('s', 'b')) in ev.predicted and ('fast', ('s', 'b')) not in ev.predicted
+    assert [(s.action, s.model) for s in res.steps] == [(('s', 'b'), 'slow'), (('b', 'g'), 'fast')]
     assert ('fast', ('s', 'b')) not in ev.predicted
 
 
