@@ -14,8 +14,8 @@ numbers. The perceived group is what the planner sees at plan time.
 
 The committed results (`bench/results/mde_compare.md`: the shipped set against sets trained with
 the planner collections; `bench/results/mde_compare_seeds.md`: the same two training sets with
-training seeds 0, 1 and 2) and the commands that made the artifact sets are in the README's
-"The shipped defaults and their accuracy".
+training seeds 0, 1 and 2) and the commands that made the artifact sets are in the documentation:
+docs/results.md ("MDE accuracy") and docs/studies.md ("MDEs trained with planner collections").
 """
 from __future__ import annotations
 

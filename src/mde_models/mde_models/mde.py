@@ -64,7 +64,7 @@ class ArtifactError(RuntimeError):
 
 
 def default_artifact_dir() -> pathlib.Path:
-    """The shipped defaults, inside the package (trained by `./mde train`, see its README)."""
+    """The shipped defaults, inside the package (trained by `./mde train`, see docs/results.md)."""
     return pathlib.Path(__file__).resolve().with_name('mde_default')
 
 

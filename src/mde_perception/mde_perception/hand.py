@@ -3,7 +3,7 @@
 Colour alone is not enough (the hand camera also sees rods lying on the table below the open
 hand), so the rod's pixels are back-projected with the depth image and expressed in the grasp
 frame: only points inside the box between the finger pads count. The grasp frame's fingers close
-along its y axis (CONTRACT.md); the box is symmetric in x and z, so it does not matter whether the
+along its y axis (docs/interfaces.md); the box is symmetric in x and z, so it does not matter whether the
 frame's z points into or out of the hand.
 """
 from __future__ import annotations

@@ -3,7 +3,7 @@
 A thin adapter: the arm itself is an ArmBackend (MuJoCo emulation by default, or the real Panda
 through franka-interface), chosen by the `backend` parameter.
 
-Offers (names in shared/CONTRACT.md):
+Offers (names and fields in docs/interfaces.md):
   ~/execute_skill  action  ExecuteSkill  (phase/progress feedback, cancel: the arm stops and holds)
   ~/reset_scene    service ResetScene    (emulation only)
   ~/true_state     topic   WorldState    (emulation only, for evaluation; steady rate + after events)
