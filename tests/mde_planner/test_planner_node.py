@@ -93,8 +93,8 @@ def test_multi_queue_with_the_oracle_uses_the_fast_model_where_trusted(box_graph
     out = oracle.plan('rod_in_box', method='multi_queue', seed=4)
     assert out.plan_found, out.message
     # the oracle trusts Analytical (Pick & Place) away from the rods' ends: no simulation was needed
-    assert out.evaluations['analytical_pick_place'] > 0
-    assert out.evaluations['simulator'] <= out.evaluations['analytical_pick_place']
+    assert out.evaluations['analytical_pick_place'] > 0 and out.evaluations['simulator'] == 0, out.evaluations
+    assert set(out.plan_models) == {'analytical_pick_place'}, out.plan_models
     one = oracle.plan('rod_in_box', method='one_queue', seed=4)
     assert one.plan_found and one.evaluations['simulator'] >= out.evaluations['simulator']
 
