@@ -123,10 +123,19 @@ def test_perception_follows_task_switches(graph):
     for task, seed in (('rod_in_drawer', 2), ('rod_in_box', 4), ('rod_in_drawer', 7), ('rod_in_box', 9)):
         truth = graph.reset(task, seed)
         # (a ceiling, not a latency figure: bench/bench_perception.py measures that)
-        seen = graph.latest_state('/perception/world_state', timeout=20.0, newer_than=truth.stamp)
-        assert seen is not None, f'{task}: no world state within 20 s after the reset'
         expected = {'rod_0', 'rod_1', 'drawer' if task == 'rod_in_drawer' else 'box'}
-        assert set(seen.names()) == expected, f'{task}: perceived {seen.names()}'
+        deadline, after, stale = time.monotonic() + 20.0, truth.stamp, []
+        while True:
+            seen = graph.latest_state('/perception/world_state', timeout=max(0.0, deadline - time.monotonic()),
+                                      newer_than=after)
+            assert seen is not None, f'{task}: no world state of the new scene within 20 s after the reset'
+            if set(seen.names()) == expected:
+                break
+            stale.append(seen.names())
+            after = seen.stamp
+        # a frame taken after the reset can overtake the announcement on a loaded machine and be
+        # seen with the previous scene model (seen once in CI): one such state, never more
+        assert len(stale) <= 1, f'{task}: states of the previous scene after the reset: {stale}'
         for rod in truth.rods():
             err = np.linalg.norm(seen.object(rod.name).position - rod.position)
             assert err < 0.004, f'{task} seed {seed}: {rod.name} off by {err * 1e3:.1f} mm'
