@@ -3,7 +3,8 @@
 # run it: clone, ./mde setup, ./mde test. With --load K, K busy-loop processes run beside each.
 #   bench/suite_runs.sh RUNS [--load K] [--out FILE] [-- extra pytest args]
 # Appends one row per run to FILE (default bench/results/suite_runs.md): setup and test wall
-# times, the pytest summary line, the load average at the start.
+# times, the pytest summary line, the load average at the start; each run's pytest output is kept
+# as suite_run_<time>.log in $TMPDIR.
 set -uo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 runs="${1:?usage: bench/suite_runs.sh RUNS [--load K] [--out FILE]}"; shift
@@ -36,6 +37,7 @@ for i in $(seq 1 "$runs"); do
   printf '| %s | %s | %s | %s | %s | %s | %s %s |\n' "$(date -u +%F\ %H:%M)" "$commit" "$load" "$start_load" \
     "$((t1 - t0))" "$((t2 - t1))" "$summary" "$failed" >> "$out"
   tail -1 "$out"
-  cp "$work/test.log" "/tmp/suite_run_$(date +%s).log" 2>/dev/null
+  keep="${TMPDIR:-${TEMP:-/tmp}}"   # each run's pytest output, for a failure to be read later
+  cp "$work/test.log" "$keep/suite_run_$(date +%s).log" 2>/dev/null
   rm -rf "$work"
 done
