@@ -60,6 +60,13 @@ def wait_for(predicate, timeout: float, what: str) -> None:
     pytest.fail(f'{what} within {timeout} s')
 
 
+def seen(state) -> bool:
+    """Every rod of a perceived state placed from what the overhead camera showed of it."""
+    rods = [o for o in state.objects if o.kind == 'rod']
+    from mde_perception.pipeline import PerceptionConfig
+    return bool(rods) and all(o.confidence >= PerceptionConfig().conf_consistent for o in rods)
+
+
 def test_scene_markers_and_the_overhead_image_over_foxglove_match_the_graph(graph, ros_node):
     from mde_interfaces.msg import WorldState
     perceived, lock = {}, threading.Lock()
@@ -105,7 +112,9 @@ def test_scene_markers_and_the_overhead_image_over_foxglove_match_the_graph(grap
                     head = msg.markers[0].header
                     scenes[(head.stamp.sec, head.stamp.nanosec)] = msg
             with lock:
-                common = [k for k in scenes if k in perceived]
+                # only states whose rods were seen in their frame: before the first usable frame (its
+                # camera_info not there yet, say) perception publishes placeholder poses at confidence 0
+                common = [k for k in scenes if k in perceived and seen(perceived[k])]
             for k in reversed(common):
                 # perception carries the frame's stamp through a float of seconds: equal to within 1 us
                 frame = min(images, key=lambda i: abs((i[0] - k[0]) + 1e-9 * (i[1] - k[1])), default=None)

@@ -16,6 +16,8 @@ from __future__ import annotations
 import signal
 import sys
 import threading
+import time
+import uuid
 from collections.abc import Callable
 
 import rclpy
@@ -89,7 +91,6 @@ class ActionClient(_RclpyActionClient):
     def __init__(self, *args, **kwargs) -> None:
         super().__init__(*args, **kwargs)
         self._requests_lock = threading.RLock()
-        self._answered = False
 
     def wait_until_answering(self, timeout_sec: float) -> bool:
         """wait_for_server, and then until the server answers this client. A listed server may not
@@ -99,10 +100,8 @@ class ActionClient(_RclpyActionClient):
         asks for the result of a goal that does not exist, every half second, until an answer
         comes: the server answers that at once, with no side effect. Before every goal, since the
         server may be a new process (a respawned bridge) under the same name."""
-        import time
-        import uuid
         deadline = time.monotonic() + timeout_sec
-        self._answered = False
+        answered = False
         if not self.wait_for_server(timeout_sec=timeout_sec):
             return False
         pending = []
@@ -120,16 +119,16 @@ class ActionClient(_RclpyActionClient):
             resend = min(deadline, time.monotonic() + 0.5)
             while time.monotonic() < resend:
                 if any(f.done() for f in pending):
-                    self._answered = True
+                    answered = True
                     break
                 time.sleep(0.01)
-            if self._answered:
+            if answered:
                 break
         with self._requests_lock:
             for f in pending:   # the unanswered ones are not waited for any more
                 if not f.done():
                     self._remove_pending_request(f, self._pending_result_requests)
-        return self._answered
+        return answered
 
     def send_goal_async(self, *args, **kwargs):
         with self._requests_lock:
