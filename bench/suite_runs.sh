@@ -4,7 +4,8 @@
 #   bench/suite_runs.sh RUNS [--load K] [--out FILE] [-- extra pytest args]
 # Appends one row per run to FILE (default bench/results/suite_runs.md): setup and test wall
 # times, the pytest summary line, the load average at the start; each run's pytest output is kept
-# as suite_run_<time>.log in $TMPDIR.
+# as suite_run_<time>.log in $TMPDIR. Every run tests the commit HEAD was at when the script started
+# (or $SUITE_COMMIT), even if more land meanwhile.
 set -uo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 runs="${1:?usage: bench/suite_runs.sh RUNS [--load K] [--out FILE]}"; shift
@@ -19,10 +20,10 @@ while [ $# -gt 0 ]; do
 done
 mkdir -p "$(dirname "$out")"
 [ -f "$out" ] || printf '| when (UTC) | commit | busy loops beside | load avg at start | setup s | tests s | result |\n|---|---|---:|---:|---:|---:|---|\n' > "$out"
-commit="$(git -C "$ROOT" rev-parse --short HEAD)"
+commit="${SUITE_COMMIT:-$(git -C "$ROOT" rev-parse --short HEAD)}"
 for i in $(seq 1 "$runs"); do
   work="$(mktemp -d)"
-  git clone -q "$ROOT" "$work/clone"
+  git clone -q "$ROOT" "$work/clone" && git -C "$work/clone" checkout -q "$commit"   # the commit this run started on, whatever lands meanwhile
   busy=()
   for _ in $(seq 1 "$load"); do python3 -c 'while True: pass' & busy+=($!); done
   start_load="$(cut -d' ' -f1 /proc/loadavg)"
