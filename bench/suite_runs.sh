@@ -7,7 +7,7 @@
 # as suite_run_<time>.log in $TMPDIR. Every run tests the commit HEAD was at when the script started
 # (or $SUITE_COMMIT), even if more land meanwhile.
 set -uo pipefail
-ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+ROOT="${SUITE_ROOT:-$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)}"   # SUITE_ROOT: when run from a copy of this script
 runs="${1:?usage: bench/suite_runs.sh RUNS [--load K] [--out FILE]}"; shift
 load=0; out="$ROOT/bench/results/suite_runs.md"
 while [ $# -gt 0 ]; do
