@@ -37,13 +37,13 @@ OUT = ROOT / 'bench' / 'results' / 'arm_tf.md'
 
 def in_process(calls: int) -> dict[str, list[float]]:
     from builtin_interfaces.msg import Time
-    from mde_models.world import WorldState
+    from mde_core.world import WorldState
     from panda_bridge.arm_frames import ArmFrames
     from panda_bridge.emulator import EmulatedWorld
     from panda_bridge.node import arm_tf_message
     from sensor_msgs.msg import JointState
 
-    from mde_models import ros_convert
+    from mde_core import ros_convert
     world = EmulatedWorld('rod_in_box')
     frames = ArmFrames()
     stamp = Time(sec=1, nanosec=2)

@@ -86,9 +86,9 @@ def main() -> int:
         NodeSpec(name='perception', package='mde_perception', executable='perception',
                  params_file='config/params/perception.yaml', parameters={'task': 'rod_in_box'},
                  topics=['/perception/world_state']),
-        NodeSpec(name='viz', package='mde_planner', executable='viz', params_file='config/params/viz.yaml',
+        NodeSpec(name='viz', package='mde_viz', executable='viz', params_file='config/params/viz.yaml',
                  topics=['/mde/scene']),
-        NodeSpec(name='foxglove', package='mde_planner', executable='foxglove',
+        NodeSpec(name='foxglove', package='mde_viz', executable='foxglove',
                  params_file='config/params/foxglove.yaml', parameters={'port': port}),
     ]
     rows = []

@@ -27,11 +27,11 @@ for p in [ROOT, *(ROOT / 'src').iterdir()]:
     sys.path.insert(0, str(p))
 
 import numpy as np  # noqa: E402
-from mde_models.mde import DeviationEstimator  # noqa: E402
+from mde_core.tasks import load_task  # noqa: E402
+from mde_estimators.mde import DeviationEstimator  # noqa: E402
 from mde_models.models import make_model  # noqa: E402
-from mde_models.tasks import load_task  # noqa: E402
 
-from mde_models import skills  # noqa: E402
+from mde_core import skills  # noqa: E402
 
 MODEL = 'simulator'
 
@@ -76,10 +76,10 @@ def time_service(artifacts: pathlib.Path | None, sizes, calls_per_size: int) -> 
     from mde_interfaces.srv import EstimateDeviation
     from rclpy.executors import SingleThreadedExecutor
 
-    from mde_models import ros_convert
+    from mde_core import ros_convert
     from mdecli.launcher import Launcher, NodeSpec, StackSpec
     params = {'artifacts': str(artifacts)} if artifacts else {}
-    stack = StackSpec('bench', [NodeSpec(name='mde', package='mde_models', executable='mde_service',
+    stack = StackSpec('bench', [NodeSpec(name='mde', package='mde_estimators', executable='mde_service',
                                          parameters=params, services=['/mde/estimate_deviation'])], 60.0)
     out: dict[int, float] = {}
     with Launcher(stack, out=lambda line: None) as _launcher:

@@ -24,11 +24,11 @@ for p in [ROOT / 'bench', *(ROOT / 'src').iterdir()]:
     sys.path.insert(0, str(p))
 
 from bench_models import accuracy_table  # noqa: E402
+from mde_core.tasks import load_task  # noqa: E402
+from mde_core.world import Transition  # noqa: E402
 from mde_models.models import MODEL_NAMES  # noqa: E402
-from mde_models.tasks import load_task  # noqa: E402
-from mde_models.world import Transition  # noqa: E402
 
-from mde_models import skills  # noqa: E402
+from mde_core import skills  # noqa: E402
 
 
 def box_episodes(world, seeds: int, progress) -> list[Transition]:

@@ -49,10 +49,10 @@ BEFORE = {
 
 
 def seeded_states(n: int, task_name: str = 'rod_in_box'):
-    from mde_models.tasks import load_task, sample_rod_layout
-    from mde_models.world import ObjectState, WorldState, quat_from_yaw
+    from mde_core.tasks import load_task, sample_rod_layout
+    from mde_core.world import ObjectState, WorldState, quat_from_yaw
 
-    from mde_models import skills
+    from mde_core import skills
     task = load_task(task_name)
     rng = np.random.default_rng(0)
     states, calls = [], []
@@ -146,7 +146,7 @@ def main() -> int:
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
 
-    from mde_models import ros_convert
+    from mde_core import ros_convert
 
     def spec(name, model, **params):
         return NodeSpec(name=name, package='mde_models', executable='model_service', namespace='models',

@@ -29,10 +29,10 @@ ROOT = pathlib.Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / 'src' / 'mde_models'))
 
 import numpy as np  # noqa: E402
+from mde_core.skills import drawer_calls, drop_calls, pick_calls  # noqa: E402
+from mde_core.tasks import Task, load_task  # noqa: E402
+from mde_core.world import SkillCall, Transition, WorldState, held_object  # noqa: E402
 from mde_models.models import MODEL_NAMES, TransitionModel, make_model  # noqa: E402
-from mde_models.skills import drawer_calls, drop_calls, pick_calls  # noqa: E402
-from mde_models.tasks import Task, load_task  # noqa: E402
-from mde_models.world import SkillCall, Transition, WorldState, held_object  # noqa: E402
 
 BATCHES = (1, 8, 64)
 # which (task, skill) pairs each model is timed on: the skills it is meant for, plus pick
@@ -90,7 +90,7 @@ def time_per_prediction(model: TransitionModel, task: Task, skill: str, batch: i
     """Seconds per prediction: 'predict' (WorldState lists), and where they apply 'arrays'
     (predict_batch), 'before' (the scalar reference implementation), 'serial' (the same model
     with workers=1)."""
-    from mde_models.models.batch import CallBatch, StateBatch
+    from mde_core.batch import CallBatch, StateBatch
     states, calls = sample_inputs(task, skill, batch)
     model.predict(states[:1], calls[:1], task)  # warm up (the simulator compiles its scene once)
     preds = model.predict(states, calls, task)
@@ -141,7 +141,7 @@ def accuracy_table(transitions: Iterable[Transition], models: Sequence[str] = MO
     """Per skill and model: the deviation d (metres) between the model's prediction and the observed
     next state, over the transitions the model can predict (mean, standard deviation, count), and
     how many it could not (its own check said not applicable). Transitions carry their task name."""
-    from mde_models.mde import label_transitions  # the labelling the MDE trainer uses
+    from mde_estimators.mde import label_transitions  # the labelling the MDE trainer uses
     d = defaultdict(list)
     skipped = defaultdict(int)
     for r in label_transitions(transitions, models):

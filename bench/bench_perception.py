@@ -40,11 +40,11 @@ import matplotlib  # noqa: E402
 matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from mde_models.tasks import load_task  # noqa: E402
-from mde_models.world import pitch_of_axis, wrap_half_turn  # noqa: E402
+from mde_core.tasks import load_task  # noqa: E402
+from mde_core.world import pitch_of_axis, wrap_half_turn  # noqa: E402
 from panda_bridge.emulator import EmulatedWorld  # noqa: E402
 
-from mde_models import skills  # noqa: E402
+from mde_core import skills  # noqa: E402
 from mde_perception import Frame, PerceptionConfig, PerceptionPipeline  # noqa: E402
 
 OVERHEAD, HAND = 'overhead_camera', 'hand_camera'

@@ -25,8 +25,8 @@ ROOT = pathlib.Path(__file__).resolve().parent.parent
 for p in [ROOT, *(ROOT / 'src').iterdir()]:
     sys.path.insert(0, str(p))
 
+from mde_core.tasks import load_task  # noqa: E402
 from mde_models.models import make_model  # noqa: E402
-from mde_models.tasks import load_task  # noqa: E402
 from mde_planner.problem import InProcessEvaluator, RodTaskProblem, RuleOracle, plan_request  # noqa: E402
 from mde_planner.search import MultiModelSearch  # noqa: E402
 

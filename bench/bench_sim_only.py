@@ -27,8 +27,8 @@ for p in [ROOT, *(ROOT / 'src').iterdir()]:
     sys.path.insert(0, str(p))
 os.environ.setdefault('MUJOCO_GL', 'egl')
 
+from mde_core.world import rod_offset  # noqa: E402
 from mde_models.models import make_model  # noqa: E402
-from mde_models.world import rod_offset  # noqa: E402
 from mde_planner.problem import InProcessEvaluator, RodTaskProblem, plan_request  # noqa: E402
 from mde_planner.search import MultiModelSearch  # noqa: E402
 from panda_bridge.emulator import EmulatedWorld  # noqa: E402

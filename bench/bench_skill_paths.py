@@ -21,15 +21,15 @@ import types
 import numpy as np
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
-from mde_models.tasks import load_task  # noqa: E402
+from mde_core.tasks import load_task  # noqa: E402
 
-from mde_models import skills as new  # noqa: E402
+from mde_core import skills as new  # noqa: E402
 
 
 def old_module(ref: str) -> types.ModuleType:
     src = subprocess.run(['git', 'show', f'{ref}:src/mde_models/mde_models/skills.py'], cwd=ROOT, check=True,
                          capture_output=True, text=True).stdout
-    src = src.replace('from .tasks', 'from mde_models.tasks').replace('from .world', 'from mde_models.world')
+    src = src.replace('from .tasks', 'from mde_core.tasks').replace('from .world', 'from mde_core.world')
     mod = types.ModuleType('skills_before')
     sys.modules['skills_before'] = mod
     exec(compile(src, 'skills_before', 'exec'), mod.__dict__)

@@ -29,10 +29,10 @@ ROOT = pathlib.Path(__file__).resolve().parent.parent
 for p in [ROOT, *(ROOT / 'src').iterdir()]:
     sys.path.insert(0, str(p))
 
-from mde_models.mde import DeviationEstimator  # noqa: E402
+from mde_estimators.mde import DeviationEstimator  # noqa: E402
 from mde_models.models import MODEL_NAMES, make_model  # noqa: E402
 
-from mde_models import bags as bagmod  # noqa: E402
+from mde_estimators import bags as bagmod  # noqa: E402
 from mdecli.train import _dataset, _label_rows, accuracy, end_vs_centre  # noqa: E402
 
 # the model that is wrong for a skill: its MDE should put d_hat at or above d_max

@@ -51,8 +51,8 @@ def graph(records: pathlib.Path) -> list[NodeSpec]:
                  params_file='config/params/planner.yaml',
                  parameters={'preconditions': 'rule_oracle', 'record_dir': str(records)},
                  actions=['/mde_planner/plan_task']),
-        NodeSpec(name='viz', package='mde_planner', executable='viz', params_file='config/params/viz.yaml',
-                 topics=['/mde/scene']),
+        NodeSpec(name='viz', package='mde_viz', executable='viz', params_file='config/params/viz.yaml',
+                 parameters={'picture_dir': str(records)}, topics=['/mde/scene']),
     ]
 
 
@@ -61,7 +61,7 @@ def main() -> int:
     ap.add_argument('--seed', type=int, default=3)
     args = ap.parse_args()
     from mde_planner.client import PlannerClient
-    from mde_planner.search_png import picture_path
+    from mde_viz.search_png import picture_path
     from panda_bridge.client import BridgeClient
     from sensor_msgs.msg import Image
     records = pathlib.Path(tempfile.mkdtemp(prefix='mde_search_'))

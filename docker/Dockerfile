@@ -25,12 +25,11 @@ COPY mdecli ./mdecli
 COPY ros_ws/src ./ros_ws/src
 COPY src ./src
 COPY config ./config
-COPY docker/stacks ./docker/stacks
 RUN MDE_TORCH_INDEX="${TORCH_INDEX}" ./mde setup
 
 ENV MUJOCO_GL=egl \
     PYOPENGL_PLATFORM=egl \
     ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET
-# One node per container: compose passes the stack file and the node to run.
+# One node per container: compose passes the node to run (`up --only <node>`).
 ENTRYPOINT ["./mde"]
 CMD ["up", "--config", "config/stack/emulated.yaml"]

@@ -1,5 +1,6 @@
-# One container per node on one network. Each container runs `./mde up` with a one-node stack
-# file from docker/stacks/, so readiness, output prefixes and clean stop work as on the host.
+# One container per node on one network. Each container runs `./mde up --only <node>`: that node of
+# the default stack (config/stack/emulated.yaml, its one home), so readiness, output prefixes and
+# clean stop work as on the host.
 x-node: &node
   build: {context: .., dockerfile: docker/Dockerfile}
   image: mde-planner:latest
@@ -13,33 +14,33 @@ x-node: &node
 services:
   panda_bridge:
     <<: *node
-    command: [up, --config, docker/stacks/panda_bridge.yaml]
+    command: [up, --only, panda_bridge]
   analytical_pick_place:
     <<: *node
-    command: [up, --config, docker/stacks/analytical_pick_place.yaml]
+    command: [up, --only, analytical_pick_place]
   analytical_drawer:
     <<: *node
-    command: [up, --config, docker/stacks/analytical_drawer.yaml]
+    command: [up, --only, analytical_drawer]
   simulator:
     <<: *node
-    command: [up, --config, docker/stacks/simulator.yaml]
+    command: [up, --only, simulator]
   perception:
     <<: *node
-    command: [up, --config, docker/stacks/perception.yaml]
+    command: [up, --only, perception]
   mde:
     <<: *node
-    command: [up, --config, docker/stacks/mde.yaml]
+    command: [up, --only, mde]
   mde_planner:
     <<: *node
-    command: [up, --config, docker/stacks/mde_planner.yaml]
+    command: [up, --only, mde_planner]
     volumes: [search-records:/mde/runs]
   viz:
     <<: *node
-    command: [up, --config, docker/stacks/viz.yaml]
-    volumes: [search-records:/mde/runs]   # reads the planner's records, writes their PNGs beside them
+    command: [up, --only, viz]
+    volumes: [search-records:/mde/runs]   # the records come over ROS; their PNGs are kept beside them
   foxglove:
     <<: *node
-    command: [up, --config, docker/stacks/foxglove.yaml]
+    command: [up, --only, foxglove]
     ports: ["127.0.0.1:8765:8765"]
 
 networks:

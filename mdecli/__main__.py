@@ -26,6 +26,8 @@ def _parser() -> argparse.ArgumentParser:
     u.add_argument('--config', default='config/stack/emulated.yaml', help='stack file (YAML)')
     u.add_argument('--without', default='', metavar='NODE[,NODE]',
                    help='leave these nodes of the stack out, e.g. --without foxglove,viz')
+    u.add_argument('--only', default='', metavar='NODE[,NODE]',
+                   help='start only these nodes of the stack, e.g. --only mde (one container per node)')
 
     d = sub.add_parser('demo', help='the main job on the emulated Panda')
     d.add_argument('--config', default='config/stack/emulated.yaml')
@@ -133,7 +135,8 @@ def _main(argv: list[str]) -> int:
     if args.command == 'up':
         from .launcher import LaunchError, run_stack
         try:
-            return run_stack(args.config, without=[n.strip() for n in args.without.split(',') if n.strip()])
+            return run_stack(args.config, without=[n.strip() for n in args.without.split(',') if n.strip()],
+                             only=[n.strip() for n in args.only.split(',') if n.strip()])
         except LaunchError as exc:
             print(f'mde up: {exc}', file=sys.stderr)
             return 2

@@ -15,7 +15,7 @@ at the end, which closes the bag.
 
 `--direct`: episodes on the emulated Panda in this process, no graph. From a
 seeded start state each episode executes skill calls drawn from the skills' parameter generators
-(`mde_models.skills`: centre and end grasps, drops around the container, pulls of the handle) and
+(`mde_core.skills`: centre and end grasps, drops around the container, pulls of the handle) and
 from wider perturbations of them (grasps anywhere along the rod and a little off its axis, drops
 over the rims and beside the container, pulls beside and above the handle that miss it), so the
 collection holds, for every skill, transitions each model gets right and ones it gets wrong.
@@ -37,7 +37,7 @@ STEPS = {'rod_in_box': 4, 'rod_in_drawer': 5}
 
 
 def _perturbed_pick(state, rng: np.random.Generator, rod_name: str):
-    from mde_models.world import SkillCall, wrap_half_turn
+    from mde_core.world import SkillCall, wrap_half_turn
     rod = state.object(rod_name)
     half = rod.size[0] / 2.0
     along = rng.uniform(-(half - 0.005), half - 0.005)
@@ -50,7 +50,7 @@ def _perturbed_pick(state, rng: np.random.Generator, rod_name: str):
 
 
 def _perturbed_drop(state, task, rng: np.random.Generator):
-    from mde_models.world import SkillCall
+    from mde_core.world import SkillCall
     c = task.container_object(state)
     # around the container's centre (the drawer: its open region), from just above the rim
     lo_hi = task.drawer_exposed_y(c.joint_position) if c.kind == 'drawer' else None
@@ -61,7 +61,7 @@ def _perturbed_drop(state, task, rng: np.random.Generator):
 
 
 def _perturbed_pull(state, task, rng: np.random.Generator):
-    from mde_models.world import SkillCall
+    from mde_core.world import SkillCall
     x, y0, z = task.drawer_handle_position(state.object('drawer').joint_position)
     yaw = 0.0
     y0 += rng.normal(0.0, 0.012)
@@ -71,9 +71,9 @@ def _perturbed_pull(state, task, rng: np.random.Generator):
 
 def choose_call(state, task, rng: np.random.Generator, step: int):
     """One skill call for this state: half the time from the skill's generator, half perturbed."""
-    from mde_models.world import held_object
+    from mde_core.world import held_object
 
-    from mde_models import skills
+    from mde_core import skills
     held = held_object(state)
     def one_of(calls):
         return calls[int(rng.integers(len(calls)))] if calls else None
@@ -91,7 +91,7 @@ def choose_call(state, task, rng: np.random.Generator, step: int):
 
 
 def _valid(call, state, task) -> bool:
-    from mde_models import skills
+    from mde_core import skills
     try:
         skills.validate(call, state, task)
     except skills.SkillError:
@@ -101,8 +101,8 @@ def _valid(call, state, task) -> bool:
 
 def direct_episodes(task_name: str, episodes: int, seed: int, *, progress=None) -> Iterator:
     """(Transition, skill result) for each executed step of `episodes` seeded episodes."""
-    from mde_models.tasks import load_task
-    from mde_models.world import Transition
+    from mde_core.tasks import load_task
+    from mde_core.world import Transition
     from panda_bridge.emulator import EmulatedWorld
     task = load_task(task_name)
     world = EmulatedWorld(task_name)
@@ -129,8 +129,8 @@ def direct_episodes(task_name: str, episodes: int, seed: int, *, progress=None) 
 
 
 def collect_direct(task: str, episodes: int, out: str, seed: int = 0, *, quiet: bool = False) -> int:
-    from mde_models.bags import BagError, TransitionBagWriter
-    from mde_models.ros_convert import state_to_msg, transition_to_msg
+    from mde_core.ros_convert import state_to_msg, transition_to_msg
+    from mde_estimators.bags import BagError, TransitionBagWriter
     from rclpy.serialization import serialize_message
     from tqdm import tqdm
     if task not in STEPS:
@@ -187,7 +187,7 @@ def _reset(arm, task: str, seed: int, wait_s: float = 120.0) -> None:
 def collect_planned(task_name: str, episodes: int, out: str, seed: int = 0, *, methods=('single_model', 'random'),
                     config: str = 'config/stack/emulated.yaml', timeout_s: float = 60.0, quiet: bool = False,
                     record_visuals: bool = False) -> int:
-    from mde_models.tasks import TaskError, load_task
+    from mde_core.tasks import TaskError, load_task
     from mde_planner.client import PlannerClient
     from panda_bridge.client import BridgeClient
     from tqdm import tqdm
@@ -208,7 +208,7 @@ def collect_planned(task_name: str, episodes: int, out: str, seed: int = 0, *, m
     # (with record_visuals the viz node stays: its markers and frames go into the bag too)
     leave_out = ('transition_recorder', 'foxglove') if record_visuals else ('transition_recorder', 'viz', 'foxglove')
     stack.nodes = [n for n in stack.nodes if n.name not in leave_out]
-    stack.nodes.append(NodeSpec(name='transition_recorder', package='mde_models', executable='transition_recorder',
+    stack.nodes.append(NodeSpec(name='transition_recorder', package='mde_estimators', executable='transition_recorder',
                                 parameters={'bag_dir': str(path.parent), 'bag_name': path.name,
                                             'record_visuals': bool(record_visuals)}))
     recorded = {'n': 0}

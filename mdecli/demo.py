@@ -43,7 +43,7 @@ def demo_method(stack) -> tuple[str, list[str]]:
 
 
 def run_demo(config: str, *, seed: int = 0, without: list[str] | tuple[str, ...] = ()) -> int:
-    from mde_models.tasks import load_task
+    from mde_core.tasks import load_task
     from mde_planner.client import PlannerClient, PlannerUnavailable
     from panda_bridge.client import BridgeClient, BridgeUnavailable
 

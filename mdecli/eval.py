@@ -175,7 +175,7 @@ def run_eval(args: Any) -> int:
     if not args.attach:
         # a domain of its own, before rclpy is loaded: never another graph's bridge
         os.environ['ROS_DOMAIN_ID'] = str(args.domain if args.domain is not None else 120 + os.getpid() % 100)
-    from mde_models.tasks import load_task
+    from mde_core.tasks import load_task
     from mde_planner.client import PlannerClient, PlannerUnavailable
     from panda_bridge.client import BridgeClient, BridgeUnavailable
     from tqdm import tqdm

@@ -102,20 +102,62 @@ def resolve_executable(package: str, executable: str, *, node: str = '') -> path
 _NODE_KEYS = {f.name for f in dataclasses.fields(NodeSpec)} | {'ready', 'params'}
 
 
-def load_stack(path: str | os.PathLike, *, check_executables: bool = True, without: Iterable[str] = ()) -> StackSpec:
-    """`without`: names of nodes to leave out (`./mde up --without foxglove`); a name the stack does
-    not have is an error, so a typo does not start what it meant to leave out."""
-    p = _resolve(str(path), pathlib.Path.cwd())
+def _read_stack_file(p: pathlib.Path, shown: str, chain: tuple[pathlib.Path, ...] = ()) -> dict[str, Any]:
+    """A stack file's mapping with its `include:` resolved: the included file's nodes first, then
+    this file's entries (one with a name the included file has changes that node's keys; a new
+    name adds a node), less the nodes named under `remove:`."""
     if not p.is_file():
-        raise LaunchError(f'stack file {path} not found')
+        raise LaunchError(f'stack file {shown} not found')
+    if p in chain:
+        raise LaunchError(f'stack file {shown} includes itself: {" -> ".join(str(c.name) for c in chain + (p,))}')
     try:
         raw = yaml.safe_load(p.read_text())
     except yaml.YAMLError as exc:
         mark = getattr(exc, 'problem_mark', None)
         where = f' at line {mark.line + 1}' if mark else ''
-        raise LaunchError(f'stack file {path} is not valid YAML{where}: {getattr(exc, "problem", exc)}') from None
-    if not isinstance(raw, dict) or not isinstance(raw.get('nodes'), list) or not raw['nodes']:
+        raise LaunchError(f'stack file {shown} is not valid YAML{where}: {getattr(exc, "problem", exc)}') from None
+    if not isinstance(raw, dict):
+        raise LaunchError(f'stack file {shown} must be a mapping with a non-empty "nodes" list')
+    unknown = set(raw) - {'name', 'ready_timeout', 'nodes', 'include', 'remove'}
+    if unknown:
+        raise LaunchError(f'stack file {shown} has unknown keys {sorted(unknown)} '
+                          '(a stack has name, ready_timeout, nodes, include, remove)')
+    if 'include' not in raw:
+        if raw.get('remove'):
+            raise LaunchError(f'stack file {shown}: "remove" needs an "include" to remove nodes from')
+        return raw
+    base_path = _resolve(str(raw['include']), p.parent)
+    base = _read_stack_file(base_path, f'{raw["include"]} (included by {shown})', chain + (p,))
+    nodes = [dict(n) if isinstance(n, dict) else n for n in base.get('nodes') or []]
+    names = [n.get('name') if isinstance(n, dict) else None for n in nodes]
+    for i, entry in enumerate(raw.get('nodes') or []):
+        if not isinstance(entry, dict) or not entry.get('name'):
+            raise LaunchError(f'stack file {shown}: node #{i + 1} needs a "name"')
+        if entry['name'] in names:
+            nodes[names.index(entry['name'])].update(entry)
+        else:
+            nodes.append(dict(entry))
+            names.append(entry['name'])
+    remove = raw.get('remove') or []
+    missing = [r for r in remove if r not in names]
+    if missing:
+        raise LaunchError(f'stack file {shown}: cannot remove {missing}: {raw["include"]} has {names}')
+    nodes = [n for n, name in zip(nodes, names) if name not in set(remove)]
+    return {'name': raw.get('name', base.get('name')), 'ready_timeout': raw.get('ready_timeout', base.get('ready_timeout', 60.0)),
+            'nodes': nodes}
+
+
+def load_stack(path: str | os.PathLike, *, check_executables: bool = True, without: Iterable[str] = (),
+               only: Iterable[str] = ()) -> StackSpec:
+    """`without`: names of nodes to leave out (`./mde up --without foxglove`); `only`: the nodes to
+    keep, the rest left out (`./mde up --only mde`, one container per node). A name the stack does
+    not have is an error, so a typo does not start what it meant to leave out. A stack file may
+    extend another (`include:`, see _read_stack_file)."""
+    p = _resolve(str(path), pathlib.Path.cwd())
+    raw = _read_stack_file(p, str(path))
+    if not isinstance(raw.get('nodes'), list) or not raw['nodes']:
         raise LaunchError(f'stack file {path} must be a mapping with a non-empty "nodes" list')
+    kept = set(only)
     nodes, seen = [], set()
     for i, entry in enumerate(raw['nodes']):
         if not isinstance(entry, dict) or not entry.get('name'):
@@ -135,9 +177,15 @@ def load_stack(path: str | os.PathLike, *, check_executables: bool = True, witho
         spec.env = {k: str(v) for k, v in spec.env.items()}
         if spec.params_file and not _resolve(spec.params_file, ROOT).is_file():
             raise LaunchError(f'stack file {path}: node {spec.name!r}: parameter file {spec.params_file} not found')
-        if check_executables and not spec.command and spec.name not in set(without):
+        if check_executables and not spec.command and spec.name not in set(without) and (not kept or spec.name in kept):
             resolve_executable(spec.package, spec.executable, node=spec.name)
         nodes.append(spec)
+    unknown_kept = kept - {n.name for n in nodes}
+    if unknown_kept:
+        raise LaunchError(f'stack file {path} has no node {", ".join(sorted(unknown_kept))} to keep '
+                          f'(it has: {", ".join(n.name for n in nodes)})')
+    if kept:
+        nodes = [n for n in nodes if n.name in kept]
     left_out = set(without)
     unknown_names = left_out - {n.name for n in nodes}
     if unknown_names:
@@ -146,7 +194,7 @@ def load_stack(path: str | os.PathLike, *, check_executables: bool = True, witho
     nodes = [n for n in nodes if n.name not in left_out]
     if not nodes:
         raise LaunchError(f'stack file {path}: every node was left out')
-    return StackSpec(raw.get('name', p.stem), nodes, float(raw.get('ready_timeout', 60.0)), p)
+    return StackSpec(raw.get('name') or p.stem, nodes, float(raw.get('ready_timeout') or 60.0), p)
 
 
 class _Child:
@@ -344,9 +392,9 @@ def _printer(stream: TextIO) -> Callable[[str], None]:
     return out
 
 
-def run_stack(config: str, *, without: Iterable[str] = ()) -> int:
+def run_stack(config: str, *, without: Iterable[str] = (), only: Iterable[str] = ()) -> int:
     """`./mde up`: foreground, until Ctrl-C / SIGTERM or a node dies for good."""
-    stack = load_stack(config, without=without)
+    stack = load_stack(config, without=without, only=only)
     stop = threading.Event()
 
     def on_signal(signum, _frame):

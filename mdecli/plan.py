@@ -29,8 +29,8 @@ def _feedback_printer(out: Any) -> Any:
 def _search_picture(record: str, doc: Any) -> str:
     """The PNG of the search beside its record: the viz node writes it after each goal; drawn here
     when it is not there (a graph without viz, or not yet)."""
-    from mde_planner.search_png import draw_search, picture_path
-    from mde_planner.viz import RecordError
+    from mde_planner.record import RecordError
+    from mde_viz.search_png import draw_search, picture_path
     png = picture_path(record)
     if not png.is_file():
         try:

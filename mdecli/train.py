@@ -1,11 +1,11 @@
 """`./mde train --bags DIR... --out DIR [--test-bags DIR...]`: train the MDEs from bags.
 
-1. read every transition of the bags (`mde_models.bags`; `--repair` first rewrites bags whose
+1. read every transition of the bags (`mde_estimators.bags`; `--repair` first rewrites bags whose
    recorder was killed);
 2. for every transition and model: the model's prediction from the recorded (perceived) state,
    batched through the model's `predict`, and the label d(s', M(s, a)); where the bag holds the
    emulator's true states, the same from the true states;
-3. one MLP per skill and model (`mde_models.mde`), on executed transitions the model could predict
+3. one MLP per skill and model (`mde_estimators.mde`), on executed transitions the model could predict
    with d < 0.5 m;
 4. the artifacts (weights.safetensors, metadata.json) and, on the test bags (a different
    collection run), the accuracy table: accuracy.md, accuracy.json and accuracy.png beside them.
@@ -28,8 +28,8 @@ import numpy as np
 def _label_rows(records, models, built, bar, *, truth: bool):
     """Labels of every (record, model); with `truth`, from the emulator's true states, for the
     records that hold them (their indices stay those of `records`)."""
-    from mde_models.mde import label_transitions
-    from mde_models.world import Transition
+    from mde_core.world import Transition
+    from mde_estimators.mde import label_transitions
     if not truth:
         return label_transitions([r.transition for r in records], models, built=built,
                                  progress=bar.update if bar else None)
@@ -44,7 +44,7 @@ def _label_rows(records, models, built, bar, *, truth: bool):
 
 def _dataset(records, rows):
     """{(skill, model): (record indices, d)} of executed transitions the model predicted, d < cutoff."""
-    from mde_models.mde import LABEL_CUTOFF
+    from mde_estimators.mde import LABEL_CUTOFF
     data: dict = {}
     dropped: dict = {}
     na: dict = {}
@@ -66,7 +66,7 @@ def _dataset(records, rows):
 
 
 def _features_for(records, idx, skill):
-    from mde_models.mde import features
+    from mde_estimators.mde import features
     by_task: dict = {}
     for j, i in enumerate(idx):
         by_task.setdefault(records[i].transition.task or 'rod_in_box', []).append(j)
@@ -83,7 +83,7 @@ def _features_for(records, idx, skill):
 
 
 def _grasp_frac(state, call) -> float:
-    from mde_models.world import rod_offset
+    from mde_core.world import rod_offset
     rod = state.object(call.target)
     along, _ = rod_offset(rod.position, rod.quaternion, [call.params[0], call.params[1], 0.0], planar=True)
     return abs(along) / (rod.size[0] / 2.0)
@@ -226,7 +226,7 @@ def train(bags: Sequence[str], out: str, *, test_bags: Sequence[str] = (), repai
           models: Sequence[str] | None = None, quiet: bool = False, config=None) -> int:
     from mde_models.models import MODEL_NAMES, make_model
 
-    from mde_models import bags as bagmod
+    from mde_estimators import bags as bagmod
     t0 = time.time()
     models = list(models or MODEL_NAMES)
     all_paths = [*bags, *test_bags]
@@ -254,10 +254,10 @@ def train(bags: Sequence[str], out: str, *, test_bags: Sequence[str] = (), repai
 
 
 def _train(train_records, test_records, bags, test_bags, out, models, built, note, quiet, config, t0) -> int:
-    from mde_models.mde import DEFAULT_D_MAX, ArtifactError, DeviationEstimator, TrainConfig, save_artifacts, train_net
+    from mde_estimators.mde import ArtifactError, DeviationEstimator, TrainConfig, save_artifacts, train_net
     from tqdm import tqdm
 
-    from mde_models import bags as bagmod
+    from mde_estimators import bags as bagmod
     n_true_test = sum(r.true_state is not None for r in test_records)
     has_truth = n_true_test > 0
     n_label = (len(train_records) + len(test_records) + n_true_test) * len(models)
@@ -297,8 +297,7 @@ def _train(train_records, test_records, bags, test_bags, out, models, built, not
                  'labels_from': 'perceived states (the recorded state and next_state)',
                  'train_transitions_with_true_states': sum(r.true_state is not None for r in train_records),
                  'test_transitions_with_true_states': n_true_test}
-    d_max = {s: {m: DEFAULT_D_MAX[s] for m in models} for s in DEFAULT_D_MAX}
-    outdir = save_artifacts(out, nets, cfg, d_max=d_max, data=data_meta)
+    outdir = save_artifacts(out, nets, cfg, data=data_meta)
     try:
         est = DeviationEstimator.load(outdir)
     except ArtifactError as exc:
@@ -326,6 +325,6 @@ def _train(train_records, test_records, bags, test_bags, out, models, built, not
 
 
 def main(args) -> int:
-    from mde_models.mde import TrainConfig
+    from mde_estimators.mde import TrainConfig
     return train(args.bags, args.out, test_bags=args.test_bags or (), repair=args.repair,
                  config=TrainConfig(seed=args.seed))

@@ -85,7 +85,7 @@ def ros_node(rclpy_context, request):
     thread = threading.Thread(target=executor.spin, daemon=True)
     thread.start()
     yield node
-    from mde_models.ros_runtime import close_node
+    from mde_core.ros_runtime import close_node
     close_node(node, executor, thread)   # action clients a test made on it included
 
 

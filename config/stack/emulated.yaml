@@ -42,7 +42,7 @@ nodes:
     respawn: true
     ready: {topics: [/perception/world_state]}
   - name: mde
-    package: mde_models
+    package: mde_estimators
     executable: mde_service
     params: config/params/mde.yaml
     respawn: true
@@ -56,13 +56,13 @@ nodes:
   # what a person sees: markers and frames, and the Foxglove WebSocket server
   # (`./mde up --without foxglove,viz` leaves them out)
   - name: viz
-    package: mde_planner
+    package: mde_viz
     executable: viz
     params: config/params/viz.yaml
     respawn: true
     ready: {topics: [/mde/scene]}
   - name: foxglove
-    package: mde_planner
+    package: mde_viz
     executable: foxglove
     params: config/params/foxglove.yaml
     respawn: true

@@ -1,70 +1,10 @@
 # The default stack with the transition recorder: every Transition on /mde/transitions into a new
-# bag under bags/ (./mde up --config config/stack/emulated_record.yaml). Otherwise emulated.yaml.
+# bag under bags/ (./mde up --config config/stack/emulated_record.yaml). Everything else is
+# emulated.yaml's: this file only adds the recorder.
 name: emulated_record
-ready_timeout: 120
+include: emulated.yaml
 nodes:
-  - name: panda_bridge
-    package: panda_bridge
-    executable: bridge
-    params: config/params/panda_bridge.yaml
-    respawn: true            # a new bridge starts with seed 0's scene: reset it before the next goal
-    ready:
-      services: [/panda_bridge/reset_scene]
-      actions: [/panda_bridge/execute_skill]
-      topics: [/panda_bridge/true_state, /joint_states]
-  - name: analytical_pick_place
-    package: mde_models
-    executable: model_service
-    namespace: models
-    params: config/params/models.yaml
-    respawn: true
-    ready: {services: [/models/analytical_pick_place/predict]}
-  - name: analytical_drawer
-    package: mde_models
-    executable: model_service
-    namespace: models
-    params: config/params/models.yaml
-    respawn: true
-    ready: {services: [/models/analytical_drawer/predict]}
-  - name: simulator
-    package: mde_models
-    executable: model_service
-    namespace: models
-    params: config/params/models.yaml
-    respawn: true
-    ready: {services: [/models/simulator/predict]}
-  - name: perception
-    package: mde_perception
-    executable: perception
-    params: config/params/perception.yaml
-    respawn: true
-    ready: {topics: [/perception/world_state]}
-  - name: mde
-    package: mde_models
-    executable: mde_service
-    params: config/params/mde.yaml
-    respawn: true
-    ready: {services: [/mde/estimate_deviation]}
-  - name: mde_planner
-    package: mde_planner
-    executable: planner
-    params: config/params/planner.yaml
-    respawn: true
-    ready: {actions: [/mde_planner/plan_task]}
-  # what a person sees: markers and frames, and the Foxglove WebSocket server
-  # (`./mde up --without foxglove,viz` leaves them out)
-  - name: viz
-    package: mde_planner
-    executable: viz
-    params: config/params/viz.yaml
-    respawn: true
-    ready: {topics: [/mde/scene]}
-  - name: foxglove
-    package: mde_planner
-    executable: foxglove
-    params: config/params/foxglove.yaml
-    respawn: true
   - name: transition_recorder
-    package: mde_models
+    package: mde_estimators
     executable: transition_recorder
     params: config/params/mde.yaml

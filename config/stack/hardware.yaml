@@ -41,13 +41,13 @@ nodes:
   # what a person sees: markers and frames, and the Foxglove WebSocket server
   # (`./mde up --config config/stack/hardware.yaml --without foxglove,viz` leaves them out)
   - name: viz
-    package: mde_planner
+    package: mde_viz
     executable: viz
     params: config/params/viz.yaml
     respawn: true
     ready: {topics: [/mde/scene]}
   - name: foxglove
-    package: mde_planner
+    package: mde_viz
     executable: foxglove
     params: config/params/foxglove.yaml
     respawn: true

@@ -2,11 +2,12 @@
 <package format="3">
   <name>mde_models</name>
   <version>0.1.0</version>
-  <description>World-state vocabulary, skills, tasks and the transition models (analytical and simulator) with their service nodes.</description>
+  <description>The transition models (two analytical, one MuJoCo simulator) and their prediction service node.</description>
   <maintainer email="maintainers@mde-planner.org">MDE planner maintainers</maintainer>
   <license>Apache-2.0</license>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>mde_interfaces</exec_depend>
+  <exec_depend>mde_core</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <export><build_type>ament_python</build_type></export>

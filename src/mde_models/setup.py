@@ -6,7 +6,7 @@ setup(
     name=PACKAGE,
     version='0.1.0',
     packages=find_packages(exclude=['test']),
-    package_data={PACKAGE: ['tasks/*.yaml', 'models/*.yaml', 'config/*.yaml', 'data/*', 'mde_default/*']},
+    package_data={PACKAGE: ['models/*.yaml']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),
@@ -16,7 +16,5 @@ setup(
     maintainer='MDE planner maintainers',
     maintainer_email='maintainers@mde-planner.org',
     license='Apache-2.0',
-    entry_points={'console_scripts': ['model_service = mde_models.service_node:main',
-                                      'mde_service = mde_models.mde_service:main',
-                                      'transition_recorder = mde_models.recorder_node:main']},
+    entry_points={'console_scripts': ['model_service = mde_models.service_node:main']},
 )

@@ -7,7 +7,7 @@
   <license>Apache-2.0</license>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>mde_interfaces</exec_depend>
-  <exec_depend>mde_models</exec_depend>
+  <exec_depend>mde_core</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>

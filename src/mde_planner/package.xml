@@ -2,12 +2,14 @@
 <package format="3">
   <name>mde_planner</name>
   <version>0.1.0</version>
-  <description>The multi-queue planner with model preconditions and its action server.</description>
+  <description>The multi-queue planner with model preconditions: search, problem, search record, plan execution, its action server and client.</description>
   <maintainer email="maintainers@mde-planner.org">MDE planner maintainers</maintainer>
   <license>Apache-2.0</license>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>mde_interfaces</exec_depend>
+  <exec_depend>mde_core</exec_depend>
   <exec_depend>mde_models</exec_depend>
+  <exec_depend>panda_bridge</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>

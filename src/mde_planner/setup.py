@@ -6,7 +6,7 @@ setup(
     name=PACKAGE,
     version='0.1.0',
     packages=find_packages(exclude=['test']),
-    package_data={PACKAGE: ['tasks/*.yaml', 'models/*.yaml', 'config/*.yaml', 'data/*']},
+    package_data={PACKAGE: []},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),
@@ -16,6 +16,6 @@ setup(
     maintainer='MDE planner maintainers',
     maintainer_email='maintainers@mde-planner.org',
     license='Apache-2.0',
-    entry_points={'console_scripts': ['planner = mde_planner.node:main', 'viz = mde_planner.viz_node:main',
-                                    'foxglove = mde_planner.foxglove_node:main']},
+    entry_points={'console_scripts': ['planner = mde_planner.node:main', 'viz = mde_viz.viz_node:main',
+                                    'foxglove = mde_viz.foxglove_node:main']},
 )

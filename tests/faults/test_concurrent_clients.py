@@ -14,9 +14,9 @@ CLIENTS = 10
 
 
 def _scenes(n):
-    from mde_models.tasks import load_task
+    from mde_core.tasks import load_task
 
-    from mde_models import skills
+    from mde_core import skills
     task = load_task('rod_in_box')
     out = []
     for i in range(n):
@@ -29,14 +29,14 @@ def _scenes(n):
 @pytest.mark.parametrize('model', ['analytical_pick_place', 'simulator'])
 def test_ten_clients_at_once_each_get_their_own_answer(launch, model):
     import rclpy
+    from mde_core.ros_runtime import close_node
     from mde_interfaces.srv import PredictTransitions
     from mde_models.models import make_model
-    from mde_models.ros_runtime import close_node
     from panda_bridge.client import result_of
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
 
-    from mde_models import ros_convert
+    from mde_core import ros_convert
 
     launch([NodeSpec(name=model, package='mde_models', executable='model_service', namespace='models',
                      params_file='config/params/models.yaml', services=[f'/models/{model}/predict'])])

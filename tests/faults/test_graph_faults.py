@@ -38,7 +38,7 @@ def _nodes(records):
                        parameters={'record_dir': str(records), 'model_timeout_s': MODEL_TIMEOUT,
                                    'state_timeout_s': STATE_TIMEOUT, 'arm_silence_s': ARM_SILENCE},
                        actions=['/mde_planner/plan_task'])
-    mde = NodeSpec(name='mde', package='mde_models', executable='mde_service', respawn=True,
+    mde = NodeSpec(name='mde', package='mde_estimators', executable='mde_service', respawn=True,
                    params_file='config/params/mde.yaml', services=['/mde/estimate_deviation'])
     return [bridge, perception, *models, mde, planner]
 
@@ -89,13 +89,13 @@ def _model_answers(name, timeout=60.0):
     """Wait until the (respawned) model service answers a real request."""
     import numpy as np
     import rclpy
+    from mde_core.ros_runtime import close_node
+    from mde_core.tasks import load_task
     from mde_interfaces.srv import PredictTransitions
-    from mde_models.ros_runtime import close_node
-    from mde_models.tasks import load_task
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
 
-    from mde_models import ros_convert, skills
+    from mde_core import ros_convert, skills
     state = load_task('rod_in_box').start_state(np.random.default_rng(0))
     ctx = Context()
     rclpy.init(context=ctx)

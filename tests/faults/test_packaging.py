@@ -152,7 +152,7 @@ def test_dockerignore_keeps_the_venv_and_build_outputs_out():
         assert _ignored(patterns, path), path
     # what the image needs stays in
     for path in ['requirements.lock', 'mde', 'mdecli/setup_env.py', 'ros_ws/src/mde_interfaces/package.xml',
-                 'src/panda_bridge/panda_bridge/node.py', 'config/stack/emulated.yaml', 'docker/stacks/perception.yaml']:
+                 'src/panda_bridge/panda_bridge/node.py', 'config/stack/emulated.yaml', 'docker/compose.yaml']:
         assert not _ignored(patterns, path), path
     # every build output git ignores is ignored for Docker too
     for line in (ROOT / '.gitignore').read_text().splitlines():

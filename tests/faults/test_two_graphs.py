@@ -51,7 +51,7 @@ def _launcher(name: str) -> Launcher:
 def test_a_second_bridge_refuses_to_start_while_the_first_is_busy_on_a_loaded_machine(launch):
     from panda_bridge.client import BridgeClient
 
-    from mde_models import skills
+    from mde_core import skills
     launch([BRIDGE])
     domain = os.environ['ROS_DOMAIN_ID']
     with BridgeClient(node_name='two_graphs_client') as arm:

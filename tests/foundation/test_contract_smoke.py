@@ -58,9 +58,9 @@ def test_topic_and_services(peer, ros_node):
 
 def test_actions_feedback_cancel_reject(peer, ros_node):
     from action_msgs.msg import GoalStatus
+    from mde_core.ros_runtime import ActionClient
     from mde_interfaces.action import ExecuteSkill, PlanTask
     from mde_interfaces.msg import SkillCall
-    from mde_models.ros_runtime import ActionClient
 
     client = ActionClient(ros_node, ExecuteSkill, '/contract/execute')
     assert client.wait_for_server(timeout_sec=10.0)

@@ -30,7 +30,9 @@ def test_compose_runs_one_container_per_node_of_the_default_stack():
     default = {n.name for n in load_stack(ROOT / 'config' / 'stack' / 'emulated.yaml').nodes}
     assert set(compose['services']) == default
     for name, svc in compose['services'].items():
-        stack_file = svc['command'][svc['command'].index('--config') + 1]
-        stack = load_stack(ROOT / stack_file, check_executables=False)
+        # the default stack's own entry for the node, not a copy of it: `up --only <node>`
+        cmd = svc['command']
+        assert cmd[:2] == ['up', '--only'] and '--config' not in cmd, cmd
+        stack = load_stack(ROOT / 'config' / 'stack' / 'emulated.yaml', check_executables=False, only=[cmd[2]])
         assert [n.name for n in stack.nodes] == [name]
         assert svc['networks'] == ['mde']

@@ -7,7 +7,7 @@ import pathlib
 import subprocess
 
 import pytest
-from mde_models.tasks import load_task
+from mde_core.tasks import load_task
 
 from mdecli.eval import methods_for, plot, summarize_runs, write_tables
 

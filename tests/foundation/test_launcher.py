@@ -133,6 +133,35 @@ def test_stack_schema_errors_name_the_problem(tmp_path):
         load_stack(f)
 
 
+def test_a_stack_file_extends_another_with_include(tmp_path):
+    base = tmp_path / 'base.yaml'
+    base.write_text('name: base\nready_timeout: 30\nnodes:\n  - name: a\n    command: [python]\n    respawn: true\n'
+                    '  - name: b\n    command: [python]\n')
+    over = tmp_path / 'sub' / 'over.yaml'
+    over.parent.mkdir()
+    over.write_text('name: over\ninclude: ../base.yaml\nremove: [b]\nnodes:\n  - name: a\n    respawn: false\n'
+                    '  - name: c\n    command: [python, -V]\n')
+    spec = load_stack(over)
+    assert spec.name == 'over' and spec.ready_timeout == 30.0
+    assert [(n.name, n.respawn, n.command) for n in spec.nodes] == [('a', False, ['python']), ('c', False, ['python', '-V'])]
+    assert [n.name for n in load_stack(over, only=['c']).nodes] == ['c']
+    with pytest.raises(LaunchError, match='has no node zz to keep'):
+        load_stack(over, only=['zz'])
+    (tmp_path / 'loop.yaml').write_text('include: loop.yaml\nnodes: []\n')
+    with pytest.raises(LaunchError, match='includes itself'):
+        load_stack(tmp_path / 'loop.yaml')
+    (tmp_path / 'bad_remove.yaml').write_text('include: base.yaml\nremove: [q]\n')
+    with pytest.raises(LaunchError, match=r"cannot remove \['q'\]"):
+        load_stack(tmp_path / 'bad_remove.yaml')
+
+
+def test_the_recording_stack_is_the_default_one_plus_the_recorder():
+    default = load_stack(ROOT / 'config' / 'stack' / 'emulated.yaml')
+    record = load_stack(ROOT / 'config' / 'stack' / 'emulated_record.yaml')
+    assert record.nodes[:-1] == default.nodes and record.ready_timeout == default.ready_timeout
+    assert (record.nodes[-1].name, record.nodes[-1].package) == ('transition_recorder', 'mde_estimators')
+
+
 def test_shipped_stack_files_load():
     for stack in sorted((ROOT / 'config' / 'stack').glob('*.yaml')):
         spec = load_stack(stack, check_executables=stack.stem == 'emulated')

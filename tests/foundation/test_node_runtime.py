@@ -1,4 +1,4 @@
-"""The process entry every node shares (mde_models.ros_runtime.run): SIGINT and SIGTERM end a node
+"""The process entry every node shares (mde_core.ros_runtime.run): SIGINT and SIGTERM end a node
 with exit code 0 and no Python traceback, also when they arrive while the executor is busy or while
 the node is still being built.
 
@@ -22,7 +22,7 @@ NODE = textwrap.dedent('''
     import sys, time
     from rclpy.node import Node
     from std_msgs.msg import String
-    from mde_models.ros_runtime import run
+    from mde_core.ros_runtime import run
 
     class Busy(Node):
         def __init__(self):

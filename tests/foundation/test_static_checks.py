@@ -42,7 +42,7 @@ def test_mypy_catches_a_wrong_type_under_the_tree_settings(tmp_path):
     """The settings are read and bite: an untyped function body is checked (check_untyped_defs),
     and a WorldState built with the wrong argument types is an error."""
     bad = tmp_path / 'bad_types.py'
-    bad.write_text('from mde_models.world import WorldState\n\n\n'
+    bad.write_text('from mde_core.world import WorldState\n\n\n'
                    'def f():\n    return WorldState([0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0], "wide")\n\n\n'
                    'def g() -> int:\n    return "three"\n')
     out = _run('mypy', '--config-file', str(ROOT / 'pyproject.toml'), '--cache-dir', str(tmp_path / 'cache'), str(bad))

@@ -7,7 +7,7 @@ import subprocess
 import sys
 
 import pytest
-from mde_models.mde import ArtifactError, DeviationEstimator, _sha256
+from mde_estimators.mde import ArtifactError, DeviationEstimator, _sha256
 
 
 @pytest.fixture
@@ -92,4 +92,27 @@ def test_missing_or_broken_metadata(copy, tmp_path):
         DeviationEstimator.load(tmp_path / 'nothing')
     (copy / 'metadata.json').write_text('{not json')
     with pytest.raises(ArtifactError, match=r'metadata\.json: not valid JSON'):
+        DeviationEstimator.load(copy)
+
+
+def test_d_max_has_one_home_the_task_files_and_an_artifact_that_disagrees_is_refused(tmp_path):
+    """The task files hold d_max (planner.d_max); training copies it into an artifact's metadata and
+    loading checks the copy: an artifact trained for other thresholds is refused, with both values."""
+    import numpy as np
+    from mde_core.tasks import d_max_by_skill, load_task
+    from mde_estimators.mde import default_artifact_dir
+    from mde_planner.problem import RodTaskProblem
+    table = d_max_by_skill()
+    assert table == {'pick': 0.03, 'lift_and_drop': 0.08, 'open_drawer': 0.06}   # the paper's
+    shipped = DeviationEstimator.load(default_artifact_dir())
+    for entry in shipped.metadata['estimators']:
+        assert shipped.d_max(entry['skill'], entry['model']) == table[entry['skill']]
+    task = load_task('rod_in_drawer')
+    assert RodTaskProblem(task, task.start_state(np.random.default_rng(0)), 'rod_0').d_max_by_skill == table
+    copy = tmp_path / 'mde'
+    shutil.copytree(default_artifact_dir(), copy)
+    meta = json.loads((copy / 'metadata.json').read_text())
+    meta['estimators'][0]['d_max'] = 0.5
+    (copy / 'metadata.json').write_text(json.dumps(meta))
+    with pytest.raises(ArtifactError, match=r'd_max 0\.5 m for .* differs from the task files'):
         DeviationEstimator.load(copy)

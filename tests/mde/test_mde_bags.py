@@ -9,9 +9,9 @@ import sys
 import textwrap
 
 import pytest
-from mde_models.bags import BagError
+from mde_estimators.bags import BagError
 
-from mde_models import bags
+from mde_estimators import bags
 
 
 def _count_with_mcap(path):
@@ -40,10 +40,10 @@ def test_roundtrip_keeps_every_transition(small_bags, tmp_path):
 
 _KILLED_WRITER = textwrap.dedent('''
     import os, signal, sys
-    from mde_models import bags
+    from mde_estimators import bags
     recs = bags.read_transitions([sys.argv[1]])[:int(sys.argv[3])]
     from rclpy.serialization import serialize_message
-    from mde_models.ros_convert import transition_to_msg
+    from mde_core.ros_convert import transition_to_msg
     w = bags.TransitionBagWriter(sys.argv[2])
     for i, r in enumerate(recs):
         w.write(serialize_message(transition_to_msg(r.transition)), 10**9 + i)

@@ -3,11 +3,11 @@ import math
 
 import numpy as np
 import pytest
-from mde_models.mde import FEATURES, MdeError, features
-from mde_models.tasks import load_task
+from mde_core.tasks import load_task
+from mde_estimators.mde import FEATURES, MdeError, features
 from mdetest_helpers import along, call, scene
 
-from mde_models import skills
+from mde_core import skills
 
 
 def test_pick_features_say_where_along_the_rod_a_grasp_is():

@@ -33,12 +33,13 @@ def _publisher(ros_node):
 
 
 def _recorder(launch, tmp_path, name):
-    return launch([NodeSpec(name='transition_recorder', package='mde_models', executable='transition_recorder',
+    return launch([NodeSpec(name='transition_recorder', package='mde_estimators', executable='transition_recorder',
                             parameters={'bag_dir': str(tmp_path), 'bag_name': name})])
 
 
 def test_recorder_killed_with_sigkill_keeps_every_recorded_transition(launch, ros_node, tmp_path, small_bags):
-    from mde_models import bags, ros_convert
+    from mde_core import ros_convert
+    from mde_estimators import bags
     recs = bags.read_transitions([small_bags[1]])[:12]
     launcher = _recorder(launch, tmp_path, 'killed')
     _wait_line(launcher, 'recording /mde/transitions')
@@ -61,7 +62,8 @@ def test_recorder_killed_with_sigkill_keeps_every_recorded_transition(launch, ro
 
 
 def test_recorder_stopped_cleanly_closes_its_bag(launch, ros_node, tmp_path, small_bags):
-    from mde_models import bags, ros_convert
+    from mde_core import ros_convert
+    from mde_estimators import bags
     recs = bags.read_transitions([small_bags[1]])[:5]
     launcher = _recorder(launch, tmp_path, 'clean')
     _wait_line(launcher, 'recording /mde/transitions')
@@ -78,7 +80,7 @@ def test_recorder_stopped_cleanly_closes_its_bag(launch, ros_node, tmp_path, sma
 @pytest.fixture
 def mde_service(launch, ros_node, trained):
     from mde_interfaces.srv import EstimateDeviation
-    launcher = launch([NodeSpec(name='mde', package='mde_models', executable='mde_service',
+    launcher = launch([NodeSpec(name='mde', package='mde_estimators', executable='mde_service',
                                 parameters={'artifacts': str(trained)}, services=['/mde/estimate_deviation'])])
     client = ros_node.create_client(EstimateDeviation, '/mde/estimate_deviation')
     assert client.wait_for_service(timeout_sec=10.0)
@@ -88,7 +90,7 @@ def mde_service(launch, ros_node, trained):
 def _request(model, states, calls, task=None):
     from mde_interfaces.srv import EstimateDeviation
 
-    from mde_models import ros_convert
+    from mde_core import ros_convert
     req = EstimateDeviation.Request()
     req.model = model
     req.states = [ros_convert.state_to_msg(s) for s in states]
@@ -99,8 +101,8 @@ def _request(model, states, calls, task=None):
 
 
 def test_service_answers_batches_as_the_estimator_does_in_process(mde_service, trained, small_bags):
-    from mde_models.bags import read_transitions
-    from mde_models.mde import DeviationEstimator
+    from mde_estimators.bags import read_transitions
+    from mde_estimators.mde import DeviationEstimator
     launcher, client = mde_service
     est = DeviationEstimator.load(trained)
     _wait_line(launcher, f'weights sha256 {est.hash[:16]}')
@@ -115,8 +117,8 @@ def test_service_answers_batches_as_the_estimator_does_in_process(mde_service, t
 
 
 def test_service_refuses_bad_requests_and_keeps_serving(mde_service, small_bags):
-    from mde_models.bags import read_transitions
-    from mde_models.world import SkillCall
+    from mde_core.world import SkillCall
+    from mde_estimators.bags import read_transitions
     _, client = mde_service
     recs = read_transitions([small_bags[1]])[:4]
     states = [r.transition.state for r in recs]
@@ -145,7 +147,7 @@ def test_recorder_with_record_visuals_writes_camera_images_beside_the_transition
     bridge = NodeSpec(name='panda_bridge', package='panda_bridge', executable='bridge',
                       params_file='config/params/panda_bridge.yaml', parameters={'camera_rate_hz': 2.0},
                       services=['/panda_bridge/reset_scene'], topics=['/overhead_camera/image_raw'])
-    recorder = NodeSpec(name='transition_recorder', package='mde_models', executable='transition_recorder',
+    recorder = NodeSpec(name='transition_recorder', package='mde_estimators', executable='transition_recorder',
                         parameters={'bag_dir': str(tmp_path), 'bag_name': 'visual', 'record_visuals': True})
     launcher = launch([bridge, recorder])
     _wait_line(launcher, 'visual topics')

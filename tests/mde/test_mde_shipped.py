@@ -1,15 +1,15 @@
-"""The shipped default MDEs (src/mde_models/mde_models/mde_default): they load, serve every skill
+"""The shipped default MDEs (src/mde_estimators/mde_estimators/mde_default): they load, serve every skill
 and model, and say what the paper's Table 1 says about the models that are wrong for a skill."""
 import math
 
 import numpy as np
 import pytest
-from mde_models.mde import DeviationEstimator
+from mde_core.tasks import load_task
+from mde_core.world import quat_from_yaw, quat_multiply
+from mde_estimators.mde import DeviationEstimator
 from mde_models.models import MODEL_NAMES, make_model
-from mde_models.tasks import load_task
-from mde_models.world import quat_from_yaw, quat_multiply
 
-from mde_models import skills
+from mde_core import skills
 
 
 @pytest.fixture(scope='module')

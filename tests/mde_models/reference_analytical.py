@@ -6,10 +6,10 @@ from __future__ import annotations
 
 import math
 
+from mde_core.skills import SkillError, precondition, skill_cost, validate
+from mde_core.tasks import Task
+from mde_core.world import SkillCall, WorldState
 from mde_models.models.analytical_scalar import ScalarDrawer, ScalarPickPlace
-from mde_models.skills import SkillError, precondition, skill_cost, validate
-from mde_models.tasks import Task
-from mde_models.world import SkillCall, WorldState
 
 NOT_APPLICABLE_COST = math.inf
 

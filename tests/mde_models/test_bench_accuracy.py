@@ -4,9 +4,9 @@ import pathlib
 
 import pytest
 from helpers import call, rod, scene
+from mde_core.tasks import load_task
+from mde_core.world import Transition
 from mde_models.models import make_model
-from mde_models.tasks import load_task
-from mde_models.world import Transition
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 

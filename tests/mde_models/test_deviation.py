@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 from helpers import rod, scene
-from mde_models.deviation import deviation_terms, state_deviation
-from mde_models.tasks import load_task
+from mde_core.tasks import load_task
+from mde_estimators.deviation import deviation_terms, state_deviation
 
 DRAWER = load_task('rod_in_drawer')
 

@@ -4,8 +4,8 @@ import math
 import numpy as np
 import pytest
 from helpers import call, rod, scene
+from mde_core.tasks import load_task
 from mde_models.models import MODEL_NAMES, NOT_APPLICABLE_COST, make_model
-from mde_models.tasks import load_task
 
 BOX = load_task('rod_in_box')
 ANALYTICAL = ['analytical_pick_place', 'analytical_drawer']

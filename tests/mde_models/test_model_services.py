@@ -26,7 +26,7 @@ def services(launch, ros_node):
 def request(states, calls):
     from mde_interfaces.srv import PredictTransitions
 
-    from mde_models import ros_convert
+    from mde_core import ros_convert
     req = PredictTransitions.Request()
     req.states = [ros_convert.state_to_msg(s) for s in states]
     req.skills = [ros_convert.skill_to_msg(c) for c in calls]
@@ -35,10 +35,10 @@ def request(states, calls):
 
 def test_batched_predictions_match_the_model_in_process(services):
     from helpers import rod, scene
+    from mde_core.tasks import load_task
     from mde_models.models import make_model
-    from mde_models.tasks import load_task
 
-    from mde_models import ros_convert, skills
+    from mde_core import ros_convert, skills
 
     task = load_task('rod_in_box')
     state = scene(task, [rod(task, 'rod_0', 0.50, 0.10, 0.3), rod(task, 'rod_1', 0.45, 0.18, -0.4)])
@@ -58,8 +58,8 @@ def test_batched_predictions_match_the_model_in_process(services):
 
 def test_bad_requests_are_answered_and_the_service_keeps_serving(services):
     from helpers import rod, scene
-    from mde_models.tasks import load_task
-    from mde_models.world import SkillCall
+    from mde_core.tasks import load_task
+    from mde_core.world import SkillCall
 
     task = load_task('rod_in_box')
     state = scene(task, [rod(task, 'rod_0', 0.50, 0.10, 0.0), rod(task, 'rod_1', 0.45, 0.18, 0.0)])
@@ -96,11 +96,11 @@ def test_bad_requests_are_answered_and_the_service_keeps_serving(services):
 def test_packed_requests_with_a_task_give_what_the_nested_ones_give(services):
     """The planner's form (packed, task named) and the contract's (nested) through the same node."""
     from helpers import rod, scene
+    from mde_core.tasks import load_task
+    from mde_core.world import SkillCall
     from mde_interfaces.srv import PredictTransitions
-    from mde_models.tasks import load_task
-    from mde_models.world import SkillCall
 
-    from mde_models import ros_convert, skills
+    from mde_core import ros_convert, skills
 
     task = load_task('rod_in_drawer')
     state = scene(task, [rod(task, 'rod_0', 0.50, 0.10, 0.3), rod(task, 'rod_1', 0.45, 0.18, -0.4)], opening=0.03)
@@ -135,11 +135,11 @@ def test_packed_requests_with_a_task_give_what_the_nested_ones_give(services):
 
 def test_the_simulator_service_spreads_a_batch_over_workers_and_stops_cleanly(launch, ros_node):
     from helpers import rod, scene
+    from mde_core.tasks import load_task
     from mde_interfaces.srv import PredictTransitions
     from mde_models.models import make_model
-    from mde_models.tasks import load_task
 
-    from mde_models import ros_convert, skills
+    from mde_core import ros_convert, skills
 
     graph = launch([NodeSpec(name='simulator', package='mde_models', executable='model_service', namespace='models',
                              parameters={'workers': 2}, services=['/models/simulator/predict'])])
@@ -163,11 +163,11 @@ def test_model_options_come_from_the_stack_s_parameter_file(launch, ros_node, tm
     """config/params/models.yaml reaches the model: an option set in a node's parameter file
     changes its predictions exactly as make_model(**options) does."""
     from helpers import rod, scene
+    from mde_core.tasks import load_task
     from mde_interfaces.srv import PredictTransitions
     from mde_models.models import make_model
-    from mde_models.tasks import load_task
 
-    from mde_models import ros_convert, skills
+    from mde_core import ros_convert, skills
 
     params = tmp_path / 'models.yaml'
     params.write_text('/**:\n  ros__parameters:\n    workers: 1\n    timestep: 0.004\n    close_time: 0.3\n')

@@ -6,11 +6,11 @@ import math
 import numpy as np
 import pytest
 from helpers import call, holding, rod, scene
+from mde_core.skills import drawer_calls, pick_calls
+from mde_core.tasks import load_task
+from mde_core.world import SkillCall, WorldState
 from mde_models.models import make_model
 from mde_models.models.base import TransitionModel
-from mde_models.skills import drawer_calls, pick_calls
-from mde_models.tasks import load_task
-from mde_models.world import SkillCall, WorldState
 
 pytest.importorskip('mde_interfaces', reason='the ROS workspace environment is needed (./mde test)')
 
@@ -37,7 +37,7 @@ def _mixed_batch():
 
 def _answer(model, req, res):
     """What the service node does with a request, without the node (ros_convert + the model)."""
-    from mde_models import ros_convert
+    from mde_core import ros_convert
     task_name, states, calls, packed = ros_convert.read_predict_request(req)
     result = model.predict_batch(states, calls, task_name) if packed else model.predict(states, calls, task_name)
     return ros_convert.fill_predict_response(res, result, packed=packed)
@@ -53,7 +53,7 @@ def _round_trip(msg_type, msg):
 def test_packed_and_nested_requests_give_the_same_answers(name):
     from mde_interfaces.srv import PredictTransitions
 
-    from mde_models import ros_convert
+    from mde_core import ros_convert
     model = make_model(name)
     states, calls = _mixed_batch()
     packed_req = ros_convert.fill_predict_request(PredictTransitions.Request(), states, calls, 'rod_in_drawer')
@@ -90,7 +90,7 @@ def test_packed_and_nested_requests_give_the_same_answers(name):
 def test_deviation_helpers_carry_the_batch_both_ways():
     from mde_interfaces.srv import EstimateDeviation
 
-    from mde_models import ros_convert
+    from mde_core import ros_convert
     states, calls = _mixed_batch()
     req = ros_convert.fill_deviation_request(EstimateDeviation.Request(), 'simulator', states, calls, 'rod_in_drawer')
     req = _round_trip(EstimateDeviation.Request, req)
@@ -120,7 +120,7 @@ def test_deviation_helpers_carry_the_batch_both_ways():
 def test_malformed_packed_requests_are_value_errors_naming_the_problem():
     from mde_interfaces.srv import PredictTransitions
 
-    from mde_models import ros_convert
+    from mde_core import ros_convert
     states, calls = _mixed_batch()
     req = ros_convert.fill_predict_request(PredictTransitions.Request(), states[:4], calls[:4], 'rod_in_drawer')
     short = _round_trip(PredictTransitions.Request, req)
@@ -140,7 +140,7 @@ def test_malformed_packed_requests_are_value_errors_naming_the_problem():
 def test_states_with_different_objects_go_nested():
     from mde_interfaces.srv import PredictTransitions
 
-    from mde_models import ros_convert
+    from mde_core import ros_convert
     a = scene(BOX, [rod(BOX, 'rod_0', 0.5, 0.1, 0.0), rod(BOX, 'rod_1', 0.45, 0.2, 0.0)])
     b = scene(BOX, [rod(BOX, 'rod_0', 0.5, 0.1, 0.0)])
     c = call('pick', 'rod_0', 0.5, 0.1, 0.01, 0.0)
@@ -157,7 +157,7 @@ def test_stamps_survive_the_conversion_both_ways():
     from mde_interfaces.msg import WorldState as WorldStateMsg
     from mde_interfaces.srv import PredictTransitions
 
-    from mde_models import ros_convert
+    from mde_core import ros_convert
     s = scene(BOX, [rod(BOX, 'rod_0', 0.5, 0.1, 0.0), rod(BOX, 'rod_1', 0.45, 0.2, 0.0)])
     s.stamp, s.sim_time = 1765790123.25, 3.5
     m = _round_trip(WorldStateMsg, ros_convert.state_to_msg(s))
@@ -206,7 +206,7 @@ class _FragileVectorised(type(make_model('analytical_pick_place'))):
 def test_a_model_failing_on_one_entry_is_a_model_error_not_a_missing_result(model):
     from mde_interfaces.srv import PredictTransitions
 
-    from mde_models import ros_convert
+    from mde_core import ros_convert
     s = scene(BOX, [rod(BOX, 'rod_0', 0.50, 0.10, 0.0), rod(BOX, 'rod_1', 0.60, 0.25, 0.0)])
     calls = [call('pick', 'rod_0', 0.50, 0.10, 0.01, 0.0), call('pick', 'rod_1', 0.60, 0.25, 0.009, 0.0),
              call('pick', 'rod_0', 0.5, 0.1, 0.01), call('pick', 'rod_0', 0.52, 0.10, 0.01, 0.0)]

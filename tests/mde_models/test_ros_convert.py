@@ -2,8 +2,8 @@
 every field survives a round trip, and an unset prediction comes back as None."""
 import numpy as np
 import pytest
-from mde_models.tasks import load_task
-from mde_models.world import ObjectState, SkillCall, Transition, WorldState, gripper_down_quat, quat_from_matrix, quat_to_matrix
+from mde_core.tasks import load_task
+from mde_core.world import ObjectState, SkillCall, Transition, WorldState, gripper_down_quat, quat_from_matrix, quat_to_matrix
 
 
 def random_quat(rng):
@@ -20,7 +20,7 @@ def test_quaternion_matrix_round_trip_for_any_rotation():
 
 
 def test_pose_message_uses_xyzw_order():
-    from mde_models import ros_convert
+    from mde_core import ros_convert
     p = ros_convert.pose_to_msg([1, 2, 3], [0.1, 0.2, 0.3, 0.9])
     assert (p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w) == (0.2, 0.3, 0.9, 0.1)
     pos, quat = ros_convert.pose_from_msg(p)
@@ -28,7 +28,7 @@ def test_pose_message_uses_xyzw_order():
 
 
 def test_world_state_and_transition_round_trip():
-    from mde_models import ros_convert
+    from mde_core import ros_convert
     rng = np.random.default_rng(1)
     task = load_task('rod_in_drawer')
     rods = [ObjectState(r.name, 'rod', rng.uniform(0, 1, 3), random_quat(rng), r.size, confidence=0.6, held=i == 0)

@@ -4,9 +4,9 @@ import math
 import numpy as np
 import pytest
 from helpers import call, holding, rod, scene
+from mde_core.tasks import load_task
+from mde_core.world import held_object, pitch_of_axis
 from mde_models.models import make_model
-from mde_models.tasks import load_task
-from mde_models.world import held_object, pitch_of_axis
 
 BOX = load_task('rod_in_box')
 DRAWER = load_task('rod_in_drawer')

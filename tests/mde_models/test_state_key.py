@@ -1,8 +1,8 @@
 """World states compared: exact equality, closeness within a tolerance, a hashable key."""
 import numpy as np
 import pytest
-from mde_models.tasks import load_task
-from mde_models.world import state_key, state_signature, state_vector, states_close
+from mde_core.tasks import load_task
+from mde_core.world import state_key, state_signature, state_vector, states_close
 
 
 def start(task='rod_in_drawer', seed=0):

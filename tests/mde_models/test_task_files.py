@@ -1,13 +1,13 @@
 """Where the settings live: each in one file. The two task files include common.yaml (what they
-share, written once); the emulated world's physics and cameras are the bridge's world.yaml, which
+share, written once); the emulated world's physics and cameras are mde_core's world.yaml, which
 the task geometry, the simulator model, the emulator and the franka backend all read."""
 import importlib.resources
 
 import pytest
 import yaml
-from mde_models.scene_mjcf import physics_options
+from mde_core.scene_mjcf import physics_options
 
-from mde_models import tasks as T
+from mde_core import tasks as T
 
 
 def _file(pkg, *parts):
@@ -15,9 +15,9 @@ def _file(pkg, *parts):
 
 
 def test_the_shared_parts_are_written_once_and_both_tasks_have_them():
-    common = _file('mde_models', 'tasks', 'common.yaml')
+    common = _file('mde_core', 'tasks', 'common.yaml')
     for name in T.TASK_NAMES:
-        own = _file('mde_models', 'tasks', f'{name}.yaml')
+        own = _file('mde_core', 'tasks', f'{name}.yaml')
         assert own['include'] == 'common.yaml'
         for key in ('workspace', 'transit_height', 'table', 'rods'):
             assert key not in own, f'{name}.yaml repeats {key}'
@@ -58,7 +58,7 @@ def test_a_task_file_without_a_container_or_with_a_bad_rod_size_is_refused_by_na
 
 
 def test_physics_and_cameras_have_one_home_the_bridge_s_world_file():
-    world = _file('panda_bridge', 'config', 'world.yaml')
+    world = _file('mde_core', 'config', 'world.yaml')
     for name in T.TASK_NAMES:
         task = T.load_task(name)
         assert task.physics == world['physics'] and task.cameras == world['cameras']
@@ -75,7 +75,7 @@ def test_the_readers_take_the_world_file_s_values(monkeypatch):
     from mde_models.models import make_model
     from panda_bridge.arm import ArmConfig, load_arm_config
     from panda_bridge.backends import FrankaInterfaceBackend, FrankaSkillConfig
-    world = _file('panda_bridge', 'config', 'world.yaml')
+    world = _file('mde_core', 'config', 'world.yaml')
     franka = _file('panda_bridge', 'config', 'franka.yaml')
     b = FrankaInterfaceBackend('rod_in_box', arm=object())
     assert b.cfg == FrankaSkillConfig(**franka['skills'], grip_force=world['physics']['grip_force'])

@@ -5,10 +5,10 @@ import math
 
 import numpy as np
 import pytest
+from mde_core.skills import drawer_calls, drop_calls, pick_calls
+from mde_core.tasks import TASK_NAMES, load_task
+from mde_core.world import SkillCall
 from mde_models.models import make_model
-from mde_models.skills import drawer_calls, drop_calls, pick_calls
-from mde_models.tasks import TASK_NAMES, load_task
-from mde_models.world import SkillCall
 from reference_analytical import reference_predict
 
 TOL = 1e-9

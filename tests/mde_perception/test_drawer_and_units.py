@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 from conftest import perceive
-from mde_models.tasks import TaskError, load_task
+from mde_core.tasks import TaskError, load_task
 from mde_perception.drawer import DrawerEstimator
 from mde_perception.rodfit import axis_quaternion, fit_rod
 from mde_perception.segment import color_mask
@@ -41,7 +41,7 @@ def test_drawer_from_the_robot_state_then_last_estimate():
 
 def test_drawer_pull_is_tracked(drawer_world):
     """open_drawer in the emulated world: the front panel is measured before and after."""
-    from mde_models import skills
+    from mde_core import skills
     task = load_task('rod_in_drawer')
     start = drawer_world.reset('rod_in_drawer', 1)
     p = PerceptionPipeline(task)
@@ -70,7 +70,7 @@ def test_fit_rod_on_synthetic_surface_points():
     size = np.array([0.2, 0.02, 0.02])
     yaw, pitch, centre = 0.7, math.radians(5), np.array([0.5, 0.1, 0.04])
     axis = np.array([math.cos(yaw) * math.cos(pitch), math.sin(yaw) * math.cos(pitch), math.sin(pitch)])
-    from mde_models.world import quat_to_matrix
+    from mde_core.world import quat_to_matrix
     r = quat_to_matrix(axis_quaternion(axis))
     rng = np.random.default_rng(0)
     top = np.stack([rng.uniform(-0.1, 0.1, 4000), rng.uniform(-0.01, 0.01, 4000), np.full(4000, 0.01)], 1)

@@ -2,10 +2,10 @@
 import numpy as np
 import pytest
 from conftest import perceive
-from mde_models.tasks import load_task
-from mde_models.world import held_object
+from mde_core.tasks import load_task
+from mde_core.world import held_object
 
-from mde_models import skills
+from mde_core import skills
 from mde_perception import PerceptionPipeline
 
 

@@ -100,7 +100,7 @@ def test_bad_camera_input_is_reported_and_the_node_keeps_publishing(graph, ros_n
 
 
 def test_a_picked_rod_is_perceived_held_in_the_gripper(graph):
-    from mde_models import skills
+    from mde_core import skills
     state = graph.reset('rod_in_box', 6)
     out = graph.execute(skills.pick_calls(state, 'rod_1', n=1)[0])
     assert out.success, out.message

@@ -5,11 +5,11 @@ import math
 
 import numpy as np
 from conftest import perceive
-from mde_models.tasks import load_task
-from mde_models.world import pitch_of_axis
+from mde_core.tasks import load_task
+from mde_core.world import pitch_of_axis
 from miniscene import MiniScene
 
-from mde_models import skills
+from mde_core import skills
 from mde_perception import PerceptionConfig, PerceptionPipeline
 
 

@@ -115,7 +115,7 @@ def test_simulator_plans_executed_on_the_arm_reach_the_goal_at_least_once_as_per
         lines.append(f'seed {seed}: {out.message}')
         assert out.goal_reached or 'NOT in the box' in out.message, out.message   # a miss says so
         rod = sorted(r.name for r in true.rods())[seed % 2]
-        from mde_models.tasks import load_task
+        from mde_core.tasks import load_task
         if load_task('rod_in_box').in_container(true, rod) != out.goal_reached:
             disagree.append(seed)
     print(f'simulator-only plans executed: {reached} of {tried} reached the goal (perceived); perception and the '
@@ -206,8 +206,8 @@ def test_a_finished_goal_is_forgotten_after_result_timeout_s(launch, ros_node):
     server's result timeout; with rclpy's default of 900 s the planner grew with every goal served
     back to back (bench/results/load.md). The planner's is result_timeout_s."""
     from action_msgs.msg import GoalStatus, GoalStatusArray
+    from mde_core.ros_runtime import ActionClient
     from mde_interfaces.action import PlanTask
-    from mde_models.ros_runtime import ActionClient
     from panda_bridge.client import result_of
     from rclpy.qos import qos_profile_action_status_default
 

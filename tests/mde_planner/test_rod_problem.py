@@ -6,8 +6,8 @@ import json
 
 import numpy as np
 import pytest
+from mde_core.tasks import load_task
 from mde_models.models import make_model
-from mde_models.tasks import load_task
 from mde_planner.problem import InProcessEvaluator, RodTaskProblem, RuleOracle, plan_request
 from mde_planner.record import SearchLog, load, summarize
 from mde_planner.search import MultiModelSearch, PlannerError
@@ -31,9 +31,11 @@ def test_plan_request_takes_the_task_settings_and_refuses_what_is_wrong():
     assert sub.config.models == ('simulator', 'analytical_drawer') and sub.config.weights == (10.0, 1.0)
     assert plan_request(task='rod_in_box', timeout_s=2.5).config.time_limit_s == 2.5
     assert plan_request(task='rod_in_box').config.time_limit_s == 300.0
+    assert plan_request(task='rod_in_box', objects=['rod_0', 'rod_1', 'box']).task.container == 'box'
     for kw, text in [(dict(task='x'), 'unknown task'), (dict(task='rod_in_box', models=['analytical_drawer']), 'unknown model'),
                      (dict(task='rod_in_box', timeout_s=float('nan')), 'timeout_s'),
-                     (dict(task='rod_in_box', target_rod='rod_3', rods=['rod_0']), 'unknown target rod')]:
+                     (dict(task='rod_in_box', target_rod='rod_3', rods=['rod_0']), 'unknown target rod'),
+                     (dict(task='rod_in_drawer', objects=['rod_0', 'rod_1', 'box']), 'rod_in_drawer needs a drawer')]:
         with pytest.raises(PlannerError, match=text):
             plan_request(**kw)
 

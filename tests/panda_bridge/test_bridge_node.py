@@ -49,7 +49,7 @@ def test_reset_is_deterministic_for_a_seed(bridge):
 
 
 def test_centre_pick_through_the_action_with_feedback_and_steady_state_rate(bridge):
-    from mde_models import skills
+    from mde_core import skills
     state = bridge.reset('rod_in_box', 5)
     from mde_interfaces.msg import WorldState
     stamps, arrivals = [], []
@@ -88,12 +88,12 @@ def test_the_arms_links_on_tf_move_with_the_arm_during_a_skill(bridge):
     """/tf carries the arm's frames with every state update; walked up from panda_hand_tcp to world,
     each message's chain puts the TCP where the true state of the same stamp puts the grasp frame,
     while a pick moves it down to the rod and back up."""
+    from mde_core.world import quat_to_matrix
     from mde_interfaces.msg import WorldState
-    from mde_models.world import quat_to_matrix
     from panda_bridge.arm_frames import ARM_FRAMES, TCP_FRAME
     from tf2_msgs.msg import TFMessage
 
-    from mde_models import skills
+    from mde_core import skills
     state = bridge.reset('rod_in_box', 6)
     tcps, ee, lock = {}, {}, threading.Lock()
 
@@ -149,7 +149,7 @@ def test_the_arms_links_on_tf_move_with_the_arm_during_a_skill(bridge):
     (('pick', 'rod_0', [1.5, 0.1, 0.01, 0.0]), 'outside the workspace'),
 ])
 def test_bad_goals_abort_with_a_message_and_nothing_moves(bridge, call, message):
-    from mde_models.world import SkillCall
+    from mde_core.world import SkillCall
     before = bridge.reset('rod_in_box', 2)
     out = bridge.execute(SkillCall(*call))
     assert not out.success and message in out.message
@@ -161,9 +161,9 @@ def test_bad_goals_abort_with_a_message_and_nothing_moves(bridge, call, message)
 
 def test_a_pick_that_closes_on_nothing_is_aborted_with_the_reason(bridge):
     from action_msgs.msg import GoalStatus
-    from mde_models.world import SkillCall
+    from mde_core.world import SkillCall
 
-    from mde_models import skills
+    from mde_core import skills
     state = bridge.reset('rod_in_box', 3)
     centre = skills.pick_calls(state, 'rod_0', n=1)[0]
     out = bridge.execute(SkillCall('pick', 'rod_0', [*centre.params[:2], 0.07, centre.params[3]]))
@@ -175,7 +175,7 @@ def test_a_pick_that_closes_on_nothing_is_aborted_with_the_reason(bridge):
 def test_cancel_stops_the_arm_and_a_second_goal_is_refused(bridge):
     from action_msgs.msg import GoalStatus
 
-    from mde_models import skills
+    from mde_core import skills
     state = bridge.reset('rod_in_box', 4)
     call = skills.pick_calls(state, 'rod_1', n=1)[0]
     started = threading.Event()

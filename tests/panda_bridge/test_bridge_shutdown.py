@@ -12,7 +12,7 @@ pytestmark = [pytest.mark.graph, pytest.mark.slow]
 def test_stop_during_a_skill_exits_cleanly(launch):
     from panda_bridge.client import BridgeClient
 
-    from mde_models import skills
+    from mde_core import skills
     launcher = launch([NodeSpec(name='panda_bridge', package='panda_bridge', executable='bridge',
                                 parameters={'publish_cameras': False, 'real_time_factor': 1.0},
                                 services=['/panda_bridge/reset_scene'], actions=['/panda_bridge/execute_skill'])])

@@ -11,8 +11,8 @@ import pytest
 
 pytest.importorskip('mujoco')
 
-from mde_models.skills import drawer_calls, drop_calls, pick_calls
-from mde_models.world import SkillCall, held_object, pitch_of_axis
+from mde_core.skills import drawer_calls, drop_calls, pick_calls
+from mde_core.world import SkillCall, held_object, pitch_of_axis
 from panda_bridge.emulator import EmulatedWorld
 
 LEVEL_DEG = 5.0    # a rod held at its centre stays within this pitch while carried
@@ -275,7 +275,7 @@ def test_pick_that_closes_on_nothing_says_so(world):
     assert r.final_state.ee_position[2] > world.task.transit_height - 0.01
     assert not r.final_state.object('rod_0').held
     assert r.final_state.gripper_width < 0.005                 # closed on air
-    from mde_models.world import Transition
+    from mde_core.world import Transition
     t = Transition(s, above, r.final_state, skill_succeeded=r.success)
     assert not t.skill_succeeded
 
@@ -310,7 +310,7 @@ def test_hand_footprint_of_the_task_files_covers_the_arm_model():
     """The start distribution keeps the hand's footprint (task file) clear of the container: it
     must cover the hand and the open fingers of the arm model, seen from above."""
     import mujoco
-    from mde_models.tasks import load_task
+    from mde_core.tasks import load_task
     w = EmulatedWorld('rod_in_box', camera_width=64, camera_height=48)
     w.reset('rod_in_box', 0)
     m, d = w.model, w.data

@@ -1,4 +1,4 @@
-"""One definition of each skill's phases (mde_models.skills.PHASES), four readers: the emulated
+"""One definition of each skill's phases (mde_core.skills.PHASES), four readers: the emulated
 arm's controllers, the franka-interface backend, the simulator model and the cost. Every skill is
 run through all four from the same states; they must visit the same way-points."""
 import numpy as np
@@ -6,13 +6,13 @@ import pytest
 
 pytest.importorskip('mujoco')
 
+from mde_core.world import gripper_down_quat, quat_to_matrix
 from mde_models.models import make_model
 from mde_models.models import simulator as simmod
-from mde_models.world import gripper_down_quat, quat_to_matrix
 from panda_bridge.backends import FrankaInterfaceBackend, SimpleRigidTransform
 from test_backends import FakeFrankaArm, perceived_state
 
-from mde_models import skills as S
+from mde_core import skills as S
 from panda_bridge import emulator as emu
 
 
@@ -140,7 +140,7 @@ def test_the_batch_cost_walks_the_same_way_points(runs):
 def test_a_phase_table_change_reaches_every_reader(monkeypatch):
     """The phases are read, not copied: a pick whose lift stops at the grasp height (a made-up
     variant) changes the cost, the franka plan and the nominal path alike."""
-    from mde_models.tasks import load_task
+    from mde_core.tasks import load_task
     task = load_task('rod_in_box')
     arm = FakeFrankaArm()
     state = perceived_state(arm)

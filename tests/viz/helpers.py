@@ -3,12 +3,11 @@ rule oracle as preconditions, the planner's own SearchLog plus the graph viz dra
 from __future__ import annotations
 
 import numpy as np
+from mde_core.tasks import load_task
 from mde_models.models import make_model
-from mde_models.tasks import load_task
 from mde_planner.problem import InProcessEvaluator, RodTaskProblem, RuleOracle, plan_request
-from mde_planner.record import SearchLog
+from mde_planner.record import SearchLog, search_graph
 from mde_planner.search import MultiModelSearch
-from mde_planner.viz import search_graph
 
 
 def record(task='rod_in_drawer', seed=3, models=('simulator', 'analytical_pick_place', 'analytical_drawer'),

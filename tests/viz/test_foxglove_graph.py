@@ -12,7 +12,7 @@ import time
 
 import numpy as np
 import pytest
-from mde_models.world import quat_to_matrix
+from mde_core.world import quat_to_matrix
 
 from mdecli.launcher import NodeSpec
 
@@ -35,9 +35,9 @@ def nodes(port: int) -> list[NodeSpec]:
         NodeSpec(name='perception', package='mde_perception', executable='perception',
                  params_file='config/params/perception.yaml', parameters={'task': 'rod_in_box'},
                  topics=['/perception/world_state']),
-        NodeSpec(name='viz', package='mde_planner', executable='viz', params_file='config/params/viz.yaml',
+        NodeSpec(name='viz', package='mde_viz', executable='viz', params_file='config/params/viz.yaml',
                  topics=['/mde/scene', '/tf_static']),
-        NodeSpec(name='foxglove', package='mde_planner', executable='foxglove',
+        NodeSpec(name='foxglove', package='mde_viz', executable='foxglove',
                  params_file='config/params/foxglove.yaml', parameters={'port': port, 'discovery_period_s': 0.5}),
     ]
 
@@ -204,5 +204,5 @@ def test_the_arms_links_on_tf_form_a_chain_from_world_to_the_grasp_frame(graph, 
 
 
 def viz_grasp_frame() -> str:
-    from mde_planner import viz
+    from mde_viz import markers as viz
     return viz.GRASP_FRAME

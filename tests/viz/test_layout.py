@@ -1,7 +1,7 @@
 """The committed Foxglove layout is the one foxglove_layout.py builds, and it names the graph's topics."""
 import json
 
-from mde_planner import foxglove_layout
+from mde_viz import foxglove_layout
 from mdecli.launcher import ROOT
 
 LAYOUT = ROOT / 'config' / 'foxglove' / 'mde_layout.json'

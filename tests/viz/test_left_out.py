@@ -15,7 +15,7 @@ def test_the_default_stacks_have_the_visual_nodes_and_leave_them_out_on_request(
     full = load_stack(ROOT / stack, check_executables=False)
     assert VISUAL <= {n.name for n in full.nodes}
     fox, = [n for n in full.nodes if n.name == 'foxglove']
-    assert (fox.package, fox.executable) == ('mde_planner', 'foxglove')
+    assert (fox.package, fox.executable) == ('mde_viz', 'foxglove')
     lean = load_stack(ROOT / stack, check_executables=False, without=['foxglove', 'viz'])
     assert not VISUAL & {n.name for n in lean.nodes}
     assert not [n for n in lean.nodes if n.executable in VISUAL]
@@ -34,11 +34,11 @@ def test_up_parses_the_without_option():
 
 
 def test_the_planner_node_does_not_load_the_visual_libraries():
-    code = ('import sys; import mde_planner.node, mde_planner.viz; '
+    code = ('import sys; import mde_planner.node, mde_viz.markers; '
             'print(sorted(m for m in ("foxglove", "matplotlib") if m in sys.modules))')
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, cwd=str(ROOT), timeout=120,
                          env={**__import__('os').environ, 'PYTHONPATH': ':'.join(
-                             [str(ROOT / 'src' / p) for p in ('mde_planner', 'mde_models')] +
+                             [str(ROOT / 'src' / p) for p in ('mde_core', 'mde_models', 'mde_planner', 'mde_viz')] +
                              [__import__('os').environ.get('PYTHONPATH', '')])})
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == '[]'

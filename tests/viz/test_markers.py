@@ -1,10 +1,11 @@
 """Markers against the states they draw: positions, sizes, colours by model (plain Python, no graph)."""
 import numpy as np
 import pytest
-from mde_models.world import ObjectState, SkillCall, WorldState, gripper_down_quat, quat_from_yaw
-from mde_planner.search_png import draw_search, picture_path
+from mde_core.world import ObjectState, SkillCall, WorldState, gripper_down_quat, quat_from_yaw
+from mde_planner.record import parse_call
+from mde_viz.search_png import draw_search, picture_path
 
-from mde_planner import viz
+from mde_viz import markers as viz
 
 from .helpers import record
 
@@ -95,10 +96,10 @@ def test_unknown_model_is_grey_not_an_error():
 
 def test_parse_call_reads_back_the_record_text():
     call = SkillCall('open_drawer', 'drawer', [0.5, -0.14, 0.09, 1.571, 0.01])
-    back = viz.parse_call(str(call))
+    back = parse_call(str(call))
     assert back.skill == 'open_drawer' and back.target == 'drawer'
     np.testing.assert_allclose(back.params, [0.5, -0.14, 0.09, 1.571, 0.01])
-    assert viz.parse_call('garbage') is None
+    assert parse_call('garbage') is None
 
 
 @pytest.fixture(scope='module')

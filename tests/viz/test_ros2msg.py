@@ -1,7 +1,7 @@
 """The ros2msg schemas the Foxglove node advertises: complete, each dependency once, and enough for
 an independent decoder (mcap_ros2's, from the text alone) to read rclpy's CDR bytes."""
 import pytest
-from mde_planner.ros2msg import SEPARATOR, SchemaError, field_types, schema_text
+from mde_viz.ros2msg import SEPARATOR, SchemaError, field_types, schema_text
 
 pytest.importorskip('rclpy')
 
@@ -36,7 +36,7 @@ def test_unknown_type_is_a_clear_error():
                                        'mde_interfaces/action/PlanTask_FeedbackMessage'])
 def test_an_independent_decoder_reads_rclpy_bytes_with_the_schema(type_name):
     from mcap_ros2._dynamic import generate_dynamic
-    from mde_planner.foxglove_node import _import_type
+    from mde_viz.foxglove_node import _import_type
     from rclpy.serialization import serialize_message
     cls = _import_type(type_name)
     msg = cls()

@@ -11,7 +11,7 @@ import time
 
 import pytest
 
-from mde_planner import viz
+from mde_viz import markers as viz
 from mdecli.launcher import NodeSpec
 
 from .foxglove_client import FoxgloveClient
@@ -36,9 +36,9 @@ def nodes(records: pathlib.Path, port: int) -> list[NodeSpec]:
         NodeSpec(name='mde_planner', package='mde_planner', executable='planner', params_file='config/params/planner.yaml',
                  parameters={'preconditions': 'rule_oracle', 'record_dir': str(records), 'state_timeout_s': 5.0},
                  actions=['/mde_planner/plan_task']),
-        NodeSpec(name='viz', package='mde_planner', executable='viz', params_file='config/params/viz.yaml',
-                 topics=['/mde/scene']),
-        NodeSpec(name='foxglove', package='mde_planner', executable='foxglove', params_file='config/params/foxglove.yaml',
+        NodeSpec(name='viz', package='mde_viz', executable='viz', params_file='config/params/viz.yaml',
+                 parameters={'picture_dir': str(records)}, topics=['/mde/scene']),
+        NodeSpec(name='foxglove', package='mde_viz', executable='foxglove', params_file='config/params/foxglove.yaml',
                  parameters={'port': port, 'discovery_period_s': 0.5}),
     ]
 

@@ -15,16 +15,17 @@ from __future__ import annotations
 import time
 import traceback
 
+from mde_core.batch import CallBatch, StateBatch
+from mde_core.tasks import TASK_NAMES, Task, TaskError, load_task, task_for_state
+from mde_core.world import SkillCall, WorldState
 from mde_interfaces.srv import PredictTransitions
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 
-from . import ros_convert
+from mde_core import ros_convert
+
 from .models import MODEL_NAMES, make_model
 from .models.base import BatchPrediction, Prediction, model_options
-from .models.batch import CallBatch, StateBatch
-from .tasks import TASK_NAMES, Task, TaskError, load_task, task_for_state
-from .world import SkillCall, WorldState
 
 
 class ModelService(Node):
@@ -103,5 +104,5 @@ def _inferred(states: StateBatch) -> Task:
 
 
 def main() -> int:
-    from .ros_runtime import run
+    from mde_core.ros_runtime import run
     return run(ModelService, threads=1)

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from mde_models.camera import CameraModel
+from mde_core.camera import CameraModel
 
 
 @dataclass

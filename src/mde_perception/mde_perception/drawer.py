@@ -15,8 +15,8 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from mde_models.tasks import Task, TaskError
-from mde_models.world import ObjectState
+from mde_core.tasks import Task, TaskError
+from mde_core.world import ObjectState
 
 from .camera import CheckedFrame, valid_depth
 from .segment import HsvRange, color_mask, significant_blobs

@@ -11,8 +11,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from mde_models.tasks import RodSpec
-from mde_models.world import quat_to_matrix
+from mde_core.tasks import RodSpec
+from mde_core.world import quat_to_matrix
 
 from .camera import CheckedFrame, valid_depth
 from .rodfit import RodFit, fit_rod

@@ -21,15 +21,15 @@ import time
 import numpy as np
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped
-from mde_models.tasks import TASK_NAMES, TaskError, load_task
-from mde_models.world import quat_to_matrix
+from mde_core.tasks import TASK_NAMES, TaskError, load_task
+from mde_core.world import quat_to_matrix
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import String
 
-from mde_models import ros_convert
+from mde_core import ros_convert
 
 from .camera import CameraModel, Frame
 from .pipeline import PerceptionPipeline
@@ -244,5 +244,5 @@ class PerceptionNode(Node):
 
 
 def main() -> int:
-    from mde_models.ros_runtime import run
+    from mde_core.ros_runtime import run
     return run(PerceptionNode, threads=2)

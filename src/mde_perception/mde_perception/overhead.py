@@ -19,7 +19,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from mde_models.tasks import RodSpec
+from mde_core.tasks import RodSpec
 
 from .camera import CheckedFrame, valid_depth
 from .rodfit import RodFit, axis_quaternion, fit_rod

@@ -19,8 +19,8 @@ import traceback
 from dataclasses import dataclass, field
 
 import numpy as np
-from mde_models.tasks import RodSpec, Task, load_task
-from mde_models.world import (
+from mde_core.tasks import RodSpec, Task, load_task
+from mde_core.world import (
     BOX,
     DRAWER,
     ROD,
@@ -203,7 +203,7 @@ class PerceptionPipeline:
 
     def _geometric_hold(self, track: _RodTrack, ee_p, width: float) -> bool:
         """No hand image: the gripper is closed to the rod's width on its axis (as
-        mde_models.world.held_object), or it already held the rod and has not opened since."""
+        mde_core.world.held_object), or it already held the rod and has not opened since."""
         if not self._holding_width(track.spec, width):
             return False
         if track.held:

@@ -17,14 +17,14 @@ from typing import Any
 
 import rclpy
 from action_msgs.msg import GoalStatus
+from mde_core.ros_runtime import ActionClient, close_node
+from mde_core.world import SkillCall
 from mde_interfaces.action import PlanTask
-from mde_models.ros_runtime import ActionClient, close_node
-from mde_models.world import SkillCall
 from panda_bridge.client import wait_future
 from rclpy.context import Context
 from rclpy.executors import MultiThreadedExecutor
 
-from mde_models import ros_convert
+from mde_core import ros_convert
 
 
 class PlannerUnavailable(RuntimeError):

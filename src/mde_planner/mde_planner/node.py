@@ -14,43 +14,36 @@ names the problem; the node keeps serving.
 """
 from __future__ import annotations
 
+import json
 import math
 import pathlib
 import threading
 import time
 import traceback
 import uuid
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+from mde_core.ros_runtime import ActionClient
+from mde_core.world import SkillCall, WorldState
 from mde_interfaces.action import ExecuteSkill, PlanTask
 from mde_interfaces.msg import Transition as TransitionMsg
 from mde_interfaces.msg import WorldState as WorldStateMsg
 from mde_interfaces.srv import EstimateDeviation, PredictTransitions
 from mde_models.models import MODEL_NAMES
-from mde_models.ros_runtime import ActionClient
-from mde_models.skills import SkillError, precondition, validate
-from mde_models.world import BOX, DRAWER, SkillCall, WorldState, held_object
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile
 from std_msgs.msg import String
 
-from mde_models import ros_convert
+from mde_core import ros_convert
 
+from .execution import GoalAborted, PlanExecutor, SkillRun
 from .problem import RodTaskProblem, RuleOracle, outcome_of, plan_request
-from .record import SearchLog
-from .search import ModelFailure, MultiModelSearch, Outcome, PlannerError, SearchResult
-from .viz import search_graph
-
-
-class GoalAborted(Exception):
-    """The goal cannot go on; the message says why."""
-
-    def __init__(self, message: str, status: str = 'aborted') -> None:
-        super().__init__(message)
-        self.status = status
+from .record import SearchLog, search_graph, write_record
+from .search import ModelFailure, MultiModelSearch, Outcome, PlannerError, SearchResult, Step
 
 
 class _Latest:
@@ -180,7 +173,7 @@ class PlannerNode(Node):
         self.create_subscription(WorldStateMsg, self.robot_state_topic,
                                  lambda _m: setattr(self, 'arm_heard', time.monotonic()), 10, callback_group=cb)
         self.transitions = self.create_publisher(TransitionMsg, '/mde/transitions', 50)
-        # each goal's search record path, latched: viz_node draws it (markers, PNG)
+        # each goal's search record (the JSON document), latched: viz draws it (markers, PNG) wherever it runs
         self.record_pub = self.create_publisher(
             String, '~/search_record', QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
         self._busy = threading.Lock()
@@ -239,13 +232,9 @@ class PlannerNode(Node):
         try:
             req = plan_request(task=g.task, method=g.method, models=list(g.models), timeout_s=g.timeout_s,
                                target_rod=g.target_rod, seed=g.seed, rods=[r.name for r in start.rods()],
-                               available_models=MODEL_NAMES)
+                               available_models=MODEL_NAMES, objects=start.names())
         except PlannerError as exc:
             raise GoalAborted(str(exc), 'invalid') from None
-        need = BOX if req.task.box is not None else DRAWER
-        if start.get(need) is None:
-            raise GoalAborted(f'{g.task} needs a {need}, and the perceived world has {start.names()}: '
-                              f'reset the scene to {g.task} first', 'invalid')
         if req.needs_preconditions and self.oracle is None and not self.mde_client.wait_for_service(timeout_sec=self.service_wait):
             raise GoalAborted(f'{req.config.method} needs model preconditions from {self.mde_client.srv_name}, which is '
                               'not running: start the MDE service, or use method single_model or random', 'invalid')
@@ -275,8 +264,9 @@ class PlannerNode(Node):
                                   should_stop=lambda: goal_handle.is_cancel_requested, on_progress=progress)
         found = search.run()
         # the graph (every node's state and edge) lets viz_node and `./mde plan --explain` draw the search
-        path = log.write(self.record_dir, goal_id, found, models=models, extra={'graph': search_graph(search)})
-        self.record_pub.publish(String(data=str(path.resolve())))
+        doc = log.document(found, models=models, extra={'graph': search_graph(search)})
+        path = write_record(self.record_dir, goal_id, doc)
+        self.record_pub.publish(String(data=json.dumps(doc)))
         self._fill(result, found, models, path)
         self.get_logger().info(f'{g.task} {req.config.method}: {found.message} ({found.plan_time_s:.2f} s); record {path}')
         if found.status == 'canceled':
@@ -311,113 +301,115 @@ class PlannerNode(Node):
     # --- execution ----------------------------------------------------------------------------------
     def _execute_plan(self, goal_handle: Any, result: PlanTask.Result, req: Any, found: SearchResult,
                       start: WorldState, goal_id: str, record: bool) -> None:
-        task = req.task
-        if not self.skill_client.wait_until_answering(self.service_wait):
-            raise GoalAborted(f'{self.skill_client._action_name} is not available: the plan was not executed', 'no_arm')
-        state = start
-        steps = len(found.steps)
-        for k, step in enumerate(found.steps, 1):
-            call = step.action
-            if goal_handle.is_cancel_requested:
-                result.status, result.message = 'canceled', f'canceled before step {k} of {steps}'
-                return
-            goal_handle.publish_feedback(PlanTask.Feedback(phase='executing', step=k, steps=steps,
-                                                           status=f'step {k} of {steps}: {call}'))
-            if k > 1 and held_object(state) is None and task.in_container(state, req.target_rod):
-                result.message = f'{result.message}; the goal was reached after step {k - 1} of {steps}: the rest is not needed'
-                break
-            try:
-                validate(call, state, task)
-                holds, why = precondition(call, state, task)
-            except (SkillError, KeyError) as exc:
-                holds, why = False, str(exc)
-            if not holds:
-                result.message = (f'{result.message}; stopped before step {k} of {steps} ({call}): the perceived state '
-                                  f'does not meet its precondition: {why}')
-                break
-            true_before = self.true_state.msg   # published at the bridge's state rate: fresh
-            outcome = self._run_skill(goal_handle, call)
-            if outcome is None:
-                result.status, result.message = 'canceled', f'canceled during step {k} of {steps}'
-                return
-            succeeded, text = outcome
-            t_done = self._now()
-            after = self.perceived.wait_newer(t_done, self.state_timeout)
-            if after is None:
-                raise GoalAborted(f'perception gave no new world state within {self.state_timeout:g} s after step {k} '
-                                  f'of {steps}: not acting on a stale state', 'no_state')
-            nxt = ros_convert.state_from_msg(after)
-            if record:
-                true_after = self.true_state.wait_newer(t_done, 1.0) if self.true_state.msg is not None else None
-                self._publish_transition(goal_id, k, task.name, state, call, nxt, step, succeeded, true_before, true_after)
-            state = nxt
-            if not succeeded:
-                result.message = f'{result.message}; step {k} of {steps} ({call}) failed on the arm: {text}'
-                break
-        else:
-            result.message = f'{result.message}; executed {steps} steps'
-        target = req.target_rod
-        result.goal_reached = bool(held_object(state) is None and task.in_container(state, target))
-        result.message += (f'; {target} is in the {task.container}' if result.goal_reached
-                           else f'; {target} is NOT in the {task.container}')
+        sink = _TransitionPublisher(self, goal_id, req.task.name) if record else None
+        executor = PlanExecutor(_GraphArm(self), _GraphPerception(self), sink,
+                                state_timeout_s=self.state_timeout, arm_timeout_s=self.service_wait)
 
-    def _run_skill(self, goal_handle: Any, call: SkillCall) -> tuple[bool, str] | None:
-        """Executes one skill on the arm: (success, message), None when the goal was canceled."""
-        send = self.skill_client.send_goal_async(ExecuteSkill.Goal(skill=ros_convert.skill_to_msg(call)))
+        def on_step(k: int, n: int, call: SkillCall) -> None:
+            goal_handle.publish_feedback(PlanTask.Feedback(phase='executing', step=k, steps=n, status=f'step {k} of {n}: {call}'))
+        run = executor.execute(req.task, req.target_rod, found.steps, start,
+                               should_cancel=lambda: goal_handle.is_cancel_requested, on_step=on_step)
+        if run.status == 'canceled':
+            result.status, result.message = 'canceled', run.notes[-1]
+            return
+        result.message = '; '.join([result.message] + run.notes)
+        result.goal_reached = run.goal_reached
+
+
+class _GraphArm:
+    """execution.Arm over the bridge's action."""
+
+    def __init__(self, node: PlannerNode) -> None:
+        self.node = node
+        self.name = node.skill_client._action_name
+
+    def ready(self, timeout_s: float) -> bool:
+        return self.node.skill_client.wait_until_answering(timeout_s)
+
+    def run(self, call: SkillCall, should_cancel: Callable[[], bool]) -> SkillRun | None:
+        node = self.node
+        send = node.skill_client.send_goal_async(ExecuteSkill.Goal(skill=ros_convert.skill_to_msg(call)))
         # a busy arm may take a while to accept (seen: over 10 s on a loaded machine); a dead one
         # goes silent, and that ends the wait within arm_silence_s
-        deadline = time.monotonic() + self.skill_accept_timeout
+        deadline = time.monotonic() + node.skill_accept_timeout
         while not send.done():
-            silent = time.monotonic() - self.arm_heard
-            if silent > self.arm_silence:
-                raise GoalAborted(f'the arm went silent before {call} started: nothing on {self.robot_state_topic} for '
+            silent = time.monotonic() - node.arm_heard
+            if silent > node.arm_silence:
+                raise GoalAborted(f'the arm went silent before {call} started: nothing on {node.robot_state_topic} for '
                                   f'{silent:.1f} s (the bridge died or hangs)', 'no_arm')
             if time.monotonic() > deadline:
-                raise GoalAborted(f'{self.skill_client._action_name} did not answer a goal within '
-                                  f'{self.skill_accept_timeout:g} s', 'no_arm')
+                raise GoalAborted(f'{self.name} did not answer a goal within {node.skill_accept_timeout:g} s', 'no_arm')
             time.sleep(0.01)
         handle = send.result()
         if not handle.accepted:
-            return False, 'the arm rejected the skill'
+            return SkillRun(False, 'the arm rejected the skill')
         res_future = handle.get_result_async()
-        deadline = time.monotonic() + self.skill_timeout
+        deadline = time.monotonic() + node.skill_timeout
         while not res_future.done():
-            if goal_handle.is_cancel_requested:
+            if should_cancel():
                 handle.cancel_goal_async()
                 _wait_all({'r': res_future}, 10.0)
                 return None
             if time.monotonic() > deadline:
                 handle.cancel_goal_async()
-                raise GoalAborted(f'the arm did not finish {call} within {self.skill_timeout:g} s', 'no_arm')
-            silent = time.monotonic() - self.arm_heard
-            if silent > self.arm_silence:
-                raise GoalAborted(f'the arm went silent during {call}: nothing on {self.robot_state_topic} for '
+                raise GoalAborted(f'the arm did not finish {call} within {node.skill_timeout:g} s', 'no_arm')
+            silent = time.monotonic() - node.arm_heard
+            if silent > node.arm_silence:
+                raise GoalAborted(f'the arm went silent during {call}: nothing on {node.robot_state_topic} for '
                                   f'{silent:.1f} s (the bridge died or hangs); the skill\'s outcome is unknown', 'no_arm')
             time.sleep(0.01)
         res = res_future.result().result
-        return bool(res.success), str(res.message)
+        return SkillRun(bool(res.success), str(res.message))
 
-    def _publish_transition(self, episode: str, step: int, task: str, state: WorldState, call: SkillCall,
-                            nxt: WorldState, plan_step: Any, succeeded: bool, true_before: Any, true_after: Any) -> None:
+
+class _GraphPerception:
+    """execution.Perception over /perception/world_state."""
+
+    def __init__(self, node: PlannerNode) -> None:
+        self.node = node
+
+    def now(self) -> float:
+        return self.node._now()
+
+    def state_after(self, t: float, timeout_s: float) -> WorldState | None:
+        msg = self.node.perceived.wait_newer(t, timeout_s)
+        return None if msg is None else ros_convert.state_from_msg(msg)
+
+
+class _TransitionPublisher:
+    """execution.TransitionSink onto /mde/transitions, with the emulator's true states where there
+    are (for evaluating the MDEs against what really happened)."""
+
+    def __init__(self, node: PlannerNode, episode: str, task: str) -> None:
+        self.node, self.episode, self.task = node, episode, task
+        self.true_before: Any = None
+
+    def step_started(self, step: int) -> None:
+        self.true_before = self.node.true_state.msg   # published at the bridge's state rate: fresh
+
+    def transition(self, step: int, state: WorldState, call: SkillCall, next_state: WorldState,
+                   plan_step: Step, succeeded: bool, t_done: float) -> None:
+        node = self.node
+        true_after = node.true_state.wait_newer(t_done, 1.0) if node.true_state.msg is not None else None
         m = TransitionMsg()
-        m.header.stamp = self.get_clock().now().to_msg()
+        m.header.stamp = node.get_clock().now().to_msg()
         m.header.frame_id = 'world'
-        m.episode_id, m.step, m.task = episode, int(step), task
+        m.episode_id, m.step, m.task = self.episode, int(step), self.task
         m.state = ros_convert.state_to_msg(state)
         m.skill = ros_convert.skill_to_msg(call)
-        m.next_state = ros_convert.state_to_msg(nxt)
+        m.next_state = ros_convert.state_to_msg(next_state)
         m.model = plan_step.model
         m.predicted_next_state = ros_convert.state_to_msg(plan_step.predicted)
         m.skill_succeeded = bool(succeeded)
-        if true_before is not None:
-            m.true_state = true_before
+        if self.true_before is not None:
+            m.true_state = self.true_before
         if true_after is not None:
             m.true_next_state = true_after
-        self.transitions.publish(m)
+        node.transitions.publish(m)
 
 
 def main() -> int:
-    from mde_models.ros_runtime import run
+    from mde_core.ros_runtime import run
     return run(PlannerNode, threads=6)
 
 

@@ -19,9 +19,9 @@ from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
-from mde_models.skills import generate_calls
-from mde_models.tasks import TASK_NAMES, Task, TaskError, load_task
-from mde_models.world import DRAWER, SkillCall, WorldState, held_object, rod_offset, state_signature, state_vector
+from mde_core.skills import generate_calls
+from mde_core.tasks import TASK_NAMES, Task, TaskError, load_task
+from mde_core.world import DRAWER, SkillCall, WorldState, held_object, rod_offset, state_signature, state_vector
 
 from .search import METHODS, Outcome, PlannerError, SearchConfig
 
@@ -155,8 +155,10 @@ class PlanRequest:
 
 def plan_request(*, task: str, method: str = '', models: Sequence[str] = (), timeout_s: float = 0.0,
                  target_rod: str = '', seed: int = 0, rods: Sequence[str] = (),
-                 available_models: Sequence[str] | None = None) -> PlanRequest:
-    """Check a goal against the task's configuration; PlannerError names what is wrong."""
+                 available_models: Sequence[str] | None = None, objects: Sequence[str] | None = None) -> PlanRequest:
+    """Check a goal against the task's configuration and, given the perceived scene's `rods` and
+    `objects` (names), against the scene; PlannerError names what is wrong. The one place a goal
+    is validated: the node, the benchmarks and the evaluation all come through here."""
     if task not in TASK_NAMES:
         raise PlannerError(f'unknown task {task!r}: expected one of {", ".join(TASK_NAMES)}')
     try:
@@ -181,6 +183,9 @@ def plan_request(*, task: str, method: str = '', models: Sequence[str] = (), tim
     weights = tuple(all_weights[task_models.index(m)] if m in task_models else 1.0 for m in order)
     if not math.isfinite(timeout_s) or timeout_s < 0:
         raise PlannerError(f'timeout_s must be 0 (the default, {cfg.get("timeout_s", 300.0):g} s) or positive, got {timeout_s}')
+    if objects is not None and t.container not in objects:
+        raise PlannerError(f'{task} needs a {t.container}, and the perceived world has {list(objects)}: '
+                           f'reset the scene to {task} first')
     if rods:
         rods = sorted(rods)
         if target_rod and target_rod not in rods:

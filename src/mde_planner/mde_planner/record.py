@@ -11,9 +11,13 @@ from __future__ import annotations
 import json
 import math
 import pathlib
+import re
 import time
 from collections import Counter
 from typing import Any
+
+import numpy as np
+from mde_core.world import ObjectState, SkillCall, WorldState
 
 from .search import SearchResult
 
@@ -69,12 +73,17 @@ class SearchLog:
 
     def write(self, directory: str | pathlib.Path, name: str, result: SearchResult, *, models: list[str],
               extra: dict[str, Any] | None = None) -> pathlib.Path:
-        path = pathlib.Path(directory) / f'{name}.json'
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix('.json.tmp')
-        tmp.write_text(json.dumps(self.document(result, models=models, extra=extra), indent=1))
-        tmp.replace(path)
-        return path
+        return write_record(directory, name, self.document(result, models=models, extra=extra))
+
+
+def write_record(directory: str | pathlib.Path, name: str, doc: dict[str, Any]) -> pathlib.Path:
+    """A record document as `<directory>/<name>.json`, whole or not at all (written aside, then renamed)."""
+    path = pathlib.Path(directory) / f'{name}.json'
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix('.json.tmp')
+    tmp.write_text(json.dumps(doc, indent=1))
+    tmp.replace(path)
+    return path
 
 
 def load(path: str | pathlib.Path) -> dict[str, Any]:
@@ -126,3 +135,53 @@ def summarize(doc: dict[str, Any], *, top: int = 6) -> str:
                  f"{res.get('precondition_time_s', 0):.3f} s, planner {res.get('overhead_s', 0):.3f} s; "
                  f"{res.get('expansions')} expansions, {res.get('nodes')} nodes")
     return '\n'.join(lines)
+
+
+# --- the graph of a search, and reading a record back ---------------------------------------------
+class RecordError(ValueError):
+    """A search record that cannot be drawn (no graph in it, or malformed)."""
+
+
+def state_to_dict(state: WorldState) -> dict[str, Any]:
+    """A compact, JSON-able world state (what a search record keeps per node)."""
+    return {'ee': [float(v) for v in state.ee_position], 'ee_q': [float(v) for v in state.ee_quaternion],
+            'width': float(state.gripper_width),
+            'objects': {o.name: {'kind': o.kind, 'p': [float(v) for v in o.position],
+                                 'q': [float(v) for v in o.quaternion], 'size': [float(v) for v in o.size],
+                                 'joint': float(o.joint_position), 'held': bool(o.held)} for o in state.objects}}
+
+
+def state_from_dict(d: dict[str, Any]) -> WorldState:
+    objects = [ObjectState(name, o['kind'], o['p'], o['q'], o['size'], float(o.get('joint', 0.0)), 1.0, bool(o.get('held')))
+               for name, o in d.get('objects', {}).items()]
+    return WorldState(np.asarray(d['ee'], float), np.asarray(d.get('ee_q', [0.0, 1.0, 0.0, 0.0]), float),
+                      float(d.get('width', 0.0)), objects)
+
+
+def search_graph(search: Any) -> dict[str, Any]:
+    """The nodes of a finished search (mde_planner.search.MultiModelSearch) for its record: per node its
+    state, g, h and the edge that reaches it (parent, action, model, cost), so the search can be drawn."""
+    nodes = []
+    for n in search.nodes:
+        e = n.edge
+        nodes.append({'id': n.id, 'g': float(n.g), 'h': float(n.h), 'state': state_to_dict(n.state),
+                      'parent': e.parent if e is not None else None,
+                      'action': str(e.action) if e is not None else None,
+                      'model': e.model if e is not None else None,
+                      'cost': float(e.cost) if e is not None else None})
+    return {'nodes': nodes}
+
+
+_CALL = re.compile(r'^(?P<skill>\w+)\((?P<target>[^,]*), \[(?P<params>[^\]]*)\]\)$')
+
+
+def parse_call(text: str) -> SkillCall | None:
+    """The SkillCall back from its record text `skill(target, [p0, p1, ...])`; None if it is not one."""
+    m = _CALL.match(str(text).strip())
+    if not m:
+        return None
+    try:
+        params = [float(v) for v in m['params'].split(',') if v.strip()]
+    except ValueError:
+        return None
+    return SkillCall(m['skill'], m['target'].strip(), params)

@@ -41,7 +41,7 @@ from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
-from mde_models.world import vector_distance
+from mde_core.world import vector_distance
 
 METHODS = ('multi_queue', 'one_queue', 'random', 'single_model')
 

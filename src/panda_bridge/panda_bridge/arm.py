@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import yaml
-from mde_models.scene_mjcf import ROBOT_CONAFFINITY, ROBOT_CONTYPE, MjcfParts
+from mde_core.scene_mjcf import ROBOT_CONAFFINITY, ROBOT_CONTYPE, MjcfParts
 
 ARM_JOINTS = [f'panda_joint{i}' for i in range(1, 8)]
 FINGER_JOINTS = ['panda_finger_joint1', 'panda_finger_joint2']

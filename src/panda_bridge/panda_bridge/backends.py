@@ -16,10 +16,10 @@ from typing import Any
 
 import numpy as np
 import yaml
-from mde_models.tasks import Task, load_task
-from mde_models.world import ROD, SkillCall, WorldState, gripper_down_quat, held_object, quat_from_matrix, quat_to_matrix
+from mde_core.tasks import Task, load_task
+from mde_core.world import ROD, SkillCall, WorldState, gripper_down_quat, held_object, quat_from_matrix, quat_to_matrix
 
-from mde_models import skills as skill_defs
+from mde_core import skills as skill_defs
 
 from .results import CameraModel, SkillResult
 
@@ -201,6 +201,7 @@ class FrankaInterfaceBackend(ArmBackend):
                 merged = state.copy()
                 merged.ee_position, merged.ee_quaternion, merged.gripper_width = own.ee_position, own.ee_quaternion, own.gripper_width
                 skill_defs.validate(call, merged, self.task)
+                # skills.precondition decides; asked here to refuse a bad call from any client
                 ok, why = skill_defs.precondition(call, merged, self.task)
                 if not ok:
                     return SkillResult(False, f'precondition of {call.skill} does not hold: {why}', own, 0.0)

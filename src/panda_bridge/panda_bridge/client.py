@@ -17,15 +17,15 @@ from dataclasses import dataclass
 
 import rclpy
 from action_msgs.msg import GoalStatus
+from mde_core.ros_runtime import ActionClient, close_node
+from mde_core.world import SkillCall, WorldState
 from mde_interfaces.action import ExecuteSkill
 from mde_interfaces.msg import WorldState as WorldStateMsg
 from mde_interfaces.srv import ResetScene
-from mde_models.ros_runtime import ActionClient, close_node
-from mde_models.world import SkillCall, WorldState
 from rclpy.context import Context
 from rclpy.executors import MultiThreadedExecutor
 
-from mde_models import ros_convert
+from mde_core import ros_convert
 
 RESEND_S = 10.0   # a reset takes 0.1-1 s; one unanswered this long was lost
 

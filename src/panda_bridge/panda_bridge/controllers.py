@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
-from mde_models.world import gripper_down_quat as down_quat  # noqa: F401  (re-exported)
+from mde_core.world import gripper_down_quat as down_quat  # noqa: F401  (re-exported)
 
 
 def quat_error(q_des: np.ndarray, q_cur: np.ndarray) -> np.ndarray:

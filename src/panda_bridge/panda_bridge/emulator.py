@@ -18,11 +18,11 @@ from collections.abc import Callable, Sequence
 
 import mujoco
 import numpy as np
-from mde_models.scene_mjcf import build_scene_xml, physics_options
-from mde_models.tasks import TASK_NAMES, Task, TaskError, load_task
-from mde_models.world import DRAWER, ROD, ObjectState, SkillCall, WorldState, held_object, yaw_of
+from mde_core.scene_mjcf import build_scene_xml, physics_options
+from mde_core.tasks import TASK_NAMES, Task, TaskError, load_task
+from mde_core.world import DRAWER, ROD, ObjectState, SkillCall, WorldState, held_object, yaw_of
 
-from mde_models import skills as skill_defs
+from mde_core import skills as skill_defs
 
 from .arm import (
     ARM_ACTUATORS,
@@ -374,6 +374,7 @@ class EmulatedWorld:
                 skill_defs.validate(call, state, self.task)
             except (skill_defs.SkillError, ValueError, TypeError) as exc:
                 return SkillResult(False, str(exc), state, 0.0)
+            # skills.precondition decides, on the true state: the last guard before the arm moves
             ok, why = skill_defs.precondition(call, state, self.task)
             if not ok:
                 return SkillResult(False, f'precondition of {call.skill} does not hold: {why}', state, 0.0)

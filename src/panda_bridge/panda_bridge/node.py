@@ -25,9 +25,9 @@ import traceback
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped, TransformStamped
+from mde_core.world import WorldState, quat_from_matrix
 from mde_interfaces.action import ExecuteSkill
 from mde_interfaces.srv import ResetScene
-from mde_models.world import WorldState, quat_from_matrix
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
@@ -36,7 +36,7 @@ from sensor_msgs.msg import CameraInfo, Image, JointState
 from std_msgs.msg import String
 from tf2_msgs.msg import TFMessage
 
-from mde_models import ros_convert
+from mde_core import ros_convert
 
 from .arm_frames import ArmFrames, ArmTransforms
 from .backends import make_backend
@@ -326,5 +326,5 @@ def _describe(state: WorldState) -> str:
 
 
 def main() -> int:
-    from mde_models.ros_runtime import run
+    from mde_core.ros_runtime import run
     return run(PandaBridge, threads=6)

@@ -3,8 +3,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from mde_models.camera import CameraModel  # noqa: F401  (re-exported: the backends' camera type)
-from mde_models.world import WorldState
+from mde_core.camera import CameraModel  # noqa: F401  (re-exported: the backends' camera type)
+from mde_core.world import WorldState
 
 
 @dataclass

@@ -19,13 +19,13 @@ reference the tests compare with.
 from __future__ import annotations
 
 import numpy as np
+from mde_core.batch import CallBatch, StateBatch
+from mde_core.tasks import Task
+from mde_core.world import SkillCall
 
-from ..tasks import Task
-from ..world import SkillCall
 from . import vector as V
 from .analytical_scalar import ScalarDrawer
 from .base import TransitionModel
-from .batch import CallBatch, StateBatch
 
 
 class AnalyticalDrawer(TransitionModel):

@@ -22,13 +22,13 @@ from __future__ import annotations
 from collections import OrderedDict
 
 import numpy as np
+from mde_core.batch import CallBatch, StateBatch
+from mde_core.tasks import Task
+from mde_core.world import DRAWER, ROD
 
-from ..tasks import Task
-from ..world import DRAWER, ROD
 from . import vector as V
 from .analytical_scalar import ScalarPickPlace
 from .base import TransitionModel
-from .batch import CallBatch, StateBatch
 
 
 class AnalyticalPickPlace(TransitionModel):

@@ -8,9 +8,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-
-from ..tasks import Task
-from ..world import (
+from mde_core.tasks import Task
+from mde_core.world import (
     DRAWER,
     ObjectState,
     SkillCall,
@@ -23,6 +22,7 @@ from ..world import (
     wrap_half_turn,
     yaw_of,
 )
+
 from .base import commanded_end, heading_frame, released
 
 # --- Analytical (Pick & Place) -------------------------------------------------------------------

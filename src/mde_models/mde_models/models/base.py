@@ -20,56 +20,21 @@ from __future__ import annotations
 import math
 import pathlib
 from collections.abc import Sequence
-from dataclasses import dataclass
 from typing import Any, cast
 
 import numpy as np
 import yaml
+from mde_core.batch import CallBatch, StateBatch
+from mde_core.prediction import BatchPrediction, Prediction
+from mde_core.skills import DROP_RELEASE_WIDTH, GRIPPER_OPEN, SkillError, nominal_ee_path, precondition, skill_cost, skill_costs, validate
+from mde_core.tasks import Task, load_task
+from mde_core.world import ObjectState, SkillCall, WorldState, quat_from_yaw, quat_multiply, yaw_of
 
-from ..skills import DROP_RELEASE_WIDTH, GRIPPER_OPEN, SkillError, nominal_ee_path, precondition, skill_cost, skill_costs, validate
-from ..tasks import Task, load_task
-from ..world import ObjectState, SkillCall, WorldState, quat_from_yaw, quat_multiply, yaw_of
 from . import vector
-from .batch import CallBatch, StateBatch
 
 # A not-applicable transition has no successor: its cost is infinite so that a caller that forgets
 # to look at `applicable` cannot pick it as a cheap edge.
 NOT_APPLICABLE_COST = math.inf
-
-
-@dataclass
-class Prediction:
-    """One predicted transition. `next_state` is a copy of the input state when not applicable.
-    `model_error` is '' unless the model itself failed on this entry (then `applicable` is False
-    and `reason` holds the same message)."""
-    next_state: WorldState
-    cost: float
-    applicable: bool
-    reason: str = ''
-    model_error: str = ''
-
-
-@dataclass
-class BatchPrediction:
-    """The predictions of one batch as arrays: `next` holds the input row where there is none."""
-    next: StateBatch
-    cost: np.ndarray
-    applicable: np.ndarray
-    reasons: list[str]
-    model_failed: np.ndarray
-
-    def __len__(self) -> int:
-        return len(self.reasons)
-
-    def prediction(self, i: int) -> Prediction:
-        reason = self.reasons[i]
-        return Prediction(self.next.state(i), float(self.cost[i]), bool(self.applicable[i]), reason,
-                          reason if self.model_failed[i] else '')
-
-    def predictions(self) -> list[Prediction]:
-        states = self.next.states()
-        cost, ok, failed = self.cost.tolist(), self.applicable.tolist(), self.model_failed.tolist()
-        return [Prediction(s, c, a, r, r if f else '') for s, c, a, r, f in zip(states, cost, ok, self.reasons, failed)]
 
 
 def _all_finite(s: WorldState) -> bool:

@@ -12,7 +12,7 @@ drawer), but cheaper and less faithful, the way a planning simulator is:
 
 Each prediction sets the world to the given state (rod poses, drawer joint, gripper pose and
 width; a held rod lies between closed fingers), runs the skill's phases as the emulated arm
-does, from their one definition (mde_models.skills.PHASES: transit height from the task, descend,
+does, from their one definition (mde_core.skills.PHASES: transit height from the task, descend,
 close, lift / release / pull; the shortcuts are in _predict_valid) and reads the resulting world
 state back. Its errors come from those simplifications (soft, creeping
 pyramidal contacts, a grasp that starts already settled, a palm that passes through the scene),
@@ -35,13 +35,14 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
+from mde_core.batch import CallBatch, StateBatch
+from mde_core.skills import GRIPPER_OPEN, STARTS_HOLDING, steps, width_of
+from mde_core.tasks import Task
+from mde_core.world import DRAWER, SkillCall, WorldState, held_object, yaw_of
 
-from .. import scene_mjcf
-from ..skills import GRIPPER_OPEN, STARTS_HOLDING, steps, width_of
-from ..tasks import Task
-from ..world import DRAWER, SkillCall, WorldState, held_object, yaw_of
+from mde_core import scene_mjcf
+
 from .base import TransitionModel, released, turned_to
-from .batch import CallBatch, StateBatch
 
 _LOG = logging.getLogger(__name__)
 

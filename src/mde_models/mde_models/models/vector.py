@@ -10,11 +10,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-
-from ..skills import DROP_RELEASE_WIDTH, GRIPPER_OPEN, PICK_LATERAL_TOL, SKILLS
-from ..tasks import Task
-from ..world import ROD
-from .batch import CallBatch, StateBatch
+from mde_core.batch import CallBatch, StateBatch
+from mde_core.skills import DROP_RELEASE_WIDTH, GRIPPER_OPEN, PICK_LATERAL_TOL, SKILLS
+from mde_core.tasks import Task
+from mde_core.world import ROD
 
 SKILL_NAMES = tuple(SKILLS)
 PICK, DROP, OPEN = (SKILL_NAMES.index(s) for s in ('pick', 'lift_and_drop', 'open_drawer'))
@@ -218,7 +217,7 @@ def check_mask(states: StateBatch, calls: CallBatch, task: Task) -> np.ndarray:
 def commanded_end(states: StateBatch, calls: CallBatch, code: np.ndarray, target: np.ndarray, task: Task
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """models.base.commanded_end over a batch of valid calls: (ee positions, quaternions, widths)."""
-    from ..skills import nominal_ee_paths
+    from mde_core.skills import nominal_ee_paths
     p = calls.params
     pos = nominal_ee_paths(states.ee_pos, code == OPEN, p, task)[:, -1]
     quat = turned_to(states.ee_quat, p[:, 3])

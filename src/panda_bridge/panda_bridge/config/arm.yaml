@@ -1,5 +1,5 @@
 # The emulated Panda's servos and skill controllers (panda_bridge/emulator.py).
-# The world's physics set (solver, friction, grip force) and cameras live in config/world.yaml.
+# The world's physics set (solver, friction, grip force) and cameras live in mde_core's config/world.yaml.
 model:
   arm_kp: [870, 870, 870, 870, 120, 120, 120]     # position servos (gymnasium-robotics Panda)
   arm_force: [87, 87, 87, 87, 12, 12, 12]         # Nm, the real Panda's torque limits

@@ -1,5 +1,5 @@
 # The real Panda's skill numbers (frankapy; panda_bridge/backends.py FrankaSkillConfig). The
-# skills' phases themselves are mde_models.skills.PHASES; the grip force is the emulated world's
+# skills' phases themselves are mde_core.skills.PHASES; the grip force is the emulated world's
 # (world.yaml physics.grip_force), so that the models' grasp physics holds on the real arm too.
 skills:
   transit_speed: 0.15          # m/s average for goto_pose durations (slower than the emulation)

@@ -1,0 +1,83 @@
+"""MDE service node: `/mde/estimate_deviation` (EstimateDeviation).
+
+Loads the MDE artifacts once at start (parameter `artifacts`: a directory; empty: the shipped
+defaults in the package) and answers batches in process through `mde.DeviationEstimator`: the
+predicted deviation d_hat of `model` for each (states[i], skills[i]). It serves what the
+artifacts hold and says so: the read-only parameter `artifacts_sha256` and a log line at start
+name the weights' hash, the models and the skills. An unknown model or skill, lists of different
+lengths, a non-finite state: `success: false` with a message; the node keeps serving.
+"""
+from __future__ import annotations
+
+import time
+import traceback
+
+from mde_core.tasks import TaskError, load_task, task_for_state
+from mde_interfaces.srv import EstimateDeviation
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.node import Node
+
+from mde_core import ros_convert
+
+from .mde import ArtifactError, DeviationEstimator, MdeError
+
+
+class MdeService(Node):
+    def __init__(self) -> None:
+        super().__init__('mde')
+        path = self.declare_parameter('artifacts', '').value
+        try:
+            self.estimator = DeviationEstimator.load(path or None)
+        except ArtifactError as exc:
+            raise SystemExit(f'mde: cannot load the MDE artifacts: {exc}') from None
+        self.declare_parameter('artifacts_sha256', self.estimator.hash, ParameterDescriptor(read_only=True))
+        self.declare_parameter('artifacts_dir', str(self.estimator.directory), ParameterDescriptor(read_only=True))
+        self.calls = 0
+        # torch's forward passes share module state: one request at a time
+        self.create_service(EstimateDeviation, '/mde/estimate_deviation', self.estimate,
+                            callback_group=MutuallyExclusiveCallbackGroup())
+        self.get_logger().info(
+            f'serving /mde/estimate_deviation from {self.estimator.directory} (weights sha256 '
+            f'{self.estimator.hash[:16]}): models {", ".join(self.estimator.models)}; '
+            f'skills {", ".join(self.estimator.skills)}')
+
+    def estimate(self, req: EstimateDeviation.Request, res: EstimateDeviation.Response) -> EstimateDeviation.Response:
+        self.calls += 1
+        t0 = time.perf_counter()
+        try:
+            model, task, states, calls = ros_convert.read_deviation_request(req)
+            for i, s in enumerate(states):
+                try:
+                    s.check_finite()
+                except ValueError as exc:
+                    raise MdeError(f'states[{i}]: {exc}') from None
+            if task:
+                load_task(task)
+                groups = {task: list(range(len(states)))}
+            else:
+                groups = {}
+                for i, s in enumerate(states):
+                    groups.setdefault(task_for_state(s).name, []).append(i)
+            out = [0.0] * len(states)
+            for name, idx in groups.items():
+                d = self.estimator.predict(model, [states[i] for i in idx], [calls[i] for i in idx], name)
+                for i, v in zip(idx, d):
+                    out[i] = float(v)
+        except (MdeError, TaskError, ValueError) as exc:
+            res.success, res.message = False, str(exc)
+            self.get_logger().warn(f'estimate_deviation refused: {exc}')
+            return res
+        except Exception as exc:  # a bug must not take the service down
+            self.get_logger().error(traceback.format_exc())
+            res.success, res.message = False, f'mde failed: {type(exc).__name__}: {exc}'
+            return res
+        ros_convert.fill_deviation_response(res, out)
+        res.success = True
+        res.message = f'{len(out)} estimated for {model} in {1e3 * (time.perf_counter() - t0):.1f} ms'
+        return res
+
+
+def main() -> int:
+    from mde_core.ros_runtime import run
+    return run(MdeService, threads=2)

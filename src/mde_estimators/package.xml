@@ -1,0 +1,14 @@
+<?xml version="1.0"?>
+<package format="3">
+  <name>mde_estimators</name>
+  <version>0.1.0</version>
+  <description>Model deviation estimators: the deviation measure, features, network, training and artifacts, transition bags, the MDE service and the transition recorder.</description>
+  <maintainer email="maintainers@mde-planner.org">MDE planner maintainers</maintainer>
+  <license>Apache-2.0</license>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>mde_interfaces</exec_depend>
+  <exec_depend>mde_core</exec_depend>
+  <exec_depend>mde_models</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <export><build_type>ament_python</build_type></export>
+</package>

@@ -1,0 +1,99 @@
+"""The packages under src/ stand in layers, and no arrow points up: a package imports (or reads a
+file of) only packages of a lower layer, declares each of them in its package.xml, and there is no
+cycle. Read from the source (every import statement and every `importlib.resources.files('...')`),
+not from what happens to be imported at run time."""
+from __future__ import annotations
+
+import ast
+import pathlib
+import xml.etree.ElementTree as ET
+
+import pytest
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+SRC = ROOT / 'src'
+
+# The layers, bottom first. A package may use the ones below its own layer, never its own or above.
+LAYERS: list[set[str]] = [
+    {'mde_interfaces'},                                  # messages, services, actions (ros_ws)
+    {'mde_core'},                                        # the vocabulary: world state, skill calls, tasks, ...
+    {'mde_models', 'mde_perception', 'panda_bridge'},    # the transition models; what is seen; the arm
+    {'mde_estimators'},                                  # deviation estimators (over the models)
+    {'mde_planner'},                                     # search, problem, record, execution, node, client
+    {'mde_viz'},                                         # markers, search pictures, Foxglove
+]
+LAYER = {name: i for i, layer in enumerate(LAYERS) for name in layer}
+
+
+def packages() -> list[str]:
+    return sorted(p.name for p in SRC.iterdir() if (p / 'package.xml').is_file())
+
+
+def uses(package: str) -> dict[str, set[str]]:
+    """The project packages a package's code imports or reads files of: {package: {where, ...}}."""
+    found: dict[str, set[str]] = {}
+    for path in sorted((SRC / package / package).rglob('*.py')):
+        tree = ast.parse(path.read_text(), str(path))
+        where = str(path.relative_to(ROOT))
+        for node in ast.walk(tree):
+            names: list[str] = []
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                names = [node.module]
+            elif (isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and node.func.attr == 'files'
+                  and node.args and isinstance(node.args[0], ast.Constant) and isinstance(node.args[0].value, str)):
+                names = [node.args[0].value]      # importlib.resources.files('pkg'): a file of pkg
+            for name in names:
+                top = name.split('.')[0]
+                if top in LAYER and top != package:
+                    found.setdefault(top, set()).add(f'{where}:{node.lineno}')
+    return found
+
+
+def declared(package: str) -> set[str]:
+    root = ET.parse(SRC / package / 'package.xml').getroot()
+    return {e.text.strip() for tag in ('depend', 'exec_depend') for e in root.iter(tag) if e.text}
+
+
+def test_every_package_under_src_has_a_layer():
+    assert set(packages()) <= set(LAYER), f'no layer for {sorted(set(packages()) - set(LAYER))}: add it to LAYERS'
+    for name in ('mde_core', 'mde_models', 'mde_estimators', 'mde_perception', 'panda_bridge', 'mde_planner', 'mde_viz'):
+        assert name in packages()
+
+
+@pytest.mark.parametrize('package', packages())
+def test_a_package_uses_only_packages_below_it_and_declares_them(package):
+    found = uses(package)
+    upward = {dep: sorted(where) for dep, where in found.items() if LAYER[dep] >= LAYER[package]}
+    assert not upward, f'{package} (layer {LAYER[package]}) uses packages of its own layer or above: {upward}'
+    missing = sorted(set(found) - declared(package))
+    assert not missing, f'{package}/package.xml does not declare {missing} (used at {[sorted(found[m])[0] for m in missing]})'
+
+
+def test_the_package_graph_has_no_cycle():
+    graph = {p: set(uses(p)) for p in packages()}
+    done: set[str] = set()
+
+    def visit(p: str, path: list[str]) -> None:
+        if p in path:
+            pytest.fail(f'a cycle: {" -> ".join(path[path.index(p):] + [p])}')
+        if p in done or p not in graph:
+            return
+        for q in sorted(graph[p]):
+            visit(q, path + [p])
+        done.add(p)
+    for p in graph:
+        visit(p, [])
+
+
+def test_the_check_sees_an_upward_arrow(tmp_path, monkeypatch):
+    """The checks above would fail on what they exist to catch: an import of a package above and a
+    resource read of one."""
+    pkg = tmp_path / 'mde_core' / 'mde_core'
+    pkg.mkdir(parents=True)
+    (pkg / 'bad.py').write_text("import importlib.resources\nfrom mde_planner.search import X\n"
+                                "text = importlib.resources.files('panda_bridge') / 'config'\n")
+    monkeypatch.setattr(__import__(__name__, fromlist=['SRC']), 'SRC', tmp_path)
+    monkeypatch.setattr(__import__(__name__, fromlist=['ROOT']), 'ROOT', tmp_path)
+    assert set(uses('mde_core')) == {'mde_planner', 'panda_bridge'}
