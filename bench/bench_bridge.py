@@ -38,14 +38,14 @@ def state_read_latency(rounds: int) -> tuple[list[float], list[float]]:
     world = EmulatedWorld('rod_in_box')
     reads: list[float] = []
     builds: list[float] = []
-    make = world._make_renderer
+    make = world.cameras._make_renderer
 
     def timed_make(model):
         t0 = time.perf_counter()
         r = make(model)
         builds.append(1e3 * (time.perf_counter() - t0))
         return r
-    world._make_renderer = timed_make
+    world.cameras._make_renderer = timed_make
     stop = threading.Event()
 
     def reader():

@@ -97,3 +97,15 @@ def test_the_check_sees_an_upward_arrow(tmp_path, monkeypatch):
     monkeypatch.setattr(__import__(__name__, fromlist=['SRC']), 'SRC', tmp_path)
     monkeypatch.setattr(__import__(__name__, fromlist=['ROOT']), 'ROOT', tmp_path)
     assert set(uses('mde_core')) == {'mde_planner', 'panda_bridge'}
+
+
+def test_no_class_grows_past_about_300_lines():
+    """A class that outgrows a screenful of screens is doing two jobs: split it (the emulated world
+    gave its cameras to emulated_cameras.py and its skill phases to its _Run)."""
+    limit = 320
+    big = []
+    for path in sorted(SRC.rglob('*.py')):
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.ClassDef) and node.end_lineno is not None and node.end_lineno - node.lineno + 1 > limit:
+                big.append(f'{path.relative_to(ROOT)}:{node.lineno} {node.name} ({node.end_lineno - node.lineno + 1} lines)')
+    assert not big, f'classes over {limit} lines: {big}'

@@ -212,12 +212,12 @@ def test_renderers_are_built_without_holding_the_physics_lock():
     the state publisher for a third of a second after each task switch (a CI failure)."""
     world = EmulatedWorld('rod_in_box', camera_width=64, camera_height=48)
     built = []
-    make = world._make_renderer
+    make = world.cameras._make_renderer
 
     def watched(model):
         built.append(world._lock.locked())
         return make(model)
-    world._make_renderer = watched
+    world.cameras._make_renderer = watched
     try:
         world.capture()
         world.reset('rod_in_drawer', 1)

@@ -30,16 +30,15 @@ from .arm import (
     FINGER_ACTUATORS,
     FINGER_JOINTS,
     GRASP_SITE,
-    HAND_CAMERA,
     JOINT_OFFSETS,
     ArmConfig,
     load_arm_config,
     panda_parts,
 )
 from .controllers import CartesianTrajectory, PandaKinematics, down_quat, quat_error
+from .emulated_cameras import CAMERAS, EmulatedCameras
 from .results import CameraModel, SkillResult
 
-CAMERAS = ('overhead_camera', HAND_CAMERA)
 Feedback = Callable[[str, float], None]
 ShouldCancel = Callable[[], bool]
 
@@ -102,7 +101,6 @@ class EmulatedWorld:
         self._exec_lock = threading.Lock()     # one skill (or reset) at a time
         self._readers_waiting = 0
         self._readers_in = threading.Condition()  # guards the count; signals a reader got the lock
-        self._local = threading.local()        # per-thread renderers (GL contexts are thread-bound)
         self._scenes: dict[str, _Scene] = {}
         self._generation = 0
         self._scene: _Scene            # set by the reset() below, before anything reads it
@@ -110,6 +108,7 @@ class EmulatedWorld:
         self._qdot_ref = np.zeros(7)
         self._ee_bias = np.zeros(3)
         self._finger_ref = 0.04
+        self.cameras = EmulatedCameras(self)
         self.reset(task, 0)
 
     # --- scene and state -------------------------------------------------------------------
@@ -192,13 +191,6 @@ class EmulatedWorld:
                 self._readers_waiting -= 1
                 self._readers_in.notify_all()
 
-    def close_renderers(self) -> None:
-        """Release this thread's renderers (their GL contexts)."""
-        for per_camera in getattr(self._local, 'renderers', {}).values():
-            for r in per_camera.values():
-                r.close()
-        self._local.renderers = {}
-
     def true_state(self) -> WorldState:
         self._enter()
         try:
@@ -277,88 +269,21 @@ class EmulatedWorld:
         finally:
             self._lock.release()
 
-    # --- cameras ---------------------------------------------------------------------------
-    def _check_camera(self, camera: str) -> int:
-        if camera not in CAMERAS:
-            raise ValueError(f'unknown camera {camera!r}: expected one of {", ".join(CAMERAS)}')
-        return self._scene.cameras[camera]
-
+    # --- cameras (emulated_cameras.py) ------------------------------------------------------
     def camera_model(self, camera: str) -> CameraModel:
-        cid = self._check_camera(camera)
-        self._enter()
-        try:
-            return self._camera_model_now(camera, cid)
-        finally:
-            self._lock.release()
-
-    def _camera_model_now(self, camera: str, cid: int) -> CameraModel:
-        """The camera's model at the current physics state (caller holds the lock)."""
-        m, d = self.model, self.data
-        fovy = math.radians(float(m.cam_fovy[cid]))
-        pos = d.cam_xpos[cid].copy()
-        rot = d.cam_xmat[cid].reshape(3, 3) @ np.diag([1.0, -1.0, -1.0])  # MuJoCo -> OpenCV axes
-        w, h = self.camera_width, self.camera_height
-        f = 0.5 * h / math.tan(fovy / 2.0)
-        # MuJoCo samples pixel i at i + 0.5: the OpenCV principal point is W/2 - 0.5.
-        return CameraModel(w, h, f, f, w / 2.0 - 0.5, h / 2.0 - 0.5, pos, rot, name=camera)
-
-    def _renderers(self, scene: _Scene) -> dict[str, mujoco.Renderer]:
-        """This thread's renderers for a scene, one per camera (GL contexts are thread-bound; one
-        per camera so that several cameras can be posed at one instant and drawn afterwards). Kept
-        per scene: switching tasks back and forth does not rebuild them."""
-        by_scene = getattr(self._local, 'renderers', None)
-        if by_scene is None:
-            by_scene = self._local.renderers = {}
-        return by_scene.setdefault(scene.generation, {})
-
-    def _make_renderer(self, model: mujoco.MjModel) -> mujoco.Renderer:
-        r = mujoco.Renderer(model, self.camera_height, self.camera_width)
-        r.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
-        r.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
-        return r
+        return self.cameras.camera_model(camera)
 
     def render(self, camera: str) -> tuple[np.ndarray, np.ndarray]:
         """(rgb uint8 HxWx3, depth float32 HxW in metres, planar) from a camera at the current state."""
-        _, frames = self.capture([camera])
-        rgb, depth, _ = frames[camera]
-        return rgb, depth
+        return self.cameras.render(camera)
 
     def capture(self, cameras: Sequence[str] = CAMERAS) -> tuple[WorldState, dict[str, tuple[np.ndarray, np.ndarray, CameraModel]]]:
-        """The true state and each camera's images and model, all of one instant: the moving hand
-        camera's pose, the robot state and the images agree even while a skill runs."""
-        for cam in cameras:
-            self._check_camera(cam)
-        while True:
-            self._enter()
-            # under the lock: a reset may swap the scene (and its model) at any other moment
-            scene = self._scene
-            renderers = self._renderers(scene)
-            missing = [cam for cam in cameras if cam not in renderers]
-            if not missing:
-                break
-            # Building a renderer takes 60 ms to 0.45 s (GL context, model upload; the more the
-            # machine is loaded, the longer) and needs only the model, which never changes: build it without holding up the physics
-            # and the state readers, then look again (the scene may have been swapped meanwhile).
-            self._lock.release()
-            for cam in missing:
-                renderers[cam] = self._make_renderer(scene.model)
-        try:
-            ids = {cam: self._check_camera(cam) for cam in cameras}
-            renderers = {cam: renderers[cam] for cam in cameras}
-            for cam, cid in ids.items():
-                renderers[cam].update_scene(self.data, camera=cid)
-            models = {cam: self._camera_model_now(cam, cid) for cam, cid in ids.items()}
-            state = self._true_state_locked()
-        finally:
-            self._lock.release()
-        frames = {}
-        for cam, r in renderers.items():
-            rgb = r.render().copy()
-            r.enable_depth_rendering()
-            depth = r.render().astype(np.float32)
-            r.disable_depth_rendering()
-            frames[cam] = (rgb, depth, models[cam])
-        return state, frames
+        """The true state and each camera's images and model, all of one instant."""
+        return self.cameras.capture(cameras)
+
+    def close_renderers(self) -> None:
+        """Release this thread's renderers (their GL contexts)."""
+        self.cameras.close_renderers()
 
     # --- skills ----------------------------------------------------------------------------
     def execute(self, call: SkillCall, *, feedback: Feedback | None = None,
@@ -381,7 +306,7 @@ class EmulatedWorld:
             run = _Run(self, feedback, should_cancel, target=call.target)
             t0 = self.sim_time
             try:
-                self._run_skill(run, call)
+                run.drive(call)
             except SkillCanceled:
                 self._hold_after_cancel()
                 return SkillResult(False, f'{call.skill} canceled during {run.phase}', self.true_state(),
@@ -408,59 +333,6 @@ class EmulatedWorld:
             return self.true_state()
         finally:
             self._exec_lock.release()
-
-    def _run_skill(self, run: _Run, call: SkillCall) -> None:
-        """Drive the skill's phases (skills.PHASES: the paper's structure, transit at the transit
-        height, move over, descend, act) with the arm's controllers."""
-        h, ctl = self.task.transit_height, self._ctl
-        yaw = float(call.params[3])
-        if call.skill in skill_defs.HALF_TURN_GRASP:
-            # No half turn for a carried rod: it turns with the hand, so yaw + pi would put an
-            # off-centre rod somewhere else than the call says (the generators keep the turn
-            # under a quarter).
-            yaw = self._reachable_yaw(yaw)
-        if call.skill in skill_defs.STARTS_HOLDING:
-            held = held_object(self.true_state())
-            # the precondition made sure there is one, and nothing has stepped the physics since
-            assert held is not None
-            run.expect_held(held.name, after='start')
-        grips_rod = ROD in skill_defs.SKILLS[call.skill].target_kinds
-        plan = skill_defs.steps(call, self.true_state().ee_position, self.task)
-        for i, step in enumerate(plan):
-            ph = step.phase
-            if ph.action == 'move':
-                if ph.rise:
-                    # from where the hand is now, and only when it is below the transit height
-                    here = self.true_state().ee_position
-                    if here[2] >= h - skill_defs.RISE_SLACK:
-                        continue
-                    step = skill_defs.steps(call, here, self.task)[i]
-                run.move(ph.name, step.point, self._current_yaw() if step.yaw is None else yaw,
-                         ctl[f'{ph.speed}_speed'])
-            else:
-                if ph.release:
-                    run.watch = None          # from here on the rod is meant to leave the fingers
-                run.grip(ph.name, skill_defs.width_of(ph, ctl['drawer_pregrasp_width']))
-                if ph.grasp and grips_rod:
-                    run.expect_held(run.target, after=ph.name)
-
-    def _current_yaw(self) -> float:
-        q = self.true_state().ee_quaternion
-        return yaw_of(q)
-
-    def _reachable_yaw(self, yaw: float) -> float:
-        """The grasp is symmetric under a half turn: of yaw and yaw + pi, take the one joint 7 can
-        reach with the most margin from its limits (pointing down, joint 7 turns the hand by -q7)."""
-        q7 = float(self._q_ref[6])
-        lo, hi = self.model.joint(ARM_JOINTS[6]).range
-        best, best_margin = yaw, -math.inf
-        cur = self._current_yaw()
-        for cand in (yaw, yaw + math.pi, yaw - math.pi):
-            q7_new = q7 - _wrap_pi(cand - cur)
-            margin = min(q7_new - lo, hi - q7_new)
-            if margin > best_margin + 0.3:      # prefer the literal yaw unless clearly worse
-                best, best_margin = cand, margin
-        return best
 
     # --- low level: one control step --------------------------------------------------------
     def _apply_ctrl(self) -> None:
@@ -643,3 +515,56 @@ class _Run:
                 still = still + dt if v < 0.002 else 0.0
                 if still >= 0.04:
                     break
+
+    def drive(self, call: SkillCall) -> None:
+        """Drive the skill's phases (skills.PHASES: the paper's structure, transit at the transit
+        height, move over, descend, act) with the arm's controllers."""
+        w = self.w
+        h, ctl = w.task.transit_height, w._ctl
+        yaw = float(call.params[3])
+        if call.skill in skill_defs.HALF_TURN_GRASP:
+            # No half turn for a carried rod: it turns with the hand, so yaw + pi would put an
+            # off-centre rod somewhere else than the call says (the generators keep the turn
+            # under a quarter).
+            yaw = self._reachable_yaw(yaw)
+        if call.skill in skill_defs.STARTS_HOLDING:
+            held = held_object(w.true_state())
+            # the precondition made sure there is one, and nothing has stepped the physics since
+            assert held is not None
+            self.expect_held(held.name, after='start')
+        grips_rod = ROD in skill_defs.SKILLS[call.skill].target_kinds
+        plan = skill_defs.steps(call, w.true_state().ee_position, w.task)
+        for i, step in enumerate(plan):
+            ph = step.phase
+            if ph.action == 'move':
+                if ph.rise:
+                    # from where the hand is now, and only when it is below the transit height
+                    here = w.true_state().ee_position
+                    if here[2] >= h - skill_defs.RISE_SLACK:
+                        continue
+                    step = skill_defs.steps(call, here, w.task)[i]
+                self.move(ph.name, step.point, self._current_yaw() if step.yaw is None else yaw,
+                         ctl[f'{ph.speed}_speed'])
+            else:
+                if ph.release:
+                    self.watch = None          # from here on the rod is meant to leave the fingers
+                self.grip(ph.name, skill_defs.width_of(ph, ctl['drawer_pregrasp_width']))
+                if ph.grasp and grips_rod:
+                    self.expect_held(self.target, after=ph.name)
+
+    def _current_yaw(self) -> float:
+        return yaw_of(self.w.true_state().ee_quaternion)
+
+    def _reachable_yaw(self, yaw: float) -> float:
+        """The grasp is symmetric under a half turn: of yaw and yaw + pi, take the one joint 7 can
+        reach with the most margin from its limits (pointing down, joint 7 turns the hand by -q7)."""
+        q7 = float(self.w._q_ref[6])
+        lo, hi = self.w.model.joint(ARM_JOINTS[6]).range
+        best, best_margin = yaw, -math.inf
+        cur = self._current_yaw()
+        for cand in (yaw, yaw + math.pi, yaw - math.pi):
+            q7_new = q7 - _wrap_pi(cand - cur)
+            margin = min(q7_new - lo, hi - q7_new)
+            if margin > best_margin + 0.3:      # prefer the literal yaw unless clearly worse
+                best, best_margin = cand, margin
+        return best

@@ -1,0 +1,121 @@
+"""The emulated cameras: the fixed overhead camera and the wrist camera of the MuJoCo Panda,
+rendered at one instant with the true state (EmulatedWorld.capture), with their OpenCV camera
+models. Plain Python, no ROS; part of EmulatedWorld (emulator.py), which owns the physics lock
+these readers take."""
+from __future__ import annotations
+
+import math
+import threading
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
+
+import mujoco
+import numpy as np
+from mde_core.world import WorldState
+
+from .arm import HAND_CAMERA
+from .results import CameraModel
+
+if TYPE_CHECKING:
+    from .emulator import EmulatedWorld
+
+CAMERAS = ('overhead_camera', HAND_CAMERA)
+
+
+class EmulatedCameras:
+    """The cameras of one EmulatedWorld; renderers are per thread (GL contexts are thread-bound)."""
+
+    def __init__(self, world: EmulatedWorld) -> None:
+        self.world = world
+        self._local = threading.local()
+
+    def close_renderers(self) -> None:
+        """Release this thread's renderers (their GL contexts)."""
+        for per_camera in getattr(self._local, 'renderers', {}).values():
+            for r in per_camera.values():
+                r.close()
+        self._local.renderers = {}
+
+    def check(self, camera: str) -> int:
+        if camera not in CAMERAS:
+            raise ValueError(f'unknown camera {camera!r}: expected one of {", ".join(CAMERAS)}')
+        return self.world._scene.cameras[camera]
+
+    def camera_model(self, camera: str) -> CameraModel:
+        cid = self.check(camera)
+        w = self.world
+        w._enter()
+        try:
+            return self._camera_model_now(camera, cid)
+        finally:
+            w._lock.release()
+
+    def _camera_model_now(self, camera: str, cid: int) -> CameraModel:
+        """The camera's model at the current physics state (caller holds the lock)."""
+        m, d = self.world.model, self.world.data
+        fovy = math.radians(float(m.cam_fovy[cid]))
+        pos = d.cam_xpos[cid].copy()
+        rot = d.cam_xmat[cid].reshape(3, 3) @ np.diag([1.0, -1.0, -1.0])  # MuJoCo -> OpenCV axes
+        width, h = self.world.camera_width, self.world.camera_height
+        f = 0.5 * h / math.tan(fovy / 2.0)
+        # MuJoCo samples pixel i at i + 0.5: the OpenCV principal point is W/2 - 0.5.
+        return CameraModel(width, h, f, f, width / 2.0 - 0.5, h / 2.0 - 0.5, pos, rot, name=camera)
+
+    def _renderers(self, scene: Any) -> dict[str, mujoco.Renderer]:
+        """This thread's renderers for a scene, one per camera (GL contexts are thread-bound; one
+        per camera so that several cameras can be posed at one instant and drawn afterwards). Kept
+        per scene: switching tasks back and forth does not rebuild them."""
+        by_scene = getattr(self._local, 'renderers', None)
+        if by_scene is None:
+            by_scene = self._local.renderers = {}
+        return by_scene.setdefault(scene.generation, {})
+
+    def _make_renderer(self, model: mujoco.MjModel) -> mujoco.Renderer:
+        r = mujoco.Renderer(model, self.world.camera_height, self.world.camera_width)
+        r.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
+        r.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
+        return r
+
+    def render(self, camera: str) -> tuple[np.ndarray, np.ndarray]:
+        """(rgb uint8 HxWx3, depth float32 HxW in metres, planar) from a camera at the current state."""
+        _, frames = self.capture([camera])
+        rgb, depth, _ = frames[camera]
+        return rgb, depth
+
+    def capture(self, cameras: Sequence[str] = CAMERAS) -> tuple[WorldState, dict[str, tuple[np.ndarray, np.ndarray, CameraModel]]]:
+        """The true state and each camera's images and model, all of one instant: the moving hand
+        camera's pose, the robot state and the images agree even while a skill runs."""
+        w = self.world
+        for cam in cameras:
+            self.check(cam)
+        while True:
+            w._enter()
+            # under the lock: a reset may swap the scene (and its model) at any other moment
+            scene = w._scene
+            renderers = self._renderers(scene)
+            missing = [cam for cam in cameras if cam not in renderers]
+            if not missing:
+                break
+            # Building a renderer takes 60 ms to 0.45 s (GL context, model upload; the more the
+            # machine is loaded, the longer) and needs only the model, which never changes: build it without holding up the physics
+            # and the state readers, then look again (the scene may have been swapped meanwhile).
+            w._lock.release()
+            for cam in missing:
+                renderers[cam] = self._make_renderer(scene.model)
+        try:
+            ids = {cam: self.check(cam) for cam in cameras}
+            renderers = {cam: renderers[cam] for cam in cameras}
+            for cam, cid in ids.items():
+                renderers[cam].update_scene(w.data, camera=cid)
+            models = {cam: self._camera_model_now(cam, cid) for cam, cid in ids.items()}
+            state = w._true_state_locked()
+        finally:
+            w._lock.release()
+        frames = {}
+        for cam, r in renderers.items():
+            rgb = r.render().copy()
+            r.enable_depth_rendering()
+            depth = r.render().astype(np.float32)
+            r.disable_depth_rendering()
+            frames[cam] = (rgb, depth, models[cam])
+        return state, frames
