@@ -23,18 +23,25 @@ from typing import Any
 DEFAULT_TIMEOUT_S = 60.0
 
 
-def methods_for(task: Any, wanted: list[str] | None) -> list[tuple[str, str, list[str]]]:
-    """(label, method, models) for a task. 'single_model' expands to one run per model of the task;
-    'single_model:<model>' names one."""
-    wanted = wanted or ['multi_queue', 'one_queue', 'random', 'single_model']
+CLOSED = '+closed_loop'
+
+
+def methods_for(task: Any, wanted: list[str] | None) -> list[tuple[str, str, list[str], bool]]:
+    """(label, method, models, open_loop) for a task. 'single_model' expands to one run per model of
+    the task; 'single_model:<model>' names one; a '+closed_loop' suffix executes the method's plans
+    closed loop (replanning from the perceived state when a step goes wrong), the rest open loop
+    (the paper's execution)."""
+    wanted = wanted or ['multi_queue', 'one_queue', 'random', 'single_model', 'multi_queue' + CLOSED]
     out = []
     for w in wanted:
-        method, _, model = w.partition(':')
+        closed = w.endswith(CLOSED)
+        method, _, model = w.removesuffix(CLOSED).partition(':')
+        suffix = CLOSED if closed else ''
         if method == 'single_model':
             for m in ([model] if model else task.default_models):
-                out.append((f'single_model ({m})', 'single_model', [m]))
+                out.append((f'single_model ({m}){suffix}', 'single_model', [m], not closed))
         else:
-            out.append((method, method, []))
+            out.append((method + suffix, method, [], not closed))
     return out
 
 
@@ -61,6 +68,8 @@ def summarize_runs(runs: list[dict[str, Any]]) -> dict[str, dict[str, dict[str, 
                        median_plan_time_s=_median(times), median_expansions=_median([r['expansions'] for r in rs]),
                        evaluations_per_s=sum(evals) / sum(times) if sum(times) > 0 else 0.0,
                        median_overhead_s=_median([r['overhead_s'] for r in rs]),
+                       replans=sum(r.get('replans', 0) for r in rs),
+                       median_goal_time_s=_median([r.get('goal_time_s', 0.0) for r in rs]),
                        timeouts=sum(r['status'] == 'time_limit' for r in rs))
             row.pop('runs')
     return table
@@ -71,14 +80,15 @@ def write_tables(table: dict[str, Any], out: pathlib.Path, header: list[str]) ->
     for task, rows in table.items():
         lines += ['', f'## {task}', '',
                   '| method | plans found | goals reached (perceived) | goals reached (true) | median plan time (s) | '
-                  'model evaluations per s | median expansions | median planner overhead (s) | runs at the time limit |',
-                  '|---|---:|---:|---:|---:|---:|---:|---:|---:|']
+                  'model evaluations per s | median expansions | median planner overhead (s) | runs at the time limit | '
+                  'replans (all runs) | median time to the end of the goal (s) |',
+                  '|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|']
         for label, r in rows.items():
             reached = f"{r['goals_perceived']}/{r['n']}" if r['executed'] else 'not executed'
             true = f"{r['goals_true']}/{r['n']}" if r['executed'] else '-'
             lines.append(f"| {label} | {r['plans_found']}/{r['n']} | {reached} | {true} | {r['median_plan_time_s']:.3f} | "
                          f"{r['evaluations_per_s']:.1f} | {r['median_expansions']:.0f} | {r['median_overhead_s']:.3f} | "
-                         f"{r['timeouts']} |")
+                         f"{r['timeouts']} | {r.get('replans', 0)} | {r.get('median_goal_time_s', 0.0):.1f} |")
         sim = rows.get('single_model (simulator)')
         mq = rows.get('multi_queue')
         oq = rows.get('one_queue')
@@ -197,13 +207,15 @@ def run_eval(args: Any) -> int:
         t0 = time.time()
         with BridgeClient(node_name='eval_arm') as arm, PlannerClient(node_name='eval_planner') as planner:
             bar = tqdm(plan_list, desc='[eval]', unit='run', file=sys.stdout)
-            for task_name, seed, (label, method, models) in bar:
+            for task_name, seed, (label, method, models, open_loop) in bar:
                 bar.set_postfix_str(f'{task_name} {label} seed {seed}')
                 task = load_task(task_name)
                 start = arm.reset(task_name, seed)
                 target = sorted(r.name for r in start.rods())[seed % len(start.rods())]
+                t_goal = time.monotonic()
                 o = planner.plan(task_name, method=method, models=models, execute=not args.no_execute, seed=seed,
-                                 timeout_s=args.timeout, target_rod=target)
+                                 timeout_s=args.timeout, target_rod=target, open_loop=open_loop)
+                goal_time = time.monotonic() - t_goal
                 true_goal = None
                 executed = bool(not args.no_execute and o.plan_found and not o.aborted)
                 if executed:
@@ -220,6 +232,8 @@ def run_eval(args: Any) -> int:
                              'precondition_time_s': fig.get('precondition_time_s', 0.0),
                              'overhead_s': fig.get('overhead_s', 0.0), 'executed': executed,
                              'goal_reached': bool(o.goal_reached), 'goal_reached_true': true_goal,
+                             'open_loop': open_loop, 'replans': o.replans, 'replan_reasons': o.replan_reasons,
+                             'steps_executed': len(o.executed), 'goal_time_s': goal_time,
                              'search_record': o.search_record})
                 (out / 'runs.json').write_text(json.dumps(runs, indent=1))
         table = summarize_runs(runs)

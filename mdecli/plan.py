@@ -59,6 +59,7 @@ def run_plan(args: Any) -> int:
         with PlannerClient() as planner:
             outcome = planner.plan(args.task, method=args.method, models=args.models or [], execute=args.execute,
                                    record=args.record, seed=args.seed, timeout_s=args.timeout, target_rod=args.rod,
+                                   open_loop=args.open_loop, max_replans=args.max_replans,
                                    on_feedback=_feedback_printer(out))
     except PlannerUnavailable as exc:
         print(f'\n[plan] {exc}', file=sys.stderr)
@@ -77,7 +78,13 @@ def run_plan(args: Any) -> int:
     print(f'[plan] plan time {outcome.plan_time_s:.3f} s, {outcome.expansions} expansions, evaluations: {evals} '
           f'({outcome.evaluations_per_s:.1f}/s), cost {outcome.plan_cost:.3f} m')
     if args.execute:
-        print(f'[plan] goal {"REACHED" if outcome.goal_reached else "NOT reached"}')
+        for i, (call, model, d, dm) in enumerate(zip(outcome.executed, outcome.executed_models, outcome.step_deviations,
+                                                     outcome.step_d_max), 1):
+            print(f'[plan]   ran {i}. {call}  <- {model}: d {d:.3f} m (d_max {dm:.3f}){"  OVER" if d > dm else ""}')
+        for reason in outcome.replan_reasons:
+            print(f'[plan]   replanned: {reason}')
+        print(f'[plan] goal {"REACHED" if outcome.goal_reached else "NOT reached"}'
+              f'{f" after {outcome.replans} replans" if outcome.replans else ""}')
     print(f'[plan] search record: {outcome.search_record}')
     if args.explain and outcome.search_record:
         try:

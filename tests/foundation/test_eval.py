@@ -22,11 +22,16 @@ def run(method, seed, t, found=True, goal=True, true=True, evals=None, status='g
 
 
 def test_methods_expand_single_model_to_each_model_of_the_task():
-    labels = [m[0] for m in methods_for(load_task('rod_in_drawer'), None)]
-    assert labels == ['multi_queue', 'one_queue', 'random', 'single_model (simulator)',
-                      'single_model (analytical_pick_place)', 'single_model (analytical_drawer)']
+    methods = methods_for(load_task('rod_in_drawer'), None)
+    assert [m[0] for m in methods] == ['multi_queue', 'one_queue', 'random', 'single_model (simulator)',
+                                       'single_model (analytical_pick_place)', 'single_model (analytical_drawer)',
+                                       'multi_queue+closed_loop']
+    # the paper's methods run open loop; the closed-loop variant beside them on the same seeds
+    assert [m[3] for m in methods] == [True] * 6 + [False]
     assert methods_for(load_task('rod_in_box'), ['single_model:simulator']) == [
-        ('single_model (simulator)', 'single_model', ['simulator'])]
+        ('single_model (simulator)', 'single_model', ['simulator'], True)]
+    assert methods_for(load_task('rod_in_box'), ['single_model:simulator+closed_loop']) == [
+        ('single_model (simulator)+closed_loop', 'single_model', ['simulator'], False)]
 
 
 def test_tables_rates_ratios_and_disagreements(tmp_path):

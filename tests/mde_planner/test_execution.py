@@ -9,9 +9,9 @@ import itertools
 import numpy as np
 import pytest
 from mde_core.tasks import load_task
-from mde_core.world import SkillCall, WorldState
+from mde_core.world import SkillCall, WorldState, held_object
 from mde_models.models import make_model
-from mde_planner.execution import GoalAborted, PlanExecutor, SkillRun
+from mde_planner.execution import GoalAborted, PlanExecutor, Replan, SkillRun
 from mde_planner.problem import InProcessEvaluator, RodTaskProblem, RuleOracle, plan_request
 from mde_planner.search import MultiModelSearch
 
@@ -38,6 +38,7 @@ class FakeArm:
     name = '/fake_arm/execute_skill'
 
     def __init__(self, world: WorldState, outcomes: dict[int, str] | None = None, ready: bool = True) -> None:
+        self.start = world.copy()
         self.world, self.outcomes, self._ready = world, outcomes or {}, ready
         self.calls: list[SkillCall] = []
 
@@ -51,8 +52,13 @@ class FakeArm:
             return None
         if what == 'fail':
             return SkillRun(False, 'the gripper closed on nothing')
-        if what == 'ok':
+        held = held_object(self.world)
+        if what in ('ok', 'slip'):
             self.world = MODEL.predict([self.world], [call], TASK)[0].next_state
+        if what == 'slip' and held is not None:   # the rod leaves the fingers on the way, lands where it started
+            rod = self.world.object(held.name)
+            rod.position, rod.quaternion = self.start.object(held.name).position.copy(), self.start.object(held.name).quaternion.copy()
+            rod.held = False
         return SkillRun(True, 'done')
 
 
@@ -82,13 +88,36 @@ class Sink:
         self.rows.append((step, state, call, next_state, plan_step, succeeded))
 
 
-def run(plan, outcomes=None, *, ready=True, silent_after=None, cancel=lambda: False):
+class SearchReplanner:
+    """Plans again in process, from the state it is given (as the node does over the graph)."""
+
+    def __init__(self, target: str) -> None:
+        self.target = target
+        self.starts: list[WorldState] = []
+
+    def replan(self, state, time_left_s):
+        self.starts.append(state)
+        req = plan_request(task='rod_in_box', models=['analytical_pick_place'], rods=[r.name for r in state.rods()],
+                           target_rod=self.target, timeout_s=min(60.0, time_left_s))
+        found = MultiModelSearch(RodTaskProblem(req.task, state, req.target_rod),
+                                 InProcessEvaluator({'analytical_pick_place': MODEL}, 'rod_in_box', RuleOracle()),
+                                 req.config).run()
+        return Replan(list(found.steps), found.message, found.plan_time_s)
+
+
+def d_max(call):
+    return TASK.raw['planner']['d_max'][call.skill]
+
+
+def run(plan, outcomes=None, *, ready=True, silent_after=None, cancel=lambda: False, closed=False, max_replans=3):
     start, target, steps = plan
     arm = FakeArm(start.copy(), outcomes, ready)
     sink = Sink()
     seen = []
-    ex = PlanExecutor(arm, FakePerception(arm, silent_after), sink, state_timeout_s=0.1)
-    out = ex.execute(TASK, target, steps, start, should_cancel=cancel, on_step=lambda k, n, c: seen.append((k, n)))
+    ex = PlanExecutor(arm, FakePerception(arm, silent_after), sink, state_timeout_s=0.1, d_max=d_max)
+    replanner = SearchReplanner(target) if closed else None
+    out = ex.execute(TASK, target, steps, start, should_cancel=cancel, on_step=lambda k, n, c: seen.append((k, n)),
+                     replanner=replanner, max_replans=max_replans)
     return out, arm, sink, seen
 
 
@@ -152,3 +181,95 @@ def test_steps_after_the_goal_holds_are_not_run(plan):
     out, arm, _, _ = run((start, target, list(steps) + list(steps)))
     assert len(arm.calls) == len(steps) and out.goal_reached
     assert f'the goal was reached after step {len(steps)} of {2 * len(steps)}' in out.notes[0]
+
+
+# --- monitoring and closed loop -------------------------------------------------------------------
+def test_every_executed_step_is_monitored_against_its_prediction_and_d_max(plan):
+    out, _, _, _ = run(plan)
+    assert [r.step for r in out.reports] == list(range(1, len(plan[2]) + 1))
+    for r, step in zip(out.reports, plan[2]):
+        # the fake world does exactly what the model predicted: no deviation at all
+        assert r.deviation == pytest.approx(0.0, abs=1e-9) and not r.exceeded
+        assert r.d_max == d_max(step.action) and r.model == step.model
+    out, _, _, _ = run(plan, {2: 'slip'})
+    slipped = out.reports[1]
+    assert slipped.exceeded and slipped.deviation > slipped.d_max and slipped.succeeded
+    assert not out.replans and not out.goal_reached   # open loop: noticed, not acted on
+
+
+def test_closed_loop_replans_after_a_drop_that_went_elsewhere_and_reaches_the_goal(plan):
+    start, target, steps = plan
+    out, arm, sink, _ = run(plan, {2: 'slip'}, closed=True)
+    assert out.goal_reached, out.notes
+    assert len(out.replans) == 1 and out.replans[0].after_step == 2 and out.replans[0].steps >= 2
+    assert 'deviated' in out.replans[0].reason and 'over its d_max' in out.replans[0].reason
+    assert len(arm.calls) == 2 + out.replans[0].steps
+    assert [r[0] for r in sink.rows] == list(range(1, len(arm.calls) + 1))   # steps numbered on through the replan
+    assert out.notes[-2:] == [f'executed {len(arm.calls)} steps (1 replans)', f'{target} is in the box']
+
+
+def test_closed_loop_replans_when_the_next_precondition_fails_after_a_missed_pick(plan):
+    # a pick the arm reports done that grasped nothing: the monitor sees it at once (the hand is not
+    # where the model put it) and the planner plans again from there
+    out, arm, _, _ = run(plan, {1: 'miss'}, closed=True)
+    assert out.goal_reached and len(out.replans) == 1 and out.replans[0].after_step == 1
+    assert 'over its d_max' in out.replans[0].reason
+    assert [c.skill for c in arm.calls] == ['pick', 'pick', 'lift_and_drop']
+    # open loop, the next step's precondition stops it (test_a_missed_pick_... above)
+
+
+def test_a_failing_step_is_retried_once_and_a_replan_that_repeats_it_again_stops(plan):
+    out, arm, _, _ = run(plan, {1: 'fail'}, closed=True)
+    assert out.goal_reached and len(out.replans) == 1 and [c.skill for c in arm.calls] == ['pick', 'pick', 'lift_and_drop']
+    out, arm, _, _ = run(plan, {1: 'fail', 2: 'fail', 3: 'fail'}, closed=True)
+    assert len(arm.calls) == 2 and len(out.replans) == 2 and not out.goal_reached
+    assert 'repeats pick' in out.notes[0] and 'from the state it went wrong in twice' in out.notes[0]
+
+
+def test_the_replans_are_bounded_and_zero_means_open_loop_behaviour(plan):
+    out, arm, _, _ = run(plan, {2: 'slip', 4: 'slip', 6: 'slip'}, closed=True, max_replans=2)
+    assert len(out.replans) == 2 and not out.goal_reached and out.notes[0] == 'no replan left (2 made)'
+    out, _, _, _ = run(plan, {1: 'miss'}, closed=True, max_replans=0)
+    assert out.replans == [] and out.notes[0] == 'no replan left (0 made)'
+
+
+def test_a_state_without_the_target_rod_ends_the_goal_with_a_message_not_a_loop(plan):
+    start, target, steps = plan
+
+    class Vanish(FakeArm):
+        def run(self, call, should_cancel):
+            r = super().run(call, should_cancel)
+            self.world.objects = [o for o in self.world.objects if o.name != target]
+            return r
+    arm = Vanish(start.copy())
+    replanner = SearchReplanner(target)
+    out = PlanExecutor(arm, FakePerception(arm), Sink(), state_timeout_s=0.1, d_max=d_max).execute(
+        TASK, target, steps, start, replanner=replanner)
+    assert len(arm.calls) == 1 and replanner.starts == [] and not out.goal_reached
+    assert f'{target} is not perceived' in out.notes[0]
+
+
+def test_a_cancel_during_replanning_ends_the_goal_as_canceled(plan):
+    start, target, steps = plan
+    flag = {'cancel': False}
+
+    class CancelingReplanner(SearchReplanner):
+        def replan(self, state, time_left_s):
+            flag['cancel'] = True
+            return super().replan(state, time_left_s)
+    arm = FakeArm(start.copy(), {1: 'miss'})
+    out = PlanExecutor(arm, FakePerception(arm), Sink(), state_timeout_s=0.1, d_max=d_max).execute(
+        TASK, target, steps, start, replanner=CancelingReplanner(target), should_cancel=lambda: flag['cancel'])
+    assert out.status == 'canceled' and len(arm.calls) == 1
+    assert out.notes[-1] == 'canceled while replanning after step 1'
+
+
+def test_the_execution_goes_into_the_search_record_and_explain_tells_it(plan):
+    from mde_planner.record import execution_record, summarize
+    out, _, _, _ = run(plan, {2: 'slip'}, closed=True)
+    doc = {'goal': {'task': 'rod_in_box'}, 'expansions': [], 'result': {}, 'execution': execution_record(out, open_loop=False)}
+    ex = doc['execution']
+    assert len(ex['steps']) == len(out.reports) and ex['steps'][1]['exceeded'] and ex['replans'][0]['after_step'] == 2
+    text = summarize(doc)
+    assert f'executed (closed loop): {len(out.reports)} steps, 1 replans, goal reached' in text
+    assert 'OVER d_max' in text and 'replan after step 2: step 2 of' in text

@@ -7,10 +7,14 @@ import pathlib
 import time
 
 import pytest
+from mde_core.tasks import d_max_by_skill
 
 from mdecli.launcher import NodeSpec
 
 pytestmark = [pytest.mark.graph, pytest.mark.slow]
+
+
+D_MAX = d_max_by_skill()
 
 
 def bridge(**params):
@@ -105,10 +109,14 @@ def test_simulator_plans_executed_on_the_arm_reach_the_goal_at_least_once_as_per
     for seed in (5, 6, 7):
         arm.reset('rod_in_box', seed)
         steps = []
-        out = pl.plan('rod_in_box', method='single_model', models=['simulator'], seed=seed, execute=True,
+        out = pl.plan('rod_in_box', method='single_model', models=['simulator'], seed=seed, execute=True, open_loop=True,
                       on_feedback=lambda fb: steps.append((fb.phase, fb.step, fb.steps)))  # noqa: B023 - called in this iteration
         assert out.plan_found, out.message
         assert ('executing', 1, len(out.plan)) in steps
+        # open loop: the plan as found, each step run monitored, no replan
+        assert out.replans == 0 and out.executed and [str(c) for c in out.executed] == [str(c) for c in out.plan[:len(out.executed)]]
+        assert len(out.step_deviations) == len(out.step_d_max) == len(out.executed_models) == len(out.executed)
+        assert out.step_d_max == [D_MAX[c.skill] for c in out.executed]
         tried += 1
         reached += out.goal_reached
         true = arm.latest_state('/panda_bridge/true_state', timeout=5.0)
@@ -127,6 +135,26 @@ def test_simulator_plans_executed_on_the_arm_reach_the_goal_at_least_once_as_per
     assert reached >= 1, lines
     # and the goal test on the perceived state said what the true state says, on every seed
     assert not disagree, f'perception and the true state disagreed on seeds {disagree}: {lines}'
+
+
+def test_closed_loop_execution_reports_every_step_and_every_replan(box_graph):
+    """The default execution replans from the perceived state when a step goes wrong; whatever the
+    arm did, the result lists each step run with its deviation and each replan with its reason, and
+    the goal ends with a verdict, never in a loop."""
+    arm, pl, _, _ = box_graph
+    arm.reset('rod_in_box', 5)
+    out = pl.plan('rod_in_box', method='single_model', models=['simulator'], seed=5, execute=True, max_replans=2)
+    assert out.plan_found, out.message
+    assert out.replans == len(out.replan_reasons) <= 2
+    assert len(out.step_deviations) == len(out.executed) == len(out.executed_models) >= 1
+    assert all(d >= 0 for d in out.step_deviations), out.step_deviations   # all comparable here: both rods seen
+    assert ('is in the box' in out.message) == out.goal_reached and ('is NOT in the box' in out.message) != out.goal_reached
+    if out.replans == 0:
+        assert [str(c) for c in out.executed] == [str(c) for c in out.plan[:len(out.executed)]]
+    doc = json.loads(pathlib.Path(out.search_record).read_text())
+    ex = doc['execution']
+    assert ex['open_loop'] is False and len(ex['steps']) == len(out.executed) and len(ex['replans']) == out.replans
+    assert [st['deviation'] for st in ex['steps']] == pytest.approx(out.step_deviations)
 
 
 @pytest.mark.parametrize('goal, text', [

@@ -47,6 +47,12 @@ class PlanOutcome:
     evaluations_per_s: float = 0.0
     search_record: str = ''
     action_status: int = GoalStatus.STATUS_UNKNOWN
+    executed: list[SkillCall] = field(default_factory=list)       # the steps run, replans included
+    executed_models: list[str] = field(default_factory=list)
+    step_deviations: list[float] = field(default_factory=list)    # d per executed step (m)
+    step_d_max: list[float] = field(default_factory=list)
+    replans: int = 0
+    replan_reasons: list[str] = field(default_factory=list)
 
     @property
     def aborted(self) -> bool:
@@ -58,7 +64,9 @@ def outcome_from_result(r: Any, action_status: int) -> PlanOutcome:
                        r.plan_found, r.goal_reached, r.message, [ros_convert.skill_from_msg(m) for m in r.plan],
                        list(r.plan_models), r.plan_time_s, r.plan_cost, r.expansions,
                        dict(zip(r.model_names, (int(v) for v in r.model_evaluations))), r.model_evaluations_per_s,
-                       r.search_record, action_status)
+                       r.search_record, action_status, [ros_convert.skill_from_msg(m) for m in r.executed],
+                       list(r.executed_models), [float(v) for v in r.step_deviations], [float(v) for v in r.step_d_max],
+                       int(r.replans), list(r.replan_reasons))
 
 
 class PlannerClient:
@@ -77,12 +85,15 @@ class PlannerClient:
 
     def send(self, task: str, *, method: str = '', models: Sequence[str] = (), execute: bool = False,
              record: bool = False, seed: int = 0, timeout_s: float = 0.0, target_rod: str = '',
+             open_loop: bool = False, max_replans: int = 0,
              on_feedback: Callable[[Any], None] | None = None) -> Any:
-        """Send a goal; returns its handle (None when it was rejected)."""
+        """Send a goal; returns its handle (None when it was rejected). Executed plans are closed loop
+        (replanned when a step goes wrong) unless `open_loop`."""
         if not self._action.wait_until_answering(self.wait_s):
             raise PlannerUnavailable(f'{self.action_name} is not available (is the graph up? ./mde up)')
         goal = PlanTask.Goal(task=task, method=method, models=list(models), execute=execute, record=record,
-                             seed=int(seed), timeout_s=float(timeout_s), target_rod=target_rod)
+                             seed=int(seed), timeout_s=float(timeout_s), target_rod=target_rod,
+                             open_loop=bool(open_loop), max_replans=int(max_replans))
         fb = (lambda m: on_feedback(m.feedback)) if on_feedback else None
         handle = wait_future(self._action.send_goal_async(goal, feedback_callback=fb), 10.0)
         return handle if handle is not None and handle.accepted else None

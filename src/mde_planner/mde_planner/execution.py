@@ -1,6 +1,7 @@
-"""Executing a plan on the arm, step by step: plain Python, the ROS adapters live in node.py.
+"""Executing a plan on the arm, step by step, open or closed loop: plain Python, the ROS adapters
+live in node.py.
 
-For each step of a found plan the executor
+For each step the executor
 1. stops early if the goal already holds (the target rod in its container, nothing held);
 2. checks the step's skill against the state perception reports now (`skills.validate` and
    `skills.precondition`: the one place that decides whether a skill can run from a state; the
@@ -8,24 +9,37 @@ For each step of a found plan the executor
    clients);
 3. runs the skill on the arm and waits for a world state perceived after it ended: never acting on
    a stale state;
-4. hands the transition (state, call, next state, the step's model and prediction, success) to
+4. monitors it: the deviation d between the step's prediction and the state perceived after it
+   (the measure that labels the MDEs, mde_estimators.deviation), beside the step's d_max and the
+   MDE's estimate d_hat when it was planned;
+5. hands the transition (state, call, next state, the step's model and prediction, success) to
    the transition sink.
-A step that fails on the arm, or whose precondition does not hold, ends the execution with a
-message saying which and why; a missing arm, a silent arm or a missing state aborts the goal
-(`GoalAborted`, with a status); a cancel request ends it as `canceled`.
 
-The arm, perception and the sink are interfaces (`Arm`, `Perception`, `TransitionSink`), so this
-runs the same against the graph (node.py) and against fakes in the tests.
+Open loop (the paper's execution): a step that fails on the arm, or whose precondition does not
+hold, ends the execution with a message saying which and why. Closed loop (with a `Replanner`):
+on such a step, and on one whose observed d exceeds its d_max, the planner plans again from the
+perceived state with the time left, and execution goes on with the new plan, at most
+`max_replans` times. A replan that finds no plan, or gives back the step that just failed from the
+same state, ends it; so does a state nothing can be done from (the target rod not perceived).
+A missing or silent arm or a missing state aborts the goal (`GoalAborted`, with a status); a
+cancel request ends it as `canceled`.
+
+The arm, perception, the sink and the replanner are interfaces, so this runs the same against the
+graph (node.py) and against fakes in the tests.
 """
 from __future__ import annotations
 
+import math
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Protocol
 
+import numpy as np
 from mde_core.skills import SkillError, precondition, validate
 from mde_core.tasks import Task
 from mde_core.world import SkillCall, WorldState, held_object
+from mde_estimators.deviation import state_deviation
 
 from .search import Step
 
@@ -79,42 +93,100 @@ class TransitionSink(Protocol):
 
 
 @dataclass
+class Replan:
+    """A replanner's answer: the new plan's steps (empty: none found) and what the search said."""
+    steps: list[Step]
+    message: str
+    plan_time_s: float = 0.0
+
+
+class Replanner(Protocol):
+    def replan(self, state: WorldState, time_left_s: float) -> Replan:
+        """Plan again for the same goal from `state`, within `time_left_s`."""
+        ...
+
+
+@dataclass
+class StepReport:
+    """One executed step, monitored: d between its prediction and the state perceived after it (NaN
+    where the two cannot be compared, e.g. a rod no longer perceived), its d_max, the MDE's d_hat
+    when it was planned (NaN: not asked), and what the arm said."""
+    step: int
+    call: SkillCall
+    model: str
+    succeeded: bool
+    deviation: float
+    d_max: float
+    d_hat: float
+    arm_message: str = ''
+
+    @property
+    def exceeded(self) -> bool:
+        return bool(self.deviation > self.d_max)
+
+
+@dataclass
+class ReplanReport:
+    after_step: int          # the executed step it followed (0: before the first)
+    reason: str
+    steps: int               # the new plan's length (0: none found)
+    plan_time_s: float
+
+
+@dataclass
 class Execution:
     """How an execution ended: `status` '' (ran to its end or stopped with a reason in `notes`) or
-    'canceled'; `notes` the sentences for the goal's message; the last perceived state."""
+    'canceled'; `notes` the sentences for the goal's message; the last perceived state; every
+    executed step monitored; every replan."""
     status: str = ''
     notes: list[str] = field(default_factory=list)
     state: WorldState | None = None
     steps_run: int = 0
     goal_reached: bool = False
+    reports: list[StepReport] = field(default_factory=list)
+    replans: list[ReplanReport] = field(default_factory=list)
+    failures: list[tuple[SkillCall, WorldState]] = field(default_factory=list)   # (call, state it started from)
 
 
 class PlanExecutor:
     def __init__(self, arm: Arm, perception: Perception, sink: TransitionSink | None = None, *,
-                 state_timeout_s: float = 3.0, arm_timeout_s: float = 2.0) -> None:
+                 state_timeout_s: float = 3.0, arm_timeout_s: float = 2.0,
+                 d_max: Callable[[SkillCall], float] = lambda call: math.inf) -> None:
         self.arm = arm
         self.perception = perception
         self.sink = sink
         self.state_timeout_s = state_timeout_s
         self.arm_timeout_s = arm_timeout_s
+        self.d_max = d_max
 
     def execute(self, task: Task, target_rod: str, steps: Sequence[Step], start: WorldState, *,
                 should_cancel: Callable[[], bool] = lambda: False,
-                on_step: Callable[[int, int, SkillCall], None] | None = None) -> Execution:
+                on_step: Callable[[int, int, SkillCall], None] | None = None,
+                replanner: Replanner | None = None, max_replans: int = 3,
+                deadline: float = math.inf) -> Execution:
+        """Execute `steps` from `start`. With a replanner (closed loop), replan at most max_replans
+        times, each with the time left to `deadline` (time.monotonic())."""
         if not self.arm.ready(self.arm_timeout_s):
             raise GoalAborted(f'{self.arm.name} is not available: the plan was not executed', 'no_arm')
         out = Execution(state=start)
-        state, n = start, len(steps)
-        for k, step in enumerate(steps, 1):
+        plan, state, done = list(steps), start, 0
+        i = 0
+        while i < len(plan):
+            step, k = plan[i], done + 1
+            total = done + len(plan) - i
             call = step.action
             if should_cancel():
                 out.status = 'canceled'
-                out.notes.append(f'canceled before step {k} of {n}')
+                out.notes.append(f'canceled before step {k} of {total}')
                 return out
             if on_step is not None:
-                on_step(k, n, call)
-            if k > 1 and held_object(state) is None and task.in_container(state, target_rod):
-                out.notes.append(f'the goal was reached after step {k - 1} of {n}: the rest is not needed')
+                on_step(k, total, call)
+            if state.get(target_rod) is None:
+                out.notes.append(f'stopped before step {k}: {target_rod} is not perceived (off the table, or out of '
+                                 'view): nothing to plan from')
+                break
+            if done and held_object(state) is None and task.in_container(state, target_rod):
+                out.notes.append(f'the goal was reached after step {done} of {total}: the rest is not needed')
                 break
             try:
                 validate(call, state, task)
@@ -122,34 +194,113 @@ class PlanExecutor:
             except (SkillError, KeyError) as exc:
                 holds, why = False, str(exc)
             if not holds:
-                out.notes.append(f'stopped before step {k} of {n} ({call}): the perceived state does not meet '
-                                 f'its precondition: {why}')
-                break
+                reason = f'step {k} of {total} ({call}): the perceived state does not meet its precondition: {why}'
+                new = self._replan(out, replanner, max_replans, deadline, done, reason, state, (call, state), should_cancel)
+                if new is None:
+                    if out.status != 'canceled':
+                        out.notes.append(f'stopped before {reason}')
+                    return self._finish(out, task, target_rod, state) if out.status != 'canceled' else out
+                plan, i = new, 0
+                continue
             if self.sink is not None:
                 self.sink.step_started(k)
             run = self.arm.run(call, should_cancel)
             if run is None:
                 out.status = 'canceled'
-                out.notes.append(f'canceled during step {k} of {n}')
+                out.notes.append(f'canceled during step {k} of {total}')
                 return out
             t_done = self.perception.now()
             nxt = self.perception.state_after(t_done, self.state_timeout_s)
             if nxt is None:
                 raise GoalAborted(f'perception gave no new world state within {self.state_timeout_s:g} s after step {k} '
-                                  f'of {n}: not acting on a stale state', 'no_state')
-            out.steps_run = k
+                                  f'of {total}: not acting on a stale state', 'no_state')
+            done = out.steps_run = k
+            report = StepReport(k, call, step.model, run.succeeded, _deviation(step.predicted, nxt),
+                                float(self.d_max(call)), float('nan') if step.deviation is None else float(step.deviation),
+                                run.message)
+            out.reports.append(report)
             if self.sink is not None:
                 self.sink.transition(k, state, call, nxt, step, run.succeeded, t_done)
-            state = out.state = nxt
+            before, state = state, nxt
+            out.state = state
+            i += 1
+            reached = state.get(target_rod) is not None and held_object(state) is None and task.in_container(state, target_rod)
+            reason = ''
             if not run.succeeded:
-                out.notes.append(f'step {k} of {n} ({call}) failed on the arm: {run.message}')
-                break
+                reason = f'step {k} of {total} ({call}) failed on the arm: {run.message}'
+            elif report.exceeded and not reached:
+                reason = (f'step {k} of {total} ({call}) deviated {report.deviation:.3f} m from its prediction by {step.model}, '
+                          f'over its d_max {report.d_max:.3f} m')
+            if reason:
+                if replanner is None and run.succeeded:
+                    continue    # open loop: a deviation alone does not stop the plan (the next precondition may)
+                new = self._replan(out, replanner, max_replans, deadline, done, reason, state, (call, before), should_cancel)
+                if new is None:
+                    if out.status == 'canceled':
+                        return out
+                    out.notes.append(reason)
+                    return self._finish(out, task, target_rod, state)
+                plan, i = new, 0
         else:
-            out.notes.append(f'executed {n} steps')
-        out.goal_reached = bool(held_object(state) is None and task.in_container(state, target_rod))
+            out.notes.append(f'executed {done} steps' + (f' ({len(out.replans)} replans)' if out.replans else ''))
+        return self._finish(out, task, target_rod, state)
+
+    def _replan(self, out: Execution, replanner: Replanner | None, max_replans: int, deadline: float, done: int,
+                reason: str, state: WorldState, failed: tuple[SkillCall, WorldState],
+                should_cancel: Callable[[], bool]) -> list[Step] | None:
+        """A new plan from `state` after `reason` (`failed`: the call that went wrong and the state it
+        started from), or None (noted in `out`) when there is none to go on with."""
+        if replanner is None:
+            return None
+        if len(out.replans) >= max_replans:
+            out.notes.append(f'no replan left ({max_replans} made)')
+            return None
+        if should_cancel():
+            out.status = 'canceled'
+            out.notes.append(f'canceled before replanning after step {done}')
+            return None
+        left = deadline - time.monotonic()
+        if left <= 0:
+            out.notes.append('no time left to replan')
+            return None
+        new = replanner.replan(state, left)
+        out.replans.append(ReplanReport(done, reason, len(new.steps), float(new.plan_time_s)))
+        if should_cancel():
+            out.status = 'canceled'
+            out.notes.append(f'canceled while replanning after step {done}')
+            return None
+        if not new.steps:
+            out.notes.append(f'replanning after step {done} found no plan: {new.message}')
+            return None
+        # the same call from the same state once more is a retry (a real arm misses now and then);
+        # proposed after it went wrong twice there, the planner has nothing else to offer: stop
+        repeats = sum(1 for call, where in out.failures if _same_call(call, failed[0]) and _deviation(where, failed[1]) < 1e-3)
+        out.failures.append(failed)
+        if repeats and _same_call(new.steps[0].action, failed[0]) and _deviation(failed[1], state) < 1e-3:
+            out.notes.append(f'the replan after step {done} repeats {failed[0]} from the state it went wrong in twice: stopped')
+            return None
+        return list(new.steps)
+
+    @staticmethod
+    def _finish(out: Execution, task: Task, target_rod: str, state: WorldState) -> Execution:
+        out.goal_reached = bool(state.get(target_rod) is not None and held_object(state) is None
+                                and task.in_container(state, target_rod))
         out.notes.append(f'{target_rod} is in the {task.container}' if out.goal_reached
                          else f'{target_rod} is NOT in the {task.container}')
         return out
 
 
-__all__ = ['Arm', 'Execution', 'GoalAborted', 'Perception', 'PlanExecutor', 'SkillRun', 'TransitionSink']
+def _deviation(predicted: WorldState, observed: WorldState) -> float:
+    try:
+        return float(state_deviation(predicted, observed))
+    except (ValueError, KeyError):
+        return float('nan')
+
+
+def _same_call(a: SkillCall, b: SkillCall) -> bool:
+    return (a.skill == b.skill and a.target == b.target and len(a.params) == len(b.params)
+            and bool(np.allclose(a.params, b.params, atol=1e-3)))
+
+
+__all__ = ['Arm', 'Execution', 'GoalAborted', 'Perception', 'PlanExecutor', 'Replan', 'ReplanReport', 'Replanner',
+           'SkillRun', 'StepReport', 'TransitionSink']

@@ -14,6 +14,7 @@ names the problem; the node keeps serving.
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import pathlib
@@ -40,9 +41,9 @@ from std_msgs.msg import String
 
 from mde_core import ros_convert
 
-from .execution import GoalAborted, PlanExecutor, SkillRun
+from .execution import Execution, GoalAborted, PlanExecutor, Replan, SkillRun
 from .problem import RodTaskProblem, RuleOracle, outcome_of, plan_request
-from .record import SearchLog, search_graph, write_record
+from .record import SearchLog, execution_record, search_graph, write_record
 from .search import ModelFailure, MultiModelSearch, Outcome, PlannerError, SearchResult, Step
 
 
@@ -275,7 +276,11 @@ class PlannerNode(Node):
         if found.status == 'model_failure':
             raise GoalAborted(found.message, 'model_failure')
         if g.execute and found.plan_found:
-            self._execute_plan(goal_handle, result, req, found, start, goal_id, bool(g.record))
+            execution = self._execute_plan(goal_handle, result, req, found, start, goal_id, bool(g.record), problem)
+            # the record tells the whole goal: the execution, each step monitored, each replan
+            doc['execution'] = execution_record(execution, open_loop=bool(g.open_loop))
+            write_record(self.record_dir, goal_id, doc)
+            self.record_pub.publish(String(data=json.dumps(doc)))
             if result.status == 'canceled':
                 goal_handle.canceled()
                 return result
@@ -300,20 +305,62 @@ class PlannerNode(Node):
 
     # --- execution ----------------------------------------------------------------------------------
     def _execute_plan(self, goal_handle: Any, result: PlanTask.Result, req: Any, found: SearchResult,
-                      start: WorldState, goal_id: str, record: bool) -> None:
+                      start: WorldState, goal_id: str, record: bool, problem: RodTaskProblem) -> Execution:
+        g = goal_handle.request
         sink = _TransitionPublisher(self, goal_id, req.task.name) if record else None
-        executor = PlanExecutor(_GraphArm(self), _GraphPerception(self), sink,
-                                state_timeout_s=self.state_timeout, arm_timeout_s=self.service_wait)
+        executor = PlanExecutor(_GraphArm(self), _GraphPerception(self), sink, state_timeout_s=self.state_timeout,
+                                arm_timeout_s=self.service_wait, d_max=lambda call: problem.d_max('', call))
+        replanner = None if g.open_loop else _SearchReplanner(self, req, goal_handle, found.plan_time_s)
 
         def on_step(k: int, n: int, call: SkillCall) -> None:
             goal_handle.publish_feedback(PlanTask.Feedback(phase='executing', step=k, steps=n, status=f'step {k} of {n}: {call}'))
         run = executor.execute(req.task, req.target_rod, found.steps, start,
-                               should_cancel=lambda: goal_handle.is_cancel_requested, on_step=on_step)
+                               should_cancel=lambda: goal_handle.is_cancel_requested, on_step=on_step,
+                               replanner=replanner, max_replans=int(g.max_replans) or DEFAULT_MAX_REPLANS)
+        result.executed = [ros_convert.skill_to_msg(r.call) for r in run.reports]
+        result.executed_models = [r.model for r in run.reports]
+        result.step_deviations = [float(r.deviation) for r in run.reports]
+        result.step_deviation_estimates = [float(r.d_hat) for r in run.reports]
+        result.step_d_max = [float(r.d_max) for r in run.reports]
+        result.replans = len(run.replans)
+        result.replan_after_step = [int(r.after_step) for r in run.replans]
+        result.replan_reasons = [r.reason for r in run.replans]
+        for r in run.replans:
+            self.get_logger().info(f'replanned after step {r.after_step}: {r.reason} -> {r.steps} steps ({r.plan_time_s:.2f} s)')
         if run.status == 'canceled':
             result.status, result.message = 'canceled', run.notes[-1]
-            return
+            return run
         result.message = '; '.join([result.message] + run.notes)
         result.goal_reached = run.goal_reached
+        return run
+
+
+DEFAULT_MAX_REPLANS = 3
+
+
+class _SearchReplanner:
+    """execution.Replanner: the goal's search again, from the perceived state, with the same method,
+    models and settings, within the planning time the goal has left."""
+
+    def __init__(self, node: PlannerNode, req: Any, goal_handle: Any, used_s: float) -> None:
+        self.node, self.req, self.goal_handle = node, req, goal_handle
+        self.left_s = float(req.config.time_limit_s) - float(used_s)
+
+    def replan(self, state: WorldState, time_left_s: float) -> Replan:
+        budget = min(self.left_s, time_left_s)
+        if budget <= 0.05:
+            return Replan([], f'no planning time left of the goal\'s {self.req.config.time_limit_s:g} s')
+        try:
+            problem = RodTaskProblem(self.req.task, state, self.req.target_rod)
+        except PlannerError as exc:
+            return Replan([], str(exc))
+        config = dataclasses.replace(self.req.config, time_limit_s=budget)
+        found = MultiModelSearch(problem, ServiceEvaluator(self.node, self.req.task.name), config,
+                                 should_stop=lambda: self.goal_handle.is_cancel_requested).run()
+        self.left_s -= found.plan_time_s
+        if found.status == 'model_failure':
+            raise GoalAborted(f'replanning: {found.message}', 'model_failure')
+        return Replan(list(found.steps) if found.plan_found else [], found.message, found.plan_time_s)
 
 
 class _GraphArm:

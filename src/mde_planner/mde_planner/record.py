@@ -86,6 +86,23 @@ def write_record(directory: str | pathlib.Path, name: str, doc: dict[str, Any]) 
     return path
 
 
+def _num(v: Any) -> str:
+    return f'{v:.3f}' if isinstance(v, (int, float)) else str(v)
+
+
+def execution_record(run: Any, *, open_loop: bool) -> dict[str, Any]:
+    """The execution of a goal's plan (mde_planner.execution.Execution) for its record: every step
+    run, monitored (d against d_max and the MDE's d_hat), every replan, how it ended."""
+    return _clean({
+        'open_loop': open_loop, 'status': run.status, 'goal_reached': run.goal_reached, 'notes': list(run.notes),
+        'steps': [{'step': r.step, 'action': str(r.call), 'model': r.model, 'succeeded': r.succeeded,
+                   'deviation': r.deviation, 'd_max': r.d_max, 'd_hat': r.d_hat, 'exceeded': r.exceeded,
+                   'arm': r.arm_message} for r in run.reports],
+        'replans': [{'after_step': r.after_step, 'reason': r.reason, 'steps': r.steps, 'plan_time_s': r.plan_time_s}
+                    for r in run.replans],
+    })
+
+
 def load(path: str | pathlib.Path) -> dict[str, Any]:
     p = pathlib.Path(path)
     try:
@@ -134,6 +151,19 @@ def summarize(doc: dict[str, Any], *, top: int = 6) -> str:
     lines.append(f"plan time {t:.3f} s: models {res.get('model_time_s', 0):.3f} s, preconditions "
                  f"{res.get('precondition_time_s', 0):.3f} s, planner {res.get('overhead_s', 0):.3f} s; "
                  f"{res.get('expansions')} expansions, {res.get('nodes')} nodes")
+    ex = doc.get('execution')
+    if isinstance(ex, dict):
+        mode = 'open loop' if ex.get('open_loop') else 'closed loop'
+        lines.append(f"executed ({mode}): {len(ex.get('steps', []))} steps, {len(ex.get('replans', []))} replans, "
+                     f"goal {'reached' if ex.get('goal_reached') else 'NOT reached'}")
+        for st in ex.get('steps', []):
+            d, dm, dh = st.get('deviation'), st.get('d_max'), st.get('d_hat')
+            flag = '  OVER d_max' if st.get('exceeded') else ''
+            lines.append(f"  ran {st.get('step')}: {st.get('action')} by {st.get('model')}: d {_num(d)} m "
+                         f"(d_max {_num(dm)}, d_hat {_num(dh)}){'' if st.get('succeeded') else ', FAILED on the arm'}{flag}")
+        for r in ex.get('replans', []):
+            lines.append(f"  replan after step {r.get('after_step')}: {r.get('reason')} -> {r.get('steps')} steps "
+                         f"({r.get('plan_time_s', 0):.2f} s)")
     return '\n'.join(lines)
 
 

@@ -127,6 +127,9 @@ class Edge:
     model: str
     cost: float
     deviation: float | None   # the predicted deviation of the model that made it (None: not asked)
+    # what the model predicted this action does from the parent: the node it reaches may be a
+    # duplicate first found by another path, whose state is up to duplicate_tolerance away
+    predicted: Any = None
 
 
 @dataclass
@@ -442,7 +445,7 @@ class MultiModelSearch:
                        deviation: float | None) -> tuple[int, str]:
         cost = float(out.cost)
         g = parent.g + cost
-        edge = Edge(parent.id, action, model, cost, deviation)
+        edge = Edge(parent.id, action, model, cost, deviation, out.next_state)
         found = self.index.find(self.problem.signature(out.next_state), self.problem.vector(out.next_state))
         if found is None:
             child = self._new_node(out.next_state, g, edge)
@@ -481,7 +484,7 @@ class MultiModelSearch:
         while node.edge is not None and node.id not in seen:
             seen.add(node.id)
             e = node.edge
-            steps.append(Step(e.action, e.model, node.state, e.cost, e.deviation))
+            steps.append(Step(e.action, e.model, node.state if e.predicted is None else e.predicted, e.cost, e.deviation))
             node = self.nodes[e.parent]
         return steps[::-1]
 
