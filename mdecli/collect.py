@@ -233,8 +233,9 @@ def collect_planned(task_name: str, episodes: int, out: str, seed: int = 0, *, m
             for ep in range(episodes):
                 for method, models in goals:
                     _reset(arm, task_name, seed + ep)
+                    # open loop, as the paper collects: each goal's plan as found, one attempt
                     o = planner.plan(task_name, method=method, models=models, execute=True, record=True,
-                                     seed=seed + ep, timeout_s=timeout_s)
+                                     seed=seed + ep, timeout_s=timeout_s, open_loop=True)
                     key = method + (f':{models[0]}' if models else '')
                     stats = outcomes.setdefault(key, [0, 0, 0])
                     stats[0] += 1

@@ -296,6 +296,8 @@ def _train(train_records, test_records, bags, test_bags, out, models, built, not
                  'not_applicable': {f'{k[0]}/{k[1]}': v for k, v in na.items()},
                  'labels_from': 'perceived states (the recorded state and next_state)',
                  'train_transitions_with_true_states': sum(r.true_state is not None for r in train_records),
+                 # steps the planner executed whose observed d exceeded the MDE's d_hat when planned
+                 'train_transitions_mde_underestimated': sum(bool(r.mde_underestimated) for r in train_records),
                  'test_transitions_with_true_states': n_true_test}
     outdir = save_artifacts(out, nets, cfg, data=data_meta)
     try:

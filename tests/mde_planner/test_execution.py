@@ -84,8 +84,9 @@ class Sink:
     def step_started(self, step):
         self.started.append(step)
 
-    def transition(self, step, state, call, next_state, plan_step, succeeded, t_done):
-        self.rows.append((step, state, call, next_state, plan_step, succeeded))
+    def transition(self, step, state, call, next_state, plan_step, succeeded, t_done, report):
+        assert report.step == step and report.call is call
+        self.rows.append((step, state, call, next_state, plan_step, succeeded, report))
 
 
 class SearchReplanner:
@@ -131,7 +132,7 @@ def test_a_plan_whose_world_follows_the_model_reaches_the_goal_and_every_step_is
     assert out.notes[-2:] == [f'executed {len(steps)} steps', f'{target} is in the box']
     # each transition starts where the previous one ended, carries its step's model and prediction
     assert sink.rows[0][1] is start
-    for (_, _, _, after, _, _), (_, before, _, _, _, _) in zip(sink.rows, sink.rows[1:]):
+    for (_, _, _, after, _, _, _), (_, before, _, _, _, _, _) in zip(sink.rows, sink.rows[1:]):
         assert after is before
     for row, step in zip(sink.rows, steps):
         assert row[4] is step and row[5] is True
@@ -194,6 +195,8 @@ def test_every_executed_step_is_monitored_against_its_prediction_and_d_max(plan)
     out, _, _, _ = run(plan, {2: 'slip'})
     slipped = out.reports[1]
     assert slipped.exceeded and slipped.deviation > slipped.d_max and slipped.succeeded
+    # the plan's d_hat came from the rule oracle (0.02 where it trusts the model): the step is marked
+    assert slipped.underestimated and not out.reports[0].underestimated
     assert not out.replans and not out.goal_reached   # open loop: noticed, not acted on
 
 

@@ -137,13 +137,24 @@ def test_simulator_plans_executed_on_the_arm_reach_the_goal_at_least_once_as_per
     assert not disagree, f'perception and the true state disagreed on seeds {disagree}: {lines}'
 
 
-def test_closed_loop_execution_reports_every_step_and_every_replan(box_graph):
+def test_closed_loop_execution_reports_every_step_and_every_replan(box_graph, ros_node):
     """The default execution replans from the perceived state when a step goes wrong; whatever the
     arm did, the result lists each step run with its deviation and each replan with its reason, and
-    the goal ends with a verdict, never in a loop."""
+    the goal ends with a verdict, never in a loop. Each recorded transition carries the step's
+    monitoring (observed d, the plan's d_hat, whether the MDE underestimated it)."""
+    import threading
+
+    from mde_interfaces.msg import Transition
     arm, pl, _, _ = box_graph
+    got, lock = [], threading.Lock()
+
+    def keep(m):
+        with lock:
+            got.append(m)
+    ros_node.create_subscription(Transition, '/mde/transitions', keep, 50)
     arm.reset('rod_in_box', 5)
-    out = pl.plan('rod_in_box', method='single_model', models=['simulator'], seed=5, execute=True, max_replans=2)
+    out = pl.plan('rod_in_box', method='single_model', models=['simulator'], seed=5, execute=True, max_replans=2,
+                  record=True)
     assert out.plan_found, out.message
     assert out.replans == len(out.replan_reasons) <= 2
     assert len(out.step_deviations) == len(out.executed) == len(out.executed_models) >= 1
@@ -155,6 +166,15 @@ def test_closed_loop_execution_reports_every_step_and_every_replan(box_graph):
     ex = doc['execution']
     assert ex['open_loop'] is False and len(ex['steps']) == len(out.executed) and len(ex['replans']) == out.replans
     assert [st['deviation'] for st in ex['steps']] == pytest.approx(out.step_deviations)
+    deadline = time.monotonic() + 20.0
+    while time.monotonic() < deadline and len(got) < len(out.executed):
+        time.sleep(0.1)
+    with lock:
+        mine = [m for m in got if m.episode_id == got[-1].episode_id] if got else []
+    assert [m.step for m in mine] == list(range(1, len(out.executed) + 1))
+    assert [m.observed_deviation for m in mine] == pytest.approx(out.step_deviations)
+    for m in mine:
+        assert m.mde_underestimated == (m.observed_deviation > m.estimated_deviation)
 
 
 @pytest.mark.parametrize('goal, text', [

@@ -47,6 +47,10 @@ class TransitionRecord:
     true_next_state: Any = None
     bag: str = ''
     stamp_ns: int = 0
+    # the planner's monitoring of the step, where the bag holds it (NaN / False otherwise)
+    observed_deviation: float = float('nan')
+    estimated_deviation: float = float('nan')
+    mde_underestimated: bool = False
 
 
 # --- types ------------------------------------------------------------------------------------
@@ -204,7 +208,10 @@ def _read_one(path: pathlib.Path, topic: str) -> list[TransitionRecord]:
                 tn = getattr(msg, 'true_next_state', None)
                 records.append(TransitionRecord(
                     t, state_from_msg(ts) if ts is not None and ts.objects else None,
-                    state_from_msg(tn) if tn is not None and tn.objects else None, str(path), int(stamp)))
+                    state_from_msg(tn) if tn is not None and tn.objects else None, str(path), int(stamp),
+                    float(getattr(msg, 'observed_deviation', float('nan'))),
+                    float(getattr(msg, 'estimated_deviation', float('nan'))),
+                    bool(getattr(msg, 'mde_underestimated', False))))
     except BagError:
         raise
     except Exception as exc:  # rosbags raises several kinds for a damaged file

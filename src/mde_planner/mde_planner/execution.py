@@ -88,7 +88,7 @@ class TransitionSink(Protocol):
         ...
 
     def transition(self, step: int, state: WorldState, call: SkillCall, next_state: WorldState,
-                   plan_step: Step, succeeded: bool, t_done: float) -> None:
+                   plan_step: Step, succeeded: bool, t_done: float, report: StepReport) -> None:
         ...
 
 
@@ -123,6 +123,11 @@ class StepReport:
     @property
     def exceeded(self) -> bool:
         return bool(self.deviation > self.d_max)
+
+    @property
+    def underestimated(self) -> bool:
+        """The MDE predicted less deviation than was seen (False where either is unknown)."""
+        return bool(self.deviation > self.d_hat)
 
 
 @dataclass
@@ -220,7 +225,7 @@ class PlanExecutor:
                                 run.message)
             out.reports.append(report)
             if self.sink is not None:
-                self.sink.transition(k, state, call, nxt, step, run.succeeded, t_done)
+                self.sink.transition(k, state, call, nxt, step, run.succeeded, t_done, report)
             before, state = state, nxt
             out.state = state
             i += 1

@@ -41,7 +41,7 @@ from std_msgs.msg import String
 
 from mde_core import ros_convert
 
-from .execution import Execution, GoalAborted, PlanExecutor, Replan, SkillRun
+from .execution import Execution, GoalAborted, PlanExecutor, Replan, SkillRun, StepReport
 from .problem import RodTaskProblem, RuleOracle, outcome_of, plan_request
 from .record import SearchLog, execution_record, search_graph, write_record
 from .search import ModelFailure, MultiModelSearch, Outcome, PlannerError, SearchResult, Step
@@ -435,7 +435,7 @@ class _TransitionPublisher:
         self.true_before = self.node.true_state.msg   # published at the bridge's state rate: fresh
 
     def transition(self, step: int, state: WorldState, call: SkillCall, next_state: WorldState,
-                   plan_step: Step, succeeded: bool, t_done: float) -> None:
+                   plan_step: Step, succeeded: bool, t_done: float, report: StepReport) -> None:
         node = self.node
         true_after = node.true_state.wait_newer(t_done, 1.0) if node.true_state.msg is not None else None
         m = TransitionMsg()
@@ -448,6 +448,8 @@ class _TransitionPublisher:
         m.model = plan_step.model
         m.predicted_next_state = ros_convert.state_to_msg(plan_step.predicted)
         m.skill_succeeded = bool(succeeded)
+        m.observed_deviation, m.estimated_deviation = float(report.deviation), float(report.d_hat)
+        m.mde_underestimated = report.underestimated
         if self.true_before is not None:
             m.true_state = self.true_before
         if true_after is not None:

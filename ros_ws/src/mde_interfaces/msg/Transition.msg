@@ -13,3 +13,10 @@ bool skill_succeeded
 # step, so that labels from perceived and from true states can be compared.
 WorldState true_state
 WorldState true_next_state
+# The planner's monitoring of the step (NaN where it was not monitored, e.g. a direct collection):
+# d between predicted_next_state and next_state (the MDE's label for this model), the MDE's d_hat
+# when the step was planned, and whether the MDE underestimated it (d > d_hat: the data the MDE
+# most needs; `./mde train` reports them).
+float64 observed_deviation
+float64 estimated_deviation
+bool mde_underestimated
