@@ -80,6 +80,9 @@ def _parser() -> argparse.ArgumentParser:
     e.add_argument('--seed-base', type=int, default=10000, help='first seed (training collections use 0 on)')
     e.add_argument('--timeout', type=float, default=60.0, help='planning time limit per run (s)')
     e.add_argument('--no-execute', action='store_true', help='plan only')
+    e.add_argument('--disturbance', default='none', choices=['none', 'first_drop_slips'],
+                   help="emulation only: make the world differ from the plans (first_drop_slips: each goal's first "
+                        'drop loses its rod a quarter of the way), to compare open and closed loop')
     e.add_argument('--attach', action='store_true', help='use the graph already running instead of starting one')
     e.add_argument('--config', default='config/stack/emulated.yaml', help='stack to bring up (without --attach)')
     e.add_argument('--domain', type=int, help='ROS domain for the graph it starts (default: one of its own)')

@@ -195,6 +195,9 @@ def run_eval(args: Any) -> int:
         if not args.attach:
             from .demo import ErrorsOnly
             stack = load_stack(args.config)
+            if getattr(args, 'disturbance', 'none') != 'none':
+                bridge, = [n for n in stack.nodes if n.name == 'panda_bridge']
+                bridge.parameters['disturbance'] = args.disturbance
             print(f'[eval] bringing up {len(stack.nodes)} nodes from {args.config} on ROS domain '
                   f'{os.environ["ROS_DOMAIN_ID"]}', flush=True)
             launcher = Launcher(stack, out=ErrorsOnly(print))
@@ -242,10 +245,13 @@ def run_eval(args: Any) -> int:
                   f'{time.strftime("%Y-%m-%d")}, 2 cores; {args.seeds} start states per task (seeds {args.seed_base}-'
                   f'{args.seed_base + args.seeds - 1}), time limit {args.timeout:g} s per plan (a run at the limit counts '
                   'at the limit: ratios over it are lower bounds), '
-                  f'{"no execution" if args.no_execute else "plans executed on the emulated arm"}; '
+                  f'{"no execution" if args.no_execute else "plans executed on the emulated arm"}'
+                  f'{f", disturbance {args.disturbance}" if getattr(args, "disturbance", "none") != "none" else ""}; '
                   f'run took {time.time() - t0:.0f} s.',
                   f'Reproduce: `./mde eval --seeds {args.seeds} --timeout {args.timeout:g} --out {args.out}'
-                  f'{" --no-execute" if args.no_execute else ""}`']
+                  f'{" --no-execute" if args.no_execute else ""}'
+                  f'{f" --disturbance {args.disturbance}" if getattr(args, "disturbance", "none") != "none" else ""}'
+                  f'{" --methods " + " ".join(args.methods) if args.methods else ""}`']
         print(write_tables(table, out, header))
         for p in plot(runs, table, out):
             print(f'[eval] wrote {p}')

@@ -10,3 +10,4 @@
     publish_arm_frames: true # /tf: panda_link0..8, panda_hand, fingers, panda_hand_tcp from each joint state
     camera_width: 640
     camera_height: 480
+    disturbance: none        # emulation only: first_drop_slips makes each scene's first drop lose its rod (evaluating closed loop)

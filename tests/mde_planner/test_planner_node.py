@@ -177,6 +177,45 @@ def test_closed_loop_execution_reports_every_step_and_every_replan(box_graph, ro
         assert m.mde_underestimated == (m.observed_deviation > m.estimated_deviation)
 
 
+def set_bridge_parameter(node, name, value):
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+    client = AsyncParameterClient(node, '/panda_bridge')
+    assert client.wait_for_services(timeout_sec=20.0), 'no parameter services on /panda_bridge'
+    future = client.set_parameters([Parameter(name, value=value)])
+    deadline = time.monotonic() + 20.0
+    while not future.done() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert future.done(), f'setting {name} on /panda_bridge got no answer'
+    return future.result().results[0]
+
+
+def test_closed_loop_recovers_from_a_slipped_drop_that_ends_an_open_loop_goal(box_graph, ros_node):
+    """The emulated grasp slips on each scene's first drop: open loop, the goal ends there, unreached;
+    closed loop, the planner plans again from where the rod fell and reaches the goal (the oracle's
+    planner: the same search, preconditions from the rule oracle, so the test does not hang on the
+    MDEs' judgement of a rod lying anywhere)."""
+    arm, _, oracle, _ = box_graph
+    assert not set_bridge_parameter(ros_node, 'disturbance', 'earthquake').successful
+    assert set_bridge_parameter(ros_node, 'disturbance', 'first_drop_slips').successful
+    try:
+        arm.reset('rod_in_box', 4)
+        opened = oracle.plan('rod_in_box', method='multi_queue', seed=4, execute=True, open_loop=True)
+        assert opened.plan_found and not opened.goal_reached and opened.replans == 0, opened.message
+        assert 'lost from the fingers' in opened.message, opened.message
+        arm.reset('rod_in_box', 4)
+        closed = oracle.plan('rod_in_box', method='multi_queue', seed=4, execute=True)
+        assert closed.plan_found, closed.message
+        assert closed.replans >= 1 and 'failed on the arm' in closed.replan_reasons[0], closed.replan_reasons
+        assert closed.goal_reached, closed.message
+        true = arm.latest_state('/panda_bridge/true_state', timeout=5.0)
+        from mde_core.tasks import load_task
+        assert load_task('rod_in_box').in_container(true, sorted(r.name for r in true.rods())[4 % 2])
+    finally:
+        assert set_bridge_parameter(ros_node, 'disturbance', 'none').successful
+        arm.reset('rod_in_box', 4)
+
+
 @pytest.mark.parametrize('goal, text', [
     (dict(task='rod_in_cupboard'), 'unknown task'),
     (dict(task='rod_in_box', method='greedy'), 'unknown method'),

@@ -159,6 +159,31 @@ def test_centre_pick_carries_level_and_drop_lands_in_box(world):
     assert abs(r2.final_state.gripper_width - 0.035) < 2e-3
 
 
+def test_the_slip_disturbance_loses_the_first_drop_of_a_scene_and_only_that_one(world):
+    """Emulation only, to evaluate closed loop: with first_drop_slips, the first lift_and_drop after
+    a reset opens the fingers a quarter of the way through its transit. The arm says the rod was lost and the rod
+    lies outside the box; later drops of that scene are not disturbed; `none` turns it off."""
+    from panda_bridge.emulator import check_disturbance
+    with pytest.raises(ValueError, match='unknown disturbance'):
+        check_disturbance('earthquake')
+    world.disturbance = 'first_drop_slips'
+    try:
+        s = world.reset('rod_in_box', 3)
+        r = world.execute(pick_calls(s, 'rod_0')[0])
+        assert r.success, r.message
+        lost = world.execute(drop_calls(r.final_state, world.task)[0])
+        assert not lost.success and 'lost from the fingers during transit' in lost.message, lost.message
+        assert not world.task.in_container(lost.final_state, 'rod_0') and held_object(lost.final_state) is None
+        assert not world._slip_pending       # spent: the scene's next drop goes as commanded
+    finally:
+        world.disturbance = 'none'
+    s = world.reset('rod_in_box', 3)
+    assert not world._slip_pending
+    r = world.execute(pick_calls(s, 'rod_0')[0])
+    r2 = world.execute(drop_calls(r.final_state, world.task)[0])
+    assert r2.success and world.task.in_container(r2.final_state, 'rod_0'), r2.message
+
+
 def test_end_grasp_pivots_in_the_fingers(world):
     s = world.reset('rod_in_box', 3)
     r = world.execute(pick_calls(s, 'rod_0')[1])           # offset +(L/2 - 0.01) along the rod

@@ -70,6 +70,10 @@ class ArmBackend(abc.ABC):
     def close_renderers(self) -> None:  # noqa: B027 - a no-op by default: only the emulation renders
         """Release the calling thread's rendering resources (emulation only)."""
 
+    def set_disturbance(self, name: str) -> None:
+        """Make the world differ from any plan from the next reset on (emulation only)."""
+        raise ValueError(f'{type(self).__name__} is a real arm: disturbances exist only in the emulation')
+
 
 class MujocoBackend(ArmBackend):
     emulated = True
@@ -106,6 +110,10 @@ class MujocoBackend(ArmBackend):
 
     def capture(self, cameras):
         return self.world.capture(cameras)
+
+    def set_disturbance(self, name: str) -> None:
+        from .emulator import check_disturbance
+        self.world.disturbance = check_disturbance(name)
 
 
 # --- poses for frankapy ------------------------------------------------------------------------

@@ -92,8 +92,10 @@ class EmulatedWorld:
     """
 
     def __init__(self, task: str = 'rod_in_box', *, real_time_factor: float = 0.0,
-                 camera_width: int = 640, camera_height: int = 480):
+                 camera_width: int = 640, camera_height: int = 480, disturbance: str = 'none'):
         self.real_time_factor = float(real_time_factor)
+        self.disturbance = check_disturbance(disturbance)   # emulation only, for evaluating closed loop
+        self._slip_pending = False
         self.camera_width, self.camera_height = int(camera_width), int(camera_height)
         self._cfg = load_arm_config()
         self._ctl = self._cfg['control']
@@ -171,6 +173,7 @@ class EmulatedWorld:
                 self._qdot_ref = np.zeros(7)
                 self._ee_bias = np.zeros(3)
                 self._finger_ref = 0.04
+                self._slip_pending = self.disturbance == 'first_drop_slips'
                 self._apply_ctrl()
                 mujoco.mj_forward(m, d)
                 mujoco.mj_step(m, d, nstep=max(1, int(round(self._ctl['settle_after_reset'] / m.opt.timestep))))
@@ -396,6 +399,18 @@ class EmulatedWorld:
             self._control_step(None)
 
 
+# Ways to make the emulated world differ from any plan (emulation only: to evaluate closed-loop
+# execution). first_drop_slips: the first lift_and_drop after each scene reset loses its rod a quarter
+# of the way through the transit (the fingers open), as a grasp that slips does.
+DISTURBANCES = ('none', 'first_drop_slips')
+
+
+def check_disturbance(name: str) -> str:
+    if name not in DISTURBANCES:
+        raise ValueError(f'unknown disturbance {name!r}: expected one of {", ".join(DISTURBANCES)}')
+    return name
+
+
 def _wrap_pi(a: float) -> float:
     return (a + math.pi) % (2 * math.pi) - math.pi
 
@@ -468,8 +483,9 @@ class _Run:
             if ahead > 0:
                 time.sleep(ahead)
 
-    def move(self, phase: str, pos, yaw: float, speed: float) -> None:
-        """Straight-line move of the grasp frame; ends when converged and still, or at the time limit."""
+    def move(self, phase: str, pos, yaw: float, speed: float, *, slip_at: float | None = None) -> None:
+        """Straight-line move of the grasp frame; ends when converged and still, or at the time limit.
+        `slip_at`: the fraction of the way at which the fingers open (the disturbance)."""
         w, ctl = self.w, self.w._ctl
         self.report(phase, 0.0)
         p0, q0 = w._scene.kin.fk(w._q_ref)
@@ -481,6 +497,8 @@ class _Run:
         limit = traj.duration + ctl['settle_time_limit']
         t = 0.0
         while t < limit:
+            if slip_at is not None and t >= slip_at * traj.duration:
+                w._finger_ref, slip_at = 0.04, None
             w._control_step(traj.at(t))
             t += dt
             self.tick(phase, t / traj.duration)
@@ -533,6 +551,8 @@ class _Run:
             assert held is not None
             self.expect_held(held.name, after='start')
         grips_rod = ROD in skill_defs.SKILLS[call.skill].target_kinds
+        slip = call.skill == 'lift_and_drop' and w._slip_pending
+        w._slip_pending = w._slip_pending and not slip
         plan = skill_defs.steps(call, w.true_state().ee_position, w.task)
         for i, step in enumerate(plan):
             ph = step.phase
@@ -544,7 +564,7 @@ class _Run:
                         continue
                     step = skill_defs.steps(call, here, w.task)[i]
                 self.move(ph.name, step.point, self._current_yaw() if step.yaw is None else yaw,
-                         ctl[f'{ph.speed}_speed'])
+                          ctl[f'{ph.speed}_speed'], slip_at=0.25 if slip and ph.name == 'transit' else None)
             else:
                 if ph.release:
                     self.watch = None          # from here on the rod is meant to leave the fingers

@@ -62,6 +62,9 @@ class PandaBridge(Node):
             'real_time_factor': float(p('real_time_factor', 0.0).value),
             'camera_width': int(p('camera_width', 640).value),
             'camera_height': int(p('camera_height', 480).value),
+            # emulation only: make the world differ from any plan (emulator.DISTURBANCES); settable
+            # at run time (`ros2 param set /panda_bridge disturbance first_drop_slips`), from the next reset on
+            'disturbance': str(p('disturbance', 'none').value),
         }
         self.get_logger().info(f'backend {self.backend_name}, task {self.task}')
         try:
@@ -70,6 +73,7 @@ class PandaBridge(Node):
         except (RuntimeError, ValueError) as exc:  # frankapy missing, unknown backend: one line, no traceback
             raise SystemExit(f'panda_bridge: cannot start the {self.backend_name} backend: {exc}') from None
         self.emulated = self.backend.emulated
+        self.add_on_set_parameters_callback(self._on_parameters)
 
         self._busy = threading.Lock()          # one skill or reset at a time
         self._active_goal = ''
@@ -128,6 +132,17 @@ class PandaBridge(Node):
             if self.publish_cameras:
                 self._camera_thread.start()
                 self._render_now.set()
+
+    def _on_parameters(self, params):
+        from rcl_interfaces.msg import SetParametersResult
+        for prm in params:
+            if prm.name == 'disturbance':
+                try:
+                    self.backend.set_disturbance(str(prm.value))
+                except ValueError as exc:
+                    return SetParametersResult(successful=False, reason=str(exc))
+                self.get_logger().info(f'disturbance {prm.value} from the next scene reset on')
+        return SetParametersResult(successful=True)
 
     def _refuse_a_second_arm(self, *, since: float) -> None:
         """Another graph's bridge on this domain would get this graph's skills: do not start."""
