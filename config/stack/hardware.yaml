@@ -1,53 +1,15 @@
-# The real Panda through franka-interface (frankapy) instead of the emulation, with the three model services and perception.
-# Each node runs in its own process. `ready` lists what must be discoverable before the node
-# counts as up. `respawn: true` restarts a node that dies (the launcher stops the stack otherwise).
+# The real Panda through franka-interface (frankapy) instead of the emulation: the default stack
+# (emulated.yaml: the three model services, perception, the MDE service, the planner, viz and
+# Foxglove) with the bridge's franka backend. A real bridge has no reset_scene and no true state:
+# it is ready once its action and joint states are up, and it is not respawned (a restart of the
+# arm's bridge is an operator's decision). Add the recorder as emulated_record.yaml does
+# (`./mde up --config config/stack/hardware_record.yaml`).
 name: hardware
-ready_timeout: 120
+include: emulated.yaml
 nodes:
   - name: panda_bridge
-    package: panda_bridge
-    executable: bridge
     params: config/params/panda_bridge_hardware.yaml
+    respawn: false
     ready:
       actions: [/panda_bridge/execute_skill]
       topics: [/joint_states]
-  - name: analytical_pick_place
-    package: mde_models
-    executable: model_service
-    namespace: models
-    params: config/params/models.yaml
-    respawn: true
-    ready: {services: [/models/analytical_pick_place/predict]}
-  - name: analytical_drawer
-    package: mde_models
-    executable: model_service
-    namespace: models
-    params: config/params/models.yaml
-    respawn: true
-    ready: {services: [/models/analytical_drawer/predict]}
-  - name: simulator
-    package: mde_models
-    executable: model_service
-    namespace: models
-    params: config/params/models.yaml
-    respawn: true
-    ready: {services: [/models/simulator/predict]}
-  - name: perception
-    package: mde_perception
-    executable: perception
-    params: config/params/perception.yaml
-    respawn: true
-    ready: {topics: [/perception/world_state]}
-  # what a person sees: markers and frames, and the Foxglove WebSocket server
-  # (`./mde up --config config/stack/hardware.yaml --without foxglove,viz` leaves them out)
-  - name: viz
-    package: mde_viz
-    executable: viz
-    params: config/params/viz.yaml
-    respawn: true
-    ready: {topics: [/mde/scene]}
-  - name: foxglove
-    package: mde_viz
-    executable: foxglove
-    params: config/params/foxglove.yaml
-    respawn: true

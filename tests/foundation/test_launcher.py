@@ -162,6 +162,19 @@ def test_the_recording_stack_is_the_default_one_plus_the_recorder():
     assert (record.nodes[-1].name, record.nodes[-1].package) == ('transition_recorder', 'mde_estimators')
 
 
+def test_the_hardware_stack_is_the_default_one_with_the_real_arm_and_can_plan_and_record():
+    default = {n.name: n for n in load_stack(ROOT / 'config' / 'stack' / 'emulated.yaml').nodes}
+    hw = {n.name: n for n in load_stack(ROOT / 'config' / 'stack' / 'hardware.yaml', check_executables=False).nodes}
+    assert set(hw) == set(default) and {'mde_planner', 'mde', 'perception'} <= set(hw)
+    bridge = hw['panda_bridge']
+    assert bridge.params_file == 'config/params/panda_bridge_hardware.yaml' and not bridge.respawn
+    assert bridge.services == [] and '/panda_bridge/true_state' not in bridge.topics   # no emulation-only names
+    for name in set(hw) - {'panda_bridge'}:
+        assert hw[name] == default[name], name
+    rec = load_stack(ROOT / 'config' / 'stack' / 'hardware_record.yaml', check_executables=False).nodes
+    assert [n.name for n in rec] == list(hw) + ['transition_recorder']
+
+
 def test_shipped_stack_files_load():
     for stack in sorted((ROOT / 'config' / 'stack').glob('*.yaml')):
         spec = load_stack(stack, check_executables=stack.stem == 'emulated')
