@@ -85,3 +85,41 @@ def test_unknown_skill_and_unequal_lists_are_refused():
         features([s], [call('push', 'rod_0', 0, 0, 0, 0)], task)
     with pytest.raises(MdeError, match='same length'):
         features([s, s], [call('pick', 'rod_0', *along(s, 'rod_0', 0.0), 0.01, 0.3)], task)
+
+
+@pytest.mark.parametrize('task_name', ['rod_in_box', 'rod_in_drawer'])
+def test_the_packed_batch_gives_the_same_features_and_estimates_as_world_states(task_name):
+    """What the MDE service reads from a planner's request (arrays, mde_core.batch) gives exactly
+    the rows and d_hat of the WorldState path, for every skill a planner's expansion sends."""
+    from mde_core.batch import CallBatch, StateBatch
+    from mde_estimators.mde import DeviationEstimator, default_artifact_dir, features_batch
+    from mde_models.models import make_model
+    task = load_task(task_name)
+    model = make_model('analytical_pick_place')
+    rng = np.random.default_rng(7)
+    states, calls = [], []
+    for _ in range(4):
+        s = task.start_state(rng)
+        if task.drawer is not None:   # opened first, so that drops into it are offered too
+            opening = next(c for c in skills.generate_calls(s, task) if c.skill == 'open_drawer')
+            s = make_model('analytical_drawer').predict([s], [opening], task)[0].next_state
+        picks = [c for c in skills.generate_calls(s, task) if c.skill == 'pick']
+        held = model.predict([s], [picks[0]], task)[0].next_state   # an expansion from a held rod
+        for state in (s, held):
+            for c in skills.generate_calls(state, task):
+                states.append(state)
+                calls.append(c)
+    want = {'pick', 'lift_and_drop'} | ({'open_drawer'} if task.drawer is not None else set())
+    assert {c.skill for c in calls} == want
+    batch, call_batch = StateBatch.from_states(states), CallBatch.from_calls(calls)
+    a, b = features(states, calls, task), features_batch(batch, call_batch, task)
+    assert a.keys() == b.keys()
+    for skill in a:
+        np.testing.assert_array_equal(a[skill][0], b[skill][0])
+        np.testing.assert_allclose(a[skill][1], b[skill][1], rtol=0, atol=1e-12)
+    est = DeviationEstimator.load(default_artifact_dir())
+    for model in est.models:
+        served = {c.skill for c in calls} <= {s for s, m in est._nets if m == model}
+        if served:
+            np.testing.assert_allclose(est.predict(model, states, calls, task),
+                                       est.predict_batch(model, batch, call_batch, task), rtol=0, atol=1e-9)

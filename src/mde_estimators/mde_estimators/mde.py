@@ -41,6 +41,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from mde_core.batch import CallBatch, StateBatch
 from mde_core.tasks import Task, d_max_by_skill, load_task
 from mde_core.world import DRAWER, ObjectState, SkillCall, Transition, WorldState
 
@@ -141,6 +142,27 @@ def _state_arrays(states: Sequence[WorldState], task: Task) -> _StateArrays:
     rod_pos = np.stack([np.concatenate(pos[0]).reshape(S, 3), np.concatenate(pos[1]).reshape(S, 3)], axis=1)
     rod_quat = np.stack([np.concatenate(quat[0]).reshape(S, 4), np.concatenate(quat[1]).reshape(S, 4)], axis=1)
     rod_len = np.stack([np.array(length[0], dtype=float), np.array(length[1], dtype=float)], axis=1)
+    return _with_container(ee, eq, width, rod_pos, rod_quat, rod_len, opening, task)
+
+
+def _state_arrays_batch(batch: StateBatch, task: Task) -> _StateArrays:
+    """_state_arrays of a packed batch (mde_core.batch), read straight from its rows: one row per call,
+    no WorldState built."""
+    S = len(batch)
+    rod_pos, rod_len = np.zeros((S, 2, 3)), np.zeros((S, 2))
+    rod_quat = np.tile([1.0, 0.0, 0.0, 0.0], (S, 2, 1))
+    opening = np.zeros(S)
+    for k, (name, kind) in enumerate(zip(batch.names, batch.kinds)):
+        if name in ('rod_0', 'rod_1'):
+            j = 0 if name == 'rod_0' else 1
+            rod_pos[:, j], rod_quat[:, j], rod_len[:, j] = batch.pos(k), batch.quat(k), batch.size(k)[:, 0]
+        elif kind == DRAWER:
+            opening = batch.joint(k).copy()
+    return _with_container(batch.ee_pos, batch.ee_quat, batch.width, rod_pos, rod_quat, rod_len, opening, task)
+
+
+def _with_container(ee, eq, width, rod_pos, rod_quat, rod_len, opening, task: Task) -> _StateArrays:
+    S = len(ee)
     if task.drawer is not None:
         d = task.drawer
         container = np.tile(task.drawer_tray_center(0.0), (S, 1))
@@ -247,6 +269,33 @@ def features(states: Sequence[WorldState], calls: Sequence[SkillCall], task: Tas
         if params.shape[1] < 5:
             params = np.pad(params, ((0, 0), (0, 5 - params.shape[1])))
         out[skill] = (ix, _skill_features(skill, st, si[ix], params, target[ix]))
+    return out
+
+
+def features_batch(states: StateBatch, calls: CallBatch, task: Task | str) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """features() of a packed batch, read from its arrays (what the MDE service gets from the
+    planner): the same rows as features() of the same states and calls."""
+    n = len(calls)
+    if len(states) != n:
+        raise MdeError(f'{len(states)} states but {n} skill calls: the batch must have one state per call')
+    task = load_task(task) if isinstance(task, str) else task
+    if n == 0:
+        return {}
+    codes = np.fromiter((_SKILL_CODE.get(c, -1) for c in calls.skills), dtype=np.int64, count=n)
+    if (codes < 0).any():
+        raise MdeError(f'unknown skill {calls.skills[int(np.argmax(codes < 0))]!r}: expected one of {", ".join(SKILL_NAMES)}')
+    target = np.fromiter((t == 'rod_1' for t in calls.targets), dtype=bool, count=n).astype(np.int64)
+    counts = calls.n_params
+    params = np.where(np.arange(calls.params.shape[1]) < counts[:, None], calls.params, 0.0)
+    st = _state_arrays_batch(states, task)
+    out = {}
+    for k, skill in enumerate(SKILL_NAMES):
+        ix = np.flatnonzero(codes == k)
+        if not len(ix):
+            continue
+        if (counts[ix] != _N_PARAMS[skill]).any():
+            raise MdeError(f'{skill} takes {_N_PARAMS[skill]} params; some calls of this batch have another count')
+        out[skill] = (ix, _skill_features(skill, st, ix, params[ix], target[ix]))
     return out
 
 
@@ -531,13 +580,15 @@ class DeviationEstimator:
 
     def predict(self, model: str, states: Sequence[WorldState], calls: Sequence[SkillCall], task: Task | str) -> np.ndarray:
         """d_hat for each (states[i], calls[i]) under `model`, metres, clipped at 0."""
-        torch = _torch()
         if model not in self.models:
             self._check(model, '')
         for c in {c.skill for c in calls}:
             self._check(model, c)
-        out = np.empty(len(calls))
-        feats = features(states, calls, task)
+        return self._run(features(states, calls, task), len(calls), model)
+
+    def _run(self, feats: dict[str, tuple[np.ndarray, np.ndarray]], n: int, model: str) -> np.ndarray:
+        torch = _torch()
+        out = np.empty(n)
         # a 3-layer, 32-unit MLP runs faster on one thread than it takes to wake others (on a
         # loaded 2-core machine, 2 threads made a batch of 10,000 100 times slower)
         threads = torch.get_num_threads()
@@ -551,6 +602,14 @@ class DeviationEstimator:
             if threads != self.threads:
                 torch.set_num_threads(threads)
         return np.maximum(out, 0.0)
+
+    def predict_batch(self, model: str, states: StateBatch, calls: CallBatch, task: Task | str) -> np.ndarray:
+        """predict() on a packed batch (mde_core.batch), without a WorldState per entry."""
+        if model not in self.models:
+            self._check(model, '')
+        for c in set(calls.skills):
+            self._check(model, c)
+        return self._run(features_batch(states, calls, task), len(calls), model)
 
     def deviations(self, model: str, states: Sequence[WorldState], calls: Sequence[SkillCall], task: Task | str) -> np.ndarray:
         """The same as `predict` (the name mde_planner's `Preconditions` protocol uses)."""

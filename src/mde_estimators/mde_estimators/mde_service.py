@@ -12,6 +12,7 @@ from __future__ import annotations
 import time
 import traceback
 
+import numpy as np
 from mde_core.tasks import TaskError, load_task, task_for_state
 from mde_interfaces.srv import EstimateDeviation
 from rcl_interfaces.msg import ParameterDescriptor
@@ -46,6 +47,17 @@ class MdeService(Node):
         self.calls += 1
         t0 = time.perf_counter()
         try:
+            if task_given_packed(req):
+                # the planner's form: arrays in, arrays to the features, no WorldState per entry
+                model, task, batch, call_batch = ros_convert.read_deviation_batch(req)
+                bad = np.flatnonzero(~np.isfinite(batch.rows).all(axis=1))
+                if len(bad):
+                    raise MdeError(f'states[{int(bad[0])}]: holds NaN or infinite values')
+                load_task(task)
+                out = self.estimator.predict_batch(model, batch, call_batch, task).tolist()
+                ros_convert.fill_deviation_response(res, out)
+                res.message = f'{len(out)} estimated for {model} in {1e3 * (time.perf_counter() - t0):.1f} ms'
+                return res
             model, task, states, calls = ros_convert.read_deviation_request(req)
             for i, s in enumerate(states):
                 try:
@@ -76,6 +88,12 @@ class MdeService(Node):
         res.success = True
         res.message = f'{len(out)} estimated for {model} in {1e3 * (time.perf_counter() - t0):.1f} ms'
         return res
+
+
+def task_given_packed(req: EstimateDeviation.Request) -> bool:
+    """A packed request that names its task (what the planner sends)."""
+    return bool(req.task) and bool(len(req.skill_names) or len(req.packed_states) or len(req.object_names)) \
+        and not (len(req.states) or len(req.skills))
 
 
 def main() -> int:
