@@ -1,6 +1,6 @@
+# This stack's settings for foxglove: only what it changes from the node's own defaults (declared in
+# its code, its one home). Every parameter with its default and meaning: docs/configuration.md,
+# section viz and foxglove. For example:
+#   ros__parameters: {host: 0.0.0.0}   (every interface: mind who can reach it)
 /**:
-  ros__parameters:
-    host: 127.0.0.1        # localhost only; 0.0.0.0 serves every interface (mind who can reach it)
-    port: 8765             # ws://127.0.0.1:8765; 0: a free port, logged at start
-    exclude_topics: [/parameter_events, /rosout]
-    discovery_period_s: 2.0   # how often new topics are looked for
+  ros__parameters: {}

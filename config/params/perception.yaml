@@ -1,5 +1,6 @@
+# This stack's settings for perception: only what it changes from the node's own defaults (declared in
+# its code, its one home). Every parameter with its default and meaning: docs/configuration.md,
+# section perception. For example:
+#   ros__parameters: {colour_only_cameras: hand_camera}
 /**:
-  ros__parameters:
-    task: rod_in_box         # scene model at start; /panda_bridge/task (emulation) switches it on every reset
-    rate_hz: 2.0             # world_state between camera frames
-    colour_only_cameras: ''  # comma-separated cameras without depth: rods placed with the table plane
+  ros__parameters: {}

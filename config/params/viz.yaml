@@ -1,7 +1,6 @@
+# This stack's settings for viz: only what it changes from the node's own defaults (declared in
+# its code, its one home). Every parameter with its default and meaning: docs/configuration.md,
+# section viz and foxglove. For example:
+#   ros__parameters: {write_search_png: false}
 /**:
-  ros__parameters:
-    true_state_rate_hz: 5.0          # ghosts of the emulator's true state, at most this often
-    write_search_png: true           # a PNG of each goal's search, <picture_dir>/<goal_id>.png
-    picture_dir: runs/search         # the planner's record_dir: each PNG beside its record
-    static_cameras: [overhead_camera]   # their optical frames go on /tf_static
-    moving_cameras: [hand_camera]       # on /tf, with every frame
+  ros__parameters: {}
