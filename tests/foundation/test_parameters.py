@@ -117,7 +117,8 @@ def test_the_reference_lists_every_parameter_with_the_code_default(node):
     missing = sorted(set(code) - set(docs))
     assert not missing, f'docs/configuration.md does not list {node}\'s {missing}'
     for key, value in code.items():
-        assert docs[key] == as_written(value), f'docs/configuration.md gives {node}.{key} the default {docs[key]}, the code {as_written(value)}'
+        assert docs[key] == as_written(value), \
+            f'docs/configuration.md gives {node}.{key} the default {docs[key]}, the code {as_written(value)}'
 
 
 def test_the_check_sees_a_repeated_default_and_an_unknown_parameter(tmp_path, monkeypatch):

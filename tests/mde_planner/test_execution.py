@@ -276,3 +276,20 @@ def test_the_execution_goes_into_the_search_record_and_explain_tells_it(plan):
     text = summarize(doc)
     assert f'executed (closed loop): {len(out.reports)} steps, 1 replans, goal reached' in text
     assert 'OVER d_max' in text and 'replan after step 2: step 2 of' in text
+
+
+def test_a_perceived_state_whose_rods_swap_names_ends_the_goal_without_acting_on_it(plan):
+    start, target, steps = plan
+
+    class Swapping(FakeArm):
+        def run(self, call, should_cancel):
+            r = super().run(call, should_cancel)
+            a, b = self.world.object('rod_0'), self.world.object('rod_1')
+            a.name, b.name = 'rod_1', 'rod_0'
+            return r
+    arm = Swapping(start.copy())
+    replanner = SearchReplanner(target)
+    out = PlanExecutor(arm, FakePerception(arm), Sink(), state_timeout_s=0.1, d_max=d_max).execute(
+        TASK, target, steps, start, replanner=replanner)
+    assert len(arm.calls) == 1 and replanner.starts == [] and not out.goal_reached
+    assert 'perception confused rods' in out.notes[0] and 'not acting on it' in out.notes[0]

@@ -220,6 +220,11 @@ class PlanExecutor:
                 raise GoalAborted(f'perception gave no new world state within {self.state_timeout_s:g} s after step {k} '
                                   f'of {total}: not acting on a stale state', 'no_state')
             done = out.steps_run = k
+            swapped = _swapped_rods(state, nxt)
+            if swapped:
+                out.notes.append(f'stopped after step {k}: the perceived state jumped ({swapped}); not acting on it')
+                out.state = nxt
+                return self._finish(out, task, target_rod, nxt)
             report = StepReport(k, call, step.model, run.succeeded, _deviation(step.predicted, nxt),
                                 float(self.d_max(call)), float('nan') if step.deviation is None else float(step.deviation),
                                 run.message)
@@ -300,6 +305,22 @@ def _deviation(predicted: WorldState, observed: WorldState) -> float:
         return float(state_deviation(predicted, observed))
     except (ValueError, KeyError):
         return float('nan')
+
+
+def _swapped_rods(before: WorldState, after: WorldState, *, still: float = 0.01, jump: float = 0.05) -> str:
+    """A rod perceived, after a step, where another rod was before it, while that other is gone from
+    its place (two rods cannot share one): perception lost track of which is which (they traded
+    names). The sentence that says so, or ''. `jump`: the two were at least this far apart."""
+    rods = [r.name for r in before.rods() if after.get(r.name) is not None]
+    for a in rods:
+        for b in rods:
+            if a == b:
+                continue
+            was_a, was_b = before.object(a).position, before.object(b).position
+            if (np.linalg.norm(was_a - was_b) > jump and np.linalg.norm(after.object(a).position - was_b) < still
+                    and np.linalg.norm(after.object(b).position - was_b) > still):
+                return f'{a} is now perceived where {b} was: perception confused rods {a} and {b}'
+    return ''
 
 
 def _same_call(a: SkillCall, b: SkillCall) -> bool:
