@@ -47,6 +47,8 @@ class NodeSpec:
     actions: list[str] = dataclasses.field(default_factory=list)
     topics: list[str] = dataclasses.field(default_factory=list)
     env: dict[str, str] = dataclasses.field(default_factory=dict)
+    # ROS remappings, {from: to}: e.g. a camera driver's topics onto the names perception reads
+    remap: dict[str, str] = dataclasses.field(default_factory=dict)
 
     def argv(self, base: pathlib.Path = ROOT) -> list[str]:
         if self.command:
@@ -60,6 +62,8 @@ class NodeSpec:
             ros += ['--params-file', str(_resolve(self.params_file, base))]
         for key, value in self.parameters.items():
             ros += ['-p', f'{key}:={_param_text(value)}']
+        for src, dst in self.remap.items():
+            ros += ['-r', f'{src}:={dst}']
         return cmd + ros
 
 
@@ -175,6 +179,9 @@ def load_stack(path: str | os.PathLike, *, check_executables: bool = True, witho
         spec = NodeSpec(**entry, services=list(ready.get('services', [])), actions=list(ready.get('actions', [])),
                         topics=list(ready.get('topics', [])))
         spec.env = {k: str(v) for k, v in spec.env.items()}
+        if not isinstance(spec.remap, dict) or not all(isinstance(k, str) and isinstance(v, str) for k, v in spec.remap.items()):
+            raise LaunchError(f'stack file {path}: node {spec.name!r}: "remap" must map topic names to topic names')
+        spec.remap = dict(spec.remap)
         if spec.params_file and not _resolve(spec.params_file, ROOT).is_file():
             raise LaunchError(f'stack file {path}: node {spec.name!r}: parameter file {spec.params_file} not found')
         if check_executables and not spec.command and spec.name not in set(without) and (not kept or spec.name in kept):

@@ -155,6 +155,19 @@ def test_a_stack_file_extends_another_with_include(tmp_path):
         load_stack(tmp_path / 'bad_remove.yaml')
 
 
+def test_a_node_takes_remappings_from_its_stack_entry(tmp_path):
+    f = tmp_path / 's.yaml'
+    f.write_text('nodes:\n  - name: perception\n    command: [python]\n'
+                 '    remap: {/overhead_camera/image_raw: /overhead/color/image_raw}\n')
+    spec = load_stack(f).nodes[0]
+    argv = spec.argv()
+    i = argv.index('/overhead_camera/image_raw:=/overhead/color/image_raw')
+    assert argv[i - 1] == '-r' and argv.index('--ros-args') < i
+    f.write_text('nodes:\n  - name: perception\n    command: [python]\n    remap: [a, b]\n')
+    with pytest.raises(LaunchError, match='"remap" must map topic names'):
+        load_stack(f)
+
+
 def test_the_recording_stack_is_the_default_one_plus_the_recorder():
     default = load_stack(ROOT / 'config' / 'stack' / 'emulated.yaml')
     record = load_stack(ROOT / 'config' / 'stack' / 'emulated_record.yaml')
