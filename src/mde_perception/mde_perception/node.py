@@ -31,6 +31,7 @@ from std_msgs.msg import String
 
 from mde_core import ros_convert
 
+from .calibration import Calibration, CalibrationError
 from .camera import CameraModel, Frame
 from .pipeline import PerceptionPipeline
 
@@ -68,6 +69,7 @@ class _FrameAssembler:
         self.parts: dict[tuple[int, int], dict] = {}
         self.info: CameraInfo | None = None
         self.has_depth = True    # False: a colour-only camera; frames complete from image and pose
+        self.needs_pose = True   # False: poses from a calibration file (camera_poses: calibration)
 
     def add(self, kind: str, msg) -> Frame | None:
         key = (msg.header.stamp.sec, msg.header.stamp.nanosec)
@@ -76,13 +78,13 @@ class _FrameAssembler:
         if len(self.parts) > 8:  # drop stale partial frames
             for k in sorted(self.parts)[:-8]:
                 del self.parts[k]
-        needed = {'image', 'depth', 'pose'} if self.has_depth else {'image', 'pose'}
+        needed = ({'image', 'depth'} if self.has_depth else {'image'}) | ({'pose'} if self.needs_pose else set())
         if not needed <= set(entry):
             return None
         del self.parts[key]
         stamp = key[0] + 1e-9 * key[1]
         depth = image_to_array(entry['depth']) if 'depth' in entry else None
-        return Frame(image_to_array(entry['image']), depth, camera_model(self.info, entry['pose']), stamp)
+        return Frame(image_to_array(entry['image']), depth, camera_model(self.info, entry.get('pose')), stamp)
 
 
 class PerceptionNode(Node):
@@ -100,6 +102,22 @@ class PerceptionNode(Node):
         for cam in colour_only:
             if cam in self.assemblers:
                 self.assemblers[cam].has_depth = False
+        # where the cameras are: each frame's own `pose` topic (the emulation publishes one), or a
+        # calibration file as a real cell has (extrinsics, hand-eye; calibration.py)
+        self.calibration: Calibration | None = None
+        poses = str(self.declare_parameter('camera_poses', 'topic').value)
+        if poses == 'calibration':
+            path = str(self.declare_parameter('calibration_file', 'config/calibration/emulated.yaml').value)
+            try:
+                self.calibration = Calibration.load(path)
+                for cam in CAMERAS:
+                    self.calibration.mount(cam)
+            except CalibrationError as exc:
+                raise SystemExit(f'perception: {exc}') from None
+            for assembler in self.assemblers.values():
+                assembler.needs_pose = False
+        elif poses != 'topic':
+            raise SystemExit(f"perception: camera_poses must be 'topic' or 'calibration', got {poses!r}")
         self.hand_frames: dict[float, Frame] = {}   # recent in-hand frames by stamp
         self.pending: list[tuple[Frame, float]] = []   # overhead frames waiting for their partners, oldest first
         self.robot_stamps: list[float] = []    # sorted; robot_states in the same order
@@ -115,7 +133,8 @@ class PerceptionNode(Node):
         for cam in CAMERAS:
             part(Image, cam, 'image_raw', 'image')
             part(Image, cam, 'depth/image_raw', 'depth')
-            part(PoseStamped, cam, 'pose', 'pose')
+            if self.calibration is None:   # with a calibration, the poses come from it alone
+                part(PoseStamped, cam, 'pose', 'pose')
             self.create_subscription(CameraInfo, f'/{cam}/camera_info', lambda m, c=cam: self.on_info(c, m), reliable, callback_group=group)
         self.create_subscription(ros_convert.WorldStateMsg, '/panda_bridge/robot_state', self.on_robot, 10, callback_group=group)
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -215,6 +234,9 @@ class PerceptionNode(Node):
             ee_p, ee_q, width = np.zeros(3), np.array([1.0, 0, 0, 0]), 0.08
         else:
             ee_p, ee_q, width = robot.ee_position, robot.ee_quaternion, robot.gripper_width
+        if self.calibration is not None:
+            overhead = self._calibrated('overhead_camera', overhead, robot)
+            hand = self._calibrated('hand_camera', hand, robot) if hand is not None else None
         result = self.pipeline.update(overhead, hand, ee_p, ee_q, width, stamp=overhead.stamp)
         if hand is None and self.hand_frames:
             result.problems.append(f'hand_camera: no frame taken with this overhead frame within {PAIRING_WAIT_S} s; '
@@ -225,6 +247,19 @@ class PerceptionNode(Node):
         self.last_msg = msg
         self.pub.publish(msg)
         self.report(tuple(result.problems))
+
+    def _calibrated(self, cam: str, frame: Frame, robot) -> Frame:
+        """The frame with its camera model from camera_info and the calibration: a hand camera's pose
+        from the robot state of the frame's instant (none: the frame stays without a model, and the
+        pipeline says so)."""
+        assert self.calibration is not None
+        mount = self.calibration.mount(cam)
+        info = self.assemblers[cam].info
+        if info is None or info.width == 0 or info.k[0] == 0.0 or (mount.mount == 'grasp' and robot is None):
+            return frame
+        pos, rot = mount.pose(*((robot.ee_position, robot.ee_quaternion) if robot is not None else ()))
+        model = CameraModel(info.width, info.height, info.k[0], info.k[4], info.k[2], info.k[5], pos, rot)
+        return Frame(frame.rgb, frame.depth, model, frame.stamp)
 
     def report(self, problems: tuple[str, ...]) -> None:
         if problems != self.last_problems:
