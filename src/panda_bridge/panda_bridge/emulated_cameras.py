@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 import threading
+import zlib
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
@@ -15,6 +16,7 @@ from mde_core.world import WorldState
 
 from .arm import HAND_CAMERA
 from .results import CameraModel
+from .sensor_model import SensorModel, check_model
 
 if TYPE_CHECKING:
     from .emulator import EmulatedWorld
@@ -25,9 +27,17 @@ CAMERAS = ('overhead_camera', HAND_CAMERA)
 class EmulatedCameras:
     """The cameras of one EmulatedWorld; renderers are per thread (GL contexts are thread-bound)."""
 
-    def __init__(self, world: EmulatedWorld) -> None:
+    def __init__(self, world: EmulatedWorld, sensor_model: str = 'none') -> None:
         self.world = world
         self._local = threading.local()
+        self.sensor_model = check_model(sensor_model)
+        self.sensors: dict[str, SensorModel] = {}
+        self.reseed('')
+
+    def reseed(self, scene: str) -> None:
+        """New sensor noise streams for a scene (a task and seed): the same scene, the same noise."""
+        base = zlib.crc32(scene.encode())
+        self.sensors = {cam: SensorModel(self.sensor_model, seed=base + 7919 * i) for i, cam in enumerate(CAMERAS)}
 
     def close_renderers(self) -> None:
         """Release this thread's renderers (their GL contexts)."""
@@ -117,5 +127,6 @@ class EmulatedCameras:
             r.enable_depth_rendering()
             depth = r.render().astype(np.float32)
             r.disable_depth_rendering()
+            rgb, depth = self.sensors[cam].apply(rgb, depth, models[cam].fx)
             frames[cam] = (rgb, depth, models[cam])
         return state, frames

@@ -19,7 +19,7 @@ from collections.abc import Callable, Sequence
 import mujoco
 import numpy as np
 from mde_core.scene_mjcf import build_scene_xml, physics_options
-from mde_core.tasks import TASK_NAMES, Task, TaskError, load_task
+from mde_core.tasks import TASK_NAMES, Task, TaskError, load_task, world_config
 from mde_core.world import DRAWER, ROD, ObjectState, SkillCall, WorldState, held_object, yaw_of
 
 from mde_core import skills as skill_defs
@@ -92,7 +92,8 @@ class EmulatedWorld:
     """
 
     def __init__(self, task: str = 'rod_in_box', *, real_time_factor: float = 0.0,
-                 camera_width: int = 640, camera_height: int = 480, disturbance: str = 'none'):
+                 camera_width: int = 640, camera_height: int = 480, disturbance: str = 'none',
+                 sensor_model: str = ''):
         self.real_time_factor = float(real_time_factor)
         self.disturbance = check_disturbance(disturbance)   # emulation only, for evaluating closed loop
         self._slip_pending = False
@@ -110,7 +111,7 @@ class EmulatedWorld:
         self._qdot_ref = np.zeros(7)
         self._ee_bias = np.zeros(3)
         self._finger_ref = 0.04
-        self.cameras = EmulatedCameras(self)
+        self.cameras = EmulatedCameras(self, sensor_model or str(world_config().get('sensor_model', 'none')))
         self.reset(task, 0)
 
     # --- scene and state -------------------------------------------------------------------
@@ -174,6 +175,7 @@ class EmulatedWorld:
                 self._ee_bias = np.zeros(3)
                 self._finger_ref = 0.04
                 self._slip_pending = self.disturbance == 'first_drop_slips'
+                self.cameras.reseed(f'{task}/{int(seed)}')
                 self._apply_ctrl()
                 mujoco.mj_forward(m, d)
                 mujoco.mj_step(m, d, nstep=max(1, int(round(self._ctl['settle_after_reset'] / m.opt.timestep))))

@@ -65,6 +65,8 @@ class PandaBridge(Node):
             # emulation only: make the world differ from any plan (emulator.DISTURBANCES); settable
             # at run time (`ros2 param set /panda_bridge disturbance first_drop_slips`), from the next reset on
             'disturbance': str(p('disturbance', 'none').value),
+            # the emulated cameras' sensor model (sensor_model.py): '' takes the world file's
+            'sensor_model': str(p('sensor_model', '').value),
         }
         self.get_logger().info(f'backend {self.backend_name}, task {self.task}')
         try:

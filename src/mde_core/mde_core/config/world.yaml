@@ -19,3 +19,9 @@ physics:             # scene_mjcf.py; see src/panda_bridge/README.md
   offscreen_height: 480
 cameras:
   overhead: {pos: [0.50, -0.12, 1.00], fovy: 45.0, aspect: 1.3333}   # straight down, image right = world -y; aspect of 640 x 480
+# What the emulated cameras do to their exact images (panda_bridge/sensor_model.py, which states
+# each parameter and its source): none | d435 (a RealSense D435-class RGB-D camera: depth noise
+# growing with range squared, mm quantisation, invalid and flying pixels, colour noise). Off while
+# perception is brought to its targets under it (issue 23); the bridge's sensor_model parameter
+# and EmulatedWorld(sensor_model=...) override it.
+sensor_model: none
