@@ -24,9 +24,10 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     ap.add_argument('--out', default=str(ROOT / 'config' / 'calibration' / 'emulated.yaml'))
     args = ap.parse_args()
-    from mde_core import skills
     from mde_perception.calibration import Calibration, mount_from_world
     from panda_bridge.emulator import EmulatedWorld
+
+    from mde_core import skills
     world = EmulatedWorld('rod_in_box', camera_width=64, camera_height=48)
     try:
         state = world.reset('rod_in_box', 0)

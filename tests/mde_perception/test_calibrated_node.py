@@ -24,8 +24,9 @@ NODES = [
 
 
 def test_perception_from_the_calibration_file_matches_the_true_scene(launch, ros_node):
-    from mde_core import skills
     from panda_bridge.client import BridgeClient
+
+    from mde_core import skills
     launch(NODES, timeout=120)
     # the poses come from the file only: nothing listens to the emulation's pose topics
     assert ros_node.count_subscribers('/overhead_camera/pose') == 0
