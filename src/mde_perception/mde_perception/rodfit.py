@@ -104,6 +104,7 @@ def _fit(pts: np.ndarray, height: float, width: float) -> RodFit:
     # Top face: the highest points along the rod, binned so that a visible end face or side face
     # (lower points) does not tilt the line. Its slope is the pitch.
     a, b = _top_line(s, z, 0.9)
+    a -= _noise_offset(z - (a + b * s), height)
     pitch = math.atan(b)
     cp, sp = math.cos(pitch), math.sin(pitch)
 
@@ -174,6 +175,19 @@ def _top_line(s: np.ndarray, z: np.ndarray, q: float, bins: int = 10, rounds: in
         db, da = np.polyfit(sm, rq, 1)
         a, b = a + float(da), b + float(db)
     return a, b
+
+
+def _noise_offset(r: np.ndarray, height: float) -> float:
+    """How far above the top face the 0.9-quantile line sits because of depth noise. The top face's
+    heights scatter about it (sigma); the line through their 0.9 quantile is then 1.28 sigma above
+    it. The upper tail holds top-face points only (side faces are lower), so the gap between its
+    0.97 and 0.90 quantiles, 0.60 sigma for normal noise, tells sigma; exact depth gives 0."""
+    top = r[r > -0.5 * height]
+    if len(top) < 30:
+        return 0.0
+    q90, q97 = np.quantile(top, [0.90, 0.97])
+    sigma = max(0.0, float(q97 - q90)) / 0.5994
+    return 1.2816 * sigma - float(q90)
 
 
 def _robust_extent(x: np.ndarray, trim: int = 2) -> tuple[float, float]:
