@@ -161,13 +161,28 @@ class DrawerEstimator:
         ys = np.sort(pts[sel, 1])
         y_lo, y_hi = ys[min(2, len(ys) - 1)], ys[max(len(ys) - 3, 0)]
         if y_hi - y_lo > fy + cfg.panel_tol_y:
-            return None          # not a clean panel (the arm over it, or something else at its height)
+            # Not a clean band: depth noise lets points of the tray and the floor behind the panel
+            # pass the height test. The panel is still the densest band of its thickness.
+            return self._densest_band(ys, fy, chest_front)
         if abs((y_hi - y_lo) - fy) < 0.003:
             return 0.5 * (y_lo + y_hi) - (chest_front + fy / 2.0)
         # Nearly closed: the panel's inner edge merges with the chest top (same height), so only
         # its outer edge is measured; pixel centres lie on average half a pixel inside an edge.
         half_px = 0.5 * float(np.median(np.linalg.norm(pts[sel] - frame.camera.position, axis=1))) / frame.camera.fx
         return float(y_hi + half_px - (chest_front + fy))
+
+    def _densest_band(self, ys: np.ndarray, fy: float, chest_front: float) -> float | None:
+        """The opening from the window of the panel's thickness that holds the most points (and,
+        within it, their median); None if that window holds too few or is not clearly denser
+        than what lies around it (the arm over the panel, or something else at its height)."""
+        n = len(ys)
+        hi_idx = np.searchsorted(ys, ys + fy, side='right')
+        counts = hi_idx - np.arange(n)
+        best = int(np.argmax(counts))
+        inside = ys[best:hi_idx[best]]
+        if counts[best] < self.config.min_pixels or counts[best] < 0.5 * n:
+            return None
+        return float(np.median(inside)) - (chest_front + fy / 2.0)
 
     def _from_robot(self, ee_position, gripper_width: float) -> float | None:
         """While the gripper is closed on the handle, the handle moves with it. Grasping starts
