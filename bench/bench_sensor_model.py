@@ -8,7 +8,7 @@ and the `d435` model with the overhead camera's pose told to perception 3 mm and
 an unrefined calibration gives; the model itself keeps the true pose). Per variant: rod position
 error (mean, max), yaw error, rods not reported, the drawer opening error, time per frame.
 Writes bench/results/sensor_model.md and sensor_model.png (one overhead frame exact and modelled,
-colour and depth).
+colour and depth; copied to docs/img/ for the documentation site).
 """
 from __future__ import annotations
 
@@ -127,6 +127,8 @@ def main() -> int:
                          f"{1e3 * np.median([r['time_s'] for r in rows]):.0f} |")
     RESULTS.mkdir(parents=True, exist_ok=True)
     picture(RESULTS / 'sensor_model.png')
+    (ROOT / 'docs' / 'img').mkdir(exist_ok=True)          # the documentation site shows it too
+    (ROOT / 'docs' / 'img' / 'sensor_model.png').write_bytes((RESULTS / 'sensor_model.png').read_bytes())
     lines += ['', f'Run took {time.time() - t0:.0f} s. One overhead frame exact and modelled: `sensor_model.png`.']
     text = '\n'.join(lines) + '\n'
     (RESULTS / 'sensor_model.md').write_text(text)
