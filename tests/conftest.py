@@ -74,18 +74,16 @@ def rclpy_context(ros_domain):
 @pytest.fixture
 def ros_node(rclpy_context, request):
     """An rclpy node in the test process, spun by a background executor."""
-    import threading
-
     import rclpy
+    from mde_core.ros_runtime import SpinThread, close_node
     from rclpy.executors import MultiThreadedExecutor
     name = 'test_' + ''.join(ch if ch.isalnum() else '_' for ch in request.node.name)[:40]
     node = rclpy.create_node(name, context=rclpy_context)
     executor = MultiThreadedExecutor(num_threads=4, context=rclpy_context)
     executor.add_node(node)
-    thread = threading.Thread(target=executor.spin, daemon=True)
+    thread = SpinThread(executor)
     thread.start()
     yield node
-    from mde_core.ros_runtime import close_node
     close_node(node, executor, thread)   # action clients a test made on it included
 
 

@@ -77,3 +77,33 @@ def test_a_signal_stops_a_node_cleanly_at_any_moment(sig):
         for p in procs:
             if p.poll() is None:
                 os.kill(p.pid, signal.SIGKILL)
+
+
+def test_a_spin_thread_stops_before_its_executor_goes_and_nothing_dies_in_it(rclpy_context):
+    """close_node on a busy node (a 1 ms timer) stops its SpinThread first: the thread ends cleanly,
+    no exception escapes it (rclpy's executor.shutdown() under a running spin() killed the spinning
+    thread: "'NoneType' object has no attribute 'handle'", seen when a demo's client closed)."""
+    import threading
+
+    import rclpy
+    from mde_core.ros_runtime import SpinThread, close_node
+    from rclpy.executors import MultiThreadedExecutor
+    escaped = []
+    previous = threading.excepthook
+    threading.excepthook = lambda args: escaped.append(args.exc_value)
+    try:
+        for i in range(10):
+            node = rclpy.create_node(f'spin_test_{i}', context=rclpy_context)
+            ticks = []
+            node.create_timer(0.001, lambda t=ticks: t.append(1))
+            executor = MultiThreadedExecutor(num_threads=2, context=rclpy_context)
+            executor.add_node(node)
+            thread = SpinThread(executor)
+            thread.start()
+            while len(ticks) < 5:
+                pass
+            close_node(node, executor, thread)
+            assert not thread.is_alive()
+    finally:
+        threading.excepthook = previous
+    assert escaped == []

@@ -152,6 +152,35 @@ class ActionClient(_RclpyActionClient):
             await super().execute({'feedback': taken_data['feedback']})
 
 
+class SpinThread(threading.Thread):
+    """An executor spun in a thread of its own that can be stopped before the executor is shut down.
+    rclpy 7.1's `executor.shutdown()` from another thread destroys the guard condition that a
+    running `spin()` waits on; the spinning thread then dies in `_wait_for_ready_callbacks`
+    ("'NoneType' object has no attribute 'handle'"), seen on a loaded machine when a client closed.
+    This thread spins in short slices and leaves its loop when asked, so `close_node` joins it
+    first and shuts the executor down after."""
+
+    def __init__(self, executor, *, name: str = 'spin', slice_s: float = 0.05) -> None:
+        super().__init__(daemon=True, name=name)
+        self.executor, self.slice_s = executor, slice_s
+        self._stop_requested = threading.Event()
+
+    def run(self) -> None:
+        while not self._stop_requested.is_set():
+            try:
+                self.executor.spin_once(timeout_sec=self.slice_s)
+            except ExternalShutdownException:
+                return
+            except Exception:
+                if self._stop_requested.is_set():
+                    return      # torn down under us while leaving: nothing left to serve
+                raise
+
+    def stop(self, timeout: float = 5.0) -> None:
+        self._stop_requested.set()
+        self.join(timeout=timeout)
+
+
 def close_node(node: Node, executor=None, thread: threading.Thread | None = None, *,
                context: rclpy.context.Context | None = None) -> None:
     """Take a node of this process off the graph for good: its executor stopped (and its spin
@@ -159,6 +188,8 @@ def close_node(node: Node, executor=None, thread: threading.Thread | None = None
     them, and they keep the node and its context's DDS participant alive), the node destroyed and,
     where given, its context shut down and destroyed. Without the last step the participant stays
     on the domain, its UDP ports held, until the garbage collector finds the context."""
+    if isinstance(thread, SpinThread):
+        thread.stop()              # out of spin_once before the executor's guard goes
     if executor is not None:
         executor.shutdown(timeout_sec=2.0)
     if thread is not None:

@@ -10,14 +10,13 @@ comes back as a value with its message; only a missing action server raises Plan
 """
 from __future__ import annotations
 
-import threading
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import rclpy
 from action_msgs.msg import GoalStatus
-from mde_core.ros_runtime import ActionClient, close_node
+from mde_core.ros_runtime import ActionClient, SpinThread, close_node
 from mde_core.world import SkillCall
 from mde_interfaces.action import PlanTask
 from panda_bridge.client import wait_future
@@ -77,7 +76,7 @@ class PlannerClient:
         self.node = rclpy.create_node(node_name, context=self.context)
         self.executor = MultiThreadedExecutor(num_threads=2, context=self.context)
         self.executor.add_node(self.node)
-        self._thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self._thread = SpinThread(self.executor)
         self._thread.start()
         self.action_name = action
         self.wait_s = wait_s

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import rclpy
 from action_msgs.msg import GoalStatus
-from mde_core.ros_runtime import ActionClient, close_node
+from mde_core.ros_runtime import ActionClient, SpinThread, close_node
 from mde_core.world import SkillCall, WorldState
 from mde_interfaces.action import ExecuteSkill
 from mde_interfaces.msg import WorldState as WorldStateMsg
@@ -68,7 +68,7 @@ class BridgeClient:
         self.node = rclpy.create_node(node_name, context=self.context)
         self.executor = MultiThreadedExecutor(num_threads=3, context=self.context)
         self.executor.add_node(self.node)
-        self._thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self._thread = SpinThread(self.executor)
         self._thread.start()
         self.ns = namespace
         self.wait_s = wait_s
