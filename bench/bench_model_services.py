@@ -102,18 +102,18 @@ class Spun:
 
     def __init__(self, context, name: str, executor: str) -> None:
         import rclpy
+        from mde_core.ros_runtime import SpinThread
         from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
         self.node = rclpy.create_node(name, context=context)
         self.executor = (MultiThreadedExecutor(num_threads=2, context=context) if executor == 'multi'
                          else SingleThreadedExecutor(context=context))
         self.executor.add_node(self.node)
-        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self.thread = SpinThread(self.executor)
         self.thread.start()
 
     def close(self) -> None:
-        self.executor.shutdown(timeout_sec=2.0)
-        self.thread.join(timeout=2.0)
-        self.node.destroy_node()
+        from mde_core.ros_runtime import close_node
+        close_node(self.node, self.executor, self.thread)
 
 
 def call_polling(client, req, timeout: float = 120.0):

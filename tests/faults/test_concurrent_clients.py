@@ -29,7 +29,7 @@ def _scenes(n):
 @pytest.mark.parametrize('model', ['analytical_pick_place', 'simulator'])
 def test_ten_clients_at_once_each_get_their_own_answer(launch, model):
     import rclpy
-    from mde_core.ros_runtime import close_node
+    from mde_core.ros_runtime import SpinThread, close_node
     from mde_interfaces.srv import PredictTransitions
     from mde_models.models import make_model
     from panda_bridge.client import result_of
@@ -51,7 +51,7 @@ def test_ten_clients_at_once_each_get_their_own_answer(launch, model):
         node = rclpy.create_node(f'load_client_{i}', context=ctx)
         ex = SingleThreadedExecutor(context=ctx)
         ex.add_node(node)
-        spin = threading.Thread(target=ex.spin, daemon=True)
+        spin = SpinThread(ex)
         spin.start()
         cli = node.create_client(PredictTransitions, f'/models/{model}/predict')
         clients.append((ctx, node, ex, spin, cli))
