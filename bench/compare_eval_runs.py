@@ -29,6 +29,11 @@ def load(spec: str) -> list[dict[str, Any]]:
     return json.loads(pathlib.Path(spec).read_text())
 
 
+def _plan(r: dict[str, Any]) -> tuple[list[str], list[str]]:
+    # the record writes a yaw of -0.0004 as -0.000: the same call
+    return [c.replace('-0.000', '0.000') for c in r['plan']], list(r['plan_models'])
+
+
 def compare(old: list[dict[str, Any]], new: list[dict[str, Any]]) -> list[str]:
     def key(r: dict[str, Any]) -> tuple[str, str, int]:
         return r['task'], r['method'], int(r['seed'])
@@ -38,7 +43,7 @@ def compare(old: list[dict[str, Any]], new: list[dict[str, Any]]) -> list[str]:
     groups = sorted({k[:2] for k in a} & {k[:2] for k in b})
     for task, method in groups:
         keys = sorted(k for k in a.keys() & b.keys() if k[:2] == (task, method))
-        same = [k for k in keys if a[k]['plan'] == b[k]['plan'] and a[k]['plan_models'] == b[k]['plan_models']]
+        same = [k for k in keys if _plan(a[k]) == _plan(b[k])]
         differ = []
         for k in keys:
             why = []
