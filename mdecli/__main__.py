@@ -75,7 +75,9 @@ def _parser() -> argparse.ArgumentParser:
     e = sub.add_parser('eval', help='the evaluation harness')
     e.add_argument('--tasks', nargs='*', help='default: rod_in_box rod_in_drawer')
     e.add_argument('--methods', nargs='*', help="multi_queue one_queue random single_model (each model) or "
-                                                 "single_model:<model>; default: all")
+                                                 "single_model:<model>, executed open loop (the paper's); a "
+                                                 "+closed_loop suffix executes closed loop; default: all, and "
+                                                 "multi_queue+closed_loop")
     e.add_argument('--seeds', type=int, default=10, help='start states per task')
     e.add_argument('--seed-base', type=int, default=10000, help='first seed (training collections use 0 on)')
     e.add_argument('--timeout', type=float, default=60.0, help='planning time limit per run (s)')
