@@ -9,6 +9,7 @@
   <exec_depend>mde_interfaces</exec_depend>
   <exec_depend>mde_core</exec_depend>
   <exec_depend>mde_models</exec_depend>
+  <exec_depend>mde_estimators</exec_depend>
   <exec_depend>panda_bridge</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>

@@ -24,9 +24,9 @@ def runs():
     recorded = []
     original = emu._Run.move
 
-    def spy(self, phase, pos, yaw, speed):
+    def spy(self, phase, pos, yaw, speed, **kw):
         recorded[-1].append((phase, np.asarray(pos, float).copy()))
-        return original(self, phase, pos, yaw, speed)
+        return original(self, phase, pos, yaw, speed, **kw)
 
     emu._Run.move = spy
     out = []

@@ -1,6 +1,7 @@
 """Markers against the states they draw: positions, sizes, colours by model (plain Python, no graph)."""
 import numpy as np
 import pytest
+from mde_core.tasks import load_task
 from mde_core.world import ObjectState, SkillCall, WorldState, gripper_down_quat, quat_from_yaw
 from mde_planner.record import parse_call
 from mde_viz.search_png import draw_search, picture_path
@@ -122,17 +123,25 @@ def test_search_markers_match_the_search_graph(drawer_record):
         assert m.colour == viz.model_colour(m.text)
     plan, = by_ns(markers, 'search/plan')
     assert len(plan.points) == len(found.steps) + 1
-    # the plan's last node is the goal: the target rod where the model predicted it, in the drawer
-    np.testing.assert_allclose(plan.points[-1], found.steps[-1].predicted.object(target).position)
+    # the plan's last node is the goal: the target rod where that node has it, in the drawer (a node
+    # reached again by a cheaper path keeps its first state, up to duplicate_tolerance from the
+    # step's own prediction)
+    end = viz.search_picture(doc).end
+    np.testing.assert_allclose(plan.points[-1], end.object(target).position)
+    assert load_task('rod_in_drawer').in_container(end, target)
+    assert np.linalg.norm(plan.points[-1] - found.steps[-1].predicted.object(target).position) <= 0.05 * 3 ** 0.5
 
 
 def test_plan_from_record_gives_the_planned_steps_with_their_models(drawer_record):
     doc, found, _ = drawer_record
     start, steps = viz.plan_from_record(doc)
     assert [(s.call.skill, s.model) for s in steps] == [(s.action.skill, s.model) for s in found.steps]
-    for mine, theirs in zip(steps, found.steps):
+    nodes = {n['id']: n for n in doc['graph']['nodes']}
+    plan_nodes = viz.search_picture(doc).plan_nodes[1:]
+    for mine, theirs, node in zip(steps, found.steps, plan_nodes):
         np.testing.assert_allclose(mine.call.params, np.round(theirs.action.params, 3), atol=1e-9)
-        np.testing.assert_allclose(mine.predicted.ee_position, theirs.predicted.ee_position)
+        # drawn where the plan's node is (the graph's state of it)
+        np.testing.assert_allclose(mine.predicted.ee_position, nodes[node]['state']['ee'])
 
 
 def test_a_record_without_graph_is_a_clear_error():
