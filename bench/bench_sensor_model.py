@@ -3,10 +3,14 @@
     python bench/bench_sensor_model.py [--layouts 16]
 
 Held-out start layouts of both tasks (seeds 300000 on: never a training or an evaluation seed),
-each perceived by a fresh PerceptionPipeline three ways: exact images (`none`), the `d435` model,
-and the `d435` model with the overhead camera's pose told to perception 3 mm and 0.3 deg off (what
-an unrefined calibration gives; the model itself keeps the true pose). Per variant: rod position
-error (mean, max), yaw error, rods not reported, the drawer opening error, time per frame.
+each perceived by a fresh PerceptionPipeline: with exact images (`none`, cameras at their design
+poses), and with the `d435` model (cell seed 0: its cameras truly sit 3 mm / 0.3 deg and 1.5 mm /
+0.25 deg off their design poses) three ways: the camera poses perception is told are the true ones
+(the emulator's), the design's (config/calibration/nominal.yaml: uncalibrated), or those
+`./mde calibrate` estimated (config/calibration/emulated.yaml; the hand camera's composed with the
+arm's reported grasp frame). Per variant: rod position error (mean, max), yaw error, rods not
+reported, the drawer opening error, time per frame, and whether issue 23's targets hold (rods
+lying flat: mean position error <= 2 mm, yaw <= 1 deg; drawer opening <= 3 mm).
 Writes bench/results/sensor_model.md and sensor_model.png (one overhead frame exact and modelled,
 colour and depth; copied to docs/img/ for the documentation site).
 """
@@ -26,38 +30,39 @@ SEED0 = 300000
 OVERHEAD, HAND = 'overhead_camera', 'hand_camera'
 
 
-def told_off(model, rng_seed: int):
-    """The camera model with its pose 3 mm and 0.3 deg off (a fixed direction per scene)."""
-    import numpy as np
-    from mde_core.world import quat_to_matrix
-    rng = np.random.default_rng(rng_seed)
-    shift = rng.normal(size=3)
-    axis = rng.normal(size=3)
-    axis /= np.linalg.norm(axis)
-    half = math.radians(0.3) / 2
-    r = quat_to_matrix([math.cos(half), *(math.sin(half) * axis)])
+CALIBRATIONS = {'d435, poses told: design (uncalibrated)': ROOT / 'config' / 'calibration' / 'nominal.yaml',
+                'd435, poses told: ./mde calibrate': ROOT / 'config' / 'calibration' / 'emulated.yaml'}
+TRUE = 'd435, poses told: true'
+
+
+def told(model, mount, truth):
+    """The camera model with the pose a calibration file gives (a hand camera's through the arm's
+    reported grasp frame of the frame's instant)."""
     from mde_perception.camera import CameraModel
-    return CameraModel(model.width, model.height, model.fx, model.fy, model.cx, model.cy,
-                       model.position + 0.003 * shift / np.linalg.norm(shift), r @ model.rotation)
+    pos, rot = mount.pose(truth.ee_position, truth.ee_quaternion)
+    return CameraModel(model.width, model.height, model.fx, model.fy, model.cx, model.cy, pos, rot)
 
 
 def run(task_name: str, n: int) -> dict[str, list[dict]]:
     import numpy as np
     from mde_core.world import wrap_half_turn
+    from mde_perception.calibration import Calibration
     from panda_bridge.emulator import EmulatedWorld
 
     from mde_perception import Frame, PerceptionPipeline
-    worlds = {'none': EmulatedWorld(task_name, sensor_model='none'), 'd435': EmulatedWorld(task_name, sensor_model='d435')}
-    out: dict[str, list[dict]] = {'none': [], 'd435': [], 'd435, pose told 3 mm / 0.3 deg off': []}
+    calibrations = {name: Calibration.load(path) for name, path in CALIBRATIONS.items()}
+    worlds = {'none': EmulatedWorld(task_name, sensor_model='none'),
+              'd435': EmulatedWorld(task_name, sensor_model='d435', cell_seed=0)}
+    out: dict[str, list[dict]] = {'none': [], TRUE: [], **{name: [] for name in calibrations}}
     for seed in range(SEED0, SEED0 + n):
         for name, world in worlds.items():
             world.reset(task_name, seed)
             truth, frames = world.capture([OVERHEAD, HAND])
-            variants = [name] if name == 'none' else [name, 'd435, pose told 3 mm / 0.3 deg off']
+            variants = [name] if name == 'none' else [TRUE, *calibrations]
             for variant in variants:
                 cams = {c: frames[c][2] for c in (OVERHEAD, HAND)}
-                if variant != name:
-                    cams[OVERHEAD] = told_off(cams[OVERHEAD], seed)
+                if variant in calibrations:
+                    cams = {c: told(cams[c], calibrations[variant].mount(c), truth) for c in cams}
                 fr = {c: Frame(frames[c][0], frames[c][1], cams[c], truth.sim_time) for c in (OVERHEAD, HAND)}
                 pipe = PerceptionPipeline(task_name)
                 t0 = time.perf_counter()
@@ -114,22 +119,29 @@ def main() -> int:
              f'{time.strftime("%Y-%m-%d")}; {args.layouts} held-out start layouts per task (seeds {SEED0}-'
              f'{SEED0 + args.layouts - 1}), rods lying flat; a fresh pipeline per scene.',
              f'Reproduce: `python bench/bench_sensor_model.py --layouts {args.layouts}`', '',
-             '| task | images | rods reported | position error mean (mm) | max (mm) | yaw error mean (deg) | '
-             'drawer opening error mean (mm) | time per frame (ms) |', '|---|---|---:|---:|---:|---:|---:|---:|']
+             'Under `d435` the cameras of cell seed 0 sit off their design poses (overhead 3 mm / 0.3 deg, hand camera '
+             '1.5 mm / 0.25 deg); perception is told the true poses, the design\'s, or `./mde calibrate`\'s '
+             '(`config/calibration/emulated.yaml`). Targets (issue 23, rods lying flat): mean position error <= 2 mm, '
+             'yaw <= 1 deg, drawer opening <= 3 mm.', '',
+             '| task | images, camera poses | rods reported | position error mean (mm) | max (mm) | yaw error mean (deg) | '
+             'drawer opening error mean (mm) | time per frame (ms) | targets |', '|---|---|---:|---:|---:|---:|---:|---:|---|']
     for task in ('rod_in_box', 'rod_in_drawer'):
         for variant, rows in run(task, args.layouts).items():
             pos = [v for r in rows for v in r['pos_mm']]
             yaw = [v for r in rows for v in r['yaw_deg']]
             n = sum(len(r['pos_mm']) + r['missing'] for r in rows)
             opening = [r['opening_mm'] for r in rows if 'opening_mm' in r]
+            met = np.mean(pos) <= 2.0 and np.mean(yaw) <= 1.0 and (not opening or np.mean(opening) <= 3.0) and len(pos) == n
             lines.append(f"| {task} | {variant} | {len(pos)}/{n} | {np.mean(pos):.2f} | {np.max(pos):.2f} | "
                          f"{np.mean(yaw):.2f} | {f'{np.mean(opening):.2f}' if opening else '-'} | "
-                         f"{1e3 * np.median([r['time_s'] for r in rows]):.0f} |")
+                         f"{1e3 * np.median([r['time_s'] for r in rows]):.0f} | {'met' if met else 'missed'} |")
     RESULTS.mkdir(parents=True, exist_ok=True)
     picture(RESULTS / 'sensor_model.png')
     (ROOT / 'docs' / 'img').mkdir(exist_ok=True)          # the documentation site shows it too
     (ROOT / 'docs' / 'img' / 'sensor_model.png').write_bytes((RESULTS / 'sensor_model.png').read_bytes())
-    lines += ['', f'Run took {time.time() - t0:.0f} s. One overhead frame exact and modelled: `sensor_model.png`.']
+    made = [line[2:] for line in CALIBRATIONS['d435, poses told: ./mde calibrate'].read_text().splitlines() if line.startswith('# ')]
+    lines += ['', 'The calibration told (`config/calibration/emulated.yaml`, from its header):', '', '```', *made, '```',
+              '', f'Run took {time.time() - t0:.0f} s. One overhead frame exact and modelled: `sensor_model.png`.']
     text = '\n'.join(lines) + '\n'
     (RESULTS / 'sensor_model.md').write_text(text)
     print(text)

@@ -1,10 +1,10 @@
-"""The emulated cell's camera calibration as it truly is, written as a calibration file
+"""The emulated cell's design calibration, written as a calibration file
 (mde_perception.calibration): the overhead camera's extrinsics and the hand camera's hand-eye
-transform, read from the emulator's geometry (no estimate: the emulated cameras sit exactly where
-their MJCF puts them). With it, perception can run as on a real cell (`camera_poses: calibration`)
-without the emulation's per-frame `pose` topics.
+transform where the MJCF puts them, read from the emulator's geometry with the exact cameras
+(`sensor_model: none`, no mounting error). What a lab believes before it calibrates: the start
+of `./mde calibrate`, which estimates where the cell's cameras truly sit (config/calibration/emulated.yaml).
 
-    python bench/emulated_calibration.py [--out config/calibration/emulated.yaml]
+    python bench/emulated_calibration.py [--out config/calibration/nominal.yaml]
 
 Also checks the hand-eye transform at a second arm pose (after a pick): the camera pose composed
 from the robot state and the mount must be where the emulator renders from.
@@ -22,13 +22,13 @@ ROOT = pathlib.Path(__file__).resolve().parent.parent
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
-    ap.add_argument('--out', default=str(ROOT / 'config' / 'calibration' / 'emulated.yaml'))
+    ap.add_argument('--out', default=str(ROOT / 'config' / 'calibration' / 'nominal.yaml'))
     args = ap.parse_args()
     from mde_perception.calibration import Calibration, mount_from_world
     from panda_bridge.emulator import EmulatedWorld
 
     from mde_core import skills
-    world = EmulatedWorld('rod_in_box', camera_width=64, camera_height=48)
+    world = EmulatedWorld('rod_in_box', camera_width=64, camera_height=48, sensor_model='none')
     try:
         state = world.reset('rod_in_box', 0)
         over, hand = world.camera_model('overhead_camera'), world.camera_model('hand_camera')
@@ -47,8 +47,9 @@ def main() -> int:
             return 1
     finally:
         world.close_renderers()
-    out = calib.save(args.out, header='The emulated cell\'s cameras where they truly are (bench/emulated_calibration.py):\n'
-                     'the overhead camera in world, the hand camera in the grasp frame. Regenerate with the script.')
+    out = calib.save(args.out, header='The emulated cell\'s design calibration: the cameras where the MJCF puts them, before any\n'
+                     'mounting error (bench/emulated_calibration.py; `./mde calibrate` starts from it). The overhead\n'
+                     'camera in world, the hand camera in the grasp frame. Regenerate with the script.')
     print(f'wrote {out}')
     return 0
 

@@ -89,12 +89,28 @@ def _parser() -> argparse.ArgumentParser:
     e.add_argument('--config', default='config/stack/emulated.yaml', help='stack to bring up (without --attach)')
     e.add_argument('--domain', type=int, help='ROS domain for the graph it starts (default: one of its own)')
     e.add_argument('--out', required=True)
+
+    cb = sub.add_parser('calibrate', help="estimate the emulated cell's camera calibration and write the calibration file")
+    cb.add_argument('--cell-seed', type=int, default=None, help="which emulated cell (default: the world file's cell_seed)")
+    cb.add_argument('--poses', type=int, default=12, help='arm poses of the wrist camera over the target')
+    cb.add_argument('--overhead-frames', type=int, default=8, help='frames of the overhead camera (averaged)')
+    cb.add_argument('--sensor-model', default='d435', choices=['none', 'd435'],
+                    help='the emulated cameras (none: exact images at the design poses)')
+    cb.add_argument('--nominal', default='config/calibration/nominal.yaml',
+                    help='the design calibration, the estimate\'s start')
+    cb.add_argument('--out', default='config/calibration/emulated.yaml', help='calibration file to write')
+    cc = sub.add_parser('check-cell', help='bring-up check of a real cell (or the simulated lab) with the hardware stack up')
+    cc.add_argument('--task', default='rod_in_box', help='the task whose workspace the arm must reach')
+    cc.add_argument('--calibration', default='config/calibration/cell.yaml',
+                    help="the cell's calibration file (the one calibration_publisher sends on /tf_static)")
+    cc.add_argument('--listen', type=float, default=5.0, help='seconds to listen to the topics')
+    cc.add_argument('--min-rate', type=float, default=1.0, help='the slowest camera rate that passes (Hz)')
     return p
 
 
 def _not_yet(what: str) -> int:
     print(f'mde: {what} is not there yet: it arrives with the MDE issue. '
-          f'What runs today: ./mde up, ./mde demo, ./mde plan, ./mde eval, ./mde test.', file=sys.stderr)
+          f'What runs today: ./mde up, ./mde demo, ./mde plan, ./mde eval, ./mde calibrate, ./mde test.', file=sys.stderr)
     return 3
 
 
@@ -170,6 +186,12 @@ def _main(argv: list[str]) -> int:
     if args.command == 'collect':
         from .collect import main as collect_main
         return collect_main(args)
+    if args.command == 'check-cell':
+        from .check_cell import main as check_main
+        return check_main(args)
+    if args.command == 'calibrate':
+        from .calibrate import main as calibrate_main
+        return calibrate_main(args)
     return _not_yet(f'./mde {args.command}')
 
 

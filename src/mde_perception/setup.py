@@ -16,5 +16,6 @@ setup(
     maintainer='MDE planner maintainers',
     maintainer_email='maintainers@mde-planner.org',
     license='Apache-2.0',
-    entry_points={'console_scripts': ['perception = mde_perception.node:main']},
+    entry_points={'console_scripts': ['perception = mde_perception.node:main',
+                                    'calibration_publisher = mde_perception.calibration_publisher:main']},
 )

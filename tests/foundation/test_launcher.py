@@ -178,11 +178,15 @@ def test_the_recording_stack_is_the_default_one_plus_the_recorder():
 def test_the_hardware_stack_is_the_default_one_with_the_real_arm_and_can_plan_and_record():
     default = {n.name: n for n in load_stack(ROOT / 'config' / 'stack' / 'emulated.yaml').nodes}
     hw = {n.name: n for n in load_stack(ROOT / 'config' / 'stack' / 'hardware.yaml', check_executables=False).nodes}
-    assert set(hw) == set(default) and {'mde_planner', 'mde', 'perception'} <= set(hw)
+    # the default stack, plus the calibration on /tf_static that perception takes the camera poses from
+    assert set(hw) == set(default) | {'calibration_publisher'} and {'mde_planner', 'mde', 'perception'} <= set(hw)
     bridge = hw['panda_bridge']
     assert bridge.params_file == 'config/params/panda_bridge_hardware.yaml' and not bridge.respawn
     assert bridge.services == [] and '/panda_bridge/true_state' not in bridge.topics   # no emulation-only names
-    for name in set(hw) - {'panda_bridge'}:
+    # perception reads realsense-style drivers and /tf_static
+    assert hw['perception'].params_file == 'config/params/perception_hardware.yaml'
+    assert hw['calibration_publisher'].topics == ['/tf_static'] and hw['calibration_publisher'].parameters['calibration_file']
+    for name in set(default) - {'panda_bridge', 'perception'}:
         assert hw[name] == default[name], name
     rec = load_stack(ROOT / 'config' / 'stack' / 'hardware_record.yaml', check_executables=False).nodes
     assert [n.name for n in rec] == list(hw) + ['transition_recorder']

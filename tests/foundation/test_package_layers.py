@@ -18,7 +18,7 @@ LAYERS: list[set[str]] = [
     {'mde_interfaces'},                                  # messages, services, actions (ros_ws)
     {'mde_core'},                                        # the vocabulary: world state, skill calls, tasks, ...
     {'mde_models', 'mde_perception', 'panda_bridge'},    # the transition models; what is seen; the arm
-    {'mde_estimators'},                                  # deviation estimators (over the models)
+    {'mde_estimators', 'panda_lab'},                     # deviation estimators (over the models); the simulated lab (over the arm)
     {'mde_planner'},                                     # search, problem, record, execution, node, client
     {'mde_viz'},                                         # markers, search pictures, Foxglove
 ]

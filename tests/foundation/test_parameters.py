@@ -17,13 +17,16 @@ ROOT = pathlib.Path(__file__).resolve().parents[2]
 NODES = {
     'panda_bridge': ('src/panda_bridge/panda_bridge/node.py',
                      ['config/params/panda_bridge.yaml', 'config/params/panda_bridge_hardware.yaml'], 'panda_bridge'),
-    'perception': ('src/mde_perception/mde_perception/node.py', ['config/params/perception.yaml'], 'perception'),
+    'perception': ('src/mde_perception/mde_perception/node.py',
+                   ['config/params/perception.yaml', 'config/params/perception_hardware.yaml'], 'perception'),
+    'calibration_publisher': ('src/mde_perception/mde_perception/calibration_publisher.py', [], 'calibration_publisher'),
     'mde': ('src/mde_estimators/mde_estimators/mde_service.py', ['config/params/mde.yaml'], 'mde'),
     'transition_recorder': ('src/mde_estimators/mde_estimators/recorder_node.py', ['config/params/mde.yaml'],
                             'transition_recorder'),
     'mde_planner': ('src/mde_planner/mde_planner/node.py', ['config/params/planner.yaml'], 'mde_planner'),
     'viz': ('src/mde_viz/mde_viz/viz_node.py', ['config/params/viz.yaml'], 'viz'),
     'foxglove': ('src/mde_viz/mde_viz/foxglove_node.py', ['config/params/foxglove.yaml'], 'foxglove'),
+    'lab': ('src/panda_lab/panda_lab/lab_node.py', ['config/params/lab.yaml'], 'lab'),
 }
 
 

@@ -2,7 +2,8 @@
 extrinsics, the hand camera's hand-eye transform composed with the robot state), none from the
 emulation's per-frame pose topics. The perceived scene matches the true one, also with a rod held
 in the hand (placed through the hand camera's calibrated pose); a bad calibration file stops the
-node with one line."""
+node with one line. The file is `./mde calibrate`'s estimate of the d435 cell (cell seed 0, whose
+cameras sit off their design poses): the bridge renders that cell."""
 import time
 
 import numpy as np
@@ -14,7 +15,7 @@ pytestmark = [pytest.mark.graph, pytest.mark.slow]
 
 NODES = [
     NodeSpec(name='panda_bridge', package='panda_bridge', executable='bridge',
-             params_file='config/params/panda_bridge.yaml', parameters={'camera_rate_hz': 1.0},
+             params_file='config/params/panda_bridge.yaml', parameters={'camera_rate_hz': 1.0, 'sensor_model': 'd435'},
              services=['/panda_bridge/reset_scene'], actions=['/panda_bridge/execute_skill']),
     NodeSpec(name='perception', package='mde_perception', executable='perception',
              params_file='config/params/perception.yaml',

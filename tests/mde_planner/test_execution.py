@@ -52,6 +52,8 @@ class FakeArm:
             return None
         if what == 'fail':
             return SkillRun(False, 'the gripper closed on nothing')
+        if what == 'fault':
+            return SkillRun(False, 'libfranka: motion aborted by reflex', fault=True)
         held = held_object(self.world)
         if what in ('ok', 'slip'):
             self.world = MODEL.predict([self.world], [call], TASK)[0].next_state
@@ -227,6 +229,14 @@ def test_a_failing_step_is_retried_once_and_a_replan_that_repeats_it_again_stops
     out, arm, _, _ = run(plan, {1: 'fail', 2: 'fail', 3: 'fail'}, closed=True)
     assert len(arm.calls) == 2 and len(out.replans) == 2 and not out.goal_reached
     assert 'repeats pick' in out.notes[0] and 'from the state it went wrong in twice' in out.notes[0]
+
+
+def test_an_arm_fault_ends_the_goal_without_a_replan_and_nothing_more_is_sent_to_the_arm(plan):
+    # a reflex: the arm stopped itself; closed loop would replan a plain failure, but not this
+    out, arm, sink, _ = run(plan, {1: 'fault'}, closed=True)
+    assert len(arm.calls) == 1 and not out.replans and not out.goal_reached
+    assert 'stopped by an arm fault' in out.notes[0] and 'reflex' in out.notes[0] and 'no replan' in out.notes[0]
+    assert sink.rows[0][5] is False   # recorded: it is data too
 
 
 def test_the_replans_are_bounded_and_zero_means_open_loop_behaviour(plan):

@@ -24,11 +24,12 @@ from mde_core.camera import CameraModel
 @dataclass
 class Frame:
     """One camera image pair as it arrives: colour, depth (may be None), model (None when the
-    camera_info is missing) and time stamp (s)."""
+    camera_info is missing), time stamp (s) and the image's frame_id (which transform places it)."""
     rgb: Any
     depth: Any = None
     camera: Any = None
     stamp: float = 0.0
+    frame_id: str = ''
 
 
 @dataclass

@@ -54,9 +54,11 @@ class GoalAborted(Exception):
 
 @dataclass
 class SkillRun:
-    """What the arm reported for one skill: success and its message."""
+    """What the arm reported for one skill: success and its message; `fault`: the arm stopped
+    itself (a reflex): nothing more is sent to it for this goal."""
     succeeded: bool
     message: str
+    fault: bool = False
 
 
 class Arm(Protocol):
@@ -236,6 +238,11 @@ class PlanExecutor:
             i += 1
             reached = state.get(target_rod) is not None and held_object(state) is None and task.in_container(state, target_rod)
             reason = ''
+            if run.fault:
+                # a reflex or another robot error: a person looks before the arm moves again
+                out.notes.append(f'step {k} of {total} ({call}) stopped by an arm fault, the goal ends here '
+                                 f'(no replan: check the cell before the next goal): {run.message}')
+                return self._finish(out, task, target_rod, state)
             if not run.succeeded:
                 reason = f'step {k} of {total} ({call}) failed on the arm: {run.message}'
             elif report.exceeded and not reached:

@@ -1,7 +1,9 @@
 """`mde_planner` node: the action `/mde_planner/plan_task` (PlanTask), a thin adapter over the search.
 
-A goal is checked (task, method, models, target rod, timeout), then the planner takes the latest
-world state from perception, searches (search.MultiModelSearch over problem.RodTaskProblem),
+A goal is checked (task, method, models, target rod, timeout); the planner announces its task on
+`/mde_planner/task` (latched `std_msgs/String`: perception perceives that task's scene, as a real
+cell has no scene reset that says so), then takes a world state perception reports after that, of
+the task's scene, searches (search.MultiModelSearch over problem.RodTaskProblem),
 writes the goal's search record, and with `execute` sends each plan step to
 `/panda_bridge/execute_skill`, each step starting from the state perception reports after the
 last one. With `record`, each executed step goes out as a Transition on `/mde/transitions`.
@@ -27,6 +29,7 @@ from typing import Any
 
 import numpy as np
 from mde_core.ros_runtime import ActionClient
+from mde_core.tasks import TASK_NAMES, load_task
 from mde_core.world import SkillCall, WorldState
 from mde_interfaces.action import ExecuteSkill, PlanTask
 from mde_interfaces.msg import Transition as TransitionMsg
@@ -152,6 +155,10 @@ class PlannerNode(Node):
         # for about 20 s: the planner notices the silence of the arm's state topic instead
         self.arm_silence = float(p('arm_silence_s', 3.0).value)
         self.skill_accept_timeout = float(p('skill_accept_timeout_s', 30.0).value)
+        # how long a plan to execute waits for the arm's action to answer: longer than for a service,
+        # since a bridge that has just started may be listed before it answers (DDS discovery; a real
+        # arm's bridge first connects to its control PC)
+        self.arm_wait = float(p('arm_wait_s', 10.0).value)
         mode = str(p('preconditions', 'service').value)
         if mode not in ('service', 'rule_oracle'):
             raise SystemExit(f"mde_planner: preconditions must be 'service' or 'rule_oracle', got {mode!r}")
@@ -177,6 +184,9 @@ class PlannerNode(Node):
         # each goal's search record (the JSON document), latched: viz draws it (markers, PNG) wherever it runs
         self.record_pub = self.create_publisher(
             String, '~/search_record', QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        # each accepted goal's task, latched: perception switches its scene model on it
+        self.task_pub = self.create_publisher(
+            String, '~/task', QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
         self._busy = threading.Lock()
         self.goals = 0
         # rclpy keeps every finished goal (its handle, its result, its entry in the status array sent
@@ -223,12 +233,13 @@ class PlannerNode(Node):
 
     def _serve(self, goal_handle: Any, result: PlanTask.Result) -> PlanTask.Result:
         g = goal_handle.request
+        task = str(g.task).strip()
+        if task in TASK_NAMES:   # an unknown one is refused below, with the goal's other faults
+            self.task_pub.publish(String(data=task))
         t_goal = self._now()
-        # a state perceived after the goal arrived: never one from before a scene reset
-        start_msg = self.perceived.wait_newer(t_goal, self.state_timeout)
-        if start_msg is None:
-            raise GoalAborted(f'no world state from /perception/world_state within {self.state_timeout:g} s: '
-                              'is perception running?', 'no_state')
+        # a state perceived after the goal arrived (never one from before a scene reset) and of the
+        # goal's scene (not one perception made with the previous task's model before the switch)
+        start_msg = self._state_of(task, t_goal)
         start = ros_convert.state_from_msg(start_msg)
         try:
             req = plan_request(task=g.task, method=g.method, models=list(g.models), timeout_s=g.timeout_s,
@@ -287,6 +298,25 @@ class PlannerNode(Node):
         goal_handle.succeed()
         return result
 
+    def _state_of(self, task: str, after: float) -> Any:
+        """The first perceived state newer than `after` that holds the task's objects. Where none
+        comes by state_timeout_s but another newer one did (an emulated scene reset to another task:
+        the reset's announcement, not the goal's, is the scene's), that one: the request check then
+        says the scene lacks the task's container."""
+        expected = set(_task_objects(task)) if task in TASK_NAMES else set()
+        deadline = time.monotonic() + self.state_timeout
+        newest = None
+        while True:
+            msg = self.perceived.wait_newer(after, max(0.0, deadline - time.monotonic()))
+            if msg is None:
+                if newest is not None:
+                    return newest
+                raise GoalAborted(f'no world state from /perception/world_state within {self.state_timeout:g} s: '
+                                  'is perception running?', 'no_state')
+            if expected <= {o.name for o in msg.objects}:
+                return msg
+            newest, after = msg, msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+
     @staticmethod
     def _fill(result: PlanTask.Result, found: SearchResult, models: list[str], path: pathlib.Path) -> None:
         result.plan_found = found.plan_found
@@ -309,7 +339,7 @@ class PlannerNode(Node):
         g = goal_handle.request
         sink = _TransitionPublisher(self, goal_id, req.task.name) if record else None
         executor = PlanExecutor(_GraphArm(self), _GraphPerception(self), sink, state_timeout_s=self.state_timeout,
-                                arm_timeout_s=self.service_wait, d_max=lambda call: problem.d_max('', call))
+                                arm_timeout_s=self.arm_wait, d_max=lambda call: problem.d_max('', call))
         replanner = None if g.open_loop else _SearchReplanner(self, req, goal_handle, found.plan_time_s)
 
         def on_step(k: int, n: int, call: SkillCall) -> None:
@@ -406,7 +436,7 @@ class _GraphArm:
                                   f'{silent:.1f} s (the bridge died or hangs); the skill\'s outcome is unknown', 'no_arm')
             time.sleep(0.01)
         res = res_future.result().result
-        return SkillRun(bool(res.success), str(res.message))
+        return SkillRun(bool(res.success), str(res.message), fault=str(res.outcome) == 'fault')
 
 
 class _GraphPerception:
@@ -455,6 +485,18 @@ class _TransitionPublisher:
         if true_after is not None:
             m.true_next_state = true_after
         node.transitions.publish(m)
+
+
+_TASK_OBJECTS: dict[str, list[str]] = {}
+
+
+def _task_objects(task: str) -> list[str]:
+    """The objects a perceived state of this task's scene holds (rods, and the box or the drawer)."""
+    if task not in _TASK_OBJECTS:
+        t = load_task(task)
+        _TASK_OBJECTS[task] = [r.name for r in t.rods] + (['box'] if t.box is not None else []) + \
+            (['drawer'] if t.drawer is not None else [])
+    return _TASK_OBJECTS[task]
 
 
 def main() -> int:

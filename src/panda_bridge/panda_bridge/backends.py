@@ -8,6 +8,7 @@ grasp frame and gripper width only, and the node merges perception's objects in.
 from __future__ import annotations
 
 import abc
+import importlib
 import importlib.resources
 import time
 from collections.abc import Callable
@@ -169,20 +170,33 @@ class FrankaSkillConfig:
 
 
 class FrankaInterfaceBackend(ArmBackend):
-    """A real Panda through frankapy. `arm` may be injected (tests use a fake FrankaArm)."""
+    """A real Panda through frankapy. `arm` may be injected (tests use a fake FrankaArm);
+    `franka_module` is where FrankaArm comes from: `frankapy` on a real cell, `panda_lab.frankapy`
+    for the simulated lab's control PC."""
     emulated = False
 
-    def __init__(self, task: str = 'rod_in_box', *, arm: Any = None, config: FrankaSkillConfig | None = None):
+    def __init__(self, task: str = 'rod_in_box', *, arm: Any = None, config: FrankaSkillConfig | None = None,
+                 franka_module: str = 'frankapy'):
         if arm is None:
             try:
-                from frankapy import FrankaArm  # ROS 1: only where frankapy and its control PC exist
-            except ImportError as exc:
-                raise RuntimeError('the franka backend needs frankapy (iamlab-cmu) and a running '
-                                   f'franka-interface: {exc}') from None
-            arm = FrankaArm()
+                # ROS 1: only where frankapy and its control PC exist
+                FrankaArm = importlib.import_module(franka_module or 'frankapy').FrankaArm
+            except (ImportError, AttributeError) as exc:
+                raise RuntimeError(f'the franka backend needs {franka_module or "frankapy"} (frankapy: iamlab-cmu) '
+                                   f'and a running franka-interface: {exc}') from None
+            try:
+                arm = FrankaArm()
+            except Exception as exc:   # frankapy raises when franka-interface does not answer
+                raise RuntimeError(f'{franka_module}.FrankaArm could not reach its control PC: {exc}') from None
         self.arm = arm
         self.task: Task = load_task(task)
         self.cfg = config or FrankaSkillConfig.from_yaml(grip_force=float(self.task.physics['grip_force']))
+
+    def set_task(self, task: str) -> None:
+        """The scene the next skills act on (the planner announces it with each goal): targets
+        and preconditions are checked against its objects."""
+        if task != self.task.name:
+            self.task = load_task(task)
 
     # --- state -------------------------------------------------------------------------------
     def state(self) -> WorldState:
@@ -230,7 +244,7 @@ class FrankaInterfaceBackend(ArmBackend):
             self.arm.stop_skill()
             return SkillResult(False, f'{call.skill} canceled during {c.phase}', self.state(), time.time() - t0, canceled=True)
         except Exception as exc:  # frankapy raises on faults (e.g. a reflex); report, never crash the node
-            return SkillResult(False, f'{call.skill} failed: {exc}', self.state(), time.time() - t0)
+            return SkillResult(False, f'{call.skill} failed: {exc}', self.state(), time.time() - t0, outcome='fault')
         if feedback is not None:
             feedback(steps[-1][0], 1.0)
         if self._problem:

@@ -12,11 +12,12 @@ from typing import TYPE_CHECKING, Any
 
 import mujoco
 import numpy as np
-from mde_core.world import WorldState
+from mde_core.tasks import world_config
+from mde_core.world import WorldState, quat_multiply
 
 from .arm import HAND_CAMERA
 from .results import CameraModel
-from .sensor_model import SensorModel, check_model
+from .sensor_model import SensorModel, check_model, mounting_error
 
 if TYPE_CHECKING:
     from .emulator import EmulatedWorld
@@ -27,12 +28,24 @@ CAMERAS = ('overhead_camera', HAND_CAMERA)
 class EmulatedCameras:
     """The cameras of one EmulatedWorld; renderers are per thread (GL contexts are thread-bound)."""
 
-    def __init__(self, world: EmulatedWorld, sensor_model: str = 'none') -> None:
+    def __init__(self, world: EmulatedWorld, sensor_model: str = 'none', cell_seed: int | None = None) -> None:
         self.world = world
         self._local = threading.local()
         self.sensor_model = check_model(sensor_model)
+        # the cell: where its cameras truly sit against their design poses (sensor_model.py)
+        self.cell_seed = int(world_config().get('cell_seed', 0) if cell_seed is None else cell_seed)
         self.sensors: dict[str, SensorModel] = {}
         self.reseed('')
+
+    def mount(self, model: mujoco.MjModel) -> None:
+        """Put each camera of a freshly compiled scene where this cell's camera truly sits: its
+        design pose moved by the sensor model's mounting error (none under `none`). Once per
+        compiled model, before anything renders; every scene of the cell gets the same error."""
+        for cam in CAMERAS:
+            cid = model.camera(cam).id
+            offset, turn = mounting_error(self.sensor_model, cam, self.cell_seed, on_hand=cam == HAND_CAMERA)
+            model.cam_pos[cid] = model.cam_pos[cid] + offset
+            model.cam_quat[cid] = quat_multiply(turn, model.cam_quat[cid])
 
     def reseed(self, scene: str) -> None:
         """New sensor noise streams for a scene (a task and seed): the same scene, the same noise."""

@@ -18,7 +18,7 @@ from collections.abc import Callable, Sequence
 
 import mujoco
 import numpy as np
-from mde_core.scene_mjcf import build_scene_xml, physics_options
+from mde_core.scene_mjcf import MjcfParts, build_scene_xml, physics_options
 from mde_core.tasks import TASK_NAMES, Task, TaskError, load_task, world_config
 from mde_core.world import DRAWER, ROD, ObjectState, SkillCall, WorldState, held_object, yaw_of
 
@@ -50,12 +50,12 @@ class SkillCanceled(Exception):
 class _Scene:
     """One compiled task scene with its named indices, built once per task."""
 
-    def __init__(self, task: Task, arm_cfg: dict, width: int, height: int):
+    def __init__(self, task: Task, arm_cfg: dict, width: int, height: int, extra: Sequence[MjcfParts] = ()):
         self.task = task
         phys = physics_options(task, {'offscreen_width': max(640, width), 'offscreen_height': max(480, height)})
         self.physics = phys
         parts = panda_parts(phys['grip_force'], phys['pad_friction'], ArmConfig(**arm_cfg['model']))
-        self.xml = build_scene_xml(task, parts=[parts], options=phys)
+        self.xml = build_scene_xml(task, parts=[parts, *extra], options=phys)   # extra: e.g. a calibration target
         m = mujoco.MjModel.from_xml_string(self.xml)
         self.model = m
         self.data = mujoco.MjData(m)
@@ -89,11 +89,12 @@ class EmulatedWorld:
     """A MuJoCo Panda that executes pick, lift_and_drop and open_drawer.
 
     real_time_factor: 0 runs as fast as possible; r > 0 paces the simulation at r x real time.
+    cell_seed: which cell (its cameras' mounting error under the sensor model); None: the world file's.
     """
 
     def __init__(self, task: str = 'rod_in_box', *, real_time_factor: float = 0.0,
                  camera_width: int = 640, camera_height: int = 480, disturbance: str = 'none',
-                 sensor_model: str = ''):
+                 sensor_model: str = '', cell_seed: int | None = None):
         self.real_time_factor = float(real_time_factor)
         self.disturbance = check_disturbance(disturbance)   # emulation only, for evaluating closed loop
         self._slip_pending = False
@@ -111,7 +112,7 @@ class EmulatedWorld:
         self._qdot_ref = np.zeros(7)
         self._ee_bias = np.zeros(3)
         self._finger_ref = 0.04
-        self.cameras = EmulatedCameras(self, sensor_model or str(world_config().get('sensor_model', 'none')))
+        self.cameras = EmulatedCameras(self, sensor_model or str(world_config().get('sensor_model', 'none')), cell_seed)
         self.reset(task, 0)
 
     # --- scene and state -------------------------------------------------------------------
@@ -140,6 +141,7 @@ class EmulatedWorld:
             except Exception as exc:
                 raise ValueError(f'task {task_name!r} could not be loaded: {exc}') from None
             scene = _Scene(task, self._cfg, self.camera_width, self.camera_height)
+            self.cameras.mount(scene.model)    # the cell's cameras as they truly sit (cell_seed)
             self._generation += 1
             scene.generation = self._generation
             self._scenes[task_name] = scene
@@ -485,16 +487,22 @@ class _Run:
             if ahead > 0:
                 time.sleep(ahead)
 
-    def move(self, phase: str, pos, yaw: float, speed: float, *, slip_at: float | None = None) -> None:
+    def move(self, phase: str, pos, yaw: float, speed: float, *, slip_at: float | None = None,
+             quat=None, duration: float | None = None) -> None:
         """Straight-line move of the grasp frame; ends when converged and still, or at the time limit.
-        `slip_at`: the fraction of the way at which the fingers open (the disturbance)."""
+        `slip_at`: the fraction of the way at which the fingers open (the disturbance). `quat`
+        instead of pointing down at `yaw`, and `duration` instead of sizing it from `speed`: a
+        control PC's goto_pose (arm_motions.py)."""
         w, ctl = self.w, self.w._ctl
         self.report(phase, 0.0)
         p0, q0 = w._scene.kin.fk(w._q_ref)
         p0 = p0 - w._ee_bias          # the reference leads the arm by the sag compensation
-        q1 = down_quat(yaw)
-        traj = CartesianTrajectory.plan(p0, q0, np.asarray(pos, float), q1, speed=speed,
-                                        angular_speed=ctl['angular_speed'])
+        q1 = down_quat(yaw) if quat is None else np.asarray(quat, float)
+        if duration is None:
+            traj = CartesianTrajectory.plan(p0, q0, np.asarray(pos, float), q1, speed=speed,
+                                            angular_speed=ctl['angular_speed'])
+        else:
+            traj = CartesianTrajectory(p0, q0, np.asarray(pos, float), q1, max(float(duration), w.model.opt.timestep))
         dt = w.model.opt.timestep
         limit = traj.duration + ctl['settle_time_limit']
         t = 0.0
@@ -511,19 +519,22 @@ class _Run:
                         and speed_now < ctl['settle_speed']):
                     break
 
-    def grip(self, phase: str, width: float) -> None:
-        """Move the fingers to `width` at the finger speed; closing squeezes with the grip force
-        (the servos' force limit). Ends when the fingers have stopped, or at the time limit."""
+    def grip(self, phase: str, width: float, *, speed: float | None = None) -> None:
+        """Move the fingers to `width` at the finger speed (or `speed`, m/s of the opening);
+        closing squeezes with the grip force (the servos' force limit). Ends when the fingers have
+        stopped, or at the time limit."""
         w, ctl = self.w, self.w._ctl
         s = w._scene
         self.report(phase, 0.0)
         target = min(0.04, max(0.0, width / 2.0))
         dt = w.model.opt.timestep
-        rate = ctl['finger_speed'] / 2.0 * dt
+        rate = (ctl['finger_speed'] if speed is None else float(speed)) / 2.0 * dt
         start = w._finger_ref
         t, still = 0.0, 0.0
         span = max(abs(target - start), 1e-6)
-        while t < ctl['grasp_time_limit']:
+        # a slower gripper takes the time its travel needs (the limit is for the skills' own speed)
+        limit = ctl['grasp_time_limit'] if speed is None else max(ctl['grasp_time_limit'], span / (rate / dt) + 0.5)
+        while t < limit:
             ref = w._finger_ref
             w._finger_ref = ref + float(np.clip(target - ref, -rate, rate))
             w._control_step(None)   # the arm holds its joint reference meanwhile

@@ -68,10 +68,12 @@ class PandaBridge(Node):
             # the emulated cameras' sensor model (sensor_model.py): '' takes the world file's
             'sensor_model': str(p('sensor_model', '').value),
         }
+        # the real arm's frankapy: `frankapy` on a real cell, `panda_lab.frankapy` for the simulated lab
+        franka = {'franka_module': str(p('franka_module', 'frankapy').value)}
         self.get_logger().info(f'backend {self.backend_name}, task {self.task}')
         try:
             self.backend = make_backend(self.backend_name, task=self.task,
-                                        **(emulation if self.backend_name == 'mujoco' else {}))
+                                        **(emulation if self.backend_name == 'mujoco' else franka))
         except (RuntimeError, ValueError) as exc:  # frankapy missing, unknown backend: one line, no traceback
             raise SystemExit(f'panda_bridge: cannot start the {self.backend_name} backend: {exc}') from None
         self.emulated = self.backend.emulated
@@ -120,6 +122,10 @@ class PandaBridge(Node):
         else:
             self.create_subscription(ros_convert.WorldStateMsg, '/perception/world_state',
                                      lambda m: setattr(self, 'perceived', m), 2, callback_group=timers)
+            # no reset on a real cell: the planner says which task its goal acts on
+            latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                                 durability=DurabilityPolicy.TRANSIENT_LOCAL)
+            self.create_subscription(String, '/mde_planner/task', self.on_planner_task, latched, callback_group=timers)
         self._refuse_a_second_arm(since=created)
         # Every goal is accepted and a malformed or concurrent one is then aborted with a message:
         # a rejected goal cannot tell the client why.
@@ -145,6 +151,20 @@ class PandaBridge(Node):
                     return SetParametersResult(successful=False, reason=str(exc))
                 self.get_logger().info(f'disturbance {prm.value} from the next scene reset on')
         return SetParametersResult(successful=True)
+
+    def on_planner_task(self, msg: String) -> None:
+        """The planner's goal acts on this task: check the next skills against its objects."""
+        set_task = getattr(self.backend, 'set_task', None)
+        if set_task is None or msg.data.strip() == self.task:
+            return
+        try:
+            set_task(msg.data.strip())
+        except Exception as exc:   # an unknown task: keep the one we have, say why
+            self.get_logger().warn(f'/mde_planner/task announced {msg.data!r}, which cannot be loaded ({exc}); '
+                                   f'keeping {self.task}')
+            return
+        self.get_logger().info(f'skills now act on {msg.data.strip()} (announced by the planner)')
+        self.task = msg.data.strip()
 
     def _refuse_a_second_arm(self, *, since: float) -> None:
         """Another graph's bridge on this domain would get this graph's skills: do not start."""
@@ -298,6 +318,7 @@ class PandaBridge(Node):
             result.final_state = ros_convert.state_to_msg(out.final_state, stamp=self.get_clock().now().to_msg())
             result.duration_s = float(out.duration_s)
             result.canceled = bool(out.canceled)
+            result.outcome = str(out.outcome)
         if not self.context.ok():
             self.get_logger().info(f'{call.skill} stopped: the node is shutting down')
             return result

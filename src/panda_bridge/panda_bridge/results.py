@@ -15,5 +15,6 @@ class SkillResult:
     duration_s: float       # emulation: simulated seconds; hardware: wall seconds
     canceled: bool = False
     # '' when nothing went wrong; 'missed': a pick's fingers closed on nothing; 'lost': the rod
-    # that should stay held left the fingers (the message says when). Both come with success False.
+    # that should stay held left the fingers (the message says when); 'fault': the arm stopped
+    # itself (a real arm's reflex or another error it raised). All come with success False.
     outcome: str = ''

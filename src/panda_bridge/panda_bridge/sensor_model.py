@@ -19,9 +19,18 @@ camera; the emulated cameras keep their own intrinsics):
 - colour: read noise sigma 2/255, shot noise with a full well of 4000 electrons at 255 (sigma
   sqrt(I * 255 / 4000) grey levels), exposure gain drifting by 2 % and each channel's white
   balance by 1 % from frame to frame.
+- mounting (extrinsic) error: each camera truly sits off its design pose by a fixed distance and
+  angle in a direction drawn from the cell's seed (`cell_seed`: one per cell, the same in every
+  scene and episode: a camera does not move between trials). The fixed overhead camera, bolted to
+  a frame a metre above the table, by 3 mm and 0.3 deg: the play of a bracket placed to a drawing
+  plus the tolerance of the optical centre inside the housing (a few tenths of a degree there is
+  5 mm on the table at 1 m, the error issue 23 measured perception under). The wrist camera,
+  on a machined bracket on the hand, by 1.5 mm and 0.25 deg (its hand-eye transform).
 """
 from __future__ import annotations
 
+import math
+import zlib
 from dataclasses import dataclass
 
 import numpy as np
@@ -43,6 +52,10 @@ class SensorParams:
     full_well: float = 4000.0         # electrons at grey level 255
     exposure_jitter: float = 0.02
     white_balance_jitter: float = 0.01
+    fixed_offset_m: float = 0.003     # a fixed camera's mounting error (per cell; see above)
+    fixed_tilt_deg: float = 0.3
+    hand_offset_m: float = 0.0015     # a camera on the hand: its hand-eye transform's error
+    hand_tilt_deg: float = 0.25
 
 
 D435 = SensorParams()
@@ -52,6 +65,21 @@ def check_model(name: str) -> str:
     if name not in MODELS:
         raise ValueError(f'unknown sensor model {name!r}: expected one of {", ".join(MODELS)}')
     return name
+
+
+def mounting_error(name: str, camera: str, cell_seed: int, *, on_hand: bool,
+                   params: SensorParams = D435) -> tuple[np.ndarray, np.ndarray]:
+    """(offset (m), rotation quaternion w x y z) of a camera's true mount against its design pose,
+    both in the mount's (parent body's) frame; zero for `none`. Fixed by the cell's seed and the
+    camera's name: the same for every scene of one cell."""
+    if check_model(name) == 'none':
+        return np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0])
+    rng = np.random.default_rng([int(cell_seed), zlib.crc32(camera.encode())])
+    dist, tilt = (params.hand_offset_m, params.hand_tilt_deg) if on_hand else (params.fixed_offset_m, params.fixed_tilt_deg)
+    shift, axis = rng.normal(size=3), rng.normal(size=3)
+    half = math.radians(tilt) / 2.0
+    quat = np.concatenate([[math.cos(half)], math.sin(half) * axis / np.linalg.norm(axis)])
+    return dist * shift / np.linalg.norm(shift), quat
 
 
 class SensorModel:

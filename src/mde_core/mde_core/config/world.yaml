@@ -25,3 +25,8 @@ cameras:
 # perception is brought to its targets under it (issue 23); the bridge's sensor_model parameter
 # and EmulatedWorld(sensor_model=...) override it.
 sensor_model: none
+# Which cell: under a sensor model other than none, each camera truly sits off its design pose by
+# a mounting error fixed by this seed (sensor_model.py: 3 mm / 0.3 deg the overhead camera, 1.5 mm /
+# 0.25 deg the hand camera's hand-eye transform), the same in every task scene; `./mde calibrate`
+# estimates it. EmulatedWorld(cell_seed=...) overrides it.
+cell_seed: 0

@@ -1,0 +1,23 @@
+# The simulated lab: the hardware stack (hardware.yaml) unchanged, against a stand-in of the real
+# cell (panda_lab): franka-interface's control PC moving the emulated Panda in a process of its
+# own, RealSense-style camera drivers, and the table a person resets between trials. What differs
+# from the real cell is this file alone: the lab node, the bridge taking FrankaArm from
+# panda_lab.frankapy instead of frankapy, and the lab's calibration file. Lab only, for judging
+# and resetting (nothing of the stack uses them): /lab/reset_scene, /lab/true_state, /lab/fault.
+# The cameras as the world file has them (exact today); lab_d435.yaml: a real camera's noise and
+# mounting error, with the calibration ./mde calibrate estimated.
+name: lab
+include: hardware.yaml
+nodes:
+  - name: panda_bridge
+    parameters: {franka_module: panda_lab.frankapy}
+  - name: calibration_publisher
+    parameters: {calibration_file: config/calibration/nominal.yaml}   # exact cameras sit at their design poses
+  - name: lab
+    package: panda_lab
+    executable: lab
+    params: config/params/lab.yaml
+    respawn: false
+    ready:
+      services: [/lab/reset_scene]
+      topics: [/lab/true_state, /overhead_camera/color/image_raw]

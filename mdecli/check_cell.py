@@ -1,0 +1,244 @@
+"""`./mde check-cell`: the bring-up check of a real cell (or the simulated lab) with the hardware
+stack running: every topic, frame, calibration entry and camera rate the stack needs, the arm's
+reach over the task's workspace and frankapy's connection, one line each, with what to do when one
+fails. Listens for a few seconds; starts nothing; moves nothing.
+
+    ./mde check-cell [--task rod_in_box] [--calibration config/calibration/emulated.yaml] [--listen 5]
+
+Exit code 0 when every check passes, 1 otherwise.
+"""
+from __future__ import annotations
+
+import math
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+CAMERAS = ('overhead_camera', 'hand_camera')
+# what a realsense2_camera driver publishes per camera, as perception reads it on a real cell
+COLOR, DEPTH, INFO = 'color/image_raw', 'aligned_depth_to_color/image_raw', 'color/camera_info'
+MOUNT_FRAMES = {'world': 'world', 'grasp': 'panda_hand_tcp'}
+
+
+def optical_frame(camera: str) -> str:
+    return f'{camera}_color_optical_frame'
+
+
+@dataclass
+class Check:
+    name: str
+    ok: bool
+    detail: str
+    fix: str = ''
+
+    def lines(self) -> list[str]:
+        out = [f'{"ok  " if self.ok else "FAIL"}  {self.name}: {self.detail}']
+        if not self.ok and self.fix:
+            out.append(f'      -> {self.fix}')
+        return out
+
+
+@dataclass
+class Seen:
+    """What arrived on one topic while listening."""
+    stamps: list[float] = field(default_factory=list)   # receipt times (monotonic)
+    last: Any = None
+
+    def rate(self) -> float:
+        if len(self.stamps) < 2:
+            return 0.0
+        return (len(self.stamps) - 1) / max(self.stamps[-1] - self.stamps[0], 1e-6)
+
+
+def rate_check(name: str, seen: Seen | None, min_hz: float, fix: str) -> Check:
+    if seen is None or not seen.stamps:
+        return Check(name, False, 'nothing received', fix)
+    hz = seen.rate()
+    return Check(name, hz >= min_hz, f'{hz:.1f} Hz' + ('' if hz >= min_hz else f' (needs {min_hz:g} Hz or more)'), fix)
+
+
+def camera_checks(camera: str, topics: dict[str, Seen], static: dict[tuple[str, str], Any], calibration: Any,
+                  min_hz: float) -> list[Check]:
+    """Colour, depth and camera_info of one camera: there, fast enough, the encodings perception
+    reads, sizes that agree, a frame id the calibration on /tf_static names."""
+    driver = f'start the {camera} driver (realsense2_camera with camera_name:={camera}, align_depth.enable:=true)'
+    out = [rate_check(f'/{camera}/{COLOR}', topics.get(f'/{camera}/{COLOR}'), min_hz, driver),
+           rate_check(f'/{camera}/{DEPTH}', topics.get(f'/{camera}/{DEPTH}'), min_hz,
+                      driver + '; the aligned depth stream must be on')]
+    img = (topics.get(f'/{camera}/{COLOR}') or Seen()).last
+    depth = (topics.get(f'/{camera}/{DEPTH}') or Seen()).last
+    info = (topics.get(f'/{camera}/{INFO}') or Seen()).last
+    if info is None:
+        out.append(Check(f'/{camera}/{INFO}', False, 'nothing received', driver))
+    elif img is not None:
+        same = (info.width, info.height) == (img.width, img.height) and info.k[0] > 0
+        out.append(Check(f'/{camera}/{INFO}', same, f'{info.width} x {info.height}, fx {info.k[0]:.1f}'
+                         + ('' if same else f' but the image is {img.width} x {img.height}'),
+                         'use the camera_info of the colour stream the images come from'))
+    if img is not None:
+        enc_ok = img.encoding in ('rgb8', 'bgr8')
+        out.append(Check(f'{camera} colour encoding', enc_ok, img.encoding, 'set the driver to rgb8 or bgr8 colour'))
+    if depth is not None:
+        enc_ok = depth.encoding in ('16UC1', '32FC1')
+        out.append(Check(f'{camera} depth encoding', enc_ok, depth.encoding, '16UC1 millimetres (realsense default) or 32FC1 metres'))
+    frame = img.header.frame_id if img is not None else ''
+    want = optical_frame(camera)
+    if img is not None:
+        out.append(Check(f'{camera} frame id', frame == want, frame or '(empty)',
+                         f'the images must carry {want} (the frame the calibration places on /tf_static)'))
+    entry = None
+    try:
+        entry = calibration.mount(camera) if calibration is not None else None
+    except Exception as exc:
+        out.append(Check(f'calibration of {camera}', False, str(exc), f'run ./mde calibrate, or add {camera} to the file'))
+    if entry is not None:
+        parent = MOUNT_FRAMES.get(entry.mount, entry.mount)
+        tf = static.get((parent, want))
+        if tf is None:
+            out.append(Check(f'/tf_static {parent} -> {want}', False, 'not published',
+                             'start calibration_publisher (the hardware stack has it) with the cell\'s calibration file'))
+        else:
+            dp, da = _pose_gap(tf, entry)
+            ok = dp < 1e-3 and da < 0.05
+            out.append(Check(f'/tf_static {parent} -> {want}', ok, f'{dp * 1e3:.2f} mm, {da:.3f} deg from the calibration file',
+                             'calibration_publisher reads another file than this check: give both the same one'))
+    return out
+
+
+def _pose_gap(tf: Any, entry: Any) -> tuple[float, float]:
+    import numpy as np
+    from mde_core.world import quat_to_matrix
+    t, r = tf.transform.translation, tf.transform.rotation
+    dp = float(np.linalg.norm(np.array([t.x, t.y, t.z]) - entry.position))
+    rel = quat_to_matrix(np.array([r.w, r.x, r.y, r.z])).T @ entry.rotation
+    da = math.degrees(math.acos(max(-1.0, min(1.0, (float(np.trace(rel)) - 1.0) / 2.0))))
+    return dp, da
+
+
+def evaluate(topics: dict[str, Seen], static: dict[tuple[str, str], Any], calibration: Any, calibration_error: str,
+             arm_answers: bool, services: set[str], actions: set[str], reach: tuple[int, list[str]], task: str,
+             min_hz: float) -> list[Check]:
+    """Every check from what was seen (plain Python: tests feed it directly)."""
+    has = f'{calibration.source}: {", ".join(sorted(calibration.cameras))}' if calibration is not None else ''
+    checks = [Check('calibration file', calibration is not None, has or calibration_error,
+                    'run ./mde calibrate (emulated cell) or write the cell\'s extrinsics and hand-eye transform '
+                    '(format: src/mde_perception/mde_perception/calibration.py)')]
+    for cam in CAMERAS:
+        checks += camera_checks(cam, topics, static, calibration, min_hz)
+    bridge = ('start the hardware stack (./mde up --config config/stack/hardware.yaml); the bridge serves once '
+              'frankapy reaches franka-interface')
+    checks.append(rate_check('/joint_states', topics.get('/joint_states'), 5.0, bridge))
+    checks.append(rate_check('/panda_bridge/robot_state', topics.get('/panda_bridge/robot_state'), 5.0, bridge))
+    tf = topics.get('/tf')
+    has_tcp = tf is not None and tf.last is not None and any(t.child_frame_id == 'panda_hand_tcp' for t in tf.last.transforms)
+    checks.append(Check('/tf arm frames', has_tcp, 'panda_hand_tcp published' if has_tcp else 'no panda_hand_tcp on /tf',
+                        'the bridge publishes the arm\'s frames from /joint_states (publish_arm_frames: true)'))
+    checks.append(Check('frankapy connection', arm_answers,
+                        '/panda_bridge/execute_skill answers' if arm_answers else '/panda_bridge/execute_skill does not answer',
+                        'is franka-interface running on the control PC, the robot unlocked and in FCI mode? '
+                        'the bridge\'s log says why frankapy could not connect'))
+    tried, bad = reach
+    checks.append(Check(f'arm reach over {task}', not bad, f'{tried - len(bad)} of {tried} poses reachable'
+                        + ('' if not bad else ': ' + '; '.join(bad[:3])),
+                        'move the task\'s workspace (its task file) or the robot base'))
+    checks.append(rate_check('/perception/world_state', topics.get('/perception/world_state'), 1.0,
+                             'start perception (in the hardware stack); its problems are on /perception/problems'))
+    problems = topics.get('/perception/problems')
+    if problems is not None and problems.last is not None:
+        # a note, not a failure: a rod half hidden by the arm is a fact of the scene
+        checks.append(Check('/perception/problems', True, 'note, the latest: ' + problems.last.data[:200]))
+    for name in ('/models/analytical_pick_place/predict', '/models/analytical_drawer/predict',
+                 '/models/simulator/predict', '/mde/estimate_deviation'):
+        checks.append(Check(name, name in services, 'offered' if name in services else 'not offered',
+                            'start the hardware stack\'s model services and MDE service'))
+    checks.append(Check('/mde_planner/plan_task', '/mde_planner/plan_task' in actions,
+                        'offered' if '/mde_planner/plan_task' in actions else 'not offered', 'start the planner'))
+    return checks
+
+
+def listen(seconds: float) -> tuple[dict[str, Seen], dict[tuple[str, str], Any], bool, set[str], set[str]]:
+    import rclpy
+    from mde_core.ros_runtime import ActionClient, SpinThread, close_node
+    from mde_interfaces.action import ExecuteSkill
+    from rclpy.context import Context
+    from rclpy.executors import MultiThreadedExecutor
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import CameraInfo, Image, JointState
+    from std_msgs.msg import String
+    from tf2_msgs.msg import TFMessage
+
+    from mde_core import ros_convert
+    ctx = Context()
+    rclpy.init(context=ctx, args=['--ros-args', '--log-level', 'warn'])
+    node = rclpy.create_node('check_cell', context=ctx)
+    executor = MultiThreadedExecutor(num_threads=2, context=ctx)
+    executor.add_node(node)
+    thread = SpinThread(executor)
+    thread.start()
+    topics: dict[str, Seen] = {}
+    static: dict[tuple[str, str], Any] = {}
+    lock = threading.Lock()
+    # reliable, as the drivers and the stack publish (realsense2_camera's default QoS too): a best-effort
+    # reader loses whole megabyte frames to one lost fragment
+    reliable = QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE)
+
+    def on(name: str):
+        def cb(msg) -> None:
+            with lock:
+                seen = topics.setdefault(name, Seen())
+                seen.stamps.append(time.monotonic())
+                seen.last = msg
+        return cb
+
+    def on_static(msg) -> None:
+        with lock:
+            for t in msg.transforms:
+                static[(t.header.frame_id, t.child_frame_id)] = t
+    try:
+        for cam in CAMERAS:
+            node.create_subscription(Image, f'/{cam}/{COLOR}', on(f'/{cam}/{COLOR}'), reliable)
+            node.create_subscription(Image, f'/{cam}/{DEPTH}', on(f'/{cam}/{DEPTH}'), reliable)
+            node.create_subscription(CameraInfo, f'/{cam}/{INFO}', on(f'/{cam}/{INFO}'), reliable)
+        node.create_subscription(JointState, '/joint_states', on('/joint_states'), reliable)
+        node.create_subscription(ros_convert.WorldStateMsg, '/panda_bridge/robot_state', on('/panda_bridge/robot_state'), reliable)
+        node.create_subscription(ros_convert.WorldStateMsg, '/perception/world_state', on('/perception/world_state'), reliable)
+        node.create_subscription(String, '/perception/problems', on('/perception/problems'), reliable)
+        node.create_subscription(TFMessage, '/tf', on('/tf'), reliable)
+        latched = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        node.create_subscription(TFMessage, '/tf_static', on_static, latched)
+        arm = ActionClient(node, ExecuteSkill, '/panda_bridge/execute_skill')
+        t_end = time.monotonic() + seconds
+        arm_answers = arm.wait_until_answering(seconds)
+        time.sleep(max(0.0, t_end - time.monotonic()))
+        services = {name for name, _ in node.get_service_names_and_types()}
+        actions = {name[:-len('/_action/send_goal')] for name in services if name.endswith('/_action/send_goal')}
+        with lock:
+            return dict(topics), dict(static), arm_answers, services, actions
+    finally:
+        close_node(node, executor, thread, context=ctx)
+
+
+def main(args: Any) -> int:
+    from mde_core.tasks import load_task
+    from mde_perception.calibration import Calibration, CalibrationError
+    from panda_bridge.reach import unreachable
+
+    from .setup_env import ROOT
+    calibration, calibration_error = None, ''
+    path = args.calibration if args.calibration.startswith('/') else str(ROOT / args.calibration)
+    try:
+        calibration = Calibration.load(path)
+    except CalibrationError as exc:
+        calibration_error = str(exc)
+    task = load_task(args.task)
+    print(f'mde check-cell: listening {args.listen:g} s for the {args.task} cell ...', flush=True)
+    topics, static, arm_answers, services, actions = listen(args.listen)
+    checks = evaluate(topics, static, calibration, calibration_error, arm_answers, services, actions,
+                      unreachable(task), args.task, args.min_rate)
+    for c in checks:
+        for line in c.lines():
+            print(line)
+    failed = [c for c in checks if not c.ok]
+    print(f'{len(checks) - len(failed)} of {len(checks)} checks passed' + (f'; {len(failed)} failed' if failed else ''))
+    return 1 if failed else 0

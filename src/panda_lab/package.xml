@@ -1,0 +1,15 @@
+<?xml version="1.0"?>
+<package format="3">
+  <name>panda_lab</name>
+  <version>0.1.0</version>
+  <description>The simulated lab: a stand-in for the real cell (franka-interface's control PC, RealSense-style camera drivers, the table reset between trials and the true state for judging) around the unchanged hardware stack.</description>
+  <maintainer email="maintainers@mde-planner.org">MDE planner maintainers</maintainer>
+  <license>Apache-2.0</license>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>mde_interfaces</exec_depend>
+  <exec_depend>mde_core</exec_depend>
+  <exec_depend>panda_bridge</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <export><build_type>ament_python</build_type></export>
+</package>
