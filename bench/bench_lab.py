@@ -90,7 +90,9 @@ def run_path(name: str, stack_file: str, table_ns: str, seeds: list[int], timeou
                                  'perceived_reached': bool(out.goal_reached), 'replans': int(out.replans),
                                  'steps': len(out.executed), 'plan_time_s': float(out.plan_time_s), 'total_s': total,
                                  'skill_s': list(zip([c.skill for c in out.executed], skills)),
-                                 'message': out.message})
+                                 'executed': [str(c) for c in out.executed], 'executed_models': list(out.executed_models),
+                                 'step_deviations': [float(d) for d in out.step_deviations],
+                                 'replan_reasons': list(out.replan_reasons), 'message': out.message})
                     print(f'{name:22s} {task:14s} seed {seed}: {"reached" if reached else "NOT reached"} '
                           f'({len(out.executed)} steps, {out.replans} replans, {total:.1f} s) {out.message[-90:]}',
                           flush=True)
@@ -139,6 +141,17 @@ def report(rows: list[dict], args, wall: float, load: tuple[float, float]) -> st
                     by.setdefault(skill, []).append(s)
         for skill, ts in sorted(by.items()):
             lines.append(f'| {path} | {skill} | {len(ts)} | {statistics.median(ts):.2f} | {min(ts):.2f} | {max(ts):.2f} |')
+    lines += ['', '## What differs between the paths', '',
+              '- The arm. Emulated: the bridge runs each skill with the emulator\'s own controllers, as fast as the '
+              'physics runs (real_time_factor 0). Lab: the bridge\'s franka backend turns each skill into frankapy '
+              'calls (goto_pose at franka.yaml\'s speeds, 0.15 m/s average in transit; goto_gripper with the grip '
+              'force), which the lab\'s control PC runs in real time: a skill takes seconds of wall time, as on the '
+              'real arm.',
+              '- Perception. Emulated: both cameras and the robot state share one stamp, camera poses come with each '
+              'frame. Lab: RealSense-style topics, each camera at 3 Hz on its own clock, 16UC1 depth, poses from '
+              '/tf_static (the calibration file), the robot state interpolated to each frame\'s stamp. The perceived '
+              'start states differ by a little, so the planner may choose another grasp from the same scene.',
+              '- The judge. Emulated: /panda_bridge/true_state; lab: /lab/true_state (the stack never reads it).']
     lines += ['', '## Goals not reached', '']
     missed = [r for r in rows if not r['reached']]
     lines += [f'- {r["path"]}, {r["task"]} seed {r["seed"]}: {r["message"]}' for r in missed] or ['- none']
