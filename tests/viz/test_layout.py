@@ -31,3 +31,13 @@ def test_layout_shows_scene_search_both_cameras_and_the_planner_feedback():
                       '/mde_planner/plan_task/_action/feedback'}
     panels = [s for s in _strings(doc)]
     assert 'ThreeDee' in panels and panels.count('Image') == 2 and panels.count('RawMessages') == 2
+
+
+def test_the_hardware_layout_shows_the_camera_drivers_topics():
+    hardware = ROOT / 'config' / 'foxglove' / 'mde_layout_hardware.json'
+    doc = json.loads(hardware.read_text())
+    assert doc == json.loads(foxglove_layout.layout_json(hardware=True))
+    topics = {s for s in _strings(doc) if s.startswith('/')}
+    for cam in ('overhead_camera', 'hand_camera'):
+        assert {f'/{cam}/color/image_raw', f'/{cam}/color/camera_info'} <= topics
+        assert f'/{cam}/image_raw' not in topics

@@ -7,7 +7,9 @@ typed layout classes so that its fields are the ones Foxglove reads:
 - right, top to bottom: the overhead camera image, the hand camera image (each with its camera
   info), the planner's feedback (/mde_planner/plan_task/_action/feedback) and the perceived world state.
 
-    python -m mde_viz.foxglove_layout [OUT]     # rewrites the committed file
+    python -m mde_viz.foxglove_layout [OUT]                # rewrites the committed file
+    python -m mde_viz.foxglove_layout --hardware [OUT]     # the real cell's (and the simulated lab's):
+                                                           # the camera drivers' topics
 """
 from __future__ import annotations
 
@@ -18,10 +20,13 @@ SCENE_TOPICS = ('/mde/scene', '/mde_planner/search')
 CAMERAS = ('overhead_camera', 'hand_camera')
 FEEDBACK = '/mde_planner/plan_task/_action/feedback'
 STATE = '/perception/world_state'
+# the cameras' image and camera_info topics: the emulated bridge's, or a RealSense driver's (hardware stack)
+IMAGE_TOPICS = {False: ('image_raw', 'camera_info'), True: ('color/image_raw', 'color/camera_info')}
 
 
-def layout_json() -> str:
+def layout_json(hardware: bool = False) -> str:
     import foxglove.layouts as fl
+    image, info = IMAGE_TOPICS[hardware]
     three_d = fl.ThreeDeePanel(
         title='scene, plan and search (world)',
         config=fl.ThreeDeeConfig(
@@ -31,8 +36,8 @@ def layout_json() -> str:
             layers={'grid': fl.BaseRendererGridLayerSettings(frame_id='world', size=1.2, divisions=12,
                                                             position=(0.5, 0.0, 0.0))},
         ))
-    images = [fl.ImagePanel(title=f'/{cam}/image_raw', config=fl.ImageConfig(image_mode=fl.ImageModeConfig(
-        image_topic=f'/{cam}/image_raw', calibration_topic=f'/{cam}/camera_info'))) for cam in CAMERAS]
+    images = [fl.ImagePanel(title=f'/{cam}/{image}', config=fl.ImageConfig(image_mode=fl.ImageModeConfig(
+        image_topic=f'/{cam}/{image}', calibration_topic=f'/{cam}/{info}'))) for cam in CAMERAS]
     feedback = fl.RawMessagesPanel(title="the planner's feedback", config=fl.RawMessagesConfig(topic_path=FEEDBACK))
     state = fl.RawMessagesPanel(title='perceived world state', config=fl.RawMessagesConfig(topic_path=STATE))
     right = fl.SplitContainer(direction='column', items=[fl.SplitItem(proportion=1, content=p)
@@ -44,9 +49,12 @@ def layout_json() -> str:
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    out = pathlib.Path(argv[0]) if argv else pathlib.Path('config/foxglove/mde_layout.json')
+    hardware = '--hardware' in argv
+    argv = [a for a in argv if a != '--hardware']
+    default = 'config/foxglove/mde_layout_hardware.json' if hardware else 'config/foxglove/mde_layout.json'
+    out = pathlib.Path(argv[0]) if argv else pathlib.Path(default)
     import json
-    out.write_text(json.dumps(json.loads(layout_json()), indent=1) + '\n')
+    out.write_text(json.dumps(json.loads(layout_json(hardware)), indent=1) + '\n')
     print(f'wrote {out}')
     return 0
 
