@@ -6,6 +6,12 @@ time apart from the models, the MDE and the transport, plan-found rate and, with
 the emulated arm, the goal-reached rate judged on the perceived state and, for the record, on the
 true state. Writes into --out: runs.json (every run), results.md (the tables) and PNG plots.
 
+The runs go start state by start state, every method on one start state before the next one
+(`plan_order`), so that a change of the machine's load touches all methods alike; each run records
+the load average (1 min, `os.getloadavg`) at its start and end, and the tables show it beside the
+times: the ratios between methods depend on it (the simulator-only runs and the fast ones do not
+slow down alike on a loaded machine).
+
 By default it brings up its own graph (the stack of --config) on a ROS domain of its own and
 shuts it down at the end; --attach uses a graph that is already running. Evaluation start states
 use seeds from --seed-base (10000) on, apart from the seeds `./mde collect` trains on (0 on).
@@ -45,8 +51,29 @@ def methods_for(task: Any, wanted: list[str] | None) -> list[tuple[str, str, lis
     return out
 
 
+def plan_order(tasks: list[str], seeds: range, methods: Any) -> list[tuple[str, int, Any]]:
+    """(task, seed, method) in the order they run: task by task, start state by start state, each
+    start state's methods one after another (`methods(task)` lists a task's), so that the load of
+    the moment touches every method of a start state alike."""
+    return [(t, s, m) for t in tasks for s in seeds for m in methods(t)]
+
+
+def load_average() -> float:
+    """The machine's load average over the last minute."""
+    return os.getloadavg()[0]
+
+
 def _median(values: list[float]) -> float:
     return statistics.median(values) if values else float('nan')
+
+
+def _load_of(rs: list[dict[str, Any]]) -> tuple[float, float, float]:
+    """(median, min, max) of the load averages the runs recorded at their start and end (NaN for
+    runs of an older runs.json, which recorded none)."""
+    loads = [float(r[k]) for r in rs for k in ('load_start', 'load_end') if r.get(k) is not None]
+    if not loads:
+        return float('nan'), float('nan'), float('nan')
+    return statistics.median(loads), min(loads), max(loads)
 
 
 def summarize_runs(runs: list[dict[str, Any]]) -> dict[str, dict[str, dict[str, Any]]]:
@@ -71,6 +98,7 @@ def summarize_runs(runs: list[dict[str, Any]]) -> dict[str, dict[str, dict[str, 
                        replans=sum(r.get('replans', 0) for r in rs),
                        median_goal_time_s=_median([r.get('goal_time_s', 0.0) for r in rs]),
                        timeouts=sum(r['status'] == 'time_limit' for r in rs))
+            row['median_load'], row['min_load'], row['max_load'] = _load_of(rs)
             row.pop('runs')
     return table
 
@@ -81,14 +109,15 @@ def write_tables(table: dict[str, Any], out: pathlib.Path, header: list[str]) ->
         lines += ['', f'## {task}', '',
                   '| method | plans found | goals reached (perceived) | goals reached (true) | median plan time (s) | '
                   'model evaluations per s | median expansions | median planner overhead (s) | runs at the time limit | '
-                  'replans (all runs) | median time to the end of the goal (s) |',
-                  '|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|']
+                  'replans (all runs) | median time to the end of the goal (s) | load average (1 min): median [min-max] |',
+                  '|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|']
         for label, r in rows.items():
             reached = f"{r['goals_perceived']}/{r['n']}" if r['executed'] else 'not executed'
             true = f"{r['goals_true']}/{r['n']}" if r['executed'] else '-'
             lines.append(f"| {label} | {r['plans_found']}/{r['n']} | {reached} | {true} | {r['median_plan_time_s']:.3f} | "
                          f"{r['evaluations_per_s']:.1f} | {r['median_expansions']:.0f} | {r['median_overhead_s']:.3f} | "
-                         f"{r['timeouts']} | {r.get('replans', 0)} | {r.get('median_goal_time_s', 0.0):.1f} |")
+                         f"{r['timeouts']} | {r.get('replans', 0)} | {r.get('median_goal_time_s', 0.0):.1f} | "
+                         f"{_load_cell(r)} |")
         sim = rows.get('single_model (simulator)')
         mq = rows.get('multi_queue')
         oq = rows.get('one_queue')
@@ -97,6 +126,8 @@ def write_tables(table: dict[str, Any], out: pathlib.Path, header: list[str]) ->
             lines.append('')
             lines.append(f'multi_queue plans {ratio:.1f}x faster than simulator-only (median plan time)'
                          + (f", {oq['median_plan_time_s'] / mq['median_plan_time_s']:.1f}x faster than one_queue" if oq else '')
+                         + (f" (load average over these runs {_load_cell(mq)} for multi_queue, {_load_cell(sim)} for "
+                            'simulator-only: the ratio depends on it)' if _load_cell(mq) != '-' else '')
                          + '.')
         dis = {label: r['disagreements'] for label, r in rows.items() if r['disagreements']}
         if dis:
@@ -106,6 +137,13 @@ def write_tables(table: dict[str, Any], out: pathlib.Path, header: list[str]) ->
     text = '\n'.join(lines) + '\n'
     (out / 'results.md').write_text(text)
     return text
+
+
+def _load_cell(row: dict[str, Any]) -> str:
+    med = row.get('median_load', float('nan'))
+    if med != med:   # NaN: runs recorded before the load was
+        return '-'
+    return f"{med:.2f} [{row['min_load']:.2f}-{row['max_load']:.2f}]"
 
 
 def plot(runs: list[dict[str, Any]], table: dict[str, Any], out: pathlib.Path) -> list[pathlib.Path]:
@@ -178,6 +216,10 @@ def _record_figures(path: str) -> dict[str, Any]:
         return {}
 
 
+def _loads(la: tuple[float, float, float]) -> str:
+    return ' '.join(f'{v:.2f}' for v in la)
+
+
 def run_eval(args: Any) -> int:
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -204,10 +246,11 @@ def run_eval(args: Any) -> int:
             launcher.start()
             launcher.wait_ready()
         tasks = args.tasks or ['rod_in_box', 'rod_in_drawer']
-        plan_list = [(t, s, m) for t in tasks for s in range(args.seed_base, args.seed_base + args.seeds)
-                     for m in methods_for(load_task(t), args.methods)]
+        plan_list = plan_order(tasks, range(args.seed_base, args.seed_base + args.seeds),
+                               lambda t: methods_for(load_task(t), args.methods))
         runs: list[dict[str, Any]] = []
         t0 = time.time()
+        load_at_start = os.getloadavg()
         with BridgeClient(node_name='eval_arm') as arm, PlannerClient(node_name='eval_planner') as planner:
             bar = tqdm(plan_list, desc='[eval]', unit='run', file=sys.stdout)
             for task_name, seed, (label, method, models, open_loop) in bar:
@@ -215,10 +258,12 @@ def run_eval(args: Any) -> int:
                 task = load_task(task_name)
                 start = arm.reset(task_name, seed)
                 target = sorted(r.name for r in start.rods())[seed % len(start.rods())]
+                load_start = load_average()
                 t_goal = time.monotonic()
                 o = planner.plan(task_name, method=method, models=models, execute=not args.no_execute, seed=seed,
                                  timeout_s=args.timeout, target_rod=target, open_loop=open_loop)
                 goal_time = time.monotonic() - t_goal
+                load_end = load_average()
                 true_goal = None
                 executed = bool(not args.no_execute and o.plan_found and not o.aborted)
                 if executed:
@@ -237,6 +282,7 @@ def run_eval(args: Any) -> int:
                              'goal_reached': bool(o.goal_reached), 'goal_reached_true': true_goal,
                              'open_loop': open_loop, 'replans': o.replans, 'replan_reasons': o.replan_reasons,
                              'steps_executed': len(o.executed), 'goal_time_s': goal_time,
+                             'load_start': load_start, 'load_end': load_end,
                              'search_record': o.search_record})
                 (out / 'runs.json').write_text(json.dumps(runs, indent=1))
         table = summarize_runs(runs)
@@ -247,7 +293,9 @@ def run_eval(args: Any) -> int:
                   'at the limit: ratios over it are lower bounds), '
                   f'{"no execution" if args.no_execute else "plans executed on the emulated arm"}'
                   f'{f", disturbance {args.disturbance}" if getattr(args, "disturbance", "none") != "none" else ""}; '
-                  f'run took {time.time() - t0:.0f} s.',
+                  f'run took {time.time() - t0:.0f} s; methods interleaved start state by start state; load average '
+                  f'(1, 5, 15 min) {_loads(load_at_start)} at the start, {_loads(os.getloadavg())} at the end (each '
+                  'method\'s runs in the tables: the 1-minute load at their start and end).',
                   f'Reproduce: `./mde eval --seeds {args.seeds} --timeout {args.timeout:g} --out {args.out}'
                   f'{" --no-execute" if args.no_execute else ""}'
                   f'{f" --disturbance {args.disturbance}" if getattr(args, "disturbance", "none") != "none" else ""}'

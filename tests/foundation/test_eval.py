@@ -9,16 +9,19 @@ import subprocess
 import pytest
 from mde_core.tasks import load_task
 
-from mdecli.eval import methods_for, plot, summarize_runs, write_tables
+from mdecli.eval import methods_for, plan_order, plot, summarize_runs, write_tables
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 
 
-def run(method, seed, t, found=True, goal=True, true=True, evals=None, status='goal'):
-    return {'task': 'rod_in_box', 'seed': seed, 'method': method, 'status': status, 'plan_found': found,
-            'plan_time_s': t, 'expansions': 3, 'evaluations': evals or {'simulator': 10},
-            'evaluations_by_skill': {'pick/simulator': 6, 'lift_and_drop/simulator': 4}, 'overhead_s': 0.001,
-            'executed': found, 'goal_reached': goal, 'goal_reached_true': true if found else None}
+def run(method, seed, t, found=True, goal=True, true=True, evals=None, status='goal', load=(1.0, 1.5)):
+    r = {'task': 'rod_in_box', 'seed': seed, 'method': method, 'status': status, 'plan_found': found,
+         'plan_time_s': t, 'expansions': 3, 'evaluations': evals or {'simulator': 10},
+         'evaluations_by_skill': {'pick/simulator': 6, 'lift_and_drop/simulator': 4}, 'overhead_s': 0.001,
+         'executed': found, 'goal_reached': goal, 'goal_reached_true': true if found else None}
+    if load is not None:
+        r['load_start'], r['load_end'] = load
+    return r
 
 
 def test_methods_expand_single_model_to_each_model_of_the_task():
@@ -48,9 +51,31 @@ def test_tables_rates_ratios_and_disagreements(tmp_path):
     text = write_tables(table, tmp_path, ['# t'])
     assert 'multi_queue plans 15.0x faster than simulator-only' in text
     assert 'disagree on seeds: multi_queue: [1]' in text
+    # every method's row says how loaded the machine was over its runs: median [min-max] of the
+    # 1-minute load average at each run's start and end
+    assert sim['median_load'] == pytest.approx(1.25) and (sim['min_load'], sim['max_load']) == (1.0, 1.5)
+    assert '| 1.25 [1.00-1.50] |' in text
+    assert 'load average over these runs 1.25 [1.00-1.50] for multi_queue' in text
     assert [p.name for p in plot(runs, table, tmp_path)] == [
         'evaluations_by_skill_and_model.png', 'plans_and_goals.png', 'plan_time.png']
     assert all((tmp_path / n).stat().st_size > 5000 for n in ('plans_and_goals.png', 'plan_time.png'))
+
+
+def test_runs_go_start_state_by_start_state():
+    order = plan_order(['rod_in_box', 'rod_in_drawer'], range(10000, 10002), lambda t: ['multi_queue', f'sim {t}'])
+    # every method of a start state before the next start state: a change of load touches them alike
+    assert order == [('rod_in_box', 10000, 'multi_queue'), ('rod_in_box', 10000, 'sim rod_in_box'),
+                     ('rod_in_box', 10001, 'multi_queue'), ('rod_in_box', 10001, 'sim rod_in_box'),
+                     ('rod_in_drawer', 10000, 'multi_queue'), ('rod_in_drawer', 10000, 'sim rod_in_drawer'),
+                     ('rod_in_drawer', 10001, 'multi_queue'), ('rod_in_drawer', 10001, 'sim rod_in_drawer')]
+
+
+def test_runs_recorded_without_a_load_still_make_tables(tmp_path):
+    # a runs.json of an earlier version has no load average: its rows say so with a dash
+    table = summarize_runs([run('multi_queue', 0, 0.1, load=None), run('single_model (simulator)', 0, 2.0, load=None)])
+    text = write_tables(table, tmp_path, ['# t'])
+    assert table['rod_in_box']['multi_queue']['median_load'] != table['rod_in_box']['multi_queue']['median_load']
+    assert ' | - |' in text and 'multi_queue plans 20.0x faster than simulator-only (median plan time).' in text
 
 
 @pytest.mark.graph
@@ -63,4 +88,5 @@ def test_a_short_eval_runs_through_the_graph(tmp_path):
     runs = json.loads((tmp_path / 'runs.json').read_text())
     assert [x['method'] for x in runs] == ['single_model (analytical_pick_place)', 'random']
     assert all(x['plan_found'] and x['seed'] == 10000 and sum(x['evaluations'].values()) > 0 for x in runs)
+    assert all(x['load_start'] >= 0 and x['load_end'] >= 0 for x in runs)
     assert 'not executed' in (tmp_path / 'results.md').read_text()

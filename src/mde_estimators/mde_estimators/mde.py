@@ -36,6 +36,7 @@ import hashlib
 import json
 import math
 import pathlib
+import time
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -388,6 +389,9 @@ class TrainConfig:
     noise_copies: int = 2        # Gaussian input-noise copies of each training row (authors' augmentation)
     noise_std: float = 0.05      # in standardised units
     seed: int = 0
+    # refining given MDEs with new data (./mde train --init): the given weights and scalers are the
+    # start, the learning rate this fraction of lr (large steps would forget what the weights know)
+    refine_lr_scale: float = 0.3
 
 
 @dataclass
@@ -405,8 +409,11 @@ class TrainedNet:
     val_loss: float = float('nan')
 
 
-def train_net(skill: str, model: str, x: np.ndarray, d: np.ndarray, cfg: TrainConfig) -> TrainedNet:
-    """One MDE: standardised inputs and labels, a validation split for early stopping, Adam."""
+def train_net(skill: str, model: str, x: np.ndarray, d: np.ndarray, cfg: TrainConfig, *,
+              init: _Loaded | None = None) -> TrainedNet:
+    """One MDE: standardised inputs and labels, a validation split for early stopping, Adam.
+    `init`: refine a given MDE (its weights and scalers are the start; the validation loss of the
+    given net is the one to beat, so refining never returns a net worse on the new data's split)."""
     torch = _torch()
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
@@ -414,10 +421,13 @@ def train_net(skill: str, model: str, x: np.ndarray, d: np.ndarray, cfg: TrainCo
     order = rng.permutation(n)
     n_val = max(1, int(round(cfg.val_fraction * n))) if n >= 5 else 0
     val, tr = order[:n_val], order[n_val:]
-    x_mean = x[tr].mean(axis=0)
-    x_std = np.maximum(x[tr].std(axis=0), 1e-6)
-    y_mean = float(d[tr].mean())
-    y_std = float(max(d[tr].std(), 1e-4))
+    if init is not None:
+        x_mean, x_std, y_mean, y_std = init.x_mean.astype(np.float64), init.x_std.astype(np.float64), init.y_mean, init.y_std
+    else:
+        x_mean = x[tr].mean(axis=0)
+        x_std = np.maximum(x[tr].std(axis=0), 1e-6)
+        y_mean = float(d[tr].mean())
+        y_std = float(max(d[tr].std(), 1e-4))
     xs = (x - x_mean) / x_std
     ys = (d - y_mean) / y_std
     xt = [xs[tr]] + [xs[tr] + rng.normal(0.0, cfg.noise_std, xs[tr].shape) for _ in range(cfg.noise_copies)]
@@ -425,9 +435,20 @@ def train_net(skill: str, model: str, x: np.ndarray, d: np.ndarray, cfg: TrainCo
     yt = torch.tensor(np.tile(ys[tr], cfg.noise_copies + 1), dtype=torch.float32)
     xv = torch.tensor(xs[val], dtype=torch.float32)
     yv = torch.tensor(ys[val], dtype=torch.float32)
-    net = make_net(x.shape[1], cfg.hidden, cfg.layers, cfg.dropout)
-    opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    lr = cfg.lr
+    if init is None:
+        net = make_net(x.shape[1], cfg.hidden, cfg.layers, cfg.dropout)
+    else:   # the given net's own layout (no dropout layers: as loaded), a copy of its weights
+        import copy
+        net = copy.deepcopy(init.net)
+        lr = cfg.lr * cfg.refine_lr_scale
+    opt = torch.optim.Adam(net.parameters(), lr=lr, weight_decay=cfg.weight_decay)
     best, best_state, best_epoch, epoch = math.inf, None, 0, 0
+    if init is not None and n_val:
+        net.eval()
+        with torch.no_grad():
+            best = float(asymmetric_loss(net(xv).squeeze(1), yv, cfg.c1, cfg.c2))
+        best_state = {k: v.clone() for k, v in net.state_dict().items()}
     g = torch.Generator().manual_seed(cfg.seed)
     for epoch in range(cfg.max_epochs):
         net.train()
@@ -521,6 +542,8 @@ class DeviationEstimator:
         self.models = sorted({m for _, m in nets})
         self.skills = sorted({s for s, _ in nets})
         self.threads = 1     # torch intra-op threads during predict
+        # the last predict's (featurisation, networks) seconds: the MDE service reports them
+        self.last_split = (0.0, 0.0)
 
     @classmethod
     def load(cls, directory: str | pathlib.Path | None = None) -> DeviationEstimator:
@@ -584,10 +607,13 @@ class DeviationEstimator:
             self._check(model, '')
         for c in {c.skill for c in calls}:
             self._check(model, c)
-        return self._run(features(states, calls, task), len(calls), model)
+        t0 = time.perf_counter()
+        feats = features(states, calls, task)
+        return self._run(feats, len(calls), model, time.perf_counter() - t0)
 
-    def _run(self, feats: dict[str, tuple[np.ndarray, np.ndarray]], n: int, model: str) -> np.ndarray:
+    def _run(self, feats: dict[str, tuple[np.ndarray, np.ndarray]], n: int, model: str, t_features: float) -> np.ndarray:
         torch = _torch()
+        t0 = time.perf_counter()
         out = np.empty(n)
         # a 3-layer, 32-unit MLP runs faster on one thread than it takes to wake others (on a
         # loaded 2-core machine, 2 threads made a batch of 10,000 100 times slower)
@@ -601,6 +627,7 @@ class DeviationEstimator:
         finally:
             if threads != self.threads:
                 torch.set_num_threads(threads)
+        self.last_split = (t_features, time.perf_counter() - t0)
         return np.maximum(out, 0.0)
 
     def predict_batch(self, model: str, states: StateBatch, calls: CallBatch, task: Task | str) -> np.ndarray:
@@ -609,7 +636,9 @@ class DeviationEstimator:
             self._check(model, '')
         for c in set(calls.skills):
             self._check(model, c)
-        return self._run(features_batch(states, calls, task), len(calls), model)
+        t0 = time.perf_counter()
+        feats = features_batch(states, calls, task)
+        return self._run(feats, len(calls), model, time.perf_counter() - t0)
 
     def deviations(self, model: str, states: Sequence[WorldState], calls: Sequence[SkillCall], task: Task | str) -> np.ndarray:
         """The same as `predict` (the name mde_planner's `Preconditions` protocol uses)."""

@@ -5,7 +5,9 @@ defaults in the package) and answers batches in process through `mde.DeviationEs
 predicted deviation d_hat of `model` for each (states[i], skills[i]). It serves what the
 artifacts hold and says so: the read-only parameter `artifacts_sha256` and a log line at start
 name the weights' hash, the models and the skills. An unknown model or skill, lists of different
-lengths, a non-finite state: `success: false` with a message; the node keeps serving.
+lengths, a non-finite state: `success: false` with a message; the node keeps serving. A served
+answer's message says how many it estimated and the time the service spent on them, of it
+featurisation and networks (`timing_message`; the planner's timing reads them back).
 """
 from __future__ import annotations
 
@@ -35,6 +37,10 @@ class MdeService(Node):
         self.declare_parameter('artifacts_sha256', self.estimator.hash, ParameterDescriptor(read_only=True))
         self.declare_parameter('artifacts_dir', str(self.estimator.directory), ParameterDescriptor(read_only=True))
         self.calls = 0
+        # 1: a SingleThreadedExecutor (it answers one request at a time anyway, see below); more: a
+        # MultiThreadedExecutor of that many, for comparison. A pool's hand-off cost about a
+        # millisecond per request (bench/results/expansion.md).
+        self.executor_threads = int(self.declare_parameter('executor_threads', 1).value)
         # torch's forward passes share module state: one request at a time
         self.create_service(EstimateDeviation, '/mde/estimate_deviation', self.estimate,
                             callback_group=MutuallyExclusiveCallbackGroup())
@@ -56,7 +62,7 @@ class MdeService(Node):
                 load_task(task)
                 out = self.estimator.predict_batch(model, batch, call_batch, task).tolist()
                 ros_convert.fill_deviation_response(res, out)
-                res.message = f'{len(out)} estimated for {model} in {1e3 * (time.perf_counter() - t0):.1f} ms'
+                res.message = self._timing_message(len(out), model, time.perf_counter() - t0)
                 return res
             model, task, states, calls = ros_convert.read_deviation_request(req)
             for i, s in enumerate(states):
@@ -86,8 +92,19 @@ class MdeService(Node):
             return res
         ros_convert.fill_deviation_response(res, out)
         res.success = True
-        res.message = f'{len(out)} estimated for {model} in {1e3 * (time.perf_counter() - t0):.1f} ms'
+        res.message = self._timing_message(len(out), model, time.perf_counter() - t0)
         return res
+
+    def _timing_message(self, n: int, model: str, total_s: float) -> str:
+        return timing_message(n, model, total_s, self.estimator.last_split)
+
+
+def timing_message(n: int, model: str, total_s: float, split: tuple[float, float]) -> str:
+    """What an answer's message says: how many, and the time the service spent on them (s), of it
+    featurisation and networks (`split`, the estimator's last predict). The response has no field
+    for them; mde_planner.node.mde_timing reads them back."""
+    feats, nets = split
+    return f'{n} estimated for {model} in {1e3 * total_s:.3f} ms (features {1e3 * feats:.3f} ms, networks {1e3 * nets:.3f} ms)'
 
 
 def task_given_packed(req: EstimateDeviation.Request) -> bool:
@@ -98,4 +115,4 @@ def task_given_packed(req: EstimateDeviation.Request) -> bool:
 
 def main() -> int:
     from mde_core.ros_runtime import run
-    return run(MdeService, threads=2)
+    return run(MdeService, threads=1)

@@ -10,9 +10,10 @@ last one. With `record`, each executed step goes out as a Transition on `/mde/tr
 
 Model predictions go to `/models/<model>/predict`, predicted deviations (the models'
 preconditions) to `/mde/estimate_deviation`: one request per model and expansion, the requests
-to different services in flight at once. One goal at a time: a goal that arrives while one runs is
-aborted with a message saying so. A goal the planner cannot serve is aborted with a message that
-names the problem; the node keeps serving.
+to different services in flight at once, from the clients of a second node in this process
+(`mde_planner_clients`, on a single-threaded executor of its own). One goal at a time: a goal
+that arrives while one runs is aborted with a message saying so. A goal the planner cannot serve
+is aborted with a message that names the problem; the node keeps serving.
 """
 from __future__ import annotations
 
@@ -20,6 +21,7 @@ import dataclasses
 import json
 import math
 import pathlib
+import re
 import threading
 import time
 import traceback
@@ -28,7 +30,8 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
-from mde_core.ros_runtime import ActionClient
+import rclpy
+from mde_core.ros_runtime import ActionClient, SpinThread, close_node
 from mde_core.tasks import TASK_NAMES, load_task
 from mde_core.world import SkillCall, WorldState
 from mde_interfaces.action import ExecuteSkill, PlanTask
@@ -38,6 +41,7 @@ from mde_interfaces.srv import EstimateDeviation, PredictTransitions
 from mde_models.models import MODEL_NAMES
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile
 from std_msgs.msg import String
@@ -48,6 +52,7 @@ from .execution import Execution, GoalAborted, PlanExecutor, Replan, SkillRun, S
 from .problem import RodTaskProblem, RuleOracle, outcome_of, plan_request
 from .record import SearchLog, execution_record, search_graph, write_record
 from .search import ModelFailure, MultiModelSearch, Outcome, PlannerError, SearchResult, Step
+from .timing import PhaseStats
 
 
 class _Latest:
@@ -95,21 +100,30 @@ def _wait_all(futures: dict[str, Any], timeout: float) -> dict[str, Any]:
 
 class ServiceEvaluator:
     """The search's Evaluator over the model services and the MDE service, in the packed wire
-    format (ros_convert.fill_predict_request and friends)."""
+    format (ros_convert.fill_predict_request and friends). With `stats` (timing.PhaseStats) it
+    accumulates where each call's time goes: requests built, sent, waited for, served, read back."""
 
-    def __init__(self, node: PlannerNode, task: str) -> None:
+    def __init__(self, node: PlannerNode, task: str, *, stats: PhaseStats | None = None) -> None:
         self.node = node
         self.task = task
+        self.stats = stats
 
     def predict(self, batches: dict[str, tuple[list[WorldState], list[SkillCall]]]) -> dict[str, list[Outcome]]:
         futures = {}
+        t_build = t_send = 0.0
         for model, (states, calls) in batches.items():
             client = self.node.model_clients[model]
             if not client.service_is_ready():
                 raise ModelFailure(model, f'the model service {client.srv_name} is not available')
+            t0 = time.perf_counter()
             req = ros_convert.fill_predict_request(PredictTransitions.Request(), states, calls, self.task)
+            t1 = time.perf_counter()
             futures[model] = client.call_async(req)
+            t_build += t1 - t0
+            t_send += time.perf_counter() - t1
+        t0 = time.perf_counter()
         answers = _wait_all(futures, self.node.model_timeout)
+        t_read = time.perf_counter()
         out = {}
         for model, res in answers.items():
             name = self.node.model_clients[model].srv_name
@@ -120,6 +134,11 @@ class ServiceEvaluator:
             except ros_convert.ServiceError as exc:
                 raise ModelFailure(model, f'{name} refused the request: {exc}') from None
             out[model] = [outcome_of(p) for p in predictions]
+        st = self.stats
+        if st is not None:
+            served = [float(r.compute_time_s) for r in answers.values()]
+            self._account(st, 'predict', len(futures), t_build, t_send, t_read - t0,
+                          time.perf_counter() - t_read, served)
         return out
 
     def deviations(self, batches: dict[str, tuple[list[WorldState], list[SkillCall]]]) -> dict[str, np.ndarray]:
@@ -129,9 +148,18 @@ class ServiceEvaluator:
         client = self.node.mde_client
         if not client.service_is_ready():
             raise ModelFailure('mde', f'the deviation estimator {client.srv_name} is not available')
-        futures = {model: client.call_async(ros_convert.fill_deviation_request(
-            EstimateDeviation.Request(), model, states, calls, self.task)) for model, (states, calls) in batches.items()}
+        futures = {}
+        t_build = t_send = 0.0
+        for model, (states, calls) in batches.items():
+            t0 = time.perf_counter()
+            req = ros_convert.fill_deviation_request(EstimateDeviation.Request(), model, states, calls, self.task)
+            t1 = time.perf_counter()
+            futures[model] = client.call_async(req)
+            t_build += t1 - t0
+            t_send += time.perf_counter() - t1
+        t0 = time.perf_counter()
         answers = _wait_all(futures, self.node.model_timeout)
+        t_read = time.perf_counter()
         out = {}
         for model, res in answers.items():
             if res is None:
@@ -140,7 +168,42 @@ class ServiceEvaluator:
                 out[model] = ros_convert.read_deviation_response(res)
             except ros_convert.ServiceError as exc:
                 raise ModelFailure('mde', f'{client.srv_name} refused the request for {model}: {exc}') from None
+        st = self.stats
+        if st is not None:
+            served = []
+            for res in answers.values():
+                split = mde_timing(res.message)
+                if split is not None:
+                    served.append(split[0])
+                    st.add('mde.features', split[1])
+                    st.add('mde.networks', split[2])
+            # one service answers them one after another: its work on all of them is the critical path
+            self._account(st, 'mde', len(futures), t_build, t_send, t_read - t0, time.perf_counter() - t_read, served,
+                          serial=True)
         return out
+
+    @staticmethod
+    def _account(st: PhaseStats, kind: str, requests: int, build: float, send: float, wait: float, read: float,
+                 served: list[float], *, serial: bool = False) -> None:
+        st.count(f'{kind}.exchanges')
+        st.count(f'{kind}.requests', requests)
+        st.add(f'{kind}.build', build)
+        st.add(f'{kind}.send', send)
+        st.add(f'{kind}.wait', wait)
+        st.add(f'{kind}.read', read)
+        if served:
+            st.add(f'{kind}.server', sum(served) if serial else max(served))
+            st.add(f'{kind}.server_sum', sum(served))
+
+
+_MDE_TIMING = re.compile(r' in ([0-9.]+) ms \(features ([0-9.]+) ms, networks ([0-9.]+) ms\)')
+
+
+def mde_timing(message: str) -> tuple[float, float, float] | None:
+    """(total, featurisation, networks) in seconds from an EstimateDeviation answer's message
+    (the MDE service reports them there: the response has no field for them); None where absent."""
+    m = _MDE_TIMING.search(message)
+    return None if m is None else (1e-3 * float(m[1]), 1e-3 * float(m[2]), 1e-3 * float(m[3]))
 
 
 class PlannerNode(Node):
@@ -167,9 +230,19 @@ class PlannerNode(Node):
         self.record_dir = pathlib.Path(str(p('record_dir', 'runs/search').value))
         bridge = str(p('bridge_namespace', '/panda_bridge').value)
         cb = ReentrantCallbackGroup()
-        self.model_clients = {m: self.create_client(PredictTransitions, f'/models/{m}/predict', callback_group=cb)
+        # The model and MDE clients live on a node of their own, spun by a SingleThreadedExecutor in a
+        # thread of their own: an answer reaches the search without a hand-off through this node's
+        # thread pool, which cost about a millisecond per exchange (bench/results/expansion.md). Its
+        # own arguments only: the process's `__node:=` remapping would give it this node's name.
+        self.client_node = rclpy.create_node(f'{self.get_name()}_clients', context=self.context,
+                                             use_global_arguments=False, start_parameter_services=False)
+        self.model_clients = {m: self.client_node.create_client(PredictTransitions, f'/models/{m}/predict')
                               for m in MODEL_NAMES}
-        self.mde_client = self.create_client(EstimateDeviation, '/mde/estimate_deviation', callback_group=cb)
+        self.mde_client = self.client_node.create_client(EstimateDeviation, '/mde/estimate_deviation')
+        self._client_executor = SingleThreadedExecutor(context=self.context)
+        self._client_executor.add_node(self.client_node)
+        self._client_spin = SpinThread(self._client_executor, name='planner-clients')
+        self._client_spin.start()
         self.skill_client = ActionClient(self, ExecuteSkill, f'{bridge}/execute_skill', callback_group=cb)
         self.perceived = _Latest()
         self.true_state = _Latest()
@@ -202,6 +275,10 @@ class PlannerNode(Node):
                                    result_timeout=result_timeout)
         self.get_logger().info(f'planning on {self.resolve_topic_name("~/plan_task")} '
                                f'(preconditions from {"the rule oracle" if self.oracle else self.mde_client.srv_name})')
+
+    def destroy_node(self) -> None:
+        close_node(self.client_node, self._client_executor, self._client_spin)
+        super().destroy_node()
 
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
