@@ -59,6 +59,9 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument('--direct', action='store_true',
                    help='execute generated skill calls on the emulated arm in process (no planner)')
     c.add_argument('--methods', nargs='+', help='random, single_model (each model), single_model:NAME, multi_queue, ...')
+    c.add_argument('--disturbance', default='none', choices=['none', 'first_drop_slips'],
+                   help='with --direct: the emulated world made to differ from any plan (first_drop_slips: each '
+                        "episode's first drop loses its rod), for data from the states a closed loop meets")
     c.add_argument('--config', default='config/stack/emulated.yaml', help='stack file of the graph to collect with')
     c.add_argument('--timeout', type=float, default=60.0, help='planning time limit per goal (s)')
     c.add_argument('--record-visuals', action='store_true',
@@ -71,6 +74,9 @@ def _parser() -> argparse.ArgumentParser:
     tr.add_argument('--repair', action='store_true', help='first rewrite bags whose recorder was killed')
     tr.add_argument('--seed', type=int, default=0,
                     help='training seed (split, noise copies, initial weights); metadata.json records it')
+    tr.add_argument('--init', metavar='DIR',
+                    help='refine these MDEs (an artifact directory, e.g. the shipped '
+                         'src/mde_estimators/mde_estimators/mde_default) with the bags instead of training from scratch')
 
     e = sub.add_parser('eval', help='the evaluation harness')
     e.add_argument('--tasks', nargs='*', help='default: rod_in_box rod_in_drawer')

@@ -99,13 +99,14 @@ def _valid(call, state, task) -> bool:
     return skills.precondition(call, state, task)[0]
 
 
-def direct_episodes(task_name: str, episodes: int, seed: int, *, progress=None) -> Iterator:
-    """(Transition, skill result) for each executed step of `episodes` seeded episodes."""
+def direct_episodes(task_name: str, episodes: int, seed: int, *, progress=None, disturbance: str = 'none') -> Iterator:
+    """(Transition, skill result) for each executed step of `episodes` seeded episodes;
+    `disturbance`: the emulated world made to differ from any plan (emulator.DISTURBANCES)."""
     from mde_core.tasks import load_task
     from mde_core.world import Transition
     from panda_bridge.emulator import EmulatedWorld
     task = load_task(task_name)
-    world = EmulatedWorld(task_name)
+    world = EmulatedWorld(task_name, disturbance=disturbance)
     for ep in range(episodes):
         ep_seed = seed + ep
         rng = np.random.default_rng([ep_seed, 7])
@@ -128,7 +129,8 @@ def direct_episodes(task_name: str, episodes: int, seed: int, *, progress=None) 
                 progress()
 
 
-def collect_direct(task: str, episodes: int, out: str, seed: int = 0, *, quiet: bool = False) -> int:
+def collect_direct(task: str, episodes: int, out: str, seed: int = 0, *, quiet: bool = False,
+                   disturbance: str = 'none') -> int:
     from mde_core.ros_convert import state_to_msg, transition_to_msg
     from mde_estimators.bags import BagError, TransitionBagWriter
     from rclpy.serialization import serialize_message
@@ -145,7 +147,7 @@ def collect_direct(task: str, episodes: int, out: str, seed: int = 0, *, quiet: 
         return 2
     bar = tqdm(total=episodes * STEPS[task], desc=f'{task} (direct)', unit='skill', disable=quiet)
     with bag:
-        for tr, _result in direct_episodes(task, episodes, seed, progress=bar.update):
+        for tr, _result in direct_episodes(task, episodes, seed, progress=bar.update, disturbance=disturbance):
             msg = transition_to_msg(tr)
             if hasattr(msg, 'true_state'):   # these states are the emulator's own
                 msg.true_state = state_to_msg(tr.state)
@@ -256,8 +258,13 @@ def collect_planned(task_name: str, episodes: int, out: str, seed: int = 0, *, m
 
 
 def main(args) -> int:
+    disturbance = getattr(args, 'disturbance', 'none')
     if getattr(args, 'direct', False):
-        return collect_direct(args.task, args.episodes, args.out, args.seed)
+        return collect_direct(args.task, args.episodes, args.out, args.seed, disturbance=disturbance)
+    if disturbance != 'none':
+        print('mde collect: --disturbance works with --direct only (a graph\'s bridge takes it as its parameter: '
+              'ros2 param set /panda_bridge disturbance first_drop_slips)', file=sys.stderr)
+        return 2
     kw = {}
     if getattr(args, 'methods', None):
         kw['methods'] = args.methods

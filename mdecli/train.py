@@ -223,7 +223,7 @@ def _split_by_episode(records, fraction: float = 0.2):
 
 
 def train(bags: Sequence[str], out: str, *, test_bags: Sequence[str] = (), repair: bool = False,
-          models: Sequence[str] | None = None, quiet: bool = False, config=None) -> int:
+          models: Sequence[str] | None = None, quiet: bool = False, config=None, init: str | None = None) -> int:
     from mde_models.models import MODEL_NAMES, make_model
 
     from mde_estimators import bags as bagmod
@@ -245,16 +245,42 @@ def train(bags: Sequence[str], out: str, *, test_bags: Sequence[str] = (), repai
     if not test_bags:
         train_records, test_records = _split_by_episode(train_records)
         note = 'test set: a fifth of the episodes of the training bags, held out by episode id (no --test-bags given)'
+    start = None
+    if init:
+        from mde_estimators.mde import ArtifactError, DeviationEstimator
+        try:
+            start = DeviationEstimator.load(init)
+        except ArtifactError as exc:
+            print(f'mde train: --init {init}: {exc}', file=sys.stderr)
+            return 2
     built = {m: make_model(m) for m in models}
     try:
-        return _train(train_records, test_records, bags, test_bags, out, models, built, note, quiet, config, t0)
+        return _train(train_records, test_records, bags, test_bags, out, models, built, note, quiet, config, t0, start)
     finally:
         for m in built.values():
             m.close()   # the simulator's worker processes, which otherwise die noisily at exit
 
 
-def _train(train_records, test_records, bags, test_bags, out, models, built, note, quiet, config, t0) -> int:
-    from mde_estimators.mde import ArtifactError, DeviationEstimator, TrainConfig, save_artifacts, train_net
+def _refined_or_new(skill, model, x, d, cfg, start):
+    """train_net from scratch, or refining `start`'s MDE of (skill, model) where it has one."""
+    from mde_estimators.mde import train_net
+    given = start._nets.get((skill, model)) if start is not None else None
+    return train_net(skill, model, x, d, cfg, init=given)
+
+
+def _carried_over(start, skill, model):
+    """`start`'s MDE of (skill, model) as it is (the new bags have too little for it)."""
+    import copy
+
+    from mde_estimators.mde import TrainedNet
+    given = start._nets[(skill, model)]
+    entry: dict = next((e for e in start.metadata.get('estimators', []) if (e['skill'], e['model']) == (skill, model)), {})
+    return TrainedNet(skill, model, copy.deepcopy(given.net), given.x_mean, given.x_std, given.y_mean, given.y_std,
+                      int(entry.get('n_train', 0)), int(entry.get('n_val', 0)), 0, float(entry.get('val_loss', float('nan'))))
+
+
+def _train(train_records, test_records, bags, test_bags, out, models, built, note, quiet, config, t0, start=None) -> int:
+    from mde_estimators.mde import ArtifactError, DeviationEstimator, TrainConfig, save_artifacts
     from tqdm import tqdm
 
     from mde_estimators import bags as bagmod
@@ -274,13 +300,20 @@ def _train(train_records, test_records, bags, test_bags, out, models, built, not
     bar = tqdm(total=len(data), desc='training', unit='net', disable=quiet)
     for (skill, model), (idx, d) in sorted(data.items()):
         if len(d) < 10:
-            print(f'mde train: {skill}/{model}: only {len(d)} samples, no MDE', file=sys.stderr)
+            if start is not None and (skill, model) in start._nets:
+                print(f'mde train: {skill}/{model}: only {len(d)} new samples, the given MDE kept as it is', file=sys.stderr)
+                nets.append(_carried_over(start, skill, model))
+            else:
+                print(f'mde train: {skill}/{model}: only {len(d)} samples, no MDE', file=sys.stderr)
             bar.update()
             continue
         x = _features_for(train_records, idx, skill)
-        nets.append(train_net(skill, model, x, d, cfg))
+        nets.append(_refined_or_new(skill, model, x, d, cfg, start))
         bar.update()
     bar.close()
+    if start is not None:   # the given MDEs the new bags have nothing for at all
+        have = {(n.skill, n.model) for n in nets}
+        nets += [_carried_over(start, s, m) for (s, m) in sorted(start._nets) if (s, m) not in have and m in models]
     if not nets:
         print('mde train: no (skill, model) has enough samples to train on', file=sys.stderr)
         return 2
@@ -298,7 +331,11 @@ def _train(train_records, test_records, bags, test_bags, out, models, built, not
                  'train_transitions_with_true_states': sum(r.true_state is not None for r in train_records),
                  # steps the planner executed whose observed d exceeded the MDE's d_hat when planned
                  'train_transitions_mde_underestimated': sum(bool(r.mde_underestimated) for r in train_records),
-                 'test_transitions_with_true_states': n_true_test}
+                 'test_transitions_with_true_states': n_true_test,
+                 # ./mde train --init: the MDEs these refine (their weights the start, the new bags the data)
+                 'refined_from': ({'directory': str(start.directory), 'weights_sha256': start.hash,
+                                   'bags': start.metadata.get('training_data', {}).get('bags', [])}
+                                  if start is not None else None)}
     outdir = save_artifacts(out, nets, cfg, data=data_meta)
     try:
         est = DeviationEstimator.load(outdir)
@@ -329,4 +366,4 @@ def _train(train_records, test_records, bags, test_bags, out, models, built, not
 def main(args) -> int:
     from mde_estimators.mde import TrainConfig
     return train(args.bags, args.out, test_bags=args.test_bags or (), repair=args.repair,
-                 config=TrainConfig(seed=args.seed))
+                 config=TrainConfig(seed=args.seed), init=getattr(args, 'init', None))

@@ -98,3 +98,39 @@ def test_the_train_command_takes_a_seed_and_the_metadata_records_it(tmp_path, sm
     meta = json.loads((out / 'metadata.json').read_text())
     assert meta['train_config']['seed'] == 3
     assert DeviationEstimator.load(out).metadata['train_config']['seed'] == 3
+
+
+def test_refining_given_mdes_starts_from_their_weights_keeps_the_rest_and_says_so(tmp_path, trained, small_bags):
+    """./mde train --init: the given MDEs' weights and scalers are the start, the new bags the data;
+    an MDE the new bags have (almost) nothing for is kept as it is; the metadata names the start.
+    Refining never comes back worse on its own validation split than the net it started from."""
+    import numpy as np
+    from mde_estimators.mde import DeviationEstimator, TrainConfig
+
+    from mdecli.train import train
+    start = DeviationEstimator.load(trained)
+    out = tmp_path / 'refined'
+    rc = train([str(small_bags[1])], str(out), test_bags=[str(small_bags[0])], quiet=True,
+               models=['analytical_pick_place', 'analytical_drawer', 'simulator'],
+               config=TrainConfig(max_epochs=40, patience=10), init=str(trained))
+    assert rc == 0
+    refined = DeviationEstimator.load(out)
+    meta = refined.metadata
+    assert meta['training_data']['refined_from']['weights_sha256'] == start.hash
+    assert set(refined._nets) >= set(start._nets)       # nothing lost
+    for key, given in start._nets.items():
+        new = refined._nets[key]
+        assert np.allclose(new.x_mean, given.x_mean) and np.allclose(new.x_std, given.x_std)   # the same scalers
+    # the refined nets are the given ones moved, not new nets: close to them where trained briefly
+    states, calls = [], []
+    from mde_estimators import bags as bagmod
+    for r in bagmod.read_transitions([small_bags[1]])[:20]:
+        states.append(r.transition.state)
+        calls.append(r.transition.skill)
+    for model in start.models:
+        a = start.predict(model, states, calls, 'rod_in_box')
+        b = refined.predict(model, states, calls, 'rod_in_box')
+        assert np.all(np.isfinite(b))
+        assert float(np.abs(a - b).mean()) < 0.05, model
+    # a start that is not an artifact directory is refused with one line
+    assert train([str(small_bags[1])], str(tmp_path / 'x'), quiet=True, init=str(tmp_path / 'nowhere')) == 2

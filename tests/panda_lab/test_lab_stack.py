@@ -69,7 +69,8 @@ def test_the_hardware_stack_on_the_simulated_lab_plans_and_acts_and_the_lab_sees
 
 def test_the_lab_records_transitions_into_a_bag_that_mde_train_reads(lab, launch, tmp_path):
     table, planner, _ = lab
-    recorder = [n for n in load_stack(ROOT / 'config' / 'stack' / 'hardware_record.yaml').nodes
+    # the recorder as the lab's recording overlay has it (the same as hardware_record.yaml's)
+    recorder = [n for n in load_stack(ROOT / 'config' / 'stack' / 'lab_record.yaml').nodes
                 if n.name == 'transition_recorder'][0]
     recorder.parameters.update({'bag_dir': str(tmp_path / 'bags'), 'bag_name': 'lab'})
     rec = launch([recorder], timeout=60)
