@@ -54,7 +54,8 @@ def box_graph(tmp_path_factory):
     records = tmp_path_factory.mktemp('records')
     nodes = [bridge(), perception('rod_in_box'), *[model(m) for m in MODELS],
              planner(record_dir=str(records), state_timeout_s=5.0),
-             planner('oracle', preconditions='rule_oracle', record_dir=str(records), model_timeout_s=4.0)]
+             planner('oracle', preconditions='rule_oracle', record_dir=str(records), model_timeout_s=4.0),
+             planner('inproc', preconditions='in_process', record_dir=str(records))]
     with Launcher(StackSpec('planner', nodes, 180.0), out=print) as launcher:
         launcher.wait_ready(180.0)
         with BridgeClient(node_name='planner_test_arm') as arm, PlannerClient(node_name='planner_test') as pl, \
@@ -80,6 +81,17 @@ def test_single_model_and_random_find_plans_for_rod_in_box(box_graph):
             record = json.loads(pathlib.Path(out.search_record).read_text())
             assert record['result']['evaluations'] == out.evaluations
             assert record['goal']['method'] == method
+
+
+def test_preconditions_in_process_plan_without_the_mde_service(box_graph):
+    """preconditions: in_process runs the shipped MDEs in the planner's process: no MDE service
+    on this graph (the next test shows the default planner refusing), and still a plan whose
+    steps the MDEs let the fast model take."""
+    from mde_planner.client import PlannerClient
+    with PlannerClient(action='/inproc/mde_planner/plan_task', node_name='planner_test_inproc') as inproc:
+        out = inproc.plan('rod_in_box', method='multi_queue', seed=3)
+    assert out.plan_found, out.message
+    assert out.evaluations['analytical_pick_place'] > 0 and set(out.plan_models) <= {'analytical_pick_place', 'simulator'}
 
 
 def test_multi_queue_needs_the_mde_service_and_says_so(box_graph):

@@ -98,6 +98,17 @@ def _wait_all(futures: dict[str, Any], timeout: float) -> dict[str, Any]:
     return {k: (f.result() if f.done() else None) for k, f in futures.items()}
 
 
+class _InProcessMde:
+    """The MDEs in the planner's process, answering as the oracle does (`deviations`)."""
+
+    def __init__(self, estimator: Any) -> None:
+        self.estimator = estimator
+        self.name = f'the MDEs in process ({estimator.directory.name}, {estimator.hash[:12]})'
+
+    def deviations(self, model: str, states: Any, calls: Any, task: str) -> np.ndarray:
+        return self.estimator.predict(model, states, calls, task)
+
+
 class ServiceEvaluator:
     """The search's Evaluator over the model services and the MDE service, in the packed wire
     format (ros_convert.fill_predict_request and friends). With `stats` (timing.PhaseStats) it
@@ -223,10 +234,19 @@ class PlannerNode(Node):
         # arm's bridge first connects to its control PC)
         self.arm_wait = float(p('arm_wait_s', 10.0).value)
         mode = str(p('preconditions', 'service').value)
-        if mode not in ('service', 'rule_oracle'):
-            raise SystemExit(f"mde_planner: preconditions must be 'service' or 'rule_oracle', got {mode!r}")
-        # the rule oracle is for tests: the graph's default asks the MDE service
+        if mode not in ('service', 'in_process', 'rule_oracle'):
+            raise SystemExit(f"mde_planner: preconditions must be 'service', 'in_process' or 'rule_oracle', got {mode!r}")
+        # the rule oracle is for tests: the graph's default asks the MDE service; in_process runs the
+        # same MDEs (mde_artifacts, the service's default when empty) in this process: one exchange
+        # less per expansion (bench/results/expansion.md)
         self.oracle = RuleOracle() if mode == 'rule_oracle' else None
+        artifacts = str(p('mde_artifacts', '').value)
+        if mode == 'in_process':
+            from mde_estimators.mde import ArtifactError, DeviationEstimator
+            try:
+                self.oracle = _InProcessMde(DeviationEstimator.load(artifacts or None))
+            except ArtifactError as exc:
+                raise SystemExit(f'mde_planner: preconditions in_process: {exc}') from None
         self.record_dir = pathlib.Path(str(p('record_dir', 'runs/search').value))
         bridge = str(p('bridge_namespace', '/panda_bridge').value)
         cb = ReentrantCallbackGroup()
@@ -274,11 +294,16 @@ class PlannerNode(Node):
                                    cancel_callback=lambda _g: CancelResponse.ACCEPT, callback_group=cb,
                                    result_timeout=result_timeout)
         self.get_logger().info(f'planning on {self.resolve_topic_name("~/plan_task")} '
-                               f'(preconditions from {"the rule oracle" if self.oracle else self.mde_client.srv_name})')
+                               f'(preconditions from {self._preconditions_source()})')
 
     def destroy_node(self) -> None:
         close_node(self.client_node, self._client_executor, self._client_spin)
         super().destroy_node()
+
+    def _preconditions_source(self) -> str:
+        if self.oracle is None:
+            return self.mde_client.srv_name
+        return str(getattr(self.oracle, 'name', 'the rule oracle'))
 
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
