@@ -59,6 +59,8 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument('--direct', action='store_true',
                    help='execute generated skill calls on the emulated arm in process (no planner)')
     c.add_argument('--methods', nargs='+', help='random, single_model (each model), single_model:NAME, multi_queue, ...')
+    c.add_argument('--allow-evaluation-seeds', action='store_true',
+                   help="collect on seeds of ./mde eval's range anyway (config/seeds.yaml: refused by default)")
     c.add_argument('--disturbance', default='none', choices=['none', 'first_drop_slips'],
                    help='with --direct: the emulated world made to differ from any plan (first_drop_slips: each '
                         "episode's first drop loses its rod), for data from the states a closed loop meets")

@@ -258,6 +258,14 @@ def collect_planned(task_name: str, episodes: int, out: str, seed: int = 0, *, m
 
 
 def main(args) -> int:
+    from mde_core import seeds
+    if seeds.overlaps_evaluation(args.seed, args.episodes) and not getattr(args, 'allow_evaluation_seeds', False):
+        lo, hi = seeds.ranges()['evaluation']
+        print(f'mde collect: seeds {args.seed}-{args.seed + args.episodes - 1} reach into the evaluation\'s range '
+              f'{lo}-{hi}, which is for ./mde eval\'s final figures only (src/mde_core/mde_core/config/seeds.yaml); '
+              f'training data starts at --seed 0, validation at {seeds.ranges()["validation"][0]}. '
+              '--allow-evaluation-seeds if this is meant', file=sys.stderr)
+        return 2
     disturbance = getattr(args, 'disturbance', 'none')
     if getattr(args, 'direct', False):
         return collect_direct(args.task, args.episodes, args.out, args.seed, disturbance=disturbance)

@@ -280,6 +280,7 @@ def _carried_over(start, skill, model):
 
 
 def _train(train_records, test_records, bags, test_bags, out, models, built, note, quiet, config, t0, start=None) -> int:
+    from mde_core import seeds
     from mde_estimators.mde import ArtifactError, DeviationEstimator, TrainConfig, save_artifacts
     from tqdm import tqdm
 
@@ -332,6 +333,9 @@ def _train(train_records, test_records, bags, test_bags, out, models, built, not
                  # steps the planner executed whose observed d exceeded the MDE's d_hat when planned
                  'train_transitions_mde_underestimated': sum(bool(r.mde_underestimated) for r in train_records),
                  'test_transitions_with_true_states': n_true_test,
+                 # which seed ranges (mde_core/config/seeds.yaml) the episodes came from
+                 'seed_ranges': seeds.seed_ranges(r.transition.episode_id for r in train_records),
+                 'test_seed_ranges': seeds.seed_ranges(r.transition.episode_id for r in test_records),
                  # ./mde train --init: the MDEs these refine (their weights the start, the new bags the data)
                  'refined_from': ({'directory': str(start.directory), 'weights_sha256': start.hash,
                                    'bags': start.metadata.get('training_data', {}).get('bags', [])}

@@ -134,3 +134,25 @@ def test_refining_given_mdes_starts_from_their_weights_keeps_the_rest_and_says_s
         assert float(np.abs(a - b).mean()) < 0.05, model
     # a start that is not an artifact directory is refused with one line
     assert train([str(small_bags[1])], str(tmp_path / 'x'), quiet=True, init=str(tmp_path / 'nowhere')) == 2
+
+
+def test_seed_ranges_are_written_down_once_and_the_artifacts_record_their_bags(tmp_path, small_bags):
+    import json
+
+    from mde_core import seeds
+
+    from mdecli.__main__ import main
+    r = seeds.ranges()
+    assert seeds.purpose(10003) == 'evaluation' and seeds.purpose(5) == 'training'
+    spans = sorted(r.values())
+    assert all(a[1] < b[0] for a, b in zip(spans, spans[1:])), 'the ranges overlap'
+    assert seeds.seed_ranges(['rod_in_box-direct-3', 'rod_in_box-direct-12', 'x-direct-40001', 'goal-abc']) == \
+        {'training': [3, 12], 'refinement': [40001, 40001]}
+    # a collection into the evaluation's seeds is refused, with what to do
+    assert main(['collect', '--direct', '--task', 'rod_in_box', '--episodes', '3', '--seed', '9999',
+                 '--out', str(tmp_path / 'x')]) == 2
+    assert not (tmp_path / 'x').exists()
+    out = tmp_path / 'art'
+    assert main(['train', '--bags', str(small_bags[0]), '--test-bags', str(small_bags[1]), '--out', str(out)]) == 0
+    meta = json.loads((out / 'metadata.json').read_text())['training_data']
+    assert set(meta['seed_ranges']) <= set(r) | {'unassigned'} and meta['seed_ranges']
