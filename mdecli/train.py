@@ -280,10 +280,10 @@ def _carried_over(start, skill, model):
 
 
 def _train(train_records, test_records, bags, test_bags, out, models, built, note, quiet, config, t0, start=None) -> int:
-    from mde_core import seeds
     from mde_estimators.mde import ArtifactError, DeviationEstimator, TrainConfig, save_artifacts
     from tqdm import tqdm
 
+    from mde_core import seeds
     from mde_estimators import bags as bagmod
     n_true_test = sum(r.true_state is not None for r in test_records)
     has_truth = n_true_test > 0

@@ -140,7 +140,6 @@ def test_seed_ranges_are_written_down_once_and_the_artifacts_record_their_bags(t
     import json
 
     from mde_core import seeds
-
     from mdecli.__main__ import main
     r = seeds.ranges()
     assert seeds.purpose(10003) == 'evaluation' and seeds.purpose(5) == 'training'

@@ -239,7 +239,7 @@ class PlannerNode(Node):
         # the rule oracle is for tests: the graph's default asks the MDE service; in_process runs the
         # same MDEs (mde_artifacts, the service's default when empty) in this process: one exchange
         # less per expansion (bench/results/expansion.md)
-        self.oracle = RuleOracle() if mode == 'rule_oracle' else None
+        self.oracle: RuleOracle | _InProcessMde | None = RuleOracle() if mode == 'rule_oracle' else None
         artifacts = str(p('mde_artifacts', '').value)
         if mode == 'in_process':
             from mde_estimators.mde import ArtifactError, DeviationEstimator
