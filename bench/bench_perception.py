@@ -3,6 +3,10 @@ on the states the skills leave behind.
 
     MUJOCO_GL=egl .venv/bin/python bench/bench_perception.py [--box 100] [--drawer 30] [--picks 5]
                                                             [--box-episodes 30] [--drawer-episodes 22]
+                                                            [--sensor-model none|d435]
+    MUJOCO_GL=egl .venv/bin/python bench/bench_perception.py --compare-sensor-models [--box-episodes 30]
+                                                            [--drawer-episodes 16]
+    MUJOCO_GL=egl .venv/bin/python bench/bench_perception.py --pictures
 
 Part 1, start layouts: for every seed, EmulatedWorld.reset(task, seed) lays the rods out, the overhead
 and hand cameras are rendered, and a fresh PerceptionPipeline turns them into a WorldState.
@@ -17,6 +21,15 @@ per confidence band. The same frames also go through an overhead-only pipeline
 running graph (the bridge and perception nodes in their own processes).
 Writes bench/results/perception.md, perception.json, perception_errors.png and
 perception_confidence.png.
+
+`--sensor-model d435` renders every camera through the emulated D435-class sensor model (cell seed 0:
+the cameras truly sit a few mm / tenths of a degree off their design poses) and tells perception the
+camera poses of `config/calibration/emulated.yaml` (what `./mde calibrate` estimated), never the
+emulator's true ones. `--compare-sensor-models` runs only the post-skill part, on held-out seeds
+(200000 on: neither training nor evaluation seeds), once with exact images and once with `d435`, the
+same episodes (the skills run on the true state, so both see the same scenes), and writes the figures
+side by side to bench/results/perception_sensor_model.md and .json. `--pictures` draws a few of those
+frames, exact and under d435, with the true and the perceived rods, to docs/img/perception_d435_*.png.
 """
 from __future__ import annotations
 
@@ -49,16 +62,52 @@ from mde_perception import Frame, PerceptionConfig, PerceptionPipeline  # noqa: 
 
 OVERHEAD, HAND = 'overhead_camera', 'hand_camera'
 RESULTS = ROOT / 'bench' / 'results'
+CALIBRATION = ROOT / 'config' / 'calibration' / 'emulated.yaml'
+HELD_OUT_SEED0 = 200000       # the sensor-model comparison's episodes: never a training or evaluation seed
+CELL_SEED = 0                 # the cell config/calibration/emulated.yaml was estimated on
 
 
-def frames(world):
+class Cameras:
+    """The frames perception gets: the emulator's images, and the camera poses perception is told.
+    Exact images (`none`): the emulator's camera models (its cameras sit at their design poses).
+    `d435`: the poses of the calibration file (the hand camera's through the arm's reported grasp
+    frame of the frame's instant); the emulator's true poses are never used."""
+
+    def __init__(self, sensor_model: str = 'none'):
+        self.sensor_model = sensor_model
+        self.calibration = None
+        if sensor_model != 'none':
+            from mde_perception.calibration import Calibration
+            self.calibration = Calibration.load(CALIBRATION)
+
+    def world(self, task_name: str) -> EmulatedWorld:
+        return EmulatedWorld(task_name, sensor_model=self.sensor_model, cell_seed=CELL_SEED)
+
+    def capture(self, world) -> tuple:
+        state, fr = world.capture([OVERHEAD, HAND])
+        out = {}
+        for c, (rgb, depth, model) in fr.items():
+            if self.calibration is not None:
+                model = told(model, self.calibration, c, state)
+            out[c] = Frame(rgb, depth, model, state.stamp)
+        return state, out
+
+
+def told(model, calibration, camera: str, state):
+    """The camera model with the pose the calibration gives (intrinsics from the camera_info)."""
+    from mde_perception.camera import CameraModel
+    pos, rot = calibration.mount(camera).pose(state.ee_position, state.ee_quaternion)
+    return CameraModel(model.width, model.height, model.fx, model.fy, model.cx, model.cy, pos, rot)
+
+
+def frames(world, cams: Cameras):
     t0 = time.perf_counter()
-    out = {c: Frame(*world.render(c), world.camera_model(c), world.sim_time) for c in (OVERHEAD, HAND)}
+    state, out = cams.capture(world)
     return out, time.perf_counter() - t0
 
 
-def perceive(pipeline, world):
-    fr, render_s = frames(world)
+def perceive(pipeline, world, cams: Cameras):
+    fr, render_s = frames(world, cams)
     s = world.true_state()
     t0 = time.perf_counter()
     r = pipeline.update(fr[OVERHEAD], fr[HAND], s.ee_position, s.ee_quaternion, s.gripper_width)
@@ -72,14 +121,14 @@ def rod_errors(perceived, truth):
                abs(math.degrees(wrap_half_turn(o.yaw - t.yaw))), o, t)
 
 
-def layouts(task_name: str, seeds: range) -> tuple[list[dict], list[float], list[float]]:
-    world = EmulatedWorld(task_name)
+def layouts(task_name: str, seeds: range, cams: Cameras) -> tuple[list[dict], list[float], list[float]]:
+    world = cams.world(task_name)
     pipeline = PerceptionPipeline(task_name)
     rows, times, renders = [], [], []
     for seed in seeds:
         world.reset(task_name, seed)
         pipeline.reset()
-        r, dt, rt = perceive(pipeline, world)
+        r, dt, rt = perceive(pipeline, world, cams)
         times.append(dt)
         renders.append(rt)
         truth = world.true_state()
@@ -95,16 +144,16 @@ def layouts(task_name: str, seeds: range) -> tuple[list[dict], list[float], list
     return rows, times, renders
 
 
-def held_runs(seeds: range) -> list[dict]:
+def held_runs(seeds: range, cams: Cameras) -> list[dict]:
     """Pick the target rod and measure it while held (at each phase change) and after the drop."""
     task = load_task('rod_in_box')
-    world = EmulatedWorld('rod_in_box')
+    world = cams.world('rod_in_box')
     pipeline = PerceptionPipeline(task)
     out = []
     for seed in seeds:
         start = world.reset('rod_in_box', seed)
         pipeline.reset()
-        perceive(pipeline, world)
+        perceive(pipeline, world, cams)
         rod = 'rod_0' if seed % 2 == 0 else 'rod_1'
         samples = []
         last = [None]
@@ -112,12 +161,12 @@ def held_runs(seeds: range) -> list[dict]:
         def feedback(phase, progress):
             if phase != last[0]:
                 last[0] = phase
-                r, _, _ = perceive(pipeline, world)
+                r, _, _ = perceive(pipeline, world, cams)
                 samples.append((phase, r, world.true_state()))
         world.execute(skills.pick_calls(start, rod)[0], feedback=feedback)
-        samples.append(('after pick', perceive(pipeline, world)[0], world.true_state()))
+        samples.append(('after pick', perceive(pipeline, world, cams)[0], world.true_state()))
         world.execute(skills.drop_calls(world.true_state(), task)[0], feedback=feedback)
-        samples.append(('after drop', perceive(pipeline, world)[0], world.true_state()))
+        samples.append(('after drop', perceive(pipeline, world, cams)[0], world.true_state()))
         for phase, r, truth in samples:
             o, t = r.state.object(rod), truth.object(rod)
             out.append(dict(seed=seed, rod=rod, phase=phase, true_held=bool(t.held), held=bool(o.held),
@@ -126,7 +175,8 @@ def held_runs(seeds: range) -> list[dict]:
     return out
 
 
-CASES = ('held', 'flat_table', 'flat_box', 'flat_drawer', 'tilted')
+CASES = ('held', 'flat_table', 'flat_box', 'flat_drawer', 'tilted', 'standing')
+STANDING_DEG = 60.0           # tilted more than this: standing on (or leaning near) an end
 BANDS = ((0.0, 0.5), (0.5, 0.8), (0.8, 0.9), (0.9, 1.01))
 
 
@@ -135,7 +185,10 @@ def rod_case(task, rod) -> str:
     (leaning on a wall, across a rim, on another rod)."""
     if rod.held:
         return 'held'
-    if math.degrees(pitch_of_axis(rod.quaternion)) > 3.0:
+    tilt = math.degrees(abs(pitch_of_axis(rod.quaternion)))
+    if tilt > STANDING_DEG:
+        return 'standing'
+    if tilt > 3.0:
         return 'tilted'
     bottom = rod.position[2] - rod.size[2] / 2.0
     if task.box is not None and abs(bottom - task.box_floor_thickness()) < 0.004:
@@ -170,17 +223,18 @@ def _drop(state, task, seed: int):
     return drops[seed % len(drops)] if drops else None
 
 
-def post_skill_runs(task_name: str, seeds: range, methods: dict[str, PerceptionConfig]) -> list[dict]:
+def post_skill_runs(task_name: str, seeds: range, methods: dict[str, PerceptionConfig],
+                    cams: Cameras | None = None) -> list[dict]:
+    cams = cams or Cameras()
     task = load_task(task_name)
-    world = EmulatedWorld(task_name)
+    world = cams.world(task_name)
     rows = []
     for seed in seeds:
         world.reset(task_name, seed)
         pipes = {m: PerceptionPipeline(task, config=c) for m, c in methods.items()}
 
         def look():
-            state, fr = world.capture([OVERHEAD, HAND])
-            fs = {c: Frame(rgb, depth, model, state.stamp) for c, (rgb, depth, model) in fr.items()}
+            state, fs = cams.capture(world)
             out = {}
             for m, p in pipes.items():
                 t0 = time.perf_counter()
@@ -204,6 +258,7 @@ def post_skill_runs(task_name: str, seeds: range, methods: dict[str, PerceptionC
             truth, seen = look()
             for m, (r, dt) in seen.items():
                 row = dict(task=task_name, seed=seed, step=step, skill=label, method=m, skill_ok=bool(out.success),
+                           sensor_model=cams.sensor_model,
                            names_ok=set(r.state.names()) == set(truth.names()), update_ms=dt * 1e3, rods=[])
                 for t in truth.rods():
                     o = r.state.get(t.name)
@@ -213,8 +268,9 @@ def post_skill_runs(task_name: str, seeds: range, methods: dict[str, PerceptionC
                     row['rods'].append(dict(
                         rod=t.name, case=rod_case(task, t), reported=True,
                         pos_mm=float(np.linalg.norm(o.position - t.position)) * 1e3,
-                        tilt_true_deg=math.degrees(pitch_of_axis(t.quaternion)),
-                        tilt_err_deg=abs(math.degrees(pitch_of_axis(o.quaternion) - pitch_of_axis(t.quaternion))),
+                        tilt_true_deg=abs(math.degrees(pitch_of_axis(t.quaternion))),
+                        tilt_err_deg=abs(math.degrees(abs(pitch_of_axis(o.quaternion)) - abs(pitch_of_axis(t.quaternion)))),
+                        yaw_err_deg=abs(math.degrees(wrap_half_turn(o.yaw - t.yaw))),
                         axis_err_deg=math.degrees(math.acos(min(1.0, abs(float(o.axis @ t.axis))))),
                         confidence=float(o.confidence), held=bool(o.held), true_held=bool(t.held),
                         source=r.sources.get(t.name, '')))
@@ -237,6 +293,7 @@ def post_skill_summary(rows: list[dict], method: str) -> dict:
         xs = [x for x in rods if x['case'] == c]
         if xs:
             cases[c] = dict(position_mm=stats([x['pos_mm'] for x in xs]), tilt_err_deg=stats([x['tilt_err_deg'] for x in xs]),
+                            yaw_err_deg=stats([x['yaw_err_deg'] for x in xs]),
                             tilt_true_deg=stats([x['tilt_true_deg'] for x in xs]),
                             confidence=stats([x['confidence'] for x in xs]))
     bands = []
@@ -328,21 +385,36 @@ def main() -> None:
     ap.add_argument('--box-episodes', type=int, default=30, help='rod_in_box post-skill episodes (2 skills each)')
     ap.add_argument('--drawer-episodes', type=int, default=22, help='rod_in_drawer post-skill episodes (up to 3 skills)')
     ap.add_argument('--switches', type=int, default=12, help='task switches across the bridge and perception nodes')
+    ap.add_argument('--sensor-model', choices=('none', 'd435'), default='none',
+                    help='the cameras\' sensor model (d435: camera poses from config/calibration/emulated.yaml)')
+    ap.add_argument('--compare-sensor-models', action='store_true',
+                    help='post-skill states only, held-out seeds, exact images beside d435: '
+                         'writes perception_sensor_model.md/.json')
+    ap.add_argument('--pictures', action='store_true',
+                    help='only the frames exact and under d435 with what perception saw: docs/img/perception_d435_*.png')
     args = ap.parse_args()
     RESULTS.mkdir(parents=True, exist_ok=True)
+    if args.pictures:
+        for path in pictures(ROOT / 'docs' / 'img'):
+            print(path.relative_to(ROOT))
+        return
+    if args.compare_sensor_models:
+        compare_sensor_models(args.box_episodes, args.drawer_episodes)
+        return
+    cams = Cameras(args.sensor_model)
 
     t_start = time.time()
-    rows, times, renders = layouts('rod_in_box', range(args.box))
+    rows, times, renders = layouts('rod_in_box', range(args.box), cams)
     if args.drawer:
-        r2, t2, rr2 = layouts('rod_in_drawer', range(args.drawer))
+        r2, t2, rr2 = layouts('rod_in_drawer', range(args.drawer), cams)
         rows, times, renders = rows + r2, times + t2, renders + rr2
-    held = held_runs(range(args.picks)) if args.picks else []
+    held = held_runs(range(args.picks), cams) if args.picks else []
     methods = {'overhead+hand': PerceptionConfig(), 'overhead only': PerceptionConfig(fuse_hand_view=False)}
     post = []
     if args.box_episodes:
-        post += post_skill_runs('rod_in_box', range(args.box_episodes), methods)
+        post += post_skill_runs('rod_in_box', range(args.box_episodes), methods, cams)
     if args.drawer_episodes:
-        post += post_skill_runs('rod_in_drawer', range(args.drawer_episodes), methods)
+        post += post_skill_runs('rod_in_drawer', range(args.drawer_episodes), methods, cams)
     post_summary = {m: post_skill_summary(post, m) for m in methods} if post else {}
     switches = task_switches(args.switches) if args.switches else []
 
@@ -365,6 +437,7 @@ def main() -> None:
         machine=f'{platform.processor() or platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}',
     )
     summary['post_skill'] = post_summary
+    summary['sensor_model'] = args.sensor_model
     summary['post_skill_episodes'] = dict(rod_in_box=args.box_episodes, rod_in_drawer=args.drawer_episodes)
     if switches:
         summary['task_switches'] = dict(
@@ -380,6 +453,217 @@ def main() -> None:
         plot_confidence(post, RESULTS / 'perception_confidence.png')
     (RESULTS / 'perception.md').write_text(report(summary, held))
     print((RESULTS / 'perception.md').read_text())
+
+
+MODELS = ('none', 'd435')
+TARGETS = dict(flat_mm=2.0, flat_yaw_deg=1.0, tilted_mm=10.0, drawer_mm=3.0, high_conf=0.95)
+
+
+def compare_sensor_models(box_episodes: int, drawer_episodes: int) -> dict:
+    """The post-skill part on held-out seeds, once per sensor model (overhead+hand pipeline)."""
+    t0 = time.time()
+    methods = {'overhead+hand': PerceptionConfig()}
+    post: dict[str, list[dict]] = {}
+    for model in MODELS:
+        cams = Cameras(model)
+        rows = []
+        if box_episodes:
+            rows += post_skill_runs('rod_in_box', range(HELD_OUT_SEED0, HELD_OUT_SEED0 + box_episodes), methods, cams)
+        if drawer_episodes:
+            rows += post_skill_runs('rod_in_drawer', range(HELD_OUT_SEED0, HELD_OUT_SEED0 + drawer_episodes), methods, cams)
+        post[model] = rows
+    summary = {m: post_skill_summary(rows, 'overhead+hand') for m, rows in post.items()}
+    meta = dict(box_episodes=box_episodes, drawer_episodes=drawer_episodes, seed0=HELD_OUT_SEED0, cell_seed=CELL_SEED,
+                calibration=str(CALIBRATION.relative_to(ROOT)), wall_s=time.time() - t0,
+                machine=f'{platform.processor() or platform.machine()}, {os.cpu_count()} cores, '
+                        f'Python {platform.python_version()}')
+    (RESULTS / 'perception_sensor_model.json').write_text(json.dumps(dict(meta=meta, summary=summary, post_skill=post),
+                                                                     indent=1))
+    text = sensor_model_report(summary, meta)
+    (RESULTS / 'perception_sensor_model.md').write_text(text)
+    print(text)
+    return summary
+
+
+def target_checks(m: dict) -> list[tuple[str, str, bool]]:
+    """(target, figure, met) for one sensor model's post-skill summary."""
+    out = []
+    for c in ('flat_table', 'flat_box', 'flat_drawer'):
+        if c in m['cases']:
+            x = m['cases'][c]
+            ok = x['position_mm']['mean'] <= TARGETS['flat_mm'] and x['yaw_err_deg']['mean'] <= TARGETS['flat_yaw_deg']
+            out.append((f'{c}: mean position <= 2 mm, yaw <= 1 deg',
+                        f'{x["position_mm"]["mean"]:.2f} mm, {x["yaw_err_deg"]["mean"]:.2f} deg', ok))
+    for c in ('tilted', 'standing'):
+        if c in m['cases']:
+            x = m['cases'][c]['position_mm']
+            out.append((f'{c}: mean position <= 10 mm', f'{x["mean"]:.2f} mm', x['mean'] <= TARGETS['tilted_mm']))
+    out.append(('every rod reported', f'{m["rods_not_reported"]} missing', m['rods_not_reported'] == 0))
+    if m['drawer_mm']:
+        out.append(('drawer opening mean <= 3 mm', f'{m["drawer_mm"]["mean"]:.2f} mm (max {m["drawer_mm"]["max"]:.2f})',
+                    m['drawer_mm']['mean'] <= TARGETS['drawer_mm']))
+    hc = m['high_conf']
+    if hc['n']:
+        share = hc['within_5mm'] / hc['n']
+        out.append(('confidence >= 0.8 within 5 mm in >= 95 %', f'{hc["within_5mm"]}/{hc["n"]} ({100 * share:.1f} %)',
+                    share >= TARGETS['high_conf']))
+    h = m['held']
+    out.append(('`held` right for every rod', f'{h["agree"]}/{h["n"]} ({h["false_held"]} false, {h["missed_held"]} missed)',
+                h['agree'] == h['n']))
+    return out
+
+
+def sensor_model_report(s: dict[str, dict], meta: dict) -> str:
+    ep = f'{meta["box_episodes"]} `rod_in_box` and {meta["drawer_episodes"]} `rod_in_drawer` episodes'
+    n = {m: s[m]['states'] for m in s}
+    lines = ['# Perception on post-skill states: exact images beside the d435 sensor model', '',
+             f'`bench/bench_perception.py --compare-sensor-models --box-episodes {meta["box_episodes"]} '
+             f'--drawer-episodes {meta["drawer_episodes"]}`: {ep}, held-out seeds {meta["seed0"]} on (the box: pick '
+             'with a centre or an end grasp, drop into the box; the drawer: pull it, pick, drop into it), run on the '
+             'emulated arm in process, perceived at every phase change of every skill and scored after each skill '
+             'against the emulator\'s true state. The skills are built from the true state, so both sensor models '
+             'meet the same scenes. `none`: exact images, cameras at their design poses. `d435`: the emulated '
+             f'D435-class sensor (`panda_bridge/sensor_model.py`; cell seed {meta["cell_seed"]}, whose cameras sit '
+             '3 mm / 0.3 deg and 1.5 mm / 0.25 deg off their design poses); perception is told the camera poses of '
+             f'`{meta["calibration"]}` (`./mde calibrate`), never the true ones.',
+             'Post-skill states: ' + ', '.join(f'{m} {n[m]}' for m in n) + f'; machine {meta["machine"]}; '
+             f'wall time {meta["wall_s"]:.0f} s.', '',
+             '| case | sensor | rods | position mean (mm) | p95 | max | yaw error mean (deg) | tilt error mean (deg) | '
+             'max | true tilt (deg) | confidence mean |', '|---|---|---:|---:|---:|---:|---:|---:|---:|---|---:|']
+    for c in CASES:
+        for m in MODELS:
+            if c not in s[m]['cases']:
+                continue
+            x = s[m]['cases'][c]
+            p, t = x['position_mm'], x['tilt_err_deg']
+            yaw = f'{x["yaw_err_deg"]["mean"]:.2f}' if c.startswith('flat') else '-'
+            lines.append(f'| {c} | {m} | {p["n"]} | {p["mean"]:.2f} | {p["p95"]:.2f} | {p["max"]:.2f} | {yaw} | '
+                         f'{t["mean"]:.2f} | {t["max"]:.2f} | {x["tilt_true_deg"]["min"]:.1f}-{x["tilt_true_deg"]["max"]:.1f} | '
+                         f'{x["confidence"]["mean"]:.2f} |')
+    if not any('standing' in s[m]['cases'] for m in MODELS):
+        lines += ['', f'No rod ended standing on end (tilt > {STANDING_DEG:.0f} deg) in these episodes: the drops place '
+                  'the held rod with its lowest point just above the rim. Rods standing on end are checked on scenes '
+                  'set up for it: `tests/mde_perception/test_sensor_model.py` and `bench_perception.py --pictures`.']
+    lines += ['', '| quantity | none | d435 |', '|---|---|---|']
+
+    def both(f):
+        return ' | '.join(f(s[m]) for m in MODELS)
+    def held(m):
+        return f'{m["held"]["agree"]}/{m["held"]["n"]} ({m["held"]["false_held"]} false, {m["held"]["missed_held"]} missed)'
+
+    def drawer(m):
+        d = m['drawer_mm']
+        return f'{d["mean"]:.2f} / {d["p95"]:.2f} / {d["max"]:.2f}' if d else '-'
+
+    def high(m):
+        hc = m['high_conf']
+        return f'{hc["within_5mm"]}/{hc["n"]}' + (f' ({100 * hc["within_5mm"] / hc["n"]:.1f} %)' if hc['n'] else '')
+
+    def update(m):
+        return f'{m["update_ms"]["median"]:.0f} / {m["update_ms"]["p95"]:.0f}'
+    lines += [f'| rods not reported | {both(lambda m: str(m["rods_not_reported"]))} |',
+              f'| `held` agrees with the truth | {both(held)} |',
+              f'| drawer opening error mean / p95 / max (mm) | {both(drawer)} |',
+              f'| confidence >= 0.8: within 5 mm | {both(high)} |',
+              f'| pipeline update per frame (both cameras), median / p95 (ms) | {both(update)} |']
+    lines += ['', '## Targets (issue 23), d435', '', '| target | figure | |', '|---|---|---|']
+    lines += [f'| {name} | {fig} | {"met" if ok else "missed"} |' for name, fig, ok in target_checks(s['d435'])]
+    lines += ['', '## Error per confidence band', '', '| confidence | sensor | rods | within 5 mm | mean (mm) | max (mm) |',
+              '|---|---|---:|---:|---:|---:|']
+    for k in range(len(BANDS)):
+        for m in MODELS:
+            b = s[m]['bands'][k]
+            if b['n']:
+                lines.append(f'| {b["lo"]:.1f}-{b["hi"]:.1f} | {m} | {b["n"]} | {b["within_5mm"]} '
+                             f'({100 * b["within_5mm"] / b["n"]:.0f} %) | {b["mean_mm"]:.2f} | {b["max_mm"]:.2f} |')
+    for m in MODELS:
+        lines += ['', f'## Worst 8 rods, {m}', '',
+                  '| task | seed | after | rod | case | position (mm) | tilt true (deg) | tilt error (deg) | confidence | source |',
+                  '|---|---|---|---|---|---:|---:|---:|---:|---|']
+        lines += [f'| {x["task"]} | {x["seed"]} | {x["skill"]} | {x["rod"]} | {x["case"]} | {x["pos_mm"]:.2f} | '
+                  f'{x["tilt_true_deg"]:.1f} | {x["tilt_err_deg"]:.1f} | {x["confidence"]:.2f} | {x["source"]} |'
+                  for x in s[m]['worst']]
+    return '\n'.join(lines) + '\n'
+
+
+def pictures(out_dir: pathlib.Path) -> list[pathlib.Path]:
+    """A few post-skill frames exact and under d435, with what perception made of them: the rod in
+    the box after a drop (the arm above it), the overhead and in-hand views; and a rod standing on
+    end in the box (set up by hand: the skills rarely leave one). Each rod's true axis is drawn
+    white, the perceived one in the rod's colour's complement with its confidence."""
+    import mujoco
+    task = load_task('rod_in_box')
+    seed = HELD_OUT_SEED0 + 2
+    scenes = {}
+    for model in MODELS:
+        cams = Cameras(model)
+        world = cams.world('rod_in_box')
+        start = world.reset('rod_in_box', seed)
+        pipe = PerceptionPipeline(task)
+        state, fs = cams.capture(world)
+        pipe.update(fs[OVERHEAD], fs[HAND], state.ee_position, state.ee_quaternion, state.gripper_width)
+        for call in (skills.pick_calls(start, 'rod_0')[0], None):
+            call = call or skills.drop_calls(world.true_state(), task)[0]
+            last = [None]
+
+            def feedback(phase, progress):
+                if phase != last[0]:
+                    last[0] = phase
+                    st, f = cams.capture(world)
+                    pipe.update(f[OVERHEAD], f[HAND], st.ee_position, st.ee_quaternion, st.gripper_width)
+            world.execute(call, feedback=feedback)
+        state, fs = cams.capture(world)
+        r = pipe.update(fs[OVERHEAD], fs[HAND], state.ee_position, state.ee_quaternion, state.gripper_width)
+        scenes['drop', model] = (fs, world.true_state(), r.state)
+        # a rod standing on end in the box
+        world.reset('rod_in_box', seed + 1)
+        spec, box = task.rods[1], task.box_object()
+        adr = world.model.joint(spec.name).qposadr[0]
+        world.data.qpos[adr:adr + 3] = [box.position[0] + 0.02, box.position[1], task.box_floor_thickness() + spec.size[0] / 2]
+        world.data.qpos[adr + 3:adr + 7] = [math.cos(-math.pi / 4), 0.0, math.sin(-math.pi / 4), 0.0]
+        mujoco.mj_forward(world.model, world.data)
+        state, fs = cams.capture(world)
+        r = PerceptionPipeline(task).update(fs[OVERHEAD], fs[HAND], state.ee_position, state.ee_quaternion,
+                                            state.gripper_width)
+        scenes['standing', model] = (fs, world.true_state(), r.state)
+        world.close_renderers()
+    paths = []
+    for name, views in (('drop', (OVERHEAD, HAND)), ('standing', (OVERHEAD,))):
+        fig, axes = plt.subplots(2 * len(views), 2, figsize=(10, 7.4 * len(views)), squeeze=False)
+        for col, model in enumerate(MODELS):
+            fs, truth, seen = scenes[name, model]
+            for k, cam in enumerate(views):
+                f = fs[cam]
+                ax_c, ax_d = axes[2 * k, col], axes[2 * k + 1, col]
+                ax_c.imshow(f.rgb)
+                depth = np.where(f.depth > 0, f.depth, np.nan)
+                lo, hi = np.nanpercentile(depth, [2, 98])
+                ax_d.imshow(depth, cmap='viridis', vmin=lo, vmax=hi)
+                for ax in (ax_c, ax_d):
+                    for t in truth.rods():
+                        o = seen.object(t.name)
+                        for obj, style in ((t, dict(color='white', lw=2.5)), (o, dict(color='yellow', lw=1.2, ls='--'))):
+                            ends = np.array([obj.position + sgn * obj.axis * obj.size[0] / 2 for sgn in (-1, 1)])
+                            u, v, z = f.camera.project(ends)
+                            if np.all(z > 0):
+                                ax.plot(u, v, **style)
+                        if ax is ax_c:
+                            u, v, _ = f.camera.project(o.position[None, :])
+                            err = float(np.linalg.norm(o.position - t.position)) * 1e3
+                            ax.annotate(f'{t.name}: {err:.1f} mm, conf {o.confidence:.2f}', (u[0], v[0]), color='yellow',
+                                        fontsize=8, xytext=(5, -10), textcoords='offset points')
+                    ax.set_xlim(0, f.rgb.shape[1])
+                    ax.set_ylim(f.rgb.shape[0], 0)
+                    ax.set_xticks([])
+                    ax.set_yticks([])
+                ax_c.set_title(f'{cam}, {model}: colour (true axis white, perceived dashed)', fontsize=9)
+                ax_d.set_title(f'{cam}, {model}: depth, {100 * np.mean(f.depth == 0):.1f} % invalid', fontsize=9)
+        fig.tight_layout()
+        path = out_dir / f'perception_d435_{name}.png'
+        fig.savefig(path, dpi=80)
+        plt.close(fig)
+        paths.append(path)
+    return paths
 
 
 def plot(pos, yaw, path: pathlib.Path) -> None:
@@ -487,7 +771,9 @@ def report(s: dict, held: list[dict]) -> str:
         f'`bench/bench_perception.py`: {s["layouts"]["rod_in_box"]} `rod_in_box` and {s["layouts"]["rod_in_drawer"]} '
         '`rod_in_drawer` layouts from `EmulatedWorld.reset(task, seed)` (seeds 0..N-1), overhead camera straight down '
         'from 1 m, 640x480, plus the hand camera. A fresh `PerceptionPipeline` per layout.',
-        f'Machine: {s["machine"]}; wall time {s["wall_s"]:.0f} s.', '',
+        f'Machine: {s["machine"]}; wall time {s["wall_s"]:.0f} s.'
+        + (f' Sensor model `{s["sensor_model"]}`, camera poses from `{CALIBRATION.relative_to(ROOT)}`.'
+           if s.get('sensor_model', 'none') != 'none' else ''), '',
         '| quantity | n | mean | median | p95 | max | unit |', '|---|---|---|---|---|---|---|',
         row('rod position error (3D)', s['position_mm'], 'mm'),
         row('rod position error (xy)', s['xy_mm'], 'mm'),

@@ -14,6 +14,7 @@ millimetres (ROS's 16UC1 convention).
 """
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from typing import Any
 
@@ -110,3 +111,42 @@ def valid_depth(values: np.ndarray) -> np.ndarray:
     """Depth values that can be back-projected: finite, in front of the camera, not background."""
     with np.errstate(invalid='ignore'):
         return np.isfinite(values) & (values > 0) & (values < MAX_DEPTH)
+
+
+def stereo_sigma(z: Any, fx: float, *, subpixel_px: float = 0.08, baseline_m: float = 0.050) -> np.ndarray:
+    """The depth noise (RMS, m) a stereo camera has at range z (m) with focal length fx (px):
+    sigma_z = z^2 * subpixel / (fx * baseline). The defaults are the RealSense D400 series'
+    datasheet figures (0.08 px subpixel RMS, the D435's 50 mm baseline): 2.8 mm at 1 m for
+    fx = 579 px, 0.1 mm at 0.2 m."""
+    return np.asarray(z, float) ** 2 * (subpixel_px / (fx * baseline_m))
+
+
+def on_surface(depth: np.ndarray, mask_v: np.ndarray, mask_u: np.ndarray, v: np.ndarray, u: np.ndarray, fx: float,
+               *, radius: int = 2, tol: float = 0.006, sigmas: float = 4.0, subpixel_px: float = 0.08,
+               baseline_m: float = 0.050) -> np.ndarray:
+    """Which of the pixels (v, u) of an object's mask (all its pixels: mask_v, mask_u) have a depth
+    on the object's surface: within `tol` (the surface's own slope over a few pixels) plus `sigmas`
+    times the stereo noise at that range of the median of the valid depths of the mask's pixels in
+    their (2 radius + 1)^2 neighbourhood. A real depth camera's flying pixels (a depth between the
+    near and the far side of an edge), and rim pixels of the object's colour that carry the
+    background's depth, are far from it; invalid pixels are never on it. On exact depth every
+    pixel that lies on the object is."""
+    d = depth[v, u]
+    if radius <= 0 or len(v) == 0:
+        return valid_depth(d)
+    r = int(radius)
+    h, w = depth.shape
+    v0, v1 = max(int(mask_v.min()) - r, 0), min(int(mask_v.max()) + r + 1, h)
+    u0, u1 = max(int(mask_u.min()) - r, 0), min(int(mask_u.max()) + r + 1, w)
+    own = np.full((v1 - v0 + 2 * r, u1 - u0 + 2 * r), np.nan, np.float32)
+    dm = depth[mask_v, mask_u]
+    good = valid_depth(dm)
+    own[mask_v[good] - v0 + r, mask_u[good] - u0 + r] = dm[good]
+    dy, dx = np.mgrid[-r:r + 1, -r:r + 1]
+    win = own[(v - v0 + r)[:, None] + dy.ravel(), (u - u0 + r)[:, None] + dx.ravel()]
+    with warnings.catch_warnings():
+        warnings.simplefilter('ignore', RuntimeWarning)     # a window with no valid depth: NaN, dropped
+        med = np.nanmedian(win, axis=1)
+    limit = tol + sigmas * stereo_sigma(med, fx, subpixel_px=subpixel_px, baseline_m=baseline_m)
+    with np.errstate(invalid='ignore'):
+        return valid_depth(d) & np.isfinite(med) & (np.abs(d - med) <= limit)

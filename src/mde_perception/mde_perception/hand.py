@@ -14,7 +14,7 @@ import numpy as np
 from mde_core.tasks import RodSpec
 from mde_core.world import quat_to_matrix
 
-from .camera import CheckedFrame, valid_depth
+from .camera import CheckedFrame, on_surface
 from .rodfit import RodFit, fit_rod
 from .segment import HsvRange, color_mask, significant_blobs, to_hsv
 
@@ -63,7 +63,8 @@ def detect_in_hand(frame: CheckedFrame, rods: list[RodSpec], ee_position, ee_qua
         step = max(1, -(-len(blobs.u) // region.max_points))
         v, u = blobs.v[::step], blobs.u[::step]
         d = frame.depth[v, u]
-        ok = valid_depth(d)
+        # flying pixels between a rod on the table and the fingers would land between the fingers
+        ok = on_surface(frame.depth, blobs.v, blobs.u, v, u, frame.camera.fx)
         pts = frame.camera.back_project(u[ok], v[ok], d[ok])
         local = (pts - ee) @ rot            # grasp-frame coordinates
         lateral = np.abs(local[:, 1]) <= half_y

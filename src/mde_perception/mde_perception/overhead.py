@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from mde_core.tasks import RodSpec
 
-from .camera import CheckedFrame, valid_depth
+from .camera import CheckedFrame, on_surface, stereo_sigma, valid_depth
 from .rodfit import RodFit, axis_quaternion, fit_rod
 from .segment import HsvRange, color_mask, significant_blobs, to_hsv
 
@@ -35,6 +35,9 @@ class RodDetectorConfig:
     width_tol: float = 0.010        # measured width above spec width + this: merged / crossing (m)
     occlusion_margin: float = 0.006 # a pixel beyond a rod end this much nearer than the rod: occluded (m)
     end_probe: tuple[float, ...] = (0.003, 0.006, 0.010)   # probe distances beyond each end (m)
+    # ... and farther ones, read only where none of those holds a valid depth: a real camera leaves
+    # a band of invalid (or flying) pixels beside an occluder's edge, just where the near probes look
+    end_probe_far: tuple[float, ...] = (0.015, 0.020, 0.025)
     conf_clean: float = 0.95
     conf_split: float = 0.7         # complete extent, but an object lies across the rod
     conf_border: float = 0.4
@@ -44,8 +47,30 @@ class RodDetectorConfig:
     conf_merged: float = 0.3
     conf_plane: float = 0.8         # factor when no depth image (table-plane fallback)
     max_points_per_view: int = 2500 # a close in-hand view holds tens of thousands: thinned by a stride
-    inlier_tol: float = 0.003       # a point farther than this outside the fitted bar disagrees with it (m)
+    inlier_tol: float = 0.003       # a point farther than this outside the fitted bar disagrees with it (m),
+                                    # plus inlier_sigmas times the depth noise expected at the view's range
+    inlier_sigmas: float = 2.5
     few_points: int = 150           # below this many points the confidence shrinks in proportion
+    # Depth noise of the camera (a stereo camera's RMS error, sigma_z = z^2 * subpixel / (f * baseline);
+    # the D435's datasheet figures): what the depth tolerances below are relative to.
+    stereo_subpixel_px: float = 0.08
+    stereo_baseline_m: float = 0.050
+    # Flying pixels (a stereo camera's depth between the near and the far side of an edge) and the
+    # colour's anti-aliased rim: a mask pixel whose depth is off the median of the rod's own valid
+    # depths in its (2r+1)^2 neighbourhood by more than flying_tol + flying_sigmas * sigma_z is dropped.
+    flying_radius: int = 2
+    flying_tol: float = 0.006
+    flying_sigmas: float = 4.0
+    # A rod standing on end: its top at least standing_top * length above the table (a rod tilted
+    # less than ~60 deg from the table never reaches that high; one leaning on a box wall at 35 deg
+    # with only its upper end in view looks otherwise much like a standing one), its top face's
+    # points within standing_face_tol (+ 3 sigma_z) of the top, every point within the cross-section's
+    # diagonal + standing_lean * length of the top face's centre (a lean of up to ~15 deg).
+    standing_top: float = 0.85
+    standing_face_tol: float = 0.004
+    standing_lean: float = 0.25
+    conf_standing: float = 0.85         # its top face seen whole
+    conf_standing_partial: float = 0.4
 
 
 @dataclass
@@ -62,6 +87,7 @@ class RodObservation:
     views: tuple[str, ...] = ()     # the cameras whose points went into the fit
     free_ends: int = 0              # ends measured as real ends (0, 1 or 2)
     evidence: dict = field(default_factory=dict)   # what the confidence was computed from
+    standing: bool = False          # seen as a rod standing on end (its top face from above)
 
     @property
     def yaw(self) -> float:
@@ -112,12 +138,19 @@ class OverheadRodDetector:
         v, u = blobs.v[::step], blobs.u[::step]
         if frame.depth is not None:
             d = frame.depth[v, u]
-            ok = valid_depth(d)
+            ok = on_surface(frame.depth, blobs.v, blobs.u, v, u, frame.camera.fx, radius=cfg.flying_radius,
+                            tol=cfg.flying_tol, sigmas=cfg.flying_sigmas, subpixel_px=cfg.stereo_subpixel_px,
+                            baseline_m=cfg.stereo_baseline_m)
             pts = frame.camera.back_project(u[ok], v[ok], d[ok])
         else:
             # No depth: assume the rod lies on the table, so its top face is at z = height.
             pts = frame.camera.intersect_plane_z(u, v, float(spec.size[2]))
         return pts, blobs
+
+    def depth_sigma(self, z, fx: float) -> np.ndarray:
+        """The depth noise (RMS, m) expected at range z (m) from a camera of focal length fx (px)."""
+        cfg = self.config
+        return stereo_sigma(z, fx, subpixel_px=cfg.stereo_subpixel_px, baseline_m=cfg.stereo_baseline_m)
 
     def _detect_one(self, views, spec: RodSpec, memo: dict | None = None) -> RodObservation | None:
         size = np.array(spec.size)
@@ -136,10 +169,69 @@ class OverheadRodDetector:
         if not clouds:
             return None
         raw = np.concatenate(clouds)
+        standing = self._standing(used, spec, raw)
+        if standing is not None:
+            return standing
         fit = fit_rod(raw, size)
         if fit is None:
             return None
         return self._judge(used, spec, fit, max(pieces, 1), border, raw)
+
+    def _standing(self, used, spec: RodSpec, raw: np.ndarray) -> RodObservation | None:
+        """A rod standing on end (after a drop into the box it can land upright): seen from above it
+        is a small patch, its top face, whose height says its top is about a rod length above the
+        support, with a side face or two below it. None where the points are not such a column.
+
+        The axis is the principal direction of the column's points where they span a good part of
+        the length (a leaning rod), else vertical; the centre lies half a length below the top face's
+        centre along it. A rod in the gripper is never taken for one (the pipeline drops the
+        observation of a held rod that looks like this)."""
+        cfg = self.config
+        length, width = float(spec.size[0]), float(min(spec.size[1], spec.size[2]))
+        pts = raw[np.all(np.isfinite(raw), axis=1)]
+        if len(pts) < 20:
+            return None
+        sigma = self._noise_at_range(used, pts.mean(axis=0))
+        z_top = float(np.quantile(pts[:, 2], 0.95))
+        if z_top < cfg.standing_top * length:
+            return None
+        top = pts[pts[:, 2] >= z_top - (cfg.standing_face_tol + 3.0 * sigma)]
+        xy = top[:, :2]
+        centre_xy = 0.5 * (np.quantile(xy, 0.02, axis=0) + np.quantile(xy, 0.98, axis=0))
+        diag = math.hypot(spec.size[1], spec.size[2])
+        column = np.linalg.norm(pts[:, :2] - centre_xy, axis=1) <= diag + cfg.standing_lean * length
+        if column.mean() < 0.9 or np.ptp(xy, axis=0).max() > diag + 0.01:
+            return None                 # points spread along the table: a lying or carried rod
+        col = pts[column]
+        axis = np.array([0.0, 0.0, 1.0])
+        span = float(np.ptp(col[:, 2]))
+        if span > 0.3 * length:
+            c = col.mean(axis=0)
+            _, _, vt = np.linalg.svd(col - c, full_matrices=False)
+            a = vt[0] if vt[0][2] >= 0 else -vt[0]
+            if a[2] >= math.cos(math.radians(30.0)):
+                axis = a
+        top_centre = np.array([*centre_xy, float(np.median(top[:, 2]))])
+        position = top_centre - axis * (length / 2.0)
+        # the top face seen whole (its extent the cross-section's) and enough of it: a clean view
+        extent = np.ptp(xy, axis=0)
+        whole = bool(len(top) >= 15 and extent.max() <= diag + 0.004 + 3.0 * sigma and extent.min() >= 0.6 * width)
+        conf = cfg.conf_standing if whole else cfg.conf_standing_partial
+        labels = tuple(label for label, _, _ in used)
+        problems = [f'{"+".join(labels)}: {spec.name} ({spec.color}): standing on end (top {z_top * 1e3:.0f} mm up); '
+                    f'placed from its top face' + ('' if whole else ', seen only in part')]
+        fit = RodFit(position, axis, 0.0, math.asin(min(1.0, float(axis[2]))), span, float(extent.max()),
+                     (position - axis * length / 2.0, position + axis * length / 2.0), int(len(pts)), 0.0, pts)
+        evidence = dict(standing=True, top_points=int(len(top)), top_extent_mm=[round(float(e) * 1e3, 1) for e in extent],
+                        points=int(len(pts)))
+        return RodObservation(spec.name, position, axis_quaternion(axis), float(conf), whole, fit, (FREE, FREE), 1,
+                              problems, labels, 2 if whole else 0, evidence, standing=True)
+
+    def _noise_at_range(self, used, point: np.ndarray) -> float:
+        """sigma_z (m) at a point of the noisiest of the views used (0 where none has depth)."""
+        sig = [float(self.depth_sigma(np.linalg.norm(point - f.camera.position), f.camera.fx))
+               for _, f, _ in used if f.depth is not None]
+        return max(sig) if sig else 0.0
 
     # --- checks ---------------------------------------------------------------------------
     def _judge(self, used, spec: RodSpec, fit: RodFit, pieces: int, touches_border: bool,
@@ -231,11 +323,17 @@ class OverheadRodDetector:
         rel = pts - fit.position
         along = rel @ fit.axis
         across = np.linalg.norm(rel - along[:, None] * fit.axis, axis=1)
-        radius = math.hypot(spec.size[1], spec.size[2]) / 2.0 + self.config.inlier_tol
-        half = max(spec.size[0], fit.length) / 2.0 + self.config.inlier_tol
+        tol = self.config.inlier_tol + self.config.inlier_sigmas * self._noise_at(fit, used)
+        radius = math.hypot(spec.size[1], spec.size[2]) / 2.0 + tol
+        half = max(spec.size[0], fit.length) / 2.0 + tol
         ok = (across <= radius) & (np.abs(along) <= half)
         views = {label: self._view_inliers(fit, spec, frame) for label, frame, _ in used} if len(used) > 1 else {}
         return float(ok.mean()), views
+
+    def _noise_at(self, fit: RodFit, used) -> float:
+        """The depth noise (RMS, m) at the rod of the noisiest view whose points went into the fit
+        (the inlier test covers all of them)."""
+        return self._noise_at_range(used, fit.position)
 
     def _view_inliers(self, fit: RodFit, spec: RodSpec, frame: CheckedFrame) -> float:
         """How far one view confirms the fitted bar: of the bar's top-face centre line (sampled) where
@@ -258,7 +356,8 @@ class OverheadRodDetector:
         zz = z[ok]
         agree = good & (np.abs(d - zz) <= 0.01)
         hidden = good & (d < zz - 0.01)          # something nearer: says nothing about the rod
-        seen = ~hidden
+        # an invalid pixel (a real sensor's hole: an edge, a dropout) says nothing either
+        seen = good & ~hidden
         if seen.sum() < 3:
             return 1.0
         return float(agree[seen].mean())
@@ -277,18 +376,26 @@ class OverheadRodDetector:
         end = fit.ends[which]
         outward = fit.axis if which == 1 else -fit.axis
         top = end + np.array([0.0, 0.0, spec.size[2] / 2.0])
-        probes = np.array([top + outward * d for d in self.config.end_probe])
+        near, far = self.config.end_probe, self.config.end_probe_far
+        probes = np.array([top + outward * d for d in (*near, *far)])
         u, v, z = frame.camera.project(probes)
         cam = frame.camera
-        state = FREE
-        for ui, vi, zi in zip(u, v, z):
+        state, measured_any = FREE, False
+        for k, (ui, vi, zi) in enumerate(zip(u, v, z)):
+            if k >= len(near) and (measured_any or frame.depth is None):
+                break               # the far probes only stand in for near ones without depth
             c, r = int(round(ui)), int(round(vi))
             if not (np.isfinite(ui) and np.isfinite(vi)) or zi <= 0 or not (0 <= c < cam.width and 0 <= r < cam.height):
-                return BORDER
+                return BORDER if k < len(near) else state
             if frame.depth is None:
                 state = UNKNOWN
                 continue
             measured = frame.depth[r, c]
-            if valid_depth(measured) and measured < zi - self.config.occlusion_margin:
+            if not valid_depth(measured):
+                continue
+            measured_any = True
+            if measured < zi - self.config.occlusion_margin:
                 state = OCCLUDED
+        if frame.depth is not None and not measured_any:
+            return OCCLUDED         # nothing measured beyond it: no evidence that this is the end
         return state

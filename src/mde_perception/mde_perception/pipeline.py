@@ -227,6 +227,8 @@ class PerceptionPipeline:
         track.held = held
         if not held:
             track.rel = None
+        if held and ob is not None and ob.standing:
+            ob = None           # a rod high in the fingers can look like one standing on end: it is not
 
         if ob is not None and ob.complete:
             # Seen whole from above: trust it (held or not), and refresh the grasp-frame pose.

@@ -60,6 +60,9 @@ def fit_rod(points: np.ndarray, size: np.ndarray, *, above_tol: float = 0.004) -
     pts = points[np.all(np.isfinite(points), axis=1)]
     if len(pts) < 10:
         return None
+    near = near_line(pts, float(math.hypot(size[1], size[2])))
+    if near.sum() >= 10:
+        pts = pts[near]
     height = float(size[2])
     _, _, _, s, _, z = _frame_2d(pts)
     a, b = _top_line(s, z, 0.5)
@@ -74,6 +77,40 @@ def fit_rod(points: np.ndarray, size: np.ndarray, *, above_tol: float = 0.004) -
     if keep.sum() >= 10:
         pts = pts[keep]
     return _fit(pts, height, float(size[1]))
+
+
+def near_line(pts: np.ndarray, diagonal: float, *, margin: float = 0.005, tries: int = 48) -> np.ndarray:
+    """The points near the bar's axis line: a line through two of the points (seeded random
+    pairs; the one with the most points within `diagonal` of it), refined as the principal axis of
+    those points, and every point within `diagonal + margin` of that. A bar's own points all lie
+    within half its cross-section's diagonal of its axis, so this keeps all of them (and a touching
+    neighbour of its colour, which the width check reports); what it drops is stray: a real depth
+    camera's flying pixels left by the pixel filter, a speck of the colour elsewhere."""
+    n = len(pts)
+    if n < 20:
+        return np.ones(n, bool)
+    rng = np.random.default_rng(n)
+    i, j = rng.integers(0, n, tries), rng.integers(0, n, tries)
+    d = pts[j] - pts[i]
+    norm = np.linalg.norm(d, axis=1)
+    use = norm > 2.0 * diagonal
+    if not use.any():
+        return np.ones(n, bool)
+    starts, dirs = pts[i[use]], d[use] / norm[use, None]
+    best, score = None, -1
+    for a, u in zip(starts, dirs):
+        rel = pts - a
+        dist = np.linalg.norm(rel - (rel @ u)[:, None] * u, axis=1)
+        inside = dist <= diagonal
+        k = int(inside.sum())
+        if k > score:
+            best, score = inside, k
+    sel = pts[best]
+    c = sel.mean(axis=0)
+    _, _, vt = np.linalg.svd(sel - c, full_matrices=False)
+    rel = pts - c
+    dist = np.linalg.norm(rel - (rel @ vt[0])[:, None] * vt[0], axis=1)
+    return dist <= diagonal + margin
 
 
 def _frame_2d(pts: np.ndarray):
