@@ -124,7 +124,18 @@ def test_a_cancel_during_a_skill_stops_the_arm_and_the_stack_goes_on(lab):
                           on_feedback=lambda fb: fb.phase == 'executing' and executing.set())
     assert handle is not None
     assert executing.wait(60.0), 'no step started'
-    time.sleep(1.0)   # into the skill's motion
+    # into the skill's motion: the lab sees the hand 2 cm from where it started
+    import numpy as np
+    start = table.latest_state('/lab/true_state', timeout=5.0)
+    assert start is not None
+    moving, last = None, start
+    deadline = time.monotonic() + 30.0
+    while moving is None and time.monotonic() < deadline:
+        s = table.latest_state('/lab/true_state', timeout=5.0, newer_than=last.stamp)   # the next one
+        last = s or last
+        if s is not None and float(np.linalg.norm(s.ee_position - start.ee_position)) > 0.02:
+            moving = s
+    assert moving is not None, 'the arm never moved'
     assert planner.cancel(handle)
     out = planner.result(handle, timeout=60.0)
     assert out.status in ('canceled', 'cancelled') or 'cancel' in out.message, (out.status, out.message)
@@ -132,7 +143,7 @@ def test_a_cancel_during_a_skill_stops_the_arm_and_the_stack_goes_on(lab):
     a = table.latest_state('/lab/true_state', timeout=5.0, newer_than=time.time() + 0.5)
     b = table.latest_state('/lab/true_state', timeout=5.0, newer_than=time.time() + 1.0)
     assert a is not None and b is not None
-    assert float(((a.ee_position - b.ee_position) ** 2).sum() ** 0.5) < 0.005
+    assert float(np.linalg.norm(a.ee_position - b.ee_position)) < 0.005
     assert not launcher.dead()
     table.reset('rod_in_box', 37)
     again = planner.plan('rod_in_box', method='multi_queue', seed=37, execute=True, timeout_s=60.0)
