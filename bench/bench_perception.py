@@ -543,7 +543,7 @@ def sensor_model_report(s: dict[str, dict], meta: dict) -> str:
     if not any('standing' in s[m]['cases'] for m in MODELS):
         lines += ['', f'No rod ended standing on end (tilt > {STANDING_DEG:.0f} deg) in these episodes: the drops place '
                   'the held rod with its lowest point just above the rim. Rods standing on end are checked on scenes '
-                  'set up for it: `tests/mde_perception/test_sensor_model.py` and `bench_perception.py --pictures`.']
+                  'set up for it: `tests/mde_perception/test_perception_under_noise.py` and `bench_perception.py --pictures`.']
     lines += ['', '| quantity | none | d435 |', '|---|---|---|']
 
     def both(f):

@@ -208,6 +208,17 @@ def listen(seconds: float) -> tuple[dict[str, Seen], dict[tuple[str, str], Any],
         latched = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
         node.create_subscription(TFMessage, '/tf_static', on_static, latched)
         arm = ActionClient(node, ExecuteSkill, '/panda_bridge/execute_skill')
+        # the listening starts once each subscription has found the publishers the graph lists for
+        # its topic (discovery takes a second or more on a loaded machine: a camera heard for only
+        # part of the window would read as too slow)
+        subs = list(node.subscriptions)
+        deadline = time.monotonic() + max(5.0, seconds)
+        while time.monotonic() < deadline and any(
+                sub.get_publisher_count() < node.count_publishers(sub.topic_name) for sub in subs):
+            time.sleep(0.05)
+        with lock:
+            for seen in topics.values():
+                seen.stamps.clear()     # rates from the listening window only
         t_end = time.monotonic() + seconds
         arm_answers = arm.wait_until_answering(seconds)
         time.sleep(max(0.0, t_end - time.monotonic()))

@@ -17,7 +17,7 @@ def test_a_missing_camera_and_arm_are_named_with_what_to_do(launch):
             NodeSpec(name='calibration_publisher', package='mde_perception', executable='calibration_publisher',
                      parameters={'calibration_file': 'config/calibration/emulated.yaml'}, topics=['/tf_static'])],
            timeout=90)
-    run = subprocess.run([sys.executable, '-m', 'mdecli', 'check-cell', '--listen', '3',
+    run = subprocess.run([sys.executable, '-m', 'mdecli', 'check-cell', '--listen', '4',
                           '--calibration', 'config/calibration/emulated.yaml'], cwd=ROOT,
                          capture_output=True, text=True, timeout=120)
     out = run.stdout
