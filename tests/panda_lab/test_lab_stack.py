@@ -90,9 +90,9 @@ def test_the_lab_records_transitions_into_a_bag_that_mde_train_reads(lab, launch
     run = subprocess.run([sys.executable, '-m', 'mdecli', 'train', '--bags', *map(str, bags), '--out', str(tmp_path / 'mde')],
                          cwd=ROOT, capture_output=True, text=True, timeout=300)
     text = run.stdout + run.stderr
-    # every transition read and labelled for each model; one per skill is too few to train on
-    for call in out.executed:
-        assert f'{call.skill}/analytical_pick_place: only 1 samples' in text, text[-2000:]
+    # every transition read and labelled for each of the three models; a handful is too few to train on
+    n = 3 * len(rows)
+    assert 'labels: 100%' in text and f'{n}/{n}' in text, text[-2000:]
     assert 'no (skill, model) has enough samples to train on' in text, text[-2000:]
     assert 'Traceback' not in text, text[-2000:]
 
