@@ -52,3 +52,13 @@ def test_world_state_and_transition_round_trip():
     t.predicted_next_state = state
     t3 = ros_convert.transition_from_msg(ros_convert.transition_to_msg(t))
     assert t3.predicted_next_state is not None and t3.predicted_next_state.object('rod_0').held
+
+
+def test_a_camera_model_becomes_the_camera_info_a_driver_sends():
+    from mde_core.camera import CameraModel
+    from mde_core.ros_convert import camera_info_to_msg
+    m = CameraModel(640, 480, 579.4, 579.4, 319.5, 239.5, [0, 0, 1.0], [[1, 0, 0], [0, 1, 0], [0, 0, 1]])
+    info = camera_info_to_msg(m)
+    assert (info.width, info.height) == (640, 480)
+    assert list(info.k) == [579.4, 0.0, 319.5, 0.0, 579.4, 239.5, 0.0, 0.0, 1.0]
+    assert list(info.p)[:3] == [579.4, 0.0, 319.5] and list(info.d) == [0.0] * 5

@@ -37,6 +37,7 @@ from mde_interfaces.msg import ObjectState as ObjectStateMsg
 from mde_interfaces.msg import SkillCall as SkillCallMsg
 from mde_interfaces.msg import Transition as TransitionMsg
 from mde_interfaces.msg import WorldState as WorldStateMsg
+from sensor_msgs.msg import CameraInfo
 
 from .batch import CallBatch, LayoutError, StateBatch
 from .prediction import BatchPrediction, Prediction
@@ -57,6 +58,17 @@ def time_to_msg(seconds: float) -> Time:
             sec, ns = sec + 1, ns - 1_000_000_000
         t.sec, t.nanosec = int(sec), ns
     return t
+
+
+def camera_info_to_msg(model) -> CameraInfo:
+    """A pinhole camera model (mde_core.camera.CameraModel: width, height, fx, fy, cx, cy) as the
+    CameraInfo a driver sends with rectified images: no distortion, identity rectification."""
+    info = CameraInfo(height=int(model.height), width=int(model.width), distortion_model='plumb_bob')
+    info.k = [model.fx, 0.0, model.cx, 0.0, model.fy, model.cy, 0.0, 0.0, 1.0]
+    info.p = [model.fx, 0.0, model.cx, 0.0, 0.0, model.fy, model.cy, 0.0, 0.0, 0.0, 1.0, 0.0]
+    info.r = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
+    info.d = [0.0] * 5
+    return info
 
 
 def time_from_msg(t: Time) -> float:

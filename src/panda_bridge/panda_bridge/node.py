@@ -231,11 +231,7 @@ class PandaBridge(Node):
             img.data = np.ascontiguousarray(rgb).tobytes()
             d = Image(height=depth.shape[0], width=depth.shape[1], encoding='32FC1', step=depth.shape[1] * 4)
             d.data = np.ascontiguousarray(depth, dtype=np.float32).tobytes()
-            info = CameraInfo(height=model.height, width=model.width, distortion_model='plumb_bob')
-            info.k = [model.fx, 0.0, model.cx, 0.0, model.fy, model.cy, 0.0, 0.0, 1.0]
-            info.p = [model.fx, 0.0, model.cx, 0.0, 0.0, model.fy, model.cy, 0.0, 0.0, 0.0, 1.0, 0.0]
-            info.r = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
-            info.d = [0.0] * 5
+            info = ros_convert.camera_info_to_msg(model)
             pose = PoseStamped()
             pose.pose = ros_convert.pose_to_msg(model.position, quat_from_matrix(model.rotation))
             for m in (img, d, info):

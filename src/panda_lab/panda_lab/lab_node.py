@@ -48,11 +48,6 @@ def optical_frame(camera: str) -> str:
     return f'{camera}_color_optical_frame'
 
 
-def stamp_msg(t: float) -> Time:
-    sec = int(t)
-    return Time(sec=sec, nanosec=int((t - sec) * 1e9))
-
-
 def driver_messages(camera: str, rgb: np.ndarray, depth_m: np.ndarray, model, stamp: Time) -> tuple[Image, Image, CameraInfo]:
     """One camera frame as realsense2_camera sends it: colour rgb8, depth aligned to colour in
     16UC1 millimetres (0 where the camera has no depth), and the colour camera's camera_info."""
@@ -63,11 +58,7 @@ def driver_messages(camera: str, rgb: np.ndarray, depth_m: np.ndarray, model, st
     mm = np.where(np.isfinite(z) & (z > 0), np.rint(z * 1000.0), 0.0)
     d = Image(height=z.shape[0], width=z.shape[1], encoding='16UC1', step=z.shape[1] * 2)
     d.data = np.clip(mm, 0, 65535).astype(np.uint16).tobytes()
-    info = CameraInfo(height=model.height, width=model.width, distortion_model='plumb_bob')
-    info.k = [model.fx, 0.0, model.cx, 0.0, model.fy, model.cy, 0.0, 0.0, 1.0]
-    info.p = [model.fx, 0.0, model.cx, 0.0, 0.0, model.fy, model.cy, 0.0, 0.0, 0.0, 1.0, 0.0]
-    info.r = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
-    info.d = [0.0] * 5
+    info = ros_convert.camera_info_to_msg(model)
     for m in (img, d, info):
         m.header.stamp, m.header.frame_id = stamp, frame
     return img, d, info
@@ -129,7 +120,7 @@ class LabNode(Node):
                 t = time.time()      # the exposure: the world as it is now
                 _, frames = self.world.capture([camera])
                 rgb, depth, model = frames[camera]
-                img, depth_msg, info = driver_messages(camera, rgb, depth, model, stamp_msg(t))
+                img, depth_msg, info = driver_messages(camera, rgb, depth, model, ros_convert.time_to_msg(t))
                 img_pub, info_pub, depth_pub, depth_info_pub = self.pubs[camera]
                 info_pub.publish(info)
                 depth_info_pub.publish(info)
