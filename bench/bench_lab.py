@@ -29,8 +29,8 @@ from mdecli.domains import own_domain  # noqa: E402
 TASKS = ('rod_in_box', 'rod_in_drawer')
 PATHS = {
     'emulated': ('config/stack/emulated.yaml', '/panda_bridge'),
-    'hardware on the lab': ('config/stack/lab.yaml', '/lab'),
-    'hardware on the lab, d435': ('config/stack/lab_d435.yaml', '/lab'),
+    'hardware on the lab, exact cameras': ('config/stack/lab_exact.yaml', '/lab'),
+    'hardware on the lab, d435': ('config/stack/lab.yaml', '/lab'),
 }
 
 

@@ -6,6 +6,7 @@ environment that `./mde` prepares.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 
@@ -58,6 +59,13 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument('--seed', type=int, default=0)
     c.add_argument('--direct', action='store_true',
                    help='execute generated skill calls on the emulated arm in process (no planner)')
+    c.add_argument('--perceive', action='store_true',
+                   help='with --direct: record the states perception makes of the cameras (the world file\'s sensor '
+                        'model, the calibrated camera poses) and draw the skill calls from them, as a planner '
+                        'collection does; the true states go beside them')
+    c.add_argument('--workers', type=int, default=max(1, os.cpu_count() or 1),
+                   help='with --direct: worker processes, one emulated arm each (default: one per core); the bag '
+                        'is the same whatever the number')
     c.add_argument('--methods', nargs='+', help='random, single_model (each model), single_model:NAME, multi_queue, ...')
     c.add_argument('--allow-evaluation-seeds', action='store_true',
                    help="collect on seeds of ./mde eval's range anyway (config/seeds.yaml: refused by default)")

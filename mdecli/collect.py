@@ -29,7 +29,7 @@ import math
 import pathlib
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 
 import numpy as np
 
@@ -99,44 +99,101 @@ def _valid(call, state, task) -> bool:
     return skills.precondition(call, state, task)[0]
 
 
-def direct_episodes(task_name: str, episodes: int, seed: int, *, progress=None, disturbance: str = 'none') -> Iterator:
-    """(Transition, skill result) for each executed step of `episodes` seeded episodes;
-    `disturbance`: the emulated world made to differ from any plan (emulator.DISTURBANCES)."""
-    from mde_core.tasks import load_task
-    from mde_core.world import Transition
-    from panda_bridge.emulator import EmulatedWorld
-    task = load_task(task_name)
-    world = EmulatedWorld(task_name, disturbance=disturbance)
-    for ep in range(episodes):
-        ep_seed = seed + ep
+class DirectEpisodes:
+    """Seeded episodes of generated skill calls on one EmulatedWorld in this process.
+
+    `disturbance`: the emulated world made to differ from any plan (emulator.DISTURBANCES). With
+    `perceive`, a transition's states are those perception makes of the cameras' frames (the world
+    file's sensor model, the calibrated camera poses: mdecli/perceived.py) and the skill calls are
+    drawn from them, as on a real cell; otherwise they are the emulator's true states."""
+
+    def __init__(self, task_name: str, *, disturbance: str = 'none', perceive: bool = False) -> None:
+        from mde_core.tasks import load_task
+        from panda_bridge.emulator import EmulatedWorld
+
+        from .perceived import PerceivedWorld
+        self.task_name = task_name
+        self.task = load_task(task_name)
+        self.world = EmulatedWorld(task_name, disturbance=disturbance)
+        self.eyes = PerceivedWorld(self.world) if perceive else None
+
+    def episode(self, ep_seed: int, progress=None) -> Iterator:
+        """(Transition, skill result, true state, true next state) for each executed step."""
+        from mde_core.world import Transition
+        task, world, eyes = self.task, self.world, self.eyes
         rng = np.random.default_rng([ep_seed, 7])
-        state = world.reset(task_name, ep_seed)
-        episode_id = f'{task_name}-direct-{ep_seed}'
-        for step in range(STEPS[task_name]):
+        state = eyes.reset(self.task_name, ep_seed) if eyes is not None else world.reset(self.task_name, ep_seed)
+        truth = world.true_state()
+        episode_id = f'{self.task_name}-direct-{ep_seed}'
+        for step in range(STEPS[self.task_name]):
             call = None
             for _ in range(20):
+                if not state.rods():
+                    break    # perception reports no rod: nothing to act on
                 c = choose_call(state, task, rng, step)
                 if _valid(c, state, task):
                     call = c
                     break
             if call is None:
                 break
-            result = world.execute(call)
-            yield Transition(state, call, result.final_state, model='random', skill_succeeded=result.success,
-                             task=task_name, episode_id=episode_id, step=step), result
-            state = result.final_state
+            if eyes is not None:
+                result, next_state = eyes.execute(call)
+            else:
+                result = world.execute(call)
+                next_state = result.final_state
+            true_next = world.true_state()
+            yield (Transition(state, call, next_state, model='random', skill_succeeded=result.success,
+                              task=self.task_name, episode_id=episode_id, step=step), result, truth, true_next)
+            state, truth = next_state, true_next
             if progress:
                 progress()
 
 
-def collect_direct(task: str, episodes: int, out: str, seed: int = 0, *, quiet: bool = False,
-                   disturbance: str = 'none') -> int:
+def direct_episodes(task_name: str, episodes: int, seed: int, *, progress=None, disturbance: str = 'none',
+                    perceive: bool = False) -> Iterator:
+    """(Transition, skill result, true state, true next state) for each step of episodes seed..seed+episodes-1."""
+    runner = DirectEpisodes(task_name, disturbance=disturbance, perceive=perceive)
+    for ep_seed in range(seed, seed + episodes):
+        yield from runner.episode(ep_seed, progress)
+
+
+def serialized(tr, truth, true_next) -> bytes:
+    """A transition as the bag holds it, with the emulator's true states beside the recorded ones."""
     from mde_core.ros_convert import state_to_msg, transition_to_msg
-    from mde_estimators.bags import BagError, TransitionBagWriter
     from rclpy.serialization import serialize_message
+    msg = transition_to_msg(tr)
+    if hasattr(msg, 'true_state'):
+        msg.true_state = state_to_msg(truth)
+        msg.true_next_state = state_to_msg(true_next)
+    return serialize_message(msg)
+
+
+# --- over worker processes: one EmulatedWorld per process, built once, one episode per request ---
+_RUNNER: list = []
+
+
+def _worker_init(task: str, disturbance: str, perceive: bool) -> None:
+    _RUNNER.append(DirectEpisodes(task, disturbance=disturbance, perceive=perceive))
+
+
+def _worker_episode(ep_seed: int) -> list[tuple[bytes, str]]:
+    return [(serialized(tr, truth, true_next), tr.skill.skill)
+            for tr, _result, truth, true_next in _RUNNER[0].episode(ep_seed)]
+
+
+def collect_direct(task: str, episodes: int, out: str, seed: int = 0, *, quiet: bool = False,
+                   disturbance: str = 'none', perceive: bool = False, workers: int = 1) -> int:
+    """Episodes seed..seed+episodes-1 into one bag, in episode order whatever the number of workers
+    (the same bag from 1 or N processes)."""
+    import multiprocessing
+
+    from mde_estimators.bags import BagError, TransitionBagWriter
     from tqdm import tqdm
     if task not in STEPS:
         print(f'mde collect: unknown task {task!r}: expected one of {", ".join(STEPS)}', file=sys.stderr)
+        return 2
+    if workers < 1:
+        print(f'mde collect: --workers must be at least 1, got {workers}', file=sys.stderr)
         return 2
     t0 = time.time()
     counts: dict[str, int] = {}
@@ -145,18 +202,35 @@ def collect_direct(task: str, episodes: int, out: str, seed: int = 0, *, quiet: 
     except BagError as exc:
         print(f'mde collect: {exc}', file=sys.stderr)
         return 2
-    bar = tqdm(total=episodes * STEPS[task], desc=f'{task} (direct)', unit='skill', disable=quiet)
+    what = 'direct, perceived' if perceive else 'direct'
+    bar = tqdm(total=episodes * STEPS[task], desc=f'{task} ({what}, {workers} worker{"s" * (workers > 1)})',
+               unit='skill', disable=quiet)
+    seeds = range(seed, seed + episodes)
+    per_episode: Iterable[list[tuple[bytes, str]]]
     with bag:
-        for tr, _result in direct_episodes(task, episodes, seed, progress=bar.update, disturbance=disturbance):
-            msg = transition_to_msg(tr)
-            if hasattr(msg, 'true_state'):   # these states are the emulator's own
-                msg.true_state = state_to_msg(tr.state)
-                msg.true_next_state = state_to_msg(tr.next_state)
-            bag.write(serialize_message(msg), time.time_ns())
-            counts[tr.skill.skill] = counts.get(tr.skill.skill, 0) + 1
+        if workers == 1:
+            runner = DirectEpisodes(task, disturbance=disturbance, perceive=perceive)
+            per_episode = ([(serialized(tr, a, b), tr.skill.skill) for tr, _r, a, b in runner.episode(s)]
+                           for s in seeds)
+            pool = None
+        else:
+            # spawned, not forked: each worker builds its own MuJoCo world and GL contexts
+            pool = multiprocessing.get_context('spawn').Pool(workers, initializer=_worker_init,
+                                                             initargs=(task, disturbance, perceive))
+            per_episode = pool.imap(_worker_episode, seeds)   # in order: the bag does not depend on scheduling
+        try:
+            for rows in per_episode:
+                for data, skill in rows:
+                    bag.write(data, time.time_ns())
+                    counts[skill] = counts.get(skill, 0) + 1
+                bar.update(len(rows))
+        finally:
+            if pool is not None:
+                pool.terminate()
     bar.close()
-    print(f'mde collect: {bag.count} transitions into {out} in {time.time() - t0:.0f} s '
-          f'({", ".join(f"{k} {v}" for k, v in sorted(counts.items()))})')
+    dt = time.time() - t0
+    print(f'mde collect: {bag.count} transitions into {out} in {dt:.0f} s ({bag.count / max(dt, 1e-9) * 3600:.0f} an hour; '
+          f'{", ".join(f"{k} {v}" for k, v in sorted(counts.items()))})')
     return 0
 
 
@@ -268,7 +342,8 @@ def main(args) -> int:
         return 2
     disturbance = getattr(args, 'disturbance', 'none')
     if getattr(args, 'direct', False):
-        return collect_direct(args.task, args.episodes, args.out, args.seed, disturbance=disturbance)
+        return collect_direct(args.task, args.episodes, args.out, args.seed, disturbance=disturbance,
+                              perceive=bool(getattr(args, 'perceive', False)), workers=int(getattr(args, 'workers', 1)))
     if disturbance != 'none':
         print('mde collect: --disturbance works with --direct only (a graph\'s bridge takes it as its parameter: '
               'ros2 param set /panda_bridge disturbance first_drop_slips)', file=sys.stderr)

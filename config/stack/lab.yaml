@@ -4,15 +4,17 @@
 # from the real cell is this file alone: the lab node, the bridge taking FrankaArm from
 # panda_lab.frankapy instead of frankapy, and the lab's calibration file. Lab only, for judging
 # and resetting (nothing of the stack uses them): /lab/reset_scene, /lab/true_state, /lab/fault.
-# The cameras as the world file has them (exact today); lab_d435.yaml: a real camera's noise and
-# mounting error, with the calibration ./mde calibrate estimated.
+# The cameras as the world file has them: D435-class noise and invalid pixels, each camera mounted a
+# few millimetres and tenths of a degree off its design pose (the world file's cell_seed), and the
+# stack told the calibration ./mde calibrate estimated for that cell (config/calibration/emulated.yaml),
+# never the true poses. lab_exact.yaml: exact cameras at their design poses.
 name: lab
 include: hardware.yaml
 nodes:
   - name: panda_bridge
     parameters: {franka_module: panda_lab.frankapy}
   - name: calibration_publisher
-    parameters: {calibration_file: config/calibration/nominal.yaml}   # exact cameras sit at their design poses
+    parameters: {calibration_file: config/calibration/emulated.yaml}   # ./mde calibrate's estimate for the emulated cell
   - name: lab
     package: panda_lab
     executable: lab

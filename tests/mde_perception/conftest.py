@@ -1,4 +1,7 @@
-"""Fixtures for the perception tests: the emulated world (panda_bridge) and frame helpers."""
+"""Fixtures for the perception tests: the emulated world (panda_bridge) and frame helpers. The
+worlds render exact images at the cameras' design poses (`sensor_model='none'`): these tests hold
+perception to its exact-image accuracy; test_perception_under_noise.py and bench_perception.py
+--compare-sensor-models hold it under the D435 model."""
 import os
 
 os.environ.setdefault('MUJOCO_GL', 'egl')
@@ -13,13 +16,13 @@ OVERHEAD, HAND = 'overhead_camera', 'hand_camera'
 @pytest.fixture(scope='session')
 def box_world():
     from panda_bridge.emulator import EmulatedWorld
-    return EmulatedWorld('rod_in_box')
+    return EmulatedWorld('rod_in_box', sensor_model='none')
 
 
 @pytest.fixture(scope='session')
 def drawer_world():
     from panda_bridge.emulator import EmulatedWorld
-    return EmulatedWorld('rod_in_drawer')
+    return EmulatedWorld('rod_in_drawer', sensor_model='none')
 
 
 def frame(world, camera: str) -> Frame:

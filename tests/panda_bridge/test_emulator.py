@@ -21,7 +21,7 @@ PIVOT_DEG = 15.0   # a rod held near its end pivots past this pitch
 
 @pytest.fixture(scope='module')
 def world():
-    return EmulatedWorld('rod_in_box')
+    return EmulatedWorld('rod_in_box', sensor_model='none')   # exact images at the design poses: geometry checks
 
 
 def rod_pitch_deg(state, name):

@@ -65,7 +65,7 @@ def test_none_is_the_exact_image_and_an_unknown_model_is_refused():
 
 def test_the_emulated_world_applies_it_to_its_frames_and_repeats_a_scene():
     from panda_bridge.emulator import EmulatedWorld
-    exact = EmulatedWorld('rod_in_box', camera_width=160, camera_height=120)
+    exact = EmulatedWorld('rod_in_box', camera_width=160, camera_height=120, sensor_model='none')
     noisy = EmulatedWorld('rod_in_box', camera_width=160, camera_height=120, sensor_model='d435')
     try:
         exact.reset('rod_in_box', 5)

@@ -77,6 +77,11 @@ def test_the_lab_records_transitions_into_a_bag_that_mde_train_reads(lab, launch
     table.reset('rod_in_box', 33)
     out = planner.plan('rod_in_box', method='multi_queue', seed=33, execute=True, record=True, timeout_s=60.0)
     assert out.executed, out.message
+    # the last step's transition reaches the recorder after the goal's result may: wait for it
+    want = f'recorded {len(out.executed)} transitions'
+    deadline = time.monotonic() + 30.0
+    while not any(want in line for line in rec.lines) and time.monotonic() < deadline:
+        time.sleep(0.05)
     rec.stop()    # the bag is closed when its recorder stops
     from mde_estimators.bags import read_transitions
     bags = sorted((tmp_path / 'bags').iterdir())
@@ -152,7 +157,7 @@ def test_a_cancel_during_a_skill_stops_the_arm_and_the_stack_goes_on(lab):
 
 def test_the_bring_up_check_passes_on_the_simulated_lab(lab):
     run = subprocess.run([sys.executable, '-m', 'mdecli', 'check-cell', '--listen', '4',
-                          '--calibration', 'config/calibration/nominal.yaml'], cwd=ROOT,
+                          '--calibration', 'config/calibration/emulated.yaml'], cwd=ROOT,
                          capture_output=True, text=True, timeout=120)
     assert run.returncode == 0, run.stdout + run.stderr
     assert 'FAIL' not in run.stdout

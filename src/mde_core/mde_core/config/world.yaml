@@ -21,10 +21,12 @@ cameras:
   overhead: {pos: [0.50, -0.12, 1.00], fovy: 45.0, aspect: 1.3333}   # straight down, image right = world -y; aspect of 640 x 480
 # What the emulated cameras do to their exact images (panda_bridge/sensor_model.py, which states
 # each parameter and its source): none | d435 (a RealSense D435-class RGB-D camera: depth noise
-# growing with range squared, mm quantisation, invalid and flying pixels, colour noise). Off while
-# perception is brought to its targets under it (issue 23); the bridge's sensor_model parameter
-# and EmulatedWorld(sensor_model=...) override it.
-sensor_model: none
+# growing with range squared, mm quantisation, invalid and flying pixels, colour noise), the
+# default, as a lab's cameras are; `none` for the exact images a test of perception's own accuracy
+# needs. The bridge's and the lab's sensor_model parameters and EmulatedWorld(sensor_model=...)
+# override it. Perception is told the calibration ./mde calibrate estimated for the cell below
+# (config/calibration/emulated.yaml); with `none`, the design poses (nominal.yaml).
+sensor_model: d435
 # Which cell: under a sensor model other than none, each camera truly sits off its design pose by
 # a mounting error fixed by this seed (sensor_model.py: 3 mm / 0.3 deg the overhead camera, 1.5 mm /
 # 0.25 deg the hand camera's hand-eye transform), the same in every task scene; `./mde calibrate`
