@@ -12,7 +12,11 @@ touches every variant alike:
   process, its executor spinning as in the planner's process), the models and the MDE over DDS;
   the evaluator's `timing.PhaseStats` splits each call into requests built, sent, waited for (the
   servers' own work from PredictTransitions' compute_time_s and the MDE's answer), read back;
-- graph, pool clients: the same with clients of the PlannerNode itself, answered through its
+  an analytical model's predictions ride along with the deviation requests of the same
+  expansion (`ServiceEvaluator.deviations_and_predictions`: one round trip, as the planner ships);
+- graph, two exchanges: the same with `speculate_below_s` 0, the deviations first and then the
+  predictions of the actions whose precondition held (two round trips: the planner before);
+- graph, pool clients (not in the default --modes): the same with clients of the PlannerNode itself, answered through its
   6-thread executor (how the planner called the services before its clients got a node and a
   single-threaded executor of their own); `, MDE on 2 threads`: also a second MDE service beside
   the stack's on a multi-threaded executor of 2 (the MDE service's executor before). Together: the
@@ -62,12 +66,17 @@ def label(method: str, models: tuple[str, ...]) -> str:
 # mode -> (the planner's clients: 'planner' = the PlannerNode's as shipped (a node of their own on a
 #          single-threaded executor), 'pool' = clients of the PlannerNode itself, answered through its
 #          6-thread executor (the planner before); the MDE service's executor threads, None: the stack's)
-GRAPH_MODES = {'graph': ('planner', None),
-               'graph, pool clients': ('pool', None),
-               'graph, pool clients, MDE on 2 threads': ('pool', 2)}
+#          6-thread executor (the planner before); the MDE service's executor threads, None: the stack's;
+#          speculate_below_s: the analytical models' predictions sent with the deviations (one round
+#          trip per expansion, as shipped) or 0, after them (two round trips, the planner before))
+GRAPH_MODES = {'graph': ('planner', None, 0.001),
+               'graph, two exchanges': ('planner', None, 0.0),
+               'graph, pool clients': ('pool', None, 0.0),
+               'graph, pool clients, MDE on 2 threads': ('pool', 2, 0.0)}
 # the models through the graph, the MDE in this process: what one exchange per expansion would cost
 HYBRID = 'models through the graph, MDE in process'
 MODES = (*GRAPH_MODES, HYBRID, 'in process')
+DEFAULT_MODES = ('graph', 'graph, two exchanges', HYBRID, 'in process')
 
 
 def mde_service_name(threads: int | None) -> str:
@@ -81,7 +90,7 @@ def graph_nodes(with_scene: bool, mde_params: dict[str, Any], modes: list[str]) 
     nodes.append(NodeSpec(name='mde', package='mde_estimators', executable='mde_service',
                           params_file='config/params/mde.yaml', parameters=mde_params,
                           services=['/mde/estimate_deviation']))
-    for threads in sorted({GRAPH_MODES[m][1] for m in modes if m in GRAPH_MODES} - {None}):
+    for threads in sorted({GRAPH_MODES[m][1] for m in modes if m in GRAPH_MODES} - {None}):  # type: ignore[type-var]
         # another MDE service beside the stack's, its executor set, on a name of its own
         nodes.append(NodeSpec(name=f'mde_{threads}t', package='mde_estimators', executable='mde_service',
                               params_file='config/params/mde.yaml', parameters={**mde_params, 'executor_threads': threads},
@@ -99,8 +108,11 @@ def graph_nodes(with_scene: bool, mde_params: dict[str, Any], modes: list[str]) 
 class Clients:
     """What ServiceEvaluator uses of the planner node: its clients, the call timeout, no oracle."""
 
-    def __init__(self, model_clients: dict[str, Any], mde_client: Any, model_timeout: float) -> None:
+    def __init__(self, model_clients: dict[str, Any], mde_client: Any, model_timeout: float,
+                 speculate_below_s: float) -> None:
         self.model_clients, self.mde_client, self.model_timeout = model_clients, mde_client, model_timeout
+        self.speculate_below_s = speculate_below_s
+        self.model_cost_s: dict[str, float] = {}
         self.oracle = None
 
 
@@ -149,8 +161,10 @@ def per_expansion(run: dict[str, Any]) -> dict[str, float]:
             out[f'{kind}.transport'] = 1e3 * (sec[f'{kind}.wait'] - sec.get(f'{kind}.server', 0.0)) / n
     if 'mde.features' in sec and run['mode'] == 'in process':
         out['mde.other'] = out['preconditions'] - out['mde.features'] - out['mde.networks']
-    for kind in ('mde', 'predict'):
+    for kind in ('mde', 'predict', 'combined'):
         out[f'{kind}.exchanges'] = run['counts'].get(f'{kind}.exchanges', 0) / n
+    # a combined exchange carries MDE and model requests: one round trip, not two
+    out['round_trips'] = out['mde.exchanges'] + out['predict.exchanges'] - out['combined.exchanges']
     return out
 
 
@@ -220,13 +234,15 @@ def write(runs: list[dict[str, Any]], meta: dict[str, Any], out: pathlib.Path) -
     for task, methods in table.items():
         lines += [f'## {task}', '',
                   '| method | mode | plans found | plan time (s) | expansions | evaluations | ms per expansion | '
-                  'models | preconditions | planner | exchanges per expansion (MDE, models) |',
-                  '|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---|']
+                  'models | preconditions | planner | exchanges per expansion (MDE, models; of them combined) | '
+                  'round trips per expansion |',
+                  '|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|']
         for method, modes in methods.items():
             for mode, r in modes.items():
                 lines.append(f"| {method} | {mode} | {r['found']}/{r['n']} | {r['plan_time_s']:.3f} | {r['expansions']:.0f} | "
                              f"{r['evaluations']:.0f} | {fmt(r['plan'])} | {fmt(r['models'])} | {fmt(r['preconditions'])} | "
-                             f"{fmt(r['planner'])} | {fmt(r.get('mde.exchanges', 0.0), 1)}, {fmt(r.get('predict.exchanges', 0.0), 1)} |")
+                             f"{fmt(r['planner'])} | {fmt(r.get('mde.exchanges', 0.0), 1)}, {fmt(r.get('predict.exchanges', 0.0), 1)}; "
+                             f"{fmt(r.get('combined.exchanges', 0.0), 1)} | {fmt(r.get('round_trips', 0.0), 1)} |")
         for gmode in (*GRAPH_MODES, HYBRID):
             ratio = [f"{method} {modes[gmode]['plan_time_s'] / modes['in process']['plan_time_s']:.2f}x"
                      for method, modes in methods.items()
@@ -291,7 +307,7 @@ def main() -> int:
     ap.add_argument('--timeout', type=float, default=60.0, help='time limit per plan (s)')
     ap.add_argument('--methods', nargs='*', default=[label(m, ms) for m, ms in METHODS],
                     choices=[label(m, ms) for m, ms in METHODS])
-    ap.add_argument('--modes', nargs='*', default=list(MODES), choices=MODES,
+    ap.add_argument('--modes', nargs='*', default=list(DEFAULT_MODES), choices=MODES,
                     help="'graph' (the stack's MDE service, the planner node's clients), variants of it, 'in process'")
     ap.add_argument('--with-scene', action='store_true', help='also run the emulated bridge and perception, as the eval does')
     ap.add_argument('--mde-param', action='append', default=[], metavar='NAME=VALUE',
@@ -311,7 +327,7 @@ def main() -> int:
     command = ('python bench/bench_expansion.py' + f' --seeds {args.seeds} --seed-base {args.seed_base}'
                + (f' --tasks {" ".join(args.tasks)}' if args.tasks != ['rod_in_box', 'rod_in_drawer'] else '')
                + (' --methods ' + ' '.join(f"'{m}'" for m in args.methods) if len(args.methods) < len(METHODS) else '')
-               + (' --modes ' + ' '.join(f"'{m}'" for m in args.modes) if args.modes != list(MODES) else '')
+               + (' --modes ' + ' '.join(f"'{m}'" for m in args.modes) if args.modes != list(DEFAULT_MODES) else '')
                + (' --with-scene' if args.with_scene else '') + f' --timeout {args.timeout:g}'
                + ''.join(f' --mde-param {p}' for p in args.mde_param)
                + (f' --stem {args.stem}' if args.stem else ''))
@@ -350,16 +366,16 @@ def main() -> int:
         pool = ReentrantCallbackGroup()
         pool_models = {m: node.create_client(PredictTransitions, f'/models/{m}/predict', callback_group=pool)
                        for m in MODELS}
-        for mode, (where, threads) in GRAPH_MODES.items():
+        for mode, (where, threads, speculate) in GRAPH_MODES.items():
             if mode not in args.modes:
                 continue
             if where == 'planner':
                 mde = node.mde_client if threads is None else node.client_node.create_client(
                     EstimateDeviation, mde_service_name(threads))
-                clients[mode] = Clients(node.model_clients, mde, node.model_timeout)
+                clients[mode] = Clients(node.model_clients, mde, node.model_timeout, speculate)
             else:
                 mde = node.create_client(EstimateDeviation, mde_service_name(threads), callback_group=pool)
-                clients[mode] = Clients(pool_models, mde, node.model_timeout)
+                clients[mode] = Clients(pool_models, mde, node.model_timeout, speculate)
         try:
             for c in clients.values():
                 for client in [*c.model_clients.values(), c.mde_client]:

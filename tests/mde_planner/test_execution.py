@@ -55,8 +55,11 @@ class FakeArm:
         if what == 'fault':
             return SkillRun(False, 'libfranka: motion aborted by reflex', fault=True)
         held = held_object(self.world)
-        if what in ('ok', 'slip'):
+        if what in ('ok', 'slip', 'rim'):
             self.world = MODEL.predict([self.world], [call], TASK)[0].next_state
+        if what == 'rim' and held is not None:   # dropped as predicted, but it came to rest on the rim
+            rod = self.world.object(held.name)
+            rod.position = rod.position + np.array([0.0, 0.0, TASK.box['size'][2]])
         if what == 'slip' and held is not None:   # the rod leaves the fingers on the way, lands where it started
             rod = self.world.object(held.name)
             rod.position, rod.quaternion = self.start.object(held.name).position.copy(), self.start.object(held.name).quaternion.copy()
@@ -303,3 +306,16 @@ def test_a_perceived_state_whose_rods_swap_names_ends_the_goal_without_acting_on
         TASK, target, steps, start, replanner=replanner)
     assert len(arm.calls) == 1 and replanner.starts == [] and not out.goal_reached
     assert 'perception confused rods' in out.notes[0] and 'not acting on it' in out.notes[0]
+
+
+def test_closed_loop_goes_on_when_the_last_step_ran_as_predicted_but_the_goal_is_not_there(plan):
+    """The drop lands its rod on the rim, within d_max of the prediction: open loop ends unreached;
+    closed loop plans again from there and reaches the goal."""
+    start, target, steps = plan
+    last = len(steps)
+    out, arm, _, _ = run(plan, {last: 'rim'})
+    assert not out.goal_reached and not out.replans and out.reports[-1].deviation < out.reports[-1].d_max
+    out, arm, _, _ = run(plan, {last: 'rim'}, closed=True)
+    assert out.goal_reached, out.notes
+    assert len(out.replans) == 1 and f'with {target} not in the box' in out.replans[0].reason, out.replans
+    assert len(arm.calls) > last

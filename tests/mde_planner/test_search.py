@@ -322,3 +322,66 @@ def test_multi_queue_prefers_the_fast_model_where_it_is_trusted():
     assert mq.evaluations['slow'] <= oq.evaluations['slow']
     assert mq.cost == pytest.approx(2 * (n - 1))
     assert not math.isinf(mq.cost)
+
+
+class SpeculatingCounter(CountingEvaluator):
+    """Predicts a cheap model's actions in the deviation exchange (SpeculatingEvaluator)."""
+
+    def __init__(self, problem, cheap=('fast',)):
+        super().__init__(problem)
+        self.cheap = set(cheap)
+        self.exchanges = 0      # round trips: deviation exchanges (with their predictions) and predict calls
+        self.speculated = []
+
+    def speculable(self, model):
+        return model in self.cheap
+
+    def deviations(self, batches):
+        self.exchanges += 1
+        return super().deviations(batches)
+
+    def predict(self, batches):
+        self.exchanges += 1
+        return super().predict(batches)
+
+    def deviations_and_predictions(self, deviation_batches, predict_batches):
+        assert set(predict_batches) <= self.cheap, 'only a cheap model is speculated'
+        for m, (_s, actions) in predict_batches.items():
+            assert [(m, a) for a in actions] == [(m, a) for a in deviation_batches[m][1] if (m, a) not in self.predicted]
+            self.speculated += [(m, a) for a in actions]
+        self.exchanges += 1
+        devs = CountingEvaluator.deviations(self, deviation_batches)
+        preds = CountingEvaluator.predict(self, predict_batches)
+        self.calls -= 1
+        return devs, preds
+
+
+@pytest.mark.parametrize('method', ['multi_queue', 'one_queue'])
+def test_speculated_predictions_change_nothing_but_the_round_trips(method):
+    """The same plan, the same evaluations counted and the same expansions with a cheap model's
+    predictions sent along with the deviations; fewer round trips; the discarded ones counted."""
+    pts = {f'p{i}': (float(i), float(i % 3)) for i in range(8)}
+    pts['s'] = (-1.0, -1.0)
+    pts['g'] = (9.0, 9.0)
+    edges = {'s': [('p0', 1.0), ('p1', 2.0), ('p2', 1.5)], 'p0': [('p3', 1.0), ('p4', 1.0)],
+             'p1': [('p5', 1.0)], 'p2': [('p6', 1.0)], 'p3': [('g', 1.0)], 'p4': [('p7', 1.0)]}
+    dev = {('fast', 's', 'p1'): 0.9, ('fast', 'p0', 'p4'): 0.9, ('fast', 'p3', 'g'): 0.8}
+    cfg = dict(models=('slow', 'fast'), weights=(2.0, 1.0), method=method)
+    plain_ev = SpeculatingCounter(GraphProblem(pts, edges, 'g', dev=dev), cheap=())
+    plain = MultiModelSearch(plain_ev.p, plain_ev, SearchConfig(**cfg)).run()
+    spec_ev = SpeculatingCounter(GraphProblem(pts, edges, 'g', dev=dev))
+    spec = MultiModelSearch(spec_ev.p, spec_ev, SearchConfig(**cfg)).run()
+    assert plain.plan_found and spec.plan_found
+    assert [str(s.action) for s in spec.steps] == [str(s.action) for s in plain.steps]
+    assert [s.model for s in spec.steps] == [s.model for s in plain.steps]
+    assert spec.expansions == plain.expansions and spec.evaluations == plain.evaluations
+    assert spec.cost == plain.cost
+    assert spec_ev.exchanges < plain_ev.exchanges
+    assert plain.speculative == {'slow': 0, 'fast': 0}
+    # the slow model is never speculated; every speculated prediction is counted, used or not
+    assert spec.speculative['slow'] == 0 and spec.speculative['fast'] == len(spec_ev.speculated) > 0
+    used = spec.speculative_used['fast']
+    assert 0 < used <= spec.evaluations['fast']
+    # discarded ones are those whose precondition failed: asked of the fast model with d_hat >= d_max
+    refused = {a for m, a in spec_ev.speculated if dev.get((m, *a), 0.0) >= 0.5}
+    assert spec.speculative['fast'] - used >= len(refused) > 0

@@ -17,7 +17,8 @@ For each step the executor
 
 Open loop (the paper's execution): a step that fails on the arm, or whose precondition does not
 hold, ends the execution with a message saying which and why. Closed loop (with a `Replanner`):
-on such a step, and on one whose observed d exceeds its d_max, the planner plans again from the
+on such a step, on one whose observed d exceeds its d_max, and when the plan's last step leaves
+the goal unreached (a rod that bounced off the rim), the planner plans again from the
 perceived state with the time left, and execution goes on with the new plan, at most
 `max_replans` times. A replan that finds no plan, or gives back the step that just failed from the
 same state, ends it; so does a state nothing can be done from (the target rod not perceived).
@@ -248,6 +249,12 @@ class PlanExecutor:
             elif report.exceeded and not reached:
                 reason = (f'step {k} of {total} ({call}) deviated {report.deviation:.3f} m from its prediction by {step.model}, '
                           f'over its d_max {report.d_max:.3f} m')
+            elif i == len(plan) and not reached and replanner is not None:
+                # every step ran as predicted closely enough, and still the goal is not there (a rod
+                # that bounced on the rim, a pose perceived a little off): closed loop goes on from here
+                why = task.goal_problem(state, target_rod) if state.get(target_rod) is not None else ''
+                reason = (f'the plan ended after step {k} of {total} with {target_rod} not in the {task.container}'
+                          + (f': {why}' if why else ''))
             if reason:
                 if replanner is None and run.succeeded:
                     continue    # open loop: a deviation alone does not stop the plan (the next precondition may)

@@ -80,7 +80,7 @@ class _Latest:
             return self.msg
 
 
-def _wait_all(futures: dict[str, Any], timeout: float) -> dict[str, Any]:
+def _wait_all(futures: dict[Any, Any], timeout: float) -> dict[Any, Any]:
     """The results of futures that complete in the executor's other threads; None for a future with
     no answer by the deadline."""
     done = threading.Event()
@@ -119,7 +119,8 @@ class ServiceEvaluator:
         self.task = task
         self.stats = stats
 
-    def predict(self, batches: dict[str, tuple[list[WorldState], list[SkillCall]]]) -> dict[str, list[Outcome]]:
+    # --- sending and reading, apart: one exchange may carry both kinds of request ---------------
+    def _send_predict(self, batches: dict[str, tuple[list[WorldState], list[SkillCall]]]) -> tuple[dict[str, Any], float, float]:
         futures = {}
         t_build = t_send = 0.0
         for model, (states, calls) in batches.items():
@@ -132,9 +133,10 @@ class ServiceEvaluator:
             futures[model] = client.call_async(req)
             t_build += t1 - t0
             t_send += time.perf_counter() - t1
-        t0 = time.perf_counter()
-        answers = _wait_all(futures, self.node.model_timeout)
-        t_read = time.perf_counter()
+        return futures, t_build, t_send
+
+    def _read_predict(self, answers: dict[str, Any], batches: dict[str, tuple[list[WorldState], list[SkillCall]]]
+                      ) -> dict[str, list[Outcome]]:
         out = {}
         for model, res in answers.items():
             name = self.node.model_clients[model].srv_name
@@ -145,17 +147,12 @@ class ServiceEvaluator:
             except ros_convert.ServiceError as exc:
                 raise ModelFailure(model, f'{name} refused the request: {exc}') from None
             out[model] = [outcome_of(p) for p in predictions]
-        st = self.stats
-        if st is not None:
-            served = [float(r.compute_time_s) for r in answers.values()]
-            self._account(st, 'predict', len(futures), t_build, t_send, t_read - t0,
-                          time.perf_counter() - t_read, served)
+            n = len(batches[model][1])
+            if n:   # what one prediction costs this model's server: decides whether to speculate it
+                self.node.model_cost_s[model] = float(res.compute_time_s) / n
         return out
 
-    def deviations(self, batches: dict[str, tuple[list[WorldState], list[SkillCall]]]) -> dict[str, np.ndarray]:
-        oracle = self.node.oracle
-        if oracle is not None:
-            return {m: oracle.deviations(m, s, c, self.task) for m, (s, c) in batches.items()}
+    def _send_deviations(self, batches: dict[str, tuple[list[WorldState], list[SkillCall]]]) -> tuple[dict[str, Any], float, float]:
         client = self.node.mde_client
         if not client.service_is_ready():
             raise ModelFailure('mde', f'the deviation estimator {client.srv_name} is not available')
@@ -168,9 +165,10 @@ class ServiceEvaluator:
             futures[model] = client.call_async(req)
             t_build += t1 - t0
             t_send += time.perf_counter() - t1
-        t0 = time.perf_counter()
-        answers = _wait_all(futures, self.node.model_timeout)
-        t_read = time.perf_counter()
+        return futures, t_build, t_send
+
+    def _read_deviations(self, answers: dict[str, Any]) -> dict[str, np.ndarray]:
+        client = self.node.mde_client
         out = {}
         for model, res in answers.items():
             if res is None:
@@ -179,19 +177,82 @@ class ServiceEvaluator:
                 out[model] = ros_convert.read_deviation_response(res)
             except ros_convert.ServiceError as exc:
                 raise ModelFailure('mde', f'{client.srv_name} refused the request for {model}: {exc}') from None
+        return out
+
+    def _account_mde(self, st: PhaseStats, answers: dict[str, Any], build: float, send: float, wait: float,
+                     read: float) -> None:
+        served = []
+        for res in answers.values():
+            split = mde_timing(res.message) if res is not None else None
+            if split is not None:
+                served.append(split[0])
+                st.add('mde.features', split[1])
+                st.add('mde.networks', split[2])
+        # one service answers them one after another: its work on all of them is the critical path
+        self._account(st, 'mde', len(answers), build, send, wait, read, served, serial=True)
+
+    # --- the Evaluator ---------------------------------------------------------------------------
+    def predict(self, batches: dict[str, tuple[list[WorldState], list[SkillCall]]]) -> dict[str, list[Outcome]]:
+        futures, t_build, t_send = self._send_predict(batches)
+        t0 = time.perf_counter()
+        answers = _wait_all(futures, self.node.model_timeout)
+        t_read = time.perf_counter()
+        out = self._read_predict(answers, batches)
         st = self.stats
         if st is not None:
-            served = []
-            for res in answers.values():
-                split = mde_timing(res.message)
-                if split is not None:
-                    served.append(split[0])
-                    st.add('mde.features', split[1])
-                    st.add('mde.networks', split[2])
-            # one service answers them one after another: its work on all of them is the critical path
-            self._account(st, 'mde', len(futures), t_build, t_send, t_read - t0, time.perf_counter() - t_read, served,
-                          serial=True)
+            served = [float(r.compute_time_s) for r in answers.values()]
+            self._account(st, 'predict', len(futures), t_build, t_send, t_read - t0,
+                          time.perf_counter() - t_read, served)
         return out
+
+    def deviations(self, batches: dict[str, tuple[list[WorldState], list[SkillCall]]]) -> dict[str, np.ndarray]:
+        oracle = self.node.oracle
+        if oracle is not None:
+            return {m: oracle.deviations(m, s, c, self.task) for m, (s, c) in batches.items()}
+        futures, t_build, t_send = self._send_deviations(batches)
+        t0 = time.perf_counter()
+        answers = _wait_all(futures, self.node.model_timeout)
+        t_read = time.perf_counter()
+        out = self._read_deviations(answers)
+        if self.stats is not None:
+            self._account_mde(self.stats, answers, t_build, t_send, t_read - t0, time.perf_counter() - t_read)
+        return out
+
+    def speculable(self, model: str) -> bool:
+        """Whether a model's predictions may ride along with a deviation exchange: the deviations
+        come from the MDE service (in process they cost no round trip to hide) and one prediction
+        of the model has cost its server less than `speculate_below_s` (the analytical models,
+        microseconds; never the simulator). Unknown until the model has answered once."""
+        cost = self.node.model_cost_s.get(model)
+        return (self.node.oracle is None and cost is not None and cost < self.node.speculate_below_s)
+
+    def deviations_and_predictions(self, deviation_batches: dict[str, tuple[list[WorldState], list[SkillCall]]],
+                                   predict_batches: dict[str, tuple[list[WorldState], list[SkillCall]]]
+                                   ) -> tuple[dict[str, np.ndarray], dict[str, list[Outcome]]]:
+        """The deviation requests and the predictions of cheap models sent before any answer is
+        awaited: one wait for both (the model services and the MDE service serve them side by side)."""
+        if self.node.oracle is not None:
+            return self.deviations(deviation_batches), self.predict(predict_batches)
+        d_fut, d_build, d_send = self._send_deviations(deviation_batches)
+        p_fut, p_build, p_send = self._send_predict(predict_batches)
+        both = {('mde', m): f for m, f in d_fut.items()} | {('model', m): f for m, f in p_fut.items()}
+        t0 = time.perf_counter()
+        answers = _wait_all(both, self.node.model_timeout)
+        t_read = time.perf_counter()
+        d_ans = {m: answers[('mde', m)] for m in d_fut}
+        p_ans = {m: answers[('model', m)] for m in p_fut}
+        devs = self._read_deviations(d_ans)
+        t_mid = time.perf_counter()
+        preds = self._read_predict(p_ans, predict_batches)
+        st = self.stats
+        if st is not None:
+            wait = t_read - t0
+            st.count('combined.exchanges')
+            st.add('combined.wait', wait)
+            self._account_mde(st, d_ans, d_build, d_send, wait, t_mid - t_read)
+            served = [float(r.compute_time_s) for r in p_ans.values()]
+            self._account(st, 'predict', len(p_fut), p_build, p_send, 0.0, time.perf_counter() - t_mid, served)
+        return devs, preds
 
     @staticmethod
     def _account(st: PhaseStats, kind: str, requests: int, build: float, send: float, wait: float, read: float,
@@ -222,6 +283,11 @@ class PlannerNode(Node):
         super().__init__('mde_planner')
         p = self.declare_parameter
         self.model_timeout = float(p('model_timeout_s', 30.0).value)
+        # a model whose one prediction costs its server less than this (measured on its answers) is
+        # asked for its predictions in the same exchange as the deviations (ServiceEvaluator.speculable):
+        # one round trip per expansion instead of two; 0 turns it off
+        self.speculate_below_s = float(p('speculate_below_s', 0.001).value)
+        self.model_cost_s: dict[str, float] = {}   # per model: its server's last time per prediction
         self.state_timeout = float(p('state_timeout_s', 3.0).value)
         self.skill_timeout = float(p('skill_timeout_s', 120.0).value)
         self.service_wait = float(p('service_wait_s', 2.0).value)

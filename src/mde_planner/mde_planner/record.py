@@ -65,6 +65,8 @@ class SearchLog:
                 'evaluations': result.evaluations,
                 'evaluations_by_skill': {f'{k[0]}/{k[1]}': v for k, v in sorted(result.evaluations_by_skill.items())},
                 'deviation_queries': result.deviation_queries,
+                # predictions sent with the deviations (one round trip): how many, how many used
+                'speculative': result.speculative, 'speculative_used': result.speculative_used,
                 'plan_time_s': result.plan_time_s, 'model_time_s': result.model_time_s,
                 'precondition_time_s': result.precondition_time_s, 'overhead_s': result.overhead_s,
             },
@@ -151,6 +153,11 @@ def summarize(doc: dict[str, Any], *, top: int = 6) -> str:
     lines.append(f"plan time {t:.3f} s: models {res.get('model_time_s', 0):.3f} s, preconditions "
                  f"{res.get('precondition_time_s', 0):.3f} s, planner {res.get('overhead_s', 0):.3f} s; "
                  f"{res.get('expansions')} expansions, {res.get('nodes')} nodes")
+    spec = {m: n for m, n in (res.get('speculative') or {}).items() if n}
+    if spec:
+        used = res.get('speculative_used') or {}
+        lines.append('predictions sent with the deviations: ' + ', '.join(
+            f"{m} {n} ({used.get(m, 0)} used, {n - used.get(m, 0)} discarded)" for m, n in spec.items()))
     ex = doc.get('execution')
     if isinstance(ex, dict):
         mode = 'open loop' if ex.get('open_loop') else 'closed loop'
