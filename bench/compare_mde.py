@@ -104,7 +104,7 @@ def _markdown(result: dict, names: list[str]) -> str:
         for n in names:
             for r in g['sets'][n]['rows']:
                 by_key.setdefault((r['skill'], r['model']), {})[n] = r
-        tot = {n: [0, 0, 0.0, 0] for n in names}   # false holds, rows, sum of absolute errors, refusals
+        tot = {n: [0, 0, 0.0, 0, 0] for n in names}   # false holds, rows, sum of absolute errors, refusals, false refusals
         for (skill, model), rs in sorted(by_key.items()):
             r0 = next(iter(rs.values()))
             nn = r0['n']
@@ -119,10 +119,16 @@ def _markdown(result: dict, names: list[str]) -> str:
                     tot[n][1] += nn
                     tot[n][2] += rs[n]['mae'] * nn
                     tot[n][3] += nn - rs[n]['holds']
+                    # refused although d < d_max: the rows that truly hold less those the MDE let through
+                    tot[n][4] += r0['true_holds'] - (rs[n]['holds'] - rs[n]['false_holds'])
         lines += ['', 'False "holds" over every skill and model: ' +
                   '; '.join(f'{n} {t[0]} of {t[1]} ({100 * t[0] / max(t[1], 1):.1f}%)' for n, t in tot.items()) + '.',
                   'MAE over every row, and how often the precondition is refused: ' +
-                  '; '.join(f'{n} {t[2] / max(t[1], 1):.4f} m, {100 * t[3] / max(t[1], 1):.0f}%' for n, t in tot.items()) + '.']
+                  '; '.join(f'{n} {t[2] / max(t[1], 1):.4f} m, {100 * t[3] / max(t[1], 1):.0f}%' for n, t in tot.items()) + '.',
+                  # the rule a set is chosen by on validation bags, fixed before looking: a false hold
+                  # costs three false refusals, as the training loss weighs under- against overestimates
+                  'Selection score, 3 x false holds + false refusals (refused with d < d_max), lower is better: ' +
+                  '; '.join(f'{n} {3 * t[0] + t[4]} (false refusals {t[4]})' for n, t in tot.items()) + '.']
         for skill, model in WRONG.items():
             parts = []
             for n in names:

@@ -88,6 +88,12 @@ def _parser() -> argparse.ArgumentParser:
                     help='refine these MDEs (an artifact directory, e.g. the shipped '
                          'src/mde_estimators/mde_estimators/mde_default) with the bags instead of training from scratch')
 
+    en = sub.add_parser('ensemble', help='MDEs of several training seeds as one ensemble, kappa chosen on validation bags')
+    en.add_argument('--members', nargs='+', required=True, help='artifact directories of ./mde train --seed 0, 1, 2, ...')
+    en.add_argument('--val-bags', nargs='+', required=True, help='bags of validation seeds (config/seeds.yaml)')
+    en.add_argument('--test-bags', nargs='+', help='held-out bags for the accuracy table')
+    en.add_argument('--out', required=True)
+
     e = sub.add_parser('eval', help='the evaluation harness')
     e.add_argument('--tasks', nargs='*', help='default: rod_in_box rod_in_drawer')
     e.add_argument('--methods', nargs='*', help="multi_queue one_queue random single_model (each model) or "
@@ -199,6 +205,9 @@ def _main(argv: list[str]) -> int:
     if args.command == 'train':
         from .train import main as train_main
         return train_main(args)
+    if args.command == 'ensemble':
+        from .ensemble import main as ensemble_main
+        return ensemble_main(args)
     if args.command == 'collect':
         from .collect import main as collect_main
         return collect_main(args)

@@ -253,6 +253,11 @@ def train(bags: Sequence[str], out: str, *, test_bags: Sequence[str] = (), repai
         except ArtifactError as exc:
             print(f'mde train: --init {init}: {exc}', file=sys.stderr)
             return 2
+        if start.metadata.get('ensemble'):
+            print(f'mde train: --init {init}: an ensemble (./mde ensemble); refine each of its members '
+                  f'({", ".join(m["directory"] for m in start.metadata["ensemble"].get("members", []))}) and ensemble them again',
+                  file=sys.stderr)
+            return 2
     built = {m: make_model(m) for m in models}
     try:
         return _train(train_records, test_records, bags, test_bags, out, models, built, note, quiet, config, t0, start)

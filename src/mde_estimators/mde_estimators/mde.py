@@ -521,6 +521,54 @@ def save_artifacts(out: str | pathlib.Path, nets: Sequence[TrainedNet], cfg: Tra
     return out
 
 
+def save_ensemble(out: str | pathlib.Path, members: Sequence[str | pathlib.Path], kappas: dict[tuple[str, str], float], *,
+                  chosen_on: dict | None = None) -> pathlib.Path:
+    """Write an ensemble artifact into `out` from member artifact directories trained on the same
+    bags with different seeds (`./mde train --seed`): every member's networks and scalers under
+    `<skill>/<model>#<j>`, each estimator's `members` and `kappa` (from `kappas`, 0 where absent)
+    in metadata.json, and where the members and the kappas came from (`chosen_on`)."""
+    from safetensors.torch import save_file
+    if len(members) < 2:
+        raise MdeError(f'an ensemble needs at least 2 member artifact directories, got {len(members)}')
+    loaded = [DeviationEstimator.load(m) for m in members]
+    first = loaded[0].metadata
+    for est in loaded[1:]:
+        for part in ('features', 'network'):
+            if est.metadata.get(part) != first.get(part):
+                raise MdeError(f'{est.directory}: its {part} differ from {loaded[0].directory}\'s: members must be '
+                               'trained by the same code and settings')
+        if set(est._nets) != set(loaded[0]._nets):
+            raise MdeError(f'{est.directory}: serves other (skill, model) pairs than {loaded[0].directory}')
+        if est.metadata.get('training_data', {}).get('bags_sha256') != first.get('training_data', {}).get('bags_sha256'):
+            raise MdeError(f'{est.directory}: trained on other bags than {loaded[0].directory} (bags_sha256 differs)')
+    out = pathlib.Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    tensors: dict[str, Any] = {}
+    for j, est in enumerate(loaded):
+        src = _read_safetensors(est.directory / WEIGHTS_FILE)
+        for skill, model in est._nets:
+            if isinstance(est._nets[(skill, model)], _Ensemble):
+                raise MdeError(f'{est.directory}: {skill}/{model} is an ensemble already: give single MDEs')
+            prefix = f'{skill}/{model}/'
+            for k, v in src.items():
+                if k.startswith(prefix):
+                    tensors[member_key(skill, model, j) + '/' + k[len(prefix):]] = v.contiguous()
+    weights = out / WEIGHTS_FILE
+    save_file(tensors, str(weights))
+    entries = []
+    for e in first.get('estimators', []):
+        key = (e['skill'], e['model'])
+        rows = [next(x for x in est.metadata['estimators'] if (x['skill'], x['model']) == key) for est in loaded]
+        entries.append({**e, 'members': len(loaded), 'kappa': float(kappas.get(key, 0.0)),
+                        'member_epochs': [r.get('epochs') for r in rows], 'member_val_loss': [r.get('val_loss') for r in rows]})
+    meta = {**first, 'weights_sha256': _sha256(weights), 'estimators': entries,
+            'ensemble': {'members': [{'directory': est.directory.name, 'weights_sha256': est.hash,
+                                      'seed': est.metadata.get('train_config', {}).get('seed')} for est in loaded],
+                         'rule': 'd_hat = mean + kappa * std over the members', **(chosen_on or {})}}
+    (out / METADATA_FILE).write_text(json.dumps(meta, indent=1) + '\n')
+    return out
+
+
 @dataclass
 class _Loaded:
     net: Any
@@ -531,10 +579,25 @@ class _Loaded:
     d_max: float
 
 
+@dataclass
+class _Ensemble:
+    """Several MDEs of one (skill, model), trained on the same data from different seeds: d_hat is
+    their mean plus `kappa` times their spread (standard deviation), kappa chosen on validation
+    bags (`./mde ensemble`): where the members disagree, the estimate is the more cautious."""
+    members: list[_Loaded]
+    kappa: float
+    d_max: float
+
+
+def member_key(skill: str, model: str, j: int) -> str:
+    """An ensemble member's tensor prefix in weights.safetensors."""
+    return f'{skill}/{model}#{j}'
+
+
 class DeviationEstimator:
     """The MDEs of one artifact directory. `predict(model, states, calls, task)` -> d_hat (m)."""
 
-    def __init__(self, directory: pathlib.Path, meta: dict, nets: dict[tuple[str, str], _Loaded]):
+    def __init__(self, directory: pathlib.Path, meta: dict, nets: dict[tuple[str, str], _Loaded | _Ensemble]):
         self.directory = directory
         self.metadata = meta
         self._nets = nets
@@ -573,7 +636,7 @@ class DeviationEstimator:
             if skill in FEATURES and list(names) != list(FEATURES[skill]):
                 raise ArtifactError(f'{meta_path}: the features of {skill} differ from this code '
                                     f'({names} vs {list(FEATURES[skill])}): retrain')
-        nets = {}
+        nets: dict[tuple[str, str], _Loaded | _Ensemble] = {}
         d_max = d_max_by_skill()
         for e in meta.get('estimators', []):
             key = (e['skill'], e['model'])
@@ -581,8 +644,17 @@ class DeviationEstimator:
                 raise ArtifactError(f'{meta_path}: d_max {float(e["d_max"]):g} m for {e["skill"]}/{e["model"]} differs from '
                                     f'the task files\' {d_max[e["skill"]]:g} m (planner.d_max in mde_core/tasks): '
                                     'trained for other thresholds; retrain, or set the task files back')
-            nets[key] = _build(weights, tensors, f'{e["skill"]}/{e["model"]}', len(FEATURES[e['skill']]),
-                               meta.get('network', {}), float(e['d_max']))
+            n_in, network = len(FEATURES[e['skill']]), meta.get('network', {})
+            members = int(e.get('members', 0) or 0)
+            if members:
+                kappa = float(e.get('kappa', 0.0))
+                if members < 2 or not (math.isfinite(kappa) and kappa >= 0.0):
+                    raise ArtifactError(f'{meta_path}: {e["skill"]}/{e["model"]}: an ensemble needs 2 or more members '
+                                        f'and a kappa >= 0, got {members} and {e.get("kappa")!r}')
+                nets[key] = _Ensemble([_build(weights, tensors, member_key(e['skill'], e['model'], j), n_in, network,
+                                              float(e['d_max'])) for j in range(members)], kappa, float(e['d_max']))
+            else:
+                nets[key] = _build(weights, tensors, f'{e["skill"]}/{e["model"]}', n_in, network, float(e['d_max']))
         if not nets:
             raise ArtifactError(f'{meta_path}: lists no estimators')
         return cls(directory, meta, nets)
@@ -645,7 +717,10 @@ class DeviationEstimator:
         return self.predict(model, states, calls, task)
 
     @staticmethod
-    def _forward(n: _Loaded, x: np.ndarray) -> np.ndarray:
+    def _forward(n: _Loaded | _Ensemble, x: np.ndarray) -> np.ndarray:
+        if isinstance(n, _Ensemble):
+            ys = np.stack([DeviationEstimator._forward(m, x) for m in n.members])
+            return ys.mean(axis=0) + n.kappa * ys.std(axis=0)
         torch = _torch()
         xs = torch.from_numpy(((x - n.x_mean) / n.x_std).astype(np.float32))
         y = n.net(xs).squeeze(1).numpy().astype(np.float64)
