@@ -131,7 +131,7 @@ def ensemble(members: Sequence[str], val_bags: Sequence[str], out: str, *, test_
         test_data = _dataset(test_records, test_rows)[0]
         dm = {k: est.d_max(*k) for k in test_data if k in est._nets}
         rows = accuracy(est, test_records, test_data, dm)
-        note = (f'test set: the bags {", ".join(str(b) for b in test_bags)}; the ensemble {est.hash[:12]} of '
+        note = (f'test set: the bags {", ".join(pathlib.Path(b).name for b in test_bags)}; the ensemble {est.hash[:12]} of '
                 f'{len(members)} members, kappas chosen on the validation bags')
         (outdir / 'accuracy.md').write_text(_markdown(rows, {}, note))
         (outdir / 'accuracy.json').write_text(json.dumps({'rows': rows, 'note': note}, indent=1) + '\n')
