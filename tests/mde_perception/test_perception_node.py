@@ -141,9 +141,7 @@ def test_perception_follows_task_switches(graph):
             assert err < 0.004, f'{task} seed {seed}: {rod.name} off by {err * 1e3:.1f} mm'
         if task == 'rod_in_drawer':
             opening, true_opening = seen.object('drawer').joint_position, truth.object('drawer').joint_position
-            # under the default stack's D435 model a nearly closed drawer (2-3 mm open) reads up to
-            # 5.3 mm too open: flying pixels beyond the front panel's outer edge (open drawers: within 1.2 mm)
-            assert abs(opening - true_opening) < 0.008, f'drawer opening {opening:.4f}, true {true_opening:.4f}'
+            assert abs(opening - true_opening) < 0.005, f'drawer opening {opening:.4f}, true {true_opening:.4f}'
 
 
 def test_an_unknown_task_announcement_is_reported_and_ignored(graph, ros_node):

@@ -134,3 +134,22 @@ def test_drawer_pulled_and_a_rod_dropped_into_it():
         assert abs(r.state.object('drawer').joint_position - truth.object('drawer').joint_position) < 0.004
     finally:
         world.close_renderers()
+
+
+def test_a_nearly_closed_drawer_is_read_within_3_mm_under_the_model(calibration):
+    """The drawer 2.4 mm open (held-out seed 200000) and others: flying pixels beyond the front
+    panel's outer edge once made the 2.4 mm one read 7.6 mm open; the edge is now the median over
+    strips of the panel."""
+    from panda_bridge.emulator import EmulatedWorld
+    w = EmulatedWorld('rod_in_drawer', sensor_model='d435', cell_seed=0)
+    try:
+        errors = {}
+        for seed in (200000, 200007, 200011, 200002):
+            w.reset('rod_in_drawer', seed)
+            r, truth = perceive(PerceptionPipeline('rod_in_drawer'), w, calibration)
+            errors[seed] = (truth.object('drawer').joint_position, r.state.object('drawer').joint_position)
+    finally:
+        w.close_renderers()
+    assert errors[200000][0] < 0.004, 'the first seed is meant to be a nearly closed drawer'
+    for seed, (true, seen) in errors.items():
+        assert abs(seen - true) < 0.003, f'seed {seed}: opening {seen * 1e3:.1f} mm, true {true * 1e3:.1f} mm'

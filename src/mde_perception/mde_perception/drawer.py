@@ -168,8 +168,11 @@ class DrawerEstimator:
             return 0.5 * (y_lo + y_hi) - (chest_front + fy / 2.0)
         # Nearly closed: the panel's inner edge merges with the chest top (same height), so only
         # its outer edge is measured; pixel centres lie on average half a pixel inside an edge.
+        # The edge is the median over strips along x of each strip's outermost point: a real
+        # sensor's flying pixels put a few points beyond it here and there (with the D435 model,
+        # the few most extreme points read a drawer 2.4 mm open as 7.6 mm).
         half_px = 0.5 * float(np.median(np.linalg.norm(pts[sel] - frame.camera.position, axis=1))) / frame.camera.fx
-        return float(y_hi + half_px - (chest_front + fy))
+        return float(_outer_edge(pts[sel], y_hi) + half_px - (chest_front + fy))
 
     def _densest_band(self, ys: np.ndarray, fy: float, chest_front: float) -> float | None:
         """The opening from the window of the panel's thickness that holds the most points (and,
@@ -201,3 +204,15 @@ class DrawerEstimator:
             return joint
         self.grasping = False
         return None
+
+
+def _outer_edge(pts: np.ndarray, fallback: float, strip_m: float = 0.004, min_points: int = 3) -> float:
+    """The largest y of a band of points, robustly: in strips along x, each strip's largest y, and
+    the median over the strips that hold `min_points` or more; `fallback` with fewer than 5 strips."""
+    strip = np.floor(pts[:, 0] / strip_m).astype(int)
+    uniq, inv = np.unique(strip, return_inverse=True)
+    counts = np.bincount(inv, minlength=len(uniq))
+    hi = np.full(len(uniq), -np.inf)
+    np.maximum.at(hi, inv, pts[:, 1])
+    keep = counts >= min_points
+    return float(np.median(hi[keep])) if keep.sum() >= 5 else float(fallback)
