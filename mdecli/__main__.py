@@ -220,5 +220,17 @@ def _main(argv: list[str]) -> int:
     return _not_yet(f'./mde {args.command}')
 
 
+def _stop_on_sigterm() -> None:
+    """SIGTERM (a `kill`, a CI timeout, a session's end) unwinds like Ctrl-C: every command that
+    brought nodes up (eval, collect, demo, ...) stops them in its `finally` on the way out. The
+    nodes run in sessions of their own, so without this they would outlive it."""
+    import signal
+
+    def interrupt(signum: int, _frame: object) -> None:
+        raise KeyboardInterrupt(signal.Signals(signum).name)
+    signal.signal(signal.SIGTERM, interrupt)
+
+
 if __name__ == '__main__':
+    _stop_on_sigterm()
     sys.exit(main())
