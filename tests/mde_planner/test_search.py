@@ -202,13 +202,19 @@ def test_a_cheaper_path_found_later_reparents_the_node_and_its_descendants():
     assert sum(1 for n in search.nodes if n.state == 'x') == 1
 
 
-def test_evaluations_are_counted_exactly():
+def branching():
+    """A small tree with a goal, and the fast model distrusted on three of its edges."""
     pts = {f'p{i}': (float(i), float(i % 3)) for i in range(8)}
     pts['s'] = (-1.0, -1.0)
     pts['g'] = (9.0, 9.0)
     edges = {'s': [('p0', 1.0), ('p1', 2.0), ('p2', 1.5)], 'p0': [('p3', 1.0), ('p4', 1.0)],
              'p1': [('p5', 1.0)], 'p2': [('p6', 1.0)], 'p3': [('g', 1.0)], 'p4': [('p7', 1.0)]}
     dev = {('fast', 's', 'p1'): 0.9, ('fast', 'p0', 'p4'): 0.9, ('fast', 'p3', 'g'): 0.8}
+    return pts, edges, dev
+
+
+def test_evaluations_are_counted_exactly():
+    pts, edges, dev = branching()
     for method in ('multi_queue', 'one_queue', 'random'):
         problem = GraphProblem(pts, edges, 'g', dev=dev)
         search, ev, res = run(problem, method=method, weights=(2.0, 1.0))
@@ -360,12 +366,7 @@ class SpeculatingCounter(CountingEvaluator):
 def test_speculated_predictions_change_nothing_but_the_round_trips(method):
     """The same plan, the same evaluations counted and the same expansions with a cheap model's
     predictions sent along with the deviations; fewer round trips; the discarded ones counted."""
-    pts = {f'p{i}': (float(i), float(i % 3)) for i in range(8)}
-    pts['s'] = (-1.0, -1.0)
-    pts['g'] = (9.0, 9.0)
-    edges = {'s': [('p0', 1.0), ('p1', 2.0), ('p2', 1.5)], 'p0': [('p3', 1.0), ('p4', 1.0)],
-             'p1': [('p5', 1.0)], 'p2': [('p6', 1.0)], 'p3': [('g', 1.0)], 'p4': [('p7', 1.0)]}
-    dev = {('fast', 's', 'p1'): 0.9, ('fast', 'p0', 'p4'): 0.9, ('fast', 'p3', 'g'): 0.8}
+    pts, edges, dev = branching()
     cfg = dict(models=('slow', 'fast'), weights=(2.0, 1.0), method=method)
     plain_ev = SpeculatingCounter(GraphProblem(pts, edges, 'g', dev=dev), cheap=())
     plain = MultiModelSearch(plain_ev.p, plain_ev, SearchConfig(**cfg)).run()
