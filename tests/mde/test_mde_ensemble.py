@@ -54,7 +54,7 @@ def test_an_ensemble_artifact_loads_and_estimates_mean_plus_kappa_spread(members
         got = ens.predict(model, states, calls, 'rod_in_box')
         both = (ya > 0) & (yb > 0)   # a member's own clip at 0 hides its raw output elsewhere
         assert both.any()
-        np.testing.assert_allclose(got[both], want[both], atol=1e-6)
+        np.testing.assert_allclose(got[both], want[both], atol=1e-5)   # float32 matrix products either way
         assert got.shape == (len(recs),) and np.all(got >= 0)
     # an ensemble of one, or of an ensemble, is refused with a message
     with pytest.raises(MdeError, match='at least 2'):
