@@ -373,6 +373,7 @@ class MultiModelSearch:
                         f'{m} d_hat {d[m][i]:.3f} >= {self.problem.d_max(m, a):.3f}' for m in self.models)
         self._evaluate(node, chosen, devs, skipped, queue=0)
         node.closed.update(range(self.n_queues))
+        node.predicted.clear()   # speculated predictions of actions no model was chosen for
 
     def _expand_partial(self, node: SearchNode, q: int) -> None:
         model = self.models[q]
@@ -385,6 +386,8 @@ class MultiModelSearch:
         left = {i: f'{model} d_hat {d[i]:.3f} >= {self.problem.d_max(model, actions[i]):.3f}'
                 for i in node.pending}
         self._evaluate(node, {model: inside} if inside else {}, {i: d[i] for i in inside}, left, queue=q, deferred=True)
+        for i in node.pending:   # this model's speculated predictions of the actions it declined
+            node.predicted.pop((i, model), None)
         node.closed.add(q)
         if not node.pending:
             # every action has been evaluated: no other queue has anything left to do here
