@@ -212,17 +212,36 @@ class _Child:
         self.proc: subprocess.Popen[str] | None = None
         self.respawns = 0
         self._reader: threading.Thread | None = None
+        # held while a process is being spawned: whoever stops the node waits until it is recorded
+        self._spawning = threading.Lock()
 
     def start(self) -> subprocess.Popen[str]:
-        """Start the node's process (its output read in a thread); returns the process."""
+        """Start the node's process (its output read in a thread); returns the process. The fork
+        runs in a thread of its own: a Ctrl-C or SIGTERM (KeyboardInterrupt, main thread only)
+        landing between the fork and the assignment would otherwise leave a node nobody knows to
+        stop; here it interrupts the wait, the process is still recorded, and stop() stops it."""
         env = dict(os.environ, PYTHONUNBUFFERED='1', **self.spec.env)
         self.tail.clear()
-        self.proc = proc = subprocess.Popen(self.spec.argv(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                     stdin=subprocess.DEVNULL, env=env, cwd=str(ROOT), start_new_session=True, text=True,
-                                     errors='replace', bufsize=1)
-        self._reader = threading.Thread(target=self._read, daemon=True, name=f'out-{self.spec.name}')
-        self._reader.start()
-        return proc
+        box: list[subprocess.Popen[str] | BaseException] = []
+
+        def spawn() -> None:
+            with self._spawning:
+                try:
+                    self.proc = subprocess.Popen(self.spec.argv(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                                 stdin=subprocess.DEVNULL, env=env, cwd=str(ROOT), start_new_session=True,
+                                                 text=True, errors='replace', bufsize=1)
+                    box.append(self.proc)
+                except BaseException as exc:   # handed to the caller below
+                    box.append(exc)
+                    return
+                self._reader = threading.Thread(target=self._read, daemon=True, name=f'out-{self.spec.name}')
+                self._reader.start()
+        t = threading.Thread(target=spawn, daemon=True, name=f'spawn-{self.spec.name}')
+        t.start()
+        t.join()
+        if isinstance(box[0], BaseException):
+            raise box[0]
+        return box[0]
 
     def _read(self) -> None:
         assert self.proc and self.proc.stdout
@@ -232,9 +251,13 @@ class _Child:
             self.out(f'[{self.spec.name}] {line}')
 
     def poll(self) -> int | None:
+        with self._spawning:
+            pass
         return None if self.proc is None else self.proc.poll()
 
     def signal(self, sig: int) -> None:
+        with self._spawning:   # a process being spawned is recorded first
+            pass
         if self.proc and self.proc.poll() is None:
             try:
                 os.killpg(self.proc.pid, sig)
