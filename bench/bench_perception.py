@@ -47,6 +47,7 @@ ROOT = pathlib.Path(__file__).resolve().parent.parent
 for p in (ROOT / 'src').iterdir():
     if p.is_dir() and str(p) not in sys.path:
         sys.path.insert(0, str(p))
+sys.path.insert(0, str(ROOT))
 
 import matplotlib  # noqa: E402
 
@@ -59,6 +60,7 @@ from panda_bridge.emulator import EmulatedWorld  # noqa: E402
 
 from mde_core import skills  # noqa: E402
 from mde_perception import Frame, PerceptionConfig, PerceptionPipeline  # noqa: E402
+from mdecli.perceived import told  # noqa: E402  (the camera poses perception is told: one definition)
 
 OVERHEAD, HAND = 'overhead_camera', 'hand_camera'
 RESULTS = ROOT / 'bench' / 'results'
@@ -91,13 +93,6 @@ class Cameras:
                 model = told(model, self.calibration, c, state)
             out[c] = Frame(rgb, depth, model, state.stamp)
         return state, out
-
-
-def told(model, calibration, camera: str, state):
-    """The camera model with the pose the calibration gives (intrinsics from the camera_info)."""
-    from mde_perception.camera import CameraModel
-    pos, rot = calibration.mount(camera).pose(state.ee_position, state.ee_quaternion)
-    return CameraModel(model.width, model.height, model.fx, model.fy, model.cx, model.cy, pos, rot)
 
 
 def frames(world, cams: Cameras):
