@@ -97,15 +97,17 @@ class Sink:
 class SearchReplanner:
     """Plans again in process, from the state it is given (as the node does over the graph)."""
 
-    def __init__(self, target: str) -> None:
-        self.target = target
+    def __init__(self, target: str, ignore_avoid: bool = False) -> None:
+        self.target, self.ignore_avoid = target, ignore_avoid
         self.starts: list[WorldState] = []
+        self.avoided: list[list] = []
 
-    def replan(self, state, time_left_s):
+    def replan(self, state, time_left_s, avoid=()):
         self.starts.append(state)
+        self.avoided.append(list(avoid))
         req = plan_request(task='rod_in_box', models=['analytical_pick_place'], rods=[r.name for r in state.rods()],
                            target_rod=self.target, timeout_s=min(60.0, time_left_s))
-        found = MultiModelSearch(RodTaskProblem(req.task, state, req.target_rod),
+        found = MultiModelSearch(RodTaskProblem(req.task, state, req.target_rod, avoid=[] if self.ignore_avoid else avoid),
                                  InProcessEvaluator({'analytical_pick_place': MODEL}, 'rod_in_box', RuleOracle()),
                                  req.config).run()
         return Replan(list(found.steps), found.message, found.plan_time_s)
@@ -226,12 +228,49 @@ def test_closed_loop_replans_when_the_next_precondition_fails_after_a_missed_pic
     # open loop, the next step's precondition stops it (test_a_missed_pick_... above)
 
 
-def test_a_failing_step_is_retried_once_and_a_replan_that_repeats_it_again_stops(plan):
+def test_a_call_that_failed_is_not_sent_again_from_the_same_state_another_is_tried(plan):
+    from mde_planner.problem import similar_calls
     out, arm, _, _ = run(plan, {1: 'fail'}, closed=True)
     assert out.goal_reached and len(out.replans) == 1 and [c.skill for c in arm.calls] == ['pick', 'pick', 'lift_and_drop']
+    assert not similar_calls(arm.calls[0], arm.calls[1])      # another grasp, not the one that failed
     out, arm, _, _ = run(plan, {1: 'fail', 2: 'fail', 3: 'fail'}, closed=True)
-    assert len(arm.calls) == 2 and len(out.replans) == 2 and not out.goal_reached
-    assert 'repeats pick' in out.notes[0] and 'from the state it went wrong in twice' in out.notes[0]
+    # three grasps fail in turn: each replan offers one not tried yet, and the fourth holds
+    picks = arm.calls[:4]
+    assert [c.skill for c in picks] == ['pick'] * 4 and len(out.replans) == 3 and out.goal_reached
+    assert all(not similar_calls(a, b) for i, a in enumerate(picks) for b in picks[i + 1:])
+    out, arm, _, _ = run(plan, {1: 'fail', 2: 'fail', 3: 'fail', 4: 'fail'}, closed=True)
+    assert len(arm.calls) == 4 and not out.goal_reached and out.notes[0] == 'no replan left (3 made)'
+
+
+def test_the_same_scene_perceived_with_noise_is_the_same_state_for_the_failed_calls(plan):
+    """Perception's noise moves the calls generated from a scene by millimetres: the failed grasp
+    is still recognised and not offered again; a rod moved by centimetres makes a new state."""
+    from mde_planner.problem import RodTaskProblem, similar_calls
+    start, target, _ = plan
+    calls = RodTaskProblem(TASK, start, target).actions(start)
+    failed = calls[0]
+    noisy = start.copy()
+    for rod in noisy.rods():
+        rod.position = rod.position + np.array([0.003, -0.002, 0.001])
+    problem = RodTaskProblem(TASK, noisy, target, avoid=[(failed, start)])
+    offered = problem.actions(noisy)
+    assert len(offered) == len(calls) - 1 and problem.avoided == 1
+    assert not any(similar_calls(c, failed) for c in offered)
+    moved = start.copy()
+    rod = moved.object(failed.target)
+    rod.position = rod.position + np.array([0.06, 0.0, 0.0])
+    assert len(RodTaskProblem(TASK, moved, target, avoid=[(failed, start)]).actions(moved)) == len(calls)
+
+
+def test_a_replan_that_proposes_the_failed_call_again_from_the_same_state_stops(plan):
+    start, target, steps = plan
+    arm = FakeArm(start.copy(), {1: 'fail'})
+    replanner = SearchReplanner(target, ignore_avoid=True)
+    out = PlanExecutor(arm, FakePerception(arm), Sink(), state_timeout_s=0.1, d_max=d_max).execute(
+        TASK, target, steps, start, replanner=replanner)
+    assert len(arm.calls) == 1 and len(out.replans) == 1 and not out.goal_reached
+    assert 'proposes pick' in out.notes[0] and 'again from a state where it went wrong' in out.notes[0]
+    assert len(replanner.avoided[0]) == 1 and replanner.avoided[0][0][0] is arm.calls[0]
 
 
 def test_an_arm_fault_ends_the_goal_without_a_replan_and_nothing_more_is_sent_to_the_arm(plan):
@@ -270,9 +309,9 @@ def test_a_cancel_during_replanning_ends_the_goal_as_canceled(plan):
     flag = {'cancel': False}
 
     class CancelingReplanner(SearchReplanner):
-        def replan(self, state, time_left_s):
+        def replan(self, state, time_left_s, avoid=()):
             flag['cancel'] = True
-            return super().replan(state, time_left_s)
+            return super().replan(state, time_left_s, avoid)
     arm = FakeArm(start.copy(), {1: 'miss'})
     out = PlanExecutor(arm, FakePerception(arm), Sink(), state_timeout_s=0.1, d_max=d_max).execute(
         TASK, target, steps, start, replanner=CancelingReplanner(target), should_cancel=lambda: flag['cancel'])
@@ -319,3 +358,28 @@ def test_closed_loop_goes_on_when_the_last_step_ran_as_predicted_but_the_goal_is
     assert out.goal_reached, out.notes
     assert len(out.replans) == 1 and f'with {target} not in the box' in out.replans[0].reason, out.replans
     assert len(arm.calls) > last
+
+
+def test_with_no_precondition_holding_the_replan_falls_back_to_the_slowest_model_alone(plan):
+    """A rod held near its end (pivoted: no MDE trusts a drop of it): multi_queue's search is
+    exhausted; the replanner plans once more with the goal's slowest model and no precondition,
+    and says so. With the fallback off, no plan."""
+    from mde_planner.execution import SearchReplanner
+    start, target, _ = plan
+    problem = RodTaskProblem(TASK, start, target)
+    oracle = RuleOracle()
+    end = next(c for c in problem.actions(start) if c.skill == 'pick' and c.target == target
+               and oracle.deviations('analytical_pick_place', [start], [c], 'rod_in_box')[0] > 0.03)
+    held = MODEL.predict([start], [end], TASK)[0].next_state
+    assert held_object(held) is not None
+    req = plan_request(task='rod_in_box', method='multi_queue', models=['analytical_pick_place'], seed=11,
+                       rods=[r.name for r in start.rods()], target_rod=target, timeout_s=30.0)
+
+    def evaluator():
+        return InProcessEvaluator({'analytical_pick_place': MODEL}, 'rod_in_box', oracle)
+    got = SearchReplanner(TASK, target, req.config, evaluator, left_s=30.0).replan(held, 30.0)
+    assert got.steps and [s.action.skill for s in got.steps] == ['lift_and_drop']
+    assert 'planned with analytical_pick_place alone, without precondition' in got.fallback
+    assert 'exhausted' in got.fallback
+    off = SearchReplanner(TASK, target, req.config, evaluator, left_s=30.0, fallback=False).replan(held, 30.0)
+    assert not off.steps and not off.fallback and 'exhausted' in off.message

@@ -20,8 +20,12 @@ hold, ends the execution with a message saying which and why. Closed loop (with 
 on such a step, on one whose observed d exceeds its d_max, and when the plan's last step leaves
 the goal unreached (a rod that bounced off the rim), the planner plans again from the
 perceived state with the time left, and execution goes on with the new plan, at most
-`max_replans` times. A replan that finds no plan, or gives back the step that just failed from the
-same state, ends it; so does a state nothing can be done from (the target rod not perceived).
+`max_replans` times. Every call that went wrong (failed on the arm, or deviated over its d_max)
+is handed to the replanner with the state it was sent from, and the replan offers none of them
+again from a similar state (within problem.SAME_STATE_M of d, perception's noise with margin): a
+grasp that closed on nothing is not resent from the same scene, another one is tried. A replan that
+finds no plan, or proposes such a call anyway, ends it; so does a state nothing can be done from
+(the target rod not perceived).
 A missing or silent arm or a missing state aborts the goal (`GoalAborted`, with a status); a
 cancel request ends it as `canceled`.
 
@@ -30,6 +34,7 @@ graph (node.py) and against fakes in the tests.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -42,7 +47,8 @@ from mde_core.tasks import Task
 from mde_core.world import SkillCall, WorldState, held_object
 from mde_estimators.deviation import state_deviation
 
-from .search import Step
+from .problem import SAME_STATE_M, RodTaskProblem, similar_calls, similar_states
+from .search import Evaluator, MultiModelSearch, PlannerError, SearchConfig, SearchResult, Step
 
 
 class GoalAborted(Exception):
@@ -101,12 +107,74 @@ class Replan:
     steps: list[Step]
     message: str
     plan_time_s: float = 0.0
+    fallback: str = ''     # how the plan was found when the goal's own method found none ('' : it did)
 
 
 class Replanner(Protocol):
-    def replan(self, state: WorldState, time_left_s: float) -> Replan:
-        """Plan again for the same goal from `state`, within `time_left_s`."""
+    def replan(self, state: WorldState, time_left_s: float,
+               avoid: Sequence[tuple[SkillCall, WorldState]] = ()) -> Replan:
+        """Plan again for the same goal from `state`, within `time_left_s`, offering none of the
+        `avoid` calls from a state similar to the one each went wrong from
+        (problem.RodTaskProblem's `avoid`)."""
         ...
+
+
+class SearchReplanner:
+    """A Replanner that runs the goal's search again from the perceived state, with the same task,
+    target, method, models and settings, within the planning time the goal has left (`left_s`,
+    shared by all its replans). `evaluator()` gives the search its models and preconditions (the
+    node's over the graph, or in process).
+
+    `fallback`: when the goal's method (multi_queue or one_queue) exhausts its search, no model's
+    precondition holding on any way to the goal from here (a rod pivoted in the fingers that no
+    MDE trusts a drop of), plan once more with the slowest of the goal's models alone and no
+    precondition (single_model): the best prediction there is, instead of leaving the rod where it
+    is. The Replan's `fallback` says so."""
+
+    def __init__(self, task: Task, target_rod: str, config: SearchConfig, evaluator: Callable[[], Evaluator], *,
+                 left_s: float, fallback: bool = True, same_state_m: float = SAME_STATE_M,
+                 should_stop: Callable[[], bool] = lambda: False) -> None:
+        self.task, self.target_rod, self.config, self.evaluator = task, target_rod, config, evaluator
+        self.left_s, self.fallback, self.same_state_m, self.should_stop = float(left_s), fallback, same_state_m, should_stop
+
+    def replan(self, state: WorldState, time_left_s: float,
+               avoid: Sequence[tuple[SkillCall, WorldState]] = ()) -> Replan:
+        budget = min(self.left_s, time_left_s)
+        if budget <= 0.05:
+            return Replan([], f'no planning time left of the goal\'s {self.config.time_limit_s:g} s')
+        found, problem = self._search(state, self.config, budget, avoid)
+        if isinstance(found, str):
+            return Replan([], found)
+        avoided = f' ({problem.avoided} calls that went wrong from here not offered again)' if problem.avoided else ''
+        cfg = self.config
+        if (found.plan_found or found.status != 'exhausted' or not self.fallback
+                or cfg.method not in ('multi_queue', 'one_queue')):
+            return Replan(list(found.steps) if found.plan_found else [], found.message + avoided, found.plan_time_s)
+        slowest = cfg.models[0]
+        single = dataclasses.replace(cfg, method='single_model', models=(slowest,), weights=())
+        again, problem = self._search(state, single, min(self.left_s, time_left_s - found.plan_time_s), avoid)
+        total = found.plan_time_s + (0.0 if isinstance(again, str) else again.plan_time_s)
+        if isinstance(again, str) or not again.plan_found:
+            why = again if isinstance(again, str) else again.message
+            return Replan([], f'{found.message}; with {slowest} alone and no precondition: {why}', total)
+        return Replan(list(again.steps), again.message + avoided, total,
+                      fallback=(f'no model\'s precondition held on a way to the goal ({found.message}): planned with '
+                                f'{slowest} alone, without precondition'))
+
+    def _search(self, state: WorldState, config: SearchConfig, budget: float,
+                avoid: Sequence[tuple[SkillCall, WorldState]]) -> tuple[SearchResult | str, RodTaskProblem | None]:
+        try:
+            problem = RodTaskProblem(self.task, state, self.target_rod, avoid=avoid, same_state_m=self.same_state_m)
+        except PlannerError as exc:
+            return str(exc), None
+        if budget <= 0.05:
+            return 'no planning time left', problem
+        found = MultiModelSearch(problem, self.evaluator(), dataclasses.replace(config, time_limit_s=budget),
+                                 should_stop=self.should_stop).run()
+        self.left_s -= found.plan_time_s
+        if found.status == 'model_failure':
+            raise GoalAborted(f'replanning: {found.message}', 'model_failure')
+        return found, problem
 
 
 @dataclass
@@ -139,6 +207,7 @@ class ReplanReport:
     reason: str
     steps: int               # the new plan's length (0: none found)
     plan_time_s: float
+    fallback: str = ''
 
 
 @dataclass
@@ -159,7 +228,9 @@ class Execution:
 class PlanExecutor:
     def __init__(self, arm: Arm, perception: Perception, sink: TransitionSink | None = None, *,
                  state_timeout_s: float = 3.0, arm_timeout_s: float = 2.0,
-                 d_max: Callable[[SkillCall], float] = lambda call: math.inf) -> None:
+                 d_max: Callable[[SkillCall], float] = lambda call: math.inf,
+                 same_state_m: float = SAME_STATE_M) -> None:
+        self.same_state_m = float(same_state_m)
         self.arm = arm
         self.perception = perception
         self.sink = sink
@@ -287,8 +358,12 @@ class PlanExecutor:
         if left <= 0:
             out.notes.append('no time left to replan')
             return None
-        new = replanner.replan(state, left)
-        out.replans.append(ReplanReport(done, reason, len(new.steps), float(new.plan_time_s)))
+        # what went wrong so far, this one included: the replan offers none of them again from
+        # where it went wrong (the arm would do the same again; on a real arm perception
+        # would have to be wrong in the same way twice for it to help)
+        out.failures.append(failed)
+        new = replanner.replan(state, left, list(out.failures))
+        out.replans.append(ReplanReport(done, reason, len(new.steps), float(new.plan_time_s), new.fallback))
         if should_cancel():
             out.status = 'canceled'
             out.notes.append(f'canceled while replanning after step {done}')
@@ -296,12 +371,12 @@ class PlanExecutor:
         if not new.steps:
             out.notes.append(f'replanning after step {done} found no plan: {new.message}')
             return None
-        # the same call from the same state once more is a retry (a real arm misses now and then);
-        # proposed after it went wrong twice there, the planner has nothing else to offer: stop
-        repeats = sum(1 for call, where in out.failures if _same_call(call, failed[0]) and _deviation(where, failed[1]) < 1e-3)
-        out.failures.append(failed)
-        if repeats and _same_call(new.steps[0].action, failed[0]) and _deviation(failed[1], state) < 1e-3:
-            out.notes.append(f'the replan after step {done} repeats {failed[0]} from the state it went wrong in twice: stopped')
+        if new.fallback:
+            out.notes.append(f'replan after step {done}: {new.fallback}')
+        first = new.steps[0].action
+        if any(similar_calls(first, call) and similar_states(where, state, self.same_state_m) for call, where in out.failures):
+            # a replanner that does not honour `avoid`: sending it again would repeat the failure
+            out.notes.append(f'the replan after step {done} proposes {first} again from a state where it went wrong: stopped')
             return None
         return list(new.steps)
 
@@ -337,10 +412,5 @@ def _swapped_rods(before: WorldState, after: WorldState, *, still: float = 0.01,
     return ''
 
 
-def _same_call(a: SkillCall, b: SkillCall) -> bool:
-    return (a.skill == b.skill and a.target == b.target and len(a.params) == len(b.params)
-            and bool(np.allclose(a.params, b.params, atol=1e-3)))
-
-
 __all__ = ['Arm', 'Execution', 'GoalAborted', 'Perception', 'PlanExecutor', 'Replan', 'ReplanReport', 'Replanner',
-           'SkillRun', 'StepReport', 'TransitionSink']
+           'SearchReplanner', 'SkillRun', 'StepReport', 'TransitionSink']

@@ -17,7 +17,6 @@ is aborted with a message that names the problem; the node keeps serving.
 """
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 import pathlib
@@ -48,8 +47,8 @@ from std_msgs.msg import String
 
 from mde_core import ros_convert
 
-from .execution import Execution, GoalAborted, PlanExecutor, Replan, SkillRun, StepReport
-from .problem import RodTaskProblem, RuleOracle, outcome_of, plan_request
+from .execution import Execution, GoalAborted, PlanExecutor, SearchReplanner, SkillRun, StepReport
+from .problem import SAME_STATE_M, RodTaskProblem, RuleOracle, outcome_of, plan_request
 from .record import SearchLog, execution_record, search_graph, write_record
 from .search import ModelFailure, MultiModelSearch, Outcome, PlannerError, SearchResult, Step
 from .timing import PhaseStats
@@ -288,6 +287,14 @@ class PlannerNode(Node):
         # one round trip per expansion instead of two; 0 turns it off
         self.speculate_below_s = float(p('speculate_below_s', 0.001).value)
         self.model_cost_s: dict[str, float] = {}   # per model: its server's last time per prediction
+        # closed loop: when no model's precondition holds anywhere from the perceived state (a rod
+        # pivoted in the fingers that no MDE trusts a drop of), plan once more with the slowest
+        # model of the goal alone and no precondition (single_model): the best prediction there
+        # is, rather than leaving the rod in the gripper; the result and the record say so
+        self.replan_fallback = bool(p('replan_fallback', True).value)
+        # closed loop: two states within this d are "the same state" for not resending a call that
+        # went wrong there (problem.SAME_STATE_M: perception's noise with margin)
+        self.same_state_m = float(p('same_state_m', SAME_STATE_M).value)
         self.state_timeout = float(p('state_timeout_s', 3.0).value)
         self.skill_timeout = float(p('skill_timeout_s', 120.0).value)
         self.service_wait = float(p('service_wait_s', 2.0).value)
@@ -507,7 +514,8 @@ class PlannerNode(Node):
         g = goal_handle.request
         sink = _TransitionPublisher(self, goal_id, req.task.name) if record else None
         executor = PlanExecutor(_GraphArm(self), _GraphPerception(self), sink, state_timeout_s=self.state_timeout,
-                                arm_timeout_s=self.arm_wait, d_max=lambda call: problem.d_max('', call))
+                                arm_timeout_s=self.arm_wait, d_max=lambda call: problem.d_max('', call),
+                                same_state_m=self.same_state_m)
         replanner = None if g.open_loop else _SearchReplanner(self, req, goal_handle, found.plan_time_s)
 
         def on_step(k: int, n: int, call: SkillCall) -> None:
@@ -536,29 +544,14 @@ class PlannerNode(Node):
 DEFAULT_MAX_REPLANS = 3
 
 
-class _SearchReplanner:
-    """execution.Replanner: the goal's search again, from the perceived state, with the same method,
-    models and settings, within the planning time the goal has left."""
+class _SearchReplanner(SearchReplanner):
+    """The goal's search again over the graph (ServiceEvaluator), within the planning time the goal
+    has left, stopped by a cancel request."""
 
     def __init__(self, node: PlannerNode, req: Any, goal_handle: Any, used_s: float) -> None:
-        self.node, self.req, self.goal_handle = node, req, goal_handle
-        self.left_s = float(req.config.time_limit_s) - float(used_s)
-
-    def replan(self, state: WorldState, time_left_s: float) -> Replan:
-        budget = min(self.left_s, time_left_s)
-        if budget <= 0.05:
-            return Replan([], f'no planning time left of the goal\'s {self.req.config.time_limit_s:g} s')
-        try:
-            problem = RodTaskProblem(self.req.task, state, self.req.target_rod)
-        except PlannerError as exc:
-            return Replan([], str(exc))
-        config = dataclasses.replace(self.req.config, time_limit_s=budget)
-        found = MultiModelSearch(problem, ServiceEvaluator(self.node, self.req.task.name), config,
-                                 should_stop=lambda: self.goal_handle.is_cancel_requested).run()
-        self.left_s -= found.plan_time_s
-        if found.status == 'model_failure':
-            raise GoalAborted(f'replanning: {found.message}', 'model_failure')
-        return Replan(list(found.steps) if found.plan_found else [], found.message, found.plan_time_s)
+        super().__init__(req.task, req.target_rod, req.config, lambda: ServiceEvaluator(node, req.task.name),
+                         left_s=float(req.config.time_limit_s) - float(used_s), fallback=node.replan_fallback,
+                         same_state_m=node.same_state_m, should_stop=lambda: goal_handle.is_cancel_requested)
 
 
 class _GraphArm:

@@ -22,12 +22,51 @@ import numpy as np
 from mde_core.skills import generate_calls
 from mde_core.tasks import TASK_NAMES, Task, TaskError, load_task
 from mde_core.world import DRAWER, SkillCall, WorldState, held_object, rod_offset, state_signature, state_vector
+from mde_estimators.deviation import state_deviation
 
 from .search import METHODS, Outcome, PlannerError, SearchConfig
 
+# Two perceptions of one scene under the D435-class camera model differ by up to about 6 mm of d
+# (each rod's position 2.9 mm at the 95th percentile, bench/results/perception_sensor_model.md,
+# weighted 0.5 in d, plus the drawer's opening, 1.5-2.9 mm); two skill calls generated from them by
+# about 3 mm and 0.2 deg. These tolerances say "the same call from the same state" with margin over
+# that, and still tell a rod moved by a couple of centimetres from where it was.
+SAME_STATE_M = 0.01
+SAME_CALL_M = 0.01
+SAME_CALL_RAD = 0.05
+
+
+def similar_calls(a: SkillCall, b: SkillCall, *, position_m: float = SAME_CALL_M, angle_rad: float = SAME_CALL_RAD) -> bool:
+    """The same skill on the same object with parameters that differ by no more than perception's
+    noise would make them: positions within `position_m`, the heading (parameter 3) within
+    `angle_rad`, modulo a half turn (a parallel gripper's yaw)."""
+    if a.skill != b.skill or a.target != b.target or len(a.params) != len(b.params):
+        return False
+    pa, pb = np.asarray(a.params, dtype=float), np.asarray(b.params, dtype=float)
+    for k, (x, y) in enumerate(zip(pa, pb)):
+        if k == 3:
+            diff = (x - y + math.pi / 2.0) % math.pi - math.pi / 2.0
+            if abs(diff) > angle_rad:
+                return False
+        elif abs(x - y) > position_m:
+            return False
+    return True
+
+
+def similar_states(a: WorldState, b: WorldState, tolerance_m: float = SAME_STATE_M) -> bool:
+    """d(a, b) within `tolerance_m` (False for states that hold different objects)."""
+    try:
+        return bool(state_deviation(a, b) <= tolerance_m)
+    except (ValueError, KeyError):
+        return False
+
 
 class RodTaskProblem:
-    def __init__(self, task: Task, start: WorldState, target_rod: str) -> None:
+    """`avoid`: (skill call, the state it was sent from) pairs that went wrong on the arm (closed
+    loop): the same call is not offered again from a state similar to the one it failed from."""
+
+    def __init__(self, task: Task, start: WorldState, target_rod: str, *,
+                 avoid: Sequence[tuple[SkillCall, WorldState]] = (), same_state_m: float = SAME_STATE_M) -> None:
         if start.get(target_rod) is None:
             raise PlannerError(f'unknown target rod {target_rod!r}: the start state has {[r.name for r in start.rods()]}')
         self.task = task
@@ -36,9 +75,20 @@ class RodTaskProblem:
         cfg = task.raw.get('planner', {})
         self.d_max_by_skill = {k: float(v) for k, v in cfg.get('d_max', {}).items()}
         self.open_target = float(cfg.get('drawer_open_target', 0.0))
+        self.avoid = [(call, where) for call, where in avoid]
+        self.same_state_m = float(same_state_m)
+        self.avoided = 0     # calls left out because of `avoid`, over the search
 
     def actions(self, state: WorldState) -> list[SkillCall]:
-        return generate_calls(state, self.task)
+        calls = generate_calls(state, self.task)
+        if not self.avoid:
+            return calls
+        here = [call for call, where in self.avoid if similar_states(where, state, self.same_state_m)]
+        if not here:
+            return calls
+        kept = [c for c in calls if not any(similar_calls(c, bad) for bad in here)]
+        self.avoided += len(calls) - len(kept)
+        return kept
 
     def is_goal(self, state: WorldState) -> bool:
         return held_object(state) is None and self.task.in_container(state, self.target)

@@ -100,8 +100,8 @@ def execution_record(run: Any, *, open_loop: bool) -> dict[str, Any]:
         'steps': [{'step': r.step, 'action': str(r.call), 'model': r.model, 'succeeded': r.succeeded,
                    'deviation': r.deviation, 'd_max': r.d_max, 'd_hat': r.d_hat, 'exceeded': r.exceeded,
                    'arm': r.arm_message} for r in run.reports],
-        'replans': [{'after_step': r.after_step, 'reason': r.reason, 'steps': r.steps, 'plan_time_s': r.plan_time_s}
-                    for r in run.replans],
+        'replans': [{'after_step': r.after_step, 'reason': r.reason, 'steps': r.steps, 'plan_time_s': r.plan_time_s,
+                     'fallback': r.fallback} for r in run.replans],
     })
 
 
@@ -170,7 +170,7 @@ def summarize(doc: dict[str, Any], *, top: int = 6) -> str:
                          f"(d_max {_num(dm)}, d_hat {_num(dh)}){'' if st.get('succeeded') else ', FAILED on the arm'}{flag}")
         for r in ex.get('replans', []):
             lines.append(f"  replan after step {r.get('after_step')}: {r.get('reason')} -> {r.get('steps')} steps "
-                         f"({r.get('plan_time_s', 0):.2f} s)")
+                         f"({r.get('plan_time_s', 0):.2f} s)" + (f"; fallback: {r['fallback']}" if r.get('fallback') else ''))
     return '\n'.join(lines)
 
 
