@@ -29,6 +29,13 @@ def _parser() -> argparse.ArgumentParser:
                    help='leave these nodes of the stack out, e.g. --without foxglove,viz')
     u.add_argument('--only', default='', metavar='NODE[,NODE]',
                    help='start only these nodes of the stack, e.g. --only mde (one container per node)')
+    u.add_argument('--arms', type=int, default=0,
+                   help='start N arms, each under its namespace /arm_K (its bridge, perception and planner; the '
+                        'model and MDE services are shared); 0: one arm under the root namespace (default)')
+    u.add_argument('--first-arm', type=int, default=0,
+                   help='with --arms: the first arm\'s number (another host on the domain: --first-arm 2)')
+    u.add_argument('--arms-only', action='store_true',
+                   help='with --arms: only the arms, the shared services run on another host of the domain')
 
     d = sub.add_parser('demo', help='the main job on the emulated Panda')
     d.add_argument('--config', default='config/stack/emulated.yaml')
@@ -51,6 +58,8 @@ def _parser() -> argparse.ArgumentParser:
     pl.add_argument('--timeout', type=float, default=0.0, help='planning time limit in s (0: the task default)')
     pl.add_argument('--explain', action='store_true', help="summarise the goal's search record")
     pl.add_argument('--no-reset', action='store_true', help='plan from the scene as it is (no reset_scene)')
+    pl.add_argument('--arm', default='', help='the arm to plan for under ./mde up --arms (arm_0, arm_1, ...; default: '
+                                               'the root namespace\'s)')
 
     c = sub.add_parser('collect', help='record executed transitions into a bag')
     c.add_argument('--task', required=True)
@@ -72,6 +81,12 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument('--disturbance', default='none', choices=['none', 'first_drop_slips'],
                    help='with --direct: the emulated world made to differ from any plan (first_drop_slips: each '
                         "episode's first drop loses its rod), for data from the states a closed loop meets")
+    c.add_argument('--arms', type=int, default=0,
+                   help='through the planner: start N arms (/arm_0 ...) and spread the episodes over them, one bag '
+                        'per arm under --out (0: one arm, one bag at --out)')
+    c.add_argument('--attach', action='store_true',
+                   help='through the planner: use the arms already on the domain (./mde up --arms N, this host or '
+                        'others) instead of starting a graph; one recorder per arm is started here')
     c.add_argument('--config', default='config/stack/emulated.yaml', help='stack file of the graph to collect with')
     c.add_argument('--timeout', type=float, default=60.0, help='planning time limit per goal (s)')
     c.add_argument('--record-visuals', action='store_true',
@@ -182,7 +197,8 @@ def _main(argv: list[str]) -> int:
         from .launcher import LaunchError, run_stack
         try:
             return run_stack(args.config, without=[n.strip() for n in args.without.split(',') if n.strip()],
-                             only=[n.strip() for n in args.only.split(',') if n.strip()])
+                             only=[n.strip() for n in args.only.split(',') if n.strip()], arms=args.arms,
+                             first_arm=args.first_arm, arms_only=args.arms_only)
         except LaunchError as exc:
             print(f'mde up: {exc}', file=sys.stderr)
             return 2

@@ -2,6 +2,7 @@
 
     ./mde collect --task rod_in_box --episodes 10 --out bags/box_graph --seed 0 [--methods ...]
     ./mde collect --task rod_in_box --episodes 100 --out bags/box_train --seed 0 --direct
+    ./mde collect --task rod_in_box --episodes 200 --out bags/box_arms --arms 2   # or --attach
 
 Through the planner (the default): brings up the emulated graph (`--config`, default
 config/stack/emulated.yaml, without its viz and foxglove nodes) with the transition recorder
@@ -11,7 +12,9 @@ episode resets the scene with seed S + episode and sends one PlanTask goal per m
 (`--methods random single_model:simulator multi_queue ...`; `single_model` alone means each
 model). What the planner executes goes out on `/mde/transitions` with the perceived states, the
 model's prediction and the emulator's true states, and the recorder writes it. The graph goes down
-at the end, which closes the bag.
+at the end, which closes the bag. With `--arms N` the graph has N arms (`./mde up --arms N`), with
+`--attach` the arms already on the domain are used; either way each arm gets a recorder and a bag
+of its own under `--out`, and the episodes go to whichever arm is free (mdecli.arms).
 
 `--direct`: episodes on the emulated Panda in this process, no graph. From a
 seeded start state each episode executes skill calls drawn from the skills' parameter generators
@@ -25,9 +28,12 @@ states are the same in such a bag.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
+import os
 import pathlib
 import sys
+import threading
 import time
 from collections.abc import Iterable, Iterator
 
@@ -262,13 +268,18 @@ def _reset(arm, task: str, seed: int, wait_s: float = 120.0) -> None:
 
 def collect_planned(task_name: str, episodes: int, out: str, seed: int = 0, *, methods=('single_model', 'random'),
                     config: str = 'config/stack/emulated.yaml', timeout_s: float = 60.0, quiet: bool = False,
-                    record_visuals: bool = False) -> int:
+                    record_visuals: bool = False, arms: int = 0, attach: bool = False,
+                    gone_after_s: float = 30.0, before_stop=None) -> int:
+    """Planner collections. `arms` 0 (default): one arm, the root namespace's, one bag at `out`.
+    `arms` N: N arms started here (`./mde up --arms N`), one bag per arm under `out`
+    (out/arm_0, ...). `attach`: the arms already on the domain (this host or others), one recorder
+    per arm started here. Episodes are handed to whichever arm is free (mdecli.arms); an arm that
+    goes away gives its episode to the others, and its bag so far is kept."""
     from mde_core.tasks import TaskError, load_task
-    from mde_planner.client import PlannerClient
-    from panda_bridge.client import BridgeClient
     from tqdm import tqdm
 
-    from .launcher import Launcher, LaunchError, NodeSpec, load_stack
+    from . import arms as armlib
+    from .launcher import Launcher, LaunchError, NodeSpec, StackSpec, _GraphProbe, arm_names, expand_arms, load_stack
     try:
         task = load_task(task_name)
     except TaskError as exc:
@@ -279,20 +290,61 @@ def collect_planned(task_name: str, episodes: int, out: str, seed: int = 0, *, m
     if path.exists():
         print(f'mde collect: {path}: already exists (a bag is written into a new directory)', file=sys.stderr)
         return 2
-    stack = load_stack(config)
-    # the recorder goes in with this bag's path; what only draws for a viewer stays out
-    # (with record_visuals the viz node stays: its markers and frames go into the bag too)
-    leave_out = ('transition_recorder', 'foxglove') if record_visuals else ('transition_recorder', 'viz', 'foxglove')
-    stack.nodes = [n for n in stack.nodes if n.name not in leave_out]
-    stack.nodes.append(NodeSpec(name='transition_recorder', package='mde_estimators', executable='transition_recorder',
-                                parameters={'bag_dir': str(path.parent), 'bag_name': path.name,
-                                            'record_visuals': bool(record_visuals)}))
-    recorded = {'n': 0}
+    if arms < 0:
+        print(f'mde collect: --arms must not be negative, got {arms}', file=sys.stderr)
+        return 2
+
+    def recorder(bag_dir: pathlib.Path, bag_name: str, per_arm: bool = False) -> NodeSpec:
+        return NodeSpec(name='transition_recorder', package='mde_estimators', executable='transition_recorder',
+                        per_arm=per_arm, parameters={'bag_dir': str(bag_dir), 'bag_name': bag_name,
+                                                     'record_visuals': bool(record_visuals)})
+    try:
+        if attach:
+            with _GraphProbe() as probe:
+                deadline = time.monotonic() + 10.0
+                found: list[str] = []
+                while time.monotonic() < deadline and not found:
+                    found = armlib.arms_in(probe.names()[0])
+                    time.sleep(0.5)
+            if not found:
+                print('mde collect: --attach: no arm on this domain (no /mde_planner/plan_task nor /arm_K/mde_planner/'
+                      f'plan_task; ROS_DOMAIN_ID={os.environ.get("ROS_DOMAIN_ID", "0")})', file=sys.stderr)
+                return 2
+            arm_list = found
+            nodes = []
+            for arm in arm_list:
+                if arm_list == ['']:
+                    spec = recorder(path.parent, path.name)     # the default graph: one bag at --out
+                else:
+                    spec = recorder(path, arm or 'root')        # one bag per arm under --out
+                if arm:
+                    spec = dataclasses.replace(spec, name=f'{arm}/transition_recorder', node='transition_recorder',
+                                               namespace='/' + arm)
+                nodes.append(spec)
+            stack = StackSpec('recorders', nodes, 30.0)
+        else:
+            stack = load_stack(config)
+            # the recorder goes in with this bag's path; what only draws for a viewer stays out
+            # (with record_visuals the viz node stays: its markers and frames go into the bag too)
+            leave_out = ('transition_recorder', 'foxglove') if record_visuals else ('transition_recorder', 'viz', 'foxglove')
+            stack.nodes = [n for n in stack.nodes if n.name not in leave_out]
+            stack.nodes.append(recorder(path if arms else path.parent, path.name, per_arm=bool(arms)))
+            stack = expand_arms(stack, arms)
+            arm_list = arm_names(arms) if arms else ['']
+            for n in stack.nodes:
+                if n.name.endswith('/transition_recorder'):
+                    n.parameters['bag_name'] = n.name.split('/')[0]
+    except LaunchError as exc:
+        print(f'mde collect: {exc}', file=sys.stderr)
+        return 2
+    recorded: dict[str, int] = {a: 0 for a in arm_list}
 
     def on_line(line: str) -> None:
-        if line.startswith('[transition_recorder]') and 'recorded ' in line:
+        head, _, rest = line.partition('] ')
+        who = head.lstrip('[')
+        if who.endswith('transition_recorder') and 'recorded ' in rest:
             try:
-                recorded['n'] = int(line.split('recorded ')[1].split()[0])
+                recorded[who.rpartition('/')[0]] = int(rest.split('recorded ')[1].split()[0])   # '' : the root arm
             except (IndexError, ValueError):
                 pass
         elif '[ERROR]' in line or '[FATAL]' in line or line.startswith('[mde up]'):
@@ -301,33 +353,69 @@ def collect_planned(task_name: str, episodes: int, out: str, seed: int = 0, *, m
     t0 = time.time()
     launcher = Launcher(stack, out=on_line)
     outcomes: dict[str, list[int]] = {}
+    lock = threading.Lock()
+    total = episodes * len(goals)
+    if arm_list != ['']:
+        path.mkdir(parents=True)
     try:
         launcher.start()
         launcher.wait_ready()
-        bar = tqdm(total=episodes * len(goals), desc=f'{task_name} (planner)', unit='goal', disable=quiet)
-        with BridgeClient() as arm, PlannerClient() as planner:
-            for ep in range(episodes):
+        where = f' over {len(arm_list)} arms' if len(arm_list) > 1 else ''
+        bar = tqdm(total=total, desc=f'{task_name} (planner{where})', unit='goal', disable=quiet)
+        clients: dict[str, tuple] = {}
+
+        def run_episode(arm: str, ep: int) -> None:
+            from mde_planner.client import PlannerClient, PlannerUnavailable
+            from panda_bridge.client import BridgeClient, BridgeUnavailable
+            ns = armlib.namespace(arm)
+            try:
+                if arm not in clients:
+                    clients[arm] = (BridgeClient(namespace=f'{ns}/panda_bridge', node_name='collect_bridge'),
+                                    PlannerClient(action=f'{ns}/mde_planner/plan_task', node_name='collect_planner'))
+                bridge, planner = clients[arm]
                 for method, models in goals:
-                    _reset(arm, task_name, seed + ep)
+                    _reset(bridge, task_name, seed + ep)
                     # open loop, as the paper collects: each goal's plan as found, one attempt
                     o = planner.plan(task_name, method=method, models=models, execute=True, record=True,
-                                     seed=seed + ep, timeout_s=timeout_s, open_loop=True)
+                                     seed=seed + ep, timeout_s=timeout_s, open_loop=True, gone_after_s=gone_after_s)
+                    if o.status == 'no_result':
+                        raise armlib.ArmLost(o.message)
                     key = method + (f':{models[0]}' if models else '')
-                    stats = outcomes.setdefault(key, [0, 0, 0])
-                    stats[0] += 1
-                    stats[1] += int(o.plan_found)
-                    stats[2] += int(o.goal_reached)
-                    bar.set_postfix(recorded=recorded['n'])
-                    bar.update()
+                    with lock:
+                        stats = outcomes.setdefault(key, [0, 0, 0])
+                        stats[0] += 1
+                        stats[1] += int(o.plan_found)
+                        stats[2] += int(o.goal_reached)
+                        bar.set_postfix(recorded=sum(recorded.values()))
+                        bar.update()
+            except (PlannerUnavailable, BridgeUnavailable, TimeoutError) as exc:
+                raise armlib.ArmLost(str(exc)) from None
+        try:
+            spread = armlib.spread_episodes(arm_list, range(episodes), run_episode)
+        finally:
+            for bridge, planner in clients.values():
+                planner.close()
+                bridge.close()
         bar.close()
-        time.sleep(1.0)   # the last transitions reach the recorder
+        time.sleep(1.0)   # the last transitions reach the recorders
+        if before_stop is not None:   # a benchmark reads the nodes' CPU times here
+            before_stop(launcher)
     except (LaunchError, KeyboardInterrupt) as exc:
         print(f'mde collect: stopped: {exc}', file=sys.stderr)
         return 1
     finally:
-        launcher.stop()   # the recorder closes the bag on its way down
-    print(f'mde collect: {recorded["n"]} transitions into {path} in {time.time() - t0:.0f} s; goals '
+        launcher.stop()   # the recorders close their bags on their way down
+    for arm, why in spread.lost.items():
+        print(f'mde collect: {arm or "the arm"} was given up: {why}; its episodes went to the others and its bag '
+              'so far is kept', file=sys.stderr)
+    per_arm = (' (' + ', '.join(f'{a}: {len(spread.done[a])} episodes, {recorded[a]} transitions' for a in arm_list)
+               + ')') if len(arm_list) > 1 else ''
+    print(f'mde collect: {sum(recorded.values())} transitions into {path} in {time.time() - t0:.0f} s{per_arm}; goals '
           + ', '.join(f'{k}: {v[1]}/{v[0]} plans found, {v[2]} reached the goal' for k, v in outcomes.items()))
+    if spread.left:
+        print(f'mde collect: {len(spread.left)} episodes were not run (no arm left): {spread.left[:10]}'
+              + (' ...' if len(spread.left) > 10 else ''), file=sys.stderr)
+        return 1
     return 0
 
 
@@ -341,6 +429,13 @@ def main(args) -> int:
               '--allow-evaluation-seeds if this is meant', file=sys.stderr)
         return 2
     disturbance = getattr(args, 'disturbance', 'none')
+    if getattr(args, 'direct', False) and (getattr(args, 'arms', 0) or getattr(args, 'attach', False)):
+        print('mde collect: --arms and --attach are for collections through the planner; --direct spreads its '
+              'episodes over processes with --workers N', file=sys.stderr)
+        return 2
+    if getattr(args, 'arms', 0) and getattr(args, 'attach', False):
+        print('mde collect: --arms starts arms, --attach uses those already running: give one of them', file=sys.stderr)
+        return 2
     if getattr(args, 'direct', False):
         return collect_direct(args.task, args.episodes, args.out, args.seed, disturbance=disturbance,
                               perceive=bool(getattr(args, 'perceive', False)), workers=int(getattr(args, 'workers', 1)))
@@ -352,7 +447,8 @@ def main(args) -> int:
     if getattr(args, 'methods', None):
         kw['methods'] = args.methods
     return collect_planned(args.task, args.episodes, args.out, args.seed, config=args.config,
-                           timeout_s=args.timeout, record_visuals=bool(getattr(args, 'record_visuals', False)), **kw)
+                           timeout_s=args.timeout, record_visuals=bool(getattr(args, 'record_visuals', False)),
+                           arms=int(getattr(args, 'arms', 0) or 0), attach=bool(getattr(args, 'attach', False)), **kw)
 
 
 if __name__ == '__main__':

@@ -49,13 +49,18 @@ class NodeSpec:
     env: dict[str, str] = dataclasses.field(default_factory=dict)
     # ROS remappings, {from: to}: e.g. a camera driver's topics onto the names perception reads
     remap: dict[str, str] = dataclasses.field(default_factory=dict)
+    # part of one arm (bridge, perception, the arm's planner): `./mde up --arms N` starts one under
+    # each arm's namespace (/arm_0, /arm_1, ...); the rest (the stateless model and MDE services,
+    # foxglove) once for all
+    per_arm: bool = False
+    node: str = ''       # the ROS node name where it differs from `name` (an arm's copy: name arm_0/perception)
 
     def argv(self, base: pathlib.Path = ROOT) -> list[str]:
         if self.command:
             cmd = [sys.executable if c == 'python' else c for c in self.command]
         else:
             cmd = [str(resolve_executable(self.package, self.executable, node=self.name))]
-        ros = ['--ros-args', '-r', f'__node:={self.name}']
+        ros = ['--ros-args', '-r', f'__node:={self.node or self.name}']
         if self.namespace:
             ros += ['-r', f'__ns:={self.namespace if self.namespace.startswith("/") else "/" + self.namespace}']
         if self.params_file:
@@ -73,6 +78,45 @@ class StackSpec:
     nodes: list[NodeSpec]
     ready_timeout: float = 60.0
     path: pathlib.Path | None = None
+
+
+ARM_PREFIX = 'arm_'
+
+
+def arm_names(arms: int, first: int = 0) -> list[str]:
+    return [f'{ARM_PREFIX}{k}' for k in range(first, first + arms)]
+
+
+def expand_arms(stack: StackSpec, arms: int, *, first: int = 0, shared: bool = True) -> StackSpec:
+    """The stack with its per-arm nodes started once per arm, each under the arm's namespace
+    (/arm_<first>, /arm_<first+1>, ...): their names become `arm_k/<name>`, their readiness names
+    and absolute remappings move under the namespace (the nodes name their own topics relative to
+    it). `shared=False` leaves out the nodes shared by all arms (another host of the same domain
+    runs them: `./mde up --arms N --first-arm K --arms-only`). arms 0: the stack as it is, one arm
+    in the root namespace (the default graph's names)."""
+    if arms < 0 or first < 0:
+        raise LaunchError(f'--arms and --first-arm must not be negative (got {arms}, {first})')
+    if arms == 0:
+        if not shared:
+            raise LaunchError('--arms-only needs --arms N (the arms to start beside shared services elsewhere)')
+        return stack
+    per_arm = [n for n in stack.nodes if n.per_arm]
+    if not per_arm:
+        raise LaunchError(f'stack {stack.name} marks no node per_arm: it cannot run several arms')
+    nodes = [n for n in stack.nodes if not n.per_arm] if shared else []
+    for arm in arm_names(arms, first):
+        ns = '/' + arm
+
+        def under(name: str, ns: str = ns) -> str:
+            return ns + name if name.startswith('/') else name
+        for n in per_arm:
+            inner = n.namespace.strip('/')
+            nodes.append(dataclasses.replace(
+                n, name=f'{arm}/{n.name}', node=n.node or n.name, namespace=ns + (f'/{inner}' if inner else ''),
+                services=[under(x) for x in n.services], actions=[under(x) for x in n.actions],
+                topics=[under(x) for x in n.topics], remap={under(k): under(v) for k, v in n.remap.items()},
+                parameters=dict(n.parameters), env=dict(n.env)))
+    return StackSpec(stack.name, nodes, stack.ready_timeout, stack.path)
 
 
 def _param_text(value: Any) -> str:
@@ -422,9 +466,11 @@ def _printer(stream: TextIO) -> Callable[[str], None]:
     return out
 
 
-def run_stack(config: str, *, without: Iterable[str] = (), only: Iterable[str] = ()) -> int:
-    """`./mde up`: foreground, until Ctrl-C / SIGTERM or a node dies for good."""
-    stack = load_stack(config, without=without, only=only)
+def run_stack(config: str, *, without: Iterable[str] = (), only: Iterable[str] = (), arms: int = 0,
+              first_arm: int = 0, arms_only: bool = False) -> int:
+    """`./mde up`: foreground, until Ctrl-C / SIGTERM or a node dies for good. `arms`: that many
+    arms, each under its namespace (expand_arms)."""
+    stack = expand_arms(load_stack(config, without=without, only=only), arms, first=first_arm, shared=not arms_only)
     stop = threading.Event()
 
     def on_signal(signum, _frame):

@@ -6,6 +6,7 @@ the figures; `--explain` summarises the goal's search record.
 """
 from __future__ import annotations
 
+import re
 import sys
 from typing import Any
 
@@ -40,23 +41,38 @@ def _search_picture(record: str, doc: Any) -> str:
     return str(png)
 
 
+def arm_namespace(arm: str) -> str | None:
+    """'' for the root namespace's arm, '/arm_K' for an arm of ./mde up --arms; None: not an arm's name."""
+    arm = arm.strip().strip('/')
+    if not arm:
+        return ''
+    if re.fullmatch(r'arm_[0-9]+', arm) is None:
+        return None
+    return '/' + arm
+
+
 def run_plan(args: Any) -> int:
     from mde_planner.client import PlannerClient, PlannerUnavailable
     from mde_planner.record import load, summarize
     out = sys.stdout
+    arm_ns = arm_namespace(getattr(args, 'arm', ''))
+    if arm_ns is None:
+        print(f'[plan] --arm {args.arm!r}: an arm is named arm_0, arm_1, ... (./mde up --arms N)', file=sys.stderr)
+        return 2
     try:
         if not args.no_reset:
             from panda_bridge.client import BridgeClient, BridgeUnavailable
             try:
-                with BridgeClient(wait_s=5.0) as arm:
+                with BridgeClient(namespace=f'{arm_ns}/panda_bridge', wait_s=5.0) as arm:
                     arm.reset(args.task, args.seed)
                 print(f'[plan] scene reset to {args.task} with seed {args.seed}', flush=True)
             except BridgeUnavailable:
-                print('[plan] no /panda_bridge/reset_scene (real hardware?): planning from the scene as it is', flush=True)
+                print(f'[plan] no {arm_ns}/panda_bridge/reset_scene (real hardware?): planning from the scene as it is',
+                      flush=True)
             except ValueError as exc:
                 print(f'[plan] reset refused: {exc}', file=sys.stderr)
                 return 2
-        with PlannerClient() as planner:
+        with PlannerClient(action=f'{arm_ns}/mde_planner/plan_task') as planner:
             outcome = planner.plan(args.task, method=args.method, models=args.models or [], execute=args.execute,
                                    record=args.record, seed=args.seed, timeout_s=args.timeout, target_rod=args.rod,
                                    open_loop=args.open_loop, max_replans=args.max_replans,

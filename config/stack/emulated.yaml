@@ -2,10 +2,13 @@
 # service (the shipped artifacts unless config/params/mde.yaml names others) and the planner.
 # Each node runs in its own process. `ready` lists what must be discoverable before the node
 # counts as up. `respawn: true` restarts a node that dies (the launcher stops the stack otherwise).
+# `per_arm: true`: part of one arm; `./mde up --arms N` starts it once per arm under /arm_K (its
+# names move there), the other nodes once for all arms.
 name: emulated
 ready_timeout: 120
 nodes:
   - name: panda_bridge
+    per_arm: true            # one per arm under ./mde up --arms N (/arm_0/...)
     package: panda_bridge
     executable: bridge
     params: config/params/panda_bridge.yaml
@@ -36,6 +39,7 @@ nodes:
     respawn: true
     ready: {services: [/models/simulator/predict]}
   - name: perception
+    per_arm: true
     package: mde_perception
     executable: perception
     params: config/params/perception.yaml
@@ -48,6 +52,7 @@ nodes:
     respawn: true
     ready: {services: [/mde/estimate_deviation]}
   - name: mde_planner
+    per_arm: true
     package: mde_planner
     executable: planner
     params: config/params/planner.yaml
@@ -56,6 +61,7 @@ nodes:
   # what a person sees: markers and frames, and the Foxglove WebSocket server
   # (`./mde up --without foxglove,viz` leaves them out)
   - name: viz
+    per_arm: true
     package: mde_viz
     executable: viz
     params: config/params/viz.yaml

@@ -252,6 +252,7 @@ def test_the_same_scene_perceived_with_noise_is_the_same_state_for_the_failed_ca
     noisy = start.copy()
     for rod in noisy.rods():
         rod.position = rod.position + np.array([0.003, -0.002, 0.001])
+    noisy.ee_position = noisy.ee_position + np.array([0.0, 0.15, 0.2])   # the arm back from a failed grasp
     problem = RodTaskProblem(TASK, noisy, target, avoid=[(failed, start)])
     offered = problem.actions(noisy)
     assert len(offered) == len(calls) - 1 and problem.avoided == 1

@@ -58,14 +58,16 @@ class TransitionRecorder(Node):
             raise SystemExit(f'transition_recorder: {exc}') from None
         self._lock = threading.Lock()
         qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
-        self.create_subscription(Transition, topic, self.on_transition, qos, raw=True)
+        # subscribed relative to the node's namespace (an arm's /arm_0/mde/transitions under
+        # `./mde up --arms`), written under the root name: every arm's bag reads the same
+        self.create_subscription(Transition, topic.lstrip('/'), self.on_transition, qos, raw=True)
         for t in extra:
             latched = VISUAL_TOPICS[t][1]
             q = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                            durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
-            self.create_subscription(_msg_class(extra[t]), t, lambda data, t=t: self.on_visual(t, data), q, raw=True)
-        self.get_logger().info(f'recording {topic}{" and " + str(len(extra)) + " visual topics" if extra else ""} '
-                               f'into {self.path}')
+            self.create_subscription(_msg_class(extra[t]), t.lstrip('/'), lambda data, t=t: self.on_visual(t, data), q, raw=True)
+        what = self.resolve_topic_name(topic.lstrip('/')) + (f' and {len(extra)} visual topics' if extra else '')
+        self.get_logger().info(f'recording {what} into {self.path}')
 
     def on_visual(self, topic: str, data: bytes) -> None:
         with self._lock:

@@ -44,7 +44,7 @@ class CalibrationPublisher(Node):
         except CalibrationError as exc:
             raise SystemExit(f'calibration_publisher: {exc}') from None
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.pub = self.create_publisher(TFMessage, '/tf_static', latched)
+        self.pub = self.create_publisher(TFMessage, 'tf_static', latched)
         msg = TFMessage()
         stamp = self.get_clock().now().to_msg()
         for parent, child, (x, y, z), (qw, qx, qy, qz) in calibration_transforms(

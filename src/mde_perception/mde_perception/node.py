@@ -154,7 +154,7 @@ class PerceptionNode(Node):
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
         def part(kind, cam, topic, name):
-            self.create_subscription(kind, f'/{cam}/{topic}', lambda m: self.on_part(cam, name, m), reliable, callback_group=group)
+            self.create_subscription(kind, f'{cam}/{topic}', lambda m: self.on_part(cam, name, m), reliable, callback_group=group)
 
         for cam in CAMERAS:
             part(Image, cam, image_topic, 'image')
@@ -162,19 +162,19 @@ class PerceptionNode(Node):
                 part(Image, cam, depth_topic, 'depth')
             if self.poses == 'topic':   # otherwise the poses come from the calibration or /tf_static alone
                 part(PoseStamped, cam, 'pose', 'pose')
-            self.create_subscription(CameraInfo, f'/{cam}/{info_topic}', lambda m, c=cam: self.on_info(c, m), reliable,
+            self.create_subscription(CameraInfo, f'{cam}/{info_topic}', lambda m, c=cam: self.on_info(c, m), reliable,
                                      callback_group=group)
         if self.static is not None:
             # every publisher's latched message, not only the last one's
             tf_qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-            self.create_subscription(TFMessage, '/tf_static', self.on_tf_static, tf_qos, callback_group=group)
-        self.create_subscription(ros_convert.WorldStateMsg, '/panda_bridge/robot_state', self.on_robot, 10, callback_group=group)
-        self.create_subscription(String, '/panda_bridge/task', lambda m: self.on_task(m, source='/panda_bridge/task'),
+            self.create_subscription(TFMessage, 'tf_static', self.on_tf_static, tf_qos, callback_group=group)
+        self.create_subscription(ros_convert.WorldStateMsg, 'panda_bridge/robot_state', self.on_robot, 10, callback_group=group)
+        self.create_subscription(String, 'panda_bridge/task', lambda m: self.on_task(m, source='/panda_bridge/task'),
                                  latched, callback_group=group)
-        self.create_subscription(String, '/mde_planner/task', lambda m: self.on_task(m, source='/mde_planner/task'),
+        self.create_subscription(String, 'mde_planner/task', lambda m: self.on_task(m, source='/mde_planner/task'),
                                  latched, callback_group=group)
-        self.pub = self.create_publisher(ros_convert.WorldStateMsg, '/perception/world_state', 10)
-        self.problems_pub = self.create_publisher(String, '/perception/problems', 10)
+        self.pub = self.create_publisher(ros_convert.WorldStateMsg, 'perception/world_state', 10)
+        self.problems_pub = self.create_publisher(String, 'perception/problems', 10)
         self.create_timer(1.0 / max(rate, 0.1), self.republish, callback_group=group)
         self.create_timer(0.05, self.try_perceive, callback_group=group)
         self.get_logger().info(f'perception for {self.task}, camera poses from {self.poses}: waiting for camera frames')

@@ -10,6 +10,7 @@ comes back as a value with its message; only a missing action server raises Plan
 """
 from __future__ import annotations
 
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -97,17 +98,33 @@ class PlannerClient:
         handle = wait_future(self._action.send_goal_async(goal, feedback_callback=fb), 10.0)
         return handle if handle is not None and handle.accepted else None
 
-    def result(self, handle: Any, *, timeout: float = 900.0) -> PlanOutcome:
-        res = wait_future(handle.get_result_async(), timeout)
-        if res is None:
-            return PlanOutcome(True, 'no_result', message=f'no result from {self.action_name} in {timeout:.0f} s')
+    def result(self, handle: Any, *, timeout: float = 900.0, gone_after_s: float = 0.0) -> PlanOutcome:
+        """The goal's result. `gone_after_s` > 0: raise PlannerUnavailable when the planner's action
+        has not been discoverable for that long while waiting (its process died, its host left)."""
+        future = handle.get_result_async()
+        deadline = time.monotonic() + timeout
+        missing_since = None
+        while not future.done():
+            now = time.monotonic()
+            if now > deadline:
+                return PlanOutcome(True, 'no_result', message=f'no result from {self.action_name} in {timeout:.0f} s')
+            if gone_after_s > 0:
+                if self._action.server_is_ready():
+                    missing_since = None
+                elif missing_since is None:
+                    missing_since = now
+                elif now - missing_since > gone_after_s:
+                    raise PlannerUnavailable(f'{self.action_name} went away during a goal (not discoverable for '
+                                             f'{gone_after_s:g} s)')
+            time.sleep(0.02)
+        res = future.result()
         return outcome_from_result(res.result, res.status)
 
-    def plan(self, task: str, *, timeout: float = 900.0, **goal: Any) -> PlanOutcome:
+    def plan(self, task: str, *, timeout: float = 900.0, gone_after_s: float = 0.0, **goal: Any) -> PlanOutcome:
         handle = self.send(task, **goal)
         if handle is None:
             return PlanOutcome(False, 'rejected', message='the planner rejected the goal')
-        return self.result(handle, timeout=timeout)
+        return self.result(handle, timeout=timeout, gone_after_s=gone_after_s)
 
     def cancel(self, handle: Any, *, timeout: float = 10.0) -> bool:
         res = wait_future(handle.cancel_goal_async(), timeout)

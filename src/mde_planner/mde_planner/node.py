@@ -321,7 +321,7 @@ class PlannerNode(Node):
             except ArtifactError as exc:
                 raise SystemExit(f'mde_planner: preconditions in_process: {exc}') from None
         self.record_dir = pathlib.Path(str(p('record_dir', 'runs/search').value))
-        bridge = str(p('bridge_namespace', '/panda_bridge').value)
+        bridge = str(p('bridge_namespace', 'panda_bridge').value)
         cb = ReentrantCallbackGroup()
         # The model and MDE clients live on a node of their own, spun by a SingleThreadedExecutor in a
         # thread of their own: an answer reaches the search without a hand-off through this node's
@@ -339,14 +339,14 @@ class PlannerNode(Node):
         self.skill_client = ActionClient(self, ExecuteSkill, f'{bridge}/execute_skill', callback_group=cb)
         self.perceived = _Latest()
         self.true_state = _Latest()
-        self.create_subscription(WorldStateMsg, str(p('state_topic', '/perception/world_state').value),
+        self.create_subscription(WorldStateMsg, str(p('state_topic', 'perception/world_state').value),
                                  self.perceived.put, 10, callback_group=cb)
         self.create_subscription(WorldStateMsg, f'{bridge}/true_state', self.true_state.put, 10, callback_group=cb)
         self.robot_state_topic = f'{bridge}/robot_state'   # published at the bridge's state rate, real arm too
         self.arm_heard = time.monotonic()
         self.create_subscription(WorldStateMsg, self.robot_state_topic,
                                  lambda _m: setattr(self, 'arm_heard', time.monotonic()), 10, callback_group=cb)
-        self.transitions = self.create_publisher(TransitionMsg, '/mde/transitions', 50)
+        self.transitions = self.create_publisher(TransitionMsg, 'mde/transitions', 50)
         # each goal's search record (the JSON document), latched: viz draws it (markers, PNG) wherever it runs
         self.record_pub = self.create_publisher(
             String, '~/search_record', QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))

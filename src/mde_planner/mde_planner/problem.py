@@ -22,7 +22,7 @@ import numpy as np
 from mde_core.skills import generate_calls
 from mde_core.tasks import TASK_NAMES, Task, TaskError, load_task
 from mde_core.world import DRAWER, SkillCall, WorldState, held_object, rod_offset, state_signature, state_vector
-from mde_estimators.deviation import state_deviation
+from mde_estimators.deviation import ROD_WEIGHT, deviation_terms
 
 from .search import METHODS, Outcome, PlannerError, SearchConfig
 
@@ -54,11 +54,19 @@ def similar_calls(a: SkillCall, b: SkillCall, *, position_m: float = SAME_CALL_M
 
 
 def similar_states(a: WorldState, b: WorldState, tolerance_m: float = SAME_STATE_M) -> bool:
-    """d(a, b) within `tolerance_m` (False for states that hold different objects)."""
+    """The same scene for a skill call: the same rod held (or none), and d(a, b) without its
+    end-effector term within `tolerance_m` (the arm's own pose before a call does not change what
+    the call does to the scene: a failed grasp leaves the arm elsewhere than it was before it).
+    False for states that hold different objects."""
+    ha, hb = held_object(a), held_object(b)
+    if (ha is None) != (hb is None) or (ha is not None and hb is not None and ha.name != hb.name):
+        return False
     try:
-        return bool(state_deviation(a, b) <= tolerance_m)
+        terms = deviation_terms(a, b)
     except (ValueError, KeyError):
         return False
+    scene = sum(v if k == DRAWER else ROD_WEIGHT * v for k, v in terms.items() if k != 'ee')
+    return bool(scene <= tolerance_m)
 
 
 class RodTaskProblem:

@@ -88,10 +88,10 @@ class VizNode(Node):
         static_cameras = list(p('static_cameras', ['overhead_camera']).value)
         moving_cameras = list(p('moving_cameras', ['hand_camera']).value)
         latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL, reliability=ReliabilityPolicy.RELIABLE)
-        self.scene_pub = self.create_publisher(MarkerArray, '/mde/scene', 10)
-        self.search_pub = self.create_publisher(MarkerArray, '/mde_planner/search', latched)
-        self.tf_pub = self.create_publisher(TFMessage, '/tf', 100)
-        self.tf_static_pub = self.create_publisher(TFMessage, '/tf_static', latched)
+        self.scene_pub = self.create_publisher(MarkerArray, 'mde/scene', 10)
+        self.search_pub = self.create_publisher(MarkerArray, 'mde_planner/search', latched)
+        self.tf_pub = self.create_publisher(TFMessage, 'tf', 100)
+        self.tf_static_pub = self.create_publisher(TFMessage, 'tf_static', latched)
         self.lock = threading.Lock()
         self.perceived: Any = None
         self.true_markers: list[markers.Marker] = []
@@ -101,13 +101,13 @@ class VizNode(Node):
         self.scene_count = 0
         # the PNG takes ~1 s to draw: its own group, so scene updates go on meanwhile
         slow = MutuallyExclusiveCallbackGroup()
-        self.create_subscription(ros_convert.WorldStateMsg, '/perception/world_state', self.on_perceived, 10)
-        self.create_subscription(ros_convert.WorldStateMsg, '/panda_bridge/true_state', self.on_true, 10)
-        self.create_subscription(String, '/mde_planner/search_record', self.on_record, latched, callback_group=slow)
+        self.create_subscription(ros_convert.WorldStateMsg, 'perception/world_state', self.on_perceived, 10)
+        self.create_subscription(ros_convert.WorldStateMsg, 'panda_bridge/true_state', self.on_true, 10)
+        self.create_subscription(String, 'mde_planner/search_record', self.on_record, latched, callback_group=slow)
         for cam in static_cameras:
-            self.create_subscription(PoseStamped, f'/{cam}/pose', lambda m, c=cam: self.on_static_camera(c, m), 10)
+            self.create_subscription(PoseStamped, f'{cam}/pose', lambda m, c=cam: self.on_static_camera(c, m), 10)
         for cam in moving_cameras:
-            self.create_subscription(PoseStamped, f'/{cam}/pose', lambda m, c=cam: self.on_moving_camera(c, m), 10)
+            self.create_subscription(PoseStamped, f'{cam}/pose', lambda m, c=cam: self.on_moving_camera(c, m), 10)
         self.get_logger().info('markers on /mde/scene and /mde_planner/search, frames on /tf and /tf_static')
 
     # --- the scene ------------------------------------------------------------------------------

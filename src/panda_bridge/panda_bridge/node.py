@@ -86,7 +86,7 @@ class PandaBridge(Node):
         reliable = QoSProfile(depth=2, reliability=ReliabilityPolicy.RELIABLE)
 
         self.robot_state_pub = self.create_publisher(ros_convert.WorldStateMsg, '~/robot_state', 10)
-        self.joint_pub = self.create_publisher(JointState, '/joint_states', 10)
+        self.joint_pub = self.create_publisher(JointState, 'joint_states', 10)
         self.true_state_pub = self.create_publisher(ros_convert.WorldStateMsg, '~/true_state', 10) if self.emulated else None
         # the links from the joint states, the same kinematics for either backend
         self.arm_frames: ArmFrames | None = None
@@ -95,17 +95,17 @@ class PandaBridge(Node):
                 self.arm_frames = ArmFrames()
             except RuntimeError as exc:   # the Panda's MJCF (gymnasium-robotics) missing: the arm still works
                 self.get_logger().warn(f'no arm frames on /tf: {exc}')
-        self.tf_pub = self.create_publisher(TFMessage, '/tf', 100) if self.arm_frames is not None else None
+        self.tf_pub = self.create_publisher(TFMessage, 'tf', 100) if self.arm_frames is not None else None
         self.create_timer(1.0 / max(state_rate, 0.1), self.publish_state, callback_group=timers)
 
         self.camera_pubs = {}
         if self.emulated and self.publish_cameras:
             for cam in CAMERAS:
                 self.camera_pubs[cam] = (
-                    self.create_publisher(Image, f'/{cam}/image_raw', reliable),
-                    self.create_publisher(Image, f'/{cam}/depth/image_raw', reliable),
-                    self.create_publisher(CameraInfo, f'/{cam}/camera_info', reliable),
-                    self.create_publisher(PoseStamped, f'/{cam}/pose', reliable),
+                    self.create_publisher(Image, f'{cam}/image_raw', reliable),
+                    self.create_publisher(Image, f'{cam}/depth/image_raw', reliable),
+                    self.create_publisher(CameraInfo, f'{cam}/camera_info', reliable),
+                    self.create_publisher(PoseStamped, f'{cam}/pose', reliable),
                 )
             self._render_now = threading.Event()
             self._closing = threading.Event()
@@ -120,12 +120,12 @@ class PandaBridge(Node):
             self.task_pub = self.create_publisher(String, '~/task', latched)
             self.create_service(ResetScene, '~/reset_scene', self.reset_scene, callback_group=events)
         else:
-            self.create_subscription(ros_convert.WorldStateMsg, '/perception/world_state',
+            self.create_subscription(ros_convert.WorldStateMsg, 'perception/world_state',
                                      lambda m: setattr(self, 'perceived', m), 2, callback_group=timers)
             # no reset on a real cell: the planner says which task its goal acts on
             latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                                  durability=DurabilityPolicy.TRANSIENT_LOCAL)
-            self.create_subscription(String, '/mde_planner/task', self.on_planner_task, latched, callback_group=timers)
+            self.create_subscription(String, 'mde_planner/task', self.on_planner_task, latched, callback_group=timers)
         self._refuse_a_second_arm(since=created)
         # Every goal is accepted and a malformed or concurrent one is then aborted with a message:
         # a rejected goal cannot tell the client why.
