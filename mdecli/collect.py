@@ -301,11 +301,16 @@ def collect_planned(task_name: str, episodes: int, out: str, seed: int = 0, *, m
     try:
         if attach:
             with _GraphProbe() as probe:
-                deadline = time.monotonic() + 10.0
+                # discovery lists participants one by one: look until the arms found have stayed
+                # the same for 3 s (10 s at most)
+                t0 = time.monotonic()
                 found: list[str] = []
-                while time.monotonic() < deadline and not found:
-                    found = armlib.arms_in(probe.names()[0])
-                    time.sleep(0.5)
+                since = t0
+                while time.monotonic() - t0 < 10.0 and (not found or time.monotonic() - since < 3.0):
+                    now = armlib.arms_in(probe.names()[0])
+                    if now != found:
+                        found, since = now, time.monotonic()
+                    time.sleep(0.25)
             if not found:
                 print('mde collect: --attach: no arm on this domain (no /mde_planner/plan_task nor /arm_K/mde_planner/'
                       f'plan_task; ROS_DOMAIN_ID={os.environ.get("ROS_DOMAIN_ID", "0")})', file=sys.stderr)
