@@ -234,12 +234,12 @@ def test_a_call_that_failed_is_not_sent_again_from_the_same_state_another_is_tri
     assert out.goal_reached and len(out.replans) == 1 and [c.skill for c in arm.calls] == ['pick', 'pick', 'lift_and_drop']
     assert not similar_calls(arm.calls[0], arm.calls[1])      # another grasp, not the one that failed
     out, arm, _, _ = run(plan, {1: 'fail', 2: 'fail', 3: 'fail'}, closed=True)
-    # three grasps fail in turn: each replan offers one not tried yet, and the fourth holds
-    picks = arm.calls[:4]
-    assert [c.skill for c in picks] == ['pick'] * 4 and len(out.replans) == 3 and out.goal_reached
+    # three grasps fail in turn: each replan offers one not tried yet; the rod's two others are end
+    # grasps no precondition trusts, and the search says so (before any fourth call is sent)
+    picks = arm.calls
+    assert [c.skill for c in picks] == ['pick'] * 3 and len(out.replans) == 3 and not out.goal_reached
     assert all(not similar_calls(a, b) for i, a in enumerate(picks) for b in picks[i + 1:])
-    out, arm, _, _ = run(plan, {1: 'fail', 2: 'fail', 3: 'fail', 4: 'fail'}, closed=True)
-    assert len(arm.calls) == 4 and not out.goal_reached and out.notes[0] == 'no replan left (3 made)'
+    assert out.notes[0].startswith('replanning after step 3 found no plan: the search space is exhausted')
 
 
 def test_the_same_scene_perceived_with_noise_is_the_same_state_for_the_failed_calls(plan):
@@ -261,6 +261,11 @@ def test_the_same_scene_perceived_with_noise_is_the_same_state_for_the_failed_ca
     rod = moved.object(failed.target)
     rod.position = rod.position + np.array([0.06, 0.0, 0.0])
     assert len(RodTaskProblem(TASK, moved, target, avoid=[(failed, start)]).actions(moved)) == len(calls)
+    # the other rod nudged by the failed grasp: the grasp's own situation is as it was
+    nudged = start.copy()
+    other = next(r for r in nudged.rods() if r.name != failed.target)
+    other.position = other.position + np.array([0.05, 0.03, 0.0])
+    assert len(RodTaskProblem(TASK, nudged, target, avoid=[(failed, start)]).actions(nudged)) == len(calls) - 1
 
 
 def test_a_replan_that_proposes_the_failed_call_again_from_the_same_state_stops(plan):

@@ -22,7 +22,8 @@ the goal unreached (a rod that bounced off the rim), the planner plans again fro
 perceived state with the time left, and execution goes on with the new plan, at most
 `max_replans` times. Every call that went wrong (failed on the arm, or deviated over its d_max)
 is handed to the replanner with the state it was sent from, and the replan offers none of them
-again from a similar state (within problem.SAME_STATE_M of d, perception's noise with margin): a
+again where it meets the same situation (problem.same_situation: its target where it was, within
+problem.SAME_STATE_M, perception's noise with margin): a
 grasp that closed on nothing is not resent from the same scene, another one is tried. A replan that
 finds no plan, or proposes such a call anyway, ends it; so does a state nothing can be done from
 (the target rod not perceived).
@@ -47,7 +48,7 @@ from mde_core.tasks import Task
 from mde_core.world import SkillCall, WorldState, held_object
 from mde_estimators.deviation import state_deviation
 
-from .problem import SAME_STATE_M, RodTaskProblem, similar_calls, similar_states
+from .problem import SAME_STATE_M, RodTaskProblem, same_situation, similar_calls
 from .search import Evaluator, MultiModelSearch, PlannerError, SearchConfig, SearchResult, Step
 
 
@@ -374,7 +375,8 @@ class PlanExecutor:
         if new.fallback:
             out.notes.append(f'replan after step {done}: {new.fallback}')
         first = new.steps[0].action
-        if any(similar_calls(first, call) and similar_states(where, state, self.same_state_m) for call, where in out.failures):
+        if any(similar_calls(first, call) and same_situation(call, where, state, self.same_state_m)
+               for call, where in out.failures):
             # a replanner that does not honour `avoid`: sending it again would repeat the failure
             out.notes.append(f'the replan after step {done} proposes {first} again from a state where it went wrong: stopped')
             return None

@@ -69,6 +69,24 @@ def similar_states(a: WorldState, b: WorldState, tolerance_m: float = SAME_STATE
     return bool(scene <= tolerance_m)
 
 
+def same_situation(call: SkillCall, a: WorldState, b: WorldState, tolerance_m: float = SAME_STATE_M) -> bool:
+    """Whether `call` meets the same situation in `a` and in `b`: what decides its outcome is where
+    it acts. A pick: the same rod held (none), its target rod within `tolerance_m`; a pull of the
+    drawer: nothing held, the drawer's opening within it; a drop: the whole scene
+    (similar_states). A failed grasp that nudged the other rod, or the drawer, leaves the grasp's
+    own situation as it was."""
+    if call.skill == 'lift_and_drop':
+        return similar_states(a, b, tolerance_m)
+    if (held_object(a) is None) != (held_object(b) is None):
+        return False
+    oa, ob = a.get(call.target), b.get(call.target)
+    if oa is None or ob is None:
+        return False
+    if call.skill == 'open_drawer':
+        return abs(float(oa.joint_position) - float(ob.joint_position)) <= tolerance_m
+    return bool(np.linalg.norm(oa.position - ob.position) <= tolerance_m)
+
+
 class RodTaskProblem:
     """`avoid`: (skill call, the state it was sent from) pairs that went wrong on the arm (closed
     loop): the same call is not offered again from a state similar to the one it failed from."""
@@ -91,7 +109,7 @@ class RodTaskProblem:
         calls = generate_calls(state, self.task)
         if not self.avoid:
             return calls
-        here = [call for call, where in self.avoid if similar_states(where, state, self.same_state_m)]
+        here = [call for call, where in self.avoid if same_situation(call, where, state, self.same_state_m)]
         if not here:
             return calls
         kept = [c for c in calls if not any(similar_calls(c, bad) for bad in here)]
