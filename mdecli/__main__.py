@@ -53,7 +53,7 @@ def _parser() -> argparse.ArgumentParser:
     pl.add_argument('--record', action='store_true', help='publish executed steps on /mde/transitions')
     pl.add_argument('--open-loop', action='store_true',
                     help='execute the plan as found and stop at the first failure (default: replan from the perceived state)')
-    pl.add_argument('--max-replans', type=int, default=0, help='closed loop: at most this many replans (0: 3)')
+    pl.add_argument('--max-replans', type=int, default=0, help='closed loop: at most this many replans (0: 5)')
     pl.add_argument('--seed', type=int, default=0)
     pl.add_argument('--timeout', type=float, default=0.0, help='planning time limit in s (0: the task default)')
     pl.add_argument('--explain', action='store_true', help="summarise the goal's search record")

@@ -146,7 +146,8 @@ class SearchReplanner:
         found, problem = self._search(state, self.config, budget, avoid)
         if isinstance(found, str):
             return Replan([], found)
-        avoided = f' ({problem.avoided} calls that went wrong from here not offered again)' if problem.avoided else ''
+        avoided = (f' ({problem.avoided} offers of calls that went wrong in the same situation left out over the search)'
+                   if problem.avoided else '')
         cfg = self.config
         if (found.plan_found or found.status != 'exhausted' or not self.fallback
                 or cfg.method not in ('multi_queue', 'one_queue')):

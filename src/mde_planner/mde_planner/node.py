@@ -541,7 +541,7 @@ class PlannerNode(Node):
         return run
 
 
-DEFAULT_MAX_REPLANS = 3
+DEFAULT_MAX_REPLANS = 5
 
 
 class _SearchReplanner(SearchReplanner):
