@@ -375,8 +375,9 @@ def collect_planned(task_name: str, episodes: int, out: str, seed: int = 0, *, m
             ns = armlib.namespace(arm)
             try:
                 if arm not in clients:
-                    clients[arm] = (BridgeClient(namespace=f'{ns}/panda_bridge', node_name='collect_bridge'),
-                                    PlannerClient(action=f'{ns}/mde_planner/plan_task', node_name='collect_planner'))
+                    tag = arm or 'root'   # one client pair per arm, each node named for it
+                    clients[arm] = (BridgeClient(namespace=f'{ns}/panda_bridge', node_name=f'collect_bridge_{tag}'),
+                                    PlannerClient(action=f'{ns}/mde_planner/plan_task', node_name=f'collect_planner_{tag}'))
                 bridge, planner = clients[arm]
                 for method, models in goals:
                     _reset(bridge, task_name, seed + ep)
