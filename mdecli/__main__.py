@@ -83,7 +83,7 @@ def _parser() -> argparse.ArgumentParser:
                         "episode's first drop loses its rod), for data from the states a closed loop meets")
     c.add_argument('--arms', type=int, default=0,
                    help='through the planner: start N arms (/arm_0 ...) and spread the episodes over them, one bag '
-                        'per arm under --out (0: one arm, one bag at --out)')
+                        'per arm under --out (0: one arm, one bag at --out); with --attach: wait for N arms')
     c.add_argument('--attach', action='store_true',
                    help='through the planner: use the arms already on the domain (./mde up --arms N, this host or '
                         'others) instead of starting a graph; one recorder per arm is started here')

@@ -301,16 +301,26 @@ def collect_planned(task_name: str, episodes: int, out: str, seed: int = 0, *, m
     try:
         if attach:
             with _GraphProbe() as probe:
-                # discovery lists participants one by one: look until the arms found have stayed
-                # the same for 3 s (10 s at most)
+                # discovery lists participants one by one, slowly on a loaded machine: with --arms N
+                # wait for N arms (60 s at most), without it until what is found has stayed the
+                # same for 5 s (20 s at most)
                 t0 = time.monotonic()
                 found: list[str] = []
                 since = t0
-                while time.monotonic() - t0 < 10.0 and (not found or time.monotonic() - since < 3.0):
+                while True:
                     now = armlib.arms_in(probe.names()[0])
                     if now != found:
                         found, since = now, time.monotonic()
+                    waited = time.monotonic() - t0
+                    if arms and (len(found) >= arms or waited > 60.0):
+                        break
+                    if not arms and ((found and time.monotonic() - since >= 5.0) or waited > 20.0):
+                        break
                     time.sleep(0.25)
+            if arms and len(found) < arms:
+                print(f'mde collect: --attach --arms {arms}: {len(found)} arms found on the domain in 60 s '
+                      f'({", ".join(a or "/" for a in found) or "none"})', file=sys.stderr)
+                return 2
             if not found:
                 print('mde collect: --attach: no arm on this domain (no /mde_planner/plan_task nor /arm_K/mde_planner/'
                       f'plan_task; ROS_DOMAIN_ID={os.environ.get("ROS_DOMAIN_ID", "0")})', file=sys.stderr)
@@ -438,9 +448,6 @@ def main(args) -> int:
     if getattr(args, 'direct', False) and (getattr(args, 'arms', 0) or getattr(args, 'attach', False)):
         print('mde collect: --arms and --attach are for collections through the planner; --direct spreads its '
               'episodes over processes with --workers N', file=sys.stderr)
-        return 2
-    if getattr(args, 'arms', 0) and getattr(args, 'attach', False):
-        print('mde collect: --arms starts arms, --attach uses those already running: give one of them', file=sys.stderr)
         return 2
     if getattr(args, 'direct', False):
         return collect_direct(args.task, args.episodes, args.out, args.seed, disturbance=disturbance,

@@ -22,10 +22,15 @@ MDE = str(ROOT / 'mde')
 @pytest.fixture(scope='module')
 def two_arms(ros_domain):
     from mdecli.launcher import Launcher
-    stack = expand_arms(load_stack('config/stack/emulated.yaml', without=['viz', 'foxglove']), 2)
+    # as light as two arms get on the suite's two cores: one model service (the goals use it
+    # alone), frames only after each event and every 2 s between
+    stack = expand_arms(load_stack('config/stack/emulated.yaml',
+                                   without=['viz', 'foxglove', 'analytical_drawer', 'simulator']), 2)
     for n in stack.nodes:
         if n.name.endswith('panda_bridge'):
-            n.parameters['publish_cameras'] = True
+            n.parameters['camera_rate_hz'] = 0.5
+        if n.name.endswith('mde_planner'):   # two arms' perception on two busy cores: frames come late
+            n.parameters['state_timeout_s'] = 15.0
     lines: list[str] = []
     launcher = Launcher(stack, out=lines.append)
     launcher.lines = lines
@@ -60,7 +65,7 @@ def test_a_goal_goes_to_the_arm_it_names_and_moves_only_that_arm(two_arms):
 
 def test_collect_attach_spreads_the_episodes_over_both_arms_one_bag_each(two_arms, tmp_path):
     out = tmp_path / 'two'
-    r = subprocess.run([MDE, 'collect', '--attach', '--task', 'rod_in_box', '--episodes', '4', '--seed', '500',
+    r = subprocess.run([MDE, 'collect', '--attach', '--arms', '2', '--task', 'rod_in_box', '--episodes', '4', '--seed', '500',
                         '--methods', 'single_model:analytical_pick_place', '--out', str(out)],
                        cwd=ROOT, capture_output=True, text=True, timeout=600, env=dict(os.environ))
     assert r.returncode == 0, r.stdout + r.stderr

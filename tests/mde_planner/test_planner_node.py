@@ -36,7 +36,11 @@ def perception(task):
 
 
 def planner(namespace='', **params):
+    """A planner; in a namespace of its own, it plans for the root namespace's arm (the graph's one
+    bridge and perception), as a second planner configuration beside the first."""
     ns = f'/{namespace}' if namespace else ''
+    if namespace:
+        params = {'bridge_namespace': '/panda_bridge', 'state_topic': '/perception/world_state', **params}
     return NodeSpec(name='mde_planner', package='mde_planner', executable='planner', namespace=namespace,
                     params_file='config/params/planner.yaml', parameters=params,
                     actions=[f'{ns}/mde_planner/plan_task'])

@@ -174,14 +174,12 @@ def is_unclosed(path: str | pathlib.Path) -> bool:
 def bag_paths(paths: Sequence[str | pathlib.Path]) -> list[pathlib.Path]:
     """The bags that `paths` name: each bag as it is, and a directory that is not a bag itself but
     holds bags (a collection over several arms: one bag per arm, `./mde collect --arms N`) as the
-    bags in it, in name order. BagError for a directory with neither."""
+    bags in it, in name order."""
     out: list[pathlib.Path] = []
     for p in map(pathlib.Path, paths):
         if p.is_dir() and not (p / 'metadata.yaml').exists() and not _mcap_files(p):
             inner = sorted(d for d in p.iterdir() if d.is_dir() and ((d / 'metadata.yaml').exists() or _mcap_files(d)))
-            if not inner:
-                raise BagError(f'{p}: neither a rosbag2 directory nor a directory of bags (one per arm)')
-            out += inner
+            out += inner or [p]    # neither: the reader says what is wrong with it
         else:
             out.append(p)
     return out

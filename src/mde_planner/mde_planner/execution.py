@@ -144,8 +144,8 @@ class SearchReplanner:
         if budget <= 0.05:
             return Replan([], f'no planning time left of the goal\'s {self.config.time_limit_s:g} s')
         found, problem = self._search(state, self.config, budget, avoid)
-        if isinstance(found, str):
-            return Replan([], found)
+        if isinstance(found, str) or problem is None:
+            return Replan([], str(found))
         avoided = (f' ({problem.avoided} offers of calls that went wrong in the same situation left out over the search)'
                    if problem.avoided else '')
         cfg = self.config
