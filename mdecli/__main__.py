@@ -181,7 +181,14 @@ def _main(argv: list[str]) -> int:
         import subprocess
 
         from .setup_env import ROOT
-        return subprocess.call([sys.executable, '-m', 'pytest', *argv[1:]], cwd=str(ROOT))
+        pytest = [sys.executable, '-m', 'pytest']
+        if argv[1:]:
+            return subprocess.call([*pytest, *argv[1:]], cwd=str(ROOT))
+        # the whole suite: two workers, then the modules marked `alone` (graphs heavy enough to
+        # starve a module beside them on two cores, e.g. two arms) with nothing beside them
+        first = subprocess.call([*pytest, '-m', 'not alone'], cwd=str(ROOT))
+        second = subprocess.call([*pytest, '-m', 'alone', '-n', '0'], cwd=str(ROOT))
+        return first or (0 if second == 5 else second)    # 5: nothing marked alone
     args = _parser().parse_args(argv)
     if args.command == 'setup':
         from . import setup_env

@@ -13,7 +13,7 @@ import pytest
 
 from mdecli.launcher import NodeSpec, expand_arms, load_stack
 
-pytestmark = [pytest.mark.graph]
+pytestmark = [pytest.mark.graph, pytest.mark.alone]   # two arms' graph: nothing beside it (./mde test)
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 MDE = str(ROOT / 'mde')
