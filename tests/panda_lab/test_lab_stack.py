@@ -21,7 +21,7 @@ from mde_core.tasks import load_task
 
 from mdecli.launcher import ROOT, load_stack
 
-pytestmark = [pytest.mark.graph, pytest.mark.slow]
+pytestmark = [pytest.mark.graph, pytest.mark.slow, pytest.mark.alone]   # a real-time control PC: starved beside another graph on two cores
 
 
 @pytest.fixture(scope='module')
