@@ -229,11 +229,8 @@ def train(bags: Sequence[str], out: str, *, test_bags: Sequence[str] = (), repai
     from mde_estimators import bags as bagmod
     t0 = time.time()
     models = list(models or MODEL_NAMES)
-    try:   # a directory of bags (one per arm) stands for the bags in it
-        bags, test_bags = [str(b) for b in bagmod.bag_paths(bags)], [str(b) for b in bagmod.bag_paths(test_bags)]
-    except bagmod.BagError as exc:
-        print(f'mde train: {exc}', file=sys.stderr)
-        return 2
+    # a directory of bags (one per arm) stands for the bags in it
+    bags, test_bags = [str(b) for b in bagmod.bag_paths(bags)], [str(b) for b in bagmod.bag_paths(test_bags)]
     all_paths = [*bags, *test_bags]
     if repair:
         for p in all_paths:
