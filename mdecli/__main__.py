@@ -162,6 +162,18 @@ def _user_error(exc: BaseException) -> str | None:
     return None
 
 
+def _names_tests(pytest_args: list[str], root) -> bool:
+    """Whether `./mde test ARGS` picks its own tests (a path, a node id, -m or -k), so that it is
+    one pytest run as given; options alone (-q, -x, --lf) keep the whole suite's two runs."""
+    from pathlib import Path
+    for arg in pytest_args:
+        if arg[:2] in ('-m', '-k'):
+            return True
+        if not arg.startswith('-') and (root / arg.split('::')[0]).exists():
+            return True
+    return False
+
+
 def main(argv: list[str] | None = None) -> int:
     """Every subcommand reports a user's small mistake the same way: one line, exit code 2."""
     argv = sys.argv[1:] if argv is None else argv
@@ -182,12 +194,14 @@ def _main(argv: list[str]) -> int:
 
         from .setup_env import ROOT
         pytest = [sys.executable, '-m', 'pytest']
-        if argv[1:]:
-            return subprocess.call([*pytest, *argv[1:]], cwd=str(ROOT))
-        # the whole suite: two workers, then the modules marked `alone` (graphs heavy enough to
-        # starve a module beside them on two cores, e.g. two arms) with nothing beside them
-        first = subprocess.call([*pytest, '-m', 'not alone'], cwd=str(ROOT))
-        second = subprocess.call([*pytest, '-m', 'alone', '-n', '0'], cwd=str(ROOT))
+        extra = argv[1:]
+        if _names_tests(extra, ROOT):
+            return subprocess.call([*pytest, *extra], cwd=str(ROOT))
+        # the whole suite (options such as -q or -x apply to both runs): two workers, then the
+        # modules marked `alone` (graphs heavy enough to starve a module beside them on two
+        # cores, e.g. two arms) with nothing beside them
+        first = subprocess.call([*pytest, *extra, '-m', 'not alone'], cwd=str(ROOT))
+        second = subprocess.call([*pytest, *extra, '-m', 'alone', '-n', '0'], cwd=str(ROOT))
         return first or (0 if second == 5 else second)    # 5: nothing marked alone
     args = _parser().parse_args(argv)
     if args.command == 'setup':

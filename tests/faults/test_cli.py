@@ -63,3 +63,20 @@ def test_env_leaves_a_lenient_shell_lenient():
     r = subprocess.run(['bash', '-c', script], cwd=ROOT, capture_output=True, text=True, env=env, timeout=60)
     assert r.returncode == 0 and 'unset: .' in r.stdout, r.stdout + r.stderr
     assert 'u' not in r.stdout.split('flags ')[1].split()[0]
+
+
+def test_mde_test_with_options_only_keeps_the_alone_modules_alone(monkeypatch):
+    """CI calls `./mde test -q`: options alone must still run the `alone` modules after the rest,
+    one at a time (run beside the others, the simulated lab's graph starved and failed); a path,
+    a node id, -m or -k is one pytest run as given."""
+    from mdecli import __main__ as cli
+
+    calls = []
+    monkeypatch.setattr('subprocess.call', lambda cmd, cwd=None: calls.append(cmd[3:]) or 0)
+    assert cli._main(['test', '-q']) == 0
+    assert calls == [['-q', '-m', 'not alone'], ['-q', '-m', 'alone', '-n', '0']]
+    for picked in (['tests/faults/test_cli.py'], ['-q', 'tests/faults/test_cli.py::test_env_leaves_a_lenient_shell_lenient'],
+                   ['-m', 'graph'], ['-kcli']):
+        calls.clear()
+        assert cli._main(['test', *picked]) == 0
+        assert calls == [picked], picked
