@@ -50,6 +50,9 @@ def main() -> int:
     ap.add_argument('--task', default='rod_in_box')
     ap.add_argument('--seed', type=int, default=7500)
     ap.add_argument('--arms', type=int, nargs='+', default=[1, 2])
+    ap.add_argument('--frames', nargs='+', choices=['always', 'between_skills'], default=['always', 'between_skills'],
+                    help="the bridge's camera frames: rendered at 2 Hz always (the stack's default) or not while a "
+                         "skill runs (render_during_skills false, ./mde collect's default)")
     ap.add_argument('--out', default=str(ROOT / 'bench' / 'results'))
     args = ap.parse_args()
     from mde_estimators.bags import read_transitions
@@ -61,8 +64,8 @@ def main() -> int:
         os.environ['ROS_DOMAIN_ID'] = str(claim.domain)
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        for n in args.arms:
-            out = pathlib.Path(tmp) / f'arms{n}'
+        for frames, n in [(f, n) for f in args.frames for n in args.arms]:
+            out = pathlib.Path(tmp) / f'arms{n}_{frames}'
             cpu: dict[str, float] = {}
 
             def read_cpu(launcher, cpu=cpu):
@@ -71,38 +74,49 @@ def main() -> int:
                         cpu[part_of(c.spec.name)] = cpu.get(part_of(c.spec.name), 0.0) + proc_cpu_s(c.proc.pid)
             load0, t0 = os.getloadavg()[0], time.perf_counter()
             rc = collect_planned(args.task, args.episodes, str(out), seed=args.seed, quiet=True, arms=n,
-                                 before_stop=read_cpu)
+                                 before_stop=read_cpu, render_during_skills=frames == 'always')
             wall = time.perf_counter() - t0
             if rc != 0:
                 raise SystemExit(f'collection over {n} arms failed')
             k = len(read_transitions([out]))
-            rows.append(dict(arms=n, transitions=k, wall_s=wall, per_hour=k / wall * 3600, load_before=load0,
+            rows.append(dict(arms=n, frames=frames, transitions=k, wall_s=wall, per_hour=k / wall * 3600, load_before=load0,
                              load_after=os.getloadavg()[0], cpu_s_per_transition={p: v / k for p, v in sorted(cpu.items())}))
-            print(f'{n} arm(s): {k} transitions in {wall:.0f} s, {k / wall * 3600:.0f} an hour; CPU s per transition: '
+            print(f'{n} arm(s), frames {frames}: {k} transitions in {wall:.0f} s, {k / wall * 3600:.0f} an hour; CPU s per transition: '
                   + ', '.join(f'{p} {v / k:.2f}' for p, v in sorted(cpu.items())), flush=True)
     parts = sorted({p for r in rows for p in r['cpu_s_per_transition']})
     lines = ['# Planner collections over one and two arms', '',
              f'{time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}, {os.cpu_count()} cores; {args.episodes} {args.task} '
              f'episodes (seeds {args.seed}-{args.seed + args.episodes - 1}) per run, each episode one goal per method '
-             '(single_model with each model, random), open loop; one run after the other.',
+             '(single_model with each model, random), open loop; one run after the other. Frames: `always`, the '
+             'cameras rendered at 2 Hz and after every reset and skill (the stack\'s default); `between_skills`, '
+             'none while a skill runs (`render_during_skills: false`, what `./mde collect` sets).',
              f'Reproduce: `python bench/bench_arms.py --episodes {args.episodes} --task {args.task}`', '',
-             '| arms | transitions | wall (s) | transitions an hour | load before, after | '
+             '| frames | arms | transitions | wall (s) | transitions an hour | load before, after | '
              + ' | '.join(f'CPU s / transition: {p}' for p in parts) + ' |',
-             '|---:|---:|---:|---:|---|' + '---:|' * len(parts)]
+             '|---|---:|---:|---:|---:|---|' + '---:|' * len(parts)]
     for r in rows:
-        lines.append(f"| {r['arms']} | {r['transitions']} | {r['wall_s']:.0f} | {r['per_hour']:.0f} | "
+        lines.append(f"| {r['frames']} | {r['arms']} | {r['transitions']} | {r['wall_s']:.0f} | {r['per_hour']:.0f} | "
                      f"{r['load_before']:.1f}, {r['load_after']:.1f} | "
                      + ' | '.join(f"{r['cpu_s_per_transition'].get(p, 0.0):.2f}" for p in parts) + ' |')
-    one = next((r for r in rows if r['arms'] == 1), None)
-    if one:
+    cores = os.cpu_count() or 1
+    for frames in args.frames:
+        one = next((r for r in rows if r['arms'] == 1 and r['frames'] == frames), None)
+        if one is None:
+            continue
+        total = sum(one['cpu_s_per_transition'].values())
+        lines.append(f"\nFrames {frames}: one arm's transition costs {total:.2f} CPU s in all, so {cores} cores cannot give "
+                     f"more than {cores / total * 3600:.0f} an hour ({cores / total * 3600 / one['per_hour']:.2f}x one arm's "
+                     f"{one['per_hour']:.0f}) with nothing else on them.")
         for r in rows:
-            if r['arms'] > 1:
-                lines.append(f"\n{r['arms']} arms / 1 arm: {r['per_hour'] / one['per_hour']:.2f}x the transitions an hour.")
+            if r['arms'] > 1 and r['frames'] == frames:
+                lines.append(f"{r['arms']} arms / 1 arm: **{r['per_hour'] / one['per_hour']:.2f}x** the transitions an hour.")
+    base = 'between_skills' if 'between_skills' in args.frames else args.frames[0]
+    one = next((r for r in rows if r['arms'] == 1 and r['frames'] == base), None)
+    if one:
         arm_cpu = sum(v for p, v in one['cpu_s_per_transition'].items() if p in ('bridge', 'perception', 'planner', 'recorder'))
         shared = sum(v for p, v in one['cpu_s_per_transition'].items() if p in ('models', 'mde'))
-        cores = os.cpu_count() or 1
         per_machine = cores / max(arm_cpu + shared, 1e-9) * 3600
-        lines += ['', '## Projection: 8 machines like this one', '',
+        lines += ['', f'## Projection: 8 machines like this one (frames {base})', '',
                   f'One transition costs {arm_cpu:.2f} CPU s in its arm (bridge, perception, planner, recorder) and '
                   f'{shared:.2f} CPU s in the shared services (one arm\'s run). A machine whose {cores} cores are kept '
                   f'busy by enough arms makes at most {per_machine:.0f} transitions an hour; 8 machines on one domain '

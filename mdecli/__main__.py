@@ -91,6 +91,9 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument('--timeout', type=float, default=60.0, help='planning time limit per goal (s)')
     c.add_argument('--record-visuals', action='store_true',
                    help='also record camera images, markers and frames (for a replay in Foxglove; large)')
+    c.add_argument('--render-during-skills', action='store_true',
+                   help='render the emulated cameras while skills run too (by default only between skills, '
+                        'which costs the bridge about half the CPU; on with --record-visuals)')
 
     tr = sub.add_parser('train', help='train the MDEs from bags')
     tr.add_argument('--bags', nargs='+', required=True)
@@ -165,7 +168,6 @@ def _user_error(exc: BaseException) -> str | None:
 def _names_tests(pytest_args: list[str], root) -> bool:
     """Whether `./mde test ARGS` picks its own tests (a path, a node id, -m or -k), so that it is
     one pytest run as given; options alone (-q, -x, --lf) keep the whole suite's two runs."""
-    from pathlib import Path
     for arg in pytest_args:
         if arg[:2] in ('-m', '-k'):
             return True

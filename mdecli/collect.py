@@ -269,12 +269,15 @@ def _reset(arm, task: str, seed: int, wait_s: float = 120.0) -> None:
 def collect_planned(task_name: str, episodes: int, out: str, seed: int = 0, *, methods=('single_model', 'random'),
                     config: str = 'config/stack/emulated.yaml', timeout_s: float = 60.0, quiet: bool = False,
                     record_visuals: bool = False, arms: int = 0, attach: bool = False,
-                    gone_after_s: float = 30.0, before_stop=None) -> int:
+                    gone_after_s: float = 30.0, before_stop=None, render_during_skills: bool = False) -> int:
     """Planner collections. `arms` 0 (default): one arm, the root namespace's, one bag at `out`.
     `arms` N: N arms started here (`./mde up --arms N`), one bag per arm under `out`
     (out/arm_0, ...). `attach`: the arms already on the domain (this host or others), one recorder
     per arm started here. Episodes are handed to whichever arm is free (mdecli.arms); an arm that
-    goes away gives its episode to the others, and its bag so far is kept."""
+    goes away gives its episode to the others, and its bag so far is kept. The arms started here
+    render no camera frame while a skill runs (the bridge's `render_during_skills`; the frame after
+    each skill is rendered as always): nothing of a collection looks at the scene mid-skill, and
+    rendering is most of an emulated arm's CPU."""
     from mde_core.tasks import TaskError, load_task
     from tqdm import tqdm
 
@@ -344,6 +347,9 @@ def collect_planned(task_name: str, episodes: int, out: str, seed: int = 0, *, m
             leave_out = ('transition_recorder', 'foxglove') if record_visuals else ('transition_recorder', 'viz', 'foxglove')
             stack.nodes = [n for n in stack.nodes if n.name not in leave_out]
             stack.nodes.append(recorder(path if arms else path.parent, path.name, per_arm=bool(arms)))
+            for n in stack.nodes:
+                if n.name == 'panda_bridge':
+                    n.parameters.setdefault('render_during_skills', bool(render_during_skills or record_visuals))
             stack = expand_arms(stack, arms)
             arm_list = arm_names(arms) if arms else ['']
             for n in stack.nodes:
@@ -461,7 +467,9 @@ def main(args) -> int:
         kw['methods'] = args.methods
     return collect_planned(args.task, args.episodes, args.out, args.seed, config=args.config,
                            timeout_s=args.timeout, record_visuals=bool(getattr(args, 'record_visuals', False)),
-                           arms=int(getattr(args, 'arms', 0) or 0), attach=bool(getattr(args, 'attach', False)), **kw)
+                           arms=int(getattr(args, 'arms', 0) or 0), attach=bool(getattr(args, 'attach', False)),
+                           render_during_skills=bool(getattr(args, 'render_during_skills', False)
+                                                     or getattr(args, 'record_visuals', False)), **kw)
 
 
 if __name__ == '__main__':

@@ -222,6 +222,34 @@ def _split_by_episode(records, fraction: float = 0.2):
     return [r for r in records if r.transition.episode_id not in test], [r for r in records if r.transition.episode_id in test]
 
 
+def tasks_problem(records) -> str:
+    """'' when every transition names a task this version knows and its states hold that task's
+    container (the box, the drawer); otherwise which bag is wrong and how. Transitions without a
+    task name are rod_in_box (the first bags)."""
+    from mde_core.tasks import TASK_NAMES
+    container = {'rod_in_box': 'box', 'rod_in_drawer': 'drawer'}
+    unknown: dict = {}
+    mismatched: dict = {}
+    for r in records:
+        task = r.transition.task or 'rod_in_box'
+        if task not in TASK_NAMES:
+            unknown.setdefault((r.bag, task), 0)
+            unknown[(r.bag, task)] += 1
+        elif r.transition.state.get(container[task]) is None:
+            mismatched.setdefault((r.bag, task), 0)
+            mismatched[(r.bag, task)] += 1
+    if unknown:
+        (bag, task), n = next(iter(unknown.items()))
+        more = f' (and {len(unknown) - 1} more bag/task pairs)' if len(unknown) > 1 else ''
+        return (f'{bag}: {n} transitions of the task {task!r}, which this version does not know '
+                f'(known: {", ".join(TASK_NAMES)}){more}: leave the bag out or add the task')
+    if mismatched:
+        (bag, task), n = next(iter(mismatched.items()))
+        return (f'{bag}: {n} transitions say {task} but their states hold no {container[task]}: '
+                'the bag mixes up its tasks; leave it out')
+    return ''
+
+
 def train(bags: Sequence[str], out: str, *, test_bags: Sequence[str] = (), repair: bool = False,
           models: Sequence[str] | None = None, quiet: bool = False, config=None, init: str | None = None) -> int:
     from mde_models.models import MODEL_NAMES, make_model
@@ -242,6 +270,10 @@ def train(bags: Sequence[str], out: str, *, test_bags: Sequence[str] = (), repai
         test_records = bagmod.read_transitions(test_bags) if test_bags else []
     except bagmod.BagError as exc:
         print(f'mde train: {exc}', file=sys.stderr)
+        return 2
+    problem = tasks_problem([*train_records, *test_records])
+    if problem:
+        print(f'mde train: {problem}', file=sys.stderr)
         return 2
     note = f'test set: the bags {", ".join(str(b) for b in test_bags)} (a separate collection run)'
     if not test_bags:

@@ -155,3 +155,95 @@ def test_seed_ranges_are_written_down_once_and_the_artifacts_record_their_bags(t
     assert main(['train', '--bags', str(small_bags[0]), '--test-bags', str(small_bags[1]), '--out', str(out)]) == 0
     meta = json.loads((out / 'metadata.json').read_text())['training_data']
     assert set(meta['seed_ranges']) <= set(r) | {'unassigned'} and meta['seed_ranges']
+
+
+def _default_message(store, msgtype):
+    """A rosbags message of `msgtype` with every field at its zero value."""
+    cls = store.types[msgtype]
+    zero = {'string': '', 'bool': False}
+
+    def value(desc):
+        node, detail = desc
+        if node.name == 'BASE':
+            return zero.get(detail[0], 0)
+        if node.name == 'NAME':
+            return _default_message(store, detail)
+        if node.name == 'SEQUENCE':
+            inner = detail[0]
+            return np.zeros(0, dtype=inner[1][0]) if inner[0].name == 'BASE' and inner[1][0] != 'string' else []
+        raise AssertionError(desc)
+    return cls(**{name: value(desc) for name, desc in store.fielddefs[msgtype][1]})
+
+
+def _bag_of_another_version(tmp_path, edit):
+    """A bag really recorded with edited copies of the interface's .msg files."""
+    import shutil
+
+    from mde_estimators import bags
+    msgs = tmp_path / 'msg'
+    shutil.copytree(bags.interface_msg_dir(), msgs)
+    edit(msgs)
+    store = bags.interface_typestore(msgs)
+    out = tmp_path / 'old_bag'
+    with bags.TransitionBagWriter(out, typestore=store) as w:
+        msg = _default_message(store, bags.MSGTYPE)
+        w.write(store.serialize_cdr(msg, bags.MSGTYPE), 1)
+    return out
+
+
+def test_a_bag_of_another_message_version_is_refused_naming_the_file_and_the_fields(tmp_path, small_bags, capsys):
+    from mdecli.__main__ import main
+
+    def edit(msgs):
+        t = (msgs / 'Transition.msg').read_text().replace('string model ', 'string model_name ')
+        (msgs / 'Transition.msg').write_text(t)
+        c = (msgs / 'SkillCall.msg').read_text().replace('float64[] params', 'float32[] params')
+        (msgs / 'SkillCall.msg').write_text(c)
+    bad = _bag_of_another_version(tmp_path, edit)
+    out = tmp_path / 'art'
+    assert main(['train', '--bags', str(small_bags[0]), str(bad), '--out', str(out)]) == 2
+    err = capsys.readouterr().err
+    assert str(bad) in err and 'another definition' in err, err
+    assert 'Transition: no field model' in err and 'SkillCall.params is float32[], here float64[]' in err, err
+    assert not out.exists(), 'nothing is written for a refused bag'
+
+
+def test_a_bag_without_the_fields_added_later_still_reads(tmp_path):
+    from mde_estimators import bags
+
+    def edit(msgs):
+        lines = (msgs / 'Transition.msg').read_text().splitlines()
+        keep = [ln for ln in lines if not ln.startswith(('WorldState true_', 'float64 observed', 'float64 estimated',
+                                                          'bool mde_under'))]
+        assert len(keep) == len(lines) - 5
+        (msgs / 'Transition.msg').write_text('\n'.join(keep) + '\n')
+    old = _bag_of_another_version(tmp_path, edit)
+    (rec,) = bags.read_transitions([old])
+    assert rec.true_state is None and math.isnan(rec.observed_deviation)
+
+
+def test_a_bag_of_an_unknown_task_or_of_states_without_its_container_is_refused(tmp_path, small_bags, capsys):
+    import dataclasses
+
+    from rclpy.serialization import serialize_message
+
+    from mde_core import ros_convert
+    from mde_estimators import bags
+    from mdecli.__main__ import main
+    from mdecli.train import tasks_problem
+    records = bags.read_transitions([small_bags[0]])
+    for task, says in (('rod_on_shelf', "task 'rod_on_shelf', which this version does not know"),
+                       ('rod_in_drawer', 'say rod_in_drawer but their states hold no drawer')):
+        path = tmp_path / task
+        wrong = [dataclasses.replace(r.transition, task=task) for r in records[:5]]
+        with bags.TransitionBagWriter(path) as w:
+            for i, t in enumerate(wrong):
+                w.write(serialize_message(ros_convert.transition_to_msg(t)), i + 1)
+        assert says in tasks_problem(bags.read_transitions([path]))
+        out = tmp_path / f'art_{task}'
+        assert main(['train', '--bags', str(small_bags[0]), str(path), '--out', str(out)]) == 2
+        err = capsys.readouterr().err
+        assert str(path) in err and says in err, err
+        assert not out.exists()
+    assert tasks_problem(records) == ''
+

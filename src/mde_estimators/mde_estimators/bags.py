@@ -193,6 +193,45 @@ def read_transitions(paths: Sequence[str | pathlib.Path], *, topic: str = TOPIC)
     return out
 
 
+# fields of Transition this version reads only where they are there (added after the first bags)
+OPTIONAL_FIELDS = {'Transition': {'true_state', 'true_next_state', 'observed_deviation', 'estimated_deviation',
+                                  'mde_underestimated'}}
+
+
+def definition_mismatch(bag_store, installed_store=None) -> str:
+    """'' when the bag's message definitions (its schemas, in `bag_store`) hold every field this
+    version reads with the type it reads; otherwise what differs, e.g. 'SkillCall: no field params;
+    WorldState.gripper_width is float32, here float64'. Fields only the bag has are ignored."""
+    installed_store = installed_store or interface_typestore()
+    problems = []
+    for name in INTERFACE_MSGS:
+        full = f'mde_interfaces/msg/{name}'
+        ours = dict(installed_store.fielddefs[full][1])
+        theirs_def = bag_store.fielddefs.get(full)
+        if theirs_def is None:
+            problems.append(f'no {name} in the bag')
+            continue
+        theirs = dict(theirs_def[1])
+        for field, kind in ours.items():
+            if field not in theirs:
+                if field not in OPTIONAL_FIELDS.get(name, set()):
+                    problems.append(f'{name}: no field {field}')
+            elif theirs[field] != kind:
+                problems.append(f'{name}.{field} is {_kind(theirs[field])}, here {_kind(kind)}')
+    return '; '.join(problems)
+
+
+def _kind(desc) -> str:
+    """A rosbags field descriptor as the .msg file writes it: float64, float64[], WorldState."""
+    node, detail = desc
+    if node.name == 'BASE':
+        return str(detail[0])
+    if node.name == 'NAME':
+        return str(detail).rpartition('/')[2]
+    inner, size = detail
+    return f'{_kind(inner)}[{size or ""}]'
+
+
 def _read_one(path: pathlib.Path, topic: str) -> list[TransitionRecord]:
     from mde_core.ros_convert import state_from_msg, transition_from_msg
     from rosbags.highlevel import AnyReader
@@ -215,6 +254,14 @@ def _read_one(path: pathlib.Path, topic: str) -> list[TransitionRecord]:
             if not conns:
                 have = sorted({c.topic for c in reader.connections})
                 raise BagError(f'{path}: no topic {topic} in the bag (it has {have or "no topics"})')
+            for conn in conns:
+                if conn.msgtype != MSGTYPE:
+                    raise BagError(f'{path}: {topic} carries {conn.msgtype}, not {MSGTYPE}')
+            mismatch = definition_mismatch(reader.typestore)
+            if mismatch:
+                raise BagError(f'{path}: recorded with another definition of the transition messages '
+                               f'({mismatch}): this version cannot read it; re-record it, or read it with '
+                               'the version that wrote it')
             for conn, stamp, raw in reader.messages(connections=conns):
                 msg = reader.deserialize(raw, conn.msgtype)
                 t = transition_from_msg(msg)

@@ -67,6 +67,10 @@ class SkillRun:
     succeeded: bool
     message: str
     fault: bool = False
+    # when the skill ended, on the clock that stamps the arm's camera frames (the bridge's final
+    # state's stamp): the state perceived next is one newer than that; None: the arm did not say,
+    # and the time the result arrived stands in (later, so at worst one frame more is waited for)
+    ended_at: float | None = None
 
 
 class Arm(Protocol):
@@ -290,7 +294,7 @@ class PlanExecutor:
                 out.status = 'canceled'
                 out.notes.append(f'canceled during step {k} of {total}')
                 return out
-            t_done = self.perception.now()
+            t_done = run.ended_at if run.ended_at is not None else self.perception.now()
             nxt = self.perception.state_after(t_done, self.state_timeout_s)
             if nxt is None:
                 raise GoalAborted(f'perception gave no new world state within {self.state_timeout_s:g} s after step {k} '

@@ -43,6 +43,7 @@ class SkillOutcome:
     final_state: WorldState | None
     duration_s: float
     status: int
+    ended_at: float | None = None   # the final state's stamp: when the skill ended, on the bridge's clock
 
 
 def wait_future(future, timeout: float):
@@ -140,8 +141,10 @@ class BridgeClient:
         if res is None:
             return SkillOutcome(True, False, False, f'no result in {timeout:.0f} s', None, 0.0, GoalStatus.STATUS_UNKNOWN)
         r = res.result
+        stamp = r.final_state.header.stamp
         outcome = SkillOutcome(True, r.success, r.canceled, r.message, ros_convert.state_from_msg(r.final_state),
-                               r.duration_s, res.status)
+                               r.duration_s, res.status,
+                               stamp.sec + 1e-9 * stamp.nanosec if (stamp.sec or stamp.nanosec) else None)
         if not r.success:
             self.last_error = r.message
         return outcome

@@ -57,6 +57,10 @@ class PandaBridge(Node):
         state_rate = float(p('state_rate_hz', 20.0).value)
         self.camera_rate = float(p('camera_rate_hz', 2.0).value)
         self.publish_cameras = bool(p('publish_cameras', True).value)
+        # emulation's cost: rendering both cameras through the sensor model is most of the
+        # bridge's CPU. Off, no frame is rendered while a skill runs (the one after it still is):
+        # for collections, where nothing looks at the scene mid-skill
+        self.render_during_skills = bool(p('render_during_skills', True).value)
         publish_arm_frames = bool(p('publish_arm_frames', True).value)
         emulation = {
             'real_time_factor': float(p('real_time_factor', 0.0).value),
@@ -150,6 +154,10 @@ class PandaBridge(Node):
                 except ValueError as exc:
                     return SetParametersResult(successful=False, reason=str(exc))
                 self.get_logger().info(f'disturbance {prm.value} from the next scene reset on')
+            elif prm.name == 'render_during_skills':
+                if not isinstance(prm.value, bool):
+                    return SetParametersResult(successful=False, reason='render_during_skills is true or false')
+                self.render_during_skills = prm.value
         return SetParametersResult(successful=True)
 
     def on_planner_task(self, msg: String) -> None:
@@ -202,10 +210,12 @@ class PandaBridge(Node):
     def _camera_loop(self) -> None:
         period = 1.0 / self.camera_rate if self.camera_rate > 0 else None
         while not self._closing.is_set():
-            self._render_now.wait(timeout=period)
+            asked = self._render_now.wait(timeout=period)
             if self._closing.is_set():
                 break
             self._render_now.clear()
+            if not asked and self._active_goal and not self.render_during_skills:
+                continue
             try:
                 self.render_cameras()
             except Exception as exc:

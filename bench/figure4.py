@@ -1,0 +1,146 @@
+"""Which model evaluated what, method by method: this project's counterpart of the paper's Figure 4
+(average model evaluations of each type for the methods that use several models), with what the
+search records add: which queue each expansion came from, and which model each executed step
+was planned with (closed loop: the replans too).
+
+    python bench/figure4.py [--eval bench/results/eval] [--closed bench/results/eval_closed_loop ...]
+
+Reads an `./mde eval` output folder (runs.json and the search record each run names; a record
+that is gone is counted and left out) and writes figure4.md and figure4.png into it. Nothing is
+rerun: the figures are those of the evaluation's runs.
+"""
+from __future__ import annotations
+
+import argparse
+import collections
+import json
+import pathlib
+import statistics
+import sys
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+SEVERAL_MODELS = ('multi_queue', 'one_queue', 'random')
+
+
+def load(folder: pathlib.Path) -> tuple[list[dict], dict[str, dict], int]:
+    runs = json.loads((folder / 'runs.json').read_text())
+    records, missing = {}, 0
+    for r in runs:
+        p = ROOT / r.get('search_record', '')
+        if r.get('search_record') and p.is_file():
+            records[r['search_record']] = json.loads(p.read_text())
+        else:
+            missing += 1
+    return runs, records, missing
+
+
+def per_plan(runs: list[dict], records: dict[str, dict], task: str, method: str) -> dict:
+    """Means per plan: evaluations by model, expansions by queue, actions left unevaluated."""
+    rs = [r for r in runs if r['task'] == task and r['method'] == method]
+    by_model: collections.Counter = collections.Counter()
+    queues: collections.Counter = collections.Counter()
+    unevaluated = 0
+    with_record = 0
+    for r in rs:
+        for m, v in r['evaluations'].items():
+            by_model[m] += v
+        rec = records.get(r.get('search_record', ''))
+        if rec is None:
+            continue
+        with_record += 1
+        for e in rec['expansions']:
+            queues[e['queue']] += 1
+            unevaluated += sum(1 for a in e.get('actions', []) if a.get('model') is None)
+    # slowest first, as the search orders its queues
+    first = next((records[r['search_record']] for r in rs if r.get('search_record') in records), None)
+    models = first['models'] if first else (list(rs[0]['evaluations']) if rs else [])
+    return {'n': len(rs), 'models': list(models),
+            'evaluations': {m: by_model[m] / max(len(rs), 1) for m in models},
+            'expansions_by_queue': {q: v / max(with_record, 1) for q, v in sorted(queues.items())},
+            'unevaluated': unevaluated / max(with_record, 1),
+            'plan_time_s': statistics.median(r['plan_time_s'] for r in rs) if rs else float('nan')}
+
+
+def executed_models(runs: list[dict], records: dict[str, dict], task: str, method: str) -> collections.Counter:
+    c: collections.Counter = collections.Counter()
+    for r in runs:
+        if r['task'] != task or r['method'] != method:
+            continue
+        rec = records.get(r.get('search_record', ''))
+        for s in ((rec or {}).get('execution') or {}).get('steps', []):
+            c[(s['action'].split('(')[0], s['model'])] += 1
+    return c
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument('--eval', default='bench/results/eval')
+    ap.add_argument('--closed', nargs='*', default=['bench/results/eval_closed_loop',
+                                                      'bench/results/eval_disturbed_closed_loop'])
+    args = ap.parse_args()
+    folder = ROOT / args.eval
+    runs, records, missing = load(folder)
+    tasks = list(dict.fromkeys(r['task'] for r in runs))
+    methods = [m for m in SEVERAL_MODELS if any(r['method'] == m for r in runs)]
+    lines = ['# Which model evaluated what: beside the paper\'s Figure 4', '',
+             f'From `{args.eval}` ({len(runs)} runs; {missing} without their search record). '
+             f'Reproduce: `python bench/figure4.py --eval {args.eval}`.', '']
+    table = {}
+    for task in tasks:
+        lines += [f'## {task}', '', '| method | plans | ' + ' | '.join(
+            f'{m} evaluations / plan' for m in per_plan(runs, records, task, methods[0])['models'])
+            + ' | expansions / plan by queue | actions left unevaluated / plan | median plan time (s) |',
+            '|---|---:|' + '---:|' * len(per_plan(runs, records, task, methods[0])['models']) + '---|---:|---:|']
+        for m in methods:
+            row = per_plan(runs, records, task, m)
+            table[(task, m)] = row
+            names = row['models']
+            # queue 0 is the anchor (full expansion); queue i > 0 model i's (models slowest first)
+            first = 'anchor' if m == 'multi_queue' else 'its one queue'
+            qs = ', '.join(f'{first if q == 0 else names[q]} {v:.1f}' for q, v in row['expansions_by_queue'].items())
+            lines.append(f"| {m} | {row['n']} | " + ' | '.join(f"{row['evaluations'][n]:.1f}" for n in names)
+                         + f" | {qs} | {row['unevaluated']:.1f} | {row['plan_time_s']:.3f} |")
+        lines.append('')
+    closed_lines = []
+    for c in args.closed:
+        cf = ROOT / c
+        if not (cf / 'runs.json').is_file():
+            continue
+        cruns, crecs, cmiss = load(cf)
+        for task in tasks:
+            for m in dict.fromkeys(r['method'] for r in cruns if r['method'].startswith('multi_queue')):
+                ex = executed_models(cruns, crecs, task, m)
+                if ex:
+                    total = sum(ex.values())
+                    sim = sum(v for (_, model), v in ex.items() if model == 'simulator')
+                    closed_lines.append(f'| `{c}` | {task} | {m} | {total} | {sim} | '
+                                        + ', '.join(f'{s}/{model} {v}' for (s, model), v in sorted(ex.items())) + ' |')
+    if closed_lines:
+        lines += ['## Executed steps by the model that planned them (closed loop: replans included)', '',
+                  '| evaluation | task | method | steps | with the simulator | skill/model: steps |',
+                  '|---|---|---|---:|---:|---|', *closed_lines, '']
+    (folder / 'figure4.md').write_text('\n'.join(lines) + '\n')
+
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(1, len(tasks), figsize=(6 * len(tasks), 4.2), squeeze=False)
+    for ax, task in zip(axes[0], tasks):
+        names = table[(task, methods[0])]['models']
+        width = 0.8 / len(names)
+        for k, name in enumerate(names):
+            vals = [table[(task, m)]['evaluations'].get(name, 0.0) for m in methods]
+            bars = ax.bar([i + (k - (len(names) - 1) / 2) * width for i in range(len(methods))], vals, width, label=name)
+            ax.bar_label(bars, fmt='%.0f', fontsize=7)
+        ax.set_xticks(range(len(methods)), methods)
+        ax.set_ylabel('model evaluations per plan (mean over start states)')
+        ax.set_title(f'{task}: evaluations of each model (all skills)')
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(folder / 'figure4.png', dpi=110)
+    print('\n'.join(lines))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
