@@ -366,3 +366,32 @@ def test_state_and_joints_are_one_instant(world):
     n2, p2, _ = world.joint_state()
     assert names == n2 and np.allclose(pos, p2, atol=1e-6)
     assert np.allclose(state.ee_position, world.true_state().ee_position, atol=1e-6)
+
+
+def test_the_ik_step_is_the_damped_least_squares_step_with_the_exact_null_space_projector(world):
+    """The one-SVD form of the IK step gives what its definition says (the damped step
+    J^T (J J^T + lambda^2 I)^-1 e plus the posture pull through I - pinv(J) J), to rounding, at
+    configurations across the arm's range and next to a singularity (the wrist straight)."""
+    import mujoco
+
+    from panda_bridge import controllers
+    kin = world._scene.kin
+    rest = world._scene.q_home
+    rng = np.random.default_rng(3)
+    configs = [rest + rng.uniform(-0.6, 0.6, 7) for _ in range(40)]
+    straight = rest.copy()
+    straight[5] = 0.0   # joint 6 at zero: the wrist near its singularity
+    configs.append(straight)
+    for q in configs:
+        q = np.clip(q, kin.lo + 0.01, kin.hi - 0.01)
+        target_p, target_q = kin.fk(q + rng.normal(0, 0.01, 7))
+        q_new, _, _ = kin.ik_step(q, target_p, target_q, q_rest=rest, damping=0.03, null_gain=0.05, max_step=10.0)
+        p, qc = kin.fk(q)
+        e = np.concatenate([target_p - p, controllers.quat_error(target_q, qc)])
+        jp, jr = np.zeros((3, kin.m.nv)), np.zeros((3, kin.m.nv))
+        mujoco.mj_jacSite(kin.m, kin.d, jp, jr, kin.site)
+        J = np.vstack([jp[:, kin.dadr], jr[:, kin.dadr]])
+        dq = J.T @ np.linalg.solve(J @ J.T + 0.03 ** 2 * np.eye(6), e)
+        dq += (np.eye(7) - np.linalg.pinv(J, rcond=1e-4) @ J) @ (0.05 * (rest - q))
+        expected = np.clip(q + dq, kin.lo + 1e-3, kin.hi - 1e-3)
+        assert np.abs(q_new - expected).max() < 1e-10, q

@@ -76,13 +76,18 @@ class PandaKinematics:
         e = np.concatenate([pos - p, quat_error(quat, qc)])
         mujoco.mj_jacSite(self.m, self.d, self._jp, self._jr, self.site)
         J = np.vstack([self._jp[:, self.dadr], self._jr[:, self.dadr]])
-        JJt = J @ J.T + damping ** 2 * np.eye(6)
-        Jpinv = J.T @ np.linalg.solve(JJt, np.eye(6))
-        dq = Jpinv @ e
-        # Null-space pull towards the rest posture keeps the elbow up and the wrist away from limits.
-        # The exact projector, not the damped one: a damped projector leaks the posture pull into
-        # the task and leaves a steady pose error.
-        dq += (np.eye(len(q)) - np.linalg.pinv(J, rcond=1e-4) @ J) @ (null_gain * (q_rest - q))
+        # One SVD J = U S V^T gives both terms (a third of the cost of a solve and a pinv; the
+        # same numbers to 1e-14): the damped least-squares step J^T (J J^T + lambda^2 I)^-1 e =
+        # V diag(s / (s^2 + lambda^2)) U^T e, and the null-space pull towards the rest posture,
+        # which keeps the elbow up and the wrist away from limits, through the exact projector
+        # I - pinv(J) J = I - V_r V_r^T (V_r: the directions with s > 1e-4 s_max, pinv's rcond).
+        # Not the damped projector: it leaks the posture pull into the task and leaves a steady
+        # pose error.
+        u, sv, vt = np.linalg.svd(J, full_matrices=False)
+        dq = vt.T @ ((sv / (sv * sv + damping * damping)) * (u.T @ e))
+        g = null_gain * (q_rest - q)
+        vr = vt[sv > 1e-4 * sv[0]]
+        dq += g - vr.T @ (vr @ g)
         n = float(np.max(np.abs(dq)))
         if n > max_step:
             dq *= max_step / n
