@@ -226,17 +226,17 @@ def tasks_problem(records) -> str:
     """'' when every transition names a task this version knows and its states hold that task's
     container (the box, the drawer); otherwise which bag is wrong and how. Transitions without a
     task name are rod_in_box (the first bags)."""
+    from collections import Counter
+
     from mde_core.tasks import TASK_NAMES
     container = {'rod_in_box': 'box', 'rod_in_drawer': 'drawer'}
-    unknown: dict = {}
-    mismatched: dict = {}
+    unknown: Counter = Counter()
+    mismatched: Counter = Counter()
     for r in records:
         task = r.transition.task or 'rod_in_box'
         if task not in TASK_NAMES:
-            unknown.setdefault((r.bag, task), 0)
             unknown[(r.bag, task)] += 1
         elif r.transition.state.get(container[task]) is None:
-            mismatched.setdefault((r.bag, task), 0)
             mismatched[(r.bag, task)] += 1
     if unknown:
         (bag, task), n = next(iter(unknown.items()))

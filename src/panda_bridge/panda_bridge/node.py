@@ -57,9 +57,10 @@ class PandaBridge(Node):
         state_rate = float(p('state_rate_hz', 20.0).value)
         self.camera_rate = float(p('camera_rate_hz', 2.0).value)
         self.publish_cameras = bool(p('publish_cameras', True).value)
-        # emulation's cost: rendering both cameras through the sensor model is most of the
-        # bridge's CPU. Off, no frame is rendered while a skill runs (the one after it still is):
-        # for collections, where nothing looks at the scene mid-skill
+        # emulation's cost: rendering both cameras through the sensor model (0.12 CPU s a
+        # capture) is a quarter of the bridge's CPU in a collection. Off, no frame is rendered
+        # while a skill runs (the one after it still is): for collections, where nothing looks
+        # at the scene mid-skill
         self.render_during_skills = bool(p('render_during_skills', True).value)
         publish_arm_frames = bool(p('publish_arm_frames', True).value)
         emulation = {
