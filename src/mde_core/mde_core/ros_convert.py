@@ -75,6 +75,11 @@ def time_from_msg(t: Time) -> float:
     return t.sec + 1e-9 * t.nanosec
 
 
+def time_or_none(t: Time) -> float | None:
+    """A stamp in seconds; None for an unset (zero) stamp."""
+    return time_from_msg(t) if (t.sec or t.nanosec) else None
+
+
 def pose_to_msg(position, quaternion) -> Pose:
     p = Pose()
     p.position.x, p.position.y, p.position.z = (float(v) for v in position)

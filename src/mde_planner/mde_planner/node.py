@@ -597,9 +597,8 @@ class _GraphArm:
                                   f'{silent:.1f} s (the bridge died or hangs); the skill\'s outcome is unknown', 'no_arm')
             time.sleep(0.01)
         res = res_future.result().result
-        stamp = res.final_state.header.stamp
-        ended = stamp.sec + 1e-9 * stamp.nanosec if (stamp.sec or stamp.nanosec) else None
-        return SkillRun(bool(res.success), str(res.message), fault=str(res.outcome) == 'fault', ended_at=ended)
+        return SkillRun(bool(res.success), str(res.message), fault=str(res.outcome) == 'fault',
+                        ended_at=ros_convert.time_or_none(res.final_state.header.stamp))
 
 
 class _GraphPerception:

@@ -141,10 +141,8 @@ class BridgeClient:
         if res is None:
             return SkillOutcome(True, False, False, f'no result in {timeout:.0f} s', None, 0.0, GoalStatus.STATUS_UNKNOWN)
         r = res.result
-        stamp = r.final_state.header.stamp
         outcome = SkillOutcome(True, r.success, r.canceled, r.message, ros_convert.state_from_msg(r.final_state),
-                               r.duration_s, res.status,
-                               stamp.sec + 1e-9 * stamp.nanosec if (stamp.sec or stamp.nanosec) else None)
+                               r.duration_s, res.status, ros_convert.time_or_none(r.final_state.header.stamp))
         if not r.success:
             self.last_error = r.message
         return outcome
