@@ -92,8 +92,9 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument('--record-visuals', action='store_true',
                    help='also record camera images, markers and frames (for a replay in Foxglove; large)')
     c.add_argument('--render-during-skills', action='store_true',
-                   help='render the emulated cameras while skills run too (by default only between skills, '
-                        'which costs the bridge about half the CPU; on with --record-visuals)')
+                   help="the stack's camera frames (at 2 Hz, while skills run too, after each reset); by default "
+                        "a collection's arms render only at each goal's start and after each skill, which costs "
+                        "the bridge and perception about half the CPU; on with --record-visuals")
 
     tr = sub.add_parser('train', help='train the MDEs from bags')
     tr.add_argument('--bags', nargs='+', required=True)

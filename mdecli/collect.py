@@ -252,6 +252,14 @@ def expand_methods(methods, task) -> list[tuple[str, list[str]]]:
     return out
 
 
+# the arms' periodic frames in a planner collection (the stack's default is 2 Hz): each rendering
+# of both cameras costs the bridge about 0.1 CPU s and perception as much again
+COLLECT_CAMERA_RATE_HZ = 0.2
+# and their state (robot_state, true_state, joint_states; the stack's default is 20 Hz): the
+# planner takes the true states after each skill's end, which the bridge publishes at once
+COLLECT_STATE_RATE_HZ = 5.0
+
+
 def _reset(arm, task: str, seed: int, wait_s: float = 120.0) -> None:
     """Reset the scene; a goal that ended (aborted) while its skill still runs leaves the arm busy
     for a while: retry until it is free."""
@@ -269,15 +277,23 @@ def _reset(arm, task: str, seed: int, wait_s: float = 120.0) -> None:
 def collect_planned(task_name: str, episodes: int, out: str, seed: int = 0, *, methods=('single_model', 'random'),
                     config: str = 'config/stack/emulated.yaml', timeout_s: float = 60.0, quiet: bool = False,
                     record_visuals: bool = False, arms: int = 0, attach: bool = False,
-                    gone_after_s: float = 30.0, before_stop=None, render_during_skills: bool = False) -> int:
+                    gone_after_s: float = 30.0, before_stop=None, render_during_skills: bool = False,
+                    camera_rate_hz: float | None = None, timings: dict | None = None, after_ready=None,
+                    bridge_parameters: dict | None = None) -> int:
     """Planner collections. `arms` 0 (default): one arm, the root namespace's, one bag at `out`.
     `arms` N: N arms started here (`./mde up --arms N`), one bag per arm under `out`
     (out/arm_0, ...). `attach`: the arms already on the domain (this host or others), one recorder
     per arm started here. Episodes are handed to whichever arm is free (mdecli.arms); an arm that
     goes away gives its episode to the others, and its bag so far is kept. The arms started here
-    render no camera frame while a skill runs (the bridge's `render_during_skills`; the frame after
-    each skill is rendered as always): nothing of a collection looks at the scene mid-skill, and
-    rendering is most of an emulated arm's CPU."""
+    render no camera frame while a skill runs (the bridge's `render_during_skills`) nor for a reset
+    (`render_after_reset`), and between events only at COLLECT_CAMERA_RATE_HZ (a frame still comes
+    at each goal's start and after each skill): nothing of a collection looks at the scene in
+    between, and rendering is most of an emulated arm's CPU. Their state comes at
+    COLLECT_STATE_RATE_HZ, without /tf (with `record_visuals`, the stack's frames and rates).
+    `camera_rate_hz`: the arms' periodic frames instead (a benchmark's comparison). `timings`, a
+    dict, gets `up_s` (the graph's start until every node is ready) and `collect_s` (from then until
+    the last goal's end): a benchmark's rate without the start; `after_ready(launcher)` is called
+    once the graph is up (a benchmark reads the nodes' CPU times there and in `before_stop`)."""
     from mde_core.tasks import TaskError, load_task
     from tqdm import tqdm
 
@@ -350,6 +366,20 @@ def collect_planned(task_name: str, episodes: int, out: str, seed: int = 0, *, m
             for n in stack.nodes:
                 if n.name == 'panda_bridge':
                     n.parameters.setdefault('render_during_skills', bool(render_during_skills or record_visuals))
+                    n.parameters.update(bridge_parameters or {})
+                    if camera_rate_hz is not None:
+                        n.parameters['camera_rate_hz'] = float(camera_rate_hz)
+                    elif not (render_during_skills or record_visuals):
+                        # frames come at each goal's start and after each skill: the periodic
+                        # ones only keep perception's stream alive
+                        n.parameters.setdefault('camera_rate_hz', COLLECT_CAMERA_RATE_HZ)
+                        # each reset is followed by a goal, whose start brings the frame
+                        n.parameters.setdefault('render_after_reset', False)
+                    if not record_visuals:
+                        # nothing draws the arm, and every state message wakes perception and the
+                        # planner (an idle arm's graph took 0.39 of a core at 20 Hz, 0.23 at 5)
+                        n.parameters.setdefault('state_rate_hz', COLLECT_STATE_RATE_HZ)
+                        n.parameters.setdefault('publish_arm_frames', False)
             stack = expand_arms(stack, arms)
             arm_list = arm_names(arms) if arms else ['']
             for n in stack.nodes:
@@ -371,7 +401,7 @@ def collect_planned(task_name: str, episodes: int, out: str, seed: int = 0, *, m
         elif '[ERROR]' in line or '[FATAL]' in line or line.startswith('[mde up]'):
             print(line, file=sys.stderr, flush=True)
 
-    t0 = time.time()
+    t0, t_up = time.time(), time.monotonic()
     launcher = Launcher(stack, out=on_line)
     outcomes: dict[str, list[int]] = {}
     lock = threading.Lock()
@@ -381,6 +411,11 @@ def collect_planned(task_name: str, episodes: int, out: str, seed: int = 0, *, m
     try:
         launcher.start()
         launcher.wait_ready()
+        t_ready = time.monotonic()
+        if timings is not None:
+            timings['up_s'] = t_ready - t_up
+        if after_ready is not None:
+            after_ready(launcher)
         where = f' over {len(arm_list)} arms' if len(arm_list) > 1 else ''
         bar = tqdm(total=total, desc=f'{task_name} (planner{where})', unit='goal', disable=quiet)
         clients: dict[str, tuple] = {}
@@ -419,6 +454,8 @@ def collect_planned(task_name: str, episodes: int, out: str, seed: int = 0, *, m
                 planner.close()
                 bridge.close()
         bar.close()
+        if timings is not None:
+            timings['collect_s'] = time.monotonic() - t_ready
         time.sleep(1.0)   # the last transitions reach the recorders
         if before_stop is not None:   # a benchmark reads the nodes' CPU times here
             before_stop(launcher)

@@ -1,6 +1,13 @@
 """Ten clients call one model service at once, each with its own scene: every one gets the
 answer to its own request (no mixed-up replies, none lost), for an analytical model and for the
-simulator, whose service owns a single MuJoCo data buffer."""
+simulator, whose service owns a single MuJoCo data buffer. Each client is a process of its own
+(its own DDS participant), as the planners of several arms are: ten participants made and
+destroyed in one process once hung this test in Fast DDS's participant teardown (a busy wait in
+`set_listener` that never ended)."""
+import json
+import os
+import subprocess
+import sys
 import threading
 
 import numpy as np
@@ -11,9 +18,11 @@ from mdecli.launcher import NodeSpec
 pytestmark = pytest.mark.graph
 
 CLIENTS = 10
+CLIENT = os.path.join(os.path.dirname(os.path.abspath(__file__)), '_predict_client.py')
 
 
-def _scenes(n):
+def scenes(n):
+    """The clients' scenes: n start states, five picks each (the client process builds its own)."""
     from mde_core.tasks import load_task
 
     from mde_core import skills
@@ -26,69 +35,71 @@ def _scenes(n):
     return task, out
 
 
+class _Client:
+    """A client process and the lines it prints, each one signalled as it comes."""
+
+    def __init__(self, model: str, index: int) -> None:
+        self.proc = subprocess.Popen([sys.executable, CLIENT, model, str(index)], stdin=subprocess.PIPE,
+                                     stdout=subprocess.PIPE, text=True)
+        self.lines: list[str] = []
+        self.cond = threading.Condition()
+        threading.Thread(target=self._read, daemon=True).start()
+
+    def _read(self) -> None:
+        assert self.proc.stdout is not None
+        for line in self.proc.stdout:
+            with self.cond:
+                self.lines.append(line.strip())
+                self.cond.notify_all()
+        with self.cond:
+            self.lines.append('<exited>')
+            self.cond.notify_all()
+
+    def line(self, n: int, timeout: float) -> str:
+        """The n-th line it printed (0 first), '<exited>' if it ended before, '' if none in time."""
+        with self.cond:
+            self.cond.wait_for(lambda: len(self.lines) > n or '<exited>' in self.lines, timeout)
+            return self.lines[n] if len(self.lines) > n else ('<exited>' if '<exited>' in self.lines else '')
+
+    def stop(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.kill()
+        self.proc.wait(timeout=10)
+
+
 @pytest.mark.parametrize('model', ['analytical_pick_place', 'simulator'])
 def test_ten_clients_at_once_each_get_their_own_answer(launch, model):
-    import rclpy
-    from mde_core.ros_runtime import SpinThread, close_node
-    from mde_interfaces.srv import PredictTransitions
     from mde_models.models import make_model
-    from panda_bridge.client import result_of
-    from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
-
-    from mde_core import ros_convert
 
     launch([NodeSpec(name=model, package='mde_models', executable='model_service', namespace='models',
                      params_file='config/params/models.yaml', services=[f'/models/{model}/predict'])])
-    task, scenes = _scenes(CLIENTS)
-    expected = [make_model(model).predict([s] * len(c), c, task) for s, c in scenes]
+    task, all_scenes = scenes(CLIENTS)
+    expected = [make_model(model).predict([s] * len(c), c, task) for s, c in all_scenes]
 
-    # ten clients, each its own context (its own DDS participant), node and executor
-    clients = []
-    for i in range(CLIENTS):
-        ctx = Context()
-        rclpy.init(context=ctx, args=['--ros-args', '--log-level', 'warn'])
-        node = rclpy.create_node(f'load_client_{i}', context=ctx)
-        ex = SingleThreadedExecutor(context=ctx)
-        ex.add_node(node)
-        spin = SpinThread(ex)
-        spin.start()
-        cli = node.create_client(PredictTransitions, f'/models/{model}/predict')
-        clients.append((ctx, node, ex, spin, cli))
+    clients = [_Client(model, i) for i in range(CLIENTS)]
     try:
-        for *_, cli in clients:
-            assert cli.wait_for_service(timeout_sec=20.0)
-        start = threading.Barrier(CLIENTS)
-        answers = [None] * CLIENTS
-        errors = []
-
-        def call(i):
-            state, calls = scenes[i]
-            req = PredictTransitions.Request()
-            req.states = [ros_convert.state_to_msg(state)] * len(calls)
-            req.skills = [ros_convert.skill_to_msg(c) for c in calls]
-            start.wait()
-            try:
-                answers[i] = result_of(clients[i][4].call_async(req), timeout=60.0)
-            except Exception as exc:   # a lost reply shows as a timeout
-                errors.append(f'client {i}: {exc!r}')
-        threads = [threading.Thread(target=call, args=(i,)) for i in range(CLIENTS)]
-        for t in threads:
-            t.start()
-        for t in threads:
-            t.join(timeout=90)
-        assert not errors, errors
+        for i, c in enumerate(clients):   # each one answered once already: no first reply left to lose
+            assert c.line(0, 90.0) == 'ready', f'client {i}: {c.line(0, 0.0) or "nothing in 90 s"}'
+        for c in clients:                 # then all at once
+            assert c.proc.stdin is not None
+            c.proc.stdin.write('go\n')
+            c.proc.stdin.flush()
+        answers = []
+        for i, c in enumerate(clients):
+            got = c.line(1, 90.0)
+            assert got.startswith('{'), f'client {i}: {got or "no answer in 90 s"}'
+            answers.append(json.loads(got))
         for i, (res, exp) in enumerate(zip(answers, expected)):
-            assert res.success, res.message
-            assert len(res.next_states) == len(exp)
-            for msg, cost, ok, e in zip(res.next_states, res.costs, res.applicable, exp):
-                got = ros_convert.state_from_msg(msg)
+            assert 'error' not in res, f'client {i}: {res["error"]}'
+            assert res['success'], res['message']
+            assert len(res['next_states']) == len(exp)
+            for objects, cost, ok, e in zip(res['next_states'], res['costs'], res['applicable'], exp):
                 assert ok == e.applicable and cost == pytest.approx(e.cost), f'client {i}'
-                for o, eo in zip(got.objects, e.next_state.objects):
-                    assert o.name == eo.name
-                    assert o.position == pytest.approx(eo.position, abs=1e-6), f'client {i}: {o.name}'
+                for (name, position), eo in zip(objects, e.next_state.objects):
+                    assert name == eo.name
+                    assert position == pytest.approx(eo.position, abs=1e-6), f'client {i}: {name}'
         # the scenes differ, so a reply meant for another client could not have passed
-        assert len({tuple(np.round(scenes[i][0].object('rod_0').position, 4)) for i in range(CLIENTS)}) == CLIENTS
+        assert len({tuple(np.round(all_scenes[i][0].object('rod_0').position, 4)) for i in range(CLIENTS)}) == CLIENTS
     finally:
-        for ctx, node, ex, spin, _ in clients:
-            close_node(node, ex, spin, context=ctx)
+        for c in clients:
+            c.stop()

@@ -191,7 +191,11 @@ def test_the_bridge_killed_during_execution_aborts_the_goal_in_bounded_time_and_
     print(f'bridge respawned: a reset answered {time.monotonic() - t0:.1f} s after the kill')
     assert len(state.rods()) == 2
     n_lines = len(launcher.lines)
-    done = pl.plan('rod_in_box', method='single_model', models=['simulator'], seed=23, execute=True, timeout=240.0)
+    # open loop: what is asked is that the respawned arm runs a plan's skills; closed loop, a goal
+    # whose perceived start leads to replans (the sensor noise depends on how many frames came
+    # before) can take minutes of simulator planning on a loaded machine and outlive the wait
+    done = pl.plan('rod_in_box', method='single_model', models=['simulator'], seed=23, execute=True, timeout=240.0,
+                   open_loop=True)
     assert done.plan_found and not done.aborted, done.message
     # (whether the whole plan reaches the goal is the planner's accuracy, not this fault's: the
     # respawned arm ran the plan's skills)

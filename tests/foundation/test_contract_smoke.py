@@ -63,7 +63,7 @@ def test_actions_feedback_cancel_reject(peer, ros_node):
     from mde_interfaces.msg import SkillCall
 
     client = ActionClient(ros_node, ExecuteSkill, '/contract/execute')
-    assert client.wait_for_server(timeout_sec=10.0)
+    assert client.wait_until_answering(timeout_sec=10.0)
 
     feedback = []
     handle = wait(client.send_goal_async(ExecuteSkill.Goal(skill=SkillCall(skill='pick', params=[4.0])),
@@ -85,10 +85,11 @@ def test_actions_feedback_cancel_reject(peer, ros_node):
     assert not handle.accepted
 
     plan = ActionClient(ros_node, PlanTask, '/contract/plan')
-    assert plan.wait_for_server(timeout_sec=10.0)
+    assert plan.wait_until_answering(timeout_sec=10.0)
     fb = []
     handle = wait(plan.send_goal_async(PlanTask.Goal(task='rod_in_box', models=['a', 'b']),
                                        feedback_callback=lambda f: fb.append(f.feedback)))
     result = wait(handle.get_result_async()).result
     assert result.plan_found and result.message == 'rod_in_box' and list(result.model_names) == ['a', 'b']
-    assert fb and fb[0].phase == 'planning' and list(fb[0].model_evaluations) == [1, 2]
+    assert fb, 'no PlanTask feedback arrived'
+    assert all(f.phase == 'planning' and list(f.model_evaluations) == [1, 2] for f in fb)

@@ -107,3 +107,41 @@ def test_a_spin_thread_stops_before_its_executor_goes_and_nothing_dies_in_it(rcl
     finally:
         threading.excepthook = previous
     assert escaped == []
+
+
+def test_close_node_waits_for_a_callback_still_running_in_the_pool(rclpy_context):
+    """A callback that a MultiThreadedExecutor handed to its pool and that is still running when the
+    node is closed ends before the node is destroyed: its later use of the node's publisher works
+    (rclpy 7.1's executor.shutdown() does not wait for the pool: the callback failed with "cannot
+    use Destroyable because destruction was requested", printed at the end of `./mde eval`)."""
+    import threading
+
+    import rclpy
+    from mde_core.ros_runtime import SpinThread, close_node
+    from rclpy.executors import MultiThreadedExecutor
+    from std_msgs.msg import String
+
+    node = rclpy.create_node('close_waits', context=rclpy_context)
+    pub = node.create_publisher(String, 'close_waits_topic', 1)
+    started, outcome = threading.Event(), []
+
+    def slow() -> None:
+        if started.is_set():
+            return
+        started.set()
+        time.sleep(0.3)    # the close below begins meanwhile
+        try:
+            pub.publish(String(data='after the close began'))
+            outcome.append('published')
+        except Exception as exc:   # what the test is about: recorded, then asserted on
+            outcome.append(repr(exc))
+
+    timer = node.create_timer(0.01, slow)
+    executor = MultiThreadedExecutor(num_threads=2, context=rclpy_context)
+    executor.add_node(node)
+    thread = SpinThread(executor)
+    thread.start()
+    assert started.wait(5.0)
+    close_node(node, executor, thread)
+    assert outcome == ['published']
+    del timer

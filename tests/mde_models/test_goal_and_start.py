@@ -64,6 +64,23 @@ def test_goal_flat_inside_leaning_across_and_beside(task):
     assert '-y inner wall' in task.goal_problem(with_rod(task, turned), 'rod_0')
 
 
+@pytest.mark.parametrize('task', [BOX, DRAWER], ids=TASK_NAMES)
+def test_a_rod_perceived_a_little_into_the_floor_is_in_and_one_under_it_is_not(task):
+    lo, hi = inner(task)
+    region_lo, region_hi, _, _ = drop_region(with_rod(task, rod(task, 'rod_0', 0.5, 0.2, 0.0)), task)
+    cx, cy = (region_lo + region_hi) / 2
+    half_h = task.rod('rod_1').size[2] / 2
+    # on the floor as depth noise reports it: 4 mm low and pitched 1.5 deg (one end 6.5 mm into it);
+    # in the evaluation of 2026-12-22 such states sent the closed loop picking at a rod in the box
+    low = tilted(task, 'rod_1', [cx, cy, lo[2] + half_h - 0.004], 0.0, math.radians(1.5))
+    assert float(np.min(rod_corners(low)[:, 2])) < lo[2] - 0.006
+    assert task.goal_problem(with_rod(task, low), 'rod_1') == ''
+    # its centre below the floor's top: not on the floor but under it
+    under = rod(task, 'rod_1', cx, cy, 0.0, z=lo[2] - 0.006)
+    why = task.goal_problem(with_rod(task, under), 'rod_1')
+    assert 'under the' in why and 'floor' in why, why
+
+
 def test_goal_in_the_drawer_follows_its_opening_and_a_held_rod_is_not_in():
     lo, hi = inner(DRAWER, OPEN)
     r = rod(DRAWER, 'rod_0', 0.5, (lo[1] + hi[1]) / 2, 0.0, z=lo[2] + 0.01)

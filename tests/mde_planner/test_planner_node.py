@@ -321,7 +321,7 @@ def test_a_finished_goal_is_forgotten_after_result_timeout_s(launch, ros_node):
     ros_node.create_subscription(GoalStatusArray, f'{name}/_action/status', statuses.append,
                                  qos_profile_action_status_default)
     client = ActionClient(ros_node, PlanTask, name)
-    assert client.wait_for_server(timeout_sec=30.0)
+    assert client.wait_until_answering(timeout_sec=30.0)
 
     def goal(seed: int):
         handle = result_of(client.send_goal_async(PlanTask.Goal(task='rod_in_box', seed=seed)))

@@ -78,8 +78,12 @@ class ContractPeer(Node):
         return ExecuteSkill.Result(success=True, message='done', duration_s=0.05 * steps)
 
     def plan(self, handle):
-        handle.publish_feedback(PlanTask.Feedback(phase='planning', expansions=3, model_evaluations=[1, 2]))
-        time.sleep(0.05)
+        # Progress several times over the search, as the planner does: a client that has just
+        # found the server may not yet be known to the feedback's writer (discovery runs on each
+        # side on its own), and feedback, volatile, is not kept for a reader that comes late.
+        for _ in range(5):
+            handle.publish_feedback(PlanTask.Feedback(phase='planning', expansions=3, model_evaluations=[1, 2]))
+            time.sleep(0.05)
         handle.succeed()
         return PlanTask.Result(plan_found=True, message=handle.request.task, model_names=list(handle.request.models),
                                model_evaluations=[1, 2], expansions=3)

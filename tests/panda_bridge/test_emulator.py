@@ -395,3 +395,32 @@ def test_the_ik_step_is_the_damped_least_squares_step_with_the_exact_null_space_
         dq += (np.eye(7) - np.linalg.pinv(J, rcond=1e-4) @ J) @ (0.05 * (rest - q))
         expected = np.clip(q + dq, kin.lo + 1e-3, kin.hi - 1e-3)
         assert np.abs(q_new - expected).max() < 1e-10, q
+
+
+def test_the_control_steps_fast_paths_give_the_plain_forms_numbers_bit_for_bit():
+    """The IK's SVD without numpy's wrapper, the slerp with its ends' terms worked out once and the
+    wrapper-free norm are the same arithmetic: equal bit for bit, so the emulated world (and every
+    evaluation seed's outcome) does not move with them."""
+    from panda_bridge import controllers
+    rng = np.random.default_rng(11)
+    mats = [rng.normal(size=(6, 7)) for _ in range(30)]
+    rank5 = rng.normal(size=(6, 7))
+    rank5[5] = rank5[4]
+    mats.append(rank5)
+    for a in mats:
+        for x, y in zip(controllers._svd(a), np.linalg.svd(a, full_matrices=False)):
+            assert np.array_equal(x, y)
+    for _ in range(30):
+        v = rng.normal(size=rng.integers(3, 7))
+        assert controllers._norm(v) == float(np.linalg.norm(v))
+    pairs = [(rng.normal(size=4), rng.normal(size=4)) for _ in range(20)]
+    q = np.array([0.0, 1.0, 0.0, 0.0])
+    pairs += [(q, q + 1e-4), (q, -q - 1e-4)]       # the near-linear branch, and the short way round
+    for q0, q1 in pairs:
+        q0, q1 = q0 / np.linalg.norm(q0), q1 / np.linalg.norm(q1)
+        traj = controllers.CartesianTrajectory(rng.normal(size=3), q0, rng.normal(size=3), q1, 1.3)
+        for t in np.linspace(0.0, 1.5, 16):
+            s = controllers.min_jerk(t / 1.3)
+            p, qt = traj.at(t)
+            assert np.array_equal(qt, controllers.slerp(q0, q1, s))
+            assert np.array_equal(p, traj.p0 + s * (traj.p1 - traj.p0))

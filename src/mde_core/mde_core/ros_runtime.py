@@ -181,6 +181,18 @@ class SpinThread(threading.Thread):
         self.join(timeout=timeout)
 
 
+def _wait_for_running_callbacks(executor, timeout_s: float) -> None:
+    """Wait for the callbacks a MultiThreadedExecutor handed to its pool to return. rclpy 7.1's
+    `Executor.shutdown` does not wait for them (it checks its own flag after setting it), so a
+    callback still running when its node is destroyed fails ("cannot use Destroyable because
+    destruction was requested") and, its task's exception never read, the process prints it at
+    exit. Nothing is submitted any more once the spin thread has stopped."""
+    deadline = time.monotonic() + timeout_s
+    for task in list(getattr(executor, '_futures', ())):
+        while not task.done() and time.monotonic() < deadline:
+            time.sleep(0.005)
+
+
 def close_node(node: Node, executor=None, thread: threading.Thread | None = None, *,
                context: rclpy.context.Context | None = None) -> None:
     """Take a node of this process off the graph for good: its executor stopped (and its spin
@@ -191,6 +203,7 @@ def close_node(node: Node, executor=None, thread: threading.Thread | None = None
     if isinstance(thread, SpinThread):
         thread.stop()              # out of spin_once before the executor's guard goes
     if executor is not None:
+        _wait_for_running_callbacks(executor, timeout_s=2.0)
         executor.shutdown(timeout_sec=2.0)
     if thread is not None:
         thread.join(timeout=2.0)   # no callback may still run when the node goes

@@ -169,9 +169,9 @@ class Task:
 
     def goal_problem(self, state: WorldState, rod_name: str, *, margin: float = 0.0) -> str:
         """Why the rod does not lie in the container ('' when it does): every corner of the rod's
-        body (from its pose and size, tilt included) must lie inside the container's inner volume,
-        below its rim, and the rod must not be held. `margin` shrinks the inner volume's sides;
-        GOAL_CONTACT_TOL allows for a rod pressed against a wall or the floor (contact penetration)."""
+        body (from its pose and size, tilt included) must lie within the container's inner walls and
+        below its rim, its centre above the floor, and the rod must not be held. `margin` shrinks the
+        inner volume's sides; GOAL_CONTACT_TOL allows for a rod pressed against a wall or the floor (contact penetration)."""
         rod = state.object(rod_name)
         held = held_object(state)
         if rod.held or (held is not None and held.name == rod_name):
@@ -188,9 +188,13 @@ class Task:
             if out_lo > 0.0 or out_hi > 0.0:
                 side, by = ('-', out_lo) if out_lo >= out_hi else ('+', out_hi)
                 return f'{rod_name} reaches {by:.3f} m beyond the {name}\'s {side}{label} inner wall'
-        below = float(lo[2] - np.min(corners[:, 2])) - GOAL_CONTACT_TOL
-        if below > 0.0:
-            return f'{rod_name} lies {below:.3f} m below the {name} floor'
+        # No rod lies in the floor: a lowest corner a few millimetres into it is a pose perceived a
+        # little low or tilted (depth noise; a closed loop would otherwise try to pick a rod out of
+        # the box it lies in). Under the floor (on the table beneath an open drawer's tray) is a
+        # rod whose centre line is below the floor's top.
+        under = float(lo[2] - rod.position[2])
+        if under > GOAL_CONTACT_TOL:
+            return f'{rod_name} lies {under:.3f} m under the {name} floor'
         return ''
 
     def in_container(self, state: WorldState, rod_name: str, *, margin: float = 0.0) -> bool:

@@ -116,7 +116,8 @@ class PlannerClient:
                 elif now - missing_since > gone_after_s:
                     raise PlannerUnavailable(f'{self.action_name} went away during a goal (not discoverable for '
                                              f'{gone_after_s:g} s)')
-            time.sleep(0.02)
+            # woken at once by the result; the planner's presence is looked at twice a second
+            wait_future(future, min(0.5, max(0.0, deadline - now)))
         res = future.result()
         return outcome_from_result(res.result, res.status)
 

@@ -409,9 +409,11 @@ class PlannerNode(Node):
     def _serve(self, goal_handle: Any, result: PlanTask.Result) -> PlanTask.Result:
         g = goal_handle.request
         task = str(g.task).strip()
+        # the goal's instant, before the task goes out: the emulated bridge renders a frame on that
+        # announcement, and the frame must count as one after the goal
+        t_goal = self._now()
         if task in TASK_NAMES:   # an unknown one is refused below, with the goal's other faults
             self.task_pub.publish(String(data=task))
-        t_goal = self._now()
         # a state perceived after the goal arrived (never one from before a scene reset) and of the
         # goal's scene (not one perception made with the previous task's model before the switch)
         start_msg = self._state_of(task, t_goal)

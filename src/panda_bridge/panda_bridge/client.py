@@ -46,12 +46,20 @@ class SkillOutcome:
     ended_at: float | None = None   # the final state's stamp: when the skill ended, on the bridge's clock
 
 
-def wait_future(future, timeout: float):
+def wait_future(future, timeout: float, *, poll_s: float = 0.1):
+    """The future's result, or None when it has none within `timeout` s. Woken by the future's done
+    callback (the spinning executor runs it); the poll is only a guard, so a waiting client costs
+    nothing between wake-ups (several clients of a collection share one process)."""
+    if future.done():
+        return future.result()
+    done = threading.Event()
+    future.add_done_callback(lambda _f: done.set())
     deadline = time.monotonic() + timeout
     while not future.done():
-        if time.monotonic() > deadline:
+        left = deadline - time.monotonic()
+        if left <= 0:
             return None
-        time.sleep(0.005)
+        done.wait(min(left, poll_s))
     return future.result()
 
 

@@ -16,15 +16,35 @@ import mujoco
 import numpy as np
 from mde_core.world import gripper_down_quat as down_quat  # noqa: F401  (re-exported)
 
+try:
+    # numpy.linalg.svd's own kernel (LAPACK gesdd), called without the wrapper's checks: the IK
+    # runs it 500 times a simulated second, and the wrapper is 40 % of its cost. The same numbers
+    # bit for bit (tests/panda_bridge/test_emulator.py); any numpy without it takes the wrapper.
+    from numpy.linalg import _umath_linalg
 
-def quat_error(q_des: np.ndarray, q_cur: np.ndarray) -> np.ndarray:
-    """Rotation vector (world frame) that turns q_cur into q_des."""
+    def _svd(a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        u, sv, vt = _umath_linalg.svd_s(a, signature='d->ddd')
+        if not np.isfinite(sv[0]):
+            return np.linalg.svd(a, full_matrices=False)   # raises LinAlgError as numpy would
+        return u, sv, vt
+except (ImportError, AttributeError):  # pragma: no cover - another numpy
+    def _svd(a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return np.linalg.svd(a, full_matrices=False)
+
+
+def _norm(v: np.ndarray) -> float:
+    """np.linalg.norm of a vector (it is sqrt(v . v)), without the wrapper."""
+    return math.sqrt(v.dot(v))
+
+
+def quat_error(q_des: np.ndarray, q_cur: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """Rotation vector (world frame) that turns q_cur into q_des (into `out`, 3 floats, if given)."""
     conj = np.array([q_cur[0], -q_cur[1], -q_cur[2], -q_cur[3]])
     e = np.zeros(4)
     mujoco.mju_mulQuat(e, q_des, conj)
     if e[0] < 0:
         e = -e
-    v = np.zeros(3)
+    v = np.zeros(3) if out is None else out
     mujoco.mju_quat2Vel(v, e, 1.0)
     return v
 
@@ -38,6 +58,25 @@ def slerp(q0: np.ndarray, q1: np.ndarray, s: float) -> np.ndarray:
         return q / np.linalg.norm(q)
     th = math.acos(min(1.0, d))
     return (math.sin((1 - s) * th) * q0 + math.sin(s * th) * q1) / math.sin(th)
+
+
+class _Slerp:
+    """slerp(q0, q1, s) for fixed ends: what does not depend on s worked out once, the same numbers."""
+
+    def __init__(self, q0: np.ndarray, q1: np.ndarray) -> None:
+        d = float(np.dot(q0, q1))
+        if d < 0:
+            q1, d = -q1, -d
+        self.q0, self.q1, self.dq = q0, q1, q1 - q0
+        self.linear = d > 0.9995
+        self.th = math.acos(min(1.0, d))
+        self.sin_th = math.sin(self.th)
+
+    def __call__(self, s: float) -> np.ndarray:
+        if self.linear:
+            q = self.q0 + s * self.dq
+            return q / _norm(q)
+        return (math.sin((1 - s) * self.th) * self.q0 + math.sin(s * self.th) * self.q1) / self.sin_th
 
 
 def min_jerk(s: float) -> float:
@@ -54,8 +93,12 @@ class PandaKinematics:
         self.dadr = np.array([model.joint(j).dofadr[0] for j in joints])
         self.lo = np.array([model.joint(j).range[0] for j in joints])
         self.hi = np.array([model.joint(j).range[1] for j in joints])
-        self._jp = np.zeros((3, model.nv))
-        self._jr = np.zeros((3, model.nv))
+        # the grasp site's Jacobian, translation rows over rotation rows, filled in place
+        self._jac = np.zeros((6, model.nv))
+        self._jp, self._jr = self._jac[:3], self._jac[3:]
+        self._e = np.zeros(6)
+        self._quat = np.zeros(4)
+        self._lo_in, self._hi_in = self.lo + 1e-3, self.hi - 1e-3
 
     def _update(self, q: np.ndarray) -> None:
         self.d.qpos[self.qadr] = q
@@ -72,10 +115,13 @@ class PandaKinematics:
                 damping: float = 0.03, null_gain: float = 0.05, max_step: float = 0.02) -> tuple[np.ndarray, float, float]:
         """One damped-least-squares step towards the pose; returns (q, position error, angle error)
         measured before the step."""
-        p, qc = self.fk(q)
-        e = np.concatenate([pos - p, quat_error(quat, qc)])
-        mujoco.mj_jacSite(self.m, self.d, self._jp, self._jr, self.site)
-        J = np.vstack([self._jp[:, self.dadr], self._jr[:, self.dadr]])
+        self._update(q)
+        d, e = self.d, self._e
+        mujoco.mju_mat2Quat(self._quat, d.site_xmat[self.site])
+        np.subtract(pos, d.site_xpos[self.site], out=e[:3])
+        quat_error(quat, self._quat, out=e[3:])
+        mujoco.mj_jacSite(self.m, d, self._jp, self._jr, self.site)
+        J = self._jac[:, self.dadr]
         # One SVD J = U S V^T gives both terms (a third of the cost of a solve and a pinv; the
         # same numbers to 1e-14): the damped least-squares step J^T (J J^T + lambda^2 I)^-1 e =
         # V diag(s / (s^2 + lambda^2)) U^T e, and the null-space pull towards the rest posture,
@@ -83,16 +129,17 @@ class PandaKinematics:
         # I - pinv(J) J = I - V_r V_r^T (V_r: the directions with s > 1e-4 s_max, pinv's rcond).
         # Not the damped projector: it leaks the posture pull into the task and leaves a steady
         # pose error.
-        u, sv, vt = np.linalg.svd(J, full_matrices=False)
+        u, sv, vt = _svd(J)
         dq = vt.T @ ((sv / (sv * sv + damping * damping)) * (u.T @ e))
         g = null_gain * (q_rest - q)
         vr = vt[sv > 1e-4 * sv[0]]
         dq += g - vr.T @ (vr @ g)
-        n = float(np.max(np.abs(dq)))
+        n = float(np.abs(dq).max())
         if n > max_step:
             dq *= max_step / n
-        q_new = np.clip(q + dq, self.lo + 1e-3, self.hi - 1e-3)
-        return q_new, float(np.linalg.norm(e[:3])), float(np.linalg.norm(e[3:]))
+        # np.clip's bounds for finite numbers, without its wrapper
+        q_new = np.minimum(np.maximum(q + dq, self._lo_in), self._hi_in)
+        return q_new, _norm(e[:3]), _norm(e[3:])
 
     def solve(self, q0: np.ndarray, pos: np.ndarray, quat: np.ndarray, *, q_rest: np.ndarray | None = None,
               iters: int = 500, tol: float = 1e-5) -> tuple[np.ndarray, bool]:
@@ -121,6 +168,12 @@ class CartesianTrajectory:
         t = max(1.875 * dist / speed, 1.875 * ang / angular_speed, min_duration)
         return cls(np.asarray(p0, float), np.asarray(q0, float), np.asarray(p1, float), np.asarray(q1, float), t)
 
+    def __post_init__(self) -> None:
+        self.p0, self.q0 = np.asarray(self.p0, float), np.asarray(self.q0, float)
+        self.p1, self.q1 = np.asarray(self.p1, float), np.asarray(self.q1, float)
+        self._dp = self.p1 - self.p0
+        self._slerp = _Slerp(self.q0, self.q1)
+
     def at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         s = min_jerk(t / self.duration)
-        return self.p0 + s * (self.p1 - self.p0), slerp(self.q0, self.q1, s)
+        return self.p0 + s * self._dp, self._slerp(s)

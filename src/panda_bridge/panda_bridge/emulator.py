@@ -233,9 +233,8 @@ class EmulatedWorld:
         """Rods touched by both finger pads: held by friction between the fingers."""
         s, d = self._scene, self._scene.data
         touching: dict[int, set[int]] = {}
-        pads = set(s.pad_geoms)
-        for c in d.contact[:d.ncon]:
-            g1, g2 = int(c.geom1), int(c.geom2)
+        pads = s.pad_geoms
+        for g1, g2 in d.contact.geom[:d.ncon].tolist():
             if g1 in pads:
                 touching.setdefault(g2, set()).add(g1)
             elif g2 in pads:
@@ -358,8 +357,10 @@ class EmulatedWorld:
             # held rod's weight (the arm's own weight is gravity-compensated). Clamped, so pressing
             # on a surface cannot wind it up far.
             err = pos - s.data.site_xpos[s.site]
-            self._ee_bias = np.clip(self._ee_bias + self._ctl['sag_gain'] * s.model.opt.timestep * err,
-                                    -self._ctl['sag_limit'], self._ctl['sag_limit'])
+            limit = self._ctl['sag_limit']
+            # np.clip's bounds for finite numbers, without its wrapper (500 calls a simulated second)
+            self._ee_bias = np.minimum(np.maximum(self._ee_bias + self._ctl['sag_gain'] * s.model.opt.timestep * err,
+                                                  -limit), limit)
             q_new, ep, er = s.kin.ik_step(self._q_ref, pos + self._ee_bias, quat, q_rest=s.q_home,
                                           damping=self._ctl['ik_damping'], null_gain=self._ctl['null_gain'])
             dt = s.model.opt.timestep

@@ -62,6 +62,9 @@ class PandaBridge(Node):
         # while a skill runs (the one after it still is): for collections, where nothing looks
         # at the scene mid-skill
         self.render_during_skills = bool(p('render_during_skills', True).value)
+        # false: no frame for a reset itself; the goal that follows it brings one (its task's
+        # announcement): what ./mde collect sets, where every reset is followed by a goal
+        self.render_after_reset = bool(p('render_after_reset', True).value)
         publish_arm_frames = bool(p('publish_arm_frames', True).value)
         emulation = {
             'real_time_factor': float(p('real_time_factor', 0.0).value),
@@ -124,6 +127,12 @@ class PandaBridge(Node):
                                  durability=DurabilityPolicy.TRANSIENT_LOCAL)
             self.task_pub = self.create_publisher(String, '~/task', latched)
             self.create_service(ResetScene, '~/reset_scene', self.reset_scene, callback_group=events)
+            if self.publish_cameras:
+                # a planning goal starts (the planner announces its task, then waits for a state
+                # perceived after that): a frame now, so no goal waits for the periodic one, and
+                # a collection can run with camera_rate_hz low
+                self.create_subscription(String, 'mde_planner/task', lambda _m: self._render_now.set(), latched,
+                                         callback_group=timers)
         else:
             self.create_subscription(ros_convert.WorldStateMsg, 'perception/world_state',
                                      lambda m: setattr(self, 'perceived', m), 2, callback_group=timers)
@@ -155,10 +164,17 @@ class PandaBridge(Node):
                 except ValueError as exc:
                     return SetParametersResult(successful=False, reason=str(exc))
                 self.get_logger().info(f'disturbance {prm.value} from the next scene reset on')
-            elif prm.name == 'render_during_skills':
+            elif prm.name in ('render_during_skills', 'render_after_reset'):
                 if not isinstance(prm.value, bool):
-                    return SetParametersResult(successful=False, reason='render_during_skills is true or false')
-                self.render_during_skills = prm.value
+                    return SetParametersResult(successful=False, reason=f'{prm.name} is true or false')
+                setattr(self, prm.name, prm.value)
+            elif prm.name == 'camera_rate_hz':
+                if not isinstance(prm.value, (int, float)) or isinstance(prm.value, bool) or not prm.value >= 0:
+                    return SetParametersResult(successful=False, reason='camera_rate_hz is a rate in Hz, 0 or more '
+                                                                        '(0: frames only after resets, skills and goal starts)')
+                self.camera_rate = float(prm.value)
+                if self.camera_pubs:
+                    self._render_now.set()   # the camera loop takes the new rate at once (with a frame)
         return SetParametersResult(successful=True)
 
     def on_planner_task(self, msg: String) -> None:
@@ -209,9 +225,9 @@ class PandaBridge(Node):
                 self.get_logger().error(f'state publishing failed: {exc}')
 
     def _camera_loop(self) -> None:
-        period = 1.0 / self.camera_rate if self.camera_rate > 0 else None
         while not self._closing.is_set():
-            asked = self._render_now.wait(timeout=period)
+            # read each time round: camera_rate_hz is settable at run time (0: frames on events only)
+            asked = self._render_now.wait(timeout=1.0 / self.camera_rate if self.camera_rate > 0 else None)
             if self._closing.is_set():
                 break
             self._render_now.clear()
@@ -253,10 +269,10 @@ class PandaBridge(Node):
             depth_pub.publish(d)
             img_pub.publish(img)
 
-    def after_event(self) -> None:
+    def after_event(self, *, render: bool = True) -> None:
         """A fresh state and fresh images after every reset and skill."""
         self.publish_state()
-        if self.camera_pubs:
+        if self.camera_pubs and render:
             self._render_now.set()
 
     # --- services and actions ---------------------------------------------------------------
@@ -283,7 +299,7 @@ class PandaBridge(Node):
             self.get_logger().error(traceback.format_exc())
         finally:
             self._busy.release()
-        self.after_event()
+        self.after_event(render=self.render_after_reset)
         return res
 
     def execute_skill(self, handle) -> ExecuteSkill.Result:
