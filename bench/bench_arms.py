@@ -18,6 +18,7 @@ import argparse
 import json
 import os
 import pathlib
+import resource
 import sys
 import tempfile
 import time
@@ -37,6 +38,20 @@ def proc_cpu_s(pid: int) -> float:
     return sum(int(fields[i]) for i in (11, 12, 13, 14)) / TICK
 
 
+# frames: (render_during_skills, camera_rate_hz, what it is), and BRIDGE: the other bridge
+# parameters of each setting (beside ./mde collect's own); every setting renders after each skill
+# and at each goal's start
+FRAMES = {
+    'always': (True, 2.0, "the stack's default: frames at 2 Hz, skills included, and after each reset; "
+                          "the arm's state at 20 Hz with /tf"),
+    'between_skills': (False, 2.0, "./mde collect's before 2026-12-22: as always but no frame while a skill runs"),
+    'events': (False, None, "./mde collect's now: no frame while a skill runs nor for a reset, 0.2 Hz between "
+                            "events, the arm's state at 5 Hz without /tf"),
+}
+_STACK = {'state_rate_hz': 20.0, 'publish_arm_frames': True, 'render_after_reset': True}
+BRIDGE: dict[str, dict] = {'always': _STACK, 'between_skills': _STACK}
+
+
 def part_of(name: str) -> str:
     base = name.rpartition('/')[2]
     if base in ('analytical_pick_place', 'analytical_drawer', 'simulator'):
@@ -50,9 +65,8 @@ def main() -> int:
     ap.add_argument('--task', default='rod_in_box')
     ap.add_argument('--seed', type=int, default=7500)
     ap.add_argument('--arms', type=int, nargs='+', default=[1, 2])
-    ap.add_argument('--frames', nargs='+', choices=['always', 'between_skills'], default=['always', 'between_skills'],
-                    help="the bridge's camera frames: rendered at 2 Hz always (the stack's default) or not while a "
-                         "skill runs (render_during_skills false, ./mde collect's default)")
+    ap.add_argument('--frames', nargs='+', choices=list(FRAMES), default=list(FRAMES),
+                    help="the bridge's camera frames: " + '; '.join(f'{k}, {v[2]}' for k, v in FRAMES.items()))
     ap.add_argument('--out', default=str(ROOT / 'bench' / 'results'))
     args = ap.parse_args()
     from mde_estimators.bags import read_transitions
@@ -67,35 +81,49 @@ def main() -> int:
         for frames, n in [(f, n) for f in args.frames for n in args.arms]:
             out = pathlib.Path(tmp) / f'arms{n}_{frames}'
             cpu: dict[str, float] = {}
+            timings: dict[str, float] = {}
 
-            def read_cpu(launcher, cpu=cpu):
+            def read_cpu(launcher, cpu=cpu, sign=1.0):
                 for c in launcher.children:
                     if c.proc is not None:
-                        cpu[part_of(c.spec.name)] = cpu.get(part_of(c.spec.name), 0.0) + proc_cpu_s(c.proc.pid)
+                        cpu[part_of(c.spec.name)] = cpu.get(part_of(c.spec.name), 0.0) + sign * proc_cpu_s(c.proc.pid)
+                # this process: ./mde collect's own (its clients of every arm, the progress bar)
+                me = resource.getrusage(resource.RUSAGE_SELF)
+                cpu['collector'] = cpu.get('collector', 0.0) + sign * (me.ru_utime + me.ru_stime)
             load0, t0 = os.getloadavg()[0], time.perf_counter()
+            # the CPU from the graph's readiness to the last goal: the nodes' start (imports, models,
+            # renderers) is paid once a collection, not per transition
             rc = collect_planned(args.task, args.episodes, str(out), seed=args.seed, quiet=True, arms=n,
-                                 before_stop=read_cpu, render_during_skills=frames == 'always')
+                                 after_ready=lambda launcher: read_cpu(launcher, sign=-1.0), before_stop=read_cpu,
+                                 render_during_skills=FRAMES[frames][0], camera_rate_hz=FRAMES[frames][1],
+                                 timings=timings, bridge_parameters=BRIDGE.get(frames))
             wall = time.perf_counter() - t0
             if rc != 0:
                 raise SystemExit(f'collection over {n} arms failed')
             k = len(read_transitions([out]))
-            rows.append(dict(arms=n, frames=frames, transitions=k, wall_s=wall, per_hour=k / wall * 3600, load_before=load0,
-                             load_after=os.getloadavg()[0], cpu_s_per_transition={p: v / k for p, v in sorted(cpu.items())}))
-            print(f'{n} arm(s), frames {frames}: {k} transitions in {wall:.0f} s, {k / wall * 3600:.0f} an hour; CPU s per transition: '
+            rows.append(dict(arms=n, frames=frames, transitions=k, wall_s=wall, up_s=timings['up_s'],
+                             collect_s=timings['collect_s'], per_hour=k / timings['collect_s'] * 3600,
+                             per_hour_with_start=k / wall * 3600, load_before=load0, load_after=os.getloadavg()[0],
+                             cpu_s_per_transition={p: v / k for p, v in sorted(cpu.items())}))
+            print(f'{n} arm(s), frames {frames}: {k} transitions in {timings["collect_s"]:.0f} s once up '
+                  f'({timings["up_s"]:.0f} s to start), {k / timings["collect_s"] * 3600:.0f} an hour; CPU s per transition: '
                   + ', '.join(f'{p} {v / k:.2f}' for p, v in sorted(cpu.items())), flush=True)
     parts = sorted({p for r in rows for p in r['cpu_s_per_transition']})
     lines = ['# Planner collections over one and two arms', '',
              f'{time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}, {os.cpu_count()} cores; {args.episodes} {args.task} '
              f'episodes (seeds {args.seed}-{args.seed + args.episodes - 1}) per run, each episode one goal per method '
-             '(single_model with each model, random), open loop; one run after the other. Frames: `always`, the '
-             'cameras rendered at 2 Hz and after every reset and skill (the stack\'s default); `between_skills`, '
-             'none while a skill runs (`render_during_skills: false`, what `./mde collect` sets).',
+             '(single_model with each model, random), open loop; one run after the other. Settings (every one '
+             'renders after each skill and at each goal\'s start): '
+             + '; '.join(f'`{k}`, {FRAMES[k][2]}' for k in args.frames) + '.',
              f'Reproduce: `python bench/bench_arms.py --episodes {args.episodes} --task {args.task}`', '',
-             '| frames | arms | transitions | wall (s) | transitions an hour | load before, after | '
+             'Rates and CPU from the moment every node is ready to the last goal\'s end (the graph\'s start, '
+             'paid once a collection, in its own column).', '',
+             '| frames | arms | transitions | start (s) | collecting (s) | transitions an hour | load before, after | '
              + ' | '.join(f'CPU s / transition: {p}' for p in parts) + ' |',
-             '|---|---:|---:|---:|---:|---|' + '---:|' * len(parts)]
+             '|---|---:|---:|---:|---:|---:|---|' + '---:|' * len(parts)]
     for r in rows:
-        lines.append(f"| {r['frames']} | {r['arms']} | {r['transitions']} | {r['wall_s']:.0f} | {r['per_hour']:.0f} | "
+        lines.append(f"| {r['frames']} | {r['arms']} | {r['transitions']} | {r['up_s']:.0f} | {r['collect_s']:.0f} | "
+                     f"{r['per_hour']:.0f} | "
                      f"{r['load_before']:.1f}, {r['load_after']:.1f} | "
                      + ' | '.join(f"{r['cpu_s_per_transition'].get(p, 0.0):.2f}" for p in parts) + ' |')
     cores = os.cpu_count() or 1
@@ -110,14 +138,16 @@ def main() -> int:
         for r in rows:
             if r['arms'] > 1 and r['frames'] == frames:
                 lines.append(f"{r['arms']} arms / 1 arm: **{r['per_hour'] / one['per_hour']:.2f}x** the transitions an hour.")
-    base = 'between_skills' if 'between_skills' in args.frames else args.frames[0]
+    base = 'events' if 'events' in args.frames else args.frames[-1]
     one = next((r for r in rows if r['arms'] == 1 and r['frames'] == base), None)
     if one:
-        arm_cpu = sum(v for p, v in one['cpu_s_per_transition'].items() if p in ('bridge', 'perception', 'planner', 'recorder'))
+        arm_cpu = sum(v for p, v in one['cpu_s_per_transition'].items()
+                      if p in ('bridge', 'perception', 'planner', 'recorder', 'collector'))
         shared = sum(v for p, v in one['cpu_s_per_transition'].items() if p in ('models', 'mde'))
         per_machine = cores / max(arm_cpu + shared, 1e-9) * 3600
         lines += ['', f'## Projection: 8 machines like this one (frames {base})', '',
-                  f'One transition costs {arm_cpu:.2f} CPU s in its arm (bridge, perception, planner, recorder) and '
+                  f'One transition costs {arm_cpu:.2f} CPU s in its arm (bridge, perception, planner, recorder, and the '
+                  f'collecting process\'s client of it) and '
                   f'{shared:.2f} CPU s in the shared services (one arm\'s run). A machine whose {cores} cores are kept '
                   f'busy by enough arms makes at most {per_machine:.0f} transitions an hour; 8 machines on one domain '
                   f'at most {8 * per_machine:.0f}, assuming: the arms keep every core busy (this run\'s own '

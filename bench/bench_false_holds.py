@@ -85,9 +85,13 @@ def main() -> int:
         for key in keys:
             d_max = members[0].d_max(*key)
             dt = test_data[key][1]
-            h, r = counts(d_hat(pt[key], kap[key]), dt, d_max)
+            est = d_hat(pt[key], kap[key])
+            h, r = counts(est, dt, d_max)
             fh, fr = fh + h, fr + r
-            per_key[f'{key[0]}/{key[1]}'] = {'kappa': kap[key], 'n': int(len(dt)), 'false_holds': h, 'false_refusals': r}
+            held_wrong = (est < d_max) & (dt >= d_max)
+            per_key[f'{key[0]}/{key[1]}'] = {'kappa': kap[key], 'n': int(len(dt)), 'false_holds': h, 'false_refusals': r,
+                                             'd_max': d_max,
+                                             'false_hold_d': sorted(float(x) for x in dt[held_wrong])}
         sim = ('pick', 'simulator')
         dt = test_data[sim][1]
         within = dt < members[0].d_max(*sim)
@@ -111,7 +115,20 @@ def main() -> int:
               '| skill/model | validation rows | score | target 1 % |', '|---|---:|---:|---:|']
     for key in keys:
         lines.append(f"| {key[0]}/{key[1]} | {len(val_data[key][1])} | {rules['score'][key]:g} | {rules['target 1 %'][key]:g} |")
+    lines += ['', 'How far past d_max the outcomes of the false holds were, with the shipped rule (`score`): '
+              'd / d_max of each (a step just past d_max is a small miss; twice d_max a wrong prediction):', '',
+              '| skill/model | test rows | false holds | d / d_max of each |', '|---|---:|---:|---|']
+    shipped = next(r for r in rows if r['rule'] == 'score')
+    for key, v in shipped['per_key'].items():
+        if v['false_holds']:
+            each = ', '.join(f'{x / v["d_max"]:.2f}' for x in v['false_hold_d'])
+            lines.append(f"| {key} | {v['n']} | {v['false_holds']} | {each} |")
+    ratios = [x / v['d_max'] for v in shipped['per_key'].values() for x in v['false_hold_d']]
+    if ratios:
+        lines.append('')
+        lines.append(f'{sum(1 for q in ratios if q < 1.2)} of {len(ratios)} false holds ended within 1.2 d_max.')
     out = pathlib.Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
     (out / 'false_holds.md').write_text('\n'.join(lines) + '\n')
     (out / 'false_holds.json').write_text(json.dumps(rows, indent=1) + '\n')
     import matplotlib

@@ -3,7 +3,8 @@ transitions, over several training seeds.
 
     eval "$(./mde env)" && python bench/bench_learning_curve.py \
         --bags runs/bags_p/box_train runs/bags_p/drawer_train \
-        --test-bags runs/bags_p/box_test runs/bags_p/drawer_test [--fractions 0.125 0.25 0.5 1] [--seeds 0 1 2]
+        --test-bags runs/bags_p/box_test runs/bags_p/drawer_test [--fractions 0.125 0.25 0.5 1] [--seeds 0 1 2] \
+        [--keep runs/curve]
 
 For each fraction f the first f of each training bag's episodes (in seed order, so a smaller set is
 part of every larger one) are trained on with `./mde train`'s own pipeline (labels, nets, early
@@ -18,6 +19,7 @@ import argparse
 import collections
 import json
 import pathlib
+import shutil
 import sys
 import tempfile
 import time
@@ -52,6 +54,8 @@ def main() -> int:
     ap.add_argument('--fractions', nargs='+', type=float, default=[0.125, 0.25, 0.5, 1.0])
     ap.add_argument('--seeds', nargs='+', type=int, default=[0, 1, 2])
     ap.add_argument('--out', default=str(ROOT / 'bench' / 'results'))
+    ap.add_argument('--keep', default='', help="a directory to keep the largest size's artifacts in (one per seed, "
+                                              "DIR/mde_s<seed>): members for bench_false_holds.py")
     args = ap.parse_args()
     from mde_estimators.mde import TrainConfig
     from mde_models.models import MODEL_NAMES, make_model
@@ -75,6 +79,8 @@ def main() -> int:
                                 'learning curve', True, TrainConfig(seed=seed), t0)
                     if rc != 0:
                         raise SystemExit(f'training failed at fraction {f}, seed {seed}')
+                    if args.keep and f == max(args.fractions):
+                        shutil.copytree(out, pathlib.Path(args.keep) / f'mde_s{seed}', dirs_exist_ok=True)
                     acc = json.loads((out / 'accuracy.json').read_text())
                     rows = acc['rows']
                     n = sum(r['n'] for r in rows)
@@ -104,7 +110,8 @@ def main() -> int:
              f'({len(test_records)} transitions, every skill and model: {results[0]["rows"]} rows); training seeds '
              f'{", ".join(map(str, args.seeds))}; each figure the mean over seeds [min-max]. {time.time() - t_all:.0f} s in all.',
              '', 'Reproduce: `python bench/bench_learning_curve.py --bags ' + ' '.join(args.bags) + ' --test-bags '
-             + ' '.join(args.test_bags) + '`', '',
+             + ' '.join(args.test_bags) + ' --fractions ' + ' '.join(f'{f:g}' for f in args.fractions)
+             + ' --seeds ' + ' '.join(map(str, args.seeds)) + f' --out {args.out}`', '',
              '| training transitions | MAE (m) | false holds | false-hold rate | worst skill / model (its rate, by seed) |',
              '|---:|---:|---:|---:|---|']
     for size, rs in by_size.items():
@@ -114,6 +121,7 @@ def main() -> int:
                      + '; '.join(f"{r['worst']} {100 * r['worst_rate']:.0f} %" for r in rs) + ' |')
     text = '\n'.join(lines) + '\n'
     out_dir = pathlib.Path(args.out)
+    out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / 'learning_curve.md').write_text(text)
     (out_dir / 'learning_curve.json').write_text(json.dumps(results, indent=1) + '\n')
     try:

@@ -101,14 +101,18 @@ def main() -> int:
             lines.append(f"| {m} | {row['n']} | " + ' | '.join(f"{row['evaluations'][n]:.1f}" for n in names)
                          + f" | {qs} | {row['unevaluated']:.1f} | {row['plan_time_s']:.3f} |")
         lines.append('')
-    closed_lines = []
-    for c in args.closed:
+    closed_lines, left_out = [], []
+    for c in dict.fromkeys([args.eval, *args.closed]):   # the evaluation's own closed-loop runs first
         cf = ROOT / c
         if not (cf / 'runs.json').is_file():
             continue
         cruns, crecs, cmiss = load(cf)
+        closed = [r for r in cruns if r['method'].startswith('multi_queue') and not r.get('open_loop', True)]
+        if closed and not crecs:
+            left_out.append(f'`{c}`: {len(closed)} closed-loop runs, none with its search record (left out)')
+            continue
         for task in tasks:
-            for m in dict.fromkeys(r['method'] for r in cruns if r['method'].startswith('multi_queue')):
+            for m in dict.fromkeys(r['method'] for r in closed):
                 ex = executed_models(cruns, crecs, task, m)
                 if ex:
                     total = sum(ex.values())
@@ -119,6 +123,8 @@ def main() -> int:
         lines += ['## Executed steps by the model that planned them (closed loop: replans included)', '',
                   '| evaluation | task | method | steps | with the simulator | skill/model: steps |',
                   '|---|---|---|---:|---:|---|', *closed_lines, '']
+    if left_out:
+        lines += ['Not counted: ' + '; '.join(left_out) + '.', '']
     (folder / 'figure4.md').write_text('\n'.join(lines) + '\n')
 
     import matplotlib
