@@ -79,14 +79,13 @@ def run_demo(config: str, *, seed: int = 0, without: list[str] | tuple[str, ...]
             for i, (call, model) in enumerate(zip(outcome.plan, outcome.plan_models), 1):
                 print(f'[demo]   {i}. {call}  <- {model}', flush=True)
             print(f'[demo] {outcome.message}', flush=True)
-            final = arm.latest_state('/panda_bridge/true_state', timeout=5.0)
-            inside = final is not None and task.in_container(final, rod)
-            if final is not None:
-                q = final.object(rod).position
-                print(f'[demo] true state: {rod} at ({q[0]:.3f}, {q[1]:.3f}, {q[2]:.3f}): '
-                      f'{"IN the box" if inside else "NOT in the box: " + task.goal_problem(final, rod)}; perceived: '
-                      f'{"in the box" if outcome.goal_reached else "not in the box"} '
-                      f'({time.monotonic() - t0:.1f} s)', flush=True)
+            final = arm.settle()   # judged on the world at rest, the dropped rod's impact over
+            inside = task.in_container(final, rod)
+            q = final.object(rod).position
+            print(f'[demo] true state at rest: {rod} at ({q[0]:.3f}, {q[1]:.3f}, {q[2]:.3f}): '
+                  f'{"IN the box" if inside else "NOT in the box: " + task.goal_problem(final, rod)}; perceived: '
+                  f'{"in the box" if outcome.goal_reached else "not in the box"} '
+                  f'({time.monotonic() - t0:.1f} s)', flush=True)
         return 0 if outcome.goal_reached and inside else 1
     except (LaunchError, BridgeUnavailable, PlannerUnavailable, ValueError) as exc:
         print(f'[demo] {exc}', file=sys.stderr, flush=True)

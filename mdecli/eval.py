@@ -267,8 +267,10 @@ def run_eval(args: Any) -> int:
                 true_goal = None
                 executed = bool(not args.no_execute and o.plan_found and not o.aborted)
                 if executed:
-                    final = arm.latest_state('/panda_bridge/true_state', timeout=5.0, newer_than=arm.now() - 0.05)
-                    true_goal = bool(final is not None and task.in_container(final, target))
+                    # judged on the world at rest: a skill ends when the arm is done, and a rod just
+                    # dropped is still in its impact (or bouncing out of the box)
+                    final = arm.settle()
+                    true_goal = bool(task.in_container(final, target))
                 fig = _record_figures(o.search_record)
                 runs.append({'task': task_name, 'seed': seed, 'method': label, 'target_rod': target,
                              'status': o.status, 'message': o.message, 'plan_found': o.plan_found,

@@ -1,4 +1,4 @@
-"""The panda_bridge node in its own process: reset_scene, the execute_skill action with
+"""The panda_bridge node in its own process: reset_scene, settle_world, the execute_skill action with
 feedback and cancel, bad goals, the state topics' rate during a skill, and the cameras."""
 import math
 import threading
@@ -13,7 +13,7 @@ pytestmark = [pytest.mark.graph, pytest.mark.slow]
 
 BRIDGE = NodeSpec(name='panda_bridge', package='panda_bridge', executable='bridge',
                   params_file='config/params/panda_bridge.yaml', parameters={'camera_rate_hz': 0.5},
-                  services=['/panda_bridge/reset_scene'], actions=['/panda_bridge/execute_skill'],
+                  services=['/panda_bridge/reset_scene', '/panda_bridge/settle_world'], actions=['/panda_bridge/execute_skill'],
                   topics=['/panda_bridge/true_state'])
 
 
@@ -157,6 +157,37 @@ def test_bad_goals_abort_with_a_message_and_nothing_moves(bridge, call, message)
     assert np.allclose(before.ee_position, after.ee_position, atol=2e-3)
     for o in before.rods():
         assert np.allclose(o.position, after.object(o.name).position, atol=2e-3)
+
+
+def test_settle_world_brings_a_dropped_rod_to_rest_and_refuses_bad_durations_and_busy_arms(bridge):
+    from mde_core.tasks import load_task
+
+    from mde_core import skills
+    task = load_task('rod_in_box')
+    state = bridge.reset('rod_in_box', 5)
+    picked = bridge.execute(skills.pick_calls(state, 'rod_0', n=1)[0])
+    assert picked.success, picked.message
+    dropped = bridge.execute(skills.drop_calls(picked.final_state, task, n=1)[0])
+    assert dropped.success, dropped.message
+    rested = bridge.settle()
+    again = bridge.settle(0.5)
+    # the world ran: the ee holds still, and after the first second the rod no longer moves
+    assert np.linalg.norm(rested.ee_position - dropped.final_state.ee_position) < 0.005
+    moved = np.linalg.norm(again.object('rod_0').position - rested.object('rod_0').position)
+    assert moved < 0.001, f'the rod moved {moved * 1000:.1f} mm in the half second after settling'
+    assert not rested.object('rod_0').held
+    for bad in (-1.0, 11.0, math.nan):
+        with pytest.raises(ValueError, match='not a time to settle'):
+            bridge.settle(bad)
+    # not while a skill runs, and the bridge serves on
+    started = threading.Event()
+    handle = bridge.send(skills.pick_calls(bridge.reset('rod_in_box', 6), 'rod_1', n=1)[0],
+                         on_feedback=lambda ph, pr: started.set())
+    assert handle is not None and started.wait(20.0)
+    with pytest.raises(ValueError, match='while a skill runs'):
+        bridge.settle()
+    assert bridge.cancel(handle) and bridge.result(handle).canceled
+    assert bridge.settle(0.1) is not None
 
 
 def test_a_pick_that_closes_on_nothing_is_aborted_with_the_reason(bridge):

@@ -14,6 +14,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "srv/PredictTransitions.srv"
   "srv/EstimateDeviation.srv"
   "srv/ResetScene.srv"
+  "srv/SettleWorld.srv"
   "action/ExecuteSkill.action"
   "action/PlanTask.action"
   DEPENDENCIES std_msgs geometry_msgs

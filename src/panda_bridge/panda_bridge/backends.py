@@ -58,6 +58,9 @@ class ArmBackend(abc.ABC):
     def reset(self, task: str, seed: int) -> WorldState:
         raise NotImplementedError(f'{type(self).__name__} cannot reset the scene: only the emulation can')
 
+    def settle(self, duration_s: float) -> WorldState:
+        raise NotImplementedError(f'{type(self).__name__} cannot run the world on: only the emulation can')
+
     def render(self, camera: str) -> tuple[np.ndarray, np.ndarray]:
         raise NotImplementedError(f'{type(self).__name__} has no simulated cameras')
 
@@ -102,6 +105,9 @@ class MujocoBackend(ArmBackend):
 
     def reset(self, task: str, seed: int) -> WorldState:
         return self.world.reset(task, seed)
+
+    def settle(self, duration_s: float) -> WorldState:
+        return self.world.settle(duration_s)
 
     def render(self, camera: str):
         return self.world.render(camera)

@@ -21,7 +21,7 @@ from mde_core.ros_runtime import ActionClient, SpinThread, close_node
 from mde_core.world import SkillCall, WorldState
 from mde_interfaces.action import ExecuteSkill
 from mde_interfaces.msg import WorldState as WorldStateMsg
-from mde_interfaces.srv import ResetScene
+from mde_interfaces.srv import ResetScene, SettleWorld
 from rclpy.context import Context
 from rclpy.executors import MultiThreadedExecutor
 
@@ -82,6 +82,7 @@ class BridgeClient:
         self.ns = namespace
         self.wait_s = wait_s
         self._reset = self.node.create_client(ResetScene, f'{namespace}/reset_scene')
+        self._settle = self.node.create_client(SettleWorld, f'{namespace}/settle_world')
         self._action = ActionClient(self.node, ExecuteSkill, f'{namespace}/execute_skill')
         self._latest: dict[str, WorldStateMsg] = {}
         self._events: dict[str, threading.Event] = {}
@@ -118,22 +119,30 @@ class BridgeClient:
         return t * 1e-9
 
     # --- services and actions -------------------------------------------------------------------
-    def reset(self, task: str, seed: int = 0, *, timeout: float = 60.0) -> WorldState:
-        if not self._reset.wait_for_service(timeout_sec=self.wait_s):
-            raise BridgeUnavailable(f'{self.ns}/reset_scene is not available')
-        # a reset is idempotent: asked again when unanswered, since the first reply to a client the
-        # server has not discovered yet is dropped (see ros_runtime.ActionClient.wait_until_answering)
+    def _call(self, client, name: str, request, timeout: float):
+        if not client.wait_for_service(timeout_sec=self.wait_s):
+            raise BridgeUnavailable(f'{self.ns}/{name} is not available')
+        # asked again when unanswered, since the first reply to a client the server has not
+        # discovered yet is dropped (see ros_runtime.ActionClient.wait_until_answering); both
+        # services may run twice: a reset is idempotent, and a world at rest stays at rest
         deadline = time.monotonic() + timeout
         res = None
         while res is None and time.monotonic() < deadline:
-            res = wait_future(self._reset.call_async(ResetScene.Request(task=task, seed=int(seed))),
-                              min(RESEND_S, max(0.0, deadline - time.monotonic())))
+            res = wait_future(client.call_async(request), min(RESEND_S, max(0.0, deadline - time.monotonic())))
         if res is None:
-            raise BridgeUnavailable(f'{self.ns}/reset_scene did not answer in {timeout:.0f} s')
+            raise BridgeUnavailable(f'{self.ns}/{name} did not answer in {timeout:.0f} s')
         if not res.success:
             self.last_error = res.message
             raise ValueError(res.message)
         return ros_convert.state_from_msg(res.true_state)
+
+    def reset(self, task: str, seed: int = 0, *, timeout: float = 60.0) -> WorldState:
+        return self._call(self._reset, 'reset_scene', ResetScene.Request(task=task, seed=int(seed)), timeout)
+
+    def settle(self, duration_s: float = 0.0, *, timeout: float = 60.0) -> WorldState:
+        """Emulation only: the world run on with the arm still (duration_s simulated seconds; 0:
+        the bridge's settle_s), rods at rest; the true state then."""
+        return self._call(self._settle, 'settle_world', SettleWorld.Request(duration_s=float(duration_s)), timeout)
 
     def send(self, call: SkillCall, *, on_feedback: Callable[[str, float], None] | None = None):
         """Send a goal; returns the goal handle (None when rejected)."""

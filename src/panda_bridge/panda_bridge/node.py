@@ -6,6 +6,8 @@ through franka-interface), chosen by the `backend` parameter.
 Offers (names and fields in docs/interfaces.md):
   ~/execute_skill  action  ExecuteSkill  (phase/progress feedback, cancel: the arm stops and holds)
   ~/reset_scene    service ResetScene    (emulation only)
+  ~/settle_world   service SettleWorld   (emulation only, for evaluation: the world run with the arm
+                                          still until rods at rest, the true state then)
   ~/true_state     topic   WorldState    (emulation only, for evaluation; steady rate + after events)
   ~/robot_state    topic   WorldState    (ee pose and gripper width only: what perception may use)
   ~/alive          topic   std_msgs/String (reliable, transient local: "<host> <pid> <start ns>",
@@ -27,7 +29,7 @@ import numpy as np
 from geometry_msgs.msg import PoseStamped, TransformStamped
 from mde_core.world import WorldState, quat_from_matrix
 from mde_interfaces.action import ExecuteSkill
-from mde_interfaces.srv import ResetScene
+from mde_interfaces.srv import ResetScene, SettleWorld
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
@@ -66,6 +68,9 @@ class PandaBridge(Node):
         # announcement): what ./mde collect sets, where every reset is followed by a goal
         self.render_after_reset = bool(p('render_after_reset', True).value)
         publish_arm_frames = bool(p('publish_arm_frames', True).value)
+        # emulation, for evaluation: how long ~/settle_world runs the world by default (simulated s);
+        # a rod dropped from 0.3 m is at rest (its corner 0.1 mm into the floor) within 1 s
+        self.settle_s = float(p('settle_s', 1.0).value)
         emulation = {
             'real_time_factor': float(p('real_time_factor', 0.0).value),
             'camera_width': int(p('camera_width', 640).value),
@@ -127,6 +132,7 @@ class PandaBridge(Node):
                                  durability=DurabilityPolicy.TRANSIENT_LOCAL)
             self.task_pub = self.create_publisher(String, '~/task', latched)
             self.create_service(ResetScene, '~/reset_scene', self.reset_scene, callback_group=events)
+            self.create_service(SettleWorld, '~/settle_world', self.settle_world, callback_group=events)
             if self.publish_cameras:
                 # a planning goal starts (the planner announces its task, then waits for a state
                 # perceived after that): a frame now, so no goal waits for the periodic one, and
@@ -300,6 +306,27 @@ class PandaBridge(Node):
         finally:
             self._busy.release()
         self.after_event(render=self.render_after_reset)
+        return res
+
+    def settle_world(self, req: SettleWorld.Request, res: SettleWorld.Response) -> SettleWorld.Response:
+        duration = float(req.duration_s) or self.settle_s
+        if not 0.0 < duration <= 10.0:   # nan fails too
+            res.success, res.message = False, (f'duration_s {req.duration_s} is not a time to settle: 0 (the '
+                                               f'settle_s parameter, {self.settle_s:g} s) or up to 10 s')
+            return res
+        if not self._busy.acquire(blocking=False):
+            res.success, res.message = False, f'cannot settle the world while a skill runs ({self._active_goal})'
+            return res
+        try:
+            state = self.backend.settle(duration)
+            res.success, res.message = True, f'the world ran {duration:g} s with the arm still'
+            res.true_state = ros_convert.state_to_msg(state, stamp=self.get_clock().now().to_msg())
+        except Exception as exc:
+            res.success, res.message = False, f'settling failed: {exc}'
+            self.get_logger().error(traceback.format_exc())
+        finally:
+            self._busy.release()
+        self.after_event()
         return res
 
     def execute_skill(self, handle) -> ExecuteSkill.Result:
