@@ -159,6 +159,26 @@ def test_centre_pick_carries_level_and_drop_lands_in_box(world):
     assert abs(r2.final_state.gripper_width - 0.035) < 2e-3
 
 
+def test_settle_runs_the_world_on_until_the_dropped_rod_is_at_rest(world):
+    s = world.reset('rod_in_box', 3)
+    r = world.execute(pick_calls(s, 'rod_0')[0])
+    assert r.success, r.message
+    dropped = world.execute(drop_calls(r.final_state, world.task)[0])
+    assert dropped.success, dropped.message
+    # the skill ended with the arm at rest; the rod, just dropped, need not be (a rod dropped from
+    # 0.3 m is still in its impact), and at rest it stops at once (two windows)
+    rested = world.settle(3.0, still_speed=0.01)
+    ran = rested.sim_time - dropped.final_state.sim_time
+    assert 0.1 <= ran < 3.0, f'settled after {ran:.2f} s'
+    assert np.linalg.norm(rested.ee_position - dropped.final_state.ee_position) < 0.002, 'the arm held still'
+    # without a speed it runs the whole duration; at rest, the rod stays put
+    later = world.settle(0.2)
+    assert later.sim_time - rested.sim_time == pytest.approx(0.2, abs=2 * world.model.opt.timestep)
+    moved = np.linalg.norm(later.object('rod_0').position - rested.object('rod_0').position)
+    assert moved < 0.002, f'the rod moved {moved * 1000:.1f} mm after it came to rest'
+    assert world.task.in_container(rested, 'rod_0')
+
+
 def test_the_slip_disturbance_loses_the_first_drop_of_a_scene_and_only_that_one(world):
     """Emulation only, to evaluate closed loop: with first_drop_slips, the first lift_and_drop after
     a reset opens the fingers a quarter of the way through its transit. The arm says the rod was lost and the rod

@@ -58,7 +58,7 @@ class ArmBackend(abc.ABC):
     def reset(self, task: str, seed: int) -> WorldState:
         raise NotImplementedError(f'{type(self).__name__} cannot reset the scene: only the emulation can')
 
-    def settle(self, duration_s: float) -> WorldState:
+    def settle(self, duration_s: float, *, still_speed: float | None = None) -> WorldState:
         raise NotImplementedError(f'{type(self).__name__} cannot run the world on: only the emulation can')
 
     def render(self, camera: str) -> tuple[np.ndarray, np.ndarray]:
@@ -106,8 +106,8 @@ class MujocoBackend(ArmBackend):
     def reset(self, task: str, seed: int) -> WorldState:
         return self.world.reset(task, seed)
 
-    def settle(self, duration_s: float) -> WorldState:
-        return self.world.settle(duration_s)
+    def settle(self, duration_s: float, *, still_speed: float | None = None) -> WorldState:
+        return self.world.settle(duration_s, still_speed=still_speed)
 
     def render(self, camera: str):
         return self.world.render(camera)

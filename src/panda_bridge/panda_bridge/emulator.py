@@ -42,6 +42,9 @@ from .results import CameraModel, SkillResult
 Feedback = Callable[[str, float], None]
 ShouldCancel = Callable[[], bool]
 
+# settle(still_speed=...): the rods' speed is measured over windows this long (simulated s)
+STILL_WINDOW_S = 0.05
+
 
 class SkillCanceled(Exception):
     pass
@@ -326,19 +329,37 @@ class EmulatedWorld:
         finally:
             self._exec_lock.release()
 
-    def settle(self, duration_s: float) -> WorldState:
+    def settle(self, duration_s: float, *, still_speed: float | None = None) -> WorldState:
         """Let the world run for duration_s of simulated time with the arm holding still (rods
         that are still sliding or bouncing come to rest); returns the true state then. For
-        judging an outcome: a skill ends when the arm is done, not when the world is."""
+        judging an outcome: a skill ends when the arm is done, not when the world is. With
+        `still_speed` (m/s), it ends sooner, once every rod has moved slower than that over two
+        windows of STILL_WINDOW_S in a row (a rod at the top of a bounce is still for an instant,
+        not for two windows); a rod leaning on a rim that creeps on MuJoCo's soft contact at a few
+        mm/s counts as at rest, as static friction would hold it."""
         if not self._exec_lock.acquire(blocking=False):
             raise RuntimeError('cannot settle while a skill runs')
         try:
             self._qdot_ref = np.zeros(7)
-            for _ in range(max(0, int(round(duration_s / self.model.opt.timestep)))):
+            dt = self.model.opt.timestep
+            window = max(1, int(round(STILL_WINDOW_S / dt)))
+            names = [r.name for r in self._scene.task.rods]
+            last, still = self._rod_positions(names), 0
+            for i in range(1, max(0, int(round(duration_s / dt))) + 1):
                 self._control_step(None)
+                if still_speed is not None and i % window == 0:
+                    now = self._rod_positions(names)
+                    fastest = float(np.max(np.linalg.norm(now - last, axis=1))) / (window * dt) if names else 0.0
+                    still, last = (still + 1 if fastest < still_speed else 0), now
+                    if still >= 2:
+                        break
             return self.true_state()
         finally:
             self._exec_lock.release()
+
+    def _rod_positions(self, names: list[str]) -> np.ndarray:
+        d = self._scene.data
+        return np.array([d.body(n).xpos for n in names]).reshape(len(names), 3)
 
     # --- low level: one control step --------------------------------------------------------
     def _apply_ctrl(self) -> None:

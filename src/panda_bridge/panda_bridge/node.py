@@ -68,9 +68,12 @@ class PandaBridge(Node):
         # announcement): what ./mde collect sets, where every reset is followed by a goal
         self.render_after_reset = bool(p('render_after_reset', True).value)
         publish_arm_frames = bool(p('publish_arm_frames', True).value)
-        # emulation, for evaluation: how long ~/settle_world runs the world by default (simulated s);
-        # a rod dropped from 0.3 m is at rest (its corner 0.1 mm into the floor) within 1 s
-        self.settle_s = float(p('settle_s', 1.0).value)
+        # emulation, for evaluation: how long ~/settle_world runs the world at most by default
+        # (simulated s), and the speed under which every rod counts as at rest (m/s): a rod dropped
+        # from 0.3 m is at rest (its corner 0.1 mm into the floor) within 1 s; one leaning on a rim
+        # creeps down it on MuJoCo's soft contact at a few mm/s, where static friction holds a real one
+        self.settle_s = float(p('settle_s', 3.0).value)
+        self.settle_speed = float(p('settle_speed', 0.01).value)
         emulation = {
             'real_time_factor': float(p('real_time_factor', 0.0).value),
             'camera_width': int(p('camera_width', 640).value),
@@ -318,8 +321,13 @@ class PandaBridge(Node):
             res.success, res.message = False, f'cannot settle the world while a skill runs ({self._active_goal})'
             return res
         try:
-            state = self.backend.settle(duration)
-            res.success, res.message = True, f'the world ran {duration:g} s with the arm still'
+            t0 = self.backend.state().sim_time
+            state = self.backend.settle(duration, still_speed=self.settle_speed)
+            ran = state.sim_time - t0
+            res.success = True
+            res.message = (f'the world ran {ran:.2f} s with the arm still: '
+                           + (f'every rod at rest (slower than {self.settle_speed:g} m/s)' if ran < duration - 1e-6
+                              else f'not every rod at rest after {duration:g} s'))
             res.true_state = ros_convert.state_to_msg(state, stamp=self.get_clock().now().to_msg())
         except Exception as exc:
             res.success, res.message = False, f'settling failed: {exc}'
