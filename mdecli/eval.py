@@ -269,8 +269,10 @@ def run_eval(args: Any) -> int:
                 if executed:
                     # judged on the world at rest: a skill ends when the arm is done, and a rod just
                     # dropped is still in its impact (or bouncing out of the box)
-                    final = arm.settle()
-                    true_goal = bool(task.in_container(final, target))
+                    try:
+                        true_goal = bool(task.in_container(arm.settle(), target))
+                    except ValueError as exc:   # the arm still busy: this run's true goal is not judged
+                        print(f'[eval] {task_name} {label} seed {seed}: no true state at rest ({exc})', flush=True)
                 fig = _record_figures(o.search_record)
                 runs.append({'task': task_name, 'seed': seed, 'method': label, 'target_rod': target,
                              'status': o.status, 'message': o.message, 'plan_found': o.plan_found,

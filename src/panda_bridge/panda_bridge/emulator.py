@@ -330,36 +330,21 @@ class EmulatedWorld:
             self._exec_lock.release()
 
     def settle(self, duration_s: float, *, still_speed: float | None = None) -> WorldState:
-        """Let the world run for duration_s of simulated time with the arm holding still (rods
-        that are still sliding or bouncing come to rest); returns the true state then. For
-        judging an outcome: a skill ends when the arm is done, not when the world is. With
-        `still_speed` (m/s), it ends sooner, once every rod has moved slower than that over two
-        windows of STILL_WINDOW_S in a row (a rod at the top of a bounce is still for an instant,
-        not for two windows); a rod leaning on a rim that creeps on MuJoCo's soft contact at a few
-        mm/s counts as at rest, as static friction would hold it."""
+        """Run the world duration_s (simulated) with the arm still, for judging an outcome: a skill
+        ends when the arm is done, not when the world is. Returns the true state then; with
+        `still_speed` (m/s), as soon as every rod is that slow (_Stillness)."""
         if not self._exec_lock.acquire(blocking=False):
             raise RuntimeError('cannot settle while a skill runs')
         try:
             self._qdot_ref = np.zeros(7)
-            dt = self.model.opt.timestep
-            window = max(1, int(round(STILL_WINDOW_S / dt)))
-            names = [r.name for r in self._scene.task.rods]
-            last, still = self._rod_positions(names), 0
-            for i in range(1, max(0, int(round(duration_s / dt))) + 1):
+            watch = _Stillness(self._scene, still_speed) if still_speed is not None else None
+            for _ in range(max(0, int(round(duration_s / self.model.opt.timestep)))):
                 self._control_step(None)
-                if still_speed is not None and i % window == 0:
-                    now = self._rod_positions(names)
-                    fastest = float(np.max(np.linalg.norm(now - last, axis=1))) / (window * dt) if names else 0.0
-                    still, last = (still + 1 if fastest < still_speed else 0), now
-                    if still >= 2:
-                        break
+                if watch is not None and watch.still():
+                    break
             return self.true_state()
         finally:
             self._exec_lock.release()
-
-    def _rod_positions(self, names: list[str]) -> np.ndarray:
-        d = self._scene.data
-        return np.array([d.body(n).xpos for n in names]).reshape(len(names), 3)
 
     # --- low level: one control step --------------------------------------------------------
     def _apply_ctrl(self) -> None:
@@ -428,6 +413,32 @@ class EmulatedWorld:
 # Ways to make the emulated world differ from any plan (emulation only: to evaluate closed-loop
 # execution). first_drop_slips: the first lift_and_drop after each scene reset loses its rod a quarter
 # of the way through the transit (the fingers open), as a grasp that slips does.
+class _Stillness:
+    """Whether every rod of a scene has moved slower than `speed` (m/s) over two windows of
+    STILL_WINDOW_S in a row, asked once a physics step: a rod at the top of a bounce is still for
+    an instant, not for two windows. A rod leaning on a rim that creeps down it on MuJoCo's soft
+    contact at a few mm/s counts as at rest, as static friction would hold it."""
+
+    def __init__(self, scene, speed: float) -> None:
+        self.data, self.speed = scene.data, speed
+        self.names = [r.name for r in scene.task.rods]
+        self.window = max(1, int(round(STILL_WINDOW_S / scene.model.opt.timestep)))
+        self.dt = self.window * scene.model.opt.timestep
+        self.steps, self.quiet, self.last = 0, 0, self._positions()
+
+    def _positions(self) -> np.ndarray:
+        return np.array([self.data.body(n).xpos for n in self.names]).reshape(len(self.names), 3)
+
+    def still(self) -> bool:
+        self.steps += 1
+        if self.steps % self.window:
+            return False
+        now = self._positions()
+        fastest = float(np.max(np.linalg.norm(now - self.last, axis=1), initial=0.0)) / self.dt
+        self.quiet, self.last = (self.quiet + 1 if fastest < self.speed else 0), now
+        return self.quiet >= 2
+
+
 DISTURBANCES = ('none', 'first_drop_slips')
 
 

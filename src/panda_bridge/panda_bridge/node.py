@@ -29,7 +29,6 @@ import numpy as np
 from geometry_msgs.msg import PoseStamped, TransformStamped
 from mde_core.world import WorldState, quat_from_matrix
 from mde_interfaces.action import ExecuteSkill
-from mde_interfaces.srv import ResetScene, SettleWorld
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
@@ -43,6 +42,7 @@ from mde_core import ros_convert
 from .arm_frames import ArmFrames, ArmTransforms
 from .backends import make_backend
 from .domain_guard import ArmClaim, Claim
+from .scene_services import SceneServices, describe
 
 CAMERAS = ('overhead_camera', 'hand_camera')
 
@@ -68,12 +68,6 @@ class PandaBridge(Node):
         # announcement): what ./mde collect sets, where every reset is followed by a goal
         self.render_after_reset = bool(p('render_after_reset', True).value)
         publish_arm_frames = bool(p('publish_arm_frames', True).value)
-        # emulation, for evaluation: how long ~/settle_world runs the world at most by default
-        # (simulated s), and the speed under which every rod counts as at rest (m/s): a rod dropped
-        # from 0.3 m is at rest (its corner 0.1 mm into the floor) within 1 s; one leaning on a rim
-        # creeps down it on MuJoCo's soft contact at a few mm/s, where static friction holds a real one
-        self.settle_s = float(p('settle_s', 3.0).value)
-        self.settle_speed = float(p('settle_speed', 0.01).value)
         emulation = {
             'real_time_factor': float(p('real_time_factor', 0.0).value),
             'camera_width': int(p('camera_width', 640).value),
@@ -134,8 +128,7 @@ class PandaBridge(Node):
             latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                                  durability=DurabilityPolicy.TRANSIENT_LOCAL)
             self.task_pub = self.create_publisher(String, '~/task', latched)
-            self.create_service(ResetScene, '~/reset_scene', self.reset_scene, callback_group=events)
-            self.create_service(SettleWorld, '~/settle_world', self.settle_world, callback_group=events)
+            self.scene_services = SceneServices(self, events)
             if self.publish_cameras:
                 # a planning goal starts (the planner announces its task, then waits for a state
                 # perceived after that): a frame now, so no goal waits for the periodic one, and
@@ -157,7 +150,7 @@ class PandaBridge(Node):
                                    cancel_callback=lambda _g: CancelResponse.ACCEPT, callback_group=events)
         if self.emulated:
             state = self.backend.reset(self.task, seed)
-            self.get_logger().info(f'scene {self.task} reset with seed {seed}: {_describe(state)}')
+            self.get_logger().info(f'scene {self.task} reset with seed {seed}: {describe(state)}')
             assert self.task_pub is not None    # made above for an emulated arm
             self.task_pub.publish(String(data=self.task))
             if self.publish_cameras:
@@ -285,58 +278,6 @@ class PandaBridge(Node):
             self._render_now.set()
 
     # --- services and actions ---------------------------------------------------------------
-    def reset_scene(self, req: ResetScene.Request, res: ResetScene.Response) -> ResetScene.Response:
-        if not self._busy.acquire(blocking=False):
-            res.success, res.message = False, f'cannot reset while a skill runs ({self._active_goal})'
-            return res
-        try:
-            task = req.task or self.task
-            state = self.backend.reset(task, int(req.seed))
-            self.task = task
-            # announced on every reset (a same-task reset moves the rods too), before the
-            # reset's first frame is rendered (after_event below)
-            assert self.task_pub is not None    # the service is offered only on the emulated arm, which has one
-            self.task_pub.publish(String(data=task))
-            res.success, res.message = True, f'{task} reset with seed {req.seed}'
-            res.true_state = ros_convert.state_to_msg(state, stamp=self.get_clock().now().to_msg())
-            self.get_logger().info(f'{res.message}: {_describe(state)}')
-        except ValueError as exc:
-            res.success, res.message = False, str(exc)
-            self.get_logger().warn(f'reset refused: {exc}')
-        except Exception as exc:
-            res.success, res.message = False, f'reset failed: {exc}'
-            self.get_logger().error(traceback.format_exc())
-        finally:
-            self._busy.release()
-        self.after_event(render=self.render_after_reset)
-        return res
-
-    def settle_world(self, req: SettleWorld.Request, res: SettleWorld.Response) -> SettleWorld.Response:
-        duration = float(req.duration_s) or self.settle_s
-        if not 0.0 < duration <= 10.0:   # nan fails too
-            res.success, res.message = False, (f'duration_s {req.duration_s} is not a time to settle: 0 (the '
-                                               f'settle_s parameter, {self.settle_s:g} s) or up to 10 s')
-            return res
-        if not self._busy.acquire(blocking=False):
-            res.success, res.message = False, f'cannot settle the world while a skill runs ({self._active_goal})'
-            return res
-        try:
-            t0 = self.backend.state().sim_time
-            state = self.backend.settle(duration, still_speed=self.settle_speed)
-            ran = state.sim_time - t0
-            res.success = True
-            res.message = (f'the world ran {ran:.2f} s with the arm still: '
-                           + (f'every rod at rest (slower than {self.settle_speed:g} m/s)' if ran < duration - 1e-6
-                              else f'not every rod at rest after {duration:g} s'))
-            res.true_state = ros_convert.state_to_msg(state, stamp=self.get_clock().now().to_msg())
-        except Exception as exc:
-            res.success, res.message = False, f'settling failed: {exc}'
-            self.get_logger().error(traceback.format_exc())
-        finally:
-            self._busy.release()
-        self.after_event()
-        return res
-
     def execute_skill(self, handle) -> ExecuteSkill.Result:
         call = ros_convert.skill_from_msg(handle.request.skill)
         result = ExecuteSkill.Result()
@@ -411,14 +352,6 @@ def arm_tf_message(t: ArmTransforms, stamp) -> TFMessage:
         rot.w, rot.x, rot.y, rot.z = qw, qx, qy, qz
         out.transforms.append(m)
     return out
-
-
-def _describe(state: WorldState) -> str:
-    parts = []
-    for o in state.objects:
-        parts.append(f'{o.name} at ({o.position[0]:.3f}, {o.position[1]:.3f}, {o.position[2]:.3f})'
-                     + (f' opening {o.joint_position:.3f}' if o.kind == 'drawer' else ''))
-    return ', '.join(parts)
 
 
 def main() -> int:
