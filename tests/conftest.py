@@ -9,7 +9,9 @@
   ever meets the next module's.
 - A `launch` fixture starts nodes in separate processes through the project's launcher and
   always tears them down; a `ros_node` fixture is an rclpy node in the test process.
+- `bench_script(name)` loads a script of bench/ (not a package) as a module.
 """
+import importlib.util
 import os
 import pathlib
 import sys
@@ -107,3 +109,14 @@ def launch():
     yield start
     for launcher in started:
         launcher.stop()
+
+
+@pytest.fixture
+def bench_script():
+    """bench/<name>.py as a module: bench/ holds scripts, not a package."""
+    def load(name: str):
+        spec = importlib.util.spec_from_file_location(name, ROOT / 'bench' / f'{name}.py')
+        mod = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(mod)
+        return mod
+    return load

@@ -1,17 +1,6 @@
 """bench/executed_steps.py: false holds and the goals missed with every step inside its d_max,
 from an eval folder's runs and search records."""
-import importlib.util
 import json
-import pathlib
-
-ROOT = pathlib.Path(__file__).resolve().parents[2]
-
-
-def _bench():
-    spec = importlib.util.spec_from_file_location('executed_steps', ROOT / 'bench' / 'executed_steps.py')
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
 
 
 def _step(action, model, d, d_hat, d_max, ok=True):
@@ -31,7 +20,7 @@ def _folder(tmp_path, runs):
     return tmp_path
 
 
-def test_false_holds_and_misses_inside_d_max_are_told_apart(tmp_path):
+def test_false_holds_and_misses_inside_d_max_are_told_apart(tmp_path, bench_script):
     pick = 'pick(rod_0, [0.5, 0.1, 0.01, 0.0])'
     high = 'lift_and_drop(box, [0.5, -0.25, 0.294, 0.0])'
     low = 'lift_and_drop(box, [0.5, -0.25, 0.125, 0.0])'
@@ -45,7 +34,7 @@ def test_false_holds_and_misses_inside_d_max_are_told_apart(tmp_path):
         # no preconditions (random): d_hat 'nan', never a false hold
         ('random', False, [_step(pick, 'a', 0.050, 'nan', 0.03)]),
     ])
-    text = _bench().report(folder)
+    text = bench_script('executed_steps').report(folder)
     assert '1 executed runs left out' in text
     rows = {tuple(c.strip() for c in line.split('|')[1:4]): line for line in text.splitlines() if line.startswith('| ')}
     drop = rows[('one_queue', 'rod_in_box', 'lift_and_drop / a')].split('|')
@@ -56,6 +45,6 @@ def test_false_holds_and_misses_inside_d_max_are_told_apart(tmp_path):
     assert not any(line.startswith('| random') for line in text.split('## Goals missed')[1].splitlines())
 
 
-def test_a_folder_without_runs_is_refused_with_a_message(tmp_path, capsys):
-    assert _bench().main(['--eval', str(tmp_path)]) == 2
+def test_a_folder_without_runs_is_refused_with_a_message(tmp_path, capsys, bench_script):
+    assert bench_script('executed_steps').main(['--eval', str(tmp_path)]) == 2
     assert 'no runs.json' in capsys.readouterr().err

@@ -1,6 +1,4 @@
 """bench/bench_models.py's accuracy table: d per skill and model."""
-import importlib.util
-import pathlib
 
 import pytest
 from helpers import call, rod, scene
@@ -8,18 +6,9 @@ from mde_core.tasks import load_task
 from mde_core.world import Transition
 from mde_models.models import make_model
 
-ROOT = pathlib.Path(__file__).resolve().parents[2]
 
-
-def _bench():
-    spec = importlib.util.spec_from_file_location('bench_models', ROOT / 'bench' / 'bench_models.py')
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-def test_accuracy_table_is_zero_for_the_model_that_produced_the_observations():
-    bench = _bench()
+def test_accuracy_table_is_zero_for_the_model_that_produced_the_observations(bench_script):
+    bench = bench_script('bench_models')
     task = load_task('rod_in_box')
     s = scene(task, [rod(task, 'rod_0', 0.50, 0.10, 0.0), rod(task, 'rod_1', 0.45, 0.25, 0.0)])
     c = call('pick', 'rod_0', 0.50, 0.10, 0.01, 0.0)
