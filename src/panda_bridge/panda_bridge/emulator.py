@@ -410,9 +410,6 @@ class EmulatedWorld:
             self._control_step(None)
 
 
-# Ways to make the emulated world differ from any plan (emulation only: to evaluate closed-loop
-# execution). first_drop_slips: the first lift_and_drop after each scene reset loses its rod a quarter
-# of the way through the transit (the fingers open), as a grasp that slips does.
 class _Stillness:
     """Whether every rod of a scene has moved slower than `speed` (m/s) over two windows of
     STILL_WINDOW_S in a row, asked once a physics step: a rod at the top of a bounce is still for
@@ -439,6 +436,9 @@ class _Stillness:
         return self.quiet >= 2
 
 
+# Ways to make the emulated world differ from any plan (emulation only: to evaluate closed-loop
+# execution). first_drop_slips: the first lift_and_drop after each scene reset loses its rod a quarter
+# of the way through the transit (the fingers open), as a grasp that slips does.
 DISTURBANCES = ('none', 'first_drop_slips')
 
 
