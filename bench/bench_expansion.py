@@ -338,9 +338,10 @@ def main() -> int:
     from mde_core.tasks import load_task
     from mde_estimators.mde import DeviationEstimator
     from mde_models.models import make_model
-    from mde_planner.node import PlannerNode, ServiceEvaluator
+    from mde_planner.node import PlannerNode
     from mde_planner.problem import InProcessEvaluator, RodTaskProblem, plan_request
     from mde_planner.search import MultiModelSearch
+    from mde_planner.service_evaluator import ServiceEvaluator
     from mde_planner.timing import PhaseStats
     from rclpy.executors import MultiThreadedExecutor
 

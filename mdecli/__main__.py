@@ -11,142 +11,169 @@ import sys
 
 
 def _parser() -> argparse.ArgumentParser:
+    """`./mde`'s commands, each one's arguments in `_<command>_arguments`."""
     p = argparse.ArgumentParser(prog='./mde', description='Model-precondition planning stack for a Franka Panda.')
     sub = p.add_subparsers(dest='command', required=True, metavar='command')
+    _setup_arguments(sub.add_parser('setup', help='create .venv, install pinned packages, build ros_ws'))
+    _test_arguments(sub.add_parser('test', help='run the test suite (extra arguments go to pytest)'))
+    _up_arguments(sub.add_parser('up', help='bring the node graph up in the foreground'))
+    _demo_arguments(sub.add_parser('demo', help='the main job on the emulated Panda'))
+    _plan_arguments(sub.add_parser('plan', help='send a PlanTask goal to a running graph'))
+    _collect_arguments(sub.add_parser('collect', help='record executed transitions into a bag'))
+    _train_arguments(sub.add_parser('train', help='train the MDEs from bags'))
+    _ensemble_arguments(sub.add_parser('ensemble',
+                                       help='MDEs of several training seeds as one ensemble, kappa chosen on validation bags'))
+    _eval_arguments(sub.add_parser('eval', help='the evaluation harness'))
+    _calibrate_arguments(sub.add_parser('calibrate',
+                                        help="estimate the emulated cell's camera calibration and write the calibration file"))
+    _check_cell_arguments(sub.add_parser('check-cell',
+                                         help='bring-up check of a real cell (or the simulated lab) with the hardware stack up'))
+    return p
 
-    s = sub.add_parser('setup', help='create .venv, install pinned packages, build ros_ws')
-    s.add_argument('--rebuild', action='store_true', help='rebuild the workspace even if nothing changed')
-    s.add_argument('--relock', action='store_true', help='re-resolve requirements.in into requirements.lock')
-    s.add_argument('--deps-only', action='store_true',
+
+def _setup_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument('--rebuild', action='store_true', help='rebuild the workspace even if nothing changed')
+    p.add_argument('--relock', action='store_true', help='re-resolve requirements.in into requirements.lock')
+    p.add_argument('--deps-only', action='store_true',
                    help='only the virtual environment and its packages, not the workspace (Docker dependency layer)')
 
-    t = sub.add_parser('test', help='run the test suite (extra arguments go to pytest)')
-    t.add_argument('pytest_args', nargs=argparse.REMAINDER)
 
-    u = sub.add_parser('up', help='bring the node graph up in the foreground')
-    u.add_argument('--config', default='config/stack/emulated.yaml', help='stack file (YAML)')
-    u.add_argument('--without', default='', metavar='NODE[,NODE]',
+def _test_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument('pytest_args', nargs=argparse.REMAINDER)
+
+
+def _up_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument('--config', default='config/stack/emulated.yaml', help='stack file (YAML)')
+    p.add_argument('--without', default='', metavar='NODE[,NODE]',
                    help='leave these nodes of the stack out, e.g. --without foxglove,viz')
-    u.add_argument('--only', default='', metavar='NODE[,NODE]',
+    p.add_argument('--only', default='', metavar='NODE[,NODE]',
                    help='start only these nodes of the stack, e.g. --only mde (one container per node)')
-    u.add_argument('--arms', type=int, default=0,
+    p.add_argument('--arms', type=int, default=0,
                    help='start N arms, each under its namespace /arm_K (its bridge, perception and planner; the '
                         'model and MDE services are shared); 0: one arm under the root namespace (default)')
-    u.add_argument('--first-arm', type=int, default=0,
+    p.add_argument('--first-arm', type=int, default=0,
                    help='with --arms: the first arm\'s number (another host on the domain: --first-arm 2)')
-    u.add_argument('--arms-only', action='store_true',
+    p.add_argument('--arms-only', action='store_true',
                    help='with --arms: only the arms, the shared services run on another host of the domain')
 
-    d = sub.add_parser('demo', help='the main job on the emulated Panda')
-    d.add_argument('--config', default='config/stack/emulated.yaml')
-    d.add_argument('--seed', type=int, default=0)
-    d.add_argument('--without', default='', metavar='NODE[,NODE]', help='leave these nodes out, e.g. foxglove,viz')
-    d.add_argument('--domain', type=int, default=None,
+
+def _demo_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument('--config', default='config/stack/emulated.yaml')
+    p.add_argument('--seed', type=int, default=0)
+    p.add_argument('--without', default='', metavar='NODE[,NODE]', help='leave these nodes out, e.g. foxglove,viz')
+    p.add_argument('--domain', type=int, default=None,
                    help='ROS domain id (default: a free one of its own, so it never drives another graph)')
 
-    pl = sub.add_parser('plan', help='send a PlanTask goal to a running graph')
-    pl.add_argument('--task', required=True, help='rod_in_box | rod_in_drawer')
-    pl.add_argument('--method', default='multi_queue', help='multi_queue | one_queue | random | single_model')
-    pl.add_argument('--models', nargs='*', help="models to use (default: the task's); single_model takes one")
-    pl.add_argument('--rod', default='', help='target rod (default: chosen by the seed)')
-    pl.add_argument('--execute', action='store_true', help='execute the plan on the arm')
-    pl.add_argument('--record', action='store_true', help='publish executed steps on /mde/transitions')
-    pl.add_argument('--open-loop', action='store_true',
-                    help='execute the plan as found and stop at the first failure (default: replan from the perceived state)')
-    pl.add_argument('--max-replans', type=int, default=0, help='closed loop: at most this many replans (0: 5)')
-    pl.add_argument('--seed', type=int, default=0)
-    pl.add_argument('--timeout', type=float, default=0.0, help='planning time limit in s (0: the task default)')
-    pl.add_argument('--explain', action='store_true', help="summarise the goal's search record")
-    pl.add_argument('--no-reset', action='store_true', help='plan from the scene as it is (no reset_scene)')
-    pl.add_argument('--arm', default='', help='the arm to plan for under ./mde up --arms (arm_0, arm_1, ...; default: '
-                                               'the root namespace\'s)')
 
-    c = sub.add_parser('collect', help='record executed transitions into a bag')
-    c.add_argument('--task', required=True)
-    c.add_argument('--episodes', type=int, required=True)
-    c.add_argument('--out', required=True)
-    c.add_argument('--seed', type=int, default=0)
-    c.add_argument('--direct', action='store_true',
+def _plan_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument('--task', required=True, help='rod_in_box | rod_in_drawer')
+    p.add_argument('--method', default='multi_queue', help='multi_queue | one_queue | random | single_model')
+    p.add_argument('--models', nargs='*', help="models to use (default: the task's); single_model takes one")
+    p.add_argument('--rod', default='', help='target rod (default: chosen by the seed)')
+    p.add_argument('--execute', action='store_true', help='execute the plan on the arm')
+    p.add_argument('--record', action='store_true', help='publish executed steps on /mde/transitions')
+    p.add_argument('--open-loop', action='store_true',
+                   help='execute the plan as found and stop at the first failure (default: replan from the perceived state)')
+    p.add_argument('--max-replans', type=int, default=0, help='closed loop: at most this many replans (0: 5)')
+    p.add_argument('--seed', type=int, default=0)
+    p.add_argument('--timeout', type=float, default=0.0, help='planning time limit in s (0: the task default)')
+    p.add_argument('--explain', action='store_true', help="summarise the goal's search record")
+    p.add_argument('--no-reset', action='store_true', help='plan from the scene as it is (no reset_scene)')
+    p.add_argument('--arm', default='', help='the arm to plan for under ./mde up --arms (arm_0, arm_1, ...; default: '
+                                              'the root namespace\'s)')
+
+
+def _collect_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument('--task', required=True)
+    p.add_argument('--episodes', type=int, required=True)
+    p.add_argument('--out', required=True)
+    p.add_argument('--seed', type=int, default=0)
+    p.add_argument('--direct', action='store_true',
                    help='execute generated skill calls on the emulated arm in process (no planner)')
-    c.add_argument('--perceive', action='store_true',
+    p.add_argument('--perceive', action='store_true',
                    help='with --direct: record the states perception makes of the cameras (the world file\'s sensor '
                         'model, the calibrated camera poses) and draw the skill calls from them, as a planner '
                         'collection does; the true states go beside them')
-    c.add_argument('--workers', type=int, default=max(1, os.cpu_count() or 1),
+    p.add_argument('--workers', type=int, default=max(1, os.cpu_count() or 1),
                    help='with --direct: worker processes, one emulated arm each (default: one per core); the bag '
                         'is the same whatever the number')
-    c.add_argument('--methods', nargs='+', help='random, single_model (each model), single_model:NAME, multi_queue, ...')
-    c.add_argument('--allow-evaluation-seeds', action='store_true',
+    p.add_argument('--methods', nargs='+', help='random, single_model (each model), single_model:NAME, multi_queue, ...')
+    p.add_argument('--allow-evaluation-seeds', action='store_true',
                    help="collect on seeds of ./mde eval's range anyway (config/seeds.yaml: refused by default)")
-    c.add_argument('--disturbance', default='none', choices=['none', 'first_drop_slips'],
+    p.add_argument('--disturbance', default='none', choices=['none', 'first_drop_slips'],
                    help='with --direct: the emulated world made to differ from any plan (first_drop_slips: each '
                         "episode's first drop loses its rod), for data from the states a closed loop meets")
-    c.add_argument('--arms', type=int, default=0,
+    p.add_argument('--arms', type=int, default=0,
                    help='through the planner: start N arms (/arm_0 ...) and spread the episodes over them, one bag '
                         'per arm under --out (0: one arm, one bag at --out); with --attach: wait for N arms')
-    c.add_argument('--attach', action='store_true',
+    p.add_argument('--attach', action='store_true',
                    help='through the planner: use the arms already on the domain (./mde up --arms N, this host or '
                         'others) instead of starting a graph; one recorder per arm is started here')
-    c.add_argument('--config', default='config/stack/emulated.yaml', help='stack file of the graph to collect with')
-    c.add_argument('--timeout', type=float, default=60.0, help='planning time limit per goal (s)')
-    c.add_argument('--record-visuals', action='store_true',
+    p.add_argument('--config', default='config/stack/emulated.yaml', help='stack file of the graph to collect with')
+    p.add_argument('--timeout', type=float, default=60.0, help='planning time limit per goal (s)')
+    p.add_argument('--record-visuals', action='store_true',
                    help='also record camera images, markers and frames (for a replay in Foxglove; large)')
-    c.add_argument('--render-during-skills', action='store_true',
+    p.add_argument('--render-during-skills', action='store_true',
                    help="the stack's camera frames (at 2 Hz, while skills run too, after each reset); by default "
                         "a collection's arms render only at each goal's start and after each skill, which costs "
                         "the bridge and perception about half the CPU; on with --record-visuals")
 
-    tr = sub.add_parser('train', help='train the MDEs from bags')
-    tr.add_argument('--bags', nargs='+', required=True)
-    tr.add_argument('--out', required=True)
-    tr.add_argument('--test-bags', nargs='+', help='a separate collection run to report accuracy on')
-    tr.add_argument('--repair', action='store_true', help='first rewrite bags whose recorder was killed')
-    tr.add_argument('--seed', type=int, default=0,
-                    help='training seed (split, noise copies, initial weights); metadata.json records it')
-    tr.add_argument('--init', metavar='DIR',
-                    help='refine these MDEs (an artifact directory, e.g. the shipped '
-                         'src/mde_estimators/mde_estimators/mde_default) with the bags instead of training from scratch')
 
-    en = sub.add_parser('ensemble', help='MDEs of several training seeds as one ensemble, kappa chosen on validation bags')
-    en.add_argument('--members', nargs='+', required=True, help='artifact directories of ./mde train --seed 0, 1, 2, ...')
-    en.add_argument('--val-bags', nargs='+', required=True, help='bags of validation seeds (config/seeds.yaml)')
-    en.add_argument('--test-bags', nargs='+', help='held-out bags for the accuracy table')
-    en.add_argument('--out', required=True)
+def _train_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument('--bags', nargs='+', required=True)
+    p.add_argument('--out', required=True)
+    p.add_argument('--test-bags', nargs='+', help='a separate collection run to report accuracy on')
+    p.add_argument('--repair', action='store_true', help='first rewrite bags whose recorder was killed')
+    p.add_argument('--seed', type=int, default=0,
+                   help='training seed (split, noise copies, initial weights); metadata.json records it')
+    p.add_argument('--init', metavar='DIR',
+                   help='refine these MDEs (an artifact directory, e.g. the shipped '
+                        'src/mde_estimators/mde_estimators/mde_default) with the bags instead of training from scratch')
 
-    e = sub.add_parser('eval', help='the evaluation harness')
-    e.add_argument('--tasks', nargs='*', help='default: rod_in_box rod_in_drawer')
-    e.add_argument('--methods', nargs='*', help="multi_queue one_queue random single_model (each model) or "
+
+def _ensemble_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument('--members', nargs='+', required=True, help='artifact directories of ./mde train --seed 0, 1, 2, ...')
+    p.add_argument('--val-bags', nargs='+', required=True, help='bags of validation seeds (config/seeds.yaml)')
+    p.add_argument('--test-bags', nargs='+', help='held-out bags for the accuracy table')
+    p.add_argument('--out', required=True)
+
+
+def _eval_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument('--tasks', nargs='*', help='default: rod_in_box rod_in_drawer')
+    p.add_argument('--methods', nargs='*', help="multi_queue one_queue random single_model (each model) or "
                                                  "single_model:<model>, executed open loop (the paper's); a "
                                                  "+closed_loop suffix executes closed loop; default: all, and "
                                                  "multi_queue+closed_loop")
-    e.add_argument('--seeds', type=int, default=10, help='start states per task')
-    e.add_argument('--seed-base', type=int, default=10000, help='first seed (training collections use 0 on)')
-    e.add_argument('--timeout', type=float, default=60.0, help='planning time limit per run (s)')
-    e.add_argument('--no-execute', action='store_true', help='plan only')
-    e.add_argument('--disturbance', default='none', choices=['none', 'first_drop_slips'],
+    p.add_argument('--seeds', type=int, default=10, help='start states per task')
+    p.add_argument('--seed-base', type=int, default=10000, help='first seed (training collections use 0 on)')
+    p.add_argument('--timeout', type=float, default=60.0, help='planning time limit per run (s)')
+    p.add_argument('--no-execute', action='store_true', help='plan only')
+    p.add_argument('--disturbance', default='none', choices=['none', 'first_drop_slips'],
                    help="emulation only: make the world differ from the plans (first_drop_slips: each goal's first "
                         'drop loses its rod a quarter of the way), to compare open and closed loop')
-    e.add_argument('--attach', action='store_true', help='use the graph already running instead of starting one')
-    e.add_argument('--config', default='config/stack/emulated.yaml', help='stack to bring up (without --attach)')
-    e.add_argument('--domain', type=int, help='ROS domain for the graph it starts (default: one of its own)')
-    e.add_argument('--out', required=True)
+    p.add_argument('--attach', action='store_true', help='use the graph already running instead of starting one')
+    p.add_argument('--config', default='config/stack/emulated.yaml', help='stack to bring up (without --attach)')
+    p.add_argument('--domain', type=int, help='ROS domain for the graph it starts (default: one of its own)')
+    p.add_argument('--out', required=True)
 
-    cb = sub.add_parser('calibrate', help="estimate the emulated cell's camera calibration and write the calibration file")
-    cb.add_argument('--cell-seed', type=int, default=None, help="which emulated cell (default: the world file's cell_seed)")
-    cb.add_argument('--poses', type=int, default=12, help='arm poses of the wrist camera over the target')
-    cb.add_argument('--overhead-frames', type=int, default=8, help='frames of the overhead camera (averaged)')
-    cb.add_argument('--sensor-model', default='d435', choices=['none', 'd435'],
-                    help='the emulated cameras (none: exact images at the design poses)')
-    cb.add_argument('--nominal', default='config/calibration/nominal.yaml',
-                    help='the design calibration, the estimate\'s start')
-    cb.add_argument('--out', default='config/calibration/emulated.yaml', help='calibration file to write')
-    cc = sub.add_parser('check-cell', help='bring-up check of a real cell (or the simulated lab) with the hardware stack up')
-    cc.add_argument('--task', default='rod_in_box', help='the task whose workspace the arm must reach')
-    cc.add_argument('--calibration', default='config/calibration/cell.yaml',
-                    help="the cell's calibration file (the one calibration_publisher sends on /tf_static)")
-    cc.add_argument('--listen', type=float, default=5.0, help='seconds to listen to the topics')
-    cc.add_argument('--min-rate', type=float, default=1.0, help='the slowest camera rate that passes (Hz)')
-    return p
+
+def _calibrate_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument('--cell-seed', type=int, default=None, help="which emulated cell (default: the world file's cell_seed)")
+    p.add_argument('--poses', type=int, default=12, help='arm poses of the wrist camera over the target')
+    p.add_argument('--overhead-frames', type=int, default=8, help='frames of the overhead camera (averaged)')
+    p.add_argument('--sensor-model', default='d435', choices=['none', 'd435'],
+                   help='the emulated cameras (none: exact images at the design poses)')
+    p.add_argument('--nominal', default='config/calibration/nominal.yaml',
+                   help='the design calibration, the estimate\'s start')
+    p.add_argument('--out', default='config/calibration/emulated.yaml', help='calibration file to write')
+
+
+def _check_cell_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument('--task', default='rod_in_box', help='the task whose workspace the arm must reach')
+    p.add_argument('--calibration', default='config/calibration/cell.yaml',
+                   help="the cell's calibration file (the one calibration_publisher sends on /tf_static)")
+    p.add_argument('--listen', type=float, default=5.0, help='seconds to listen to the topics')
+    p.add_argument('--min-rate', type=float, default=1.0, help='the slowest camera rate that passes (Hz)')
 
 
 def _not_yet(what: str) -> int:

@@ -36,8 +36,13 @@ import sys
 import threading
 import time
 from collections.abc import Iterable, Iterator
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from .arms import Spread
+    from .launcher import NodeSpec, StackSpec
 
 STEPS = {'rod_in_box': 4, 'rod_in_drawer': 5}
 
@@ -294,118 +299,25 @@ def collect_planned(task_name: str, episodes: int, out: str, seed: int = 0, *, m
     dict, gets `up_s` (the graph's start until every node is ready) and `collect_s` (from then until
     the last goal's end): a benchmark's rate without the start; `after_ready(launcher)` is called
     once the graph is up (a benchmark reads the nodes' CPU times there and in `before_stop`)."""
-    from mde_core.tasks import TaskError, load_task
     from tqdm import tqdm
 
     from . import arms as armlib
-    from .launcher import Launcher, LaunchError, NodeSpec, StackSpec, _GraphProbe, arm_names, expand_arms, load_stack
-    try:
-        task = load_task(task_name)
-    except TaskError as exc:
-        print(f'mde collect: {exc}', file=sys.stderr)
-        return 2
-    goals = expand_methods(methods, task)
+    from .launcher import Launcher, LaunchError
     path = pathlib.Path(out).resolve()
-    if path.exists():
-        print(f'mde collect: {path}: already exists (a bag is written into a new directory)', file=sys.stderr)
-        return 2
-    if arms < 0:
-        print(f'mde collect: --arms must not be negative, got {arms}', file=sys.stderr)
-        return 2
-
-    def recorder(bag_dir: pathlib.Path, bag_name: str, per_arm: bool = False) -> NodeSpec:
-        return NodeSpec(name='transition_recorder', package='mde_estimators', executable='transition_recorder',
-                        per_arm=per_arm, parameters={'bag_dir': str(bag_dir), 'bag_name': bag_name,
-                                                     'record_visuals': bool(record_visuals)})
     try:
+        goals = _goals_to_collect(task_name, methods, path, arms)
         if attach:
-            with _GraphProbe() as probe:
-                # discovery lists participants one by one, slowly on a loaded machine: with --arms N
-                # wait for N arms (60 s at most), without it until what is found has stayed the
-                # same for 5 s (20 s at most)
-                t0 = time.monotonic()
-                found: list[str] = []
-                since = t0
-                while True:
-                    now = armlib.arms_in(probe.names()[0])
-                    if now != found:
-                        found, since = now, time.monotonic()
-                    waited = time.monotonic() - t0
-                    if arms and (len(found) >= arms or waited > 60.0):
-                        break
-                    if not arms and ((found and time.monotonic() - since >= 5.0) or waited > 20.0):
-                        break
-                    time.sleep(0.25)
-            if arms and len(found) < arms:
-                print(f'mde collect: --attach --arms {arms}: {len(found)} arms found on the domain in 60 s '
-                      f'({", ".join(a or "/" for a in found) or "none"})', file=sys.stderr)
-                return 2
-            if not found:
-                print('mde collect: --attach: no arm on this domain (no /mde_planner/plan_task nor /arm_K/mde_planner/'
-                      f'plan_task; ROS_DOMAIN_ID={os.environ.get("ROS_DOMAIN_ID", "0")})', file=sys.stderr)
-                return 2
-            arm_list = found
-            nodes = []
-            for arm in arm_list:
-                if arm_list == ['']:
-                    spec = recorder(path.parent, path.name)     # the default graph: one bag at --out
-                else:
-                    spec = recorder(path, arm or 'root')        # one bag per arm under --out
-                if arm:
-                    spec = dataclasses.replace(spec, name=f'{arm}/transition_recorder', node='transition_recorder',
-                                               namespace='/' + arm)
-                nodes.append(spec)
-            stack = StackSpec('recorders', nodes, 30.0)
+            stack, arm_list = _attached_stack(path, arms, record_visuals=record_visuals)
         else:
-            stack = load_stack(config)
-            # the recorder goes in with this bag's path; what only draws for a viewer stays out
-            # (with record_visuals the viz node stays: its markers and frames go into the bag too)
-            leave_out = ('transition_recorder', 'foxglove') if record_visuals else ('transition_recorder', 'viz', 'foxglove')
-            stack.nodes = [n for n in stack.nodes if n.name not in leave_out]
-            stack.nodes.append(recorder(path if arms else path.parent, path.name, per_arm=bool(arms)))
-            for n in stack.nodes:
-                if n.name == 'panda_bridge':
-                    n.parameters.setdefault('render_during_skills', bool(render_during_skills or record_visuals))
-                    n.parameters.update(bridge_parameters or {})
-                    if camera_rate_hz is not None:
-                        n.parameters['camera_rate_hz'] = float(camera_rate_hz)
-                    elif not (render_during_skills or record_visuals):
-                        # frames come at each goal's start and after each skill: the periodic
-                        # ones only keep perception's stream alive
-                        n.parameters.setdefault('camera_rate_hz', COLLECT_CAMERA_RATE_HZ)
-                        # each reset is followed by a goal, whose start brings the frame
-                        n.parameters.setdefault('render_after_reset', False)
-                    if not record_visuals:
-                        # nothing draws the arm, and every state message wakes perception and the
-                        # planner (an idle arm's graph took 0.39 of a core at 20 Hz, 0.23 at 5)
-                        n.parameters.setdefault('state_rate_hz', COLLECT_STATE_RATE_HZ)
-                        n.parameters.setdefault('publish_arm_frames', False)
-            stack = expand_arms(stack, arms)
-            arm_list = arm_names(arms) if arms else ['']
-            for n in stack.nodes:
-                if n.name.endswith('/transition_recorder'):
-                    n.parameters['bag_name'] = n.name.split('/')[0]
-    except LaunchError as exc:
+            stack, arm_list = _collection_stack(config, path, arms, record_visuals=record_visuals,
+                                                render_during_skills=render_during_skills,
+                                                camera_rate_hz=camera_rate_hz, bridge_parameters=bridge_parameters)
+    except (LaunchError, _NotStarted) as exc:
         print(f'mde collect: {exc}', file=sys.stderr)
         return 2
-    recorded: dict[str, int] = {a: 0 for a in arm_list}
-
-    def on_line(line: str) -> None:
-        head, _, rest = line.partition('] ')
-        who = head.lstrip('[')
-        if who.endswith('transition_recorder') and 'recorded ' in rest:
-            try:
-                recorded[who.rpartition('/')[0]] = int(rest.split('recorded ')[1].split()[0])   # '' : the root arm
-            except (IndexError, ValueError):
-                pass
-        elif '[ERROR]' in line or '[FATAL]' in line or line.startswith('[mde up]'):
-            print(line, file=sys.stderr, flush=True)
-
+    lines = _GraphLines(arm_list)
     t0, t_up = time.time(), time.monotonic()
-    launcher = Launcher(stack, out=on_line)
-    outcomes: dict[str, list[int]] = {}
-    lock = threading.Lock()
-    total = episodes * len(goals)
+    launcher = Launcher(stack, out=lines)
     if arm_list != ['']:
         path.mkdir(parents=True)
     try:
@@ -417,42 +329,13 @@ def collect_planned(task_name: str, episodes: int, out: str, seed: int = 0, *, m
         if after_ready is not None:
             after_ready(launcher)
         where = f' over {len(arm_list)} arms' if len(arm_list) > 1 else ''
-        bar = tqdm(total=total, desc=f'{task_name} (planner{where})', unit='goal', disable=quiet)
-        clients: dict[str, tuple] = {}
-
-        def run_episode(arm: str, ep: int) -> None:
-            from mde_planner.client import PlannerClient, PlannerUnavailable
-            from panda_bridge.client import BridgeClient, BridgeUnavailable
-            ns = armlib.namespace(arm)
-            try:
-                if arm not in clients:
-                    tag = arm or 'root'   # one client pair per arm, each node named for it
-                    clients[arm] = (BridgeClient(namespace=f'{ns}/panda_bridge', node_name=f'collect_bridge_{tag}'),
-                                    PlannerClient(action=f'{ns}/mde_planner/plan_task', node_name=f'collect_planner_{tag}'))
-                bridge, planner = clients[arm]
-                for method, models in goals:
-                    _reset(bridge, task_name, seed + ep)
-                    # open loop, as the paper collects: each goal's plan as found, one attempt
-                    o = planner.plan(task_name, method=method, models=models, execute=True, record=True,
-                                     seed=seed + ep, timeout_s=timeout_s, open_loop=True, gone_after_s=gone_after_s)
-                    if o.status == 'no_result':
-                        raise armlib.ArmLost(o.message)
-                    key = method + (f':{models[0]}' if models else '')
-                    with lock:
-                        stats = outcomes.setdefault(key, [0, 0, 0])
-                        stats[0] += 1
-                        stats[1] += int(o.plan_found)
-                        stats[2] += int(o.goal_reached)
-                        bar.set_postfix(recorded=sum(recorded.values()))
-                        bar.update()
-            except (PlannerUnavailable, BridgeUnavailable, TimeoutError) as exc:
-                raise armlib.ArmLost(str(exc)) from None
+        bar = tqdm(total=episodes * len(goals), desc=f'{task_name} (planner{where})', unit='goal', disable=quiet)
+        run_episode = _EpisodeRunner(task_name, goals, seed, timeout_s=timeout_s, gone_after_s=gone_after_s, bar=bar,
+                                     recorded=lines.recorded)
         try:
             spread = armlib.spread_episodes(arm_list, range(episodes), run_episode)
         finally:
-            for bridge, planner in clients.values():
-                planner.close()
-                bridge.close()
+            run_episode.close()
         bar.close()
         if timings is not None:
             timings['collect_s'] = time.monotonic() - t_ready
@@ -464,6 +347,202 @@ def collect_planned(task_name: str, episodes: int, out: str, seed: int = 0, *, m
         return 1
     finally:
         launcher.stop()   # the recorders close their bags on their way down
+    return _report(path, spread, lines.recorded, run_episode.outcomes, arm_list, t0)
+
+
+class _NotStarted(Exception):
+    """A collection that cannot start; the message says why."""
+
+
+def _goals_to_collect(task_name: str, methods, path: pathlib.Path, arms: int) -> list[tuple[str, list[str]]]:
+    """Each episode's goals (expand_methods), once the task is known, the bag's directory new and
+    `arms` not negative."""
+    from mde_core.tasks import TaskError, load_task
+    try:
+        task = load_task(task_name)
+    except TaskError as exc:
+        raise _NotStarted(str(exc)) from None
+    goals = expand_methods(methods, task)
+    if path.exists():
+        raise _NotStarted(f'{path}: already exists (a bag is written into a new directory)')
+    if arms < 0:
+        raise _NotStarted(f'--arms must not be negative, got {arms}')
+    return goals
+
+
+def _recorder(bag_dir: pathlib.Path, bag_name: str, *, record_visuals: bool, per_arm: bool = False) -> NodeSpec:
+    from .launcher import NodeSpec
+    return NodeSpec(name='transition_recorder', package='mde_estimators', executable='transition_recorder',
+                    per_arm=per_arm, parameters={'bag_dir': str(bag_dir), 'bag_name': bag_name,
+                                                 'record_visuals': bool(record_visuals)})
+
+
+def _arms_on_the_domain(arms: int) -> list[str]:
+    """The arms' namespaces found on the domain ('' : the root namespace's)."""
+    from . import arms as armlib
+    from .launcher import _GraphProbe
+    with _GraphProbe() as probe:
+        # discovery lists participants one by one, slowly on a loaded machine: with --arms N
+        # wait for N arms (60 s at most), without it until what is found has stayed the
+        # same for 5 s (20 s at most)
+        t0 = time.monotonic()
+        found: list[str] = []
+        since = t0
+        while True:
+            now = armlib.arms_in(probe.names()[0])
+            if now != found:
+                found, since = now, time.monotonic()
+            waited = time.monotonic() - t0
+            if arms and (len(found) >= arms or waited > 60.0):
+                break
+            if not arms and ((found and time.monotonic() - since >= 5.0) or waited > 20.0):
+                break
+            time.sleep(0.25)
+    return found
+
+
+def _attached_stack(path: pathlib.Path, arms: int, *, record_visuals: bool) -> tuple[StackSpec, list[str]]:
+    """One recorder for each arm already on the domain (`arms`: wait for that many), and the arms."""
+    from .launcher import StackSpec
+    found = _arms_on_the_domain(arms)
+    if arms and len(found) < arms:
+        raise _NotStarted(f'--attach --arms {arms}: {len(found)} arms found on the domain in 60 s '
+                          f'({", ".join(a or "/" for a in found) or "none"})')
+    if not found:
+        raise _NotStarted('--attach: no arm on this domain (no /mde_planner/plan_task nor /arm_K/mde_planner/'
+                          f'plan_task; ROS_DOMAIN_ID={os.environ.get("ROS_DOMAIN_ID", "0")})')
+    nodes = []
+    for arm in found:
+        if found == ['']:
+            spec = _recorder(path.parent, path.name, record_visuals=record_visuals)   # the default graph: one bag at --out
+        else:
+            spec = _recorder(path, arm or 'root', record_visuals=record_visuals)      # one bag per arm under --out
+        if arm:
+            spec = dataclasses.replace(spec, name=f'{arm}/transition_recorder', node='transition_recorder',
+                                       namespace='/' + arm)
+        nodes.append(spec)
+    return StackSpec('recorders', nodes, 30.0), found
+
+
+def _collection_stack(config: str, path: pathlib.Path, arms: int, *, record_visuals: bool, render_during_skills: bool,
+                      camera_rate_hz: float | None, bridge_parameters: dict | None) -> tuple[StackSpec, list[str]]:
+    """The stack of `config` with the recorder writing into `path` (`arms` N: N arms, a recorder and
+    a bag each), the bridge set for a collection (_collection_bridge), and the arms."""
+    from .launcher import arm_names, expand_arms, load_stack
+    stack = load_stack(config)
+    # the recorder goes in with this bag's path; what only draws for a viewer stays out
+    # (with record_visuals the viz node stays: its markers and frames go into the bag too)
+    leave_out = ('transition_recorder', 'foxglove') if record_visuals else ('transition_recorder', 'viz', 'foxglove')
+    stack.nodes = [n for n in stack.nodes if n.name not in leave_out]
+    stack.nodes.append(_recorder(path if arms else path.parent, path.name, record_visuals=record_visuals,
+                                 per_arm=bool(arms)))
+    for n in stack.nodes:
+        if n.name == 'panda_bridge':
+            _collection_bridge(n.parameters, record_visuals=record_visuals, render_during_skills=render_during_skills,
+                               camera_rate_hz=camera_rate_hz, bridge_parameters=bridge_parameters)
+    stack = expand_arms(stack, arms)
+    arm_list = arm_names(arms) if arms else ['']
+    for n in stack.nodes:
+        if n.name.endswith('/transition_recorder'):
+            n.parameters['bag_name'] = n.name.split('/')[0]
+    return stack, arm_list
+
+
+def _collection_bridge(parameters: dict, *, record_visuals: bool, render_during_skills: bool,
+                       camera_rate_hz: float | None, bridge_parameters: dict | None) -> None:
+    """A bridge's parameters for a collection: it renders and publishes its state only as often as
+    the collection needs (the stack's own with `record_visuals`), and `bridge_parameters` on top."""
+    parameters.setdefault('render_during_skills', bool(render_during_skills or record_visuals))
+    parameters.update(bridge_parameters or {})
+    if camera_rate_hz is not None:
+        parameters['camera_rate_hz'] = float(camera_rate_hz)
+    elif not (render_during_skills or record_visuals):
+        # frames come at each goal's start and after each skill: the periodic
+        # ones only keep perception's stream alive
+        parameters.setdefault('camera_rate_hz', COLLECT_CAMERA_RATE_HZ)
+        # each reset is followed by a goal, whose start brings the frame
+        parameters.setdefault('render_after_reset', False)
+    if not record_visuals:
+        # nothing draws the arm, and every state message wakes perception and the
+        # planner (an idle arm's graph took 0.39 of a core at 20 Hz, 0.23 at 5)
+        parameters.setdefault('state_rate_hz', COLLECT_STATE_RATE_HZ)
+        parameters.setdefault('publish_arm_frames', False)
+
+
+class _GraphLines:
+    """The graph's output as a collection reads it: each recorder's count of transitions recorded
+    (per arm, '' : the root arm's), and the errors and the launcher's own lines on stderr."""
+
+    def __init__(self, arm_list: list[str]) -> None:
+        self.recorded: dict[str, int] = {a: 0 for a in arm_list}
+
+    def __call__(self, line: str) -> None:
+        head, _, rest = line.partition('] ')
+        who = head.lstrip('[')
+        if who.endswith('transition_recorder') and 'recorded ' in rest:
+            try:
+                self.recorded[who.rpartition('/')[0]] = int(rest.split('recorded ')[1].split()[0])   # '' : the root arm
+            except (IndexError, ValueError):
+                pass
+        elif '[ERROR]' in line or '[FATAL]' in line or line.startswith('[mde up]'):
+            print(line, file=sys.stderr, flush=True)
+
+
+class _EpisodeRunner:
+    """One episode on one arm, as mdecli.arms.spread_episodes calls it: for each goal the scene reset
+    with the episode's seed, the goal planned, executed and recorded; `outcomes` per goal: goals
+    sent, plans found, goals reached. A client pair per arm, kept until `close`."""
+
+    def __init__(self, task_name: str, goals: list[tuple[str, list[str]]], seed: int, *, timeout_s: float,
+                 gone_after_s: float, bar, recorded: dict[str, int]) -> None:
+        self.task_name, self.goals, self.seed = task_name, goals, seed
+        self.timeout_s, self.gone_after_s, self.bar, self.recorded = timeout_s, gone_after_s, bar, recorded
+        self.outcomes: dict[str, list[int]] = {}
+        self.clients: dict[str, tuple] = {}
+        self.lock = threading.Lock()
+
+    def __call__(self, arm: str, ep: int) -> None:
+        from mde_planner.client import PlannerClient, PlannerUnavailable
+        from panda_bridge.client import BridgeClient, BridgeUnavailable
+
+        from . import arms as armlib
+        ns = armlib.namespace(arm)
+        try:
+            if arm not in self.clients:
+                tag = arm or 'root'   # one client pair per arm, each node named for it
+                self.clients[arm] = (BridgeClient(namespace=f'{ns}/panda_bridge', node_name=f'collect_bridge_{tag}'),
+                                     PlannerClient(action=f'{ns}/mde_planner/plan_task', node_name=f'collect_planner_{tag}'))
+            bridge, planner = self.clients[arm]
+            for method, models in self.goals:
+                _reset(bridge, self.task_name, self.seed + ep)
+                # open loop, as the paper collects: each goal's plan as found, one attempt
+                o = planner.plan(self.task_name, method=method, models=models, execute=True, record=True,
+                                 seed=self.seed + ep, timeout_s=self.timeout_s, open_loop=True,
+                                 gone_after_s=self.gone_after_s)
+                if o.status == 'no_result':
+                    raise armlib.ArmLost(o.message)
+                self._count(method + (f':{models[0]}' if models else ''), o)
+        except (PlannerUnavailable, BridgeUnavailable, TimeoutError) as exc:
+            raise armlib.ArmLost(str(exc)) from None
+
+    def _count(self, key: str, o) -> None:
+        with self.lock:
+            stats = self.outcomes.setdefault(key, [0, 0, 0])
+            stats[0] += 1
+            stats[1] += int(o.plan_found)
+            stats[2] += int(o.goal_reached)
+            self.bar.set_postfix(recorded=sum(self.recorded.values()))
+            self.bar.update()
+
+    def close(self) -> None:
+        for bridge, planner in self.clients.values():
+            planner.close()
+            bridge.close()
+
+
+def _report(path: pathlib.Path, spread: Spread, recorded: dict[str, int], outcomes: dict[str, list[int]], arm_list: list[str],
+            t0: float) -> int:
+    """What the collection recorded and how its goals went; 1 where episodes were left unrun."""
     for arm, why in spread.lost.items():
         print(f'mde collect: {arm or "the arm"} was given up: {why}; its episodes went to the others and its bag '
               'so far is kept', file=sys.stderr)

@@ -228,83 +228,24 @@ def run_eval(args: Any) -> int:
         # a domain of its own, before rclpy is loaded: never another graph's bridge
         os.environ['ROS_DOMAIN_ID'] = str(args.domain if args.domain is not None else 120 + os.getpid() % 100)
     from mde_core.tasks import load_task
-    from mde_planner.client import PlannerClient, PlannerUnavailable
-    from panda_bridge.client import BridgeClient, BridgeUnavailable
-    from tqdm import tqdm
+    from mde_planner.client import PlannerUnavailable
+    from panda_bridge.client import BridgeUnavailable
 
-    from .launcher import Launcher, LaunchError, load_stack
+    from .launcher import LaunchError
     try:
         if not args.attach:
-            from .demo import ErrorsOnly
-            stack = load_stack(args.config)
-            if getattr(args, 'disturbance', 'none') != 'none':
-                bridge, = [n for n in stack.nodes if n.name == 'panda_bridge']
-                bridge.parameters['disturbance'] = args.disturbance
-            print(f'[eval] bringing up {len(stack.nodes)} nodes from {args.config} on ROS domain '
-                  f'{os.environ["ROS_DOMAIN_ID"]}', flush=True)
-            launcher = Launcher(stack, out=ErrorsOnly(print))
+            launcher = _launcher(args)
             launcher.start()
             launcher.wait_ready()
         tasks = args.tasks or ['rod_in_box', 'rod_in_drawer']
         plan_list = plan_order(tasks, range(args.seed_base, args.seed_base + args.seeds),
                                lambda t: methods_for(load_task(t), args.methods))
-        runs: list[dict[str, Any]] = []
         t0 = time.time()
         load_at_start = os.getloadavg()
-        with BridgeClient(node_name='eval_arm') as arm, PlannerClient(node_name='eval_planner') as planner:
-            bar = tqdm(plan_list, desc='[eval]', unit='run', file=sys.stdout)
-            for task_name, seed, (label, method, models, open_loop) in bar:
-                bar.set_postfix_str(f'{task_name} {label} seed {seed}')
-                task = load_task(task_name)
-                start = arm.reset(task_name, seed)
-                target = sorted(r.name for r in start.rods())[seed % len(start.rods())]
-                load_start = load_average()
-                t_goal = time.monotonic()
-                o = planner.plan(task_name, method=method, models=models, execute=not args.no_execute, seed=seed,
-                                 timeout_s=args.timeout, target_rod=target, open_loop=open_loop)
-                goal_time = time.monotonic() - t_goal
-                load_end = load_average()
-                true_goal = None
-                executed = bool(not args.no_execute and o.plan_found and not o.aborted)
-                if executed:
-                    # judged on the world at rest: a skill ends when the arm is done, and a rod just
-                    # dropped is still in its impact (or bouncing out of the box)
-                    try:
-                        true_goal = bool(task.in_container(arm.settle(), target))
-                    except ValueError as exc:   # the arm still busy: this run's true goal is not judged
-                        print(f'[eval] {task_name} {label} seed {seed}: no true state at rest ({exc})', flush=True)
-                fig = _record_figures(o.search_record)
-                runs.append({'task': task_name, 'seed': seed, 'method': label, 'target_rod': target,
-                             'status': o.status, 'message': o.message, 'plan_found': o.plan_found,
-                             'plan': [str(c) for c in o.plan], 'plan_models': o.plan_models,
-                             'plan_time_s': o.plan_time_s if o.status != 'time_limit' else max(o.plan_time_s, args.timeout),
-                             'expansions': o.expansions, 'evaluations': o.evaluations,
-                             'evaluations_by_skill': fig.get('evaluations_by_skill', {}),
-                             'model_time_s': fig.get('model_time_s', 0.0),
-                             'precondition_time_s': fig.get('precondition_time_s', 0.0),
-                             'overhead_s': fig.get('overhead_s', 0.0), 'executed': executed,
-                             'goal_reached': bool(o.goal_reached), 'goal_reached_true': true_goal,
-                             'open_loop': open_loop, 'replans': o.replans, 'replan_reasons': o.replan_reasons,
-                             'steps_executed': len(o.executed), 'goal_time_s': goal_time,
-                             'load_start': load_start, 'load_end': load_end,
-                             'search_record': o.search_record})
-                (out / 'runs.json').write_text(json.dumps(runs, indent=1))
+        runs = _run_all(plan_list, args, out)
         table = summarize_runs(runs)
         (out / 'summary.json').write_text(json.dumps(table, indent=1))
-        header = ['# ./mde eval: methods side by side in the emulated world', '',
-                  f'{time.strftime("%Y-%m-%d")}, 2 cores; {args.seeds} start states per task (seeds {args.seed_base}-'
-                  f'{args.seed_base + args.seeds - 1}), time limit {args.timeout:g} s per plan (a run at the limit counts '
-                  'at the limit: ratios over it are lower bounds), '
-                  f'{"no execution" if args.no_execute else "plans executed on the emulated arm"}'
-                  f'{f", disturbance {args.disturbance}" if getattr(args, "disturbance", "none") != "none" else ""}; '
-                  f'run took {time.time() - t0:.0f} s; methods interleaved start state by start state; load average '
-                  f'(1, 5, 15 min) {_loads(load_at_start)} at the start, {_loads(os.getloadavg())} at the end (each '
-                  'method\'s runs in the tables: the 1-minute load at their start and end).',
-                  f'Reproduce: `./mde eval --seeds {args.seeds} --timeout {args.timeout:g} --out {args.out}'
-                  f'{" --no-execute" if args.no_execute else ""}'
-                  f'{f" --disturbance {args.disturbance}" if getattr(args, "disturbance", "none") != "none" else ""}'
-                  f'{" --methods " + " ".join(args.methods) if args.methods else ""}`']
-        print(write_tables(table, out, header))
+        print(write_tables(table, out, _header(args, t0, load_at_start)))
         for p in plot(runs, table, out):
             print(f'[eval] wrote {p}')
         return 0
@@ -317,3 +258,93 @@ def run_eval(args: Any) -> int:
     finally:
         if launcher is not None:
             launcher.stop()
+
+
+def _launcher(args: Any) -> Any:
+    """The graph of --config, with --disturbance given to its bridge, not started yet."""
+    from .demo import ErrorsOnly
+    from .launcher import Launcher, load_stack
+    stack = load_stack(args.config)
+    if getattr(args, 'disturbance', 'none') != 'none':
+        bridge, = [n for n in stack.nodes if n.name == 'panda_bridge']
+        bridge.parameters['disturbance'] = args.disturbance
+    print(f'[eval] bringing up {len(stack.nodes)} nodes from {args.config} on ROS domain '
+          f'{os.environ["ROS_DOMAIN_ID"]}', flush=True)
+    return Launcher(stack, out=ErrorsOnly(print))
+
+
+def _run_all(plan_list: list[tuple[str, int, Any]], args: Any, out: pathlib.Path) -> list[dict[str, Any]]:
+    """Every run of `plan_list` in its order, runs.json rewritten after each one."""
+    from mde_planner.client import PlannerClient
+    from panda_bridge.client import BridgeClient
+    from tqdm import tqdm
+    runs: list[dict[str, Any]] = []
+    with BridgeClient(node_name='eval_arm') as arm, PlannerClient(node_name='eval_planner') as planner:
+        bar = tqdm(plan_list, desc='[eval]', unit='run', file=sys.stdout)
+        for task_name, seed, spec in bar:
+            bar.set_postfix_str(f'{task_name} {spec[0]} seed {seed}')
+            runs.append(_one_run(arm, planner, task_name, seed, spec, args))
+            (out / 'runs.json').write_text(json.dumps(runs, indent=1))
+    return runs
+
+
+def _one_run(arm: Any, planner: Any, task_name: str, seed: int, spec: tuple[str, str, list[str], bool],
+             args: Any) -> dict[str, Any]:
+    """One start state planned with one method (`spec`: methods_for's label, method, models,
+    open_loop) and the plan executed: the run's entry of runs.json."""
+    from mde_core.tasks import load_task
+    label, method, models, open_loop = spec
+    task = load_task(task_name)
+    start = arm.reset(task_name, seed)
+    target = sorted(r.name for r in start.rods())[seed % len(start.rods())]
+    load_start = load_average()
+    t_goal = time.monotonic()
+    o = planner.plan(task_name, method=method, models=models, execute=not args.no_execute, seed=seed,
+                     timeout_s=args.timeout, target_rod=target, open_loop=open_loop)
+    goal_time = time.monotonic() - t_goal
+    load_end = load_average()
+    executed = bool(not args.no_execute and o.plan_found and not o.aborted)
+    true_goal = _true_goal_at_rest(arm, task, target, f'{task_name} {label} seed {seed}') if executed else None
+    fig = _record_figures(o.search_record)
+    return {'task': task_name, 'seed': seed, 'method': label, 'target_rod': target,
+            'status': o.status, 'message': o.message, 'plan_found': o.plan_found,
+            'plan': [str(c) for c in o.plan], 'plan_models': o.plan_models,
+            'plan_time_s': o.plan_time_s if o.status != 'time_limit' else max(o.plan_time_s, args.timeout),
+            'expansions': o.expansions, 'evaluations': o.evaluations,
+            'evaluations_by_skill': fig.get('evaluations_by_skill', {}),
+            'model_time_s': fig.get('model_time_s', 0.0),
+            'precondition_time_s': fig.get('precondition_time_s', 0.0),
+            'overhead_s': fig.get('overhead_s', 0.0), 'executed': executed,
+            'goal_reached': bool(o.goal_reached), 'goal_reached_true': true_goal,
+            'open_loop': open_loop, 'replans': o.replans, 'replan_reasons': o.replan_reasons,
+            'steps_executed': len(o.executed), 'goal_time_s': goal_time,
+            'load_start': load_start, 'load_end': load_end,
+            'search_record': o.search_record}
+
+
+def _true_goal_at_rest(arm: Any, task: Any, target: str, run: str) -> bool | None:
+    """Whether the target rod is in its container on the true world at rest: a skill ends when the
+    arm is done, and a rod just dropped is still in its impact (or bouncing out of the box). None
+    where the arm is still busy: that run's true goal is not judged."""
+    try:
+        return bool(task.in_container(arm.settle(), target))
+    except ValueError as exc:
+        print(f'[eval] {run}: no true state at rest ({exc})', flush=True)
+        return None
+
+
+def _header(args: Any, t0: float, load_at_start: tuple[float, float, float]) -> list[str]:
+    """results.md's first lines: the settings, the run's time and load, the command that reproduces it."""
+    return ['# ./mde eval: methods side by side in the emulated world', '',
+            f'{time.strftime("%Y-%m-%d")}, 2 cores; {args.seeds} start states per task (seeds {args.seed_base}-'
+            f'{args.seed_base + args.seeds - 1}), time limit {args.timeout:g} s per plan (a run at the limit counts '
+            'at the limit: ratios over it are lower bounds), '
+            f'{"no execution" if args.no_execute else "plans executed on the emulated arm"}'
+            f'{f", disturbance {args.disturbance}" if getattr(args, "disturbance", "none") != "none" else ""}; '
+            f'run took {time.time() - t0:.0f} s; methods interleaved start state by start state; load average '
+            f'(1, 5, 15 min) {_loads(load_at_start)} at the start, {_loads(os.getloadavg())} at the end (each '
+            'method\'s runs in the tables: the 1-minute load at their start and end).',
+            f'Reproduce: `./mde eval --seeds {args.seeds} --timeout {args.timeout:g} --out {args.out}'
+            f'{" --no-execute" if args.no_execute else ""}'
+            f'{f" --disturbance {args.disturbance}" if getattr(args, "disturbance", "none") != "none" else ""}'
+            f'{" --methods " + " ".join(args.methods) if args.methods else ""}`']

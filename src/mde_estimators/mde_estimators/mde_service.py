@@ -102,7 +102,7 @@ class MdeService(Node):
 def timing_message(n: int, model: str, total_s: float, split: tuple[float, float]) -> str:
     """What an answer's message says: how many, and the time the service spent on them (s), of it
     featurisation and networks (`split`, the estimator's last predict). The response has no field
-    for them; mde_planner.node.mde_timing reads them back."""
+    for them; mde_planner.service_evaluator.mde_timing reads them back."""
     feats, nets = split
     return f'{n} estimated for {model} in {1e3 * total_s:.3f} ms (features {1e3 * feats:.3f} ms, networks {1e3 * nets:.3f} ms)'
 

@@ -266,84 +266,86 @@ class PlanExecutor:
                 return out
             if on_step is not None:
                 on_step(k, total, call)
-            if state.get(target_rod) is None:
-                out.notes.append(f'stopped before step {k}: {target_rod} is not perceived (off the table, or out of '
-                                 'view): nothing to plan from')
+            stop = _reason_to_stop_before(task, target_rod, state, done, k, total)
+            if stop:
+                out.notes.append(stop)
                 break
-            if done and held_object(state) is None and task.in_container(state, target_rod):
-                out.notes.append(f'the goal was reached after step {done} of {total}: the rest is not needed')
-                break
-            try:
-                validate(call, state, task)
-                holds, why = precondition(call, state, task)
-            except (SkillError, KeyError) as exc:
-                holds, why = False, str(exc)
-            if not holds:
-                reason = f'step {k} of {total} ({call}): the perceived state does not meet its precondition: {why}'
+            unmet = _unmet_precondition(task, call, state)
+            if unmet is not None:
+                reason = f'step {k} of {total} ({call}): the perceived state does not meet its precondition: {unmet}'
                 new = self._replan(out, replanner, max_replans, deadline, done, reason, state, (call, state), should_cancel)
                 if new is None:
-                    if out.status != 'canceled':
-                        out.notes.append(f'stopped before {reason}')
-                    return self._finish(out, task, target_rod, state) if out.status != 'canceled' else out
+                    return self._ended(out, f'stopped before {reason}', task, target_rod, state)
                 plan, i = new, 0
                 continue
-            if self.sink is not None:
-                self.sink.step_started(k)
-            run = self.arm.run(call, should_cancel)
-            if run is None:
-                out.status = 'canceled'
-                out.notes.append(f'canceled during step {k} of {total}')
+            ran = self._run_step(out, call, k, total, should_cancel)
+            if ran is None:
                 return out
-            t_done = run.ended_at if run.ended_at is not None else self.perception.now()
-            nxt = self.perception.state_after(t_done, self.state_timeout_s)
-            if nxt is None:
-                raise GoalAborted(f'perception gave no new world state within {self.state_timeout_s:g} s after step {k} '
-                                  f'of {total}: not acting on a stale state', 'no_state')
+            run, nxt, t_done = ran
             done = out.steps_run = k
             swapped = _swapped_rods(state, nxt)
             if swapped:
                 out.notes.append(f'stopped after step {k}: the perceived state jumped ({swapped}); not acting on it')
                 out.state = nxt
                 return self._finish(out, task, target_rod, nxt)
-            report = StepReport(k, call, step.model, run.succeeded, _deviation(step.predicted, nxt),
-                                float(self.d_max(call)), float('nan') if step.deviation is None else float(step.deviation),
-                                run.message)
-            out.reports.append(report)
-            if self.sink is not None:
-                self.sink.transition(k, state, call, nxt, step, run.succeeded, t_done, report)
+            report = self._monitor(out, k, step, run, state, nxt, t_done)
             before, state = state, nxt
             out.state = state
             i += 1
-            reached = state.get(target_rod) is not None and held_object(state) is None and task.in_container(state, target_rod)
-            reason = ''
             if run.fault:
                 # a reflex or another robot error: a person looks before the arm moves again
                 out.notes.append(f'step {k} of {total} ({call}) stopped by an arm fault, the goal ends here '
                                  f'(no replan: check the cell before the next goal): {run.message}')
                 return self._finish(out, task, target_rod, state)
-            if not run.succeeded:
-                reason = f'step {k} of {total} ({call}) failed on the arm: {run.message}'
-            elif report.exceeded and not reached:
-                reason = (f'step {k} of {total} ({call}) deviated {report.deviation:.3f} m from its prediction by {step.model}, '
-                          f'over its d_max {report.d_max:.3f} m')
-            elif i == len(plan) and not reached and replanner is not None:
-                # every step ran as predicted closely enough, and still the goal is not there (a rod
-                # that bounced on the rim, a pose perceived a little off): closed loop goes on from here
-                why = task.goal_problem(state, target_rod) if state.get(target_rod) is not None else ''
-                reason = (f'the plan ended after step {k} of {total} with {target_rod} not in the {task.container}'
-                          + (f': {why}' if why else ''))
+            reason = _reason_to_replan(task, target_rod, state, step, run, report, k, total,
+                                       plan_ended=i == len(plan), closed_loop=replanner is not None)
             if reason:
                 if replanner is None and run.succeeded:
                     continue    # open loop: a deviation alone does not stop the plan (the next precondition may)
                 new = self._replan(out, replanner, max_replans, deadline, done, reason, state, (call, before), should_cancel)
                 if new is None:
-                    if out.status == 'canceled':
-                        return out
-                    out.notes.append(reason)
-                    return self._finish(out, task, target_rod, state)
+                    return self._ended(out, reason, task, target_rod, state)
                 plan, i = new, 0
         else:
             out.notes.append(f'executed {done} steps' + (f' ({len(out.replans)} replans)' if out.replans else ''))
+        return self._finish(out, task, target_rod, state)
+
+    def _run_step(self, out: Execution, call: SkillCall, k: int, total: int,
+                  should_cancel: Callable[[], bool]) -> tuple[SkillRun, WorldState, float] | None:
+        """Step k on the arm: what the arm said, the state perceived after it ended and when it
+        ended; None (noted in `out`) when it was canceled meanwhile."""
+        if self.sink is not None:
+            self.sink.step_started(k)
+        run = self.arm.run(call, should_cancel)
+        if run is None:
+            out.status = 'canceled'
+            out.notes.append(f'canceled during step {k} of {total}')
+            return None
+        t_done = run.ended_at if run.ended_at is not None else self.perception.now()
+        nxt = self.perception.state_after(t_done, self.state_timeout_s)
+        if nxt is None:
+            raise GoalAborted(f'perception gave no new world state within {self.state_timeout_s:g} s after step {k} '
+                              f'of {total}: not acting on a stale state', 'no_state')
+        return run, nxt, t_done
+
+    def _monitor(self, out: Execution, k: int, step: Step, run: SkillRun, state: WorldState, nxt: WorldState,
+                 t_done: float) -> StepReport:
+        """Step k's report (its deviation beside its d_max and d_hat), kept in `out` and handed with
+        the transition to the sink."""
+        call = step.action
+        report = StepReport(k, call, step.model, run.succeeded, _deviation(step.predicted, nxt),
+                            float(self.d_max(call)), float('nan') if step.deviation is None else float(step.deviation),
+                            run.message)
+        out.reports.append(report)
+        if self.sink is not None:
+            self.sink.transition(k, state, call, nxt, step, run.succeeded, t_done, report)
+        return report
+
+    def _ended(self, out: Execution, note: str, task: Task, target_rod: str, state: WorldState) -> Execution:
+        """The end where no new plan goes on: a canceled one as it is, any other with `note`."""
+        if out.status == 'canceled':
+            return out
+        out.notes.append(note)
         return self._finish(out, task, target_rod, state)
 
     def _replan(self, out: Execution, replanner: Replanner | None, max_replans: int, deadline: float, done: int,
@@ -389,11 +391,56 @@ class PlanExecutor:
 
     @staticmethod
     def _finish(out: Execution, task: Task, target_rod: str, state: WorldState) -> Execution:
-        out.goal_reached = bool(state.get(target_rod) is not None and held_object(state) is None
-                                and task.in_container(state, target_rod))
+        out.goal_reached = _goal_reached(task, target_rod, state)
         out.notes.append(f'{target_rod} is in the {task.container}' if out.goal_reached
                          else f'{target_rod} is NOT in the {task.container}')
         return out
+
+
+def _goal_reached(task: Task, target_rod: str, state: WorldState) -> bool:
+    return bool(state.get(target_rod) is not None and held_object(state) is None and task.in_container(state, target_rod))
+
+
+def _reason_to_stop_before(task: Task, target_rod: str, state: WorldState, done: int, k: int, total: int) -> str:
+    """Why step k is not to run from the perceived state at all (the target rod not perceived, or
+    the goal reached already), or ''."""
+    if state.get(target_rod) is None:
+        return (f'stopped before step {k}: {target_rod} is not perceived (off the table, or out of '
+                'view): nothing to plan from')
+    if done and _goal_reached(task, target_rod, state):
+        return f'the goal was reached after step {done} of {total}: the rest is not needed'
+    return ''
+
+
+def _unmet_precondition(task: Task, call: SkillCall, state: WorldState) -> str | None:
+    """Why the call cannot run from the perceived state (skills.validate, skills.precondition), or
+    None where it can."""
+    try:
+        validate(call, state, task)
+        holds, why = precondition(call, state, task)
+    except (SkillError, KeyError) as exc:
+        holds, why = False, str(exc)
+    return None if holds else why
+
+
+def _reason_to_replan(task: Task, target_rod: str, state: WorldState, step: Step, run: SkillRun, report: StepReport,
+                      k: int, total: int, *, plan_ended: bool, closed_loop: bool) -> str:
+    """Why step k, just run, calls for a new plan (it failed on the arm, it deviated over its d_max
+    short of the goal, or, closed loop, the plan ended short of the goal), or ''."""
+    call = step.action
+    reached = _goal_reached(task, target_rod, state)
+    if not run.succeeded:
+        return f'step {k} of {total} ({call}) failed on the arm: {run.message}'
+    if report.exceeded and not reached:
+        return (f'step {k} of {total} ({call}) deviated {report.deviation:.3f} m from its prediction by {step.model}, '
+                f'over its d_max {report.d_max:.3f} m')
+    if plan_ended and not reached and closed_loop:
+        # every step ran as predicted closely enough, and still the goal is not there (a rod
+        # that bounced on the rim, a pose perceived a little off): closed loop goes on from here
+        why = task.goal_problem(state, target_rod) if state.get(target_rod) is not None else ''
+        return (f'the plan ended after step {k} of {total} with {target_rod} not in the {task.container}'
+                + (f': {why}' if why else ''))
+    return ''
 
 
 def _deviation(predicted: WorldState, observed: WorldState) -> float:

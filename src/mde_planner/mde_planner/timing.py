@@ -1,7 +1,7 @@
 """Where an expansion's time goes: accumulated phase times of the planner's model and MDE calls.
 
-`PhaseStats` is a plain accumulator (seconds and counts per named phase). The node's
-`ServiceEvaluator` fills one when it is given one (`ServiceEvaluator(node, task, stats=...)`);
+`PhaseStats` is a plain accumulator (seconds and counts per named phase).
+`service_evaluator.ServiceEvaluator` fills one when it is given one (`ServiceEvaluator(node, task, stats=...)`);
 without one it takes no timings. Phases, per exchange kind (`predict`: the model services,
 `mde`: the deviation estimator), each summed over the search:
 
