@@ -33,7 +33,8 @@ for i in $(seq 1 "$runs"); do
   (cd "$work/clone" && ./mde test -q "$@" > "$work/test.log" 2>&1)
   t2=$(date +%s)
   for p in "${busy[@]}"; do kill "$p" 2>/dev/null; done
-  summary="$(grep -E '^[0-9]+ (passed|failed)|^=+ .*(passed|failed).* =+$' "$work/test.log" | tail -1 | sed 's/=//g; s/^ *//; s/ *$//')"
+  # ./mde test runs pytest twice (the modules marked alone after the rest): both summaries, joined
+  summary="$(grep -E '^[0-9]+ (passed|failed)|^=+ .*(passed|failed).* =+$' "$work/test.log" | sed 's/=//g; s/^ *//; s/ *$//' | paste -sd '+' | sed 's/+/ + /g')"
   failed="$(grep -E '^(FAILED|ERROR) ' "$work/test.log" | cut -c1-160 | tr '\n' ';')"
   printf '| %s | %s | %s | %s | %s | %s | %s %s |\n' "$(date -u +%F\ %H:%M)" "$commit" "$load" "$start_load" \
     "$((t1 - t0))" "$((t2 - t1))" "$summary" "$failed" >> "$out"

@@ -56,6 +56,11 @@ TRY_CLAIM = ('import sys; from mdecli import domains; c = domains.try_claim(int(
              'print("claimed" if c else "refused", flush=True); sys.stdin.read()')
 
 
+# Domains no one else in this suite claims (outside both the demos' and the test modules' ranges): a
+# test that releases one and expects to claim it again must not find another worker has taken it
+UNCONTESTED = [d for d in range(150, 200) if d not in domains.CANDIDATES and d not in domains.TEST_CANDIDATES]
+
+
 def _wait(predicate, timeout=30.0):
     deadline = time.monotonic() + timeout
     while not predicate():
@@ -70,7 +75,7 @@ def _other_process_claims(domain: int) -> str:
 
 
 def test_a_claimed_domain_or_one_with_a_participant_on_it_is_not_claimed_again():
-    claim = domains.claim_free_domain(domains.TEST_CANDIDATES)
+    claim = domains.claim_free_domain(UNCONTESTED)
     d = claim.domain
     try:
         assert _other_process_claims(d) == 'refused'          # held by this process's lock
@@ -90,7 +95,7 @@ def test_a_claimed_domain_or_one_with_a_participant_on_it_is_not_claimed_again()
 
 
 def test_a_killed_claimants_domain_is_free_again():
-    d = domains.claim_free_domain(domains.TEST_CANDIDATES)
+    d = domains.claim_free_domain(UNCONTESTED)
     d.release()
     holder = subprocess.Popen([sys.executable, '-c', TRY_CLAIM, str(d.domain)], cwd=ROOT, stdin=subprocess.PIPE,
                               stdout=subprocess.PIPE, text=True)

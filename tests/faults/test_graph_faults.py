@@ -10,7 +10,6 @@ import signal
 import threading
 import time
 
-import numpy as np
 import pytest
 
 from mdecli.launcher import Launcher, NodeSpec, StackSpec
@@ -130,6 +129,21 @@ def _reset(arm, seed, timeout=90.0):
             time.sleep(0.5)
 
 
+def _bridge_parameter(arm, name, value, timeout=20.0):
+    """Set one of the running bridge's parameters; fails with the bridge's reason if it refuses."""
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+    client = AsyncParameterClient(arm.node, '/panda_bridge')
+    assert client.wait_for_services(timeout_sec=timeout), 'no parameter services on /panda_bridge'
+    future = client.set_parameters([Parameter(name, value=value)])
+    deadline = time.monotonic() + timeout
+    while not future.done():
+        assert time.monotonic() < deadline, f'setting {name} on /panda_bridge got no answer'
+        time.sleep(0.02)
+    result = future.result().results[0]
+    assert result.successful, f'{name} = {value!r} refused: {result.reason}'
+
+
 def _send_until(pl, event, timeout=120.0, **goal):
     """Send a goal and wait for `event` (set from its feedback); fails with the goal's own result
     when it ends first."""
@@ -171,15 +185,22 @@ def test_the_bridge_killed_during_execution_aborts_the_goal_in_bounded_time_and_
     arm, pl, launcher = graph
     _reset(arm, 22)
     executing = threading.Event()
-    handle = _send_until(pl, executing, method='single_model', models=['analytical_pick_place'], seed=22, execute=True,
-                         on_feedback=lambda fb: fb.phase == 'executing' and executing.set())
-    time.sleep(0.3)   # the skill is under way on the arm
+    # the arm at a tenth of real time: its skill is still under way when the bridge is killed (the
+    # respawned bridge starts at the stack's own real-time factor)
+    _bridge_parameter(arm, 'real_time_factor', 0.1)
+    try:
+        handle = _send_until(pl, executing, method='single_model', models=['analytical_pick_place'], seed=22,
+                             execute=True, on_feedback=lambda fb: fb.phase == 'executing' and executing.set())
+    except BaseException:
+        _bridge_parameter(arm, 'real_time_factor', 0.0)   # the next tests' arm at full speed
+        raise
     old = _kill(launcher, 'panda_bridge')
     t0 = time.monotonic()
     out = pl.result(handle, timeout=60.0)
     waited = time.monotonic() - t0
     assert out.aborted, out.message
-    assert 'the arm went silent' in out.message or 'execute_skill' in out.message, out.message
+    # the killed bridge answers nothing: its silence on the robot state, not a result, ends the wait
+    assert 'the arm went silent' in out.message, out.message
     print(f'bridge killed during a skill: goal aborted {waited:.1f} s later (arm_silence_s {ARM_SILENCE:g})')
     assert waited < 10.0 + 2.0, waited   # the bound the README states
     # the rest of the graph stayed up
@@ -239,38 +260,41 @@ def test_perception_going_silent_during_execution_stops_the_plan_after_the_state
 def test_goals_arriving_while_one_runs_are_aborted_with_a_message_never_interleaved(graph):
     from mde_planner.client import PlannerClient
     arm, pl, launcher = graph
-    executing = threading.Event()
-    for attempt in (1, 2):
-        # The first goal must still run when the others arrive. Twice in CI (never alone) it ended
-        # at once, its start already at the goal: the second try, after a fresh reset, says whether
-        # that was a one-off of a loaded machine (printed) or stays (the test fails with both messages).
-        state = _reset(arm, 25)
-        try:
-            first = _send_until(pl, executing, method='single_model', models=['analytical_pick_place'], seed=25, execute=True,
-                                on_feedback=lambda fb: fb.phase == 'executing' and executing.set())
-            break
-        except AssertionError as exc:
-            print(f'attempt {attempt}: {exc}; true start: ' + ', '.join(
-                f'{o.name} at {np.round(o.position, 3).tolist()}' for o in state.objects))
-            if attempt == 2:
-                raise
     n = 4   # while the first goal runs on the arm, four more arrive at once
+    # the rush's clients exist and are answered by the planner before the first goal is sent, and
+    # the first goal's skill is held running (the emulated arm at a twentieth of real time) until
+    # every rush goal has its answer: what is tested is what happens while a goal runs, not a race
     clients = [PlannerClient(node_name=f'faults_rush_{i}') for i in range(n)]
     try:
-        start = threading.Barrier(n)
-        outs = [None] * n
+        for c in clients:
+            assert c._action.wait_until_answering(60.0), 'a rush client never saw the planner'
+        _reset(arm, 25)
+        _bridge_parameter(arm, 'real_time_factor', 0.05)
+        try:
+            executing = threading.Event()
+            first = _send_until(pl, executing, method='single_model', models=['analytical_pick_place'], seed=25,
+                                execute=True, on_feedback=lambda fb: fb.phase == 'executing' and executing.set())
+            start = threading.Barrier(n)
+            outs = [None] * n
 
-        def go(i):
-            start.wait()
-            outs[i] = clients[i].plan('rod_in_box', method='single_model', models=['simulator'], seed=25, timeout=120.0)
-        threads = [threading.Thread(target=go, args=(i,)) for i in range(n)]
-        for t in threads:
-            t.start()
-        for t in threads:
-            t.join(timeout=150)
+            def go(i):
+                start.wait()
+                outs[i] = clients[i].plan('rod_in_box', method='single_model', models=['simulator'], seed=25,
+                                          timeout=120.0)
+            threads = [threading.Thread(target=go, args=(i,)) for i in range(n)]
+            for t in threads:
+                t.start()
+            for t in threads:
+                t.join(timeout=150)
+            # every rush goal was answered while the first still ran (held by the slow arm)
+            from action_msgs.msg import GoalStatus
+            assert first.status in (GoalStatus.STATUS_ACCEPTED, GoalStatus.STATUS_EXECUTING), first.status
+        finally:
+            _bridge_parameter(arm, 'real_time_factor', 0.0)   # the held goal runs on at full speed
     finally:
         for c in clients:
             c.close()
+    assert all(o is not None for o in outs), outs
     assert all(o.aborted and 'another goal is running' in o.message for o in outs), [o.message for o in outs]
     # the running goal was not disturbed by them
     done = pl.result(first, timeout=240.0)

@@ -2,8 +2,10 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import pathlib
+import statistics
 import subprocess
 
 import pytest
@@ -88,5 +90,11 @@ def test_a_short_eval_runs_through_the_graph(tmp_path):
     runs = json.loads((tmp_path / 'runs.json').read_text())
     assert [x['method'] for x in runs] == ['single_model (analytical_pick_place)', 'random']
     assert all(x['plan_found'] and x['seed'] == 10000 and sum(x['evaluations'].values()) > 0 for x in runs)
-    assert all(x['load_start'] >= 0 and x['load_end'] >= 0 for x in runs)
-    assert 'not executed' in (tmp_path / 'results.md').read_text()
+    # each run's load average is recorded, and the table reports exactly those: median [min-max]
+    loads = [x[k] for x in runs for k in ('load_start', 'load_end')]
+    assert all(isinstance(v, float) and math.isfinite(v) for v in loads), loads
+    results = (tmp_path / 'results.md').read_text()
+    for x in runs:
+        own = [x['load_start'], x['load_end']]
+        assert f'{statistics.median(own):.2f} [{min(own):.2f}-{max(own):.2f}]' in results, (own, results)
+    assert 'not executed' in results

@@ -132,9 +132,9 @@ def test_perception_follows_task_switches(graph):
                 break
             stale.append(seen.names())
             after = seen.stamp
-        # a frame taken after the reset can overtake the announcement on a loaded machine and be
-        # seen with the previous scene model (seen once in CI): one such state, never more
-        assert len(stale) <= 1, f'{task}: states of the previous scene after the reset: {stale}'
+        # the bridge renders the reset's first frame only once perception has its announcement,
+        # which perception takes apart from the frames: no frame after a reset is seen as the old scene
+        assert not stale, f'{task}: states of the previous scene after the reset: {stale}'
         for rod in truth.rods():
             err = np.linalg.norm(seen.object(rod.name).position - rod.position)
             assert err < 0.004, f'{task} seed {seed}: {rod.name} off by {err * 1e3:.1f} mm'

@@ -3,6 +3,7 @@ and the planner, each its own process. Goals go through `/mde_planner/plan_task`
 from __future__ import annotations
 
 import json
+import math
 import pathlib
 import time
 
@@ -174,7 +175,7 @@ def test_closed_loop_execution_reports_every_step_and_every_replan(box_graph, ro
     assert out.plan_found, out.message
     assert out.replans == len(out.replan_reasons) <= 2
     assert len(out.step_deviations) == len(out.executed) == len(out.executed_models) >= 1
-    assert all(d >= 0 for d in out.step_deviations), out.step_deviations   # all comparable here: both rods seen
+    assert all(math.isfinite(d) for d in out.step_deviations), out.step_deviations   # all comparable here: both rods seen
     assert ('is in the box' in out.message) == out.goal_reached and ('is NOT in the box' in out.message) != out.goal_reached
     if out.replans == 0:
         assert [str(c) for c in out.executed] == [str(c) for c in out.plan[:len(out.executed)]]
@@ -189,6 +190,13 @@ def test_closed_loop_execution_reports_every_step_and_every_replan(box_graph, ro
         mine = [m for m in got if m.episode_id == got[-1].episode_id] if got else []
     assert [m.step for m in mine] == list(range(1, len(out.executed) + 1))
     assert [m.observed_deviation for m in mine] == pytest.approx(out.step_deviations)
+    # each is the paper's d between the step's prediction and the state perceived after it
+    from mde_estimators.deviation import state_deviation
+
+    from mde_core import ros_convert
+    again = [state_deviation(ros_convert.state_from_msg(m.predicted_next_state), ros_convert.state_from_msg(m.next_state))
+             for m in mine]
+    assert again == pytest.approx(out.step_deviations), (again, out.step_deviations)
     for m in mine:
         assert m.mde_underestimated == (m.observed_deviation > m.estimated_deviation)
 
@@ -275,7 +283,9 @@ def test_cancel_during_planning_and_execution_is_prompt(box_graph):
     assert pl.cancel(handle)
     out = pl.result(handle, timeout=30.0)
     assert time.monotonic() - t0 < 10.0
-    assert out.status == 'canceled' or 'canceled' in out.message, out.message
+    # the planner's own verdict and the action's status both say canceled, whichever phase it met
+    from action_msgs.msg import GoalStatus
+    assert out.status == 'canceled' and out.action_status == GoalStatus.STATUS_CANCELED, (out.status, out.message)
     # the node keeps serving
     arm.reset('rod_in_box', 10)
     assert pl.plan('rod_in_box', method='single_model', models=['analytical_pick_place'], seed=10).plan_found

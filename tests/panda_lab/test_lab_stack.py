@@ -148,7 +148,8 @@ def test_a_cancel_during_a_skill_stops_the_arm_and_the_stack_goes_on(lab):
     assert moving is not None, 'the arm never moved'
     assert planner.cancel(handle)
     out = planner.result(handle, timeout=60.0)
-    assert out.status in ('canceled', 'cancelled') or 'cancel' in out.message, (out.status, out.message)
+    from action_msgs.msg import GoalStatus
+    assert out.status == 'canceled' and out.action_status == GoalStatus.STATUS_CANCELED, (out.status, out.message)
     # the arm holds still after the cancel
     a = table.latest_state('/lab/true_state', timeout=5.0, newer_than=time.time() + 0.5)
     b = table.latest_state('/lab/true_state', timeout=5.0, newer_than=time.time() + 1.0)

@@ -34,6 +34,7 @@ nothing).
 from __future__ import annotations
 
 import bisect
+import threading
 import time
 
 import numpy as np
@@ -149,6 +150,13 @@ class PerceptionNode(Node):
         self.last_msg = None
         self.last_problems: tuple[str, ...] = ()
         group = MutuallyExclusiveCallbackGroup()
+        # Scene announcements in a group of their own, never queued behind the frames' callbacks:
+        # the bridge waits until its announcement is acknowledged before it renders the reset's
+        # first frame, so an announcement is taken as soon as it comes and the frame group's
+        # timer cannot perceive a new scene's frame with the previous scene's pipeline. The lock
+        # keeps a switch and a perception apart (the two groups run on two threads).
+        scenes = MutuallyExclusiveCallbackGroup()
+        self.scene_lock = threading.Lock()
         # reliable, as drivers publish (a best-effort publisher would not match: none is expected)
         reliable = QoSProfile(depth=2, reliability=ReliabilityPolicy.RELIABLE)
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -170,9 +178,9 @@ class PerceptionNode(Node):
             self.create_subscription(TFMessage, 'tf_static', self.on_tf_static, tf_qos, callback_group=group)
         self.create_subscription(ros_convert.WorldStateMsg, 'panda_bridge/robot_state', self.on_robot, 10, callback_group=group)
         self.create_subscription(String, 'panda_bridge/task', lambda m: self.on_task(m, source='/panda_bridge/task'),
-                                 latched, callback_group=group)
+                                 latched, callback_group=scenes)
         self.create_subscription(String, 'mde_planner/task', lambda m: self.on_task(m, source='/mde_planner/task'),
-                                 latched, callback_group=group)
+                                 latched, callback_group=scenes)
         self.pub = self.create_publisher(ros_convert.WorldStateMsg, 'perception/world_state', 10)
         self.problems_pub = self.create_publisher(String, 'perception/problems', 10)
         self.create_timer(1.0 / max(rate, 0.1), self.republish, callback_group=group)
@@ -190,7 +198,10 @@ class PerceptionNode(Node):
         announces the scene (a real cell); one of the task already perceived changes nothing (no
         reset came with it). Frames still waiting are kept: one taken after the announcement may
         have overtaken it, and one from before only refreshes tracks the next frame replaces."""
-        task = msg.data.strip()
+        with self.scene_lock:
+            self._switch_scene(msg.data.strip(), source)
+
+    def _switch_scene(self, task: str, source: str) -> None:
         try:
             pipeline = self._pipeline_for(task)
         except (TaskError, OSError, ValueError, KeyError) as exc:
@@ -294,7 +305,8 @@ class PerceptionNode(Node):
             if not ((hand_ready and robot_ready and info_ready) or time.monotonic() - since > PAIRING_WAIT_S):
                 return
             self.pending.pop(0)
-            self.perceive((overhead, newest), hand)
+            with self.scene_lock:
+                self.perceive((overhead, newest), hand)
 
     def _input_problems(self, cam: str, frame: Frame, newest: float | None, label: str) -> list[str]:
         info = self.info_for(cam, frame.stamp)
