@@ -39,8 +39,8 @@ def in_process(calls: int) -> dict[str, list[float]]:
     from builtin_interfaces.msg import Time
     from mde_core.world import WorldState
     from panda_bridge.arm_frames import ArmFrames
-    from panda_bridge.emulator import EmulatedWorld
     from panda_bridge.node import arm_tf_message
+    from panda_emulation.emulator import EmulatedWorld
     from sensor_msgs.msg import JointState
 
     from mde_core import ros_convert

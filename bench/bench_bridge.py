@@ -24,7 +24,7 @@ os.environ.setdefault('MUJOCO_GL', 'egl')
 
 from mde_core.skills import drawer_calls, drop_calls, pick_calls  # noqa: E402
 from mde_core.world import pitch_of_axis  # noqa: E402
-from panda_bridge.emulator import CAMERAS, EmulatedWorld  # noqa: E402
+from panda_emulation.emulator import CAMERAS, EmulatedWorld  # noqa: E402
 
 
 def timed(world, call):

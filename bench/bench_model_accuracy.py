@@ -85,7 +85,7 @@ def main() -> int:
     ap.add_argument('--seeds', type=int, default=5)
     ap.add_argument('--out', default=str(ROOT / 'bench' / 'results' / 'model_accuracy'))
     args = ap.parse_args()
-    from panda_bridge.emulator import EmulatedWorld
+    from panda_emulation.emulator import EmulatedWorld
     from tqdm import tqdm
     world = EmulatedWorld('rod_in_box')
     total = args.seeds * 2 * 4 * 2 + args.seeds * 2 * 2 * 3

@@ -56,7 +56,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from mde_core.tasks import load_task  # noqa: E402
 from mde_core.world import pitch_of_axis, wrap_half_turn  # noqa: E402
-from panda_bridge.emulator import EmulatedWorld  # noqa: E402
+from panda_emulation.emulator import EmulatedWorld  # noqa: E402
 
 from mde_core import skills  # noqa: E402
 from mde_perception import Frame, PerceptionConfig, PerceptionPipeline  # noqa: E402
@@ -518,7 +518,7 @@ def sensor_model_report(s: dict[str, dict], meta: dict) -> str:
              'emulated arm in process, perceived at every phase change of every skill and scored after each skill '
              'against the emulator\'s true state. The skills are built from the true state, so both sensor models '
              'meet the same scenes. `none`: exact images, cameras at their design poses. `d435`: the emulated '
-             f'D435-class sensor (`panda_bridge/sensor_model.py`; cell seed {meta["cell_seed"]}, whose cameras sit '
+             f'D435-class sensor (`panda_emulation/sensor_model.py`; cell seed {meta["cell_seed"]}, whose cameras sit '
              '3 mm / 0.3 deg and 1.5 mm / 0.25 deg off their design poses); perception is told the camera poses of '
              f'`{meta["calibration"]}` (`./mde calibrate`), never the true ones.',
              'Post-skill states: ' + ', '.join(f'{m} {n[m]}' for m in n) + f'; machine {meta["machine"]}; '

@@ -47,7 +47,7 @@ def run(task_name: str, n: int) -> dict[str, list[dict]]:
     import numpy as np
     from mde_core.world import wrap_half_turn
     from mde_perception.calibration import Calibration
-    from panda_bridge.emulator import EmulatedWorld
+    from panda_emulation.emulator import EmulatedWorld
 
     from mde_perception import Frame, PerceptionPipeline
     calibrations = {name: Calibration.load(path) for name, path in CALIBRATIONS.items()}
@@ -89,7 +89,7 @@ def picture(path: pathlib.Path) -> None:
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
     import numpy as np
-    from panda_bridge.emulator import EmulatedWorld
+    from panda_emulation.emulator import EmulatedWorld
     fig, axes = plt.subplots(2, 2, figsize=(10, 7.5))
     for col, name in enumerate(('none', 'd435')):
         w = EmulatedWorld('rod_in_box', sensor_model=name)

@@ -31,7 +31,7 @@ from mde_core.world import rod_offset  # noqa: E402
 from mde_models.models import make_model  # noqa: E402
 from mde_planner.problem import InProcessEvaluator, RodTaskProblem, plan_request  # noqa: E402
 from mde_planner.search import MultiModelSearch  # noqa: E402
-from panda_bridge.emulator import EmulatedWorld  # noqa: E402
+from panda_emulation.emulator import EmulatedWorld  # noqa: E402
 
 SETTLE_S = 1.0
 

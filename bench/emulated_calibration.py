@@ -25,7 +25,7 @@ def main() -> int:
     ap.add_argument('--out', default=str(ROOT / 'config' / 'calibration' / 'nominal.yaml'))
     args = ap.parse_args()
     from mde_perception.calibration import Calibration, mount_from_world
-    from panda_bridge.emulator import EmulatedWorld
+    from panda_emulation.emulator import EmulatedWorld
 
     from mde_core import skills
     world = EmulatedWorld('rod_in_box', camera_width=64, camera_height=48, sensor_model='none')

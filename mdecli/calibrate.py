@@ -39,7 +39,7 @@ def run_calibration(*, cell_seed: int, poses: int, overhead_frames: int = 8, sen
     os.environ.setdefault('MUJOCO_GL', 'egl')
     from mde_perception.calibrate import Target, calibrate, detect, pose_error
     from mde_perception.calibration import Calibration
-    from panda_bridge.calibration_cell import HAND_CAMERA, OVERHEAD, CalibrationCell, Checkerboard
+    from panda_emulation.calibration_cell import HAND_CAMERA, OVERHEAD, CalibrationCell, Checkerboard
 
     t0 = time.monotonic()
     nominal = Calibration.load(_path(nominal_file))

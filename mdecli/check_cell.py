@@ -233,7 +233,7 @@ def listen(seconds: float) -> tuple[dict[str, Seen], dict[tuple[str, str], Any],
 def main(args: Any) -> int:
     from mde_core.tasks import load_task
     from mde_perception.calibration import Calibration, CalibrationError
-    from panda_bridge.reach import unreachable
+    from panda_emulation.reach import unreachable
 
     from .setup_env import ROOT
     calibration, calibration_error = None, ''

@@ -120,7 +120,7 @@ class DirectEpisodes:
 
     def __init__(self, task_name: str, *, disturbance: str = 'none', perceive: bool = False) -> None:
         from mde_core.tasks import load_task
-        from panda_bridge.emulator import EmulatedWorld
+        from panda_emulation.emulator import EmulatedWorld
 
         from .perceived import PerceivedWorld
         self.task_name = task_name

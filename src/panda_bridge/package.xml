@@ -8,6 +8,7 @@
   <exec_depend>rclpy</exec_depend>
   <exec_depend>mde_interfaces</exec_depend>
   <exec_depend>mde_core</exec_depend>
+  <exec_depend>panda_emulation</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>

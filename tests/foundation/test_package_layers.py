@@ -1,7 +1,8 @@
 """The packages under src/ stand in layers, and no arrow points up: a package imports (or reads a
 file of) only packages of a lower layer, declares each of them in its package.xml, and there is no
-cycle. Read from the source (every import statement and every `importlib.resources.files('...')`),
-not from what happens to be imported at run time."""
+cycle; inside a package, no module imports another that imports it back. Read from the source
+(every import statement and every `importlib.resources.files('...')`), not from what happens to be
+imported at run time."""
 from __future__ import annotations
 
 import ast
@@ -17,9 +18,9 @@ SRC = ROOT / 'src'
 LAYERS: list[set[str]] = [
     {'mde_interfaces'},                                  # messages, services, actions (ros_ws)
     {'mde_core'},                                        # the vocabulary: world state, skill calls, tasks, ...
-    {'mde_models', 'mde_perception', 'panda_bridge'},    # the transition models; what is seen; the arm
-    {'mde_estimators', 'panda_lab'},                     # deviation estimators (over the models); the simulated lab (over the arm)
-    {'mde_planner'},                                     # search, problem, record, execution, node, client
+    {'mde_models', 'mde_perception', 'panda_emulation'},  # the transition models; what is seen; the emulated world
+    {'mde_estimators', 'panda_bridge'},                  # deviation estimators (over the models); the arm (the emulated world or frankapy)
+    {'mde_planner', 'panda_lab'},                        # search, problem, record, execution, node, client; the simulated lab
     {'mde_viz'},                                         # markers, search pictures, Foxglove
 ]
 LAYER = {name: i for i, layer in enumerate(LAYERS) for name in layer}
@@ -58,7 +59,8 @@ def declared(package: str) -> set[str]:
 
 def test_every_package_under_src_has_a_layer():
     assert set(packages()) <= set(LAYER), f'no layer for {sorted(set(packages()) - set(LAYER))}: add it to LAYERS'
-    for name in ('mde_core', 'mde_models', 'mde_estimators', 'mde_perception', 'panda_bridge', 'mde_planner', 'mde_viz'):
+    for name in ('mde_core', 'mde_models', 'mde_estimators', 'mde_perception', 'panda_emulation', 'panda_bridge', 'panda_lab',
+                 'mde_planner', 'mde_viz'):
         assert name in packages()
 
 
@@ -97,6 +99,78 @@ def test_the_check_sees_an_upward_arrow(tmp_path, monkeypatch):
     monkeypatch.setattr(__import__(__name__, fromlist=['SRC']), 'SRC', tmp_path)
     monkeypatch.setattr(__import__(__name__, fromlist=['ROOT']), 'ROOT', tmp_path)
     assert set(uses('mde_core')) == {'mde_planner', 'panda_bridge'}
+
+
+def module_imports(package: str, src: pathlib.Path | None = None) -> dict[str, set[str]]:
+    """{module: the modules of its own package it imports}, by dotted name. Every import statement
+    counts, one under `if TYPE_CHECKING:` too: a reader follows it all the same. `from . import m`
+    is an import of the module m, not of the package's __init__."""
+    root = (src or SRC) / package
+    modules = {}
+    for path in sorted((root / package).rglob('*.py')):
+        parts = path.relative_to(root).with_suffix('').parts
+        modules['.'.join(parts[:-1] if parts[-1] == '__init__' else parts)] = path
+    graph: dict[str, set[str]] = {}
+    for name, path in modules.items():
+        here = name.split('.') if path.name == '__init__.py' else name.split('.')[:-1]
+        found = set()
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            targets: list[str] = []
+            if isinstance(node, ast.Import):
+                targets = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                base = '.'.join(here[:len(here) - node.level + 1] + ([node.module] if node.module else [])) \
+                    if node.level else (node.module or '')
+                targets = [f'{base}.{a.name}' if f'{base}.{a.name}' in modules else base for a in node.names]
+            found |= {t for t in targets if t in modules and t != name}
+        graph[name] = found
+    return graph
+
+
+def first_cycle(graph: dict[str, set[str]]) -> list[str] | None:
+    done: set[str] = set()
+
+    def visit(n: str, path: list[str]) -> list[str] | None:
+        if n in path:
+            return path[path.index(n):] + [n]
+        if n in done:
+            return None
+        for m in sorted(graph.get(n, ())):
+            cycle = visit(m, path + [n])
+            if cycle:
+                return cycle
+        done.add(n)
+        return None
+    for n in sorted(graph):
+        cycle = visit(n, [])
+        if cycle:
+            return cycle
+    return None
+
+
+@pytest.mark.parametrize('package', packages())
+def test_no_module_imports_one_that_imports_it_back(package):
+    """A circle of imports inside a package (emulator <-> emulated_cameras, node <-> scene_services
+    were two) means neither module can be read, or tested, without the other: pass what is needed
+    in, name it with a Protocol, or move the shared piece into a module of its own."""
+    cycle = first_cycle(module_imports(package))
+    assert cycle is None, f'{package}: an import circle {" -> ".join(cycle or [])}'
+
+
+def test_the_check_sees_an_import_circle(tmp_path):
+    """The check above catches a circle closed by an import that runs only under TYPE_CHECKING,
+    and reads `from . import b` as an import of the module b."""
+    pkg = tmp_path / 'demo' / 'demo'
+    pkg.mkdir(parents=True)
+    (pkg / '__init__.py').write_text('')
+    (pkg / 'a.py').write_text('from . import b\n')
+    (pkg / 'b.py').write_text('from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    from .a import A\n')
+    (pkg / 'c.py').write_text('from .b import B\nfrom demo import a\n')
+    graph = module_imports('demo', tmp_path)
+    assert graph == {'demo': set(), 'demo.a': {'demo.b'}, 'demo.b': {'demo.a'}, 'demo.c': {'demo.a', 'demo.b'}}
+    assert first_cycle(graph) == ['demo.a', 'demo.b', 'demo.a']
+    (pkg / 'b.py').write_text('B = 1\n')
+    assert first_cycle(module_imports('demo', tmp_path)) is None
 
 
 def test_no_class_grows_past_about_300_lines():

@@ -73,8 +73,8 @@ def test_physics_and_cameras_have_one_home_the_bridge_s_world_file():
 def test_the_readers_take_the_world_file_s_values(monkeypatch):
     pytest.importorskip('mujoco')
     from mde_models.models import make_model
-    from panda_bridge.arm import ArmConfig, load_arm_config
     from panda_bridge.backends import FrankaInterfaceBackend, FrankaSkillConfig
+    from panda_emulation.arm import ArmConfig, load_arm_config
     world = _file('mde_core', 'config', 'world.yaml')
     franka = _file('panda_bridge', 'config', 'franka.yaml')
     b = FrankaInterfaceBackend('rod_in_box', arm=object())

@@ -15,13 +15,13 @@ OVERHEAD, HAND = 'overhead_camera', 'hand_camera'
 
 @pytest.fixture(scope='session')
 def box_world():
-    from panda_bridge.emulator import EmulatedWorld
+    from panda_emulation.emulator import EmulatedWorld
     return EmulatedWorld('rod_in_box', sensor_model='none')
 
 
 @pytest.fixture(scope='session')
 def drawer_world():
-    from panda_bridge.emulator import EmulatedWorld
+    from panda_emulation.emulator import EmulatedWorld
     return EmulatedWorld('rod_in_drawer', sensor_model='none')
 
 

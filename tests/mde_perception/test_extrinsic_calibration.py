@@ -1,5 +1,5 @@
 """Calibrating the cameras from what the cell observes by itself (mde_perception.calibrate on the
-emulated calibration cell, panda_bridge.calibration_cell): from the d435 images, camera_info and
+emulated calibration cell, panda_emulation.calibration_cell): from the d435 images, camera_info and
 the arm's reported grasp-frame poses, both cameras come back from their mounting error (3 mm /
 0.3 deg, 1.5 mm / 0.25 deg) to well within what perception needs, with the residuals reported;
 a target that is not seen, too few poses, or poses that turn about one axis only give one clear
@@ -79,7 +79,7 @@ def test_a_target_not_seen_says_so():
 
 
 def test_too_few_or_too_alike_poses_say_so():
-    from panda_bridge.calibration_cell import CalibrationCell
+    from panda_emulation.calibration_cell import CalibrationCell
     nominal = Calibration.load(NOMINAL)
     mount = nominal.mount('hand_camera')
     cell = CalibrationCell(cell_seed=3, camera_width=320, camera_height=240)

@@ -24,7 +24,7 @@ SEED = 200002          # held out: neither a training nor an evaluation seed
 
 @pytest.fixture(scope='module')
 def d435_world():
-    from panda_bridge.emulator import EmulatedWorld
+    from panda_emulation.emulator import EmulatedWorld
     w = EmulatedWorld('rod_in_box', sensor_model='d435', cell_seed=0)
     yield w
     w.close_renderers()
@@ -110,7 +110,7 @@ def test_rod_standing_on_end_in_the_box(d435_world, calibration):
 
 
 def test_drawer_pulled_and_a_rod_dropped_into_it():
-    from panda_bridge.emulator import EmulatedWorld
+    from panda_emulation.emulator import EmulatedWorld
     task = load_task('rod_in_drawer')
     world = EmulatedWorld('rod_in_drawer', sensor_model='d435', cell_seed=0)
     calibration = Calibration.load(CALIBRATION)
@@ -140,7 +140,7 @@ def test_a_nearly_closed_drawer_is_read_within_3_mm_under_the_model(calibration)
     """The drawer 2.4 mm open (held-out seed 200000) and others: flying pixels beyond the front
     panel's outer edge once made the 2.4 mm one read 7.6 mm open; the edge is now the median over
     strips of the panel."""
-    from panda_bridge.emulator import EmulatedWorld
+    from panda_emulation.emulator import EmulatedWorld
     w = EmulatedWorld('rod_in_drawer', sensor_model='d435', cell_seed=0)
     try:
         errors = {}

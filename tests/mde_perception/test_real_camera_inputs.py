@@ -200,7 +200,7 @@ def _calibration_of(world, path):
 def cell(rclpy_context, tmp_path_factory):
     import rclpy
     from mde_core.ros_runtime import SpinThread, close_node
-    from panda_bridge.emulator import EmulatedWorld
+    from panda_emulation.emulator import EmulatedWorld
     from rclpy.executors import MultiThreadedExecutor
     node = rclpy.create_node('real_camera_cell', context=rclpy_context)
     executor = MultiThreadedExecutor(num_threads=4, context=rclpy_context)

@@ -7,10 +7,10 @@ import mujoco
 import numpy as np
 import pytest
 from mde_core.world import quat_to_matrix
-from panda_bridge.arm import ARM_JOINTS, FINGER_JOINTS, JOINT_OFFSETS
 from panda_bridge.arm_frames import ARM_FRAMES, TCP_FRAME, WORLD, ArmFrames
 from panda_bridge.backends import FrankaInterfaceBackend
-from panda_bridge.emulator import EmulatedWorld
+from panda_emulation.arm import ARM_JOINTS, FINGER_JOINTS, JOINT_OFFSETS
+from panda_emulation.emulator import EmulatedWorld
 
 NAMES = ARM_JOINTS + FINGER_JOINTS
 READY = np.array([0.0, -math.pi / 4, 0.0, -3 * math.pi / 4, 0.0, math.pi / 2, math.pi / 4])   # real convention

@@ -13,7 +13,7 @@ from panda_bridge.backends import FrankaInterfaceBackend, SimpleRigidTransform
 from test_backends import FakeFrankaArm, perceived_state
 
 from mde_core import skills as S
-from panda_bridge import emulator as emu
+from panda_emulation import emulator as emu
 
 
 @pytest.fixture(scope='module')

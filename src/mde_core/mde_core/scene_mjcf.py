@@ -1,6 +1,6 @@
 """MJCF of a task's scene: table, rods, box or chest with drawer, overhead camera, lights.
 
-The static and object part of the world, without any robot: the emulated Panda (panda_bridge)
+The static and object part of the world, without any robot: the emulated Panda (panda_emulation)
 adds its arm, the simulator model can add a floating gripper instead. All numbers come from the
 task YAML (its geometry sections) and the emulated world's physics set and overhead camera
 (mde_core/config/world.yaml, through Task.physics / Task.cameras); `options` overrides

@@ -7,8 +7,9 @@ A skill call names a skill, a target object and a parameter vector:
 
 Here live, in one place: the parameter layout, input validation (errors name what is wrong), each
 skill's own precondition (when the skill is applicable at all, separate from any model's
-precondition), the task-oriented parameter generators of the paper, and the nominal
-end-effector path a skill follows (its cost).
+precondition), the task-oriented parameter generators of the paper, the nominal
+end-effector path a skill follows (its cost), and what an arm reports after running a skill
+(SkillResult: the emulated arm and the real one alike).
 """
 from __future__ import annotations
 
@@ -40,6 +41,20 @@ PICK_LATERAL_TOL = 0.03     # a pick's grasp point must lie this close to the ro
 
 class SkillError(ValueError):
     """A skill call that cannot be executed or predicted, with a message saying why."""
+
+
+@dataclass
+class SkillResult:
+    """What an arm reports after running a skill (the emulated world, the franka backend)."""
+    success: bool           # the skill's controller ran all its phases (not: the world did what a model said)
+    message: str
+    final_state: WorldState
+    duration_s: float       # emulation: simulated seconds; hardware: wall seconds
+    canceled: bool = False
+    # '' when nothing went wrong; 'missed': a pick's fingers closed on nothing; 'lost': the rod
+    # that should stay held left the fingers (the message says when); 'fault': the arm stopped
+    # itself (a real arm's reflex or another error it raised). All come with success False.
+    outcome: str = ''
 
 
 @dataclass(frozen=True)

@@ -54,7 +54,7 @@ class Target:
 
 
 class Observation(Protocol):
-    """One image and what the cell reports beside it (panda_bridge.calibration_cell.View has these)."""
+    """One image and what the cell reports beside it (panda_emulation.calibration_cell.View has these)."""
     camera: str
     rgb: np.ndarray
     depth: np.ndarray                                  # m, planar; 0 where invalid (the fixed camera's is used)

@@ -1,8 +1,9 @@
 """The Panda's link frames from its joint positions: forward kinematics for /tf.
 
 Plain Python, no ROS. One implementation for both backends: MuJoCo's forward kinematics
-(`mj_kinematics`) on the Panda that arm.py builds, alone (no scene), with the joint positions set
-as /joint_states reports them (the real Panda's convention; JOINT_OFFSETS are taken off here).
+(`mj_kinematics`) on the Panda that panda_emulation.arm builds, alone (no scene), with the joint
+positions set as /joint_states reports them (the real Panda's convention; JOINT_OFFSETS are taken
+off here).
 The emulated arm and the real one (franka-interface) publish the same joint names, so the same
 call gives their frames.
 
@@ -20,8 +21,7 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
-
-from .arm import ARM_JOINTS, FINGER_JOINTS, FLANGE_Z, GRASP_SITE, JOINT_OFFSETS, panda_parts
+from panda_emulation.arm import ARM_JOINTS, FINGER_JOINTS, FLANGE_Z, GRASP_SITE, JOINT_OFFSETS, panda_parts
 
 WORLD = 'world'
 

@@ -1,9 +1,10 @@
 """Arm backends behind one small interface: the MuJoCo emulation and a real Panda via frankapy.
 
-The ROS node talks to an ArmBackend only. MujocoBackend wraps EmulatedWorld (true state, reset,
-cameras). FrankaInterfaceBackend drives a real Panda through frankapy's FrankaArm (ROS 1 on the
-control PC, see NOTES 'Real hardware'); it has no true state of the rods: state() holds the
-grasp frame and gripper width only, and the node merges perception's objects in.
+The ROS node talks to an ArmBackend only. MujocoBackend is a thin adapter over panda_emulation's
+EmulatedWorld (true state, reset, cameras). FrankaInterfaceBackend drives a real Panda through
+frankapy's FrankaArm (ROS 1 on the control PC, see NOTES 'Real hardware'); it has no true state
+of the rods: state() holds the grasp frame and gripper width only, and the node merges
+perception's objects in.
 """
 from __future__ import annotations
 
@@ -17,12 +18,12 @@ from typing import Any
 
 import numpy as np
 import yaml
+from mde_core.camera import CameraModel
+from mde_core.skills import SkillResult
 from mde_core.tasks import Task, load_task
 from mde_core.world import ROD, SkillCall, WorldState, gripper_down_quat, held_object, quat_from_matrix, quat_to_matrix
 
 from mde_core import skills as skill_defs
-
-from .results import CameraModel, SkillResult
 
 # A gripper that closed this far below the rod's width has nothing between its fingers (the
 # Panda hand's width reading is good to about a millimetre).
@@ -84,7 +85,7 @@ class MujocoBackend(ArmBackend):
 
     def __init__(self, world: Any = None, *, task: str = 'rod_in_box', **kwargs):
         if world is None:
-            from .emulator import EmulatedWorld
+            from panda_emulation.emulator import EmulatedWorld
             world = EmulatedWorld(task, **kwargs)
         self.world = world
 
@@ -119,7 +120,7 @@ class MujocoBackend(ArmBackend):
         return self.world.capture(cameras)
 
     def set_disturbance(self, name: str) -> None:
-        from .emulator import check_disturbance
+        from panda_emulation.emulator import check_disturbance
         self.world.disturbance = check_disturbance(name)
 
 
@@ -212,7 +213,7 @@ class FrankaInterfaceBackend(ArmBackend):
                           stamp=time.time())
 
     def joint_state(self):
-        from .arm import ARM_JOINTS, FINGER_JOINTS
+        from panda_emulation.arm import ARM_JOINTS, FINGER_JOINTS
         q = np.asarray(self.arm.get_joints(), float).reshape(7)
         w = float(self.arm.get_gripper_width())
         dq = np.asarray(self.arm.get_joint_velocities(), float).reshape(7) if hasattr(self.arm, 'get_joint_velocities') \

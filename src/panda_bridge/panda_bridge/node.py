@@ -27,6 +27,7 @@ import traceback
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped, TransformStamped
+from mde_core.camera import CameraModel
 from mde_core.world import WorldState, quat_from_matrix
 from mde_interfaces.action import ExecuteSkill
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
@@ -45,6 +46,8 @@ from .domain_guard import ArmClaim, Claim
 from .scene_services import SceneServices, describe
 
 CAMERAS = ('overhead_camera', 'hand_camera')
+# latched: a subscriber that comes later (perception respawned) still learns the scene
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 class PandaBridge(Node):
@@ -52,11 +55,40 @@ class PandaBridge(Node):
         super().__init__('panda_bridge')
         created = time.monotonic()
         self.arm_claim = ArmClaim(self)   # at once: a bridge starting beside this one sees it meanwhile
+        backend_options = self._declare_parameters()
+        self.get_logger().info(f'backend {self.backend_name}, task {self.task}')
+        self._start_backend(backend_options)
+        self.add_on_set_parameters_callback(self._on_parameters)
+
+        self.busy = threading.Lock()          # one skill, reset or settle at a time
+        self.active_goal = ''                 # the skill that holds `busy` ('' while none runs)
+        events = ReentrantCallbackGroup()
+        timers = MutuallyExclusiveCallbackGroup()
+        self._publish_state_and_frames(timers)
+        self._publish_cameras()
+        self.perceived = None   # on the real arm: the world as perception last saw it
+        self.task_pub = None
+        if self.emulated:
+            self._offer_the_scene(events, timers)
+        else:
+            self._follow_perception_and_the_planner(timers)
+        self._refuse_a_second_arm(since=created)
+        # Every goal is accepted and a malformed or concurrent one is then aborted with a message:
+        # a rejected goal cannot tell the client why.
+        self.action = ActionServer(self, ExecuteSkill, '~/execute_skill', self.execute_skill,
+                                   goal_callback=lambda _g: GoalResponse.ACCEPT,
+                                   cancel_callback=lambda _g: CancelResponse.ACCEPT, callback_group=events)
+        if self.emulated:
+            self._set_the_first_scene()
+
+    def _declare_parameters(self) -> dict:
+        """Every parameter of the node but the scene services' (scene_services.py), with its
+        default; returns the options of the backend the `backend` parameter names."""
         p = self.declare_parameter
         self.backend_name = p('backend', 'mujoco').value
         self.task = p('task', 'rod_in_box').value
-        seed = int(p('seed', 0).value)
-        state_rate = float(p('state_rate_hz', 20.0).value)
+        self.seed = int(p('seed', 0).value)
+        self.state_rate = float(p('state_rate_hz', 20.0).value)
         self.camera_rate = float(p('camera_rate_hz', 2.0).value)
         self.publish_cameras = bool(p('publish_cameras', True).value)
         # emulation's cost: rendering both cameras through the sensor model (0.12 CPU s a
@@ -67,95 +99,97 @@ class PandaBridge(Node):
         # false: no frame for a reset itself; the goal that follows it brings one (its task's
         # announcement): what ./mde collect sets, where every reset is followed by a goal
         self.render_after_reset = bool(p('render_after_reset', True).value)
-        publish_arm_frames = bool(p('publish_arm_frames', True).value)
+        self.publish_arm_frames = bool(p('publish_arm_frames', True).value)
         emulation = {
             'real_time_factor': float(p('real_time_factor', 0.0).value),
             'camera_width': int(p('camera_width', 640).value),
             'camera_height': int(p('camera_height', 480).value),
-            # emulation only: make the world differ from any plan (emulator.DISTURBANCES); settable
+            # emulation only: make the world differ from any plan (panda_emulation.emulator.DISTURBANCES); settable
             # at run time (`ros2 param set /panda_bridge disturbance first_drop_slips`), from the next reset on
             'disturbance': str(p('disturbance', 'none').value),
-            # the emulated cameras' sensor model (sensor_model.py): '' takes the world file's
+            # the emulated cameras' sensor model (panda_emulation/sensor_model.py): '' takes the world file's
             'sensor_model': str(p('sensor_model', '').value),
         }
         # the real arm's frankapy: `frankapy` on a real cell, `panda_lab.frankapy` for the simulated lab
         franka = {'franka_module': str(p('franka_module', 'frankapy').value)}
-        self.get_logger().info(f'backend {self.backend_name}, task {self.task}')
+        return emulation if self.backend_name == 'mujoco' else franka
+
+    def _start_backend(self, options: dict) -> None:
         try:
-            self.backend = make_backend(self.backend_name, task=self.task,
-                                        **(emulation if self.backend_name == 'mujoco' else franka))
+            self.backend = make_backend(self.backend_name, task=self.task, **options)
         except (RuntimeError, ValueError) as exc:  # frankapy missing, unknown backend: one line, no traceback
             raise SystemExit(f'panda_bridge: cannot start the {self.backend_name} backend: {exc}') from None
         self.emulated = self.backend.emulated
-        self.add_on_set_parameters_callback(self._on_parameters)
 
-        self._busy = threading.Lock()          # one skill or reset at a time
-        self._active_goal = ''
-        events = ReentrantCallbackGroup()
-        timers = MutuallyExclusiveCallbackGroup()
-        reliable = QoSProfile(depth=2, reliability=ReliabilityPolicy.RELIABLE)
-
+    def _publish_state_and_frames(self, timers) -> None:
+        """The robot state, the joint states and the arm's link frames at state_rate_hz (and the
+        true state, emulated)."""
         self.robot_state_pub = self.create_publisher(ros_convert.WorldStateMsg, '~/robot_state', 10)
         self.joint_pub = self.create_publisher(JointState, 'joint_states', 10)
         self.true_state_pub = self.create_publisher(ros_convert.WorldStateMsg, '~/true_state', 10) if self.emulated else None
         # the links from the joint states, the same kinematics for either backend
         self.arm_frames: ArmFrames | None = None
-        if publish_arm_frames:
+        if self.publish_arm_frames:
             try:
                 self.arm_frames = ArmFrames()
             except RuntimeError as exc:   # the Panda's MJCF (gymnasium-robotics) missing: the arm still works
                 self.get_logger().warn(f'no arm frames on /tf: {exc}')
         self.tf_pub = self.create_publisher(TFMessage, 'tf', 100) if self.arm_frames is not None else None
-        self.create_timer(1.0 / max(state_rate, 0.1), self.publish_state, callback_group=timers)
+        self.create_timer(1.0 / max(self.state_rate, 0.1), self.publish_state, callback_group=timers)
 
+    def _publish_cameras(self) -> None:
+        """The emulated cameras' publishers and the thread that renders them (started with the
+        first scene)."""
         self.camera_pubs = {}
-        if self.emulated and self.publish_cameras:
-            for cam in CAMERAS:
-                self.camera_pubs[cam] = (
-                    self.create_publisher(Image, f'{cam}/image_raw', reliable),
-                    self.create_publisher(Image, f'{cam}/depth/image_raw', reliable),
-                    self.create_publisher(CameraInfo, f'{cam}/camera_info', reliable),
-                    self.create_publisher(PoseStamped, f'{cam}/pose', reliable),
-                )
-            self._render_now = threading.Event()
-            self._closing = threading.Event()
-            self._camera_thread = threading.Thread(target=self._camera_loop, daemon=True, name='cameras')
+        if not (self.emulated and self.publish_cameras):
+            return
+        reliable = QoSProfile(depth=2, reliability=ReliabilityPolicy.RELIABLE)
+        for cam in CAMERAS:
+            self.camera_pubs[cam] = (
+                self.create_publisher(Image, f'{cam}/image_raw', reliable),
+                self.create_publisher(Image, f'{cam}/depth/image_raw', reliable),
+                self.create_publisher(CameraInfo, f'{cam}/camera_info', reliable),
+                self.create_publisher(PoseStamped, f'{cam}/pose', reliable),
+            )
+        self._render_now = threading.Event()
+        self._closing = threading.Event()
+        self._camera_thread = threading.Thread(target=self._camera_loop, daemon=True, name='cameras')
 
-        self.perceived = None   # on the real arm: the world as perception last saw it
-        self.task_pub = None
-        if self.emulated:
-            # latched: a subscriber that comes later (perception respawned) still learns the scene
-            latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                                 durability=DurabilityPolicy.TRANSIENT_LOCAL)
-            self.task_pub = self.create_publisher(String, '~/task', latched)
-            self.scene_services = SceneServices(self, events)
-            if self.publish_cameras:
-                # a planning goal starts (the planner announces its task, then waits for a state
-                # perceived after that): a frame now, so no goal waits for the periodic one, and
-                # a collection can run with camera_rate_hz low
-                self.create_subscription(String, 'mde_planner/task', lambda _m: self._render_now.set(), latched,
-                                         callback_group=timers)
-        else:
-            self.create_subscription(ros_convert.WorldStateMsg, 'perception/world_state',
-                                     lambda m: setattr(self, 'perceived', m), 2, callback_group=timers)
-            # no reset on a real cell: the planner says which task its goal acts on
-            latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                                 durability=DurabilityPolicy.TRANSIENT_LOCAL)
-            self.create_subscription(String, 'mde_planner/task', self.on_planner_task, latched, callback_group=timers)
-        self._refuse_a_second_arm(since=created)
-        # Every goal is accepted and a malformed or concurrent one is then aborted with a message:
-        # a rejected goal cannot tell the client why.
-        self.action = ActionServer(self, ExecuteSkill, '~/execute_skill', self.execute_skill,
-                                   goal_callback=lambda _g: GoalResponse.ACCEPT,
-                                   cancel_callback=lambda _g: CancelResponse.ACCEPT, callback_group=events)
-        if self.emulated:
-            state = self.backend.reset(self.task, seed)
-            self.get_logger().info(f'scene {self.task} reset with seed {seed}: {describe(state)}')
-            assert self.task_pub is not None    # made above for an emulated arm
-            self.task_pub.publish(String(data=self.task))
-            if self.publish_cameras:
-                self._camera_thread.start()
-                self._render_now.set()
+    def _offer_the_scene(self, events, timers) -> None:
+        """Emulated: the scene's task announced, its services (reset, settle), and a frame at the
+        start of each planning goal."""
+        self.task_pub = self.create_publisher(String, '~/task', LATCHED)
+        self.scene_services = SceneServices(self, events)
+        if self.publish_cameras:
+            # a planning goal starts (the planner announces its task, then waits for a state
+            # perceived after that): a frame now, so no goal waits for the periodic one, and
+            # a collection can run with camera_rate_hz low
+            self.create_subscription(String, 'mde_planner/task', lambda _m: self._render_now.set(), LATCHED,
+                                     callback_group=timers)
+
+    def _follow_perception_and_the_planner(self, timers) -> None:
+        """The real arm: the world as perception sees it (for checking the skills' targets), and
+        the task of the planner's goal (no reset on a real cell says it)."""
+        self.create_subscription(ros_convert.WorldStateMsg, 'perception/world_state',
+                                 lambda m: setattr(self, 'perceived', m), 2, callback_group=timers)
+        self.create_subscription(String, 'mde_planner/task', self.on_planner_task, LATCHED, callback_group=timers)
+
+    def _set_the_first_scene(self) -> None:
+        """Emulated: the start state of the task and seed parameters, announced, and the cameras
+        started on it."""
+        state = self.backend.reset(self.task, self.seed)
+        self.get_logger().info(f'scene {self.task} reset with seed {self.seed}: {describe(state)}')
+        self.announce_task(self.task)
+        if self.publish_cameras:
+            self._camera_thread.start()
+            self._render_now.set()
+
+    def announce_task(self, task: str) -> None:
+        """The scene's task from now on, sent on ~/task (emulated): at start and after every reset,
+        before the scene's first frame."""
+        self.task = task
+        assert self.task_pub is not None    # made for an emulated arm, the only one with a scene to announce
+        self.task_pub.publish(String(data=task))
 
     def _on_parameters(self, params):
         from rcl_interfaces.msg import SetParametersResult
@@ -233,7 +267,7 @@ class PandaBridge(Node):
             if self._closing.is_set():
                 break
             self._render_now.clear()
-            if not asked and self._active_goal and not self.render_during_skills:
+            if not asked and self.active_goal and not self.render_during_skills:
                 continue
             try:
                 self.render_cameras()
@@ -254,18 +288,7 @@ class PandaBridge(Node):
         robot = WorldState(state.ee_position, state.ee_quaternion, state.gripper_width, [])
         self.robot_state_pub.publish(ros_convert.state_to_msg(robot, stamp=stamp))
         for cam, (img_pub, depth_pub, info_pub, pose_pub) in self.camera_pubs.items():
-            rgb, depth, model = frames[cam]
-            frame = cam + '_optical_frame'
-            img = Image(height=rgb.shape[0], width=rgb.shape[1], encoding='rgb8', step=rgb.shape[1] * 3)
-            img.data = np.ascontiguousarray(rgb).tobytes()
-            d = Image(height=depth.shape[0], width=depth.shape[1], encoding='32FC1', step=depth.shape[1] * 4)
-            d.data = np.ascontiguousarray(depth, dtype=np.float32).tobytes()
-            info = ros_convert.camera_info_to_msg(model)
-            pose = PoseStamped()
-            pose.pose = ros_convert.pose_to_msg(model.position, quat_from_matrix(model.rotation))
-            for m in (img, d, info):
-                m.header.stamp, m.header.frame_id = stamp, frame
-            pose.header.stamp, pose.header.frame_id = stamp, 'world'
+            img, d, info, pose = camera_messages(cam, *frames[cam], stamp)
             pose_pub.publish(pose)
             info_pub.publish(info)
             depth_pub.publish(d)
@@ -281,14 +304,14 @@ class PandaBridge(Node):
     def execute_skill(self, handle) -> ExecuteSkill.Result:
         call = ros_convert.skill_from_msg(handle.request.skill)
         result = ExecuteSkill.Result()
-        if not self._busy.acquire(blocking=False):
+        if not self.busy.acquire(blocking=False):
             result.success = False
-            result.message = f'busy: {self._active_goal} is running; send one skill at a time'
+            result.message = f'busy: {self.active_goal} is running; send one skill at a time'
             result.final_state = ros_convert.state_to_msg(self.backend.state())
             self.get_logger().warn(f'{call}: {result.message}')
             handle.abort()
             return result
-        self._active_goal = str(call)
+        self.active_goal = str(call)
         self.get_logger().info(f'executing {call}')
         try:
             def feedback(phase: str, progress: float) -> None:
@@ -310,8 +333,8 @@ class PandaBridge(Node):
             except Exception:  # the arm's state is unreadable too: the message says enough
                 pass
         finally:
-            self._active_goal = ''
-            self._busy.release()
+            self.active_goal = ''
+            self.busy.release()
         if out is not None:
             result.success, result.message = bool(out.success), out.message
             result.final_state = ros_convert.state_to_msg(out.final_state, stamp=self.get_clock().now().to_msg())
@@ -339,6 +362,24 @@ class PandaBridge(Node):
         close = getattr(self.backend, 'close', None)
         if close is not None:
             close()
+
+
+def camera_messages(camera: str, rgb: np.ndarray, depth: np.ndarray, model: CameraModel,
+                    stamp) -> tuple[Image, Image, CameraInfo, PoseStamped]:
+    """One camera's frame as its messages: colour, depth (m), camera_info in its optical frame, and
+    the camera's pose in world."""
+    frame = camera + '_optical_frame'
+    img = Image(height=rgb.shape[0], width=rgb.shape[1], encoding='rgb8', step=rgb.shape[1] * 3)
+    img.data = np.ascontiguousarray(rgb).tobytes()
+    d = Image(height=depth.shape[0], width=depth.shape[1], encoding='32FC1', step=depth.shape[1] * 4)
+    d.data = np.ascontiguousarray(depth, dtype=np.float32).tobytes()
+    info = ros_convert.camera_info_to_msg(model)
+    pose = PoseStamped()
+    pose.pose = ros_convert.pose_to_msg(model.position, quat_from_matrix(model.rotation))
+    for m in (img, d, info):
+        m.header.stamp, m.header.frame_id = stamp, frame
+    pose.header.stamp, pose.header.frame_id = stamp, 'world'
+    return img, d, info, pose
 
 
 def arm_tf_message(t: ArmTransforms, stamp) -> TFMessage:

@@ -3,26 +3,50 @@ seeded start state of a task, and `~/settle_world`, the world run on with the ar
 rod is at rest (for evaluation: a skill ends when the arm is done, not when the world is).
 
 A part of the node, not a node: it shares the node's backend, its one-skill-at-a-time lock and its
-task announcement, and leaves the node's fresh state and frame after each call to the node."""
+task announcement, and leaves the node's fresh state and frame after each call to the node. What
+it uses of the node is the BridgeNode protocol below: the node imports this module, so this one
+names what it needs instead of importing the node."""
 from __future__ import annotations
 
+import threading
 import traceback
-from typing import TYPE_CHECKING
+from typing import Any, Protocol
 
 from mde_core.world import WorldState
 from mde_interfaces.srv import ResetScene, SettleWorld
-from std_msgs.msg import String
 
 from mde_core import ros_convert
 
-if TYPE_CHECKING:
-    from .node import PandaBridge
+from .backends import ArmBackend
 
 MAX_SETTLE_S = 10.0
 
 
+class BridgeNode(Protocol):
+    """The node the scene's services are part of (node.PandaBridge), as far as they use it."""
+    backend: ArmBackend
+    busy: threading.Lock        # one skill, reset or settle at a time
+    active_goal: str            # the skill that holds `busy` ('' while none runs)
+    task: str                   # the scene's task
+    render_after_reset: bool    # whether a reset brings a frame of its own
+
+    def announce_task(self, task: str) -> None:
+        """The scene's task from now on, sent to whoever follows it."""
+        ...
+
+    def after_event(self, *, render: bool = True) -> None:
+        """A fresh state (and frame) after a reset or a settle."""
+        ...
+
+    # rclpy.node.Node's, as far as used here
+    def declare_parameter(self, name: str, value: Any) -> Any: ...
+    def create_service(self, srv_type: Any, srv_name: str, callback: Any, *, callback_group: Any = None) -> Any: ...
+    def get_clock(self) -> Any: ...
+    def get_logger(self) -> Any: ...
+
+
 class SceneServices:
-    def __init__(self, node: PandaBridge, callback_group) -> None:
+    def __init__(self, node: BridgeNode, callback_group) -> None:
         self.node = node
         # how long settle_world runs the world at most by default (simulated s), and the speed
         # under which every rod counts as at rest (m/s): a rod dropped from 0.3 m is at rest (its
@@ -35,17 +59,15 @@ class SceneServices:
 
     def reset_scene(self, req: ResetScene.Request, res: ResetScene.Response) -> ResetScene.Response:
         n = self.node
-        if not n._busy.acquire(blocking=False):
-            res.success, res.message = False, f'cannot reset while a skill runs ({n._active_goal})'
+        if not n.busy.acquire(blocking=False):
+            res.success, res.message = False, f'cannot reset while a skill runs ({n.active_goal})'
             return res
         try:
             task = req.task or n.task
             state = n.backend.reset(task, int(req.seed))
-            n.task = task
             # announced on every reset (a same-task reset moves the rods too), before the
             # reset's first frame is rendered (after_event below)
-            assert n.task_pub is not None    # the service is offered only on the emulated arm, which has one
-            n.task_pub.publish(String(data=task))
+            n.announce_task(task)
             res.success, res.message = True, f'{task} reset with seed {req.seed}'
             res.true_state = ros_convert.state_to_msg(state, stamp=n.get_clock().now().to_msg())
             n.get_logger().info(f'{res.message}: {describe(state)}')
@@ -56,7 +78,7 @@ class SceneServices:
             res.success, res.message = False, f'reset failed: {exc}'
             n.get_logger().error(traceback.format_exc())
         finally:
-            n._busy.release()
+            n.busy.release()
         n.after_event(render=n.render_after_reset)
         return res
 
@@ -67,8 +89,8 @@ class SceneServices:
             res.success, res.message = False, (f'duration_s {req.duration_s} is not a time to settle: 0 (the '
                                                f'settle_s parameter, {self.settle_s:g} s) or up to {MAX_SETTLE_S:g} s')
             return res
-        if not n._busy.acquire(blocking=False):
-            res.success, res.message = False, f'cannot settle the world while a skill runs ({n._active_goal})'
+        if not n.busy.acquire(blocking=False):
+            res.success, res.message = False, f'cannot settle the world while a skill runs ({n.active_goal})'
             return res
         try:
             t0 = n.backend.state().sim_time
@@ -83,7 +105,7 @@ class SceneServices:
             res.success, res.message = False, f'settling failed: {exc}'
             n.get_logger().error(traceback.format_exc())
         finally:
-            n._busy.release()
+            n.busy.release()
         n.after_event()
         return res
 

@@ -1,5 +1,5 @@
 """The simulated lab's control PC: what franka-interface does for frankapy, done on the emulated
-Panda (MuJoCo, panda_bridge.emulator). Each call of frankapy's FrankaArm that the bridge's franka
+Panda (MuJoCo, panda_emulation.emulator). Each call of frankapy's FrankaArm that the bridge's franka
 backend makes has a method here with the same name and meaning:
 
   goto_pose(translation, rotation, duration, use_impedance, block)   the franka_tool frame (the
@@ -23,8 +23,8 @@ from typing import Any
 
 import numpy as np
 from mde_core.world import WorldState, quat_from_matrix, quat_to_matrix
-from panda_bridge.arm_motions import ArmMotions, MotionStopped
-from panda_bridge.emulator import EmulatedWorld
+from panda_emulation.arm_motions import ArmMotions, MotionStopped
+from panda_emulation.emulator import EmulatedWorld
 
 GRIPPER_MAX_WIDTH = 0.08
 

@@ -74,7 +74,7 @@ class LabNode(Node):
                  'hand_camera': float(p('hand_camera_rate_hz', 3.0).value)}
         state_rate = float(p('true_state_rate_hz', 10.0).value)
         address = str(p('address', '').value) or None
-        from panda_bridge.emulator import EmulatedWorld
+        from panda_emulation.emulator import EmulatedWorld
         try:
             self.world = EmulatedWorld(task, real_time_factor=float(p('real_time_factor', 1.0).value),
                                        camera_width=int(p('camera_width', 640).value),

@@ -1,10 +1,10 @@
 # The emulated world's physics set and fixed cameras: their one home. The emulator
-# (panda_bridge/emulator.py) builds its scene with them; the others read them from here:
+# (panda_emulation/emulator.py) builds its scene with them; the others read them from here:
 # - mde_core.tasks.world_config(): the tasks' start distribution keeps the rods in the overhead
 #   camera's view, the simulator model's scene takes the wood density (and overrides the rest
 #   with its own, cheaper set: models.yaml), the franka backend takes the grip force;
 # - perception gets the cameras from the bridge's camera_info, never from a file.
-physics:             # scene_mjcf.py; see src/panda_bridge/README.md
+physics:             # scene_mjcf.py; see src/panda_emulation/README.md
   timestep: 0.002
   integrator: implicitfast
   cone: elliptic
@@ -19,7 +19,7 @@ physics:             # scene_mjcf.py; see src/panda_bridge/README.md
   offscreen_height: 480
 cameras:
   overhead: {pos: [0.50, -0.12, 1.00], fovy: 45.0, aspect: 1.3333}   # straight down, image right = world -y; aspect of 640 x 480
-# What the emulated cameras do to their exact images (panda_bridge/sensor_model.py, which states
+# What the emulated cameras do to their exact images (panda_emulation/sensor_model.py, which states
 # each parameter and its source): none | d435 (a RealSense D435-class RGB-D camera: depth noise
 # growing with range squared, mm quantisation, invalid and flying pixels, colour noise), the
 # default, as a lab's cameras are; `none` for the exact images a test of perception's own accuracy

@@ -1,4 +1,4 @@
-# The emulated Panda's servos and skill controllers (panda_bridge/emulator.py).
+# The emulated Panda's servos and skill controllers (panda_emulation/emulator.py).
 # The world's physics set (solver, friction, grip force) and cameras live in mde_core's config/world.yaml.
 model:
   arm_kp: [870, 870, 870, 870, 120, 120, 120]     # position servos (gymnasium-robotics Panda)

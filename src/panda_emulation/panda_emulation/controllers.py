@@ -19,7 +19,7 @@ from mde_core.world import gripper_down_quat as down_quat  # noqa: F401  (re-exp
 try:
     # numpy.linalg.svd's own kernel (LAPACK gesdd), called without the wrapper's checks: the IK
     # runs it 500 times a simulated second, and the wrapper is 40 % of its cost. The same numbers
-    # bit for bit (tests/panda_bridge/test_emulator.py); any numpy without it takes the wrapper.
+    # bit for bit (tests/panda_emulation/test_emulator.py); any numpy without it takes the wrapper.
     from numpy.linalg import _umath_linalg
 
     def _svd(a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -1,6 +1,7 @@
 """The emulated real world: a MuJoCo Panda on a table that executes the project's skills.
 
-Plain Python, no ROS. The ROS node (panda_bridge/node.py) is a thin adapter over EmulatedWorld.
+Plain Python, no ROS. The bridge's emulated backend (panda_bridge.backends.MujocoBackend) and the
+simulated lab's control PC (panda_lab) are thin adapters over EmulatedWorld.
 Nothing is teleported or welded while a skill runs: the arm is driven through its joint position
 servos by damped-least-squares IK at the physics rate, the fingers squeeze with a force limit, and
 rods stay in the hand only through contact friction.
@@ -14,11 +15,14 @@ from __future__ import annotations
 import math
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 
 import mujoco
 import numpy as np
+from mde_core.camera import CameraModel
 from mde_core.scene_mjcf import MjcfParts, build_scene_xml, physics_options
+from mde_core.skills import SkillResult
 from mde_core.tasks import TASK_NAMES, Task, TaskError, load_task, world_config
 from mde_core.world import DRAWER, ROD, ObjectState, SkillCall, WorldState, held_object, yaw_of
 
@@ -37,7 +41,6 @@ from .arm import (
 )
 from .controllers import CartesianTrajectory, PandaKinematics, down_quat, quat_error
 from .emulated_cameras import CAMERAS, EmulatedCameras
-from .results import CameraModel, SkillResult
 
 Feedback = Callable[[str, float], None]
 ShouldCancel = Callable[[], bool]
@@ -115,7 +118,8 @@ class EmulatedWorld:
         self._qdot_ref = np.zeros(7)
         self._ee_bias = np.zeros(3)
         self._finger_ref = 0.04
-        self.cameras = EmulatedCameras(self, sensor_model or str(world_config().get('sensor_model', 'none')), cell_seed)
+        self.cameras = EmulatedCameras(self, self.camera_width, self.camera_height,
+                                       sensor_model or str(world_config().get('sensor_model', 'none')), cell_seed)
         self.reset(task, 0)
 
     # --- scene and state -------------------------------------------------------------------
@@ -184,14 +188,16 @@ class EmulatedWorld:
                 self._apply_ctrl()
                 mujoco.mj_forward(m, d)
                 mujoco.mj_step(m, d, nstep=max(1, int(round(self._ctl['settle_after_reset'] / m.opt.timestep))))
-                return self._true_state_locked()
+                return self.true_state_locked()
         finally:
             self._exec_lock.release()
 
-    def _enter(self) -> None:
-        """Take the physics lock as a reader (state, joints, cameras). Python locks are not fair:
-        the control loop releases and retakes the lock every step and could keep taking it before a
-        waiting reader wakes up. The count makes the loop hand the lock over."""
+    @contextmanager
+    def reading(self) -> Iterator[_Scene]:
+        """Hold the physics lock as a reader (state, joints, cameras); the scene of that moment.
+        Python locks are not fair: the control loop releases and retakes the lock every step and
+        could keep taking it before a waiting reader wakes up. The count makes the loop hand the
+        lock over."""
         with self._readers_in:
             self._readers_waiting += 1
         try:
@@ -200,15 +206,17 @@ class EmulatedWorld:
             with self._readers_in:
                 self._readers_waiting -= 1
                 self._readers_in.notify_all()
-
-    def true_state(self) -> WorldState:
-        self._enter()
         try:
-            return self._true_state_locked()
+            yield self._scene
         finally:
             self._lock.release()
 
-    def _true_state_locked(self) -> WorldState:
+    def true_state(self) -> WorldState:
+        with self.reading():
+            return self.true_state_locked()
+
+    def true_state_locked(self) -> WorldState:
+        """The true state, for a caller inside reading() (or holding the lock otherwise)."""
         s, d = self._scene, self._scene.data
         ee_quat = np.zeros(4)
         mujoco.mju_mat2Quat(ee_quat, d.site_xmat[s.site])
@@ -246,21 +254,15 @@ class EmulatedWorld:
 
     def joint_state(self) -> tuple[list[str], np.ndarray, np.ndarray]:
         """Names, positions, velocities of the 7 arm joints (real Panda convention) and the 2 fingers."""
-        self._enter()
-        try:
+        with self.reading():
             return self._joint_state_locked()
-        finally:
-            self._lock.release()
 
     def state_and_joints(self) -> tuple[WorldState, tuple[list[str], np.ndarray, np.ndarray]]:
         """true_state() and joint_state() of one instant (one hold of the physics lock): read one
         after the other, a moving arm can be centimetres on between them on a loaded machine, and
         the link frames made from the joints would then miss the grasp frame of the same stamp."""
-        self._enter()
-        try:
-            return self._true_state_locked(), self._joint_state_locked()
-        finally:
-            self._lock.release()
+        with self.reading():
+            return self.true_state_locked(), self._joint_state_locked()
 
     def _joint_state_locked(self) -> tuple[list[str], np.ndarray, np.ndarray]:
         s, d = self._scene, self._scene.data
@@ -270,13 +272,10 @@ class EmulatedWorld:
 
     def ee_velocity(self) -> np.ndarray:
         """Linear velocity of the grasp frame (m/s, world)."""
-        self._enter()
-        try:
+        with self.reading() as s:
             v = np.zeros(6)
-            mujoco.mj_objectVelocity(self.model, self.data, mujoco.mjtObj.mjOBJ_SITE, self._scene.site, v, 0)
+            mujoco.mj_objectVelocity(s.model, s.data, mujoco.mjtObj.mjOBJ_SITE, s.site, v, 0)
             return v[3:].copy()
-        finally:
-            self._lock.release()
 
     # --- cameras (emulated_cameras.py) ------------------------------------------------------
     def camera_model(self, camera: str) -> CameraModel:

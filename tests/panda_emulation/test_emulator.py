@@ -13,7 +13,7 @@ pytest.importorskip('mujoco')
 
 from mde_core.skills import drawer_calls, drop_calls, pick_calls
 from mde_core.world import SkillCall, held_object, pitch_of_axis
-from panda_bridge.emulator import EmulatedWorld
+from panda_emulation.emulator import EmulatedWorld
 
 LEVEL_DEG = 5.0    # a rod held at its centre stays within this pitch while carried
 PIVOT_DEG = 15.0   # a rod held near its end pivots past this pitch
@@ -183,7 +183,7 @@ def test_the_slip_disturbance_loses_the_first_drop_of_a_scene_and_only_that_one(
     """Emulation only, to evaluate closed loop: with first_drop_slips, the first lift_and_drop after
     a reset opens the fingers a quarter of the way through its transit. The arm says the rod was lost and the rod
     lies outside the box; later drops of that scene are not disturbed; `none` turns it off."""
-    from panda_bridge.emulator import check_disturbance
+    from panda_emulation.emulator import check_disturbance
     with pytest.raises(ValueError, match='unknown disturbance'):
         check_disturbance('earthquake')
     world.disturbance = 'first_drop_slips'
@@ -295,16 +295,31 @@ def test_open_drawer_opens_only_when_the_handle_is_caught():
 
 
 def test_real_time_factor_paces_the_simulation(world):
+    """At r x real time all through a skill: never ahead (the pacing sleeps), never far behind (it
+    sleeps only while ahead). At 2.5x the pacing must hold the arm back: a pick (6.6 simulated s)
+    runs free in 0.65 s on the 2-core machine, 2 s ahead of the pace at its end. Measured: 0.04 s
+    behind at worst with two busy loops beside; a fixed sleep per step instead (blind to the
+    compute time) ends 1 s behind, 1.8 s with the busy loops."""
+    rtf = 2.5
     s = world.reset('rod_in_box', 3)
-    world.real_time_factor = 20.0
+    seen: list[tuple[float, float]] = []    # (wall s, simulated s) since the start, at each feedback
+
+    def feedback(phase: str, progress: float) -> None:
+        seen.append((time.perf_counter() - t0, world.sim_time - sim0))
+
+    world.real_time_factor = rtf
     try:
-        t0 = time.perf_counter()
-        r = world.execute(pick_calls(s, 'rod_0')[0])
+        sim0, t0 = world.sim_time, time.perf_counter()
+        r = world.execute(pick_calls(s, 'rod_0')[0], feedback=feedback)
         wall = time.perf_counter() - t0
     finally:
         world.real_time_factor = 0.0
-    assert r.success
-    assert wall >= 0.9 * r.duration_s / 20.0
+    assert r.success, r.message
+    paced = r.duration_s / rtf
+    assert 0.9 * paced <= wall <= paced + 0.5, f'{wall:.2f} s of wall time for {paced:.2f} s at {rtf}x'
+    ahead = max(sim / rtf - w for w, sim in seen)     # 5 steps (0.004 s at 2.5x) between sleeps
+    behind = max(w - sim / rtf for w, sim in seen)
+    assert len(seen) > 50 and ahead < 0.05 and behind < 0.5, f'{ahead:.3f} s ahead, {behind:.3f} s behind at worst'
 
 
 # --- honest results: a skill whose rod is not where it should be says so -----------------------
@@ -394,7 +409,7 @@ def test_the_ik_step_is_the_damped_least_squares_step_with_the_exact_null_space_
     configurations across the arm's range and next to a singularity (the wrist straight)."""
     import mujoco
 
-    from panda_bridge import controllers
+    from panda_emulation import controllers
     kin = world._scene.kin
     rest = world._scene.q_home
     rng = np.random.default_rng(3)
@@ -421,7 +436,7 @@ def test_the_control_steps_fast_paths_give_the_plain_forms_numbers_bit_for_bit()
     """The IK's SVD without numpy's wrapper, the slerp with its ends' terms worked out once and the
     wrapper-free norm are the same arithmetic: equal bit for bit, so the emulated world (and every
     evaluation seed's outcome) does not move with them."""
-    from panda_bridge import controllers
+    from panda_emulation import controllers
     rng = np.random.default_rng(11)
     mats = [rng.normal(size=(6, 7)) for _ in range(30)]
     rank5 = rng.normal(size=(6, 7))

@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 from mde_core.world import quat_to_matrix
 from mde_perception.calibration import Calibration
-from panda_bridge.emulator import EmulatedWorld
-from panda_bridge.sensor_model import D435, mounting_error
+from panda_emulation.emulator import EmulatedWorld
+from panda_emulation.sensor_model import D435, mounting_error
 
 ROOT = __import__('pathlib').Path(__file__).resolve().parents[2]
 CAMS = ('overhead_camera', 'hand_camera')

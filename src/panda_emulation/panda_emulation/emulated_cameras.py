@@ -1,35 +1,57 @@
 """The emulated cameras: the fixed overhead camera and the wrist camera of the MuJoCo Panda,
 rendered at one instant with the true state (EmulatedWorld.capture), with their OpenCV camera
 models. Plain Python, no ROS; part of EmulatedWorld (emulator.py), which owns the physics lock
-these readers take."""
+these readers take. The world is seen through the two protocols below (emulator.py imports this
+module, so this one does not import it)."""
 from __future__ import annotations
 
 import math
 import threading
 import zlib
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any
+from contextlib import AbstractContextManager
+from typing import Protocol
 
 import mujoco
 import numpy as np
+from mde_core.camera import CameraModel
 from mde_core.tasks import world_config
 from mde_core.world import WorldState, quat_multiply
 
 from .arm import HAND_CAMERA
-from .results import CameraModel
 from .sensor_model import SensorModel, check_model, mounting_error
-
-if TYPE_CHECKING:
-    from .emulator import EmulatedWorld
 
 CAMERAS = ('overhead_camera', HAND_CAMERA)
 
 
-class EmulatedCameras:
-    """The cameras of one EmulatedWorld; renderers are per thread (GL contexts are thread-bound)."""
+class Scene(Protocol):
+    """A compiled scene as the cameras read it (emulator._Scene)."""
+    model: mujoco.MjModel
+    data: mujoco.MjData
+    cameras: dict[str, int]     # camera name -> id in the model
+    generation: int             # a new one for every compiled scene
 
-    def __init__(self, world: EmulatedWorld, sensor_model: str = 'none', cell_seed: int | None = None) -> None:
+
+class World(Protocol):
+    """What the cameras read of the world they belong to (emulator.EmulatedWorld)."""
+
+    def reading(self) -> AbstractContextManager[Scene]:
+        """The physics lock held as a reader; the scene of that moment."""
+        ...
+
+    def true_state_locked(self) -> WorldState:
+        """The true state, for a caller inside reading()."""
+        ...
+
+
+class EmulatedCameras:
+    """The cameras of one EmulatedWorld, images width x height; renderers are per thread (GL
+    contexts are thread-bound)."""
+
+    def __init__(self, world: World, width: int, height: int, sensor_model: str = 'none',
+                 cell_seed: int | None = None) -> None:
         self.world = world
+        self.width, self.height = int(width), int(height)
         self._local = threading.local()
         self.sensor_model = check_model(sensor_model)
         # the cell: where its cameras truly sit against their design poses (sensor_model.py)
@@ -59,32 +81,29 @@ class EmulatedCameras:
                 r.close()
         self._local.renderers = {}
 
-    def check(self, camera: str) -> int:
+    @staticmethod
+    def check(camera: str) -> None:
         if camera not in CAMERAS:
             raise ValueError(f'unknown camera {camera!r}: expected one of {", ".join(CAMERAS)}')
-        return self.world._scene.cameras[camera]
 
     def camera_model(self, camera: str) -> CameraModel:
-        cid = self.check(camera)
-        w = self.world
-        w._enter()
-        try:
-            return self._camera_model_now(camera, cid)
-        finally:
-            w._lock.release()
+        self.check(camera)
+        with self.world.reading() as scene:
+            return self._camera_model_now(scene, camera)
 
-    def _camera_model_now(self, camera: str, cid: int) -> CameraModel:
+    def _camera_model_now(self, scene: Scene, camera: str) -> CameraModel:
         """The camera's model at the current physics state (caller holds the lock)."""
-        m, d = self.world.model, self.world.data
+        cid = scene.cameras[camera]
+        m, d = scene.model, scene.data
         fovy = math.radians(float(m.cam_fovy[cid]))
         pos = d.cam_xpos[cid].copy()
         rot = d.cam_xmat[cid].reshape(3, 3) @ np.diag([1.0, -1.0, -1.0])  # MuJoCo -> OpenCV axes
-        width, h = self.world.camera_width, self.world.camera_height
+        width, h = self.width, self.height
         f = 0.5 * h / math.tan(fovy / 2.0)
         # MuJoCo samples pixel i at i + 0.5: the OpenCV principal point is W/2 - 0.5.
         return CameraModel(width, h, f, f, width / 2.0 - 0.5, h / 2.0 - 0.5, pos, rot, name=camera)
 
-    def _renderers(self, scene: Any) -> dict[str, mujoco.Renderer]:
+    def _renderers(self, scene: Scene) -> dict[str, mujoco.Renderer]:
         """This thread's renderers for a scene, one per camera (GL contexts are thread-bound; one
         per camera so that several cameras can be posed at one instant and drawn afterwards). Kept
         per scene: switching tasks back and forth does not rebuild them."""
@@ -94,7 +113,7 @@ class EmulatedCameras:
         return by_scene.setdefault(scene.generation, {})
 
     def _make_renderer(self, model: mujoco.MjModel) -> mujoco.Renderer:
-        r = mujoco.Renderer(model, self.world.camera_height, self.world.camera_width)
+        r = mujoco.Renderer(model, self.height, self.width)
         r.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
         r.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
         return r
@@ -108,32 +127,25 @@ class EmulatedCameras:
     def capture(self, cameras: Sequence[str] = CAMERAS) -> tuple[WorldState, dict[str, tuple[np.ndarray, np.ndarray, CameraModel]]]:
         """The true state and each camera's images and model, all of one instant: the moving hand
         camera's pose, the robot state and the images agree even while a skill runs."""
-        w = self.world
         for cam in cameras:
             self.check(cam)
         while True:
-            w._enter()
             # under the lock: a reset may swap the scene (and its model) at any other moment
-            scene = w._scene
-            renderers = self._renderers(scene)
-            missing = [cam for cam in cameras if cam not in renderers]
-            if not missing:
-                break
+            with self.world.reading() as scene:
+                renderers = self._renderers(scene)
+                missing = [cam for cam in cameras if cam not in renderers]
+                if not missing:
+                    renderers = {cam: renderers[cam] for cam in cameras}
+                    for cam, r in renderers.items():
+                        r.update_scene(scene.data, camera=scene.cameras[cam])
+                    models = {cam: self._camera_model_now(scene, cam) for cam in cameras}
+                    state = self.world.true_state_locked()
+                    break
             # Building a renderer takes 60 ms to 0.45 s (GL context, model upload; the more the
             # machine is loaded, the longer) and needs only the model, which never changes: build it without holding up the physics
             # and the state readers, then look again (the scene may have been swapped meanwhile).
-            w._lock.release()
             for cam in missing:
                 renderers[cam] = self._make_renderer(scene.model)
-        try:
-            ids = {cam: self.check(cam) for cam in cameras}
-            renderers = {cam: renderers[cam] for cam in cameras}
-            for cam, cid in ids.items():
-                renderers[cam].update_scene(w.data, camera=cid)
-            models = {cam: self._camera_model_now(cam, cid) for cam, cid in ids.items()}
-            state = w._true_state_locked()
-        finally:
-            w._lock.release()
         frames = {}
         for cam, r in renderers.items():
             rgb = r.render().copy()

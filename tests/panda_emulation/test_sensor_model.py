@@ -1,10 +1,10 @@
-"""The emulated cameras' sensor model (panda_bridge.sensor_model): its figures are the ones it
+"""The emulated cameras' sensor model (panda_emulation.sensor_model): its figures are the ones it
 states, it repeats for a seed, and `none` leaves the exact images alone."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
-from panda_bridge.sensor_model import D435, SensorModel, check_model
+from panda_emulation.sensor_model import D435, SensorModel, check_model
 
 F = 579.0   # the overhead camera's focal length (px): 640 x 480 at 45 deg vertical
 
@@ -64,7 +64,7 @@ def test_none_is_the_exact_image_and_an_unknown_model_is_refused():
 
 
 def test_the_emulated_world_applies_it_to_its_frames_and_repeats_a_scene():
-    from panda_bridge.emulator import EmulatedWorld
+    from panda_emulation.emulator import EmulatedWorld
     exact = EmulatedWorld('rod_in_box', camera_width=160, camera_height=120, sensor_model='none')
     noisy = EmulatedWorld('rod_in_box', camera_width=160, camera_height=120, sensor_model='d435')
     try:

@@ -56,8 +56,8 @@ def franka_assets_dir() -> pathlib.Path:
 
 
 def load_arm_config() -> dict:
-    """panda_bridge/config/arm.yaml: the emulated Panda's servos (`model`) and controllers (`control`)."""
-    text = (importlib.resources.files('panda_bridge') / 'config' / 'arm.yaml').read_text()
+    """panda_emulation/config/arm.yaml: the emulated Panda's servos (`model`) and controllers (`control`)."""
+    text = (importlib.resources.files('panda_emulation') / 'config' / 'arm.yaml').read_text()
     return yaml.safe_load(text)
 
 

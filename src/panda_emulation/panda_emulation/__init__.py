@@ -1,0 +1,1 @@
+"""panda_emulation: the emulated world (MuJoCo), no ROS."""

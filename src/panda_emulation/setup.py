@@ -1,0 +1,20 @@
+from setuptools import find_packages, setup
+
+PACKAGE = 'panda_emulation'
+
+setup(
+    name=PACKAGE,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    package_data={PACKAGE: ['config/*.yaml']},
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
+        ('share/' + PACKAGE, ['package.xml']),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='MDE planner maintainers',
+    maintainer_email='maintainers@mde-planner.org',
+    license='Apache-2.0',
+    entry_points={'console_scripts': []},
+)
