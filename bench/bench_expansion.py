@@ -336,7 +336,7 @@ def main() -> int:
     import numpy as np
     import rclpy
     from mde_core.tasks import load_task
-    from mde_estimators.mde import DeviationEstimator
+    from mde_estimators.inference import DeviationEstimator
     from mde_models.models import make_model
     from mde_planner.node import PlannerNode
     from mde_planner.problem import InProcessEvaluator, RodTaskProblem, plan_request

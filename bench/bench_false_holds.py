@@ -43,7 +43,7 @@ def main() -> int:
     ap.add_argument('--test-bags', nargs='+', required=True)
     ap.add_argument('--out', default=str(ROOT / 'bench' / 'results'))
     args = ap.parse_args()
-    from mde_estimators.mde import DeviationEstimator
+    from mde_estimators.inference import DeviationEstimator
     from mde_models.models import MODEL_NAMES, make_model
 
     from mde_estimators import bags as bagmod

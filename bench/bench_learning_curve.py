@@ -57,7 +57,7 @@ def main() -> int:
     ap.add_argument('--keep', default='', help="a directory to keep the largest size's artifacts in (one per seed, "
                                               "DIR/mde_s<seed>): members for bench_false_holds.py")
     args = ap.parse_args()
-    from mde_estimators.mde import TrainConfig
+    from mde_estimators.network import TrainConfig
     from mde_models.models import MODEL_NAMES, make_model
 
     from mde_estimators import bags as bagmod

@@ -28,7 +28,7 @@ for p in [ROOT, *(ROOT / 'src').iterdir()]:
 
 import numpy as np  # noqa: E402
 from mde_core.tasks import load_task  # noqa: E402
-from mde_estimators.mde import DeviationEstimator  # noqa: E402
+from mde_estimators.inference import DeviationEstimator  # noqa: E402
 from mde_models.models import make_model  # noqa: E402
 
 from mde_core import skills  # noqa: E402

@@ -141,7 +141,7 @@ def accuracy_table(transitions: Iterable[Transition], models: Sequence[str] = MO
     """Per skill and model: the deviation d (metres) between the model's prediction and the observed
     next state, over the transitions the model can predict (mean, standard deviation, count), and
     how many it could not (its own check said not applicable). Transitions carry their task name."""
-    from mde_estimators.mde import label_transitions  # the labelling the MDE trainer uses
+    from mde_estimators.labels import label_transitions  # the labelling the MDE trainer uses
     d = defaultdict(list)
     skipped = defaultdict(int)
     for r in label_transitions(transitions, models):

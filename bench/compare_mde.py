@@ -29,7 +29,7 @@ ROOT = pathlib.Path(__file__).resolve().parent.parent
 for p in [ROOT, *(ROOT / 'src').iterdir()]:
     sys.path.insert(0, str(p))
 
-from mde_estimators.mde import DeviationEstimator  # noqa: E402
+from mde_estimators.inference import DeviationEstimator  # noqa: E402
 from mde_models.models import MODEL_NAMES, make_model  # noqa: E402
 
 from mde_estimators import bags as bagmod  # noqa: E402

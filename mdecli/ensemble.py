@@ -59,7 +59,9 @@ def choose_kappa(ys: np.ndarray, d: np.ndarray, d_max: float, grid: Sequence[flo
 
 def ensemble(members: Sequence[str], val_bags: Sequence[str], out: str, *, test_bags: Sequence[str] = (),
              quiet: bool = False) -> int:
-    from mde_estimators.mde import ArtifactError, DeviationEstimator, MdeError, save_ensemble
+    from mde_estimators.artifacts import save_ensemble
+    from mde_estimators.errors import ArtifactError, MdeError
+    from mde_estimators.inference import DeviationEstimator
     from mde_models.models import MODEL_NAMES, make_model
 
     from mde_core import seeds

@@ -5,7 +5,7 @@
 2. for every transition and model: the model's prediction from the recorded (perceived) state,
    batched through the model's `predict`, and the label d(s', M(s, a)); where the bag holds the
    emulator's true states, the same from the true states;
-3. one MLP per skill and model (`mde_estimators.mde`), on executed transitions the model could predict
+3. one MLP per skill and model (`mde_estimators.network`), on executed transitions the model could predict
    with d < 0.5 m;
 4. the artifacts (weights.safetensors, metadata.json) and, on the test bags (a different
    collection run), the accuracy table: accuracy.md, accuracy.json and accuracy.png beside them.
@@ -29,7 +29,7 @@ def _label_rows(records, models, built, bar, *, truth: bool):
     """Labels of every (record, model); with `truth`, from the emulator's true states, for the
     records that hold them (their indices stay those of `records`)."""
     from mde_core.world import Transition
-    from mde_estimators.mde import label_transitions
+    from mde_estimators.labels import label_transitions
     if not truth:
         return label_transitions([r.transition for r in records], models, built=built,
                                  progress=bar.update if bar else None)
@@ -44,7 +44,7 @@ def _label_rows(records, models, built, bar, *, truth: bool):
 
 def _dataset(records, rows):
     """{(skill, model): (record indices, d)} of executed transitions the model predicted, d < cutoff."""
-    from mde_estimators.mde import LABEL_CUTOFF
+    from mde_estimators.labels import LABEL_CUTOFF
     data: dict = {}
     dropped: dict = {}
     na: dict = {}
@@ -66,7 +66,7 @@ def _dataset(records, rows):
 
 
 def _features_for(records, idx, skill):
-    from mde_estimators.mde import features
+    from mde_estimators.features import features
     by_task: dict = {}
     for j, i in enumerate(idx):
         by_task.setdefault(records[i].transition.task or 'rod_in_box', []).append(j)
@@ -83,7 +83,7 @@ def _features_for(records, idx, skill):
 
 
 def _grasp_frac(state, call) -> float:
-    from mde_core.world import rod_offset
+    from mde_core.geometry import rod_offset
     rod = state.object(call.target)
     along, _ = rod_offset(rod.position, rod.quaternion, [call.params[0], call.params[1], 0.0], planar=True)
     return abs(along) / (rod.size[0] / 2.0)
@@ -281,7 +281,8 @@ def train(bags: Sequence[str], out: str, *, test_bags: Sequence[str] = (), repai
         note = 'test set: a fifth of the episodes of the training bags, held out by episode id (no --test-bags given)'
     start = None
     if init:
-        from mde_estimators.mde import ArtifactError, DeviationEstimator
+        from mde_estimators.errors import ArtifactError
+        from mde_estimators.inference import DeviationEstimator
         try:
             start = DeviationEstimator.load(init)
         except ArtifactError as exc:
@@ -302,7 +303,7 @@ def train(bags: Sequence[str], out: str, *, test_bags: Sequence[str] = (), repai
 
 def _refined_or_new(skill, model, x, d, cfg, start):
     """train_net from scratch, or refining `start`'s MDE of (skill, model) where it has one."""
-    from mde_estimators.mde import train_net
+    from mde_estimators.network import train_net
     given = start._nets.get((skill, model)) if start is not None else None
     return train_net(skill, model, x, d, cfg, init=given)
 
@@ -311,7 +312,7 @@ def _carried_over(start, skill, model):
     """`start`'s MDE of (skill, model) as it is (the new bags have too little for it)."""
     import copy
 
-    from mde_estimators.mde import TrainedNet
+    from mde_estimators.network import TrainedNet
     given = start._nets[(skill, model)]
     entry: dict = next((e for e in start.metadata.get('estimators', []) if (e['skill'], e['model']) == (skill, model)), {})
     return TrainedNet(skill, model, copy.deepcopy(given.net), given.x_mean, given.x_std, given.y_mean, given.y_std,
@@ -319,7 +320,10 @@ def _carried_over(start, skill, model):
 
 
 def _train(train_records, test_records, bags, test_bags, out, models, built, note, quiet, config, t0, start=None) -> int:
-    from mde_estimators.mde import ArtifactError, DeviationEstimator, TrainConfig, save_artifacts
+    from mde_estimators.artifacts import save_artifacts
+    from mde_estimators.errors import ArtifactError
+    from mde_estimators.inference import DeviationEstimator
+    from mde_estimators.network import TrainConfig
     from tqdm import tqdm
 
     from mde_core import seeds
@@ -407,6 +411,6 @@ def _train(train_records, test_records, bags, test_bags, out, models, built, not
 
 
 def main(args) -> int:
-    from mde_estimators.mde import TrainConfig
+    from mde_estimators.network import TrainConfig
     return train(args.bags, args.out, test_bags=args.test_bags or (), repair=args.repair,
                  config=TrainConfig(seed=args.seed), init=getattr(args, 'init', None))

@@ -15,7 +15,7 @@ def small_bags():
 @pytest.fixture(scope='session')
 def trained(tmp_path_factory, small_bags):
     """Artifacts trained by the real pipeline (`mdecli.train.train`) on the small bags, briefly."""
-    from mde_estimators.mde import TrainConfig
+    from mde_estimators.network import TrainConfig
 
     from mdecli.train import train
     out = tmp_path_factory.mktemp('mde') / 'artifacts'

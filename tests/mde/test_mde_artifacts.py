@@ -7,7 +7,9 @@ import subprocess
 import sys
 
 import pytest
-from mde_estimators.mde import ArtifactError, DeviationEstimator, _sha256
+from mde_estimators.artifacts import sha256
+from mde_estimators.errors import ArtifactError
+from mde_estimators.inference import DeviationEstimator
 
 
 @pytest.fixture
@@ -43,7 +45,7 @@ def test_a_crafted_pickle_as_weights_is_refused_without_running(copy, tmp_path):
     w = copy / 'weights.safetensors'
     _write_payload(w, trace)
     meta = json.loads((copy / 'metadata.json').read_text())
-    meta['weights_sha256'] = _sha256(w)      # an attacker who rewrites the metadata too
+    meta['weights_sha256'] = sha256(w)      # an attacker who rewrites the metadata too
     (copy / 'metadata.json').write_text(json.dumps(meta))
     with pytest.raises(ArtifactError, match=r'weights\.safetensors: not a safetensors file'):
         DeviationEstimator.load(copy)
@@ -55,7 +57,7 @@ def test_metadata_naming_a_pickle_file_is_refused(copy, tmp_path):
     _write_payload(copy / 'weights.pt', trace)
     meta = json.loads((copy / 'metadata.json').read_text())
     meta['weights_file'] = 'weights.pt'
-    meta['weights_sha256'] = _sha256(copy / 'weights.pt')
+    meta['weights_sha256'] = sha256(copy / 'weights.pt')
     (copy / 'metadata.json').write_text(json.dumps(meta))
     with pytest.raises(ArtifactError, match=r'weights\.pt'):
         DeviationEstimator.load(copy)
@@ -100,7 +102,7 @@ def test_d_max_has_one_home_the_task_files_and_an_artifact_that_disagrees_is_ref
     loading checks the copy: an artifact trained for other thresholds is refused, with both values."""
     import numpy as np
     from mde_core.tasks import d_max_by_skill, load_task
-    from mde_estimators.mde import default_artifact_dir
+    from mde_estimators.artifacts import default_artifact_dir
     from mde_planner.problem import RodTaskProblem
     table = d_max_by_skill()
     assert table == {'pick': 0.03, 'lift_and_drop': 0.08, 'open_drawer': 0.06}   # the paper's

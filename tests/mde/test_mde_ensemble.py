@@ -9,7 +9,7 @@ import pytest
 @pytest.fixture(scope='module')
 def members(tmp_path_factory, small_bags):
     """Two artifact sets from the same small bag, training seeds 0 and 1 (briefly trained)."""
-    from mde_estimators.mde import TrainConfig
+    from mde_estimators.network import TrainConfig
 
     from mdecli.train import train
     out = []
@@ -37,8 +37,10 @@ def test_kappa_is_the_lowest_score_on_the_grid_and_the_smaller_on_a_tie():
 
 
 def test_an_ensemble_artifact_loads_and_estimates_mean_plus_kappa_spread(members, small_bags, tmp_path):
+    from mde_estimators.artifacts import save_ensemble
     from mde_estimators.bags import read_transitions
-    from mde_estimators.mde import DeviationEstimator, MdeError, save_ensemble
+    from mde_estimators.errors import MdeError
+    from mde_estimators.inference import DeviationEstimator
     a, b = (DeviationEstimator.load(m) for m in members)
     kappas = {('pick', 'simulator'): 1.5}
     out = save_ensemble(tmp_path / 'ens', members, kappas, chosen_on={'validation_bags': ['v']})

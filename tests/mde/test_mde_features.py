@@ -4,7 +4,8 @@ import math
 import numpy as np
 import pytest
 from mde_core.tasks import load_task
-from mde_estimators.mde import FEATURES, MdeError, features
+from mde_estimators.errors import MdeError
+from mde_estimators.features import FEATURES, features
 from mdetest_helpers import along, call, scene
 
 from mde_core import skills
@@ -92,7 +93,9 @@ def test_the_packed_batch_gives_the_same_features_and_estimates_as_world_states(
     """What the MDE service reads from a planner's request (arrays, mde_core.batch) gives exactly
     the rows and d_hat of the WorldState path, for every skill a planner's expansion sends."""
     from mde_core.batch import CallBatch, StateBatch
-    from mde_estimators.mde import DeviationEstimator, default_artifact_dir, features_batch
+    from mde_estimators.artifacts import default_artifact_dir
+    from mde_estimators.features import features_batch
+    from mde_estimators.inference import DeviationEstimator
     from mde_models.models import make_model
     task = load_task(task_name)
     model = make_model('analytical_pick_place')

@@ -102,7 +102,7 @@ def _request(model, states, calls, task=None):
 
 def test_service_answers_batches_as_the_estimator_does_in_process(mde_service, trained, small_bags):
     from mde_estimators.bags import read_transitions
-    from mde_estimators.mde import DeviationEstimator
+    from mde_estimators.inference import DeviationEstimator
     launcher, client = mde_service
     est = DeviationEstimator.load(trained)
     _wait_line(launcher, f'weights sha256 {est.hash[:16]}')

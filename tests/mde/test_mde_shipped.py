@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from mde_core.tasks import load_task
 from mde_core.world import quat_from_yaw, quat_multiply
-from mde_estimators.mde import DeviationEstimator
+from mde_estimators.inference import DeviationEstimator
 from mde_models.models import MODEL_NAMES, make_model
 
 from mde_core import skills

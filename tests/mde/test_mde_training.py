@@ -9,7 +9,7 @@ torch = pytest.importorskip('torch')
 
 
 def test_asymmetric_loss_charges_underestimates_more():
-    from mde_estimators.mde import asymmetric_loss
+    from mde_estimators.network import asymmetric_loss
     d = torch.tensor([1.0])
     under = float(asymmetric_loss(torch.tensor([0.5]), d))
     over = float(asymmetric_loss(torch.tensor([1.5]), d))
@@ -19,7 +19,7 @@ def test_asymmetric_loss_charges_underestimates_more():
 
 def test_c1_above_c2_makes_a_net_underestimate_less_often():
     """On noisy labels, the asymmetric loss moves the fit up: fewer underestimates than with c1 = c2."""
-    from mde_estimators.mde import TrainConfig, train_net
+    from mde_estimators.network import TrainConfig, train_net
     rng = np.random.default_rng(0)
     x = rng.uniform(-1, 1, (600, 3))
     d = 0.05 + 0.03 * np.abs(x[:, 0]) + rng.normal(0, 0.01, 600)
@@ -35,7 +35,7 @@ def test_c1_above_c2_makes_a_net_underestimate_less_often():
 def test_labels_are_the_deviation_of_each_models_prediction(small_bags):
     from mde_estimators.bags import read_transitions
     from mde_estimators.deviation import state_deviation
-    from mde_estimators.mde import label_transitions
+    from mde_estimators.labels import label_transitions
     from mde_models.models import make_model
     trs = [r.transition for r in read_transitions([small_bags[1]])][:12]
     rows = label_transitions(trs, ['analytical_pick_place', 'analytical_drawer'])
@@ -55,7 +55,7 @@ def test_labels_are_the_deviation_of_each_models_prediction(small_bags):
 
 def test_train_writes_artifacts_and_the_accuracy_table(trained, small_bags):
     from mde_estimators.bags import bag_hash
-    from mde_estimators.mde import DeviationEstimator
+    from mde_estimators.inference import DeviationEstimator
     meta = json.loads((trained / 'metadata.json').read_text())
     assert meta['training_data']['bags_sha256'] == bag_hash([small_bags[0]])
     assert {(e['skill'], e['model']) for e in meta['estimators']} >= {('pick', 'simulator'), ('lift_and_drop', 'simulator')}
@@ -73,7 +73,8 @@ def test_train_writes_artifacts_and_the_accuracy_table(trained, small_bags):
 
 def test_predictions_match_after_a_reload_and_refuse_unknown_names(trained, small_bags):
     from mde_estimators.bags import read_transitions
-    from mde_estimators.mde import DeviationEstimator, MdeError
+    from mde_estimators.errors import MdeError
+    from mde_estimators.inference import DeviationEstimator
     recs = read_transitions([small_bags[1]])
     states = [r.transition.state for r in recs]
     calls = [r.transition.skill for r in recs]
@@ -89,7 +90,7 @@ def test_predictions_match_after_a_reload_and_refuse_unknown_names(trained, smal
 
 
 def test_the_train_command_takes_a_seed_and_the_metadata_records_it(tmp_path, small_bags):
-    from mde_estimators.mde import DeviationEstimator
+    from mde_estimators.inference import DeviationEstimator
 
     from mdecli.__main__ import main
     out = tmp_path / 'seeded'
@@ -105,7 +106,8 @@ def test_refining_given_mdes_starts_from_their_weights_keeps_the_rest_and_says_s
     an MDE the new bags have (almost) nothing for is kept as it is; the metadata names the start.
     Refining never comes back worse on its own validation split than the net it started from."""
     import numpy as np
-    from mde_estimators.mde import DeviationEstimator, TrainConfig
+    from mde_estimators.inference import DeviationEstimator
+    from mde_estimators.network import TrainConfig
 
     from mdecli.train import train
     start = DeviationEstimator.load(trained)

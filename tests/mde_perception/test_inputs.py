@@ -5,6 +5,7 @@ import math
 
 import numpy as np
 import pytest
+from mde_core.geometry import slerp
 from mde_core.world import WorldState, gripper_down_quat, quat_from_matrix, quat_to_matrix
 from mde_perception.calibration import Calibration
 from mde_perception.calibration_publisher import calibration_transforms
@@ -15,7 +16,6 @@ from mde_perception.inputs import (
     Transform,
     frame_input_problems,
     interpolate_robot,
-    slerp,
 )
 
 

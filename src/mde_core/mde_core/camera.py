@@ -16,6 +16,12 @@ from typing import Any
 import numpy as np
 
 
+def color_optical_frame(camera: str) -> str:
+    """The frame a real camera's colour images (and aligned depth) carry, as realsense2_camera names
+    it, and in which its calibration is given: `<camera>_color_optical_frame`, OpenCV axes."""
+    return f'{camera}_color_optical_frame'
+
+
 @dataclass
 class CameraModel:
     width: int

@@ -18,21 +18,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .geometry import quat_from_yaw, quat_multiply, quat_to_matrix, rod_offset, wrap_half_turn, yaw_of
 from .tasks import Task, rod_corners, task_for_state
-from .world import (
-    BOX,
-    DRAWER,
-    ROD,
-    SkillCall,
-    WorldState,
-    held_object,
-    quat_from_yaw,
-    quat_multiply,
-    quat_to_matrix,
-    rod_offset,
-    wrap_half_turn,
-    yaw_of,
-)
+from .world import BOX, DRAWER, ROD, SkillCall, WorldState, held_object
 
 GRIPPER_OPEN = 0.08      # the Panda hand's full opening (m)
 DROP_RELEASE_WIDTH = 0.035  # lift_and_drop opens the fingers to this width (paper)

@@ -17,7 +17,8 @@ from typing import Any
 import numpy as np
 import yaml
 
-from .world import BOX, DRAWER, ObjectState, WorldState, gripper_down_quat, held_object, pitch_of_axis, quat_from_yaw, quat_to_matrix
+from .geometry import gripper_down_quat, pitch_of_axis, quat_from_yaw, quat_to_matrix
+from .world import BOX, DRAWER, ObjectState, WorldState, held_object
 
 TASK_NAMES = ('rod_in_box', 'rod_in_drawer')
 # A rod resting against a wall or on the floor overlaps it by up to a few millimetres (soft

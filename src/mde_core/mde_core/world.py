@@ -9,99 +9,34 @@ from __future__ import annotations
 import builtins
 import dataclasses
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
 
+# The geometry of poses lives in geometry.py. Beside the three used here, its one-pose helpers stay
+# importable from this module for the callers that still take them from the vocabulary
+# (panda_emulation, panda_bridge, panda_lab, mde_planner, mdecli, bench, tests); new code imports
+# mde_core.geometry.
+from .geometry import (  # noqa: F401  (re-exported)
+    axis_of,
+    compose_pose,
+    gripper_down_quat,
+    pitch_of_axis,
+    quat_from_matrix,
+    quat_from_yaw,
+    quat_multiply,
+    quat_to_matrix,
+    relative_pose,
+    rod_offset,
+    wrap_half_turn,
+    yaw_of,
+)
+
 ROD, BOX, DRAWER = 'rod', 'box', 'drawer'
 KINDS = (ROD, BOX, DRAWER)
-
-
-def quat_from_yaw(yaw: float) -> np.ndarray:
-    return np.array([math.cos(yaw / 2.0), 0.0, 0.0, math.sin(yaw / 2.0)])
-
-
-def gripper_down_quat(yaw: float) -> np.ndarray:
-    """The grasp frame pointing straight down (its z = world -z) with its x axis at heading
-    `yaw`, fingers closing along its y: Rz(yaw) * Rx(pi). The emulated and the real Panda report
-    ee poses in this form."""
-    return np.array([0.0, math.cos(yaw / 2.0), math.sin(yaw / 2.0), 0.0])
-
-
-def quat_to_matrix(q: ArrayLike) -> np.ndarray:
-    w, x, y, z = np.asarray(q, dtype=float) / max(np.linalg.norm(q), 1e-12)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
-
-
-def quat_from_matrix(r: np.ndarray) -> np.ndarray:
-    r = np.asarray(r, dtype=float)
-    t = np.trace(r)
-    if t > 0:
-        s = 2.0 * math.sqrt(t + 1.0)
-        q: list[float] = [0.25 * s, (r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s]
-    else:
-        i = int(np.argmax(np.diag(r)))
-        j, k = (i + 1) % 3, (i + 2) % 3
-        s = 2.0 * math.sqrt(max(1.0 + r[i, i] - r[j, j] - r[k, k], 1e-12))
-        q = [0.0, 0.0, 0.0, 0.0]
-        q[0] = (r[k, j] - r[j, k]) / s
-        q[1 + i] = 0.25 * s
-        q[1 + j] = (r[j, i] + r[i, j]) / s
-        q[1 + k] = (r[k, i] + r[i, k]) / s
-    out = np.array(q)
-    return out if out[0] >= 0 else -out
-
-
-def quat_multiply(a: Sequence[float] | np.ndarray, b: Sequence[float] | np.ndarray) -> np.ndarray:
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
-    return np.array([
-        aw * bw - ax * bx - ay * by - az * bz,
-        aw * bx + ax * bw + ay * bz - az * by,
-        aw * by - ax * bz + ay * bw + az * bx,
-        aw * bz + ax * by - ay * bx + az * bw,
-    ])
-
-
-def relative_pose(frame_pos: np.ndarray, frame_quat: np.ndarray, pos: np.ndarray, quat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Pose (pos, quat) expressed in the frame (frame_pos, frame_quat)."""
-    r = quat_to_matrix(frame_quat)
-    inv = np.array([frame_quat[0], -frame_quat[1], -frame_quat[2], -frame_quat[3]]) / np.dot(frame_quat, frame_quat)
-    return r.T @ (pos - frame_pos), quat_multiply(inv, quat)
-
-def compose_pose(frame_pos: np.ndarray, frame_quat: np.ndarray, rel_pos: np.ndarray, rel_quat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """World pose of a pose given relative to the frame."""
-    q = quat_multiply(frame_quat, rel_quat)
-    return frame_pos + quat_to_matrix(frame_quat) @ rel_pos, q / np.linalg.norm(q)
-
-
-def yaw_of(q: ArrayLike) -> float:
-    """Heading of the body's x axis projected onto the table plane."""
-    r = quat_to_matrix(q)
-    return math.atan2(r[1, 0], r[0, 0])
-
-
-def axis_of(q: ArrayLike) -> np.ndarray:
-    """The body's x axis in the world frame (a rod's axis)."""
-    return quat_to_matrix(q)[:, 0]
-
-
-def pitch_of_axis(q: ArrayLike) -> float:
-    """Angle between the body's x axis and the table plane (0: level)."""
-    a = axis_of(q)
-    return math.asin(min(1.0, abs(float(a[2]))))
-
-
-def wrap_half_turn(angle: float) -> float:
-    """Wrap to [-pi/2, pi/2): a rod and a parallel gripper look the same after half a turn."""
-    return (angle + math.pi / 2.0) % math.pi - math.pi / 2.0
 
 
 # The vocabulary's constructors are written out (init=False): they take any array-like (a list, a
@@ -244,20 +179,6 @@ class Transition:
     task: str = ''
     episode_id: str = ''
     step: int = 0
-
-
-def rod_offset(position: ArrayLike, quaternion: ArrayLike, point: ArrayLike, *,
-               planar: bool = False) -> tuple[float, float]:
-    """Where a point lies relative to a rod's axis: (along, lateral), the signed distance along the
-    axis from the rod's centre and the distance from the axis; in the table plane when `planar`."""
-    axis = axis_of(quaternion)
-    rel = np.asarray(point, dtype=float)[:3] - np.asarray(position, dtype=float)[:3]
-    if planar:
-        axis, rel = axis[:2], rel[:2]
-        n = float(np.linalg.norm(axis))
-        axis = axis / n if n > 1e-9 else np.array([1.0, 0.0])
-    along = float(np.dot(rel, axis))
-    return along, float(np.linalg.norm(rel - along * axis))
 
 
 def held_object(state: WorldState, *, lateral_tol: float = 0.025, width_margin: float = 0.012) -> ObjectState | None:

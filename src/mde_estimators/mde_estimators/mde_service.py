@@ -1,7 +1,7 @@
 """MDE service node: `/mde/estimate_deviation` (EstimateDeviation).
 
 Loads the MDE artifacts once at start (parameter `artifacts`: a directory; empty: the shipped
-defaults in the package) and answers batches in process through `mde.DeviationEstimator`: the
+defaults in the package) and answers batches in process through `inference.DeviationEstimator`: the
 predicted deviation d_hat of `model` for each (states[i], skills[i]). It serves what the
 artifacts hold and says so: the read-only parameter `artifacts_sha256` and a log line at start
 name the weights' hash, the models and the skills. An unknown model or skill, lists of different
@@ -23,7 +23,8 @@ from rclpy.node import Node
 
 from mde_core import ros_convert
 
-from .mde import ArtifactError, DeviationEstimator, MdeError
+from .errors import ArtifactError, MdeError
+from .inference import DeviationEstimator
 
 
 class MdeService(Node):

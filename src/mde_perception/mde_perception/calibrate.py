@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
-from mde_core.world import quat_to_matrix
+from mde_core.geometry import quat_to_matrix
 
 from .calibration import Calibration, CalibrationError, CameraMount
 

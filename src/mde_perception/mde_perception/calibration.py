@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 import yaml
-from mde_core.world import quat_from_matrix, quat_to_matrix
+from mde_core.geometry import quat_from_matrix, quat_to_matrix
 
 MOUNTS = ('world', 'grasp')
 

@@ -12,7 +12,7 @@ A file that cannot be used stops the node with one line.
 from __future__ import annotations
 
 from geometry_msgs.msg import TransformStamped
-from mde_core.world import quat_from_matrix
+from mde_core.geometry import quat_from_matrix
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from tf2_msgs.msg import TFMessage

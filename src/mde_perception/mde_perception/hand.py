@@ -11,8 +11,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from mde_core.geometry import quat_to_matrix
 from mde_core.tasks import RodSpec
-from mde_core.world import quat_to_matrix
 
 from .camera import CheckedFrame, on_surface
 from .rodfit import RodFit, fit_rod

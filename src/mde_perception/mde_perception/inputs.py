@@ -16,7 +16,8 @@ from dataclasses import dataclass, field
 from typing import Any, Generic, TypeVar
 
 import numpy as np
-from mde_core.world import WorldState, quat_to_matrix
+from mde_core.geometry import quat_to_matrix, slerp
+from mde_core.world import WorldState
 
 from .camera import valid_depth
 
@@ -138,23 +139,10 @@ def interpolate_robot(stamps: list[float], states: list[WorldState], stamp: floa
         return a if stamp - t0 <= t1 - stamp else b
     s = (stamp - t0) / (t1 - t0)
     pos = (1 - s) * a.ee_position + s * b.ee_position
-    quat = slerp(a.ee_quaternion, b.ee_quaternion, s)
+    # a state from a message may hold a quaternion a little off unit length: slerp takes unit ends
+    quat = slerp(a.ee_quaternion / np.linalg.norm(a.ee_quaternion), b.ee_quaternion / np.linalg.norm(b.ee_quaternion), s)
     width = (1 - s) * a.gripper_width + s * b.gripper_width
     return WorldState(pos, quat, float(width), [], stamp)
-
-
-def slerp(q0: Any, q1: Any, s: float) -> np.ndarray:
-    """Quaternion (w x y z) between q0 (s = 0) and q1 (s = 1), the short way round."""
-    a = np.asarray(q0, float) / np.linalg.norm(q0)
-    b = np.asarray(q1, float) / np.linalg.norm(q1)
-    dot = float(a @ b)
-    if dot < 0:
-        b, dot = -b, -dot
-    if dot > 0.9995:
-        q = a + s * (b - a)
-        return q / np.linalg.norm(q)
-    theta = np.arccos(min(dot, 1.0))
-    return (np.sin((1 - s) * theta) * a + np.sin(s * theta) * b) / np.sin(theta)
 
 
 # --- camera poses from static transforms ------------------------------------------------------

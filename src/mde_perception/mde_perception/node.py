@@ -40,8 +40,8 @@ import time
 import numpy as np
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped
+from mde_core.geometry import quat_to_matrix
 from mde_core.tasks import TASK_NAMES, TaskError, load_task
-from mde_core.world import quat_to_matrix
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy

@@ -19,19 +19,9 @@ import traceback
 from dataclasses import dataclass, field
 
 import numpy as np
+from mde_core.geometry import compose_pose, quat_from_yaw, quat_to_matrix, relative_pose, rod_offset
 from mde_core.tasks import RodSpec, Task, load_task
-from mde_core.world import (
-    BOX,
-    DRAWER,
-    ROD,
-    ObjectState,
-    WorldState,
-    compose_pose,
-    quat_from_yaw,
-    quat_to_matrix,
-    relative_pose,
-    rod_offset,
-)
+from mde_core.world import BOX, DRAWER, ROD, ObjectState, WorldState
 
 from .camera import CheckedFrame, Frame, check_frame, valid_depth
 from .drawer import DrawerConfig, DrawerEstimator

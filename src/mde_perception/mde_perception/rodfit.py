@@ -15,7 +15,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from mde_core.world import quat_from_matrix, wrap_half_turn
+from mde_core.geometry import quat_from_matrix, wrap_half_turn
 
 
 @dataclass

@@ -20,7 +20,8 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from mde_core.world import ObjectState, SkillCall, WorldState, quat_to_matrix
+from mde_core.geometry import quat_to_matrix
+from mde_core.world import ObjectState, SkillCall, WorldState
 from mde_planner.record import RecordError, parse_call, state_from_dict
 from numpy.typing import ArrayLike
 

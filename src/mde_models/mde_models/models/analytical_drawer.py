@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 from mde_core.batch import CallBatch, StateBatch
+from mde_core.geometry import wrap_half_turn
 from mde_core.tasks import Task
 from mde_core.world import SkillCall
 
@@ -74,7 +75,7 @@ class AnalyticalDrawer(TransitionModel):
                 & (np.abs(start_y - handle[:, 1]) <= self.options['handle_tolerance_y'])
                 & (np.abs(z - handle[:, 2]) <= self.options['handle_tolerance_z'])
                 # the bar lies along x, so the grasp frame's x must lie along it too (mod pi)
-                & (np.abs(V.wrap_half_turn(yaw)) <= self.options['handle_tolerance_yaw'] + 1e-12)
+                & (np.abs(wrap_half_turn(yaw)) <= self.options['handle_tolerance_yaw'] + 1e-12)
                 & np.isfinite(opening))
 
     def at_handle(self, call: SkillCall, opening: float, task: Task) -> bool:

@@ -23,6 +23,7 @@ from collections import OrderedDict
 
 import numpy as np
 from mde_core.batch import CallBatch, StateBatch
+from mde_core.geometry import axes_of, compose_poses, quats_from_yaw, relative_poses, rod_offsets, yaws_of
 from mde_core.tasks import Task
 from mde_core.world import DRAWER, ROD
 
@@ -65,8 +66,8 @@ class AnalyticalPickPlace(TransitionModel):
             obj = sub.objects
             j = np.arange(drop.size)
             h_pos, h_quat = obj[j, held, 0:3], obj[j, held, 3:7]
-            rel = V.relative_pose(sub.ee_pos, V.quat_from_yaw(V.yaw_of(sub.ee_quat)), h_pos, h_quat)
-            pos, quat = V.compose_pose(ee_pos[drop], V.quat_from_yaw(V.yaw_of(ee_quat[drop])), *rel)
+            rel = relative_poses(sub.ee_pos, quats_from_yaw(yaws_of(sub.ee_quat)), h_pos, h_quat)
+            pos, quat = compose_poses(ee_pos[drop], quats_from_yaw(yaws_of(ee_quat[drop])), *rel)
             pos, quat = self._fall(sub, held, pos, quat, task)
             block = nxt.objects
             block[drop, held, 0:3] = pos
@@ -81,7 +82,7 @@ class AnalyticalPickPlace(TransitionModel):
         grasp = params[:, :3]
         yaw = params[:, 3]
         closing = np.stack([-np.sin(yaw), np.cos(yaw), np.zeros_like(yaw)], axis=1)  # the grasp frame's y axis
-        axis = V.axis_of(rod_quat)
+        axis = axes_of(rod_quat)
         # Slide the rod along the closing direction until its axis passes through the grasp point
         # (seen from above): parallel jaws centre what they close on.
         rel = rod_pos - grasp
@@ -89,8 +90,8 @@ class AnalyticalPickPlace(TransitionModel):
         slides = np.abs(cross) > 1e-6
         t = np.where(slides, -(axis[:, 0] * rel[:, 1] - axis[:, 1] * rel[:, 0]) / np.where(slides, cross, 1.0), 0.0)
         centred = rod_pos + t[:, None] * closing
-        rel_pos, rel_quat = V.relative_pose(grasp, V.quat_from_yaw(yaw), centred, rod_quat)
-        return V.compose_pose(ee_pos, V.quat_from_yaw(V.yaw_of(ee_quat)), rel_pos, rel_quat)
+        rel_pos, rel_quat = relative_poses(grasp, quats_from_yaw(yaw), centred, rod_quat)
+        return compose_poses(ee_pos, quats_from_yaw(yaws_of(ee_quat)), rel_pos, rel_quat)
 
     def _fall(self, states: StateBatch, held: np.ndarray, pos: np.ndarray, quat: np.ndarray, task: Task
               ) -> tuple[np.ndarray, np.ndarray]:
@@ -108,13 +109,13 @@ class AnalyticalPickPlace(TransitionModel):
             if kind != ROD:
                 continue
             other = held != k
-            along, lateral = V.rod_offset(states.pos(k), states.quat(k), np.stack([pos[:, 0], pos[:, 1], np.zeros(n)], axis=1),
-                                          planar=True)
+            along, lateral = rod_offsets(states.pos(k), states.quat(k), np.stack([pos[:, 0], pos[:, 1], np.zeros(n)], axis=1),
+                                         planar=True)
             size = states.size(k)
             over = other & (np.abs(along) <= size[:, 0] / 2.0) & (lateral <= size[:, 1] / 2.0)
             other_top = states.pos(k)[:, 2] + size[:, 2] / 2.0
             top = np.where(over & (top < other_top) & (other_top <= bottom + tol), other_top, top)
-        return np.stack([pos[:, 0], pos[:, 1], top + half_h], axis=1), V.quat_from_yaw(V.yaw_of(quat))
+        return np.stack([pos[:, 0], pos[:, 1], top + half_h], axis=1), quats_from_yaw(yaws_of(quat))
 
     def _support_top(self, task: Task, x, y, z, opening, tol) -> np.ndarray:
         """tasks.Task.support_below(...).top over a batch: the surfaces come from the task itself,

@@ -8,20 +8,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from mde_core.geometry import compose_pose, quat_from_yaw, relative_pose, rod_offset, wrap_half_turn, yaw_of
 from mde_core.tasks import Task
-from mde_core.world import (
-    DRAWER,
-    ObjectState,
-    SkillCall,
-    WorldState,
-    compose_pose,
-    held_object,
-    quat_from_yaw,
-    relative_pose,
-    rod_offset,
-    wrap_half_turn,
-    yaw_of,
-)
+from mde_core.world import DRAWER, ObjectState, SkillCall, WorldState, held_object
 
 from .base import commanded_end, heading_frame, released
 

@@ -25,10 +25,11 @@ from typing import Any, cast
 import numpy as np
 import yaml
 from mde_core.batch import CallBatch, StateBatch
+from mde_core.geometry import quat_from_yaw, quat_multiply, yaw_of
 from mde_core.prediction import BatchPrediction, Prediction
 from mde_core.skills import DROP_RELEASE_WIDTH, GRIPPER_OPEN, SkillError, nominal_ee_path, precondition, skill_cost, skill_costs, validate
 from mde_core.tasks import Task, load_task
-from mde_core.world import ObjectState, SkillCall, WorldState, quat_from_yaw, quat_multiply, yaw_of
+from mde_core.world import ObjectState, SkillCall, WorldState
 
 from . import vector
 

@@ -36,9 +36,10 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 from mde_core.batch import CallBatch, StateBatch
+from mde_core.geometry import yaw_of
 from mde_core.skills import GRIPPER_OPEN, STARTS_HOLDING, steps, width_of
 from mde_core.tasks import Task
-from mde_core.world import DRAWER, SkillCall, WorldState, held_object, yaw_of
+from mde_core.world import DRAWER, SkillCall, WorldState, held_object
 
 from mde_core import scene_mjcf
 

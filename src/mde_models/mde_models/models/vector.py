@@ -1,9 +1,10 @@
-"""Batch versions of the world's geometry (world.py) and of the skills' checks (skills.py): the same
-formulas on (N, ...) arrays, so that a model predicts a whole batch with array operations.
+"""Batch versions of the skills' checks (skills.py) and of the models' shared helpers (base.py): the
+same formulas on (N, ...) arrays, so that a model predicts a whole batch with array operations. The
+geometry on arrays (poses, quaternions, angles) is mde_core.geometry's.
 
 Each function mirrors one scalar function, named in its docstring; the models' tests compare the
 vectorised models with the scalar implementation they replaced (tests/mde_models/reference_analytical.py).
-Quaternions (w, x, y, z), as in world.py.
+Quaternions (w, x, y, z), as in mde_core.geometry.
 """
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ import math
 
 import numpy as np
 from mde_core.batch import CallBatch, StateBatch
+from mde_core.geometry import norms, quat_products, quats_from_yaw, rod_offsets, wrap_half_turn, yaws_of
 from mde_core.skills import DROP_RELEASE_WIDTH, GRIPPER_OPEN, PICK_LATERAL_TOL, SKILLS
 from mde_core.tasks import Task
 from mde_core.world import ROD
@@ -20,111 +22,10 @@ PICK, DROP, OPEN = (SKILL_NAMES.index(s) for s in ('pick', 'lift_and_drop', 'ope
 N_PARAMS = np.array([len(SKILLS[s].params) for s in SKILL_NAMES] + [-1])   # index -1: unknown skill
 
 
-def _norm(v: np.ndarray) -> np.ndarray:
-    return np.sqrt(np.add.reduce(v * v, axis=-1))
-
-
-def normalised(q: np.ndarray) -> np.ndarray:
-    return q / np.maximum(_norm(q), 1e-12)[..., None]
-
-
-def quat_to_matrix(q: np.ndarray) -> np.ndarray:
-    """world.quat_to_matrix over (..., 4) -> (..., 3, 3)."""
-    q = normalised(q)
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    r = np.empty(q.shape[:-1] + (3, 3))
-    r[..., 0, 0] = 1 - 2 * (y * y + z * z)
-    r[..., 0, 1] = 2 * (x * y - z * w)
-    r[..., 0, 2] = 2 * (x * z + y * w)
-    r[..., 1, 0] = 2 * (x * y + z * w)
-    r[..., 1, 1] = 1 - 2 * (x * x + z * z)
-    r[..., 1, 2] = 2 * (y * z - x * w)
-    r[..., 2, 0] = 2 * (x * z - y * w)
-    r[..., 2, 1] = 2 * (y * z + x * w)
-    r[..., 2, 2] = 1 - 2 * (x * x + y * y)
-    return r
-
-
-def axis_of(q: np.ndarray) -> np.ndarray:
-    """world.axis_of: the body's x axis, (..., 3)."""
-    q = normalised(q)
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    a = np.empty(q.shape[:-1] + (3,))
-    a[..., 0] = 1 - 2 * (y * y + z * z)
-    a[..., 1] = 2 * (x * y + z * w)
-    a[..., 2] = 2 * (x * z - y * w)
-    return a
-
-
-def yaw_of(q: np.ndarray) -> np.ndarray:
-    """world.yaw_of."""
-    q = normalised(q)
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    return np.arctan2(2 * (x * y + z * w), 1 - 2 * (y * y + z * z))
-
-
-def quat_from_yaw(yaw: np.ndarray) -> np.ndarray:
-    """world.quat_from_yaw."""
-    yaw = np.asarray(yaw, dtype=float)
-    q = np.zeros(yaw.shape + (4,))
-    q[..., 0] = np.cos(yaw / 2.0)
-    q[..., 3] = np.sin(yaw / 2.0)
-    return q
-
-
-def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """world.quat_multiply."""
-    aw, ax, ay, az = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
-    bw, bx, by, bz = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
-    out[..., 0] = aw * bw - ax * bx - ay * by - az * bz
-    out[..., 1] = aw * bx + ax * bw + ay * bz - az * by
-    out[..., 2] = aw * by - ax * bz + ay * bw + az * bx
-    out[..., 3] = aw * bz + ax * by - ay * bx + az * bw
-    return out
-
-
-_CONJ = np.array([1.0, -1.0, -1.0, -1.0])
-
-
-def relative_pose(frame_pos, frame_quat, pos, quat) -> tuple[np.ndarray, np.ndarray]:
-    """world.relative_pose."""
-    r = quat_to_matrix(frame_quat)
-    inv = frame_quat * _CONJ / np.add.reduce(frame_quat * frame_quat, axis=-1)[..., None]
-    return np.einsum('nji,nj->ni', r, pos - frame_pos), quat_multiply(inv, quat)
-
-
-def compose_pose(frame_pos, frame_quat, rel_pos, rel_quat) -> tuple[np.ndarray, np.ndarray]:
-    """world.compose_pose."""
-    q = quat_multiply(frame_quat, rel_quat)
-    return frame_pos + np.einsum('nij,nj->ni', quat_to_matrix(frame_quat), rel_pos), q / _norm(q)[..., None]
-
-
 def turned_to(quat: np.ndarray, yaw: np.ndarray) -> np.ndarray:
     """models.base.turned_to."""
-    q = quat_multiply(quat_from_yaw(yaw - yaw_of(quat)), quat)
-    return q / _norm(q)[..., None]
-
-
-def wrap_half_turn(angle: np.ndarray) -> np.ndarray:
-    """world.wrap_half_turn (numpy's % takes the divisor's sign, as Python's does)."""
-    return np.mod(angle + math.pi / 2.0, math.pi) - math.pi / 2.0
-
-
-def rod_offset(position: np.ndarray, quaternion: np.ndarray, point: np.ndarray, *, planar: bool = False
-               ) -> tuple[np.ndarray, np.ndarray]:
-    """world.rod_offset: (along, lateral) of points relative to rod axes, each (N,)."""
-    axis = axis_of(quaternion)
-    rel = point[..., :3] - position[..., :3]
-    if planar:
-        axis, rel = axis[..., :2], rel[..., :2]
-        n = _norm(axis)
-        flat = n <= 1e-9
-        axis = axis / np.where(flat, 1.0, n)[..., None]
-        if flat.any():
-            axis[flat] = (1.0, 0.0)
-    along = np.add.reduce(rel * axis, axis=-1)
-    return along, _norm(rel - along[..., None] * axis)
+    q = quat_products(quats_from_yaw(yaw - yaws_of(quat)), quat)
+    return q / norms(q)[..., None]
 
 
 def held_index(states: StateBatch, *, lateral_tol: float = 0.025, width_margin: float = 0.012) -> np.ndarray:
@@ -147,7 +48,7 @@ def _held_index(states: StateBatch, lateral_tol: float, width_margin: float) -> 
         flagged = np.where(states.held(k), k, flagged)
         size = states.size(k)
         width = np.minimum(size[:, 1], size[:, 2])
-        along, lateral = rod_offset(states.pos(k), states.quat(k), states.ee_pos)
+        along, lateral = rod_offsets(states.pos(k), states.quat(k), states.ee_pos)
         ok = ~(states.width > width + width_margin) & (np.abs(along) <= size[:, 0] / 2.0) & (lateral <= lateral_tol)
         geometric = np.where(ok, k, geometric)
     return np.where(flagged >= 0, flagged, geometric)
@@ -202,9 +103,9 @@ def check_mask(states: StateBatch, calls: CallBatch, task: Task) -> np.ndarray:
         rod_pos, rod_quat, rod_size = gather(obj[:, :, 0:3], target), gather(obj[:, :, 3:7], target), gather(obj[:, :, 7:10], target)
         point = np.stack([p[:, 0], p[:, 1], np.zeros(n)], axis=1)
         with np.errstate(invalid='ignore'):
-            along, lateral = rod_offset(rod_pos, rod_quat, point, planar=True)
+            along, lateral = rod_offsets(rod_pos, rod_quat, point, planar=True)
             on_rod = (np.abs(along) <= rod_size[:, 0] / 2.0) & (lateral <= PICK_LATERAL_TOL)
-            across = np.abs(wrap_half_turn(p[:, 3] - yaw_of(rod_quat))) <= math.radians(30)
+            across = np.abs(wrap_half_turn(p[:, 3] - yaws_of(rod_quat))) <= math.radians(30)
         pick_ok = (held < 0) & on_rod & across
     else:
         pick_ok = np.zeros(n, dtype=bool)
