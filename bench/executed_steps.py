@@ -6,8 +6,10 @@ missed: d_max looser than the task needs), with the release heights of the drops
 
     python bench/executed_steps.py [--eval bench/results/eval]
 
-Reads an `./mde eval` output folder (runs.json and the search records it names; a record that is
-gone is counted and left out) and writes executed_steps.md into it. Nothing is rerun.
+Reads an `./mde eval` output folder (runs.json and each run's record: the one the evaluation kept
+under records/, else, for runs older than the kept records, the live search record under
+runs/search/; executed runs with neither are named and left out) and writes executed_steps.md
+into it. Nothing is rerun.
 """
 from __future__ import annotations
 
@@ -21,6 +23,10 @@ import statistics
 import sys
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+from mdecli.eval import load_records, runs_named  # noqa: E402
+
 PARAMS = re.compile(r'\[([^\]]*)\]')
 
 
@@ -37,17 +43,18 @@ def release_height(action: str) -> float:
     return float(m.group(1).split(',')[2]) if m else math.nan
 
 
-def steps_of(runs: list[dict]) -> tuple[list[tuple[dict, dict]], int]:
-    """(run, executed step) pairs of every run whose search record is still there."""
-    out, missing = [], 0
-    for r in runs:
-        p = ROOT / r.get('search_record', '')
-        if not (r.get('search_record') and p.is_file()):
-            missing += r.get('executed', False)
-            continue
-        ex = json.loads(p.read_text()).get('execution') or {}
-        out.extend((r, s) for s in ex.get('steps', []))
-    return out, missing
+def steps_of(folder: pathlib.Path, runs: list[dict]) -> tuple[list[tuple[int, dict, dict]], dict[int, list[dict]], list[dict]]:
+    """(run's index, run, executed step) of every run with a record (kept, or live); the executed
+    steps by run index, of the runs that have any; the executed runs with neither, left out."""
+    records, sources = load_records(folder, runs, root=ROOT)
+    out: list[tuple[int, dict, dict]] = []
+    by_run: dict[int, list[dict]] = {}
+    for i, (r, rec) in enumerate(zip(runs, records)):
+        ss = list(((rec or {}).get('execution') or {}).get('steps', []))
+        if ss:
+            by_run[i] = ss
+            out.extend((i, r, s) for s in ss)
+    return out, by_run, [r for r in sources['neither'] if r.get('executed', False)]
 
 
 def fmt(v: float, scale: float = 1e3) -> str:
@@ -56,19 +63,20 @@ def fmt(v: float, scale: float = 1e3) -> str:
 
 def report(folder: pathlib.Path) -> str:
     runs = json.loads((folder / 'runs.json').read_text())
-    steps, missing = steps_of(runs)
+    steps, by_run, missing = steps_of(folder, runs)
     lines = [f'# Executed steps of `{folder.relative_to(ROOT) if folder.is_relative_to(ROOT) else folder}`', '',
              'Reproduce: `python bench/executed_steps.py --eval '
              f'{folder.relative_to(ROOT) if folder.is_relative_to(ROOT) else folder}`', '',
              f'{len(steps)} executed steps of {len(runs)} runs'
-             + (f'; {missing} executed runs left out (their search records are gone)' if missing else '') + '.',
+             + (f'; {len(missing)} executed runs left out (neither a kept record in the folder nor a live search '
+                f'record: {runs_named(missing)})' if missing else '') + '.',
              'd: the deviation of the arm\'s outcome from the model\'s prediction (what labels the MDEs); '
              'd_hat: the MDE\'s estimate when the step was planned (methods without preconditions have none); '
              'mm, medians.', '',
              '| method | task | skill / model | steps | d | d_hat | d_max | d >= d_max | false holds |',
              '|---|---|---|---:|---:|---:|---:|---:|---:|']
     groups: dict[tuple, list[dict]] = collections.defaultdict(list)
-    for r, s in steps:
+    for _, r, s in steps:
         skill = s['action'].split('(')[0]
         groups[(r['method'], r['task'], f"{skill} / {s['model']}")].append(s)
     for (method, task, pair), ss in sorted(groups.items()):
@@ -91,26 +99,23 @@ def report(folder: pathlib.Path) -> str:
               'reached: the models were as accurate as d_max asks, and that was not accurate enough.', '',
               '| method | task | such misses | of runs | their drops\' release heights (m) | release heights of the goals reached |',
               '|---|---|---:|---:|---|---|']
-    by_run: dict[str, list[dict]] = collections.defaultdict(list)
-    for r, s in steps:
-        by_run[r['search_record']].append(s)
     for method in sorted({r['method'] for r in runs}):
         for task in sorted({r['task'] for r in runs}):
-            rs = [r for r in runs if r['method'] == method and r['task'] == task and r['search_record'] in by_run]
-            if not rs or not any(not math.isnan(number(s.get('d_hat'))) for r in rs for s in by_run[r['search_record']]):
+            rs = [(i, r) for i, r in enumerate(runs) if r['method'] == method and r['task'] == task and i in by_run]
+            if not rs or not any(not math.isnan(number(s.get('d_hat'))) for i, _ in rs for s in by_run[i]):
                 continue
             miss, reached = [], []
-            for r in rs:
-                ss = by_run[r['search_record']]
+            for i, r in rs:
+                ss = by_run[i]
                 inside = all(s.get('succeeded') and number(s.get('deviation')) < number(s.get('d_max')) for s in ss)
                 drops = [release_height(s['action']) for s in ss if s['action'].startswith('lift_and_drop')]
                 if r.get('goal_reached_true'):
                     reached += drops
                 elif inside and ss:
                     miss += drops
-            n_miss = sum(1 for r in rs if not r.get('goal_reached_true') and by_run[r['search_record']]
+            n_miss = sum(1 for i, r in rs if not r.get('goal_reached_true') and by_run[i]
                          and all(s.get('succeeded') and number(s.get('deviation')) < number(s.get('d_max'))
-                                 for s in by_run[r['search_record']]))
+                                 for s in by_run[i]))
 
             def heights(h: list[float]) -> str:
                 return (f'{min(h):.3f}-{max(h):.3f} (median {statistics.median(h):.3f}, {len(h)})' if h else '-')

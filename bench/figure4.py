@@ -5,9 +5,11 @@ was planned with (closed loop: the replans too).
 
     python bench/figure4.py [--eval bench/results/eval] [--closed bench/results/eval_closed_loop ...]
 
-Reads an `./mde eval` output folder (runs.json and the search record each run names; a record
-that is gone is counted and left out) and writes figure4.md and figure4.png into it. Nothing is
-rerun: the figures are those of the evaluation's runs.
+Reads an `./mde eval` output folder (runs.json and each run's record: the one the evaluation kept
+under records/, else, for runs older than the kept records, the live search record under
+runs/search/; runs with neither are named in the table's header and left out of the counts that
+need a record) and writes figure4.md and figure4.png into it. Nothing is rerun: the figures are
+those of the evaluation's runs.
 """
 from __future__ import annotations
 
@@ -19,32 +21,38 @@ import statistics
 import sys
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+from mdecli.eval import load_records, runs_named  # noqa: E402
+
 SEVERAL_MODELS = ('multi_queue', 'one_queue', 'random')
 
 
-def load(folder: pathlib.Path) -> tuple[list[dict], dict[str, dict], int]:
+def load(folder: pathlib.Path) -> tuple[list[dict], list[dict | None], dict[str, list[dict]]]:
+    """The folder's runs, each run's record (None: neither kept nor live) and the runs by where
+    their record came from (mdecli.eval.load_records)."""
     runs = json.loads((folder / 'runs.json').read_text())
-    records, missing = {}, 0
-    for r in runs:
-        p = ROOT / r.get('search_record', '')
-        if r.get('search_record') and p.is_file():
-            records[r['search_record']] = json.loads(p.read_text())
-        else:
-            missing += 1
-    return runs, records, missing
+    records, sources = load_records(folder, runs, root=ROOT)
+    return runs, records, sources
 
 
-def per_plan(runs: list[dict], records: dict[str, dict], task: str, method: str) -> dict:
+def provenance(sources: dict[str, list[dict]]) -> str:
+    """Where the records came from, in words, naming the runs that had none."""
+    text = (f"{len(sources['kept'])} from the records the evaluation kept, {len(sources['live'])} from live "
+            f"search records, {len(sources['neither'])} with neither")
+    return text + (f" ({runs_named(sources['neither'])})" if sources['neither'] else '')
+
+
+def per_plan(runs: list[dict], records: list[dict | None], task: str, method: str) -> dict:
     """Means per plan: evaluations by model, expansions by queue, actions left unevaluated."""
-    rs = [r for r in runs if r['task'] == task and r['method'] == method]
+    rs = [(r, rec) for r, rec in zip(runs, records) if r['task'] == task and r['method'] == method]
     by_model: collections.Counter = collections.Counter()
     queues: collections.Counter = collections.Counter()
     unevaluated = 0
     with_record = 0
-    for r in rs:
+    for r, rec in rs:
         for m, v in r['evaluations'].items():
             by_model[m] += v
-        rec = records.get(r.get('search_record', ''))
         if rec is None:
             continue
         with_record += 1
@@ -52,38 +60,37 @@ def per_plan(runs: list[dict], records: dict[str, dict], task: str, method: str)
             queues[e['queue']] += 1
             unevaluated += sum(1 for a in e.get('actions', []) if a.get('model') is None)
     # slowest first, as the search orders its queues
-    first = next((records[r['search_record']] for r in rs if r.get('search_record') in records), None)
-    models = first['models'] if first else (list(rs[0]['evaluations']) if rs else [])
+    first = next((rec for _, rec in rs if rec is not None), None)
+    models = first['models'] if first else (list(rs[0][0]['evaluations']) if rs else [])
     return {'n': len(rs), 'models': list(models),
             'evaluations': {m: by_model[m] / max(len(rs), 1) for m in models},
             'expansions_by_queue': {q: v / max(with_record, 1) for q, v in sorted(queues.items())},
             'unevaluated': unevaluated / max(with_record, 1),
-            'plan_time_s': statistics.median(r['plan_time_s'] for r in rs) if rs else float('nan')}
+            'plan_time_s': statistics.median(r['plan_time_s'] for r, _ in rs) if rs else float('nan')}
 
 
-def executed_models(runs: list[dict], records: dict[str, dict], task: str, method: str) -> collections.Counter:
+def executed_models(runs: list[dict], records: list[dict | None], task: str, method: str) -> collections.Counter:
     c: collections.Counter = collections.Counter()
-    for r in runs:
+    for r, rec in zip(runs, records):
         if r['task'] != task or r['method'] != method:
             continue
-        rec = records.get(r.get('search_record', ''))
         for s in ((rec or {}).get('execution') or {}).get('steps', []):
             c[(s['action'].split('(')[0], s['model'])] += 1
     return c
 
 
-def main() -> int:
+def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--eval', default='bench/results/eval')
     ap.add_argument('--closed', nargs='*', default=['bench/results/eval_closed_loop',
                                                       'bench/results/eval_disturbed_closed_loop'])
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
     folder = ROOT / args.eval
-    runs, records, missing = load(folder)
+    runs, records, sources = load(folder)
     tasks = list(dict.fromkeys(r['task'] for r in runs))
     methods = [m for m in SEVERAL_MODELS if any(r['method'] == m for r in runs)]
     lines = ['# Which model evaluated what: beside the paper\'s Figure 4', '',
-             f'From `{args.eval}` ({len(runs)} runs; {missing} without their search record). '
+             f'From `{args.eval}` ({len(runs)} runs; their records: {provenance(sources)}). '
              f'Reproduce: `python bench/figure4.py --eval {args.eval}`.', '']
     table = {}
     for task in tasks:
@@ -106,11 +113,14 @@ def main() -> int:
         cf = ROOT / c
         if not (cf / 'runs.json').is_file():
             continue
-        cruns, crecs, cmiss = load(cf)
+        cruns, crecs, csources = load(cf)
         closed = [r for r in cruns if r['method'].startswith('multi_queue') and not r.get('open_loop', True)]
-        if closed and not crecs:
-            left_out.append(f'`{c}`: {len(closed)} closed-loop runs, none with its search record (left out)')
+        if closed and not any(crecs):
+            left_out.append(f'`{c}`: {len(closed)} closed-loop runs, none with its record, kept or live (left out)')
             continue
+        if c != args.eval and any(r in closed for r in csources['neither']):
+            left_out.append(f'`{c}`: the closed-loop runs without a record, kept or live '
+                            f"({runs_named([r for r in csources['neither'] if r in closed])})")
         for task in tasks:
             for m in dict.fromkeys(r['method'] for r in closed):
                 ex = executed_models(cruns, crecs, task, m)

@@ -4,7 +4,18 @@ For each task and method over N seeded start states, through the graph and the p
 plan time, expansions, model evaluations (per second, per skill and model), the planner's own
 time apart from the models, the MDE and the transport, plan-found rate and, with execution on
 the emulated arm, the goal-reached rate judged on the perceived state and, for the record, on the
-true state. Writes into --out: runs.json (every run), results.md (the tables) and PNG plots.
+true state. Writes into --out: runs.json (every run), results.md (the tables), PNG plots and
+records/: what bench/figure4.py and bench/executed_steps.py read of each run's search record.
+
+The search record a run's `search_record` names lies under runs/search/, which git ignores, and
+is large (it holds every node's state, for viz: gzipped, 2-4 kB for a plan with the analytical
+models, 40-50 kB for a drawer plan with the simulator at 500-600 evaluations, about 1.5 MB for a
+260-run evaluation, and as much again in git's history on every rerun). So the evaluation keeps,
+in the folder, only the fields those two scripts read: the models, each expansion's queue and the
+model that evaluated each of its actions (None: left unevaluated), and each executed step's
+action, model, outcome, deviation, d_hat and d_max (`kept_fields`); gzipped JSON of 0.3-0.4 kB a
+run, box or drawer, one file a run, records/<task>_<seed>_<method>.json.gz, which the run's
+`kept_record` names.
 
 The runs go start state by start state, every method on one start state before the next one
 (`plan_order`), so that a change of the machine's load touches all methods alike; each run records
@@ -18,9 +29,11 @@ use seeds from --seed-base (10000) on, apart from the seeds `./mde collect` trai
 """
 from __future__ import annotations
 
+import gzip
 import json
 import os
 import pathlib
+import re
 import statistics
 import sys
 import time
@@ -208,12 +221,83 @@ def plot(runs: list[dict[str, Any]], table: dict[str, Any], out: pathlib.Path) -
     return written
 
 
-def _record_figures(path: str) -> dict[str, Any]:
+def _read_record(path: str) -> dict[str, Any]:
+    """A run's search record as the planner wrote it ({} where there is none to read)."""
     try:
-        doc = json.loads(pathlib.Path(path).read_text())
-        return doc.get('result', {})
+        doc = json.loads(pathlib.Path(path).read_text()) if path else {}
+        return doc if isinstance(doc, dict) else {}
     except (OSError, ValueError):
         return {}
+
+
+RECORDS = 'records'
+STEP_FIELDS = ('action', 'model', 'succeeded', 'deviation', 'd_hat', 'd_max')
+
+
+def kept_fields(doc: dict[str, Any]) -> dict[str, Any]:
+    """What bench/figure4.py and bench/executed_steps.py read of a search record, in the record's
+    own shape (either reads a kept record as it reads a whole one)."""
+    execution = doc.get('execution')
+    return {'models': list(doc.get('models', [])),
+            'expansions': [{'queue': e['queue'], 'actions': [{'model': a.get('model')} for a in e.get('actions', [])]}
+                           for e in doc.get('expansions', [])],
+            'execution': None if execution is None else
+            {'steps': [{k: s.get(k) for k in STEP_FIELDS} for s in execution.get('steps', [])]}}
+
+
+def kept_name(task: str, seed: int, label: str) -> str:
+    """A run's kept record, relative to the eval folder: records/<task>_<seed>_<method>.json.gz."""
+    slug = re.sub(r'[^A-Za-z0-9_]+', '-', label).strip('-')
+    return f'{RECORDS}/{task}_{seed}_{slug}.json.gz'
+
+
+def keep_record(out: pathlib.Path, name: str, doc: dict[str, Any]) -> str:
+    """`kept_fields(doc)` gzipped as out/name (no timestamp in the gzip header: the same record
+    gives the same bytes); returns name, runs.json's `kept_record`."""
+    path = out / name
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_bytes(gzip.compress(json.dumps(kept_fields(doc), separators=(',', ':')).encode(), mtime=0))
+    return name
+
+
+def load_records(folder: pathlib.Path, runs: list[dict[str, Any]], *,
+                 root: pathlib.Path) -> tuple[list[dict[str, Any] | None], dict[str, list[dict[str, Any]]]]:
+    """Each run's record: its kept record under `folder`, else the live search record it names
+    (relative to `root`: runs of an evaluation older than the kept records), else None; and the
+    runs by where theirs came from ('kept', 'live', 'neither')."""
+    records: list[dict[str, Any] | None] = []
+    sources: dict[str, list[dict[str, Any]]] = {'kept': [], 'live': [], 'neither': []}
+    for r in runs:
+        kept, live = folder / (r.get('kept_record') or ''), root / (r.get('search_record') or '')
+        if r.get('kept_record') and kept.is_file():
+            records.append(json.loads(gzip.decompress(kept.read_bytes())))
+            sources['kept'].append(r)
+        elif r.get('search_record') and live.is_file():
+            records.append(json.loads(live.read_text()))
+            sources['live'].append(r)
+        else:
+            records.append(None)
+            sources['neither'].append(r)
+    return records, sources
+
+
+def runs_named(runs: list[dict[str, Any]]) -> str:
+    """Runs by task and method with their seeds: 'rod_in_box multi_queue seeds 10000-10002, 10005; ...'."""
+    seeds: dict[tuple[str, str], list[int]] = {}
+    for r in runs:
+        seeds.setdefault((r['task'], r['method']), []).append(int(r['seed']))
+    return '; '.join(f'{t} {m} seed{"s" if len(s) > 1 else ""} {_spans(s)}' for (t, m), s in seeds.items())
+
+
+def _spans(values: list[int]) -> str:
+    """Sorted integers with consecutive ones as spans: [1, 2, 3, 7] -> '1-3, 7'."""
+    spans: list[list[int]] = []
+    for v in sorted(set(values)):
+        if spans and v == spans[-1][1] + 1:
+            spans[-1][1] = v
+        else:
+            spans.append([v, v])
+    return ', '.join(f'{a}-{b}' if b > a else f'{a}' for a, b in spans)
 
 
 def _loads(la: tuple[float, float, float]) -> str:
@@ -283,15 +367,16 @@ def _run_all(plan_list: list[tuple[str, int, Any]], args: Any, out: pathlib.Path
         bar = tqdm(plan_list, desc='[eval]', unit='run', file=sys.stdout)
         for task_name, seed, spec in bar:
             bar.set_postfix_str(f'{task_name} {spec[0]} seed {seed}')
-            runs.append(_one_run(arm, planner, task_name, seed, spec, args))
+            runs.append(_one_run(arm, planner, task_name, seed, spec, args, out))
             (out / 'runs.json').write_text(json.dumps(runs, indent=1))
     return runs
 
 
 def _one_run(arm: Any, planner: Any, task_name: str, seed: int, spec: tuple[str, str, list[str], bool],
-             args: Any) -> dict[str, Any]:
+             args: Any, out: pathlib.Path) -> dict[str, Any]:
     """One start state planned with one method (`spec`: methods_for's label, method, models,
-    open_loop) and the plan executed: the run's entry of runs.json."""
+    open_loop) and the plan executed: the run's entry of runs.json, its search record kept under
+    `out` (None where there was none to read)."""
     from mde_core.tasks import load_task
     label, method, models, open_loop = spec
     task = load_task(task_name)
@@ -305,7 +390,8 @@ def _one_run(arm: Any, planner: Any, task_name: str, seed: int, spec: tuple[str,
     load_end = load_average()
     executed = bool(not args.no_execute and o.plan_found and not o.aborted)
     true_goal = _true_goal_at_rest(arm, task, target, f'{task_name} {label} seed {seed}') if executed else None
-    fig = _record_figures(o.search_record)
+    doc = _read_record(o.search_record)
+    fig = doc.get('result', {})
     return {'task': task_name, 'seed': seed, 'method': label, 'target_rod': target,
             'status': o.status, 'message': o.message, 'plan_found': o.plan_found,
             'plan': [str(c) for c in o.plan], 'plan_models': o.plan_models,
@@ -319,7 +405,8 @@ def _one_run(arm: Any, planner: Any, task_name: str, seed: int, spec: tuple[str,
             'open_loop': open_loop, 'replans': o.replans, 'replan_reasons': o.replan_reasons,
             'steps_executed': len(o.executed), 'goal_time_s': goal_time,
             'load_start': load_start, 'load_end': load_end,
-            'search_record': o.search_record}
+            'search_record': o.search_record,
+            'kept_record': keep_record(out, kept_name(task_name, seed, label), doc) if doc else None}
 
 
 def _true_goal_at_rest(arm: Any, task: Any, target: str, run: str) -> bool | None:

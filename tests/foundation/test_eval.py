@@ -98,3 +98,8 @@ def test_a_short_eval_runs_through_the_graph(tmp_path):
         own = [x['load_start'], x['load_end']]
         assert f'{statistics.median(own):.2f} [{min(own):.2f}-{max(own):.2f}]' in results, (own, results)
     assert 'not executed' in results
+    # each run's record kept in the folder (runs/search/ is not in git), readable as the benches read it
+    from mdecli.eval import load_records
+    records, sources = load_records(tmp_path, runs, root=ROOT)
+    assert all((tmp_path / x['kept_record']).is_file() for x in runs) and sources['kept'] == runs
+    assert all(rec['expansions'] and rec['models'] and rec['execution'] is None for rec in records), records
