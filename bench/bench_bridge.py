@@ -22,8 +22,8 @@ for p in (ROOT / 'src').iterdir():
     sys.path.insert(0, str(p))
 os.environ.setdefault('MUJOCO_GL', 'egl')
 
+from mde_core.geometry import pitch_of_axis  # noqa: E402
 from mde_core.skills import drawer_calls, drop_calls, pick_calls  # noqa: E402
-from mde_core.world import pitch_of_axis  # noqa: E402
 from panda_emulation.emulator import CAMERAS, EmulatedWorld  # noqa: E402
 
 

@@ -26,9 +26,10 @@ for p in (ROOT / 'src').iterdir():
     sys.path.insert(0, str(p))
 os.environ.setdefault('MUJOCO_GL', 'egl')
 
+from mde_core.geometry import pitch_of_axis  # noqa: E402
 from mde_core.skills import drawer_calls, drop_calls, pick_calls  # noqa: E402
 from mde_core.tasks import TASK_NAMES  # noqa: E402
-from mde_core.world import DRAWER, Transition, pitch_of_axis  # noqa: E402
+from mde_core.world import DRAWER, Transition  # noqa: E402
 from panda_emulation.emulator import EmulatedWorld  # noqa: E402
 
 SETTLE_S = 1.0   # simulated seconds after the last step before judging (rods stop sliding)

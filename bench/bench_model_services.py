@@ -49,8 +49,9 @@ BEFORE = {
 
 
 def seeded_states(n: int, task_name: str = 'rod_in_box'):
+    from mde_core.geometry import quat_from_yaw
     from mde_core.tasks import load_task, sample_rod_layout
-    from mde_core.world import ObjectState, WorldState, quat_from_yaw
+    from mde_core.world import ObjectState, WorldState
 
     from mde_core import skills
     task = load_task(task_name)

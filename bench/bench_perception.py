@@ -54,8 +54,8 @@ import matplotlib  # noqa: E402
 matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from mde_core.geometry import pitch_of_axis, wrap_half_turn  # noqa: E402
 from mde_core.tasks import load_task  # noqa: E402
-from mde_core.world import pitch_of_axis, wrap_half_turn  # noqa: E402
 from panda_emulation.emulator import EmulatedWorld  # noqa: E402
 
 from mde_core import skills  # noqa: E402

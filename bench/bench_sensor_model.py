@@ -45,7 +45,7 @@ def told(model, mount, truth):
 
 def run(task_name: str, n: int) -> dict[str, list[dict]]:
     import numpy as np
-    from mde_core.world import wrap_half_turn
+    from mde_core.geometry import wrap_half_turn
     from mde_perception.calibration import Calibration
     from panda_emulation.emulator import EmulatedWorld
 

@@ -27,7 +27,7 @@ for p in [ROOT, *(ROOT / 'src').iterdir()]:
     sys.path.insert(0, str(p))
 os.environ.setdefault('MUJOCO_GL', 'egl')
 
-from mde_core.world import rod_offset  # noqa: E402
+from mde_core.geometry import rod_offset  # noqa: E402
 from mde_models.models import make_model  # noqa: E402
 from mde_planner.problem import InProcessEvaluator, RodTaskProblem, plan_request  # noqa: E402
 from mde_planner.search import MultiModelSearch  # noqa: E402

@@ -21,10 +21,6 @@ COLOR, DEPTH, INFO = 'color/image_raw', 'aligned_depth_to_color/image_raw', 'col
 MOUNT_FRAMES = {'world': 'world', 'grasp': 'panda_hand_tcp'}
 
 
-def optical_frame(camera: str) -> str:
-    return f'{camera}_color_optical_frame'
-
-
 @dataclass
 class Check:
     name: str
@@ -82,8 +78,9 @@ def camera_checks(camera: str, topics: dict[str, Seen], static: dict[tuple[str, 
     if depth is not None:
         enc_ok = depth.encoding in ('16UC1', '32FC1')
         out.append(Check(f'{camera} depth encoding', enc_ok, depth.encoding, '16UC1 millimetres (realsense default) or 32FC1 metres'))
+    from mde_core.camera import color_optical_frame
     frame = img.header.frame_id if img is not None else ''
-    want = optical_frame(camera)
+    want = color_optical_frame(camera)
     if img is not None:
         out.append(Check(f'{camera} frame id', frame == want, frame or '(empty)',
                          f'the images must carry {want} (the frame the calibration places on /tf_static)'))
@@ -108,7 +105,7 @@ def camera_checks(camera: str, topics: dict[str, Seen], static: dict[tuple[str, 
 
 def _pose_gap(tf: Any, entry: Any) -> tuple[float, float]:
     import numpy as np
-    from mde_core.world import quat_to_matrix
+    from mde_core.geometry import quat_to_matrix
     t, r = tf.transform.translation, tf.transform.rotation
     dp = float(np.linalg.norm(np.array([t.x, t.y, t.z]) - entry.position))
     rel = quat_to_matrix(np.array([r.w, r.x, r.y, r.z])).T @ entry.rotation

@@ -48,7 +48,8 @@ STEPS = {'rod_in_box': 4, 'rod_in_drawer': 5}
 
 
 def _perturbed_pick(state, rng: np.random.Generator, rod_name: str):
-    from mde_core.world import SkillCall, wrap_half_turn
+    from mde_core.geometry import wrap_half_turn
+    from mde_core.world import SkillCall
     rod = state.object(rod_name)
     half = rod.size[0] / 2.0
     along = rng.uniform(-(half - 0.005), half - 0.005)

@@ -5,6 +5,8 @@ import json
 import numpy as np
 import pytest
 
+torch = pytest.importorskip('torch')
+
 
 @pytest.fixture(scope='module')
 def members(tmp_path_factory, small_bags):
@@ -37,9 +39,10 @@ def test_kappa_is_the_lowest_score_on_the_grid_and_the_smaller_on_a_tie():
 
 
 def test_an_ensemble_artifact_loads_and_estimates_mean_plus_kappa_spread(members, small_bags, tmp_path):
-    from mde_estimators.artifacts import save_ensemble
+    from mde_estimators.artifacts import load_artifacts, save_ensemble
     from mde_estimators.bags import read_transitions
     from mde_estimators.errors import MdeError
+    from mde_estimators.features import features
     from mde_estimators.inference import DeviationEstimator
     a, b = (DeviationEstimator.load(m) for m in members)
     kappas = {('pick', 'simulator'): 1.5}
@@ -49,15 +52,20 @@ def test_an_ensemble_artifact_loads_and_estimates_mean_plus_kappa_spread(members
     assert [m['seed'] for m in meta['ensemble']['members']] == [0, 1]
     recs = [r for r in read_transitions([small_bags[1]]) if r.transition.skill.skill == 'pick'][:8]
     states, calls = [r.transition.state for r in recs], [r.transition.skill for r in recs]
+    raw = [load_artifacts(m).nets for m in members]
+    idx, x = features(states, calls, 'rod_in_box')['pick']
     for model, kappa in (('simulator', 1.5), ('analytical_pick_place', 0.0)):
         ya, yb = a.predict(model, states, calls, 'rod_in_box'), b.predict(model, states, calls, 'rod_in_box')
-        # each member's estimate before its clip at 0: recompute from the mean and spread
-        want = np.maximum((ya + yb) / 2 + kappa * np.abs(ya - yb) / 2, 0.0)
+        # each member's own estimate before its clip at 0, then their mean and spread, then the clip
+        ra, rb = (np.empty(len(recs)) for _ in range(2))
+        with torch.no_grad():
+            ra[idx], rb[idx] = raw[0][('pick', model)].forward(x), raw[1][('pick', model)].forward(x)
+        np.testing.assert_allclose(np.maximum(ra, 0.0), ya, atol=1e-6)   # the members' own predictions
+        np.testing.assert_allclose(np.maximum(rb, 0.0), yb, atol=1e-6)
+        want = np.maximum((ra + rb) / 2 + kappa * np.abs(ra - rb) / 2, 0.0)
         got = ens.predict(model, states, calls, 'rod_in_box')
-        both = (ya > 0) & (yb > 0)   # a member's own clip at 0 hides its raw output elsewhere
-        assert both.any()
-        np.testing.assert_allclose(got[both], want[both], atol=1e-5)   # float32 matrix products either way
-        assert got.shape == (len(recs),) and np.all(got >= 0)
+        assert got.shape == (len(recs),) and got.any()
+        np.testing.assert_allclose(got, want, atol=1e-5)   # float32 matrix products either way
     # an ensemble of one, or of an ensemble, is refused with a message
     with pytest.raises(MdeError, match='at least 2'):
         save_ensemble(tmp_path / 'x', members[:1], {})

@@ -4,8 +4,8 @@ import math
 
 import numpy as np
 import pytest
+from mde_core.geometry import quat_from_yaw, quat_multiply
 from mde_core.tasks import load_task
-from mde_core.world import quat_from_yaw, quat_multiply
 from mde_estimators.inference import DeviationEstimator
 from mde_models.models import MODEL_NAMES, make_model
 

@@ -71,16 +71,30 @@ def test_train_writes_artifacts_and_the_accuracy_table(trained, small_bags):
     assert (trained / 'accuracy.png').stat().st_size > 10_000
 
 
-def test_predictions_match_after_a_reload_and_refuse_unknown_names(trained, small_bags):
+def test_predictions_match_after_a_reload_and_refuse_unknown_names(trained, small_bags, tmp_path):
+    """A net trained here predicts, after save_artifacts and a load, what it predicted in memory
+    before it was saved (weights and scalers both went through the file)."""
+    from mde_estimators.artifacts import save_artifacts
     from mde_estimators.bags import read_transitions
     from mde_estimators.errors import MdeError
+    from mde_estimators.features import features
     from mde_estimators.inference import DeviationEstimator
+    from mde_estimators.network import TrainConfig, train_net
     recs = read_transitions([small_bags[1]])
     states = [r.transition.state for r in recs]
     calls = [r.transition.skill for r in recs]
-    a = DeviationEstimator.load(trained).predict('simulator', states, calls, 'rod_in_box')
-    b = DeviationEstimator.load(trained).predict('simulator', states, calls, 'rod_in_box')
-    assert a.shape == (len(recs),) and np.all(a >= 0) and np.array_equal(a, b)
+    picks = [i for i, c in enumerate(calls) if c.skill == 'pick']
+    idx, x = features([states[i] for i in picks], [calls[i] for i in picks], 'rod_in_box')['pick']
+    rng = np.random.default_rng(0)
+    cfg = TrainConfig(max_epochs=5, patience=5)
+    net = train_net('pick', 'simulator', x, rng.uniform(0.0, 0.05, len(x)), cfg)
+    with torch.no_grad():
+        xs = torch.tensor((x - net.x_mean) / net.x_std, dtype=torch.float32)
+        before = net.net(xs).squeeze(1).numpy().astype(np.float64) * net.y_std + net.y_mean
+    after = DeviationEstimator.load(save_artifacts(tmp_path / 'one', [net], cfg)).predict(
+        'simulator', [states[picks[i]] for i in idx], [calls[picks[i]] for i in idx], 'rod_in_box')
+    assert after.shape == before.shape and (before > 0).sum() >= len(before) // 2, before
+    np.testing.assert_allclose(after, np.maximum(before, 0.0), rtol=1e-5, atol=1e-7)   # the clip at 0 is predict's
     est = DeviationEstimator.load(trained)
     with pytest.raises(MdeError, match="no MDE for model 'physics'"):
         est.predict('physics', states, calls, 'rod_in_box')

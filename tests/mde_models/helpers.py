@@ -2,9 +2,10 @@
 from __future__ import annotations
 
 import numpy as np
+from mde_core.geometry import quat_from_yaw
 from mde_core.skills import GRIPPER_OPEN
 from mde_core.tasks import Task
-from mde_core.world import ObjectState, SkillCall, WorldState, quat_from_yaw
+from mde_core.world import ObjectState, SkillCall, WorldState
 
 
 def rod(task: Task, name: str, x: float, y: float, yaw: float, z: float | None = None) -> ObjectState:

@@ -4,9 +4,10 @@ import math
 import numpy as np
 import pytest
 from helpers import call, holding, rod, scene
+from mde_core.geometry import pitch_of_axis, wrap_half_turn
 from mde_core.skills import DROP_RELEASE_WIDTH, nominal_ee_path, skill_cost
 from mde_core.tasks import load_task
-from mde_core.world import held_object, pitch_of_axis, wrap_half_turn
+from mde_core.world import held_object
 from mde_models.models import NOT_APPLICABLE_COST, make_model
 
 BOX = load_task('rod_in_box')
@@ -211,7 +212,7 @@ def test_a_grasp_frame_with_z_down_gives_the_same_prediction():
     up = holding(BOX, 'rod_0', [0.45, 0.05, 0.18], offset=0.05, yaw=0.3)
     down = up.copy()
     flip = np.array([0.0, 1.0, 0.0, 0.0])  # half a turn about x: z down, x unchanged
-    from mde_core.world import quat_multiply, quat_to_matrix
+    from mde_core.geometry import quat_multiply, quat_to_matrix
     down.ee_quaternion = quat_multiply(up.ee_quaternion, flip)
     c = call('lift_and_drop', 'box', 0.5, -0.27, 0.16, -0.7)
     a, b = PP.predict_one(up, c, BOX), PP.predict_one(down, c, BOX)

@@ -5,9 +5,10 @@ import math
 import numpy as np
 import pytest
 from helpers import holding, rod, scene
+from mde_core.geometry import quat_from_yaw, quat_multiply, yaw_of
 from mde_core.skills import SkillError, drop_calls, drop_region, generate_calls, pick_calls
 from mde_core.tasks import TASK_NAMES, load_task, rod_corners
-from mde_core.world import ObjectState, quat_from_yaw, quat_multiply, yaw_of
+from mde_core.world import ObjectState
 
 BOX = load_task('rod_in_box')
 DRAWER = load_task('rod_in_drawer')

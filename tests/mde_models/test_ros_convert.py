@@ -2,8 +2,9 @@
 every field survives a round trip, and an unset prediction comes back as None."""
 import numpy as np
 import pytest
+from mde_core.geometry import gripper_down_quat, quat_from_matrix, quat_to_matrix
 from mde_core.tasks import load_task
-from mde_core.world import ObjectState, SkillCall, Transition, WorldState, gripper_down_quat, quat_from_matrix, quat_to_matrix
+from mde_core.world import ObjectState, SkillCall, Transition, WorldState
 
 
 def random_quat(rng):

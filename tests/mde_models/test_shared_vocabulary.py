@@ -2,9 +2,10 @@
 import numpy as np
 import pytest
 from helpers import holding
+from mde_core.geometry import quat_from_matrix, quat_from_yaw, quat_to_matrix
 from mde_core.skills import drawer_calls, drop_calls, generate_calls, pick_calls, precondition, validate
 from mde_core.tasks import TASK_NAMES, _segment_gap, load_task, sample_rod_layout
-from mde_core.world import held_object, quat_from_matrix, quat_from_yaw, quat_to_matrix
+from mde_core.world import held_object
 
 
 @pytest.mark.parametrize('task_name', TASK_NAMES)

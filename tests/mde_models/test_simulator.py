@@ -4,8 +4,9 @@ import math
 import numpy as np
 import pytest
 from helpers import call, holding, rod, scene
+from mde_core.geometry import pitch_of_axis
 from mde_core.tasks import load_task
-from mde_core.world import held_object, pitch_of_axis
+from mde_core.world import held_object
 from mde_models.models import make_model
 
 BOX = load_task('rod_in_box')

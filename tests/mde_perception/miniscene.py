@@ -14,8 +14,9 @@ os.environ.setdefault('MUJOCO_GL', 'egl')
 
 import mujoco
 import numpy as np
+from mde_core.geometry import quat_from_yaw
 from mde_core.tasks import load_task
-from mde_core.world import ObjectState, WorldState, quat_from_yaw
+from mde_core.world import ObjectState, WorldState
 from mde_perception.camera import CameraModel, Frame
 
 RGBA = {'red': '0.8 0.1 0.1 1', 'blue': '0.1 0.2 0.8 1'}

@@ -4,8 +4,8 @@ import math
 import numpy as np
 import pytest
 from conftest import perceive
+from mde_core.geometry import wrap_half_turn
 from mde_core.tasks import load_task, sample_rod_layout
-from mde_core.world import wrap_half_turn
 from miniscene import MiniScene
 
 from mde_perception import PerceptionPipeline
@@ -66,7 +66,7 @@ def test_tilted_camera_is_not_biased_by_perspective():
 
 def test_pitched_rod_height_and_pitch():
     """A rod leaning on something: the 3D fit recovers its pitch and centre height."""
-    from mde_core.world import pitch_of_axis
+    from mde_core.geometry import pitch_of_axis
     from mde_perception.rodfit import axis_quaternion
     scene = MiniScene()
     pitch = math.radians(8.0)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from mde_core.world import quat_from_yaw, quat_multiply, quat_to_matrix
+from mde_core.geometry import quat_from_yaw, quat_multiply, quat_to_matrix
 from mde_perception.calibration import Calibration, CalibrationError, mount_from_world
 
 ROOT = __import__('pathlib').Path(__file__).resolve().parents[2]

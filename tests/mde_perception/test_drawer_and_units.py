@@ -70,7 +70,7 @@ def test_fit_rod_on_synthetic_surface_points():
     size = np.array([0.2, 0.02, 0.02])
     yaw, pitch, centre = 0.7, math.radians(5), np.array([0.5, 0.1, 0.04])
     axis = np.array([math.cos(yaw) * math.cos(pitch), math.sin(yaw) * math.cos(pitch), math.sin(pitch)])
-    from mde_core.world import quat_to_matrix
+    from mde_core.geometry import quat_to_matrix
     r = quat_to_matrix(axis_quaternion(axis))
     rng = np.random.default_rng(0)
     top = np.stack([rng.uniform(-0.1, 0.1, 4000), rng.uniform(-0.01, 0.01, 4000), np.full(4000, 0.01)], 1)

@@ -13,7 +13,7 @@ os.environ.setdefault('MUJOCO_GL', 'egl')
 
 import numpy as np
 import pytest
-from mde_core.world import quat_from_matrix, quat_to_matrix
+from mde_core.geometry import quat_from_matrix, quat_to_matrix
 from mde_perception.calibrate import CalibrationFailed, Target, calibrate, calibrate_fixed, calibrate_hand
 from mde_perception.calibration import Calibration
 

@@ -5,8 +5,8 @@ import math
 
 import numpy as np
 import pytest
-from mde_core.geometry import slerp
-from mde_core.world import WorldState, gripper_down_quat, quat_from_matrix, quat_to_matrix
+from mde_core.geometry import gripper_down_quat, quat_from_matrix, quat_to_matrix, slerp
+from mde_core.world import WorldState
 from mde_perception.calibration import Calibration
 from mde_perception.calibration_publisher import calibration_transforms
 from mde_perception.inputs import (

@@ -10,8 +10,8 @@ import mujoco
 import numpy as np
 import pytest
 from mde_core.camera import CameraModel
+from mde_core.geometry import pitch_of_axis, wrap_half_turn
 from mde_core.tasks import load_task
-from mde_core.world import pitch_of_axis, wrap_half_turn
 from mde_perception.calibration import Calibration
 
 from mde_core import skills

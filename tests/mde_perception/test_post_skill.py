@@ -5,8 +5,8 @@ import math
 
 import numpy as np
 from conftest import perceive
+from mde_core.geometry import pitch_of_axis
 from mde_core.tasks import load_task
-from mde_core.world import pitch_of_axis
 from miniscene import MiniScene
 
 from mde_core import skills

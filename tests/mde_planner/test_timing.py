@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from mde_core.skills import generate_calls
 from mde_core.tasks import load_task
-from mde_estimators.mde import DeviationEstimator
+from mde_estimators.inference import DeviationEstimator
 from mde_estimators.mde_service import timing_message
 from mde_planner.service_evaluator import ServiceEvaluator, mde_timing
 from mde_planner.timing import PhaseStats

@@ -6,7 +6,7 @@ import math
 import mujoco
 import numpy as np
 import pytest
-from mde_core.world import quat_to_matrix
+from mde_core.geometry import quat_to_matrix
 from panda_bridge.arm_frames import ARM_FRAMES, TCP_FRAME, WORLD, ArmFrames
 from panda_bridge.backends import FrankaInterfaceBackend
 from panda_emulation.arm import ARM_JOINTS, FINGER_JOINTS, JOINT_OFFSETS

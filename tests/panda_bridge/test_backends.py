@@ -1,9 +1,10 @@
 """Arm backends: the frankapy adapter against a fake FrankaArm, and the MuJoCo backend's delegation."""
 import numpy as np
 import pytest
+from mde_core.geometry import gripper_down_quat, quat_from_yaw, quat_to_matrix, yaw_of
 from mde_core.skills import GRIPPER_OPEN, pick_calls
 from mde_core.tasks import load_task
-from mde_core.world import ObjectState, SkillCall, WorldState, gripper_down_quat, quat_from_yaw, quat_to_matrix, yaw_of
+from mde_core.world import ObjectState, SkillCall, WorldState
 from panda_bridge.backends import FrankaInterfaceBackend, MujocoBackend, SimpleRigidTransform, make_backend, make_pose
 
 TASK = load_task('rod_in_box')

@@ -88,7 +88,7 @@ def test_the_arms_links_on_tf_move_with_the_arm_during_a_skill(bridge):
     """/tf carries the arm's frames with every state update; walked up from panda_hand_tcp to world,
     each message's chain puts the TCP where the true state of the same stamp puts the grasp frame,
     while a pick moves it down to the rod and back up."""
-    from mde_core.world import quat_to_matrix
+    from mde_core.geometry import quat_to_matrix
     from mde_interfaces.msg import WorldState
     from panda_bridge.arm_frames import ARM_FRAMES, TCP_FRAME
     from tf2_msgs.msg import TFMessage

@@ -6,7 +6,7 @@ import pytest
 
 pytest.importorskip('mujoco')
 
-from mde_core.world import gripper_down_quat, quat_to_matrix
+from mde_core.geometry import gripper_down_quat, quat_to_matrix
 from mde_models.models import make_model
 from mde_models.models import simulator as simmod
 from panda_bridge.backends import FrankaInterfaceBackend, SimpleRigidTransform

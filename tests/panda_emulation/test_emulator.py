@@ -11,8 +11,9 @@ import pytest
 
 pytest.importorskip('mujoco')
 
+from mde_core.geometry import pitch_of_axis, slerp
 from mde_core.skills import drawer_calls, drop_calls, pick_calls
-from mde_core.world import SkillCall, held_object, pitch_of_axis
+from mde_core.world import SkillCall, held_object
 from panda_emulation.emulator import EmulatedWorld
 
 LEVEL_DEG = 5.0    # a rod held at its centre stays within this pitch while carried
@@ -457,5 +458,5 @@ def test_the_control_steps_fast_paths_give_the_plain_forms_numbers_bit_for_bit()
         for t in np.linspace(0.0, 1.5, 16):
             s = controllers.min_jerk(t / 1.3)
             p, qt = traj.at(t)
-            assert np.array_equal(qt, controllers.slerp(q0, q1, s))
+            assert np.array_equal(qt, slerp(q0, q1, s))
             assert np.array_equal(p, traj.p0 + s * (traj.p1 - traj.p0))

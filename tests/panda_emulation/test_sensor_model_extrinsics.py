@@ -12,7 +12,7 @@ os.environ.setdefault('MUJOCO_GL', 'egl')
 
 import numpy as np
 import pytest
-from mde_core.world import quat_to_matrix
+from mde_core.geometry import quat_to_matrix
 from mde_perception.calibration import Calibration
 from panda_emulation.emulator import EmulatedWorld
 from panda_emulation.sensor_model import D435, mounting_error

@@ -12,7 +12,7 @@ import time
 
 import numpy as np
 import pytest
-from mde_core.world import quat_to_matrix
+from mde_core.geometry import quat_to_matrix
 
 from mdecli.launcher import NodeSpec
 

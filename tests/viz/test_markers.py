@@ -1,8 +1,9 @@
 """Markers against the states they draw: positions, sizes, colours by model (plain Python, no graph)."""
 import numpy as np
 import pytest
+from mde_core.geometry import gripper_down_quat, quat_from_yaw
 from mde_core.tasks import load_task
-from mde_core.world import ObjectState, SkillCall, WorldState, gripper_down_quat, quat_from_yaw
+from mde_core.world import ObjectState, SkillCall, WorldState
 from mde_planner.record import parse_call
 from mde_viz.search_png import draw_search, picture_path
 

@@ -16,24 +16,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-# The geometry of poses lives in geometry.py. Beside the three used here, its one-pose helpers stay
-# importable from this module for the callers that still take them from the vocabulary
-# (panda_emulation, panda_bridge, panda_lab, mde_planner, mdecli, bench, tests); new code imports
-# mde_core.geometry.
-from .geometry import (  # noqa: F401  (re-exported)
-    axis_of,
-    compose_pose,
-    gripper_down_quat,
-    pitch_of_axis,
-    quat_from_matrix,
-    quat_from_yaw,
-    quat_multiply,
-    quat_to_matrix,
-    relative_pose,
-    rod_offset,
-    wrap_half_turn,
-    yaw_of,
-)
+from .geometry import axis_of, rod_offset, yaw_of  # the geometry of poses: geometry.py
 
 ROD, BOX, DRAWER = 'rod', 'box', 'drawer'
 KINDS = (ROD, BOX, DRAWER)

@@ -128,7 +128,8 @@ class PlannerNode(Node):
         self.oracle: RuleOracle | _InProcessMde | None = RuleOracle() if mode == 'rule_oracle' else None
         artifacts = str(p('mde_artifacts', '').value)
         if mode == 'in_process':
-            from mde_estimators.mde import ArtifactError, DeviationEstimator
+            from mde_estimators.errors import ArtifactError
+            from mde_estimators.inference import DeviationEstimator
             try:
                 self.oracle = _InProcessMde(DeviationEstimator.load(artifacts or None))
             except ArtifactError as exc:

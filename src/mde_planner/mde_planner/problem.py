@@ -19,9 +19,10 @@ from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
+from mde_core.geometry import rod_offset
 from mde_core.skills import generate_calls
 from mde_core.tasks import TASK_NAMES, Task, TaskError, load_task
-from mde_core.world import DRAWER, SkillCall, WorldState, held_object, rod_offset, state_signature, state_vector
+from mde_core.world import DRAWER, SkillCall, WorldState, held_object, state_signature, state_vector
 from mde_estimators.deviation import ROD_WEIGHT, deviation_terms
 
 from .search import METHODS, Outcome, PlannerError, SearchConfig

@@ -19,9 +19,10 @@ from typing import Any
 import numpy as np
 import yaml
 from mde_core.camera import CameraModel
+from mde_core.geometry import gripper_down_quat, quat_from_matrix, quat_to_matrix
 from mde_core.skills import SkillResult
 from mde_core.tasks import Task, load_task
-from mde_core.world import ROD, SkillCall, WorldState, gripper_down_quat, held_object, quat_from_matrix, quat_to_matrix
+from mde_core.world import ROD, SkillCall, WorldState, held_object
 
 from mde_core import skills as skill_defs
 
@@ -79,6 +80,10 @@ class ArmBackend(abc.ABC):
         """Make the world differ from any plan from the next reset on (emulation only)."""
         raise ValueError(f'{type(self).__name__} is a real arm: disturbances exist only in the emulation')
 
+    def set_real_time_factor(self, factor: float) -> None:
+        """Pace the simulation at `factor` x real time from now on, 0: as fast as it runs (emulation only)."""
+        raise ValueError(f'{type(self).__name__} is a real arm: it moves in real time')
+
 
 class MujocoBackend(ArmBackend):
     emulated = True
@@ -122,6 +127,9 @@ class MujocoBackend(ArmBackend):
     def set_disturbance(self, name: str) -> None:
         from panda_emulation.emulator import check_disturbance
         self.world.disturbance = check_disturbance(name)
+
+    def set_real_time_factor(self, factor: float) -> None:
+        self.world.real_time_factor = float(factor)   # read by a running skill at its next step
 
 
 # --- poses for frankapy ------------------------------------------------------------------------

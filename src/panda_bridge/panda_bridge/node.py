@@ -25,16 +25,15 @@ import threading
 import time
 import traceback
 
-import numpy as np
-from geometry_msgs.msg import PoseStamped, TransformStamped
-from mde_core.camera import CameraModel
-from mde_core.world import WorldState, quat_from_matrix
+from geometry_msgs.msg import TransformStamped
+from mde_core.world import WorldState
 from mde_interfaces.action import ExecuteSkill
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from sensor_msgs.msg import CameraInfo, Image, JointState
+from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from tf2_msgs.msg import TFMessage
 
@@ -42,10 +41,12 @@ from mde_core import ros_convert
 
 from .arm_frames import ArmFrames, ArmTransforms
 from .backends import make_backend
+from .camera_feed import CameraFeed
 from .domain_guard import ArmClaim, Claim
 from .scene_services import SceneServices, describe
 
 CAMERAS = ('overhead_camera', 'hand_camera')
+ANNOUNCE_ACK_S = 2.0   # the most a reset waits for its scene announcement to be acknowledged
 # latched: a subscriber that comes later (perception respawned) still learns the scene
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
@@ -138,33 +139,23 @@ class PandaBridge(Node):
         self.create_timer(1.0 / max(self.state_rate, 0.1), self.publish_state, callback_group=timers)
 
     def _publish_cameras(self) -> None:
-        """The emulated cameras' publishers and the thread that renders them (started with the
-        first scene)."""
-        self.camera_pubs = {}
-        if not (self.emulated and self.publish_cameras):
-            return
-        reliable = QoSProfile(depth=2, reliability=ReliabilityPolicy.RELIABLE)
-        for cam in CAMERAS:
-            self.camera_pubs[cam] = (
-                self.create_publisher(Image, f'{cam}/image_raw', reliable),
-                self.create_publisher(Image, f'{cam}/depth/image_raw', reliable),
-                self.create_publisher(CameraInfo, f'{cam}/camera_info', reliable),
-                self.create_publisher(PoseStamped, f'{cam}/pose', reliable),
-            )
-        self._render_now = threading.Event()
-        self._closing = threading.Event()
-        self._camera_thread = threading.Thread(target=self._camera_loop, daemon=True, name='cameras')
+        """The emulated cameras' frames (started with the first scene)."""
+        self.cameras: CameraFeed | None = None
+        if self.emulated and self.publish_cameras:
+            self.cameras = CameraFeed(self, self.backend, list(CAMERAS), self.robot_state_pub, rate_hz=self.camera_rate,
+                                      quiet=lambda: bool(self.active_goal) and not self.render_during_skills)
 
     def _offer_the_scene(self, events, timers) -> None:
         """Emulated: the scene's task announced, its services (reset, settle), and a frame at the
         start of each planning goal."""
         self.task_pub = self.create_publisher(String, '~/task', LATCHED)
         self.scene_services = SceneServices(self, events)
-        if self.publish_cameras:
+        if self.cameras is not None:
             # a planning goal starts (the planner announces its task, then waits for a state
             # perceived after that): a frame now, so no goal waits for the periodic one, and
             # a collection can run with camera_rate_hz low
-            self.create_subscription(String, 'mde_planner/task', lambda _m: self._render_now.set(), LATCHED,
+            cameras = self.cameras
+            self.create_subscription(String, 'mde_planner/task', lambda _m: cameras.request(), LATCHED,
                                      callback_group=timers)
 
     def _follow_perception_and_the_planner(self, timers) -> None:
@@ -180,9 +171,8 @@ class PandaBridge(Node):
         state = self.backend.reset(self.task, self.seed)
         self.get_logger().info(f'scene {self.task} reset with seed {self.seed}: {describe(state)}')
         self.announce_task(self.task)
-        if self.publish_cameras:
-            self._camera_thread.start()
-            self._render_now.set()
+        if self.cameras is not None:
+            self.cameras.start()
 
     def announce_task(self, task: str) -> None:
         """The scene's task from now on, sent on ~/task (emulated): at start and after every reset,
@@ -190,6 +180,11 @@ class PandaBridge(Node):
         self.task = task
         assert self.task_pub is not None    # made for an emulated arm, the only one with a scene to announce
         self.task_pub.publish(String(data=task))
+        # every subscriber (perception) holds the announcement before the new scene's first frame
+        # is even rendered: a frame must not reach perception ahead of the scene it shows
+        if not self.task_pub.wait_for_all_acked(Duration(seconds=ANNOUNCE_ACK_S)):
+            self.get_logger().warn(f'{task}: the scene announcement was not acknowledged by every subscriber '
+                                   f'within {ANNOUNCE_ACK_S:g} s; frames go out anyway')
 
     def _on_parameters(self, params):
         from rcl_interfaces.msg import SetParametersResult
@@ -204,13 +199,23 @@ class PandaBridge(Node):
                 if not isinstance(prm.value, bool):
                     return SetParametersResult(successful=False, reason=f'{prm.name} is true or false')
                 setattr(self, prm.name, prm.value)
+            elif prm.name == 'real_time_factor':
+                if not isinstance(prm.value, (int, float)) or isinstance(prm.value, bool) or not prm.value >= 0:
+                    return SetParametersResult(successful=False, reason='real_time_factor is 0 or more '
+                                                                        '(0: as fast as the physics runs; 1: real time)')
+                try:
+                    self.backend.set_real_time_factor(float(prm.value))
+                except ValueError as exc:
+                    return SetParametersResult(successful=False, reason=str(exc))
+                self.get_logger().info(f'real_time_factor {float(prm.value):g}, from the running skill\'s next step on')
             elif prm.name == 'camera_rate_hz':
                 if not isinstance(prm.value, (int, float)) or isinstance(prm.value, bool) or not prm.value >= 0:
                     return SetParametersResult(successful=False, reason='camera_rate_hz is a rate in Hz, 0 or more '
                                                                         '(0: frames only after resets, skills and goal starts)')
                 self.camera_rate = float(prm.value)
-                if self.camera_pubs:
-                    self._render_now.set()   # the camera loop takes the new rate at once (with a frame)
+                if self.cameras is not None:
+                    self.cameras.rate_hz = self.camera_rate
+                    self.cameras.request()   # the camera thread takes the new rate at once (with a frame)
         return SetParametersResult(successful=True)
 
     def on_planner_task(self, msg: String) -> None:
@@ -260,45 +265,11 @@ class PandaBridge(Node):
             if self.context.ok():  # at shutdown the publishers go first; nothing to report then
                 self.get_logger().error(f'state publishing failed: {exc}')
 
-    def _camera_loop(self) -> None:
-        while not self._closing.is_set():
-            # read each time round: camera_rate_hz is settable at run time (0: frames on events only)
-            asked = self._render_now.wait(timeout=1.0 / self.camera_rate if self.camera_rate > 0 else None)
-            if self._closing.is_set():
-                break
-            self._render_now.clear()
-            if not asked and self.active_goal and not self.render_during_skills:
-                continue
-            try:
-                self.render_cameras()
-            except Exception as exc:
-                if not self.context.ok():  # shutting down: the publishers went first
-                    break
-                self.get_logger().error(f'rendering failed: {exc}')
-                time.sleep(1.0)
-        self.backend.close_renderers()  # GL contexts belong to this thread
-
-    def render_cameras(self) -> None:
-        """Both cameras and the robot state of one instant, published with one time stamp, so
-        perception can pair each frame with where the gripper was when it was taken."""
-        # stamped when the world is read, not after rendering: a frame must never carry a time
-        # later than the scene it shows (a reset during rendering would otherwise look older)
-        stamp = self.get_clock().now().to_msg()
-        state, frames = self.backend.capture(list(self.camera_pubs))
-        robot = WorldState(state.ee_position, state.ee_quaternion, state.gripper_width, [])
-        self.robot_state_pub.publish(ros_convert.state_to_msg(robot, stamp=stamp))
-        for cam, (img_pub, depth_pub, info_pub, pose_pub) in self.camera_pubs.items():
-            img, d, info, pose = camera_messages(cam, *frames[cam], stamp)
-            pose_pub.publish(pose)
-            info_pub.publish(info)
-            depth_pub.publish(d)
-            img_pub.publish(img)
-
     def after_event(self, *, render: bool = True) -> None:
         """A fresh state and fresh images after every reset and skill."""
         self.publish_state()
-        if self.camera_pubs and render:
-            self._render_now.set()
+        if self.cameras is not None and render:
+            self.cameras.request()
 
     # --- services and actions ---------------------------------------------------------------
     def execute_skill(self, handle) -> ExecuteSkill.Result:
@@ -355,31 +326,11 @@ class PandaBridge(Node):
         return result
 
     def close(self) -> None:
-        if self.camera_pubs:
-            self._closing.set()
-            self._render_now.set()
-            self._camera_thread.join(timeout=5.0)
+        if self.cameras is not None:
+            self.cameras.close()
         close = getattr(self.backend, 'close', None)
         if close is not None:
             close()
-
-
-def camera_messages(camera: str, rgb: np.ndarray, depth: np.ndarray, model: CameraModel,
-                    stamp) -> tuple[Image, Image, CameraInfo, PoseStamped]:
-    """One camera's frame as its messages: colour, depth (m), camera_info in its optical frame, and
-    the camera's pose in world."""
-    frame = camera + '_optical_frame'
-    img = Image(height=rgb.shape[0], width=rgb.shape[1], encoding='rgb8', step=rgb.shape[1] * 3)
-    img.data = np.ascontiguousarray(rgb).tobytes()
-    d = Image(height=depth.shape[0], width=depth.shape[1], encoding='32FC1', step=depth.shape[1] * 4)
-    d.data = np.ascontiguousarray(depth, dtype=np.float32).tobytes()
-    info = ros_convert.camera_info_to_msg(model)
-    pose = PoseStamped()
-    pose.pose = ros_convert.pose_to_msg(model.position, quat_from_matrix(model.rotation))
-    for m in (img, d, info):
-        m.header.stamp, m.header.frame_id = stamp, frame
-    pose.header.stamp, pose.header.frame_id = stamp, 'world'
-    return img, d, info, pose
 
 
 def arm_tf_message(t: ArmTransforms, stamp) -> TFMessage:

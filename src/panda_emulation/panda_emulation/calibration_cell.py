@@ -18,9 +18,9 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
+from mde_core.geometry import quat_from_matrix, quat_to_matrix
 from mde_core.scene_mjcf import MjcfParts
 from mde_core.tasks import load_task
-from mde_core.world import quat_from_matrix, quat_to_matrix
 
 from .arm import HAND_CAMERA
 from .controllers import CartesianTrajectory

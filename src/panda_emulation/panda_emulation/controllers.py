@@ -14,7 +14,6 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
-from mde_core.world import gripper_down_quat as down_quat  # noqa: F401  (re-exported)
 
 try:
     # numpy.linalg.svd's own kernel (LAPACK gesdd), called without the wrapper's checks: the IK
@@ -49,19 +48,8 @@ def quat_error(q_des: np.ndarray, q_cur: np.ndarray, out: np.ndarray | None = No
     return v
 
 
-def slerp(q0: np.ndarray, q1: np.ndarray, s: float) -> np.ndarray:
-    d = float(np.dot(q0, q1))
-    if d < 0:
-        q1, d = -q1, -d
-    if d > 0.9995:
-        q = q0 + s * (q1 - q0)
-        return q / np.linalg.norm(q)
-    th = math.acos(min(1.0, d))
-    return (math.sin((1 - s) * th) * q0 + math.sin(s * th) * q1) / math.sin(th)
-
-
 class _Slerp:
-    """slerp(q0, q1, s) for fixed ends: what does not depend on s worked out once, the same numbers."""
+    """mde_core.geometry.slerp(q0, q1, s) for fixed ends: what does not depend on s worked out once, the same numbers."""
 
     def __init__(self, q0: np.ndarray, q1: np.ndarray) -> None:
         d = float(np.dot(q0, q1))

@@ -15,8 +15,9 @@ from typing import Protocol
 import mujoco
 import numpy as np
 from mde_core.camera import CameraModel
+from mde_core.geometry import quat_multiply
 from mde_core.tasks import world_config
-from mde_core.world import WorldState, quat_multiply
+from mde_core.world import WorldState
 
 from .arm import HAND_CAMERA
 from .sensor_model import SensorModel, check_model, mounting_error

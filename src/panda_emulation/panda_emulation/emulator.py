@@ -21,10 +21,12 @@ from contextlib import contextmanager
 import mujoco
 import numpy as np
 from mde_core.camera import CameraModel
+from mde_core.geometry import gripper_down_quat as down_quat
+from mde_core.geometry import yaw_of
 from mde_core.scene_mjcf import MjcfParts, build_scene_xml, physics_options
 from mde_core.skills import SkillResult
 from mde_core.tasks import TASK_NAMES, Task, TaskError, load_task, world_config
-from mde_core.world import DRAWER, ROD, ObjectState, SkillCall, WorldState, held_object, yaw_of
+from mde_core.world import DRAWER, ROD, ObjectState, SkillCall, WorldState, held_object
 
 from mde_core import skills as skill_defs
 
@@ -39,7 +41,7 @@ from .arm import (
     load_arm_config,
     panda_parts,
 )
-from .controllers import CartesianTrajectory, PandaKinematics, down_quat, quat_error
+from .controllers import CartesianTrajectory, PandaKinematics, quat_error
 from .emulated_cameras import CAMERAS, EmulatedCameras
 
 Feedback = Callable[[str, float], None]
@@ -467,6 +469,7 @@ class _Run:
         self.phase = 'start'
         self.wall0 = time.perf_counter()
         self.sim0 = world.sim_time
+        self.paced_at = world.real_time_factor   # the factor the pacing's origin (wall0, sim0) is for
         self.steps = 0
         self.watch: str | None = None    # the rod that must stay between the fingers
         self.missing_s = 0.0
@@ -514,6 +517,10 @@ class _Run:
         if self.steps % 25 == 0:
             self.report(phase, progress)
         rtf = self.w.real_time_factor
+        if rtf != self.paced_at:
+            # the factor changed during the skill (settable at run time): paced from here on, not
+            # as if the whole skill had run at the new one
+            self.wall0, self.sim0, self.paced_at = time.perf_counter(), self.w.sim_time, rtf
         if rtf > 0 and self.steps % 5 == 0:
             ahead = (self.w.sim_time - self.sim0) / rtf - (time.perf_counter() - self.wall0)
             if ahead > 0:

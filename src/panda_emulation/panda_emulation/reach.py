@@ -7,10 +7,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from mde_core.geometry import gripper_down_quat as down_quat
 from mde_core.tasks import Task
 
 from .arm import load_arm_config
-from .controllers import down_quat
 from .emulator import _Scene
 
 

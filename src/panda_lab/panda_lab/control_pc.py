@@ -22,7 +22,8 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
-from mde_core.world import WorldState, quat_from_matrix, quat_to_matrix
+from mde_core.geometry import quat_from_matrix, quat_to_matrix
+from mde_core.world import WorldState
 from panda_emulation.arm_motions import ArmMotions, MotionStopped
 from panda_emulation.emulator import EmulatedWorld
 

@@ -29,6 +29,7 @@ import time
 
 import numpy as np
 from builtin_interfaces.msg import Time
+from mde_core.camera import color_optical_frame
 from mde_interfaces.srv import ResetScene
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
@@ -44,14 +45,10 @@ from .link import LinkError, LinkServer
 CAMERAS = ('overhead_camera', 'hand_camera')
 
 
-def optical_frame(camera: str) -> str:
-    return f'{camera}_color_optical_frame'
-
-
 def driver_messages(camera: str, rgb: np.ndarray, depth_m: np.ndarray, model, stamp: Time) -> tuple[Image, Image, CameraInfo]:
     """One camera frame as realsense2_camera sends it: colour rgb8, depth aligned to colour in
     16UC1 millimetres (0 where the camera has no depth), and the colour camera's camera_info."""
-    frame = optical_frame(camera)
+    frame = color_optical_frame(camera)
     img = Image(height=rgb.shape[0], width=rgb.shape[1], encoding='rgb8', step=rgb.shape[1] * 3)
     img.data = np.ascontiguousarray(rgb, dtype=np.uint8).tobytes()
     z = np.asarray(depth_m, dtype=np.float32)
