@@ -4,6 +4,7 @@ import threading
 import time
 
 import pytest
+from mde_core.ros_runtime import wait_until_service_answers
 from panda_bridge.client import result_of as wait
 
 from mdecli.launcher import NodeSpec
@@ -32,7 +33,7 @@ def test_topic_and_services(peer, ros_node):
     assert got[0].next_state.objects[0].name == 'rod_0'
 
     predict = ros_node.create_client(PredictTransitions, '/contract/predict')
-    assert predict.wait_for_service(timeout_sec=10.0)
+    assert wait_until_service_answers(predict, PredictTransitions.Request(), 30.0)
     req = PredictTransitions.Request()
     req.states = [WorldState(gripper_width=0.01 * i) for i in range(3)]
     req.skills = [SkillCall(skill='pick', params=[1.0] * 4), SkillCall(skill='open_drawer', params=[1.0] * 5),
@@ -46,12 +47,12 @@ def test_topic_and_services(peer, ros_node):
     assert not res.success and '3 states but 2 skills' in res.message
 
     estimate = ros_node.create_client(EstimateDeviation, '/contract/estimate')
-    assert estimate.wait_for_service(timeout_sec=10.0)
+    assert wait_until_service_answers(estimate, EstimateDeviation.Request(), 30.0)
     res = wait(estimate.call_async(EstimateDeviation.Request(model='simulator', skills=[SkillCall(params=[0.5, 0.25])])))
     assert res.success and res.message == 'simulator' and list(res.deviations) == [0.75]
 
     reset = ros_node.create_client(ResetScene, '/contract/reset')
-    assert reset.wait_for_service(timeout_sec=10.0)
+    assert wait_until_service_answers(reset, ResetScene.Request(), 30.0)
     res = wait(reset.call_async(ResetScene.Request(task='rod_in_box', seed=7)))
     assert res.success and res.message == 'rod_in_box' and res.true_state.gripper_width == 7.0
 

@@ -5,6 +5,7 @@ import time
 
 import numpy as np
 import pytest
+from mde_core.ros_runtime import wait_until_service_answers
 from panda_bridge.client import result_of as wait
 
 from mdecli.launcher import NodeSpec
@@ -83,7 +84,7 @@ def mde_service(launch, ros_node, trained):
     launcher = launch([NodeSpec(name='mde', package='mde_estimators', executable='mde_service',
                                 parameters={'artifacts': str(trained)}, services=['/mde/estimate_deviation'])])
     client = ros_node.create_client(EstimateDeviation, '/mde/estimate_deviation')
-    assert client.wait_for_service(timeout_sec=10.0)
+    assert wait_until_service_answers(client, EstimateDeviation.Request(), 30.0)
     return launcher, client
 
 

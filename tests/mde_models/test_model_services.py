@@ -3,6 +3,7 @@ requests get success false or applicable false with a message, and the node keep
 import math
 
 import pytest
+from mde_core.ros_runtime import wait_until_service_answers
 from panda_bridge.client import result_of as wait
 
 from mdecli.launcher import NodeSpec
@@ -19,7 +20,7 @@ def services(launch, ros_node):
                      services=[f'/models/{m}/predict']) for m in MODELS])
     clients = {m: ros_node.create_client(PredictTransitions, f'/models/{m}/predict') for m in MODELS}
     for c in clients.values():
-        assert c.wait_for_service(timeout_sec=10.0)
+        assert wait_until_service_answers(c, PredictTransitions.Request(), 30.0)
     return clients
 
 
@@ -144,7 +145,7 @@ def test_the_simulator_service_spreads_a_batch_over_workers_and_stops_cleanly(la
     graph = launch([NodeSpec(name='simulator', package='mde_models', executable='model_service', namespace='models',
                              parameters={'workers': 2}, services=['/models/simulator/predict'])])
     client = ros_node.create_client(PredictTransitions, '/models/simulator/predict')
-    assert client.wait_for_service(timeout_sec=10.0)
+    assert wait_until_service_answers(client, PredictTransitions.Request(), 30.0)
     task = load_task('rod_in_box')
     state = scene(task, [rod(task, 'rod_0', 0.50, 0.10, 0.3), rod(task, 'rod_1', 0.45, 0.25, -0.4)])
     calls = skills.pick_calls(state, 'rod_0', n=3) + skills.pick_calls(state, 'rod_1', n=1)
@@ -174,7 +175,7 @@ def test_model_options_come_from_the_stack_s_parameter_file(launch, ros_node, tm
     launch([NodeSpec(name='simulator', package='mde_models', executable='model_service', namespace='models',
                      params_file=str(params), services=['/models/simulator/predict'])])
     client = ros_node.create_client(PredictTransitions, '/models/simulator/predict')
-    assert client.wait_for_service(timeout_sec=10.0)
+    assert wait_until_service_answers(client, PredictTransitions.Request(), 30.0)
     task = load_task('rod_in_box')
     state = scene(task, [rod(task, 'rod_0', 0.50, 0.10, 0.3), rod(task, 'rod_1', 0.45, 0.25, -0.4)])
     calls = skills.pick_calls(state, 'rod_0', n=1)

@@ -19,6 +19,7 @@ import threading
 import time
 import uuid
 from collections.abc import Callable
+from typing import Any
 
 import rclpy
 from rclpy.action import ActionClient as _RclpyActionClient
@@ -150,6 +151,23 @@ class ActionClient(_RclpyActionClient):
                 await super().execute(answers)
         if 'feedback' in taken_data:
             await super().execute({'feedback': taken_data['feedback']})
+
+
+def wait_until_service_answers(client: Any, probe: Any, timeout_sec: float, *, every_s: float = 0.5) -> bool:
+    """wait_for_service, and then until the server answers this client: the service twin of
+    ActionClient.wait_until_answering (a server that does not yet know this client's reply
+    reader drops the reply after 100 ms, and a first request sent at once is lost without a word;
+    seen on a loaded machine). `probe` must be a request without side effects (an empty batch);
+    it is sent every `every_s` until one is answered. The client's node must be spinning."""
+    deadline = time.monotonic() + timeout_sec
+    if not client.wait_for_service(timeout_sec=timeout_sec):
+        return False
+    answered = threading.Event()
+    while time.monotonic() < deadline:
+        client.call_async(probe).add_done_callback(lambda _f: answered.set())
+        if answered.wait(min(every_s, max(0.0, deadline - time.monotonic()))):
+            return True
+    return answered.is_set()
 
 
 class SpinThread(threading.Thread):
