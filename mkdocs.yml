@@ -32,6 +32,15 @@ markdown_extensions:
       permalink: true
   - pymdownx.highlight
   - pymdownx.superfences
+  # tables from the files the benches write, at build time: `--8<-- "bench/results/x.md"` on a line
+  # of its own (paths from the repository's root); a file that is not there fails the build.
+  # mdecli/doc_site.py (below) puts each included file's headings under the page's and names its commit
+  - pymdownx.snippets:
+      base_path: ['.']
+      check_paths: true
+
+hooks:
+  - mdecli/doc_site.py
 
 nav:
   - Home: index.md
@@ -43,5 +52,6 @@ nav:
   - Operations: operations.md
   - The real robot: real-robot.md
   - Results: results.md
+  - Earlier results: history.md
   - Studies: studies.md
   - Notes from the build: notes.md

@@ -12,7 +12,7 @@ arm's reported grasp frame). Per variant: rod position error (mean, max), yaw er
 reported, the drawer opening error, time per frame, and whether issue 23's targets hold (rods
 lying flat: mean position error <= 2 mm, yaw <= 1 deg; drawer opening <= 3 mm).
 Writes bench/results/sensor_model.md and sensor_model.png (one overhead frame exact and modelled,
-colour and depth; copied to docs/img/ for the documentation site).
+colour and depth; the documentation site shows it from there, mdecli/doc_site.py).
 """
 from __future__ import annotations
 
