@@ -13,21 +13,22 @@ The citation grammar (`fig: FILE EXPR`):
     FILE   a path under bench/results/ (or, failing that, from the repository's root); or
            git:REV:PATH, the file as commit REV holds it (for the history of a result: checked
            where git's history is at hand, passed over outside a git checkout)
-    EXPR   TERM [of TERM | over TERM] [* NUMBER]
+    EXPR   TERM [of TERM | over TERM | minus TERM] [* NUMBER]
            `A of B`: the figure shown as a/b is A and B, both; shown as a single number it is
-           A / B, and with a % after it 100 A / B. `A over B`: a ratio, A / B. `* K` scales the
-           result (s to ms: * 1000).
-    TERM   [sum | min | max | mean] VALUES
+           A / B, and with a % after it 100 A / B. `A over B`: a ratio, A / B. `A minus B`: a
+           difference. `* K` scales the result (s to ms: * 1000).
+    TERM   [sum | min | max | mean | count] VALUES
     VALUES a key path into a JSON file: keys joined by dots, a "quoted" key where it holds a
            dot, an integer for a list's item, * for every item of a list, a pattern (rod_in_*)
            for the keys it matches (a figure shown as a range a-b is the least and the greatest
            of them);
            or, in a Markdown file, a table cell: row "TEXT" ... col "HEADER" [in "HEADING"] [item N]:
-           the rows with a cell that reads TEXT (row "HEADER=TEXT": in that column), every row
-           term narrowing them, of the tables with the column HEADER (under a heading that
+           the rows with a cell that reads TEXT (row "HEADER=TEXT": in that column; "A|B": A or
+           B), every row term narrowing them, of the tables with the column HEADER (under a heading that
            contains HEADING); the cell's N-th number (1, the first, by default; `item 2,3`: two
            of them). A figure shown as a range a-b takes the least and the greatest of what the
-           term gives, over its rows and items.
+           term gives, over its rows and items. Digits that are part of a name (mixed_451,
+           s0) are not numbers.
            or a line of a Markdown file: line "TEXT" [after "TEXT2"] [item N]: the N-th number
            after TEXT on the first line that holds it (after the first line that holds TEXT2).
            One file a citation: both sides of `of` and `over` read FILE.
@@ -64,10 +65,12 @@ RESULTS = 'bench/results'
 CITE = re.compile(r'<!--\s*fig:\s*(?P<body>.*?)\s*-->')
 FENCE = re.compile(r'^\s*(```|~~~)')
 NUM = r'\d{1,3}(?:,\d{3})+(?:\.\d+)?|\d+(?:\.\d+)?|\.\d+'
-NUMBER = re.compile(NUM)
+NUMBER = re.compile(rf'(?<![\w.])(?:{NUM})')   # a number, not the digits of a name (new4000, seed_s0)
 # the figure at the end of the text before a citation: a/b, a-b or a number, then a short unit
 SHOWN = re.compile(rf'(?P<a>{NUM})(?:\s*(?P<sep>/|-|–)\s*(?P<b>{NUM}))?(?P<unit>[ \t]*[A-Za-zµ%][A-Za-zµ% ]{{0,11}})?$')
 TOKEN = re.compile(r'"(?:[^"\\]|\\.)*"|\S+')
+AGGREGATES = ('sum', 'min', 'max', 'mean', 'count')
+OPERATORS = ('of', 'over', 'minus')
 
 # derived table -> the results it is computed from: it must not be older than any of them
 DERIVED: dict[str, tuple[str, ...]] = {
@@ -223,9 +226,9 @@ def table_values(text: str, terms: dict[str, Any], where: str) -> list[float]:
             for want in terms['rows']:
                 name, eq, val = want.partition('=')
                 if eq and name in header:
-                    ok = ok and cells.get(name, '') == val
+                    ok = ok and cells.get(name, '') in val.split('|')
                 else:
-                    ok = ok and want in row
+                    ok = ok and any(w in row for w in want.split('|'))
             if ok:
                 rows_out += _nth_numbers(cells.get(col, ''), items, f'{where} row {terms["rows"]} col {col!r}')
     if not found_col:
@@ -295,7 +298,7 @@ class Sources:
 
 def _term(tokens: list[str], src: Any, where: str, is_json: bool) -> tuple[list[float], str]:
     """One TERM's values and its aggregate ('' for none)."""
-    agg = tokens.pop(0) if tokens and tokens[0] in ('sum', 'min', 'max', 'mean') else ''
+    agg = tokens.pop(0) if tokens and tokens[0] in AGGREGATES else ''
     if not tokens:
         raise CitationError('a term without a key, row or line')
     if is_json:
@@ -338,6 +341,8 @@ def _aggregate(values: list[float], agg: str) -> list[float]:
         return [max(values)]
     if agg == 'mean':
         return [sum(values) / len(values)]
+    if agg == 'count':
+        return [float(len(values))]
     return values
 
 
@@ -349,7 +354,7 @@ def _split(tokens: list[str], words: tuple[str, ...]) -> tuple[list[str], str, l
 
 
 def evaluate(body: str, sources: Sources) -> tuple[str, list[float], list[float] | None, float]:
-    """A citation's operator ('', 'of', 'over'), its values A and B (None without an operator),
+    """A citation's operator ('', 'of', 'over', 'minus'), its values A and B (None without an operator),
     and its scale."""
     tokens = TOKEN.findall(body)
     if len(tokens) < 2:
@@ -363,7 +368,7 @@ def evaluate(body: str, sources: Sources) -> tuple[str, list[float], list[float]
         except ValueError:
             raise CitationError(f'* needs a number, not {rest[-1]!r}') from None
         rest = rest[:-2]
-    left, op, right = _split(rest, ('of', 'over'))
+    left, op, right = _split(rest, OPERATORS)
     a, agg_a = _term(left, src, where, is_json)
     if not op:
         return op, _aggregate(a, agg_a), None, scale
@@ -382,8 +387,11 @@ def check_figure(shown: Figure, body: str, sources: Sources) -> str | None:
     if b is not None:
         if len(a) != 1 or len(b) != 1:
             return f'`{op}` needs one value on each side (sum, min, max or mean make one of several)'
-        percent = 100.0 if op == 'of' and '%' in shown.unit else 1.0
-        values = [a[0] / b[0] * percent * scale if b[0] else math.nan]
+        if op == 'minus':
+            values = [(a[0] - b[0]) * scale]
+        else:
+            percent = 100.0 if op == 'of' and '%' in shown.unit else 1.0
+            values = [a[0] / b[0] * percent * scale if b[0] else math.nan]
     else:
         values = [v * scale for v in a]
     if shown.kind == 'range':
