@@ -22,6 +22,21 @@ def test_the_site_builds_strictly(tmp_path):
                           cwd=ROOT, env=env, capture_output=True, text=True, timeout=240)
     assert proc.returncode == 0, f'mkdocs build --strict failed:\n{proc.stdout}\n{proc.stderr}'
     assert (tmp_path / 'site' / 'index.html').is_file()
+    # the results page takes its tables from bench/results/ (pymdownx.snippets and mdecli/doc_site.py):
+    # each included file named with its commit, its title under the page's section, its plots served
+    results = (tmp_path / 'site' / 'results' / 'index.html').read_text()
+    assert 'From <code>bench/results/eval/results.md</code>, ' in results
+    assert re.search(r'<h3 id="[^"]*">\./mde eval: methods side by side', results), 'the eval file\'s title is not an h3 under Evaluation'
+    assert (tmp_path / 'site' / 'bench' / 'results' / 'eval' / 'figure4.png').is_file()
+
+
+def test_an_included_files_headings_go_under_the_page_heading_and_its_links_name_paths():
+    from mdecli.doc_site import plain_links, shift_headings
+    lines = ['# Title', 'text', '```', '# a comment in code', '```', '## rod_in_box', '#### deep']
+    assert shift_headings(lines, 2) == ['### Title', 'text', '```', '# a comment in code', '```', '#### rod_in_box', '###### deep']
+    folder = ROOT / 'bench' / 'results'
+    assert plain_links(['see [the file](collect.md) and ![plot](eval/figure4.png), [web](https://x.org)'], folder) == [
+        'see the file (`bench/results/collect.md`) and ![plot](bench/results/eval/figure4.png), [web](https://x.org)']
 
 
 def readme_links(text: str) -> list[str]:
