@@ -35,6 +35,7 @@ import os
 import pathlib
 import re
 import statistics
+import subprocess
 import sys
 import time
 from typing import Any
@@ -325,11 +326,11 @@ def run_eval(args: Any) -> int:
         plan_list = plan_order(tasks, range(args.seed_base, args.seed_base + args.seeds),
                                lambda t: methods_for(load_task(t), args.methods))
         t0 = time.time()
-        load_at_start = os.getloadavg()
+        load_at_start, commit = os.getloadavg(), source_commit()
         runs = _run_all(plan_list, args, out)
         table = summarize_runs(runs)
         (out / 'summary.json').write_text(json.dumps(table, indent=1))
-        print(write_tables(table, out, _header(args, t0, load_at_start)))
+        print(write_tables(table, out, _header(args, t0, load_at_start, commit)))
         for p in plot(runs, table, out):
             print(f'[eval] wrote {p}')
         return 0
@@ -420,10 +421,22 @@ def _true_goal_at_rest(arm: Any, task: Any, target: str, run: str) -> bool | Non
         return None
 
 
-def _header(args: Any, t0: float, load_at_start: tuple[float, float, float]) -> list[str]:
+def source_commit() -> str:
+    """The commit the code under test is at (short hash), marked when tracked files differ from it."""
+    from .setup_env import ROOT
+    try:
+        out = subprocess.run(['git', 'describe', '--always', '--dirty=+uncommitted', '--abbrev=7'], cwd=ROOT,
+                             capture_output=True, text=True, timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return 'unknown'
+    return out.stdout.strip() if out.returncode == 0 else 'unknown'
+
+
+def _header(args: Any, t0: float, load_at_start: tuple[float, float, float], commit: str = 'unknown') -> list[str]:
     """results.md's first lines: the settings, the run's time and load, the command that reproduces it."""
     return ['# ./mde eval: methods side by side in the emulated world', '',
-            f'{time.strftime("%Y-%m-%d")}, 2 cores; {args.seeds} start states per task (seeds {args.seed_base}-'
+            f'{time.strftime("%Y-%m-%d %H:%M", time.gmtime(t0))} UTC, commit {commit}, {os.cpu_count()} cores; '
+            f'{args.seeds} start states per task (seeds {args.seed_base}-'
             f'{args.seed_base + args.seeds - 1}), time limit {args.timeout:g} s per plan (a run at the limit counts '
             'at the limit: ratios over it are lower bounds), '
             f'{"no execution" if args.no_execute else "plans executed on the emulated arm"}'
