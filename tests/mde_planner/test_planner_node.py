@@ -260,27 +260,48 @@ def test_bad_goals_are_aborted_with_a_message_and_the_next_goal_succeeds(box_gra
     assert ok.plan_found, ok.message
 
 
-def test_a_goal_while_another_runs_is_aborted_and_the_running_one_is_not_disturbed(box_graph):
-    arm, pl, _, _ = box_graph
+def test_a_goal_while_another_runs_is_aborted_and_the_running_one_is_not_disturbed(box_graph, ros_node):
+    import threading
+
+    from action_msgs.msg import GoalStatus
     from mde_planner.client import PlannerClient
+    arm, pl, _, _ = box_graph
     arm.reset('rod_in_box', 9)
-    first = pl.send('rod_in_box', method='single_model', models=['simulator'], seed=9, execute=True)
-    assert first is not None
-    time.sleep(1.5)
+    # the second client sees the planner before the first goal goes, and the first goal is held
+    # running (the arm at a twentieth of real time) until the second has its answer: no race
     with PlannerClient(node_name='planner_test_second') as other:
-        second = other.plan('rod_in_box', method='random', seed=9)
+        assert other._action.wait_until_answering(60.0)
+        assert set_bridge_parameter(ros_node, 'real_time_factor', 0.05).successful
+        try:
+            running = threading.Event()
+            first = pl.send('rod_in_box', method='single_model', models=['simulator'], seed=9, execute=True,
+                            on_feedback=lambda _fb: running.set())
+            assert first is not None and running.wait(60.0), 'the first goal gave no feedback'
+            second = other.plan('rod_in_box', method='random', seed=9)
+            assert first.status in (GoalStatus.STATUS_ACCEPTED, GoalStatus.STATUS_EXECUTING), first.status
+        finally:
+            assert set_bridge_parameter(ros_node, 'real_time_factor', 0.0).successful
     assert second.aborted and 'another goal is running' in second.message
     done = pl.result(first)
     assert done.plan_found and not done.aborted, done.message
 
 
-def test_cancel_during_planning_and_execution_is_prompt(box_graph):
+def test_cancel_during_planning_and_execution_is_prompt(box_graph, ros_node):
+    import threading
     arm, pl, _, _ = box_graph
     arm.reset('rod_in_box', 10)
-    handle = pl.send('rod_in_box', method='single_model', models=['simulator'], seed=10, execute=True)
-    time.sleep(3.0)
-    t0 = time.monotonic()
-    assert pl.cancel(handle)
+    # cancelled once the goal says it runs (planning or executing; the arm slowed so that the goal
+    # cannot end first)
+    assert set_bridge_parameter(ros_node, 'real_time_factor', 0.05).successful
+    try:
+        running = threading.Event()
+        handle = pl.send('rod_in_box', method='single_model', models=['simulator'], seed=10, execute=True,
+                         on_feedback=lambda _fb: running.set())
+        assert handle is not None and running.wait(60.0), 'the goal gave no feedback'
+        t0 = time.monotonic()
+        assert pl.cancel(handle)
+    finally:
+        assert set_bridge_parameter(ros_node, 'real_time_factor', 0.0).successful
     out = pl.result(handle, timeout=30.0)
     assert time.monotonic() - t0 < 10.0
     # the planner's own verdict and the action's status both say canceled, whichever phase it met

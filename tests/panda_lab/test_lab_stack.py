@@ -39,6 +39,10 @@ def lab(tmp_path_factory):
         launcher.wait_ready(180.0)
         with BridgeClient(namespace='/lab', node_name='lab_test_table') as table, \
                 PlannerClient(node_name='lab_test_planner') as planner:
+            # the arm is up once the bridge's robot state comes (read from the control PC), not when
+            # its topics are listed: once, a bridge listed as ready sent none for its first 8 s
+            assert table.latest_state('/panda_bridge/robot_state', timeout=60.0) is not None, \
+                'the bridge sent no robot state within 60 s of starting'
             yield table, planner, launcher
 
 

@@ -24,7 +24,7 @@ from mde_core import ros_convert
 
 class CameraFeed:
     """`rate_hz` is read each time round (settable at run time; 0: frames on request only);
-    `quiet()` true skips a periodic frame (a skill runs and frames during skills are off)."""
+    while `quiet()` is true no frame is rendered (a skill runs and frames during skills are off)."""
 
     def __init__(self, node: Node, backend: Any, cameras: list[str], robot_state_pub: Any, *, rate_hz: float,
                  quiet: Callable[[], bool]) -> None:
@@ -58,11 +58,14 @@ class CameraFeed:
 
     def _loop(self) -> None:
         while not self._closing.is_set():
-            asked = self._now.wait(timeout=1.0 / self.rate_hz if self.rate_hz > 0 else None)
+            self._now.wait(timeout=1.0 / self.rate_hz if self.rate_hz > 0 else None)
             if self._closing.is_set():
                 break
             self._now.clear()
-            if not asked and self.quiet():
+            if self.quiet():
+                # a skill runs and frames during skills are off: none now, asked for or not (an
+                # event's frame asked for before the skill began, and rendered late, would show the
+                # skill under way); the skill's end asks for the next one
                 continue
             try:
                 self.render()
