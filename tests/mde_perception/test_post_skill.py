@@ -72,6 +72,28 @@ def test_end_grasp_pivots_and_the_tilted_rod_keeps_a_full_pose(box_world):
     assert abs(_tilt(rod) - _tilt(t)) < 5.0
 
 
+def test_a_rod_picked_between_two_frames_is_held_without_the_hand_camera(box_world):
+    """The first frame after a pick comes after the lift (no frame during the skill), and no
+    in-hand frame pairs with it (a late one under load): the gripper, closed to the rod's width
+    where the overhead camera now sees the rod, holds it, and the rod is placed in the fingers,
+    not where it lay. A CI run showed the rod judged free."""
+    task = load_task('rod_in_box')
+    start = box_world.reset('rod_in_box', 6)
+    p = PerceptionPipeline(task)
+    perceive(p, box_world)
+    out = box_world.execute(skills.pick_calls(start, 'rod_1', n=1)[0])
+    assert out.success, out.message
+    truth = box_world.true_state()
+    t = truth.object('rod_1')
+    assert t.held and t.position[2] > 0.1, 'the emulated pick did not lift the rod'
+    r = perceive(p, box_world, hand=False)
+    rod = r.state.object('rod_1')
+    assert rod.held and not r.state.object('rod_0').held
+    assert np.linalg.norm(rod.position - t.position) < 0.01
+    # the gripper moving on with it keeps it in the fingers
+    assert perceive(p, box_world, hand=False).state.object('rod_1').held
+
+
 def test_drawer_opening_after_a_pull(drawer_world):
     task = load_task('rod_in_drawer')
     start = drawer_world.reset('rod_in_drawer', 0)

@@ -191,15 +191,34 @@ class PerceptionPipeline:
         rod_w = float(min(spec.size[1], spec.size[2]))
         return rod_w - self.config.held_min_width <= width <= rod_w + self.config.held_width_margin
 
-    def _geometric_hold(self, track: _RodTrack, ee_p, width: float) -> bool:
-        """No hand image: the gripper is closed to the rod's width on its axis (as
-        mde_core.world.held_object), or it already held the rod and has not opened since."""
+    def _at_fingers(self, spec: RodSpec, position, quaternion, ee_p) -> bool:
+        """The grasp point lies on this pose's axis, within the rod (as mde_core.world.held_object)."""
+        along, lateral = rod_offset(position, quaternion, ee_p)
+        return abs(along) <= spec.size[0] / 2.0 and lateral <= self.config.held_lateral_tol
+
+    def _geometric_hold(self, track: _RodTrack, ob: RodObservation | None, ee_p, width: float) -> bool:
+        """No hand image: the gripper is closed to the rod's width on its axis, as last seen or
+        as seen now (the arm may have closed and lifted between two frames), or it already held
+        the rod and has not opened since."""
         if not self._holding_width(track.spec, width):
             return False
         if track.held:
             return True
-        along, lateral = rod_offset(track.position, track.quaternion, ee_p)
-        return abs(along) <= track.spec.size[0] / 2.0 and lateral <= self.config.held_lateral_tol
+        return self._at_fingers(track.spec, track.position, track.quaternion, ee_p) or (
+            ob is not None and self._at_fingers(track.spec, ob.position, ob.quaternion, ee_p))
+
+    def _pose_at_grasp(self, track: _RodTrack, ob: RodObservation | None, ee_p) -> tuple[np.ndarray, np.ndarray]:
+        """The rod's world pose when the fingers closed on it, for its grasp-frame pose. Its last
+        pose, if the fingers are on it; else (the arm closed and moved between two frames) the pose
+        seen now, if the fingers are on that; else its last pose carried along with the fingers:
+        its axis through the grasp point, held at the same place along it."""
+        if self._at_fingers(track.spec, track.position, track.quaternion, ee_p):
+            return track.position, track.quaternion
+        if ob is not None and self._at_fingers(track.spec, ob.position, ob.quaternion, ee_p):
+            return ob.position, ob.quaternion
+        along, _ = rod_offset(track.position, track.quaternion, ee_p, planar=True)
+        axis = quat_to_matrix(track.quaternion)[:, 0]
+        return np.asarray(ee_p, float) - along * axis, track.quaternion
 
     def _update_rod(self, track: _RodTrack, ob: RodObservation | None, ih: InHandObservation | None,
                     top: CheckedFrame | None, have_hand: bool, ee_p, ee_q, width) -> tuple[ObjectState, str, list[str]]:
@@ -211,7 +230,7 @@ class PerceptionPipeline:
             held = bool(ih is not None and ih.between and self._holding_width(spec, width))
             conf_held = cfg.conf_held
         else:
-            held = self._geometric_hold(track, ee_p, width)
+            held = self._geometric_hold(track, ob, ee_p, width)
             conf_held = cfg.conf_held_geometric
         was_held = track.held
         track.held = held
@@ -238,9 +257,9 @@ class PerceptionPipeline:
 
         if held:
             if track.rel is None:
-                # Just closed on it: it has not moved since it was last seen, so its grasp-frame
-                # pose is its last world pose seen from the gripper's current pose.
-                track.rel = relative_pose(ee_p, ee_q, track.position, track.quaternion)
+                # Just closed on it: its grasp-frame pose is its pose at the grasp seen from the
+                # gripper's current pose.
+                track.rel = relative_pose(ee_p, ee_q, *self._pose_at_grasp(track, ob, ee_p))
             track.position, track.quaternion = compose_pose(ee_p, ee_q, *track.rel)
             track.full = False
             line = self._held_line(track, ob, ih)
