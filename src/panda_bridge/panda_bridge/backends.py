@@ -184,11 +184,160 @@ class FrankaSkillConfig:
         return cls(**values)
 
 
-class FrankaInterfaceBackend(ArmBackend):
+@dataclass(frozen=True)
+class ArmStep:
+    """One step of a skill on a real arm, read from the skill's phases (skills.PHASES):
+    'move' (the grasp frame to `point` at heading `yaw`, at the phase's `speed`), 'grasp' (close on
+    what is between the fingers; `width` the rod's, 0 for none), 'gripper' (open or move the
+    fingers to `width`), or 'check' (the fingers still hold a rod of `width`: `outcome` 'missed'
+    or 'lost' and what it says if not)."""
+    kind: str
+    phase: str
+    point: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    yaw: float = 0.0
+    speed: str = ''
+    width: float = 0.0
+    rod: str = ''
+    outcome: str = ''
+
+
+def arm_steps(call: SkillCall, state: WorldState | None, own: WorldState, task: Task,
+              drawer_pregrasp_width: float) -> list[ArmStep]:
+    """A skill as the steps a real arm runs, as the emulated controllers read the same phases."""
+    here = own.ee_position.copy()
+    yaw = own.ee_yaw
+    # the rod between the fingers (if any), and its width: the grasp squeezes to it and the
+    # width reading tells whether it is still there
+    rod, rod_width = '', 0.0
+    if call.skill in skill_defs.STARTS_HOLDING:
+        held = held_object(state) if state is not None else None
+        if held is not None:
+            rod, rod_width = held.name, float(min(held.size[1:]))
+    elif state is not None and state.get(call.target) is not None and state.object(call.target).kind == ROD:
+        rod, rod_width = call.target, float(min(state.object(call.target).size[1:]))
+    holding = call.skill in skill_defs.STARTS_HOLDING
+    plan = skill_defs.executed(call, here, task)
+    steps: list[ArmStep] = []
+    for i, step in enumerate(plan):
+        ph = step.phase
+        if ph.action == 'move':
+            yaw = yaw if step.yaw is None else step.yaw
+            steps.append(ArmStep('move', ph.name, tuple(float(v) for v in step.point), float(yaw), ph.speed))
+            # checked once the hand is about to let go (or the skill ends): a width check
+            # after every move would stop the arm between them
+            if holding and rod and (i + 1 == len(plan) or plan[i + 1].phase.release):
+                steps.append(ArmStep('check', ph.name, width=rod_width, rod=rod, outcome='lost'))
+            continue
+        if ph.grasp:
+            steps.append(ArmStep('grasp', ph.name, width=rod_width if rod else 0.0, rod=rod))
+            if rod:
+                steps.append(ArmStep('check', ph.name, width=rod_width, rod=rod, outcome='missed'))
+                holding = True
+        else:
+            steps.append(ArmStep('gripper', ph.name, width=float(skill_defs.width_of(ph, drawer_pregrasp_width))))
+            if ph.release:
+                holding = False
+    return steps
+
+
+def not_held_problem(step: ArmStep, width: float) -> tuple[str, str] | None:
+    """The fingers stopped well short of the rod's width: nothing is between them."""
+    if width >= step.width - HELD_WIDTH_TOL:
+        return None
+    what = 'the fingers closed on nothing' if step.outcome == 'missed' else f'{step.rod} was lost from the fingers'
+    return step.outcome, (f'{step.rod} is not between the fingers after the {step.phase} '
+                          f'(width {width:.3f} m, the rod is {step.width:.3f} m): {what}')
+
+
+class RealArmBackend(ArmBackend):
+    """What a real arm's backends share: the call checked against the perceived world, the
+    skill run step by step with feedback and cancel between steps, faults reported, never raised.
+    Subclasses run the steps (`_run`) and stop the arm (`_stop`)."""
+    emulated = False
+    task: Task
+    drawer_pregrasp_width: float
+
+    class Fault(Exception):
+        """The arm reported an error (a reflex, a motion aborted): the skill ends as a fault."""
+
+    def set_task(self, task: str) -> None:
+        """The scene the next skills act on (the planner announces it with each goal): targets
+        and preconditions are checked against its objects."""
+        if task != self.task.name:
+            self.task = load_task(task)
+
+    def _checked(self, call: SkillCall, state: WorldState | None, own: WorldState) -> str:
+        """'' or why the call is refused before the arm moves."""
+        try:
+            if state is not None:
+                merged = state.copy()
+                merged.ee_position, merged.ee_quaternion, merged.gripper_width = own.ee_position, own.ee_quaternion, own.gripper_width
+                skill_defs.validate(call, merged, self.task)
+                # skills.precondition decides; asked here to refuse a bad call from any client
+                ok, why = skill_defs.precondition(call, merged, self.task)
+                if not ok:
+                    return f'precondition of {call.skill} does not hold: {why}'
+            else:
+                skill_defs.validate_params(call, self.task)
+        except (skill_defs.SkillError, ValueError, TypeError) as exc:
+            return str(exc)
+        return ''
+
+    def refusal(self) -> str:
+        """'' or why the arm takes no skill now (e.g. it is in a reflex until recovered)."""
+        return ''
+
+    def execute(self, call, *, feedback=None, should_cancel=None, state=None) -> SkillResult:
+        t0 = time.time()
+        own = self.state()
+        call = SkillCall(call.skill, call.target, call.params)
+        refused = self.refusal()
+        if refused:
+            return SkillResult(False, refused, own, 0.0, outcome='fault')
+        why = self._checked(call, state, own)
+        if why:
+            return SkillResult(False, why, own, 0.0)
+        steps = arm_steps(call, state, own, self.task, self.drawer_pregrasp_width)
+        problem: tuple[str, str] | None = None
+        try:
+            for i, step in enumerate(steps):
+                if should_cancel is not None and should_cancel():
+                    raise _Canceled(step.phase)
+                if feedback is not None:
+                    feedback(step.phase, i / len(steps))
+                if step.kind == 'check':
+                    if problem is None:
+                        problem = not_held_problem(step, self.gripper_width())
+                    continue
+                self._run(step, should_cancel)
+        except _Canceled as c:
+            self._stop()
+            return SkillResult(False, f'{call.skill} canceled during {c.phase}', self.state(), time.time() - t0, canceled=True)
+        except Exception as exc:  # the arm's own error (a reflex, a lost connection): report, never crash the node
+            return SkillResult(False, f'{call.skill} failed: {exc}', self.state(), time.time() - t0, outcome='fault')
+        if feedback is not None:
+            feedback(steps[-1].phase, 1.0)
+        if problem:
+            return SkillResult(False, problem[1], self.state(), time.time() - t0, outcome=problem[0])
+        return SkillResult(True, f'{call.skill} completed', self.state(), time.time() - t0)
+
+    @abc.abstractmethod
+    def _run(self, step: ArmStep, should_cancel: ShouldCancel | None) -> None:
+        """Run one move, grasp or gripper step; raise _Canceled when should_cancel() turns true."""
+
+    @abc.abstractmethod
+    def _stop(self) -> None:
+        """Stop the arm where it is (a cancel)."""
+
+    @abc.abstractmethod
+    def gripper_width(self) -> float:
+        ...
+
+
+class FrankaInterfaceBackend(RealArmBackend):
     """A real Panda through frankapy. `arm` may be injected (tests use a fake FrankaArm);
     `franka_module` is where FrankaArm comes from: `frankapy` on a real cell, `panda_lab.frankapy`
     for the simulated lab's control PC."""
-    emulated = False
 
     def __init__(self, task: str = 'rod_in_box', *, arm: Any = None, config: FrankaSkillConfig | None = None,
                  franka_module: str = 'frankapy'):
@@ -206,12 +355,8 @@ class FrankaInterfaceBackend(ArmBackend):
         self.arm = arm
         self.task: Task = load_task(task)
         self.cfg = config or FrankaSkillConfig.from_yaml(grip_force=float(self.task.physics['grip_force']))
-
-    def set_task(self, task: str) -> None:
-        """The scene the next skills act on (the planner announces it with each goal): targets
-        and preconditions are checked against its objects."""
-        if task != self.task.name:
-            self.task = load_task(task)
+        self.drawer_pregrasp_width = self.cfg.drawer_pregrasp_width
+        self._cursor: np.ndarray | None = None
 
     # --- state -------------------------------------------------------------------------------
     def state(self) -> WorldState:
@@ -219,6 +364,9 @@ class FrankaInterfaceBackend(ArmBackend):
         quat = quat_from_matrix(np.asarray(pose.rotation, float))
         return WorldState(np.asarray(pose.translation, float), quat, float(self.arm.get_gripper_width()), [],
                           stamp=time.time())
+
+    def gripper_width(self) -> float:
+        return float(self.arm.get_gripper_width())
 
     def joint_state(self):
         from panda_emulation.arm import ARM_JOINTS, FINGER_JOINTS
@@ -230,108 +378,27 @@ class FrankaInterfaceBackend(ArmBackend):
 
     # --- skills ------------------------------------------------------------------------------
     def execute(self, call, *, feedback=None, should_cancel=None, state=None) -> SkillResult:
-        t0 = time.time()
-        own = self.state()
-        try:
-            call = SkillCall(call.skill, call.target, call.params)
-            if state is not None:
-                merged = state.copy()
-                merged.ee_position, merged.ee_quaternion, merged.gripper_width = own.ee_position, own.ee_quaternion, own.gripper_width
-                skill_defs.validate(call, merged, self.task)
-                # skills.precondition decides; asked here to refuse a bad call from any client
-                ok, why = skill_defs.precondition(call, merged, self.task)
-                if not ok:
-                    return SkillResult(False, f'precondition of {call.skill} does not hold: {why}', own, 0.0)
-            else:
-                skill_defs.validate_params(call, self.task)
-        except (skill_defs.SkillError, ValueError, TypeError) as exc:
-            return SkillResult(False, str(exc), own, 0.0)
-        self._problem: tuple[str, str] | None = None
-        steps = self._plan(call, state, own)
-        try:
-            for i, (phase, fn) in enumerate(steps):
-                if should_cancel is not None and should_cancel():
-                    raise _Canceled(phase)
-                if feedback is not None:
-                    feedback(phase, i / len(steps))
-                fn(should_cancel)
-        except _Canceled as c:
-            self.arm.stop_skill()
-            return SkillResult(False, f'{call.skill} canceled during {c.phase}', self.state(), time.time() - t0, canceled=True)
-        except Exception as exc:  # frankapy raises on faults (e.g. a reflex); report, never crash the node
-            return SkillResult(False, f'{call.skill} failed: {exc}', self.state(), time.time() - t0, outcome='fault')
-        if feedback is not None:
-            feedback(steps[-1][0], 1.0)
-        if self._problem:
-            outcome, message = self._problem
-            return SkillResult(False, message, self.state(), time.time() - t0, outcome=outcome)
-        return SkillResult(True, f'{call.skill} completed', self.state(), time.time() - t0)
+        self._cursor = None
+        return super().execute(call, feedback=feedback, should_cancel=should_cancel, state=state)
 
-    def _plan(self, call: SkillCall, state: WorldState | None, own: WorldState) -> list[tuple[str, Callable]]:
-        """The skill as a list of (phase, action), read from the skill's phases (skills.PHASES),
-        as the emulated controllers read them."""
+    def _run(self, step: ArmStep, should_cancel: ShouldCancel | None) -> None:
         c = self.cfg
-        here = own.ee_position.copy()
-        yaw_now = own.ee_yaw
-        speeds = {'transit': c.transit_speed, 'approach': c.approach_speed, 'lift': c.lift_speed, 'pull': c.pull_speed}
-        steps: list[tuple[str, Callable]] = []
-        cursor = {'pos': here}
+        if step.kind == 'move':
+            speeds = {'transit': c.transit_speed, 'approach': c.approach_speed, 'lift': c.lift_speed, 'pull': c.pull_speed}
+            start = self._cursor if self._cursor is not None else np.asarray(self.arm.get_pose().translation, float)
+            goal = np.asarray(step.point, float)
+            duration = max(c.min_duration, float(np.linalg.norm(goal - start)) / speeds[step.speed])
+            self._cursor = goal
+            self._goto(tool_pose(goal, step.yaw), duration, should_cancel)
+        elif step.kind == 'grasp':
+            self.arm.goto_gripper(step.width, grasp=True, speed=c.gripper_speed, force=c.grip_force)
+        elif step.width == skill_defs.GRIPPER_OPEN:
+            self.arm.open_gripper()
+        else:
+            self.arm.goto_gripper(step.width, grasp=False, speed=c.gripper_speed, force=0.0)
 
-        def goto(phase: str, xyz, yaw: float, speed: float) -> None:
-            start, goal = cursor['pos'], np.asarray(xyz, float)
-            duration = max(c.min_duration, float(np.linalg.norm(goal - start)) / speed)
-            cursor['pos'] = goal
-            steps.append((phase, lambda cancel, g=goal, d=duration: self._goto(tool_pose(g, yaw), d, cancel)))
-
-        def gripper(phase: str, width: float, grasp: bool = False) -> None:
-            if width == skill_defs.GRIPPER_OPEN and not grasp:
-                steps.append((phase, lambda cancel: self.arm.open_gripper()))
-                return
-            steps.append((phase, lambda cancel: self.arm.goto_gripper(
-                width, grasp=grasp, speed=c.gripper_speed, force=c.grip_force if grasp else 0.0)))
-
-        def still_held(rod: str, width: float, after: str, outcome: str) -> None:
-            """The fingers stopped well short of the rod's width: nothing is between them."""
-            def check(cancel) -> None:
-                w = float(self.arm.get_gripper_width())
-                if self._problem is None and w < width - HELD_WIDTH_TOL:
-                    what = 'the fingers closed on nothing' if outcome == 'missed' else f'{rod} was lost from the fingers'
-                    self._problem = (outcome, f'{rod} is not between the fingers after the {after} '
-                                              f'(width {w:.3f} m, the rod is {width:.3f} m): {what}')
-            if width > 0.0:
-                steps.append((after, check))
-
-        # the rod between the fingers (if any), and its width: the grasp squeezes to it and the
-        # width reading tells whether it is still there
-        rod, rod_width = '', 0.0
-        if call.skill in skill_defs.STARTS_HOLDING:
-            held = held_object(state) if state is not None else None
-            if held is not None:
-                rod, rod_width = held.name, float(min(held.size[1:]))
-        elif state is not None and state.get(call.target) is not None and state.object(call.target).kind == ROD:
-            rod, rod_width = call.target, float(min(state.object(call.target).size[1:]))
-        holding = call.skill in skill_defs.STARTS_HOLDING
-        plan = skill_defs.executed(call, here, self.task)
-        for i, step in enumerate(plan):
-            ph = step.phase
-            if ph.action == 'move':
-                goto(ph.name, step.point, yaw_now if step.yaw is None else step.yaw, speeds[ph.speed])
-                # checked once the hand is about to let go (or the skill ends): a width check
-                # after every move would stop the arm between them
-                last_held = holding and (i + 1 == len(plan) or plan[i + 1].phase.release)
-                if last_held:
-                    still_held(rod, rod_width, ph.name, 'lost')
-                continue
-            if ph.grasp:
-                gripper(ph.name, rod_width if rod else 0.0, grasp=True)
-                if rod:
-                    still_held(rod, rod_width, ph.name, 'missed')
-                    holding = True
-            else:
-                gripper(ph.name, skill_defs.width_of(ph, c.drawer_pregrasp_width))
-                if ph.release:
-                    holding = False
-        return steps
+    def _stop(self) -> None:
+        self.arm.stop_skill()
 
     def _goto(self, pose: Any, duration: float, should_cancel: ShouldCancel | None) -> None:
         """goto_pose with impedance; non-blocking where the arm can tell when it is done, so a
@@ -353,9 +420,13 @@ class _Canceled(Exception):
 
 
 def make_backend(kind: str, **kwargs) -> ArmBackend:
-    """'mujoco' (the default emulation) or 'franka_interface' (a real Panda via frankapy)."""
+    """'mujoco' (the default emulation), 'franka_interface' (a real Panda via frankapy) or
+    'franky' (a Panda or FR3 over libfranka's protocol, panda_bridge.franky_backend)."""
     if kind == 'mujoco':
         return MujocoBackend(**kwargs)
     if kind == 'franka_interface':
         return FrankaInterfaceBackend(**kwargs)
-    raise ValueError(f'unknown arm backend {kind!r}: expected mujoco or franka_interface')
+    if kind == 'franky':
+        from .franky_backend import FrankyBackend
+        return FrankyBackend(**kwargs)
+    raise ValueError(f'unknown arm backend {kind!r}: expected mujoco, franka_interface or franky')

@@ -1,0 +1,210 @@
+"""The franky backend: a Panda or an FR3 over libfranka's network protocol, through franky.
+
+franky (PyPI `franky-control`: C++ on libfranka with Python bindings, no ROS) drives both arms
+through one API; what differs is the build: PyPI's wheel bundles libfranka 0.21.2, which speaks to
+the FR3 (and to franky-sim, the franky lab's server); a Panda needs franky built for libfranka 0.9.2,
+the last that drives one (franky's releases publish such builds). A build that does not match the
+arm's firmware is refused at connect with libfranka's IncompatibleVersionException, named here.
+
+- The skills are the steps of panda_bridge.backends.arm_steps: Cartesian moves of the grasp frame
+  (absolute `CartesianMotion`s at a relative dynamics factor per kind of move) and the hand's grasp
+  (`Gripper.grasp` closing towards 0 with the emulated squeeze as its force, then the width check).
+- A motion runs asynchronously and is joined in short slices, so a cancel stops it (`Robot.stop`)
+  and the arm holds where it is.
+- libfranka's errors (a reflex, a joint or Cartesian limit, "motion aborted", a lost connection)
+  end the skill with outcome `fault` and libfranka's own words. Nothing recovers them silently:
+  the arm takes no skill until `recover()` (the bridge's ~/recover service, or check-cell) calls
+  libfranka's automatic error recovery.
+- The state (grasp frame, joints, velocities, gripper width) is read from franky's last received
+  robot state, which never waits on the 1 kHz loop.
+"""
+from __future__ import annotations
+
+import importlib.resources
+import threading
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import yaml
+from mde_core.geometry import gripper_down_quat
+from mde_core.tasks import Task, load_task
+from mde_core.world import WorldState
+
+from .backends import ArmStep, RealArmBackend, ShouldCancel, _Canceled
+
+# joint names as the bridge publishes them (the real Panda's and FR3's order)
+JOINTS = [f'panda_joint{i}' for i in range(1, 8)] + ['panda_finger_joint1', 'panda_finger_joint2']
+
+
+@dataclass
+class FrankySkillConfig:
+    dynamics: dict[str, float]
+    gripper_speed: float
+    grasp_epsilon_inner: float
+    grasp_epsilon_outer: float
+    drawer_pregrasp_width: float
+    motion_timeout_s: float
+    grasp_force: float                 # N, the whole hand's
+    torque_thresholds: list[float]
+    force_thresholds: list[float]
+
+    @classmethod
+    def from_yaml(cls, task: Task, **overrides: Any) -> FrankySkillConfig:
+        text = (importlib.resources.files('panda_bridge') / 'config' / 'franky.yaml').read_text()
+        raw = yaml.safe_load(text)
+        values = dict(raw['skills'])
+        values.update(raw['collision'])
+        # the emulated squeeze: grip_force per finger (world.yaml), both fingers
+        values['grasp_force'] = 2.0 * float(task.physics['grip_force'])
+        values.update(overrides)
+        return cls(**values)
+
+
+def _franky():
+    try:
+        import franky
+    except ImportError as exc:
+        raise RuntimeError(f'the franky backend needs franky (PyPI franky-control, pinned in requirements.lock): {exc}') from None
+    return franky
+
+
+class FrankyBackend(RealArmBackend):
+    """A Franka arm at `address` (the FCI address of a real arm, or franky-sim's loopback one)."""
+
+    def __init__(self, task: str = 'rod_in_box', *, address: str = '', config: FrankySkillConfig | None = None,
+                 connect_timeout_s: float = 20.0):
+        if not address:
+            raise RuntimeError("the franky backend needs the arm's address (parameter franky_address)")
+        franky = self.franky = _franky()
+        self.task = load_task(task)
+        self.cfg = config or FrankySkillConfig.from_yaml(self.task)
+        self.drawer_pregrasp_width = self.cfg.drawer_pregrasp_width
+        self.address = address
+        self._fault: str = ''
+        self._lock = threading.Lock()
+        try:
+            self.robot = _with_timeout(lambda: franky.Robot(address, realtime_config=franky.RealtimeConfig.Ignore),
+                                       connect_timeout_s, f'no Franka arm answers at {address}')
+            self.gripper = _with_timeout(lambda: franky.Gripper(address), connect_timeout_s,
+                                         f'no Franka Hand answers at {address}')
+        except franky.IncompatibleVersionException as exc:
+            raise RuntimeError(f'the arm at {address} runs another libfranka protocol than this franky build '
+                               f'(libfranka {getattr(franky, "__libfranka_version__", "0.21.2")}: FR3; a Panda needs '
+                               f'franky built for libfranka 0.9.2): {exc}') from None
+        except (franky.NetworkException, franky.Exception) as exc:
+            raise RuntimeError(f'cannot connect to the arm at {address}: {exc}') from None
+        self.robot.set_collision_behavior(self.cfg.torque_thresholds, self.cfg.force_thresholds)
+
+    # --- state -------------------------------------------------------------------------------
+    def state(self) -> WorldState:
+        s = self.robot.state
+        pose = s.O_T_EE
+        xyzw = np.asarray(pose.quaternion, float)
+        quat = np.array([xyzw[3], xyzw[0], xyzw[1], xyzw[2]])
+        return WorldState(np.asarray(pose.translation, float), quat if quat[0] >= 0 else -quat,
+                          self.gripper_width(), [], stamp=time.time())
+
+    def gripper_width(self) -> float:
+        return float(self.gripper.width)
+
+    def joint_state(self):
+        s = self.robot.state
+        w = self.gripper_width()
+        return (list(JOINTS), np.concatenate([np.asarray(s.q, float), [w / 2, w / 2]]),
+                np.concatenate([np.asarray(s.dq, float), [0.0, 0.0]]))
+
+    # --- faults ----------------------------------------------------------------------------------
+    def refusal(self) -> str:
+        if self._fault:
+            return (f'the arm stopped with an error and takes no skill until it is recovered '
+                    f'(ros2 service call /panda_bridge/recover std_srvs/srv/Trigger): {self._fault}')
+        return ''
+
+    def recover(self) -> str:
+        """libfranka's automatic error recovery: the operator's call after a reflex. '' or why not."""
+        try:
+            ok = self.robot.recover_from_errors()
+        except self.franky.Exception as exc:
+            return f'recovery failed: {exc}'
+        if not ok:
+            return 'the arm still reports errors after the recovery'
+        self._fault = ''
+        return ''
+
+    # --- skills ----------------------------------------------------------------------------------
+    def _run(self, step: ArmStep, should_cancel: ShouldCancel | None) -> None:
+        franky, c = self.franky, self.cfg
+        try:
+            if step.kind == 'move':
+                q = gripper_down_quat(step.yaw)   # w, x, y, z; franky's Affine takes x, y, z, w
+                motion = franky.CartesianMotion(franky.Affine(list(step.point), [q[1], q[2], q[3], q[0]]),
+                                                franky.ReferenceType.Absolute,
+                                                relative_dynamics_factor=float(c.dynamics[step.speed]))
+                self._move(motion, should_cancel)
+            elif step.kind == 'grasp':
+                self._gripper(lambda: self.gripper.grasp_async(0.0, c.gripper_speed, c.grasp_force,
+                                                               epsilon_inner=c.grasp_epsilon_inner,
+                                                               epsilon_outer=c.grasp_epsilon_outer), should_cancel)
+            else:
+                self._gripper(lambda: self.gripper.move_async(float(step.width), c.gripper_speed), should_cancel)
+        except _Canceled:
+            raise
+        except franky.Exception as exc:
+            self._fault = f'{type(exc).__name__}: {exc}'
+            raise RealArmBackend.Fault(f'libfranka: {exc}') from None
+
+    def _move(self, motion: Any, should_cancel: ShouldCancel | None) -> None:
+        self.robot.move(motion, asynchronous=True)
+        deadline = time.monotonic() + self.cfg.motion_timeout_s
+        while not self.robot.join_motion(0.02):
+            if should_cancel is not None and should_cancel():
+                raise _Canceled('motion')
+            if time.monotonic() > deadline:
+                self._stop()
+                raise RealArmBackend.Fault(f'the motion had not ended after {self.cfg.motion_timeout_s:g} s; stopped')
+
+    def _gripper(self, start, should_cancel: ShouldCancel | None) -> None:
+        future = start()
+        deadline = time.monotonic() + self.cfg.motion_timeout_s
+        while not future.wait(0.02):
+            if should_cancel is not None and should_cancel():
+                raise _Canceled('gripper')
+            if time.monotonic() > deadline:
+                raise RealArmBackend.Fault(f'the hand had not finished after {self.cfg.motion_timeout_s:g} s')
+        future.get()   # raises the hand's own error, if any (a grasp that found no object is not one)
+
+    def _stop(self) -> None:
+        try:
+            self.robot.stop()
+        except self.franky.Exception:
+            pass
+        try:
+            self.robot.join_motion(1.0)
+        except self.franky.Exception:
+            pass        # the stop itself ends the motion with "preempted"
+
+    def close(self) -> None:
+        self._stop()
+
+
+def _with_timeout(make, timeout_s: float, what: str):
+    """libfranka's connect waits on its own socket timeouts; bound it so a wrong address gives a
+    message in seconds."""
+    out: dict[str, Any] = {}
+
+    def run() -> None:
+        try:
+            out['value'] = make()
+        except BaseException as exc:   # re-raised in the caller
+            out['error'] = exc
+    t = threading.Thread(target=run, daemon=True)
+    t.start()
+    t.join(timeout_s)
+    if t.is_alive():
+        raise RuntimeError(f'{what} (no answer within {timeout_s:g} s)')
+    if 'error' in out:
+        raise out['error']
+    return out['value']
+
