@@ -1,0 +1,116 @@
+"""The franky backend against franky-sim: the real protocol (libfranka 0.21.2 in franky's wheel, TCP
+commands and the 1 kHz UDP state), no ROS. The world is the franky lab's (panda_lab.franky_world): the
+task's scene on franky-sim's MuJoCo FR3. Skills run as the bridge runs them; faults come back over
+the protocol as a real arm sends them (a reflex ends the motion with libfranka's status), and the
+arm takes nothing until the operator recovers it."""
+import threading
+import time
+
+import numpy as np
+import pytest
+from mde_core.tasks import load_task
+
+from mde_core import skills
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope='module')
+def lab():
+    from panda_lab.franky_world import FrankySimWorld
+    world = FrankySimWorld('rod_in_box', sensor_model='none', camera_width=320, camera_height=240)
+    yield world
+    world.close()
+
+
+@pytest.fixture(scope='module')
+def arm(lab):
+    from panda_bridge.franky_backend import FrankyBackend
+    return FrankyBackend('rod_in_box', address=lab.address)
+
+
+def test_a_pick_and_a_drop_put_the_rod_in_the_box(lab, arm):
+    task = load_task('rod_in_box')
+    start = lab.reset(6)
+    phases = []
+    out = arm.execute(skills.pick_calls(start, 'rod_1')[0], state=start, feedback=lambda ph, _p: phases.append(ph))
+    assert out.success, out.message
+    assert phases[:3] == ['open', 'transit', 'descend'] and 'grasp' in phases and phases[-1] == 'lift'
+    truth = lab.true_state()
+    assert truth.object('rod_1').held and truth.object('rod_1').position[2] > 0.1
+    # the bridge's own state is the arm's, read over the protocol: the grasp frame where the lab
+    # has it, once the impedance-controlled arm has caught up with the motion's end (it lags by
+    # millimetres under the rod's weight)
+    time.sleep(0.5)
+    own, truth = arm.state(), lab.true_state()
+    assert np.linalg.norm(own.ee_position - truth.ee_position) < 0.003
+    assert abs(own.gripper_width - truth.gripper_width) < 0.002
+    out = arm.execute(skills.drop_calls(truth, task)[0], state=truth)
+    assert out.success, out.message
+    deadline = time.monotonic() + 5.0
+    while time.monotonic() < deadline and not task.in_container(lab.true_state(), 'rod_1'):
+        time.sleep(0.1)
+    assert task.in_container(lab.true_state(), 'rod_1')
+    names, q, dq = arm.joint_state()
+    assert len(names) == 9 and np.all(np.isfinite(q)) and np.all(np.isfinite(dq))
+
+
+def test_a_reflex_ends_the_skill_as_a_fault_and_nothing_runs_until_recovered(lab, arm):
+    start = lab.reset(3)
+    call = skills.pick_calls(start, 'rod_0')[0]
+    lab.inject_reflex(0.2)
+    out = arm.execute(call, state=start)
+    assert not out.success and out.outcome == 'fault'
+    assert 'reflex' in out.message.lower(), out.message      # libfranka's own words
+    refused = arm.execute(call, state=arm.state())
+    assert refused.outcome == 'fault' and 'recovered' in refused.message, refused.message
+    assert lab.real_time().reflexes >= 1
+    assert arm.recover() == ''
+    start = lab.reset(3)
+    out = arm.execute(call, state=start)
+    assert out.success, out.message
+
+
+def test_a_contact_over_the_collision_threshold_stops_the_arm_with_a_reflex(lab, arm):
+    import franky
+    lab.reset(0)
+    assert lab.server.force_threshold is not None      # the backend set its collision behaviour
+    here = arm.state().ee_position
+    # straight down into the table, far from the rods
+    target = franky.Affine([float(here[0]), float(here[1]), -0.05], [1.0, 0.0, 0.0, 0.0])
+    with pytest.raises(franky.ControlException, match='(?i)reflex'):
+        arm.robot.move(franky.CartesianMotion(target, franky.ReferenceType.Absolute, relative_dynamics_factor=0.05))
+    assert arm.robot.recover_from_errors()
+    assert arm.recover() == ''
+
+
+def test_a_cancel_mid_skill_stops_the_arm_where_it_is(lab, arm):
+    start = lab.reset(6)
+    cancel = threading.Event()
+    seen = []
+
+    def feedback(phase, _p):
+        seen.append(phase)
+        if phase == 'descend':
+            threading.Timer(0.4, cancel.set).start()
+    out = arm.execute(skills.pick_calls(start, 'rod_1')[0], state=start, feedback=feedback,
+                      should_cancel=cancel.is_set)
+    assert out.canceled and not out.success, out.message
+    # Robot.stop holds the last commanded pose: the impedance-controlled arm, a centimetre behind
+    # it mid-descent, comes to rest there, and stays
+    time.sleep(0.5)
+    z0 = lab.true_state().ee_position.copy()
+    time.sleep(0.5)
+    z1 = lab.true_state().ee_position
+    assert np.linalg.norm(z1 - z0) < 0.002, 'the arm kept moving after the cancel'
+    assert z1[2] > start.object('rod_1').position[2] + 0.02, 'the cancel did not stop the descent'
+
+
+def test_no_arm_at_the_address_is_one_clear_error():
+    from panda_bridge.franky_backend import FrankyBackend
+    t0 = time.monotonic()
+    with pytest.raises(RuntimeError, match='127.0.250.250'):
+        FrankyBackend('rod_in_box', address='127.0.250.250', connect_timeout_s=10.0)
+    assert time.monotonic() - t0 < 15.0
+    with pytest.raises(RuntimeError, match='franky_address'):
+        FrankyBackend('rod_in_box', address='')
