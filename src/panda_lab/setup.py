@@ -16,5 +16,5 @@ setup(
     maintainer='MDE planner maintainers',
     maintainer_email='maintainers@mde-planner.org',
     license='Apache-2.0',
-    entry_points={'console_scripts': ['lab = panda_lab.lab_node:main']},
+    entry_points={'console_scripts': ['lab = panda_lab.lab_node:main', 'franky_lab = panda_lab.franky_lab_node:main']},
 )

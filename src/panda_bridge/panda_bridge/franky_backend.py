@@ -34,6 +34,16 @@ from mde_core.world import WorldState
 
 from .backends import ArmStep, RealArmBackend, ShouldCancel, _Canceled
 
+def lab_address(domain: int | None = None) -> str:
+    """The franky lab's loopback address on a ROS domain (`MDE_FRANKY_ADDRESS` overrides it): one
+    per domain, so that two labs on one machine never meet (franky-sim serves port 1337 on it)."""
+    import os
+    if os.environ.get('MDE_FRANKY_ADDRESS'):
+        return os.environ['MDE_FRANKY_ADDRESS']
+    d = int(os.environ.get('ROS_DOMAIN_ID', '0') or 0) if domain is None else int(domain)
+    return f'127.0.{d % 256}.77'
+
+
 # joint names as the bridge publishes them (the real Panda's and FR3's order)
 JOINTS = [f'panda_joint{i}' for i in range(1, 8)] + ['panda_finger_joint1', 'panda_finger_joint2']
 
@@ -74,7 +84,7 @@ class FrankyBackend(RealArmBackend):
     """A Franka arm at `address` (the FCI address of a real arm, or franky-sim's loopback one)."""
 
     def __init__(self, task: str = 'rod_in_box', *, address: str = '', config: FrankySkillConfig | None = None,
-                 connect_timeout_s: float = 20.0):
+                 connect_timeout_s: float = 60.0):
         if not address:
             raise RuntimeError("the franky backend needs the arm's address (parameter franky_address)")
         franky = self.franky = _franky()
@@ -84,17 +94,25 @@ class FrankyBackend(RealArmBackend):
         self.address = address
         self._fault: str = ''
         self._lock = threading.Lock()
-        try:
-            self.robot = _with_timeout(lambda: franky.Robot(address, realtime_config=franky.RealtimeConfig.Ignore),
-                                       connect_timeout_s, f'no Franka arm answers at {address}')
-            self.gripper = _with_timeout(lambda: franky.Gripper(address), connect_timeout_s,
-                                         f'no Franka Hand answers at {address}')
-        except franky.IncompatibleVersionException as exc:
-            raise RuntimeError(f'the arm at {address} runs another libfranka protocol than this franky build '
-                               f'(libfranka {getattr(franky, "__libfranka_version__", "0.21.2")}: FR3; a Panda needs '
-                               f'franky built for libfranka 0.9.2): {exc}') from None
-        except (franky.NetworkException, franky.Exception) as exc:
-            raise RuntimeError(f'cannot connect to the arm at {address}: {exc}') from None
+        deadline = time.monotonic() + connect_timeout_s
+        while True:
+            # an arm (or the franky lab) that is still starting refuses the connection: try again
+            # until the deadline, then say where nothing answered
+            try:
+                left = max(1.0, deadline - time.monotonic())
+                self.robot = _with_timeout(lambda: franky.Robot(address, realtime_config=franky.RealtimeConfig.Ignore),
+                                           left, f'no Franka arm answers at {address}')
+                self.gripper = _with_timeout(lambda: franky.Gripper(address), left, f'no Franka Hand answers at {address}')
+                break
+            except franky.IncompatibleVersionException as exc:
+                raise RuntimeError(f'the arm at {address} speaks another libfranka protocol version than this franky '
+                                   f'build (PyPI\'s wheel: libfranka 0.21.2, for the FR3; a Panda needs franky built '
+                                   f'for libfranka 0.9.2): {exc}') from None
+            except franky.Exception as exc:
+                if time.monotonic() >= deadline:
+                    raise RuntimeError(f'cannot connect to the arm at {address} within {connect_timeout_s:g} s: '
+                                       f'{exc}') from None
+                time.sleep(0.5)
         self.robot.set_collision_behavior(self.cfg.torque_thresholds, self.cfg.force_thresholds)
 
     # --- state -------------------------------------------------------------------------------

@@ -35,6 +35,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
+from std_srvs.srv import Trigger
 from tf2_msgs.msg import TFMessage
 
 from mde_core import ros_convert
@@ -74,6 +75,9 @@ class PandaBridge(Node):
         else:
             self._follow_perception_and_the_planner(timers)
         self._refuse_a_second_arm(since=created)
+        if hasattr(self.backend, 'recover'):
+            # after a reflex the arm takes no skill until someone decides it may go on
+            self.create_service(Trigger, '~/recover', self.recover, callback_group=events)
         # Every goal is accepted and a malformed or concurrent one is then aborted with a message:
         # a rejected goal cannot tell the client why.
         self.action = ActionServer(self, ExecuteSkill, '~/execute_skill', self.execute_skill,
@@ -113,7 +117,13 @@ class PandaBridge(Node):
         }
         # the real arm's frankapy: `frankapy` on a real cell, `panda_lab.frankapy` for the simulated lab
         franka = {'franka_module': str(p('franka_module', 'frankapy').value)}
-        return emulation if self.backend_name == 'mujoco' else franka
+        # backend franky: the arm's FCI address; `lab`: the franky lab's on this ROS domain
+        franky_address = str(p('franky_address', '').value)
+        if franky_address == 'lab':
+            from .franky_backend import lab_address
+            franky_address = lab_address()
+        franky = {'address': franky_address}
+        return {'mujoco': emulation, 'franky': franky}.get(self.backend_name, franka)
 
     def _start_backend(self, options: dict) -> None:
         try:
@@ -217,6 +227,19 @@ class PandaBridge(Node):
                     self.cameras.rate_hz = self.camera_rate
                     self.cameras.request()   # the camera thread takes the new rate at once (with a frame)
         return SetParametersResult(successful=True)
+
+    def recover(self, _req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
+        """libfranka's automatic error recovery, the operator's explicit call after a fault."""
+        if not self.busy.acquire(blocking=False):
+            res.success, res.message = False, f'the arm is busy ({self.active_goal}): nothing to recover while it moves'
+            return res
+        try:
+            why = self.backend.recover()
+        finally:
+            self.busy.release()
+        res.success, res.message = not why, why or 'the arm recovered from its errors: it takes skills again'
+        (self.get_logger().info if res.success else self.get_logger().warn)(f'recover: {res.message}')
+        return res
 
     def on_planner_task(self, msg: String) -> None:
         """The planner's goal acts on this task: check the next skills against its objects."""

@@ -62,29 +62,15 @@ def driver_messages(camera: str, rgb: np.ndarray, depth_m: np.ndarray, model, st
 
 
 class LabNode(Node):
-    def __init__(self) -> None:
-        super().__init__('lab')
+    def __init__(self, name: str = 'lab') -> None:
+        super().__init__(name)
         p = self.declare_parameter
         task = str(p('task', 'rod_in_box').value)
         seed = int(p('seed', 0).value)
         rates = {'overhead_camera': float(p('overhead_camera_rate_hz', 3.0).value),
                  'hand_camera': float(p('hand_camera_rate_hz', 3.0).value)}
         state_rate = float(p('true_state_rate_hz', 10.0).value)
-        address = str(p('address', '').value) or None
-        from panda_emulation.emulator import EmulatedWorld
-        try:
-            self.world = EmulatedWorld(task, real_time_factor=float(p('real_time_factor', 1.0).value),
-                                       camera_width=int(p('camera_width', 640).value),
-                                       camera_height=int(p('camera_height', 480).value),
-                                       sensor_model=str(p('sensor_model', '').value))
-        except ValueError as exc:
-            raise SystemExit(f'lab: {exc}') from None
-        self.control_pc = SimulatedControlPC(self.world)
-        self.world.reset(task, seed)
-        try:
-            self.link = LinkServer(self.control_pc, address)
-        except LinkError as exc:
-            raise SystemExit(f'lab: {exc}') from None
+        where = self._start_cell(task, seed)
         events = ReentrantCallbackGroup()
         reliable = QoSProfile(depth=2, reliability=ReliabilityPolicy.RELIABLE)
         self.truth_pub = self.create_publisher(ros_convert.WorldStateMsg, '/lab/true_state', 10)
@@ -101,8 +87,39 @@ class LabNode(Node):
                          for cam in CAMERAS if rates[cam] > 0]
         for t in self._drivers:
             t.start()
-        self.get_logger().info(f'simulated lab: {task} seed {seed}; control PC on {self.link.address}; cameras '
+        self.get_logger().info(f'simulated lab: {task} seed {seed}; {where}; cameras '
                                + ', '.join(f'{c} {rates[c]:g} Hz' for c in CAMERAS))
+
+    # --- the arm's side of the cell (the franky lab has its own) -----------------------------------
+    def _start_cell(self, task: str, seed: int) -> str:
+        """The world and what the bridge's backend talks to; returns where that is."""
+        p = self.declare_parameter
+        address = str(p('address', '').value) or None
+        from panda_emulation.emulator import EmulatedWorld
+        try:
+            self.world = EmulatedWorld(task, real_time_factor=float(p('real_time_factor', 1.0).value),
+                                       camera_width=int(p('camera_width', 640).value),
+                                       camera_height=int(p('camera_height', 480).value),
+                                       sensor_model=str(p('sensor_model', '').value))
+        except ValueError as exc:
+            raise SystemExit(f'lab: {exc}') from None
+        self.control_pc = SimulatedControlPC(self.world)
+        self.world.reset(task, seed)
+        try:
+            self.link = LinkServer(self.control_pc, address)
+        except LinkError as exc:
+            raise SystemExit(f'lab: {exc}') from None
+        return f'control PC on {self.link.address}'
+
+    def _reset_cell(self, task: str, seed: int):
+        return self.control_pc.reset(task, seed)
+
+    def _inject_reflex(self, fraction: float) -> None:
+        self.control_pc.inject_reflex(fraction)
+
+    def _close_cell(self) -> None:
+        self.control_pc.stop_skill()
+        self.link.close()
 
     # --- camera drivers ------------------------------------------------------------------------
     def _driver(self, camera: str, rate_hz: float) -> None:
@@ -141,7 +158,7 @@ class LabNode(Node):
     def reset_scene(self, req: ResetScene.Request, res: ResetScene.Response) -> ResetScene.Response:
         task = req.task or self.world.task.name
         try:
-            state = self.control_pc.reset(task, int(req.seed))
+            state = self._reset_cell(task, int(req.seed))
         except (ValueError, RuntimeError) as exc:
             res.success, res.message = False, str(exc)
             self.get_logger().warn(f'reset refused: {exc}')
@@ -162,15 +179,14 @@ class LabNode(Node):
         except ValueError:
             self.get_logger().warn(f'/lab/fault: {words[1]!r} is not a fraction of the motion')
             return
-        self.control_pc.inject_reflex(fraction)
-        self.get_logger().info(f'the next goto_pose stops with a reflex {fraction:.0%} of the way')
+        self._inject_reflex(fraction)
+        self.get_logger().info(f'the next motion stops with a reflex {fraction:.0%} of the way')
 
     def close(self) -> None:
         self._closing.set()
         for t in self._drivers:
             t.join(timeout=5.0)
-        self.control_pc.stop_skill()
-        self.link.close()
+        self._close_cell()
 
 
 def main() -> int:

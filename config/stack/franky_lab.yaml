@@ -1,0 +1,24 @@
+# The franky lab: the hardware stack (hardware.yaml) unchanged but for the arm's backend and the
+# lab's process. The bridge's franky backend talks libfranka's protocol (franky, libfranka 0.21.2)
+# to franky-sim, which simulates an FR3 in MuJoCo with the task's scene (panda_lab franky_lab): the
+# same path a lab's Panda or FR3 takes through franky, to a world the MDEs were not trained in
+# (another arm, hand and controller). The cameras are the D435 cell's (as lab.yaml), with the
+# calibration ./mde calibrate estimated for it. Lab only (nothing of the stack uses them):
+# /lab/reset_scene, /lab/true_state, /lab/fault, /lab/real_time. One task per lab process
+# (franky-sim compiles its scene once): this file is rod_in_box's, franky_lab_drawer.yaml
+# rod_in_drawer's.
+name: franky_lab
+include: hardware.yaml
+nodes:
+  - name: panda_bridge
+    parameters: {backend: franky, franky_address: lab, publish_arm_frames: false}
+  - name: calibration_publisher
+    parameters: {calibration_file: config/calibration/emulated.yaml}   # ./mde calibrate's estimate for the emulated cell
+  - name: lab
+    package: panda_lab
+    executable: franky_lab
+    params: config/params/lab.yaml
+    respawn: false
+    ready:
+      services: [/lab/reset_scene]
+      topics: [/lab/true_state, /overhead_camera/color/image_raw]

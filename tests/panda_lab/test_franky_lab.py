@@ -1,0 +1,129 @@
+"""The hardware stack on the franky lab: the bridge's franky backend speaks libfranka's protocol to
+franky-sim's FR3 with the task's scene (config/stack/franky_lab.yaml), perception reads the lab's
+RealSense-style topics with the calibration file, and the planner plans with the shipped MDEs. A goal
+is judged on /lab/true_state at rest; a reflex ends the goal as a fault with no replan, and the next
+goal is refused until the operator's recovery, then served; a cancel mid-skill stops the arm.
+
+Exact cameras here (as test_lab_stack.py: these tests are about the arm's path; the D435 franky lab
+is measured by bench/bench_lab.py)."""
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+import pytest
+from mde_core.tasks import load_task
+
+from mdecli.launcher import ROOT, load_stack
+
+pytestmark = [pytest.mark.graph, pytest.mark.slow, pytest.mark.alone]   # a 1 kHz loop: starved beside another graph
+
+
+def _stack(name: str):
+    stack = load_stack(ROOT / 'config' / 'stack' / name, without=['viz', 'foxglove'])
+    for n in stack.nodes:
+        if n.name == 'lab':
+            n.parameters.update({'sensor_model': 'none', 'overhead_camera_rate_hz': 2.0, 'hand_camera_rate_hz': 2.0})
+        if n.name == 'calibration_publisher':
+            n.parameters['calibration_file'] = 'config/calibration/nominal.yaml'
+    return stack
+
+
+@pytest.fixture(scope='module')
+def lab():
+    from mde_planner.client import PlannerClient
+    from panda_bridge.client import BridgeClient
+
+    from mdecli.launcher import Launcher, StackSpec
+    stack = _stack('franky_lab.yaml')
+    with Launcher(StackSpec('franky_lab', stack.nodes, 180.0), out=print) as launcher:
+        launcher.wait_ready(180.0)
+        with BridgeClient(namespace='/lab', node_name='franky_test_table') as table, \
+                PlannerClient(node_name='franky_test_planner') as planner:
+            assert table.latest_state('/panda_bridge/robot_state', timeout=60.0) is not None, \
+                'the bridge sent no robot state within 60 s of starting'
+            yield table, planner, launcher
+
+
+def _at_rest(table):
+    """The lab's true state once the rods are at rest (two states 0.1 s apart agree within 0.2 mm)."""
+    truth = table.latest_state('/lab/true_state', timeout=10.0, newer_than=time.time())
+    for _ in range(100):
+        assert truth is not None, 'no /lab/true_state'
+        later = table.latest_state('/lab/true_state', timeout=10.0, newer_than=truth.stamp + 0.1)
+        assert later is not None, 'no /lab/true_state'
+        if max(float(np.linalg.norm(a.position - b.position)) for a, b in zip(truth.rods(), later.rods())) < 2e-4:
+            return later
+        truth = later
+    return truth
+
+
+def _recover(table):
+    from panda_bridge.client import wait_future
+    from std_srvs.srv import Trigger
+    client = table.node.create_client(Trigger, '/panda_bridge/recover')
+    assert client.wait_for_service(timeout_sec=10.0), 'no /panda_bridge/recover'
+    res = wait_future(client.call_async(Trigger.Request()), 20.0)
+    assert res is not None, '/panda_bridge/recover did not answer'
+    return res
+
+
+def test_the_franky_lab_reaches_a_rod_in_box_goal_judged_on_its_true_state(lab):
+    table, planner, _ = lab
+    task = load_task('rod_in_box')
+    for seed in (31, 36):
+        table.reset('rod_in_box', seed)
+        out = planner.plan('rod_in_box', method='multi_queue', seed=seed, execute=True, timeout_s=90.0)
+        assert out.plan_found, out.message
+        rod = next(c.target for c in reversed(out.executed) if c.skill == 'pick')
+        truth = _at_rest(table)
+        if task.in_container(truth, rod):
+            return
+    pytest.fail(f'no rod_in_box goal reached on the franky lab in two seeds: {out.message}')
+
+
+def test_a_reflex_ends_the_goal_as_a_fault_and_the_next_is_served_after_recovery(lab):
+    from std_msgs.msg import String
+    table, planner, _ = lab
+    table.reset('rod_in_box', 33)
+    pub = table.node.create_publisher(String, '/lab/fault', 10)
+    deadline = time.monotonic() + 10.0
+    while pub.get_subscription_count() == 0 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    pub.publish(String(data='reflex 0.3'))
+    out = planner.plan('rod_in_box', method='multi_queue', seed=33, execute=True, timeout_s=90.0)
+    assert not out.goal_reached
+    assert 'reflex' in out.message.lower(), out.message
+    assert len(out.executed) <= 1, f'the planner went on after the fault: {out.executed}'   # no replan
+    # nothing runs before the operator's recovery; the refusal says what to do
+    refused = planner.plan('rod_in_box', method='multi_queue', seed=33, execute=True, timeout_s=60.0)
+    assert 'recover' in refused.message, refused.message
+    res = _recover(table)
+    assert res.success, res.message
+    table.reset('rod_in_box', 33)
+    out = planner.plan('rod_in_box', method='multi_queue', seed=33, execute=True, timeout_s=90.0)
+    assert out.plan_found and out.executed, out.message
+    assert 'reflex' not in out.message.lower() and 'recover' not in out.message, out.message
+
+
+def test_a_cancel_mid_skill_stops_the_arm(lab):
+    from mde_core import skills
+    from panda_bridge.client import BridgeClient
+    table, _, _ = lab
+    start = table.reset('rod_in_box', 34)
+    with BridgeClient(node_name='franky_cancel') as arm:
+        descending = threading.Event()
+        handle = arm.send(skills.pick_calls(start, 'rod_0')[0],
+                          on_feedback=lambda phase, _p: phase == 'descend' and descending.set())
+        assert handle is not None, 'the bridge rejected the pick'
+        assert descending.wait(60.0), 'the pick never began its descent'
+        time.sleep(0.3)
+        assert arm.cancel(handle)
+        out = arm.result(handle, timeout=30.0)
+        assert out.canceled, out.message
+    # the impedance-controlled arm comes to rest at the last commanded pose, and stays there
+    a = table.latest_state('/lab/true_state', timeout=10.0, newer_than=time.time() + 0.5)
+    b = table.latest_state('/lab/true_state', timeout=10.0, newer_than=a.stamp + 0.5)
+    assert np.linalg.norm(a.ee_position - b.ee_position) < 0.002, 'the arm kept moving after the cancel'
+    assert b.ee_position[2] > start.object('rod_0').position[2] + 0.02, 'the cancel did not stop the descent'
