@@ -5,9 +5,10 @@ camera poses from /tf_static, the task from the planning goal) beside the emulat
 by each world's true state. Also the franka backend's wall time per skill (from the bridge's
 action status: accepted to finished).
 
-    eval "$(./mde env)" && python bench/bench_lab.py [--seeds 10] [--first-seed 10000]
+    eval "$(./mde env)" && python bench/bench_lab.py [--seeds 10] [--first-seed 10000] [--paths ...] [--name lab]
 
-Writes bench/results/lab.md and lab.json. The seeds are the evaluation's (`./mde eval`): nothing
+Writes bench/results/lab.md and lab.json (--name). The franky lab's path runs the hardware stack
+against franky-sim's FR3 (config/stack/franky_lab.yaml, one lab per task). The seeds are the evaluation's (`./mde eval`): nothing
 is chosen from these figures.
 """
 from __future__ import annotations
@@ -31,6 +32,9 @@ PATHS = {
     'emulated': ('config/stack/emulated.yaml', '/panda_bridge'),
     'hardware on the lab, exact cameras': ('config/stack/lab_exact.yaml', '/lab'),
     'hardware on the lab, d435': ('config/stack/lab.yaml', '/lab'),
+    # one scene per franky lab process: a stack per task
+    'hardware on the franky lab (FR3), d435': ({'rod_in_box': 'config/stack/franky_lab.yaml',
+                                                 'rod_in_drawer': 'config/stack/franky_lab_drawer.yaml'}, '/lab'),
 }
 
 
@@ -61,10 +65,22 @@ class SkillClock:
             return out
 
 
-def run_path(name: str, stack_file: str, table_ns: str, seeds: list[int], timeout_s: float) -> list[dict]:
+def run_path(name: str, stack_files: str | dict, table_ns: str, seeds: list[int], timeout_s: float) -> list[dict]:
+    """Every task's goals on a path: one stack for both tasks, or one per task (the franky lab)."""
+    by_task = stack_files if isinstance(stack_files, dict) else {t: stack_files for t in TASKS}
+    rows = []
+    for stack_file in dict.fromkeys(by_task.values()):
+        tasks = [t for t in TASKS if by_task[t] == stack_file]
+        rows += _run_stack(name, stack_file, tasks, table_ns, seeds, timeout_s)
+    return rows
+
+
+def _run_stack(name: str, stack_file: str, tasks: list[str], table_ns: str, seeds: list[int],
+               timeout_s: float) -> list[dict]:
     from mde_core.tasks import load_task
     from mde_planner.client import PlannerClient
     from panda_bridge.client import BridgeClient
+    from std_msgs.msg import String
 
     from mdecli.launcher import Launcher, StackSpec, load_stack
     stack = load_stack(ROOT / stack_file, without=['viz', 'foxglove'])
@@ -74,8 +90,10 @@ def run_path(name: str, stack_file: str, table_ns: str, seeds: list[int], timeou
         with BridgeClient(namespace=table_ns, node_name='bench_lab_table') as table, \
                 PlannerClient(node_name='bench_lab_planner') as planner:
             clock = SkillClock(table.node)
+            real_time: list[str] = []     # the franky lab's /lab/real_time reports
+            table.node.create_subscription(String, '/lab/real_time', lambda m: real_time.append(m.data), 10)
             truth_topic = f'{table_ns}/true_state'
-            for task in TASKS:
+            for task in tasks:
                 for seed in seeds:
                     table.reset(task, seed)
                     clock.take()
@@ -83,7 +101,7 @@ def run_path(name: str, stack_file: str, table_ns: str, seeds: list[int], timeou
                     out = planner.plan(task, method='multi_queue', seed=seed, execute=True, timeout_s=timeout_s)
                     total = time.monotonic() - t0
                     rod = next((c.target for c in reversed(out.executed) if c.skill == 'pick'), '')
-                    truth = _settled(table, truth_topic)
+                    truth = table.state_at_rest(truth_topic)
                     reached = bool(rod) and truth is not None and load_task(task).in_container(truth, rod)
                     skills = clock.take()
                     rows.append({'path': name, 'task': task, 'seed': seed, 'reached': reached,
@@ -92,29 +110,18 @@ def run_path(name: str, stack_file: str, table_ns: str, seeds: list[int], timeou
                                  'skill_s': list(zip([c.skill for c in out.executed], skills)),
                                  'executed': [str(c) for c in out.executed], 'executed_models': list(out.executed_models),
                                  'step_deviations': [float(d) for d in out.step_deviations],
-                                 'replan_reasons': list(out.replan_reasons), 'message': out.message})
+                                 'replan_reasons': list(out.replan_reasons), 'message': out.message,
+                                 'real_time': real_time[-1] if real_time else ''})
                     print(f'{name:22s} {task:14s} seed {seed}: {"reached" if reached else "NOT reached"} '
                           f'({len(out.executed)} steps, {out.replans} replans, {total:.1f} s) {out.message[-90:]}',
                           flush=True)
     return rows
 
 
-def _settled(table, topic: str):
-    import numpy as np
-    truth = table.latest_state(topic, timeout=10.0, newer_than=time.time())
-    for _ in range(100):
-        if truth is None:
-            return None
-        later = table.latest_state(topic, timeout=10.0, newer_than=truth.stamp + 0.1)
-        if later is None or max(float(np.linalg.norm(a.position - b.position)) for a, b in zip(truth.rods(), later.rods())) < 2e-4:
-            return later
-        truth = later
-    return truth
-
-
 def report(rows: list[dict], args, wall: float, load: tuple[float, float]) -> str:
-    lines = ['# The real-robot path on the simulated lab, beside the emulated stack', '',
-             f'`python bench/bench_lab.py --seeds {args.seeds} --first-seed {args.first_seed}` '
+    lines = ['# The real-robot path on the simulated labs, beside the emulated stack', '',
+             f'`python bench/bench_lab.py --seeds {args.seeds} --first-seed {args.first_seed} --paths '
+             + ' '.join(repr(p) for p in args.paths) + f' --name {args.name}` '
              f'({time.strftime("%Y-%m-%d")}; {wall / 60:.0f} min; load average {load[0]:.1f} at the start, '
              f'{load[1]:.1f} at the end). `multi_queue`, closed loop, MDE preconditions (the shipped '
              f'artifacts), one goal per start state (seeds {args.first_seed}-{args.first_seed + args.seeds - 1}, the '
@@ -141,6 +148,15 @@ def report(rows: list[dict], args, wall: float, load: tuple[float, float]) -> st
                     by.setdefault(skill, []).append(s)
         for skill, ts in sorted(by.items()):
             lines.append(f'| {path} | {skill} | {len(ts)} | {statistics.median(ts):.2f} | {min(ts):.2f} | {max(ts):.2f} |')
+    franky = [r for r in rows if r.get('real_time')]
+    if franky:
+        lines += ['', '## Real time on the franky lab', '',
+                  'franky-sim runs the 1 kHz loop in Python beside the whole stack on the same cores. Its '
+                  '`/lab/real_time` report after each goal (factor: simulated s per wall s over the last second; '
+                  'late cycles: started more than 2 ms behind their slot; cycles without command: cycles of a '
+                  'motion in which no command of libfranka arrived; counts since the lab started):', '',
+                  '| task | seed | after the goal |', '|---|---:|---|']
+        lines += [f'| {r["task"]} | {r["seed"]} | {r["real_time"]} |' for r in franky]
     lines += ['', '## What differs between the paths', '',
               '- The arm. Emulated: the bridge runs each skill with the emulator\'s own controllers, as fast as the '
               'physics runs (real_time_factor 0). Lab: the bridge\'s franka backend turns each skill into frankapy '
@@ -151,6 +167,10 @@ def report(rows: list[dict], args, wall: float, load: tuple[float, float]) -> st
               'frame. Lab: RealSense-style topics, each camera at 3 Hz on its own clock, 16UC1 depth, poses from '
               '/tf_static (the calibration file), the robot state interpolated to each frame\'s stamp. The perceived '
               'start states differ by a little, so the planner may choose another grasp from the same scene.',
+              '- The franky lab. The bridge\'s franky backend sends each skill as franky motions over libfranka\'s '
+              'protocol to franky-sim\'s FR3: another arm, another hand (a position target clipped at the force, '
+              'plain sliding friction), libfranka\'s impedance control at 1 kHz: a world the MDEs were not '
+              'trained in.',
               '- The judge. Emulated: /panda_bridge/true_state; lab: /lab/true_state (the stack never reads it).']
     lines += ['', '## Goals not reached', '']
     missed = [r for r in rows if not r['reached']]
@@ -165,6 +185,7 @@ def main() -> int:
     ap.add_argument('--timeout', type=float, default=60.0, help='planning time per goal (s)')
     ap.add_argument('--paths', nargs='*', default=list(PATHS), choices=list(PATHS))
     ap.add_argument('--out', default=str(ROOT / 'bench' / 'results'))
+    ap.add_argument('--name', default='lab', help='the result files: bench/results/NAME.md and NAME.json')
     args = ap.parse_args()
     os.environ['ROS_DOMAIN_ID'] = str(own_domain())
     seeds = list(range(args.first_seed, args.first_seed + args.seeds))
@@ -175,8 +196,8 @@ def main() -> int:
         rows += run_path(path, stack_file, ns, seeds, args.timeout)
     text = report(rows, args, time.time() - t0, (load0, os.getloadavg()[0]))
     out = pathlib.Path(args.out)
-    (out / 'lab.md').write_text(text)
-    (out / 'lab.json').write_text(json.dumps(rows, indent=1))
+    (out / f'{args.name}.md').write_text(text)
+    (out / f'{args.name}.json').write_text(json.dumps(rows, indent=1))
     print(text)
     return 0
 

@@ -1,6 +1,7 @@
 """`./mde check-cell`: the bring-up check of a real cell (or the simulated lab) with the hardware
 stack running: every topic, frame, calibration entry and camera rate the stack needs, the arm's
-reach over the task's workspace and frankapy's connection, one line each, with what to do when one
+reach over the task's workspace and the arm's connection (frankapy or franky, as the running bridge
+says), one line each, with what to do when one
 fails. Listens for a few seconds; starts nothing; moves nothing.
 
     ./mde check-cell [--task rod_in_box] [--calibration config/calibration/emulated.yaml] [--listen 5]
@@ -113,28 +114,48 @@ def _pose_gap(tf: Any, entry: Any) -> tuple[float, float]:
     return dp, da
 
 
+@dataclass
+class Bridge:
+    """What the running bridge says of its arm (its parameters; defaults: a frankapy bridge)."""
+    backend: str = 'franka_interface'
+    franky_address: str = ''
+    publish_arm_frames: bool = True
+
+
+def connection_check(bridge: Bridge, arm_answers: bool) -> Check:
+    detail = '/panda_bridge/execute_skill answers' if arm_answers else '/panda_bridge/execute_skill does not answer'
+    if bridge.backend == 'franky':
+        where = bridge.franky_address or 'its franky_address'
+        return Check('franky connection', arm_answers, detail,
+                     f'is the arm at {where} on, unlocked and in FCI mode (Desk: "Activate FCI"), and does the franky '
+                     f'build match its firmware (PyPI\'s: FR3; a Panda needs libfranka 0.9.2)? On the franky lab: is '
+                     f'franky_lab running on this ROS domain? The bridge\'s log says why it could not connect')
+    return Check('frankapy connection', arm_answers, detail,
+                 'is franka-interface running on the control PC, the robot unlocked and in FCI mode? '
+                 'the bridge\'s log says why frankapy could not connect')
+
+
 def evaluate(topics: dict[str, Seen], static: dict[tuple[str, str], Any], calibration: Any, calibration_error: str,
              arm_answers: bool, services: set[str], actions: set[str], reach: tuple[int, list[str]], task: str,
-             min_hz: float) -> list[Check]:
+             min_hz: float, bridge: Bridge | None = None) -> list[Check]:
     """Every check from what was seen (plain Python: tests feed it directly)."""
+    bridge = bridge or Bridge()
     has = f'{calibration.source}: {", ".join(sorted(calibration.cameras))}' if calibration is not None else ''
     checks = [Check('calibration file', calibration is not None, has or calibration_error,
                     'run ./mde calibrate (emulated cell) or write the cell\'s extrinsics and hand-eye transform '
                     '(format: src/mde_perception/mde_perception/calibration.py)')]
     for cam in CAMERAS:
         checks += camera_checks(cam, topics, static, calibration, min_hz)
-    bridge = ('start the hardware stack (./mde up --config config/stack/hardware.yaml); the bridge serves once '
-              'frankapy reaches franka-interface')
-    checks.append(rate_check('/joint_states', topics.get('/joint_states'), 5.0, bridge))
-    checks.append(rate_check('/panda_bridge/robot_state', topics.get('/panda_bridge/robot_state'), 5.0, bridge))
-    tf = topics.get('/tf')
-    has_tcp = tf is not None and tf.last is not None and any(t.child_frame_id == 'panda_hand_tcp' for t in tf.last.transforms)
-    checks.append(Check('/tf arm frames', has_tcp, 'panda_hand_tcp published' if has_tcp else 'no panda_hand_tcp on /tf',
-                        'the bridge publishes the arm\'s frames from /joint_states (publish_arm_frames: true)'))
-    checks.append(Check('frankapy connection', arm_answers,
-                        '/panda_bridge/execute_skill answers' if arm_answers else '/panda_bridge/execute_skill does not answer',
-                        'is franka-interface running on the control PC, the robot unlocked and in FCI mode? '
-                        'the bridge\'s log says why frankapy could not connect'))
+    start = ('start the hardware stack (./mde up --config config/stack/hardware.yaml); the bridge serves once '
+             + ('franky reaches the arm' if bridge.backend == 'franky' else 'frankapy reaches franka-interface'))
+    checks.append(rate_check('/joint_states', topics.get('/joint_states'), 5.0, start))
+    checks.append(rate_check('/panda_bridge/robot_state', topics.get('/panda_bridge/robot_state'), 5.0, start))
+    if bridge.publish_arm_frames:
+        tf = topics.get('/tf')
+        has_tcp = tf is not None and tf.last is not None and any(t.child_frame_id == 'panda_hand_tcp' for t in tf.last.transforms)
+        checks.append(Check('/tf arm frames', has_tcp, 'panda_hand_tcp published' if has_tcp else 'no panda_hand_tcp on /tf',
+                            'the bridge publishes the arm\'s frames from /joint_states (publish_arm_frames: true)'))
+    checks.append(connection_check(bridge, arm_answers))
     tried, bad = reach
     checks.append(Check(f'arm reach over {task}', not bad, f'{tried - len(bad)} of {tried} poses reachable'
                         + ('' if not bad else ': ' + '; '.join(bad[:3])),
@@ -154,7 +175,7 @@ def evaluate(topics: dict[str, Seen], static: dict[tuple[str, str], Any], calibr
     return checks
 
 
-def listen(seconds: float) -> tuple[dict[str, Seen], dict[tuple[str, str], Any], bool, set[str], set[str]]:
+def listen(seconds: float) -> tuple[dict[str, Seen], dict[tuple[str, str], Any], bool, set[str], set[str], Bridge]:
     import rclpy
     from mde_core.ros_runtime import ActionClient, SpinThread, close_node
     from mde_interfaces.action import ExecuteSkill
@@ -221,10 +242,30 @@ def listen(seconds: float) -> tuple[dict[str, Seen], dict[tuple[str, str], Any],
         time.sleep(max(0.0, t_end - time.monotonic()))
         services = {name for name, _ in node.get_service_names_and_types()}
         actions = {name[:-len('/_action/send_goal')] for name in services if name.endswith('/_action/send_goal')}
+        bridge = bridge_parameters(node) if '/panda_bridge/get_parameters' in services else Bridge()
         with lock:
-            return dict(topics), dict(static), arm_answers, services, actions
+            return dict(topics), dict(static), arm_answers, services, actions, bridge
     finally:
         close_node(node, executor, thread, context=ctx)
+
+
+def bridge_parameters(node: Any, timeout_s: float = 5.0) -> Bridge:
+    """The running bridge's backend parameters (its get_parameters service); defaults if it does not answer."""
+    from rcl_interfaces.srv import GetParameters
+    client = node.create_client(GetParameters, '/panda_bridge/get_parameters')
+    names = ['backend', 'franky_address', 'publish_arm_frames']
+    if not client.wait_for_service(timeout_sec=timeout_s):
+        return Bridge()
+    future = client.call_async(GetParameters.Request(names=names))
+    deadline = time.monotonic() + timeout_s
+    while not future.done() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    if not future.done() or future.result() is None:
+        return Bridge()
+    values = future.result().values
+    if len(values) != len(names):
+        return Bridge()
+    return Bridge(values[0].string_value or 'mujoco', values[1].string_value, bool(values[2].bool_value))
 
 
 def main(args: Any) -> int:
@@ -241,9 +282,9 @@ def main(args: Any) -> int:
         calibration_error = str(exc)
     task = load_task(args.task)
     print(f'mde check-cell: listening {args.listen:g} s for the {args.task} cell ...', flush=True)
-    topics, static, arm_answers, services, actions = listen(args.listen)
+    topics, static, arm_answers, services, actions, bridge = listen(args.listen)
     checks = evaluate(topics, static, calibration, calibration_error, arm_answers, services, actions,
-                      unreachable(task), args.task, args.min_rate)
+                      unreachable(task), args.task, args.min_rate, bridge)
     for c in checks:
         for line in c.lines():
             print(line)

@@ -8,6 +8,8 @@ Exact cameras here (as test_lab_stack.py: these tests are about the arm's path; 
 is measured by bench/bench_lab.py)."""
 from __future__ import annotations
 
+import subprocess
+import sys
 import threading
 import time
 
@@ -46,19 +48,6 @@ def lab():
             yield table, planner, launcher
 
 
-def _at_rest(table):
-    """The lab's true state once the rods are at rest (two states 0.1 s apart agree within 0.2 mm)."""
-    truth = table.latest_state('/lab/true_state', timeout=10.0, newer_than=time.time())
-    for _ in range(100):
-        assert truth is not None, 'no /lab/true_state'
-        later = table.latest_state('/lab/true_state', timeout=10.0, newer_than=truth.stamp + 0.1)
-        assert later is not None, 'no /lab/true_state'
-        if max(float(np.linalg.norm(a.position - b.position)) for a, b in zip(truth.rods(), later.rods())) < 2e-4:
-            return later
-        truth = later
-    return truth
-
-
 def _recover(table):
     from panda_bridge.client import wait_future
     from std_srvs.srv import Trigger
@@ -77,7 +66,8 @@ def test_the_franky_lab_reaches_a_rod_in_box_goal_judged_on_its_true_state(lab):
         out = planner.plan('rod_in_box', method='multi_queue', seed=seed, execute=True, timeout_s=90.0)
         assert out.plan_found, out.message
         rod = next(c.target for c in reversed(out.executed) if c.skill == 'pick')
-        truth = _at_rest(table)
+        truth = table.state_at_rest('/lab/true_state')
+        assert truth is not None, 'no /lab/true_state'
         if task.in_container(truth, rod):
             return
     pytest.fail(f'no rod_in_box goal reached on the franky lab in two seeds: {out.message}')
@@ -108,8 +98,9 @@ def test_a_reflex_ends_the_goal_as_a_fault_and_the_next_is_served_after_recovery
 
 
 def test_a_cancel_mid_skill_stops_the_arm(lab):
-    from mde_core import skills
     from panda_bridge.client import BridgeClient
+
+    from mde_core import skills
     table, _, _ = lab
     start = table.reset('rod_in_box', 34)
     with BridgeClient(node_name='franky_cancel') as arm:
@@ -127,3 +118,22 @@ def test_a_cancel_mid_skill_stops_the_arm(lab):
     b = table.latest_state('/lab/true_state', timeout=10.0, newer_than=a.stamp + 0.5)
     assert np.linalg.norm(a.ee_position - b.ee_position) < 0.002, 'the arm kept moving after the cancel'
     assert b.ee_position[2] > start.object('rod_0').position[2] + 0.02, 'the cancel did not stop the descent'
+
+
+def test_the_bring_up_check_passes_on_the_franky_lab_and_names_the_arm_it_talks_to(lab):
+    run = subprocess.run([sys.executable, '-m', 'mdecli', 'check-cell', '--listen', '4',
+                          '--calibration', 'config/calibration/nominal.yaml'], cwd=ROOT,
+                         capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stdout + run.stderr
+    assert 'FAIL' not in run.stdout
+    assert 'franky connection' in run.stdout and 'frankapy' not in run.stdout, run.stdout
+
+
+def test_the_bring_up_check_says_what_to_do_when_no_franky_arm_answers():
+    from mdecli.check_cell import Bridge, evaluate
+    checks = evaluate({}, {}, None, 'no file', False, set(), set(), (1, []), 'rod_in_box', 2.0,
+                      Bridge('franky', '127.0.9.77', False))
+    arm = next(c for c in checks if c.name == 'franky connection')
+    assert not arm.ok and '127.0.9.77' in arm.fix and 'FCI' in arm.fix and 'franky_lab' in arm.fix
+    assert not any(c.name == '/tf arm frames' for c in checks)   # the franky lab publishes none
+    assert 'franky reaches the arm' in next(c for c in checks if c.name == '/joint_states').fix

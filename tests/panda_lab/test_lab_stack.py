@@ -47,17 +47,9 @@ def lab(tmp_path_factory):
 
 
 def judged(table, task: str, rod: str):
-    """The lab's verdict: is the rod in its container in the true state, once the rods are at rest
-    (two true states a tenth of a second or more apart agree within 0.2 mm)?"""
-    import numpy as np
-    truth = table.latest_state('/lab/true_state', timeout=10.0, newer_than=time.time())
-    for _ in range(100):
-        assert truth is not None, 'no /lab/true_state'
-        later = table.latest_state('/lab/true_state', timeout=10.0, newer_than=truth.stamp + 0.1)
-        assert later is not None, 'no /lab/true_state'
-        if max(float(np.linalg.norm(a.position - b.position)) for a, b in zip(truth.rods(), later.rods())) < 2e-4:
-            break
-        truth = later
+    """The lab's verdict: is the rod in its container in the true state, once the rods are at rest?"""
+    later = table.state_at_rest('/lab/true_state')
+    assert later is not None, 'no /lab/true_state'
     return load_task(task).in_container(later, rod), later
 
 

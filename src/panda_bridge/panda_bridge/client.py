@@ -114,6 +114,25 @@ class BridgeClient:
             self._events[topic].wait(0.05)
         return None
 
+    def state_at_rest(self, topic: str = '/lab/true_state', *, tol: float = 2e-4, gap_s: float = 0.1,
+                      tries: int = 100) -> WorldState | None:
+        """The world once its rods are at rest: the first of two states on `topic`, `gap_s` or more
+        apart, in which every rod has moved less than `tol` (m); after `tries` pairs, the last one.
+        None if the topic is silent. (A real judge looks once the rods have stopped bouncing.)"""
+        import numpy as np
+        truth = self.latest_state(topic, timeout=10.0, newer_than=time.time())
+        for _ in range(tries):
+            if truth is None:
+                return None
+            later = self.latest_state(topic, timeout=10.0, newer_than=truth.stamp + gap_s)
+            if later is None:
+                return None
+            if max((float(np.linalg.norm(a.position - b.position)) for a, b in zip(truth.rods(), later.rods())),
+                   default=0.0) < tol:
+                return later
+            truth = later
+        return truth
+
     def now(self) -> float:
         t = self.node.get_clock().now().nanoseconds
         return t * 1e-9

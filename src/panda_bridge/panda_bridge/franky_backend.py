@@ -34,6 +34,7 @@ from mde_core.world import WorldState
 
 from .backends import ArmStep, RealArmBackend, ShouldCancel, _Canceled
 
+
 def lab_address(domain: int | None = None) -> str:
     """The franky lab's loopback address on a ROS domain (`MDE_FRANKY_ADDRESS` overrides it): one
     per domain, so that two labs on one machine never meet (franky-sim serves port 1337 on it)."""

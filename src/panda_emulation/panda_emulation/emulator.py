@@ -219,25 +219,8 @@ class EmulatedWorld:
 
     def true_state_locked(self) -> WorldState:
         """The true state, for a caller inside reading() (or holding the lock otherwise)."""
-        s, d = self._scene, self._scene.data
-        ee_quat = np.zeros(4)
-        mujoco.mju_mat2Quat(ee_quat, d.site_xmat[s.site])
-        held = self._held_rods()
-        objects = []
-        for spec in s.task.rods:
-            body = d.body(spec.name)
-            q = body.xquat.copy()
-            objects.append(ObjectState(spec.name, ROD, body.xpos.copy(), q if q[0] >= 0 else -q, spec.size,
-                                       held=spec.name in held))
-        if s.task.box is not None:
-            objects.append(s.task.box_object())
-        if s.task.drawer is not None:
-            opening = float(d.qpos[s.drawer_qadr])
-            obj = s.task.drawer_object(opening)
-            obj.position = d.body(DRAWER).xpos.copy()
-            objects.append(obj)
-        return WorldState(d.site_xpos[s.site].copy(), ee_quat if ee_quat[0] >= 0 else -ee_quat,
-                          self._gripper_width(), objects, stamp=time.time(), sim_time=float(d.time))
+        s = self._scene
+        return scene_state(s.task, s.data, s.site, s.finger_qadr, self._held_rods(), s.drawer_qadr)
 
     def _gripper_width(self) -> float:
         return float(np.sum(self._scene.data.qpos[self._scene.finger_qadr]))
@@ -409,6 +392,30 @@ class EmulatedWorld:
         n = int(round(self._ctl['cancel_hold_time'] / s.model.opt.timestep))
         for _ in range(n):
             self._control_step(None)
+
+
+def scene_state(task: Task, d: mujoco.MjData, grasp_site: int, finger_qadr, held: set[str],
+                drawer_qadr: int | None) -> WorldState:
+    """The true world state of a task's scene in a MuJoCo data: the grasp frame, the gripper width
+    (the fingers' joints summed), each rod's pose (held: in `held`), the box, the drawer's opening.
+    Shared by every world that carries the task's scene (the emulator, the franky lab's)."""
+    ee_quat = np.zeros(4)
+    mujoco.mju_mat2Quat(ee_quat, d.site_xmat[grasp_site])
+    objects = []
+    for spec in task.rods:
+        body = d.body(spec.name)
+        q = body.xquat.copy()
+        objects.append(ObjectState(spec.name, ROD, body.xpos.copy(), q if q[0] >= 0 else -q, spec.size,
+                                   held=spec.name in held))
+    if task.box is not None:
+        objects.append(task.box_object())
+    if task.drawer is not None:
+        assert drawer_qadr is not None   # a scene with a drawer has its slide
+        obj = task.drawer_object(float(d.qpos[drawer_qadr]))
+        obj.position = d.body(DRAWER).xpos.copy()
+        objects.append(obj)
+    return WorldState(d.site_xpos[grasp_site].copy(), ee_quat if ee_quat[0] >= 0 else -ee_quat,
+                      float(np.sum(d.qpos[finger_qadr])), objects, stamp=time.time(), sim_time=float(d.time))
 
 
 class _Stillness:

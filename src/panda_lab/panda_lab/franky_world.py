@@ -42,11 +42,12 @@ import mujoco
 import numpy as np
 from mde_core.geometry import gripper_down_quat
 from mde_core.scene_mjcf import build_scene_xml, physics_options
-from mde_core.tasks import TaskError, load_task
-from mde_core.world import DRAWER, ROD, ObjectState, WorldState
+from mde_core.tasks import TaskError, load_task, world_config
+from mde_core.world import DRAWER, ROD, WorldState
 from panda_emulation.arm import HAND_CAMERA
 from panda_emulation.controllers import PandaKinematics
 from panda_emulation.emulated_cameras import CAMERAS, EmulatedCameras
+from panda_emulation.emulator import scene_state
 
 PREFIX = 'robot0_'
 ARM_JOINTS = [f'{PREFIX}fr3_joint{i}' for i in range(1, 8)]
@@ -197,7 +198,13 @@ class FrankySimWorld:
         self.sim.start()
         m, d = self.sim.model, self.sim.data
         self.scene = _Scene(m, d)
-        self.cameras = EmulatedCameras(self, int(camera_width), int(camera_height), sensor_model)
+        try:
+            # empty: the world file's sensor model, as for the emulated world
+            self.cameras = EmulatedCameras(self, int(camera_width), int(camera_height),
+                                           sensor_model or str(world_config().get('sensor_model', 'none')))
+        except ValueError as exc:
+            self.server.cleanup()
+            raise LabError(str(exc)) from None
         self.cameras.mount(m)
         self._arm_qadr = np.array([m.joint(j).qposadr[0] for j in ARM_JOINTS])
         self._arm_dadr = np.array([m.joint(j).dofadr[0] for j in ARM_JOINTS])
@@ -289,24 +296,8 @@ class FrankySimWorld:
             return self.true_state_locked()
 
     def true_state_locked(self) -> WorldState:
-        m, d = self.scene.model, self.scene.data
-        ee_quat = np.zeros(4)
-        mujoco.mju_mat2Quat(ee_quat, d.site_xmat[self._site])
-        held = self._held_rods()
-        objects = []
-        for spec in self.task.rods:
-            body = d.body(spec.name)
-            q = body.xquat.copy()
-            objects.append(ObjectState(spec.name, ROD, body.xpos.copy(), q if q[0] >= 0 else -q, spec.size,
-                                       held=spec.name in held))
-        if self.task.box is not None:
-            objects.append(self.task.box_object())
-        if self.task.drawer is not None:
-            obj = self.task.drawer_object(float(d.qpos[self._drawer_qadr]))
-            obj.position = d.body(DRAWER).xpos.copy()
-            objects.append(obj)
-        return WorldState(d.site_xpos[self._site].copy(), ee_quat if ee_quat[0] >= 0 else -ee_quat,
-                          float(np.sum(d.qpos[self._finger_qadr])), objects, stamp=time.time(), sim_time=float(d.time))
+        return scene_state(self.task, self.scene.data, self._site, self._finger_qadr, self._held_rods(),
+                           self._drawer_qadr)
 
     def _held_rods(self) -> set[str]:
         """Rods touched by both fingers: held by friction between them."""
