@@ -1,9 +1,7 @@
 # The franky lab (franky_lab.yaml) with the rod_in_drawer scene: franky-sim compiles one scene per
-# process, so each task has its own lab.
+# process, so each task has its own lab. (The bridge takes the task from each planning goal.)
 name: franky_lab_drawer
 include: franky_lab.yaml
 nodes:
-  - name: panda_bridge
-    parameters: {task: rod_in_drawer}
   - name: lab
     parameters: {task: rod_in_drawer}

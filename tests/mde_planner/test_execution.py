@@ -54,6 +54,8 @@ class FakeArm:
             return SkillRun(False, 'the gripper closed on nothing')
         if what == 'fault':
             return SkillRun(False, 'libfranka: motion aborted by reflex', fault=True)
+        if what == 'unavailable':
+            return SkillRun(False, 'the arm takes no skill until it is recovered', fault=True, ran=False)
         held = held_object(self.world)
         if what in ('ok', 'slip', 'rim'):
             self.world = MODEL.predict([self.world], [call], TASK)[0].next_state
@@ -285,6 +287,14 @@ def test_an_arm_fault_ends_the_goal_without_a_replan_and_nothing_more_is_sent_to
     assert len(arm.calls) == 1 and not out.replans and not out.goal_reached
     assert 'stopped by an arm fault' in out.notes[0] and 'reflex' in out.notes[0] and 'no replan' in out.notes[0]
     assert sink.rows[0][5] is False   # recorded: it is data too
+
+
+def test_an_arm_that_took_nothing_ends_the_goal_and_no_transition_is_recorded(plan):
+    # the arm refuses every skill until it is recovered (or is unreachable): nothing happened to learn from
+    out, arm, sink, _ = run(plan, {1: 'unavailable'}, closed=True)
+    assert len(arm.calls) == 1 and not out.replans and not out.goal_reached
+    assert 'not taken by the arm' in out.notes[0] and 'recovered' in out.notes[0]
+    assert sink.rows == []
 
 
 def test_the_replans_are_bounded_and_zero_means_open_loop_behaviour(plan):

@@ -63,7 +63,7 @@ def test_a_reflex_ends_the_skill_as_a_fault_and_nothing_runs_until_recovered(lab
     assert not out.success and out.outcome == 'fault'
     assert 'reflex' in out.message.lower(), out.message      # libfranka's own words
     refused = arm.execute(call, state=arm.state())
-    assert refused.outcome == 'fault' and 'recovered' in refused.message, refused.message
+    assert refused.outcome == 'unavailable' and 'recovered' in refused.message, refused.message
     assert lab.real_time().reflexes >= 1
     assert arm.recover() == ''
     start = lab.reset(3)
@@ -104,6 +104,31 @@ def test_a_cancel_mid_skill_stops_the_arm_where_it_is(lab, arm):
     z1 = lab.true_state().ee_position
     assert np.linalg.norm(z1 - z0) < 0.002, 'the arm kept moving after the cancel'
     assert z1[2] > start.object('rod_1').position[2] + 0.02, 'the cancel did not stop the descent'
+
+
+def test_a_server_that_stops_mid_skill_ends_it_as_a_fault_naming_the_address():
+    from panda_bridge.franky_backend import FrankyBackend
+    from panda_lab.franky_world import FrankySimWorld
+    world = FrankySimWorld('rod_in_box', sensor_model='none', camera_width=320, camera_height=240)
+    try:
+        arm = FrankyBackend('rod_in_box', address=world.address)
+        start = world.reset(6)
+
+        def feedback(phase, _p):
+            if phase == 'descend':
+                threading.Timer(0.3, world.close).start()    # the arm's server goes away mid-motion
+        t0 = time.monotonic()
+        out = arm.execute(skills.pick_calls(start, 'rod_1')[0], state=start, feedback=feedback)
+        assert not out.success and out.outcome == 'fault', out.message
+        assert world.address in out.message, out.message
+        assert time.monotonic() - t0 < 20.0
+        # the bridge goes on reporting, never acting: the next skill is refused without moving
+        refused = arm.execute(skills.pick_calls(start, 'rod_1')[0], state=start)
+        assert refused.outcome == 'unavailable' and 'recover' in refused.message, refused.message
+        with pytest.raises(RuntimeError, match=world.address):
+            arm.state()
+    finally:
+        world.close()
 
 
 def test_no_arm_at_the_address_is_one_clear_error():

@@ -41,7 +41,9 @@ class SkillResult:
     canceled: bool = False
     # '' when nothing went wrong; 'missed': a pick's fingers closed on nothing; 'lost': the rod
     # that should stay held left the fingers (the message says when); 'fault': the arm stopped
-    # itself (a real arm's reflex or another error it raised). All come with success False.
+    # itself (a real arm's reflex or another error it raised); 'unavailable': the arm took nothing
+    # (unreachable, or refusing every skill until it is recovered from a fault). All come with
+    # success False.
     outcome: str = ''
 
 

@@ -71,6 +71,9 @@ class SkillRun:
     # state's stamp): the state perceived next is one newer than that; None: the arm did not say,
     # and the time the result arrived stands in (later, so at worst one frame more is waited for)
     ended_at: float | None = None
+    # False: the arm took nothing (unreachable, or refusing until recovered after a fault): no
+    # transition happened, so none is recorded
+    ran: bool = True
 
 
 class Arm(Protocol):
@@ -287,6 +290,11 @@ class PlanExecutor:
             if swapped:
                 out.notes.append(f'stopped after step {k}: the perceived state jumped ({swapped}); not acting on it')
                 out.state = nxt
+                return self._finish(out, task, target_rod, nxt)
+            if not run.ran:
+                out.state = nxt
+                out.notes.append(f'step {k} of {total} ({call}) was not taken by the arm, the goal ends here '
+                                 f'(nothing recorded): {run.message}')
                 return self._finish(out, task, target_rod, nxt)
             report = self._monitor(out, k, step, run, state, nxt, t_done)
             before, state = state, nxt

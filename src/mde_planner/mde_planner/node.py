@@ -413,8 +413,9 @@ class _GraphArm:
                                   f'{silent:.1f} s (the bridge died or hangs); the skill\'s outcome is unknown', 'no_arm')
             time.sleep(0.01)
         res = res_future.result().result
-        return SkillRun(bool(res.success), str(res.message), fault=str(res.outcome) == 'fault',
-                        ended_at=ros_convert.time_or_none(res.final_state.header.stamp))
+        outcome = str(res.outcome)
+        return SkillRun(bool(res.success), str(res.message), fault=outcome in ('fault', 'unavailable'),
+                        ended_at=ros_convert.time_or_none(res.final_state.header.stamp), ran=outcome != 'unavailable')
 
 
 class _GraphPerception:

@@ -293,7 +293,7 @@ class RealArmBackend(ArmBackend):
         call = SkillCall(call.skill, call.target, call.params)
         refused = self.refusal()
         if refused:
-            return SkillResult(False, refused, own, 0.0, outcome='fault')
+            return SkillResult(False, refused, own, 0.0, outcome='unavailable')
         why = self._checked(call, state, own)
         if why:
             return SkillResult(False, why, own, 0.0)

@@ -88,14 +88,18 @@ class FrankyBackend(RealArmBackend):
                  connect_timeout_s: float = 60.0):
         if not address:
             raise RuntimeError("the franky backend needs the arm's address (parameter franky_address)")
-        franky = self.franky = _franky()
+        self.franky = _franky()
         self.task = load_task(task)
         self.cfg = config or FrankySkillConfig.from_yaml(self.task)
         self.drawer_pregrasp_width = self.cfg.drawer_pregrasp_width
         self.address = address
         self._fault: str = ''
-        self._lock = threading.Lock()
-        deadline = time.monotonic() + connect_timeout_s
+        self._connect(connect_timeout_s)
+
+    def _connect(self, timeout_s: float) -> None:
+        """Connect to the arm and its hand, and set the collision behaviour."""
+        franky, address = self.franky, self.address
+        deadline = time.monotonic() + timeout_s
         while True:
             # an arm (or the franky lab) that is still starting refuses the connection: try again
             # until the deadline, then say where nothing answered
@@ -111,28 +115,36 @@ class FrankyBackend(RealArmBackend):
                                    f'for libfranka 0.9.2): {exc}') from None
             except franky.Exception as exc:
                 if time.monotonic() >= deadline:
-                    raise RuntimeError(f'cannot connect to the arm at {address} within {connect_timeout_s:g} s: '
+                    raise RuntimeError(f'cannot connect to the arm at {address} within {timeout_s:g} s: '
                                        f'{exc}') from None
                 time.sleep(0.5)
         self.robot.set_collision_behavior(self.cfg.torque_thresholds, self.cfg.force_thresholds)
 
     # --- state -------------------------------------------------------------------------------
     def state(self) -> WorldState:
-        s = self.robot.state
-        pose = s.O_T_EE
-        xyzw = np.asarray(pose.quaternion, float)
-        quat = np.array([xyzw[3], xyzw[0], xyzw[1], xyzw[2]])
-        return WorldState(np.asarray(pose.translation, float), quat if quat[0] >= 0 else -quat,
-                          self.gripper_width(), [], stamp=time.time())
+        return self.state_and_joint_state()[0]
 
     def gripper_width(self) -> float:
         return float(self.gripper.width)
 
     def joint_state(self):
-        s = self.robot.state
-        w = self.gripper_width()
-        return (list(JOINTS), np.concatenate([np.asarray(s.q, float), [w / 2, w / 2]]),
-                np.concatenate([np.asarray(s.dq, float), [0.0, 0.0]]))
+        return self.state_and_joint_state()[1]
+
+    def state_and_joint_state(self):
+        """The grasp frame and the joints of one robot state (one read of franky's latest), the
+        hand's width beside it."""
+        try:
+            s = self.robot.state
+            w = self.gripper_width()
+        except self.franky.Exception as exc:
+            raise RuntimeError(f'no robot state from the arm at {self.address}: {exc}') from None
+        pose = s.O_T_EE
+        xyzw = np.asarray(pose.quaternion, float)
+        quat = np.array([xyzw[3], xyzw[0], xyzw[1], xyzw[2]])
+        state = WorldState(np.asarray(pose.translation, float), quat if quat[0] >= 0 else -quat, w, [], stamp=time.time())
+        joints = (list(JOINTS), np.concatenate([np.asarray(s.q, float), [w / 2, w / 2]]),
+                  np.concatenate([np.asarray(s.dq, float), [0.0, 0.0]]))
+        return state, joints
 
     # --- faults ----------------------------------------------------------------------------------
     def refusal(self) -> str:
@@ -145,6 +157,13 @@ class FrankyBackend(RealArmBackend):
         """libfranka's automatic error recovery: the operator's call after a reflex. '' or why not."""
         try:
             ok = self.robot.recover_from_errors()
+        except self.franky.NetworkException:
+            # the connection itself was lost (the arm or its server restarted): connect anew
+            try:
+                self._connect(10.0)
+                ok = self.robot.recover_from_errors()
+            except (RuntimeError, self.franky.Exception) as exc:
+                return f'recovery failed: {exc}'
         except self.franky.Exception as exc:
             return f'recovery failed: {exc}'
         if not ok:
@@ -172,7 +191,7 @@ class FrankyBackend(RealArmBackend):
             raise
         except franky.Exception as exc:
             self._fault = f'{type(exc).__name__}: {exc}'
-            raise RealArmBackend.Fault(f'libfranka: {exc}') from None
+            raise RealArmBackend.Fault(f'libfranka ({self.address}): {exc}') from None
 
     def _move(self, motion: Any, should_cancel: ShouldCancel | None) -> None:
         self.robot.move(motion, asynchronous=True)

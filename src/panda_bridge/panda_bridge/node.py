@@ -286,7 +286,7 @@ class PandaBridge(Node):
                 self.tf_pub.publish(arm_tf_message(self.arm_frames.transforms(names, pos), stamp))
         except Exception as exc:  # a failed read must not stop the timer
             if self.context.ok():  # at shutdown the publishers go first; nothing to report then
-                self.get_logger().error(f'state publishing failed: {exc}')
+                self.get_logger().error(f'state publishing failed: {exc}', throttle_duration_sec=5.0)
 
     def after_event(self, *, render: bool = True) -> None:
         """A fresh state and fresh images after every reset and skill."""
