@@ -172,12 +172,20 @@ class FrankaSkillConfig:
     lift_speed: float
     pull_speed: float
     min_duration: float              # s, the shortest goto_pose
-    grip_force: float                # N
     gripper_speed: float             # m/s
+    grasp_epsilon_inner: float       # m, franka_gripper's grasp tolerances around the rod's width
+    grasp_epsilon_outer: float
+    pull_cartesian_impedances: list[float]   # N/m (x, y, z), Nm/rad (about x, y, z): the drawer pull's
     drawer_pregrasp_width: float
+    grip_force: float                # N per finger (world.yaml physics.grip_force)
+
+    @property
+    def grasp_force(self) -> float:
+        """N, the whole hand's grasp force, as franka_gripper's grasp takes it: both fingers."""
+        return 2.0 * self.grip_force
 
     @classmethod
-    def from_yaml(cls, **overrides: float) -> FrankaSkillConfig:
+    def from_yaml(cls, **overrides: Any) -> FrankaSkillConfig:
         text = (importlib.resources.files('panda_bridge') / 'config' / 'franka.yaml').read_text()
         values = dict(yaml.safe_load(text)['skills'])
         values.update(overrides)
@@ -335,9 +343,22 @@ class RealArmBackend(ArmBackend):
 
 
 class FrankaInterfaceBackend(RealArmBackend):
-    """A real Panda through frankapy. `arm` may be injected (tests use a fake FrankaArm);
+    """A real Panda through frankapy. `arm` may be injected (a FrankaArm made elsewhere);
     `franka_module` is where FrankaArm comes from: `frankapy` on a real cell, `panda_lab.frankapy`
-    for the simulated lab's control PC."""
+    for the simulated lab's control PC.
+
+    A move is goto_pose(block=False) polled with is_skill_done(ignore_errors=False): frankapy's
+    blocking goto_pose (and its default is_skill_done) swallow franka-interface's errors, so a
+    reflex would pass for a finished motion; polled this way it raises, and the skill ends as a
+    fault with franka-interface's words, and a cancel can stop the skill between polls. Gripper
+    commands block (frankapy's 2 s) and report nothing: the width read after a grasp tells
+    whether the rod is between the fingers. A call with a way-point outside frankapy's virtual
+    walls (which the task's workspace overlaps) is refused before the arm moves, where frankapy
+    would refuse it part-way through the skill."""
+
+    # frankapy's virtual walls (FrankaConstants.WORKSPACE_WALLS): goto_pose refuses a pose on or
+    # outside them
+    VIRTUAL_WALLS = ((-0.41, 0.75), (-0.46, 0.46), (-0.05, 1.0))
 
     def __init__(self, task: str = 'rod_in_box', *, arm: Any = None, config: FrankaSkillConfig | None = None,
                  franka_module: str = 'frankapy'):
@@ -372,11 +393,21 @@ class FrankaInterfaceBackend(RealArmBackend):
         from panda_emulation.arm import ARM_JOINTS, FINGER_JOINTS
         q = np.asarray(self.arm.get_joints(), float).reshape(7)
         w = float(self.arm.get_gripper_width())
-        dq = np.asarray(self.arm.get_joint_velocities(), float).reshape(7) if hasattr(self.arm, 'get_joint_velocities') \
-            else np.zeros(7)
+        dq = np.asarray(self.arm.get_joint_velocities(), float).reshape(7)
         return ARM_JOINTS + FINGER_JOINTS, np.concatenate([q, [w / 2, w / 2]]), np.concatenate([dq, [0.0, 0.0]])
 
     # --- skills ------------------------------------------------------------------------------
+    def _checked(self, call, state, own) -> str:
+        why = super()._checked(call, state, own)
+        if why:
+            return why
+        for step in arm_steps(call, state, own, self.task, self.drawer_pregrasp_width):
+            p = step.point
+            if step.kind == 'move' and not all(lo < v < hi for v, (lo, hi) in zip(p, self.VIRTUAL_WALLS)):
+                return (f'{call.skill}: the {step.phase} way-point ({p[0]:.3f}, {p[1]:.3f}, {p[2]:.3f}) is outside '
+                        "frankapy's virtual walls (-0.41 < x < 0.75, -0.46 < y < 0.46, -0.05 < z < 1.0)")
+        return ''
+
     def execute(self, call, *, feedback=None, should_cancel=None, state=None) -> SkillResult:
         self._cursor = None
         return super().execute(call, feedback=feedback, should_cancel=should_cancel, state=state)
@@ -389,28 +420,27 @@ class FrankaInterfaceBackend(RealArmBackend):
             goal = np.asarray(step.point, float)
             duration = max(c.min_duration, float(np.linalg.norm(goal - start)) / speeds[step.speed])
             self._cursor = goal
-            self._goto(tool_pose(goal, step.yaw), duration, should_cancel)
+            # the pull follows the drawer's slide: softer than frankapy's default impedance
+            soft = {'cartesian_impedances': list(c.pull_cartesian_impedances)} if step.speed == 'pull' else {}
+            self.arm.goto_pose(tool_pose(goal, step.yaw), duration=duration, use_impedance=True, block=False,
+                               ignore_errors=False, skill_desc=step.phase, **soft)
+            # a reflex raises here (FrankaArmException): the skill ends as a fault
+            while not self.arm.is_skill_done(ignore_errors=False):
+                if should_cancel is not None and should_cancel():
+                    raise _Canceled(step.phase)
+                time.sleep(0.01)
         elif step.kind == 'grasp':
-            self.arm.goto_gripper(step.width, grasp=True, speed=c.gripper_speed, force=c.grip_force)
+            self.arm.goto_gripper(step.width, grasp=True, speed=c.gripper_speed, force=c.grasp_force,
+                                  epsilon_inner=c.grasp_epsilon_inner, epsilon_outer=c.grasp_epsilon_outer,
+                                  block=True, ignore_errors=False, skill_desc=step.phase)
         elif step.width == skill_defs.GRIPPER_OPEN:
-            self.arm.open_gripper()
+            self.arm.open_gripper(block=True, skill_desc=step.phase)
         else:
-            self.arm.goto_gripper(step.width, grasp=False, speed=c.gripper_speed, force=0.0)
+            self.arm.goto_gripper(step.width, speed=c.gripper_speed, block=True, ignore_errors=False,
+                                  skill_desc=step.phase)
 
     def _stop(self) -> None:
         self.arm.stop_skill()
-
-    def _goto(self, pose: Any, duration: float, should_cancel: ShouldCancel | None) -> None:
-        """goto_pose with impedance; non-blocking where the arm can tell when it is done, so a
-        cancel can stop it mid-motion."""
-        if hasattr(self.arm, 'is_skill_done'):
-            self.arm.goto_pose(pose, duration=duration, use_impedance=True, block=False)
-            while not self.arm.is_skill_done():
-                if should_cancel is not None and should_cancel():
-                    raise _Canceled('motion')
-                time.sleep(0.01)
-        else:
-            self.arm.goto_pose(pose, duration=duration, use_impedance=True, block=True)
 
 
 class _Canceled(Exception):
