@@ -19,6 +19,12 @@ from typing import Any
 CAMERAS = ('overhead_camera', 'hand_camera')
 # what a realsense2_camera driver publishes per camera, as perception reads it on a real cell
 COLOR, DEPTH, INFO = 'color/image_raw', 'aligned_depth_to_color/image_raw', 'color/camera_info'
+
+
+def camera_base(camera: str, names: dict[str, str] | None = None, namespace: str = 'camera') -> str:
+    """Where a camera's topics are: `/<namespace>/<driver's camera_name>` (realsense2_camera's layout)."""
+    from mde_core.camera import camera_topic
+    return camera_topic((names or {}).get(camera, camera), '', namespace).rstrip('/')
 MOUNT_FRAMES = {'world': 'world', 'grasp': 'panda_hand_tcp'}
 
 
@@ -56,21 +62,26 @@ def rate_check(name: str, seen: Seen | None, min_hz: float, fix: str) -> Check:
 
 
 def camera_checks(camera: str, topics: dict[str, Seen], static: dict[tuple[str, str], Any], calibration: Any,
-                  min_hz: float) -> list[Check]:
-    """Colour, depth and camera_info of one camera: there, fast enough, the encodings perception
-    reads, sizes that agree, a frame id the calibration on /tf_static names."""
-    driver = f'start the {camera} driver (realsense2_camera with camera_name:={camera}, align_depth.enable:=true)'
-    out = [rate_check(f'/{camera}/{COLOR}', topics.get(f'/{camera}/{COLOR}'), min_hz, driver),
-           rate_check(f'/{camera}/{DEPTH}', topics.get(f'/{camera}/{DEPTH}'), min_hz,
+                  min_hz: float, base: str | None = None) -> list[Check]:
+    """Colour, depth and camera_info of one camera (under `base`, its topics' prefix): there, fast
+    enough, the encodings perception reads, sizes that agree, a frame id the calibration on
+    /tf_static names."""
+    base = base or camera_base(camera)
+    name = base.rsplit('/', 1)[-1]
+    ns = base[:-len(name)].strip('/')
+    driver = (f'start the {camera} driver (realsense2_camera with camera_namespace:={ns or "/"} '
+              f'camera_name:={name}, align_depth.enable:=true)')
+    out = [rate_check(f'{base}/{COLOR}', topics.get(f'{base}/{COLOR}'), min_hz, driver),
+           rate_check(f'{base}/{DEPTH}', topics.get(f'{base}/{DEPTH}'), min_hz,
                       driver + '; the aligned depth stream must be on')]
-    img = (topics.get(f'/{camera}/{COLOR}') or Seen()).last
-    depth = (topics.get(f'/{camera}/{DEPTH}') or Seen()).last
-    info = (topics.get(f'/{camera}/{INFO}') or Seen()).last
+    img = (topics.get(f'{base}/{COLOR}') or Seen()).last
+    depth = (topics.get(f'{base}/{DEPTH}') or Seen()).last
+    info = (topics.get(f'{base}/{INFO}') or Seen()).last
     if info is None:
-        out.append(Check(f'/{camera}/{INFO}', False, 'nothing received', driver))
+        out.append(Check(f'{base}/{INFO}', False, 'nothing received', driver))
     elif img is not None:
         same = (info.width, info.height) == (img.width, img.height) and info.k[0] > 0
-        out.append(Check(f'/{camera}/{INFO}', same, f'{info.width} x {info.height}, fx {info.k[0]:.1f}'
+        out.append(Check(f'{base}/{INFO}', same, f'{info.width} x {info.height}, fx {info.k[0]:.1f}'
                          + ('' if same else f' but the image is {img.width} x {img.height}'),
                          'use the camera_info of the colour stream the images come from'))
     if img is not None:
@@ -135,17 +146,51 @@ def connection_check(bridge: Bridge, arm_answers: bool) -> Check:
                  'the bridge\'s log says why frankapy could not connect')
 
 
+@dataclass
+class CameraNames:
+    """Where perception reads each camera (its parameters; defaults: realsense2_camera's layout)."""
+    namespace: str = 'camera'
+    names: dict[str, str] = field(default_factory=lambda: {c: c for c in CAMERAS})
+
+    def base(self, camera: str) -> str:
+        return camera_base(camera, self.names, self.namespace)
+
+
+def names_check(cameras: CameraNames, published: set[str]) -> Check:
+    """Which camera streams the graph has, beside the ones perception reads: a driver started
+    with another name or namespace is named, with the parameter to set."""
+    seen = sorted(t[:-len('/' + COLOR)] for t in published if t.endswith('/' + COLOR))
+    wanted = [cameras.base(c) for c in CAMERAS]
+    missing = [w for w in wanted if w not in seen]
+    detail = (f'perception reads {", ".join(wanted)}; the graph has colour streams under '
+              f'{", ".join(seen) if seen else "no camera"}')
+    others = [t for t in seen if t not in wanted]
+    fix = ''
+    if missing and others:
+        fix = (f'start the drivers as perception expects (camera_namespace:={cameras.namespace or "/"}, camera_name:='
+               f'{" / ".join(cameras.names[c] for c in CAMERAS)}), or tell perception where they are: its parameters '
+               f'camera_namespace, overhead_camera_name and hand_camera_name (e.g. {others[0]} is camera_namespace '
+               f'{others[0].rsplit("/", 2)[-2] if others[0].count("/") > 1 else "(empty)"}, name '
+               f'{others[0].rsplit("/", 1)[-1]})')
+    elif missing:
+        fix = 'start the camera drivers (realsense2_camera, one per camera)'
+    return Check('camera names', not missing, detail, fix)
+
+
 def evaluate(topics: dict[str, Seen], static: dict[tuple[str, str], Any], calibration: Any, calibration_error: str,
              arm_answers: bool, services: set[str], actions: set[str], reach: tuple[int, list[str]], task: str,
-             min_hz: float, bridge: Bridge | None = None) -> list[Check]:
+             min_hz: float, bridge: Bridge | None = None, cameras: CameraNames | None = None,
+             published: set[str] | None = None) -> list[Check]:
     """Every check from what was seen (plain Python: tests feed it directly)."""
     bridge = bridge or Bridge()
+    cameras = cameras or CameraNames()
     has = f'{calibration.source}: {", ".join(sorted(calibration.cameras))}' if calibration is not None else ''
     checks = [Check('calibration file', calibration is not None, has or calibration_error,
                     'run ./mde calibrate (emulated cell) or write the cell\'s extrinsics and hand-eye transform '
                     '(format: src/mde_perception/mde_perception/calibration.py)')]
+    checks.append(names_check(cameras, published if published is not None else set(topics)))
     for cam in CAMERAS:
-        checks += camera_checks(cam, topics, static, calibration, min_hz)
+        checks += camera_checks(cam, topics, static, calibration, min_hz, cameras.base(cam))
     start = ('start the hardware stack (./mde up --config config/stack/hardware.yaml); the bridge serves once '
              + ('franky reaches the arm' if bridge.backend == 'franky' else 'frankapy reaches franka-interface'))
     checks.append(rate_check('/joint_states', topics.get('/joint_states'), 5.0, start))
@@ -175,7 +220,8 @@ def evaluate(topics: dict[str, Seen], static: dict[tuple[str, str], Any], calibr
     return checks
 
 
-def listen(seconds: float) -> tuple[dict[str, Seen], dict[tuple[str, str], Any], bool, set[str], set[str], Bridge]:
+def listen(seconds: float) -> tuple[dict[str, Seen], dict[tuple[str, str], Any], bool, set[str], set[str], Bridge,
+                                    set[str], CameraNames]:
     import rclpy
     from mde_core.ros_runtime import ActionClient, SpinThread, close_node
     from mde_interfaces.action import ExecuteSkill
@@ -214,10 +260,12 @@ def listen(seconds: float) -> tuple[dict[str, Seen], dict[tuple[str, str], Any],
             for t in msg.transforms:
                 static[(t.header.frame_id, t.child_frame_id)] = t
     try:
+        cameras = camera_names(node)
         for cam in CAMERAS:
-            node.create_subscription(Image, f'/{cam}/{COLOR}', on(f'/{cam}/{COLOR}'), reliable)
-            node.create_subscription(Image, f'/{cam}/{DEPTH}', on(f'/{cam}/{DEPTH}'), reliable)
-            node.create_subscription(CameraInfo, f'/{cam}/{INFO}', on(f'/{cam}/{INFO}'), reliable)
+            base = cameras.base(cam)
+            node.create_subscription(Image, f'{base}/{COLOR}', on(f'{base}/{COLOR}'), reliable)
+            node.create_subscription(Image, f'{base}/{DEPTH}', on(f'{base}/{DEPTH}'), reliable)
+            node.create_subscription(CameraInfo, f'{base}/{INFO}', on(f'{base}/{INFO}'), reliable)
         node.create_subscription(JointState, '/joint_states', on('/joint_states'), reliable)
         node.create_subscription(ros_convert.WorldStateMsg, '/panda_bridge/robot_state', on('/panda_bridge/robot_state'), reliable)
         node.create_subscription(ros_convert.WorldStateMsg, '/perception/world_state', on('/perception/world_state'), reliable)
@@ -243,29 +291,44 @@ def listen(seconds: float) -> tuple[dict[str, Seen], dict[tuple[str, str], Any],
         services = {name for name, _ in node.get_service_names_and_types()}
         actions = {name[:-len('/_action/send_goal')] for name in services if name.endswith('/_action/send_goal')}
         bridge = bridge_parameters(node) if '/panda_bridge/get_parameters' in services else Bridge()
+        published = {name for name, _ in node.get_topic_names_and_types()}
         with lock:
-            return dict(topics), dict(static), arm_answers, services, actions, bridge
+            return dict(topics), dict(static), arm_answers, services, actions, bridge, published, cameras
     finally:
         close_node(node, executor, thread, context=ctx)
 
 
-def bridge_parameters(node: Any, timeout_s: float = 5.0) -> Bridge:
-    """The running bridge's backend parameters (its get_parameters service); defaults if it does not answer."""
+def node_parameters(node: Any, target: str, names: list[str], timeout_s: float = 5.0) -> list[Any] | None:
+    """A running node's parameter values (its get_parameters service), None if it does not answer."""
     from rcl_interfaces.srv import GetParameters
-    client = node.create_client(GetParameters, '/panda_bridge/get_parameters')
-    names = ['backend', 'franky_address', 'publish_arm_frames']
+    client = node.create_client(GetParameters, f'{target}/get_parameters')
     if not client.wait_for_service(timeout_sec=timeout_s):
-        return Bridge()
+        return None
     future = client.call_async(GetParameters.Request(names=names))
     deadline = time.monotonic() + timeout_s
     while not future.done() and time.monotonic() < deadline:
         time.sleep(0.05)
-    if not future.done() or future.result() is None:
-        return Bridge()
-    values = future.result().values
-    if len(values) != len(names):
+    if not future.done() or future.result() is None or len(future.result().values) != len(names):
+        return None
+    return list(future.result().values)
+
+
+def bridge_parameters(node: Any, timeout_s: float = 5.0) -> Bridge:
+    """The running bridge's backend parameters; defaults if it does not answer."""
+    values = node_parameters(node, '/panda_bridge', ['backend', 'franky_address', 'publish_arm_frames'], timeout_s)
+    if values is None:
         return Bridge()
     return Bridge(values[0].string_value or 'mujoco', values[1].string_value, bool(values[2].bool_value))
+
+
+def camera_names(node: Any, timeout_s: float = 3.0) -> CameraNames:
+    """Where the running perception reads its cameras (realsense2_camera's layout if none answers)."""
+    values = node_parameters(node, '/perception', ['camera_namespace', 'overhead_camera_name', 'hand_camera_name'],
+                             timeout_s)
+    if values is None:
+        return CameraNames()
+    return CameraNames(values[0].string_value, {'overhead_camera': values[1].string_value or 'overhead_camera',
+                                                'hand_camera': values[2].string_value or 'hand_camera'})
 
 
 def main(args: Any) -> int:
@@ -282,9 +345,9 @@ def main(args: Any) -> int:
         calibration_error = str(exc)
     task = load_task(args.task)
     print(f'mde check-cell: listening {args.listen:g} s for the {args.task} cell ...', flush=True)
-    topics, static, arm_answers, services, actions, bridge = listen(args.listen)
+    topics, static, arm_answers, services, actions, bridge, published, cameras = listen(args.listen)
     checks = evaluate(topics, static, calibration, calibration_error, arm_answers, services, actions,
-                      unreachable(task), args.task, args.min_rate, bridge)
+                      unreachable(task), args.task, args.min_rate, bridge, cameras, published)
     for c in checks:
         for line in c.lines():
             print(line)

@@ -22,4 +22,4 @@ nodes:
     respawn: false
     ready:
       services: [/lab/reset_scene]
-      topics: [/lab/true_state, /overhead_camera/color/image_raw]
+      topics: [/lab/true_state, /camera/overhead_camera/color/image_raw]

@@ -39,10 +39,11 @@ class Cell:
         from sensor_msgs.msg import CameraInfo, Image
         self.node, self.world = node, world
         qos = QoSProfile(depth=2, reliability=ReliabilityPolicy.RELIABLE)
-        self.pubs = {cam: (node.create_publisher(Image, f'/{cam}/color/image_raw', qos),
-                           node.create_publisher(Image, f'/{cam}/aligned_depth_to_color/image_raw', qos),
-                           node.create_publisher(CameraInfo, f'/{cam}/color/camera_info', qos),
-                           node.create_publisher(CameraInfo, f'/{cam}/aligned_depth_to_color/camera_info', qos))
+        # as realsense2_camera publishes them by default: /camera/<camera_name>/...
+        self.pubs = {cam: (node.create_publisher(Image, f'/camera/{cam}/color/image_raw', qos),
+                           node.create_publisher(Image, f'/camera/{cam}/aligned_depth_to_color/image_raw', qos),
+                           node.create_publisher(CameraInfo, f'/camera/{cam}/color/camera_info', qos),
+                           node.create_publisher(CameraInfo, f'/camera/{cam}/aligned_depth_to_color/camera_info', qos))
                      for cam in CAMERAS}
         self.robot_pub = node.create_publisher(WorldStateMsg, '/panda_bridge/robot_state', 10)
         self.fault: str | None = None

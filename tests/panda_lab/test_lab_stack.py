@@ -163,7 +163,7 @@ def test_the_bring_up_check_passes_on_the_simulated_lab(lab):
                          capture_output=True, text=True, timeout=120)
     assert run.returncode == 0, run.stdout + run.stderr
     assert 'FAIL' not in run.stdout
-    for what in ('/overhead_camera/color/image_raw', '/hand_camera/aligned_depth_to_color/image_raw',
+    for what in ('/camera/overhead_camera/color/image_raw', '/camera/hand_camera/aligned_depth_to_color/image_raw',
                  '/tf_static world -> overhead_camera_color_optical_frame',
                  '/tf_static panda_hand_tcp -> hand_camera_color_optical_frame', 'frankapy connection', 'arm reach'):
         assert what in run.stdout, run.stdout

@@ -39,5 +39,5 @@ def test_the_hardware_layout_shows_the_camera_drivers_topics():
     assert doc == json.loads(foxglove_layout.layout_json(hardware=True))
     topics = {s for s in _strings(doc) if s.startswith('/')}
     for cam in ('overhead_camera', 'hand_camera'):
-        assert {f'/{cam}/color/image_raw', f'/{cam}/color/camera_info'} <= topics
+        assert {f'/camera/{cam}/color/image_raw', f'/camera/{cam}/color/camera_info'} <= topics
         assert f'/{cam}/image_raw' not in topics

@@ -15,6 +15,19 @@ from typing import Any
 
 import numpy as np
 
+# realsense2_camera (4.x) publishes under /<camera_namespace>/<camera_name>/..., its namespace
+# `camera` by default; these are its topics perception reads
+DRIVER_NAMESPACE = 'camera'
+DRIVER_COLOR, DRIVER_DEPTH = 'color/image_raw', 'aligned_depth_to_color/image_raw'
+DRIVER_COLOR_INFO, DRIVER_DEPTH_INFO = 'color/camera_info', 'aligned_depth_to_color/camera_info'
+
+
+def camera_topic(camera: str, topic: str, namespace: str = DRIVER_NAMESPACE) -> str:
+    """A camera's topic as its driver publishes it: `/<namespace>/<camera>/<topic>`, or
+    `/<camera>/<topic>` with no namespace (the emulated bridge's layout)."""
+    ns = namespace.strip('/')
+    return f'/{ns}/{camera}/{topic.strip("/")}' if ns else f'/{camera}/{topic.strip("/")}'
+
 
 def color_optical_frame(camera: str) -> str:
     """The frame a real camera's colour images (and aligned depth) carry, as realsense2_camera names

@@ -40,6 +40,7 @@ import time
 import numpy as np
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped
+from mde_core.camera import camera_topic
 from mde_core.geometry import quat_to_matrix
 from mde_core.tasks import TASK_NAMES, TaskError, load_task
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
@@ -100,10 +101,17 @@ class PerceptionNode(Node):
         rate = float(self.declare_parameter('rate_hz', 2.0).value)
         # cameras without a depth image: rods are placed with the table plane (less accurate)
         colour_only = [c.strip() for c in self.declare_parameter('colour_only_cameras', '').value.split(',') if c.strip()]
-        # each camera's topics under its name: the emulation's by default, a driver's on a real cell
-        image_topic = str(self.declare_parameter('image_topic', 'image_raw').value).strip('/')
-        depth_topic = str(self.declare_parameter('depth_topic', 'depth/image_raw').value).strip('/')
-        info_topic = str(self.declare_parameter('info_topic', 'camera_info').value).strip('/')
+        # each camera's topics as realsense2_camera publishes them by default:
+        # /<camera_namespace>/<camera name>/<topic> (the emulated bridge's: namespace '' and its own
+        # topic names, config/params/perception.yaml); remapping still applies on top
+        # (the defaults are mde_core.camera's DRIVER_* names, spelled out for the parameter reference)
+        image_topic = str(self.declare_parameter('image_topic', 'color/image_raw').value).strip('/')
+        depth_topic = str(self.declare_parameter('depth_topic', 'aligned_depth_to_color/image_raw').value).strip('/')
+        info_topic = str(self.declare_parameter('info_topic', 'color/camera_info').value).strip('/')
+        namespace = str(self.declare_parameter('camera_namespace', 'camera').value).strip('/')
+        names = {'overhead_camera': str(self.declare_parameter('overhead_camera_name', 'overhead_camera').value),
+                 'hand_camera': str(self.declare_parameter('hand_camera_name', 'hand_camera').value)}
+        names = {cam: name.strip('/') or cam for cam, name in names.items()}
         depth_tol = float(self.declare_parameter('depth_pairing_tolerance_s', 0.02).value)
         self.hand_tol = float(self.declare_parameter('hand_pairing_tolerance_s', 0.25).value)
         self.max_age = float(self.declare_parameter('max_frame_age_s', 1.0).value)
@@ -161,8 +169,13 @@ class PerceptionNode(Node):
         reliable = QoSProfile(depth=2, reliability=ReliabilityPolicy.RELIABLE)
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
+        def topic_of(cam: str, topic: str) -> str:
+            # relative (no leading /): a node namespace and remapping apply as to any other topic
+            return camera_topic(names[cam], topic, namespace).lstrip('/')
+
         def part(kind, cam, topic, name):
-            self.create_subscription(kind, f'{cam}/{topic}', lambda m: self.on_part(cam, name, m), reliable, callback_group=group)
+            self.create_subscription(kind, topic_of(cam, topic), lambda m: self.on_part(cam, name, m), reliable,
+                                     callback_group=group)
 
         for cam in CAMERAS:
             part(Image, cam, image_topic, 'image')
@@ -170,7 +183,7 @@ class PerceptionNode(Node):
                 part(Image, cam, depth_topic, 'depth')
             if self.poses == 'topic':   # otherwise the poses come from the calibration or /tf_static alone
                 part(PoseStamped, cam, 'pose', 'pose')
-            self.create_subscription(CameraInfo, f'{cam}/{info_topic}', lambda m, c=cam: self.on_info(c, m), reliable,
+            self.create_subscription(CameraInfo, topic_of(cam, info_topic), lambda m, c=cam: self.on_info(c, m), reliable,
                                      callback_group=group)
         if self.static is not None:
             # every publisher's latched message, not only the last one's

@@ -22,6 +22,8 @@ FEEDBACK = '/mde_planner/plan_task/_action/feedback'
 STATE = '/perception/world_state'
 # the cameras' image and camera_info topics: the emulated bridge's, or a RealSense driver's (hardware stack)
 IMAGE_TOPICS = {False: ('image_raw', 'camera_info'), True: ('color/image_raw', 'color/camera_info')}
+# ... under each camera's name, in realsense2_camera's default namespace on the hardware stack
+CAMERA_PREFIX = {False: '', True: '/camera'}
 
 
 def layout_json(hardware: bool = False) -> str:
@@ -36,8 +38,9 @@ def layout_json(hardware: bool = False) -> str:
             layers={'grid': fl.BaseRendererGridLayerSettings(frame_id='world', size=1.2, divisions=12,
                                                             position=(0.5, 0.0, 0.0))},
         ))
-    images = [fl.ImagePanel(title=f'/{cam}/{image}', config=fl.ImageConfig(image_mode=fl.ImageModeConfig(
-        image_topic=f'/{cam}/{image}', calibration_topic=f'/{cam}/{info}'))) for cam in CAMERAS]
+    pre = CAMERA_PREFIX[hardware]
+    images = [fl.ImagePanel(title=f'{pre}/{cam}/{image}', config=fl.ImageConfig(image_mode=fl.ImageModeConfig(
+        image_topic=f'{pre}/{cam}/{image}', calibration_topic=f'{pre}/{cam}/{info}'))) for cam in CAMERAS]
     feedback = fl.RawMessagesPanel(title="the planner's feedback", config=fl.RawMessagesConfig(topic_path=FEEDBACK))
     state = fl.RawMessagesPanel(title='perceived world state', config=fl.RawMessagesConfig(topic_path=STATE))
     right = fl.SplitContainer(direction='column', items=[fl.SplitItem(proportion=1, content=p)

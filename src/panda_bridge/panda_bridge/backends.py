@@ -8,11 +8,9 @@ perception's objects in.
 """
 from __future__ import annotations
 
-import abc
 import importlib
 import importlib.resources
 import time
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -22,68 +20,16 @@ from mde_core.camera import CameraModel
 from mde_core.geometry import gripper_down_quat, quat_from_matrix, quat_to_matrix
 from mde_core.skills import SkillResult
 from mde_core.tasks import Task, load_task
-from mde_core.world import ROD, SkillCall, WorldState, held_object
+from mde_core.world import WorldState
 
 from mde_core import skills as skill_defs
 
-# A gripper that closed this far below the rod's width has nothing between its fingers (the
-# Panda hand's width reading is good to about a millimetre).
-HELD_WIDTH_TOL = 0.005
+from .arm import ArmBackend, Feedback, ShouldCancel
+from .real_arm import HELD_WIDTH_TOL, ArmStep, RealArmBackend, _Canceled, arm_steps, not_held_problem
 
-Feedback = Callable[[str, float], None]
-ShouldCancel = Callable[[], bool]
-
-
-class ArmBackend(abc.ABC):
-    """What the bridge node needs from an arm."""
-    emulated: bool = False
-
-    @abc.abstractmethod
-    def execute(self, call: SkillCall, *, feedback: Feedback | None = None,
-                should_cancel: ShouldCancel | None = None, state: WorldState | None = None) -> SkillResult:
-        """Run a skill. `state` is the world as perceived (the real arm needs it to check targets
-        and preconditions; the emulation uses its own true state)."""
-
-    @abc.abstractmethod
-    def state(self) -> WorldState:
-        """What the arm itself knows: grasp frame, gripper width (and, emulated, the objects)."""
-
-    @abc.abstractmethod
-    def joint_state(self) -> tuple[list[str], np.ndarray, np.ndarray]:
-        ...
-
-    def state_and_joint_state(self) -> tuple[WorldState, tuple[list[str], np.ndarray, np.ndarray]]:
-        """state() and joint_state(), of one instant where the backend can read both at once."""
-        return self.state(), self.joint_state()
-
-    # emulation only
-    def reset(self, task: str, seed: int) -> WorldState:
-        raise NotImplementedError(f'{type(self).__name__} cannot reset the scene: only the emulation can')
-
-    def settle(self, duration_s: float, *, still_speed: float | None = None) -> WorldState:
-        raise NotImplementedError(f'{type(self).__name__} cannot run the world on: only the emulation can')
-
-    def render(self, camera: str) -> tuple[np.ndarray, np.ndarray]:
-        raise NotImplementedError(f'{type(self).__name__} has no simulated cameras')
-
-    def camera_model(self, camera: str) -> CameraModel:
-        raise NotImplementedError(f'{type(self).__name__} has no simulated cameras')
-
-    def capture(self, cameras) -> tuple[WorldState, dict[str, tuple[np.ndarray, np.ndarray, CameraModel]]]:
-        """The state and each camera's (rgb, depth, camera model), all of one instant."""
-        raise NotImplementedError(f'{type(self).__name__} has no simulated cameras')
-
-    def close_renderers(self) -> None:  # noqa: B027 - a no-op by default: only the emulation renders
-        """Release the calling thread's rendering resources (emulation only)."""
-
-    def set_disturbance(self, name: str) -> None:
-        """Make the world differ from any plan from the next reset on (emulation only)."""
-        raise ValueError(f'{type(self).__name__} is a real arm: disturbances exist only in the emulation')
-
-    def set_real_time_factor(self, factor: float) -> None:
-        """Pace the simulation at `factor` x real time from now on, 0: as fast as it runs (emulation only)."""
-        raise ValueError(f'{type(self).__name__} is a real arm: it moves in real time')
-
+__all__ = ['ArmBackend', 'ArmStep', 'Feedback', 'FrankaInterfaceBackend', 'FrankaSkillConfig', 'HELD_WIDTH_TOL',
+           'MujocoBackend', 'RealArmBackend', 'ShouldCancel', 'SimpleRigidTransform', 'arm_steps', 'make_backend',
+           'make_pose', 'not_held_problem', 'tool_pose']
 
 class MujocoBackend(ArmBackend):
     emulated = True
@@ -192,156 +138,6 @@ class FrankaSkillConfig:
         return cls(**values)
 
 
-@dataclass(frozen=True)
-class ArmStep:
-    """One step of a skill on a real arm, read from the skill's phases (skills.PHASES):
-    'move' (the grasp frame to `point` at heading `yaw`, at the phase's `speed`), 'grasp' (close on
-    what is between the fingers; `width` the rod's, 0 for none), 'gripper' (open or move the
-    fingers to `width`), or 'check' (the fingers still hold a rod of `width`: `outcome` 'missed'
-    or 'lost' and what it says if not)."""
-    kind: str
-    phase: str
-    point: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    yaw: float = 0.0
-    speed: str = ''
-    width: float = 0.0
-    rod: str = ''
-    outcome: str = ''
-
-
-def arm_steps(call: SkillCall, state: WorldState | None, own: WorldState, task: Task,
-              drawer_pregrasp_width: float) -> list[ArmStep]:
-    """A skill as the steps a real arm runs, as the emulated controllers read the same phases."""
-    here = own.ee_position.copy()
-    yaw = own.ee_yaw
-    # the rod between the fingers (if any), and its width: the grasp squeezes to it and the
-    # width reading tells whether it is still there
-    rod, rod_width = '', 0.0
-    if call.skill in skill_defs.STARTS_HOLDING:
-        held = held_object(state) if state is not None else None
-        if held is not None:
-            rod, rod_width = held.name, float(min(held.size[1:]))
-    elif state is not None and state.get(call.target) is not None and state.object(call.target).kind == ROD:
-        rod, rod_width = call.target, float(min(state.object(call.target).size[1:]))
-    holding = call.skill in skill_defs.STARTS_HOLDING
-    plan = skill_defs.executed(call, here, task)
-    steps: list[ArmStep] = []
-    for i, step in enumerate(plan):
-        ph = step.phase
-        if ph.action == 'move':
-            yaw = yaw if step.yaw is None else step.yaw
-            steps.append(ArmStep('move', ph.name, tuple(float(v) for v in step.point), float(yaw), ph.speed))
-            # checked once the hand is about to let go (or the skill ends): a width check
-            # after every move would stop the arm between them
-            if holding and rod and (i + 1 == len(plan) or plan[i + 1].phase.release):
-                steps.append(ArmStep('check', ph.name, width=rod_width, rod=rod, outcome='lost'))
-            continue
-        if ph.grasp:
-            steps.append(ArmStep('grasp', ph.name, width=rod_width if rod else 0.0, rod=rod))
-            if rod:
-                steps.append(ArmStep('check', ph.name, width=rod_width, rod=rod, outcome='missed'))
-                holding = True
-        else:
-            steps.append(ArmStep('gripper', ph.name, width=float(skill_defs.width_of(ph, drawer_pregrasp_width))))
-            if ph.release:
-                holding = False
-    return steps
-
-
-def not_held_problem(step: ArmStep, width: float) -> tuple[str, str] | None:
-    """The fingers stopped well short of the rod's width: nothing is between them."""
-    if width >= step.width - HELD_WIDTH_TOL:
-        return None
-    what = 'the fingers closed on nothing' if step.outcome == 'missed' else f'{step.rod} was lost from the fingers'
-    return step.outcome, (f'{step.rod} is not between the fingers after the {step.phase} '
-                          f'(width {width:.3f} m, the rod is {step.width:.3f} m): {what}')
-
-
-class RealArmBackend(ArmBackend):
-    """What a real arm's backends share: the call checked against the perceived world, the
-    skill run step by step with feedback and cancel between steps, faults reported, never raised.
-    Subclasses run the steps (`_run`) and stop the arm (`_stop`)."""
-    emulated = False
-    task: Task
-    drawer_pregrasp_width: float
-
-    class Fault(Exception):
-        """The arm reported an error (a reflex, a motion aborted): the skill ends as a fault."""
-
-    def set_task(self, task: str) -> None:
-        """The scene the next skills act on (the planner announces it with each goal): targets
-        and preconditions are checked against its objects."""
-        if task != self.task.name:
-            self.task = load_task(task)
-
-    def _checked(self, call: SkillCall, state: WorldState | None, own: WorldState) -> str:
-        """'' or why the call is refused before the arm moves."""
-        try:
-            if state is not None:
-                merged = state.copy()
-                merged.ee_position, merged.ee_quaternion, merged.gripper_width = own.ee_position, own.ee_quaternion, own.gripper_width
-                skill_defs.validate(call, merged, self.task)
-                # skills.precondition decides; asked here to refuse a bad call from any client
-                ok, why = skill_defs.precondition(call, merged, self.task)
-                if not ok:
-                    return f'precondition of {call.skill} does not hold: {why}'
-            else:
-                skill_defs.validate_params(call, self.task)
-        except (skill_defs.SkillError, ValueError, TypeError) as exc:
-            return str(exc)
-        return ''
-
-    def refusal(self) -> str:
-        """'' or why the arm takes no skill now (e.g. it is in a reflex until recovered)."""
-        return ''
-
-    def execute(self, call, *, feedback=None, should_cancel=None, state=None) -> SkillResult:
-        t0 = time.time()
-        own = self.state()
-        call = SkillCall(call.skill, call.target, call.params)
-        refused = self.refusal()
-        if refused:
-            return SkillResult(False, refused, own, 0.0, outcome='unavailable')
-        why = self._checked(call, state, own)
-        if why:
-            return SkillResult(False, why, own, 0.0)
-        steps = arm_steps(call, state, own, self.task, self.drawer_pregrasp_width)
-        problem: tuple[str, str] | None = None
-        try:
-            for i, step in enumerate(steps):
-                if should_cancel is not None and should_cancel():
-                    raise _Canceled(step.phase)
-                if feedback is not None:
-                    feedback(step.phase, i / len(steps))
-                if step.kind == 'check':
-                    if problem is None:
-                        problem = not_held_problem(step, self.gripper_width())
-                    continue
-                self._run(step, should_cancel)
-        except _Canceled as c:
-            self._stop()
-            return SkillResult(False, f'{call.skill} canceled during {c.phase}', self.state(), time.time() - t0, canceled=True)
-        except Exception as exc:  # the arm's own error (a reflex, a lost connection): report, never crash the node
-            return SkillResult(False, f'{call.skill} failed: {exc}', self.state(), time.time() - t0, outcome='fault')
-        if feedback is not None:
-            feedback(steps[-1].phase, 1.0)
-        if problem:
-            return SkillResult(False, problem[1], self.state(), time.time() - t0, outcome=problem[0])
-        return SkillResult(True, f'{call.skill} completed', self.state(), time.time() - t0)
-
-    @abc.abstractmethod
-    def _run(self, step: ArmStep, should_cancel: ShouldCancel | None) -> None:
-        """Run one move, grasp or gripper step; raise _Canceled when should_cancel() turns true."""
-
-    @abc.abstractmethod
-    def _stop(self) -> None:
-        """Stop the arm where it is (a cancel)."""
-
-    @abc.abstractmethod
-    def gripper_width(self) -> float:
-        ...
-
-
 class FrankaInterfaceBackend(RealArmBackend):
     """A real Panda through frankapy. `arm` may be injected (a FrankaArm made elsewhere);
     `franka_module` is where FrankaArm comes from: `frankapy` on a real cell, `panda_lab.frankapy`
@@ -441,12 +237,6 @@ class FrankaInterfaceBackend(RealArmBackend):
 
     def _stop(self) -> None:
         self.arm.stop_skill()
-
-
-class _Canceled(Exception):
-    def __init__(self, phase: str):
-        super().__init__(phase)
-        self.phase = phase
 
 
 def make_backend(kind: str, **kwargs) -> ArmBackend:

@@ -32,7 +32,8 @@ from mde_core.geometry import gripper_down_quat
 from mde_core.tasks import Task, load_task
 from mde_core.world import WorldState
 
-from .backends import ArmStep, RealArmBackend, ShouldCancel, _Canceled
+from .arm import ShouldCancel
+from .real_arm import ArmStep, RealArmBackend, _Canceled
 
 
 def lab_address(domain: int | None = None) -> str:

@@ -75,8 +75,9 @@ class PandaBridge(Node):
         else:
             self._follow_perception_and_the_planner(timers)
         self._refuse_a_second_arm(since=created)
-        if hasattr(self.backend, 'recover'):
-            # after a reflex the arm takes no skill until someone decides it may go on
+        # after a reflex the arm takes no skill until someone decides it may go on (real arms only)
+        self.recover_arm = getattr(self.backend, 'recover', None)
+        if self.recover_arm is not None:
             self.create_service(Trigger, '~/recover', self.recover, callback_group=events)
         # Every goal is accepted and a malformed or concurrent one is then aborted with a message:
         # a rejected goal cannot tell the client why.
@@ -122,8 +123,9 @@ class PandaBridge(Node):
         if franky_address == 'lab':
             from .franky_backend import lab_address
             franky_address = lab_address()
-        franky = {'address': franky_address}
-        return {'mujoco': emulation, 'franky': franky}.get(self.backend_name, franka)
+        franky: dict = {'address': franky_address}
+        options: dict[str, dict] = {'mujoco': emulation, 'franky': franky}
+        return options.get(self.backend_name, franka)
 
     def _start_backend(self, options: dict) -> None:
         try:
@@ -234,7 +236,8 @@ class PandaBridge(Node):
             res.success, res.message = False, f'the arm is busy ({self.active_goal}): nothing to recover while it moves'
             return res
         try:
-            why = self.backend.recover()
+            assert self.recover_arm is not None   # the service exists only where the backend can recover
+            why = self.recover_arm()
         finally:
             self.busy.release()
         res.success, res.message = not why, why or 'the arm recovered from its errors: it takes skills again'

@@ -6,12 +6,14 @@ a real cell, so that the hardware stack (config/stack/hardware.yaml) runs unchan
 - the arm's control PC: franka-interface's answers to frankapy's FrankaArm calls (control_pc.py),
   served on a local socket (link.py) that the bridge's franka backend reaches through
   `panda_lab.frankapy` (the bridge's `franka_module` parameter);
-- the cameras' drivers, as realsense2_camera publishes them, each camera at its own rate and
-  stamped with its own capture time (never shared with another camera or with a robot state):
-    /<camera>/color/image_raw                     sensor_msgs/Image rgb8
-    /<camera>/color/camera_info                   sensor_msgs/CameraInfo
-    /<camera>/aligned_depth_to_color/image_raw    sensor_msgs/Image 16UC1, millimetres, 0 = no depth
-    /<camera>/aligned_depth_to_color/camera_info
+- the cameras' drivers, as realsense2_camera 4.x publishes them with its default namespace
+  (`camera_namespace` parameter, `camera`) and the camera's name as `camera_name`, each camera at
+  its own rate and stamped with its own capture time (never shared with another camera or with a
+  robot state):
+    /camera/<camera>/color/image_raw                     sensor_msgs/Image rgb8
+    /camera/<camera>/color/camera_info                   sensor_msgs/CameraInfo
+    /camera/<camera>/aligned_depth_to_color/image_raw    sensor_msgs/Image 16UC1, millimetres, 0 = no depth
+    /camera/<camera>/aligned_depth_to_color/camera_info
   frame ids `<camera>_color_optical_frame`; images through the emulated sensor model (`sensor_model`;
   empty: the world file's, as for the emulated bridge; d435: noise, invalid pixels, and the cameras
   mounted off their design poses as the world file's `cell_seed` has it, which `./mde calibrate`
@@ -29,7 +31,14 @@ import time
 
 import numpy as np
 from builtin_interfaces.msg import Time
-from mde_core.camera import color_optical_frame
+from mde_core.camera import (
+    DRIVER_COLOR,
+    DRIVER_COLOR_INFO,
+    DRIVER_DEPTH,
+    DRIVER_DEPTH_INFO,
+    camera_topic,
+    color_optical_frame,
+)
 from mde_interfaces.srv import ResetScene
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
@@ -77,10 +86,11 @@ class LabNode(Node):
         self.create_service(ResetScene, '/lab/reset_scene', self.reset_scene, callback_group=events)
         self.create_subscription(String, '/lab/fault', self.on_fault, 10, callback_group=events)
         self.create_timer(1.0 / max(state_rate, 0.1), self.publish_truth, callback_group=MutuallyExclusiveCallbackGroup())
-        self.pubs = {cam: (self.create_publisher(Image, f'/{cam}/color/image_raw', reliable),
-                           self.create_publisher(CameraInfo, f'/{cam}/color/camera_info', reliable),
-                           self.create_publisher(Image, f'/{cam}/aligned_depth_to_color/image_raw', reliable),
-                           self.create_publisher(CameraInfo, f'/{cam}/aligned_depth_to_color/camera_info', reliable))
+        ns = str(self.declare_parameter('camera_namespace', 'camera').value)   # realsense2_camera's default
+        self.pubs = {cam: (self.create_publisher(Image, camera_topic(cam, DRIVER_COLOR, ns), reliable),
+                           self.create_publisher(CameraInfo, camera_topic(cam, DRIVER_COLOR_INFO, ns), reliable),
+                           self.create_publisher(Image, camera_topic(cam, DRIVER_DEPTH, ns), reliable),
+                           self.create_publisher(CameraInfo, camera_topic(cam, DRIVER_DEPTH_INFO, ns), reliable))
                      for cam in CAMERAS}
         self._closing = threading.Event()
         self._drivers = [threading.Thread(target=self._driver, args=(cam, rates[cam]), daemon=True, name=cam)
