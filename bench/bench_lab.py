@@ -104,6 +104,9 @@ def _run_stack(name: str, stack_file: str, tasks: list[str], table_ns: str, seed
                     truth = table.state_at_rest(truth_topic)
                     reached = bool(rod) and truth is not None and load_task(task).in_container(truth, rod)
                     skills = clock.take()
+                    # an operator's call after a fault (a reflex): the real arms take no skill
+                    # before it; noted in the row, never done silently
+                    recovered = _recover_if_faulted(table, out.message)
                     rows.append({'path': name, 'task': task, 'seed': seed, 'reached': reached,
                                  'perceived_reached': bool(out.goal_reached), 'replans': int(out.replans),
                                  'steps': len(out.executed), 'plan_time_s': float(out.plan_time_s), 'total_s': total,
@@ -111,11 +114,24 @@ def _run_stack(name: str, stack_file: str, tasks: list[str], table_ns: str, seed
                                  'executed': [str(c) for c in out.executed], 'executed_models': list(out.executed_models),
                                  'step_deviations': [float(d) for d in out.step_deviations],
                                  'replan_reasons': list(out.replan_reasons), 'message': out.message,
-                                 'real_time': real_time[-1] if real_time else ''})
+                                 'real_time': real_time[-1] if real_time else '', 'recovered': recovered})
                     print(f'{name:22s} {task:14s} seed {seed}: {"reached" if reached else "NOT reached"} '
                           f'({len(out.executed)} steps, {out.replans} replans, {total:.1f} s) {out.message[-90:]}',
                           flush=True)
     return rows
+
+
+def _recover_if_faulted(table, message: str) -> str:
+    """'' or what the bridge's ~/recover said, called after a goal that ended in an arm fault."""
+    if 'arm fault' not in message and 'until it is recovered' not in message:
+        return ''
+    from panda_bridge.client import wait_future
+    from std_srvs.srv import Trigger
+    client = table.node.create_client(Trigger, '/panda_bridge/recover')
+    if not client.wait_for_service(timeout_sec=5.0):
+        return 'no /panda_bridge/recover'
+    res = wait_future(client.call_async(Trigger.Request()), 30.0)
+    return 'no answer' if res is None else res.message
 
 
 def report(rows: list[dict], args, wall: float, load: tuple[float, float]) -> str:
@@ -174,7 +190,8 @@ def report(rows: list[dict], args, wall: float, load: tuple[float, float]) -> st
               '- The judge. Emulated: /panda_bridge/true_state; lab: /lab/true_state (the stack never reads it).']
     lines += ['', '## Goals not reached', '']
     missed = [r for r in rows if not r['reached']]
-    lines += [f'- {r["path"]}, {r["task"]} seed {r["seed"]}: {r["message"]}' for r in missed] or ['- none']
+    lines += [f'- {r["path"]}, {r["task"]} seed {r["seed"]}: {r["message"]}'
+              + (f' (then recovered: {r["recovered"]})' if r.get('recovered') else '') for r in missed] or ['- none']
     return '\n'.join(lines) + '\n'
 
 

@@ -31,7 +31,7 @@ def test_a_missing_camera_and_arm_are_named_with_what_to_do(launch):
     assert status('/camera/overhead_camera/color/image_raw') == 'ok'
     assert status('/tf_static world -> overhead_camera_color_optical_frame') == 'ok'
     assert status('/camera/hand_camera/color/image_raw') == 'FAIL'
-    assert status('camera names') == 'FAIL'      # perception reads two streams, the graph has one
+    assert status('camera names') == 'ok'        # both drivers are named right; one sends nothing
     assert status('frankapy connection') == 'FAIL'
     assert status('/mde_planner/plan_task') == 'FAIL'
     # each failure says what to do

@@ -26,7 +26,8 @@ def _stack(name: str):
     stack = load_stack(ROOT / 'config' / 'stack' / name, without=['viz', 'foxglove'])
     for n in stack.nodes:
         if n.name == 'lab':
-            n.parameters.update({'sensor_model': 'none', 'overhead_camera_rate_hz': 2.0, 'hand_camera_rate_hz': 2.0})
+            n.parameters.update({'sensor_model': 'none', 'overhead_camera_rate_hz': 2.0, 'hand_camera_rate_hz': 2.0,
+                                 'real_time_factor': 1.0})   # alone on the machine: the world keeps real time
         if n.name == 'calibration_publisher':
             n.parameters['calibration_file'] = 'config/calibration/nominal.yaml'
     return stack

@@ -19,7 +19,8 @@ def test_the_franky_lab_reaches_a_rod_in_drawer_goal_judged_on_its_true_state():
     stack = load_stack(ROOT / 'config' / 'stack' / 'franky_lab_drawer.yaml', without=['viz', 'foxglove'])
     for n in stack.nodes:
         if n.name == 'lab':
-            n.parameters.update({'sensor_model': 'none', 'overhead_camera_rate_hz': 2.0, 'hand_camera_rate_hz': 2.0})
+            n.parameters.update({'sensor_model': 'none', 'overhead_camera_rate_hz': 2.0, 'hand_camera_rate_hz': 2.0,
+                                 'real_time_factor': 1.0})   # alone on the machine: the world keeps real time
         if n.name == 'calibration_publisher':
             n.parameters['calibration_file'] = 'config/calibration/nominal.yaml'
     task = load_task('rod_in_drawer')

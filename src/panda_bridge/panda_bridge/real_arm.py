@@ -8,6 +8,7 @@ import abc
 import time
 from dataclasses import dataclass
 
+import numpy as np
 from mde_core.skills import SkillResult
 from mde_core.tasks import Task, load_task
 from mde_core.world import ROD, SkillCall, WorldState, held_object
@@ -126,9 +127,22 @@ class RealArmBackend(ArmBackend):
         """'' or why the arm takes no skill now (e.g. it is in a reflex until recovered)."""
         return ''
 
+    def _state_or(self, fallback: WorldState) -> WorldState:
+        """The arm's state, or `fallback` where the arm no longer answers (its error is the result's)."""
+        try:
+            return self.state()
+        except Exception:   # the arm (or its link) is gone: the skill's result says so already
+            return fallback
+
     def execute(self, call, *, feedback=None, should_cancel=None, state=None) -> SkillResult:
         t0 = time.time()
-        own = self.state()
+        try:
+            own = self.state()
+        except Exception as exc:   # an arm that does not answer takes nothing
+            nowhere = WorldState(np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]), 0.0, [])
+            return SkillResult(False, f'the arm does not answer ({exc}): check the arm and its network, then recover it '
+                                      f'(ros2 service call /panda_bridge/recover std_srvs/srv/Trigger)', nowhere, 0.0,
+                               outcome='unavailable')
         call = SkillCall(call.skill, call.target, call.params)
         refused = self.refusal()
         if refused:
@@ -151,14 +165,15 @@ class RealArmBackend(ArmBackend):
                 self._run(step, should_cancel)
         except _Canceled as c:
             self._stop()
-            return SkillResult(False, f'{call.skill} canceled during {c.phase}', self.state(), time.time() - t0, canceled=True)
+            return SkillResult(False, f'{call.skill} canceled during {c.phase}', self._state_or(own), time.time() - t0,
+                               canceled=True)
         except Exception as exc:  # the arm's own error (a reflex, a lost connection): report, never crash the node
-            return SkillResult(False, f'{call.skill} failed: {exc}', self.state(), time.time() - t0, outcome='fault')
+            return SkillResult(False, f'{call.skill} failed: {exc}', self._state_or(own), time.time() - t0, outcome='fault')
         if feedback is not None:
             feedback(steps[-1].phase, 1.0)
         if problem:
-            return SkillResult(False, problem[1], self.state(), time.time() - t0, outcome=problem[0])
-        return SkillResult(True, f'{call.skill} completed', self.state(), time.time() - t0)
+            return SkillResult(False, problem[1], self._state_or(own), time.time() - t0, outcome=problem[0])
+        return SkillResult(True, f'{call.skill} completed', self._state_or(own), time.time() - t0)
 
     @abc.abstractmethod
     def _run(self, step: ArmStep, should_cancel: ShouldCancel | None) -> None:

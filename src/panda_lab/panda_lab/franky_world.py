@@ -60,6 +60,7 @@ CARTESIAN_REFLEX = 7      # libfranka's Errors: index of cartesian_reflex
 RATE_HZ = 1000.0
 SETTLE_S = 0.3            # simulated seconds the objects settle after a reset
 NOSLIP_ITERATIONS = 3
+HAND_JITTER_M = 2e-4       # the hand has stopped: its width within this over franky-sim's settle window
 REST_Q = (0.0, -0.6, 0.0, -2.4, 0.0, 1.8, 0.785)   # IK seed of the home pose
 
 
@@ -119,6 +120,30 @@ def _make_server_class():
                 return
             super().handle(server)
 
+    from franky_sim.franka_gripper_server import _SETTLE_STEPS, FrankaGripperServer, _MotionState
+
+    class LabGripperServer(FrankaGripperServer):
+        """franky-sim's hand, a grasp done when its fingers have stopped on the object as the real
+        hand's grasp is: the width within HAND_JITTER_M over the last _SETTLE_STEPS steps of the
+        command. franky-sim's own test (every step below 1e-5 m) is never met by fingers squeezing
+        a bar or a handle, whose contact jitters by up to 0.1 mm, and the grasp then never ends.
+        Moves (no squeeze) keep franky-sim's test."""
+
+        def _start_motion(self, *args, **kwargs):
+            self._widths = deque(maxlen=_SETTLE_STEPS)
+            super()._start_motion(*args, **kwargs)
+
+        def _check_motion_state(self):
+            w = float(self._robot.hand_width)
+            widths = getattr(self, '_widths', None)
+            if widths is not None and self._motion_state is _MotionState.GRASPING:
+                widths.append(w)
+                if len(widths) == widths.maxlen and max(widths) - min(widths) < HAND_JITTER_M:
+                    # stopped: let franky-sim's own bookkeeping end the command on this step
+                    self._prev_width = w
+                    self._settling_steps = max(self._settling_steps, _SETTLE_STEPS - 1)
+            super()._check_motion_state()
+
     class LabRobotServer(FrankaRobotServer):
         def __init__(self, robot, hostnames):
             super().__init__(robot, hostnames)
@@ -130,6 +155,12 @@ def _make_server_class():
             self.force_threshold: float | None = None   # N; None until the client sets one
             self.motion_cycles = 0
             self.cycles_without_command = 0
+
+        def _bind_children(self, hostname):
+            if self.robot.has_gripper:
+                hand = LabGripperServer(self.robot, hostname)
+                hand.init()
+                self._FrankaRobotServer__gripper_server = hand   # franky-sim keeps its hand private
 
         def _post_process_commands(self):
             if self.current_motion_id:
