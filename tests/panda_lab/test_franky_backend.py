@@ -9,6 +9,7 @@ import time
 import numpy as np
 import pytest
 from mde_core.tasks import load_task
+from mde_core.world import SkillCall
 
 from mde_core import skills
 
@@ -131,11 +132,17 @@ def test_a_server_that_stops_mid_skill_ends_it_as_a_fault_naming_the_address():
         world.close()
 
 
-def test_no_arm_at_the_address_is_one_clear_error():
+def test_no_arm_at_the_address_leaves_a_backend_that_says_so_and_records_nothing():
     from panda_bridge.franky_backend import FrankyBackend
     t0 = time.monotonic()
+    arm = FrankyBackend('rod_in_box', address='127.0.250.250', connect_timeout_s=3.0)
+    assert time.monotonic() - t0 < 10.0
+    # the bridge keeps serving: every skill is refused (unavailable: no transition), naming the address
+    out = arm.execute(SkillCall('pick', 'rod_0', [0.5, 0.1, 0.01, 0.0]))
+    assert not out.success and out.outcome == 'unavailable' and '127.0.250.250' in out.message, out.message
+    assert 'recover' in out.message
     with pytest.raises(RuntimeError, match='127.0.250.250'):
-        FrankyBackend('rod_in_box', address='127.0.250.250', connect_timeout_s=10.0)
-    assert time.monotonic() - t0 < 15.0
+        arm.state()
+    assert '127.0.250.250' in arm.recover()      # still nothing there: recovery says why
     with pytest.raises(RuntimeError, match='franky_address'):
         FrankyBackend('rod_in_box', address='')

@@ -95,7 +95,14 @@ class FrankyBackend(RealArmBackend):
         self.drawer_pregrasp_width = self.cfg.drawer_pregrasp_width
         self.address = address
         self._fault: str = ''
-        self._connect(connect_timeout_s)
+        self.robot: Any = None
+        self.gripper: Any = None
+        try:
+            self._connect(connect_timeout_s)
+        except RuntimeError as exc:
+            # the bridge goes on serving (its state says the arm is unavailable, every skill is
+            # refused with this message) until ~/recover reaches the arm
+            self._fault = str(exc)
 
     def _connect(self, timeout_s: float) -> None:
         """Connect to the arm and its hand, and set the collision behaviour."""
@@ -134,6 +141,8 @@ class FrankyBackend(RealArmBackend):
     def state_and_joint_state(self):
         """The grasp frame and the joints of one robot state (one read of franky's latest), the
         hand's width beside it."""
+        if self.robot is None:
+            raise RuntimeError(f'the arm is unavailable: {self._fault}')
         try:
             s = self.robot.state
             w = self.gripper_width()
@@ -149,6 +158,9 @@ class FrankyBackend(RealArmBackend):
 
     # --- faults ----------------------------------------------------------------------------------
     def refusal(self) -> str:
+        if self.robot is None:
+            return (f'the arm is unavailable ({self._fault}); once it answers, recover it '
+                    f'(ros2 service call /panda_bridge/recover std_srvs/srv/Trigger)')
         if self._fault:
             return (f'the arm stopped with an error and takes no skill until it is recovered '
                     f'(ros2 service call /panda_bridge/recover std_srvs/srv/Trigger): {self._fault}')
@@ -156,6 +168,11 @@ class FrankyBackend(RealArmBackend):
 
     def recover(self) -> str:
         """libfranka's automatic error recovery: the operator's call after a reflex. '' or why not."""
+        if self.robot is None:
+            try:
+                self._connect(10.0)
+            except RuntimeError as exc:
+                return f'recovery failed: {exc}'
         try:
             ok = self.robot.recover_from_errors()
         except self.franky.NetworkException:
@@ -215,6 +232,8 @@ class FrankyBackend(RealArmBackend):
         future.get()   # raises the hand's own error, if any (a grasp that found no object is not one)
 
     def _stop(self) -> None:
+        if self.robot is None:
+            return
         try:
             self.robot.stop()
         except self.franky.Exception:
