@@ -19,7 +19,7 @@ nodes:
     executable: franky_lab
     params: config/params/lab.yaml
     # franky-sim's 1 kHz loop is Python: on 2 cores beside the whole stack and two D435 cameras at
-    # 3 Hz it kept 0.04-0.86 of real time (bench/results/lab_franky.md, the first run), and motions,
+    # 3 Hz it kept 0.04-0.86 of real time (bench/results/lab_franky_rtf1.md), and motions,
     # grasps and perception then ran out of their wall-clock timeouts. The world runs at half speed
     # here, with the cameras at 2 Hz; set real_time_factor 1.0 where more cores allow (a real arm
     # moves in real time). /lab/real_time says what the loop keeps.

@@ -16,6 +16,20 @@ from mde_core import skills
 pytestmark = pytest.mark.slow
 
 
+def at_rest(lab, *, tol: float = 0.001, gap_s: float = 0.2, timeout_s: float = 30.0):
+    """The lab's true state once the arm has stopped: its grasp frame moved less than `tol` over
+    `gap_s` of simulated time (the world may run slower than the clock on a loaded machine)."""
+    prev, deadline = lab.true_state(), time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        while lab.sim_time < prev.sim_time + gap_s and time.monotonic() < deadline:
+            time.sleep(0.01)
+        cur = lab.true_state()
+        if np.linalg.norm(cur.ee_position - prev.ee_position) < tol:
+            return cur
+        prev = cur
+    raise AssertionError(f'the arm did not come to rest within {timeout_s:g} s')
+
+
 @pytest.fixture(scope='module')
 def lab():
     from panda_lab.franky_world import FrankySimWorld
@@ -42,8 +56,8 @@ def test_a_pick_and_a_drop_put_the_rod_in_the_box(lab, arm):
     # the bridge's own state is the arm's, read over the protocol: the grasp frame where the lab
     # has it, once the impedance-controlled arm has caught up with the motion's end (it lags by
     # millimetres under the rod's weight)
-    time.sleep(0.5)
-    own, truth = arm.state(), lab.true_state()
+    truth = at_rest(lab)
+    own = arm.state()
     assert np.linalg.norm(own.ee_position - truth.ee_position) < 0.003
     assert abs(own.gripper_width - truth.gripper_width) < 0.002
     out = arm.execute(skills.drop_calls(truth, task)[0], state=truth)
@@ -99,12 +113,10 @@ def test_a_cancel_mid_skill_stops_the_arm_where_it_is(lab, arm):
     assert out.canceled and not out.success, out.message
     # Robot.stop holds the last commanded pose: the impedance-controlled arm, a centimetre behind
     # it mid-descent, comes to rest there, and stays
-    time.sleep(0.5)
-    z0 = lab.true_state().ee_position.copy()
-    time.sleep(0.5)
-    z1 = lab.true_state().ee_position
-    assert np.linalg.norm(z1 - z0) < 0.002, 'the arm kept moving after the cancel'
-    assert z1[2] > start.object('rod_1').position[2] + 0.02, 'the cancel did not stop the descent'
+    rest = at_rest(lab)
+    later = at_rest(lab, gap_s=0.5)
+    assert np.linalg.norm(later.ee_position - rest.ee_position) < 0.002, 'the arm kept moving after the cancel'
+    assert later.ee_position[2] > start.object('rod_1').position[2] + 0.02, 'the cancel did not stop the descent'
 
 
 def test_a_server_that_stops_mid_skill_ends_it_as_a_fault_naming_the_address():

@@ -15,22 +15,12 @@ import time
 
 import numpy as np
 import pytest
+from franky_stacks import exact_franky_stack
 from mde_core.tasks import load_task
 
-from mdecli.launcher import ROOT, load_stack
+from mdecli.launcher import ROOT
 
 pytestmark = [pytest.mark.graph, pytest.mark.slow, pytest.mark.alone]   # a 1 kHz loop: starved beside another graph
-
-
-def _stack(name: str):
-    stack = load_stack(ROOT / 'config' / 'stack' / name, without=['viz', 'foxglove'])
-    for n in stack.nodes:
-        if n.name == 'lab':
-            n.parameters.update({'sensor_model': 'none', 'overhead_camera_rate_hz': 2.0, 'hand_camera_rate_hz': 2.0,
-                                 'real_time_factor': 1.0})   # alone on the machine: the world keeps real time
-        if n.name == 'calibration_publisher':
-            n.parameters['calibration_file'] = 'config/calibration/nominal.yaml'
-    return stack
 
 
 @pytest.fixture(scope='module')
@@ -39,7 +29,7 @@ def lab():
     from panda_bridge.client import BridgeClient
 
     from mdecli.launcher import Launcher, StackSpec
-    stack = _stack('franky_lab.yaml')
+    stack = exact_franky_stack('franky_lab.yaml')
     with Launcher(StackSpec('franky_lab', stack.nodes, 180.0), out=print) as launcher:
         launcher.wait_ready(180.0)
         with BridgeClient(namespace='/lab', node_name='franky_test_table') as table, \

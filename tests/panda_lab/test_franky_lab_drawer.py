@@ -4,9 +4,8 @@ protocol, a rod put in it, judged on /lab/true_state at rest. Exact cameras, as 
 from __future__ import annotations
 
 import pytest
+from franky_stacks import exact_franky_stack
 from mde_core.tasks import load_task
-
-from mdecli.launcher import ROOT, load_stack
 
 pytestmark = [pytest.mark.graph, pytest.mark.slow, pytest.mark.alone]
 
@@ -16,13 +15,7 @@ def test_the_franky_lab_reaches_a_rod_in_drawer_goal_judged_on_its_true_state():
     from panda_bridge.client import BridgeClient
 
     from mdecli.launcher import Launcher, StackSpec
-    stack = load_stack(ROOT / 'config' / 'stack' / 'franky_lab_drawer.yaml', without=['viz', 'foxglove'])
-    for n in stack.nodes:
-        if n.name == 'lab':
-            n.parameters.update({'sensor_model': 'none', 'overhead_camera_rate_hz': 2.0, 'hand_camera_rate_hz': 2.0,
-                                 'real_time_factor': 1.0})   # alone on the machine: the world keeps real time
-        if n.name == 'calibration_publisher':
-            n.parameters['calibration_file'] = 'config/calibration/nominal.yaml'
+    stack = exact_franky_stack('franky_lab_drawer.yaml')
     task = load_task('rod_in_drawer')
     with Launcher(StackSpec('franky_lab_drawer', stack.nodes, 180.0), out=print) as launcher:
         launcher.wait_ready(180.0)
