@@ -13,7 +13,9 @@ from mde_core.world import SkillCall
 
 from mde_core import skills
 
-pytestmark = pytest.mark.slow
+# a 1 kHz loop in Python: beside another graph on two cores its world slows (and the reflex and
+# rest checks wait on it)
+pytestmark = [pytest.mark.slow, pytest.mark.alone]
 
 
 def at_rest(lab, *, tol: float = 0.001, gap_s: float = 0.2, timeout_s: float = 30.0):
@@ -93,8 +95,14 @@ def test_a_contact_over_the_collision_threshold_stops_the_arm_with_a_reflex(lab,
     here = arm.state().ee_position
     # straight down into the table, far from the rods
     target = franky.Affine([float(here[0]), float(here[1]), -0.05], [1.0, 0.0, 0.0, 0.0])
+    # asynchronous, joined in slices: a reflex that never came fails the test instead of hanging it
+    arm.robot.move(franky.CartesianMotion(target, franky.ReferenceType.Absolute, relative_dynamics_factor=0.05),
+                   asynchronous=True)
+    deadline = time.monotonic() + 60.0
     with pytest.raises(franky.ControlException, match='(?i)reflex'):
-        arm.robot.move(franky.CartesianMotion(target, franky.ReferenceType.Absolute, relative_dynamics_factor=0.05))
+        while not arm.robot.join_motion(0.05):
+            assert time.monotonic() < deadline, 'no reflex within 60 s of pressing into the table'
+        pytest.fail('the motion into the table ended without a reflex')
     assert arm.robot.recover_from_errors()
     assert arm.recover() == ''
 
