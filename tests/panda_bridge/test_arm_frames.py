@@ -162,6 +162,9 @@ class JointsOnlyArm:
     def get_joints(self):
         return READY.copy()
 
+    def get_joint_velocities(self):
+        return np.zeros(7)
+
     def get_gripper_width(self):
         return 0.06
 
