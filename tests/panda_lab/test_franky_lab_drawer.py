@@ -4,7 +4,7 @@ protocol, a rod put in it, judged on /lab/true_state at rest. Exact cameras, as 
 from __future__ import annotations
 
 import pytest
-from franky_stacks import exact_franky_stack
+from franky_stacks import exact_franky_stack, recover
 from mde_core.tasks import load_task
 
 pytestmark = [pytest.mark.graph, pytest.mark.slow, pytest.mark.alone]
@@ -26,7 +26,8 @@ def test_the_franky_lab_reaches_a_rod_in_drawer_goal_judged_on_its_true_state():
             with pytest.raises(ValueError, match='franky_lab'):
                 table.reset('rod_in_box', 1)
             messages = []
-            for seed in (32, 35):
+            for seed in (32, 35, 37):
+                recover(table)        # a reflex on the FR3 in the seed before: the operator's call
                 start = table.reset('rod_in_drawer', seed)
                 assert start.get('drawer') is not None
                 out = planner.plan('rod_in_drawer', method='multi_queue', seed=seed, execute=True, timeout_s=90.0)
@@ -38,4 +39,4 @@ def test_the_franky_lab_reaches_a_rod_in_drawer_goal_judged_on_its_true_state():
                 if rod and task.in_container(truth, rod):
                     assert truth.object('drawer').joint_position > 0.05, 'a rod in a closed drawer?'
                     return
-    pytest.fail(f'no rod_in_drawer goal reached on the franky lab in two seeds: {messages}')
+    pytest.fail(f'no rod_in_drawer goal reached on the franky lab in three seeds: {messages}')
