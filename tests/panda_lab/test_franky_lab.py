@@ -95,7 +95,13 @@ def test_a_cancel_mid_skill_stops_the_arm(lab):
                           on_feedback=lambda phase, _p: phase == 'descend' and descending.set())
         assert handle is not None, 'the bridge rejected the pick'
         assert descending.wait(60.0), 'the pick never began its descent'
-        time.sleep(0.3)
+        # into the descent: the lab sees the hand 2 cm lower than where it started
+        top = table.latest_state('/lab/true_state', timeout=10.0, newer_than=time.time())
+        assert top is not None, 'no /lab/true_state'
+        now, deadline = top, time.monotonic() + 60.0
+        while now.ee_position[2] > top.ee_position[2] - 0.02 and time.monotonic() < deadline:
+            now = table.latest_state('/lab/true_state', timeout=10.0, newer_than=now.stamp) or now
+        assert now.ee_position[2] <= top.ee_position[2] - 0.02, 'the hand never went down'
         assert arm.cancel(handle)
         out = arm.result(handle, timeout=30.0)
         assert out.canceled, out.message

@@ -30,6 +30,7 @@ reset) takes the same lock, so rendering never sees a half-stepped model. Plain 
 from __future__ import annotations
 
 import copy
+import socket
 import threading
 import time
 import xml.etree.ElementTree as ET
@@ -161,6 +162,15 @@ def _make_server_class():
                 hand = LabGripperServer(self.robot, hostname)
                 hand.init()
                 self._FrankaRobotServer__gripper_server = hand   # franky-sim keeps its hand private
+
+        def process_commands(self):
+            super().process_commands()
+            udp = self._FrankaServer__udp_socket     # franky-sim opens it when a client connects
+            if udp is not None and udp is not getattr(self, '_enlarged', None):
+                # room for seconds of libfranka's 1 kHz commands: a loop that stalls (a starved
+                # core) must not drop the one that ends a motion, or that motion never ends
+                udp.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 8 << 20)
+                self._enlarged = udp
 
         def _post_process_commands(self):
             if self.current_motion_id:
