@@ -15,13 +15,17 @@ axes: x right, y down, z along the view) in the mount frame:
       position: [0.0, 0.0, -0.068]
       quaternion: [...]
 
+One top-level key is not a camera: `calibration` (optional), what made the file (date, method,
+target, each camera's residuals: `./mde calibrate --cell` writes it); it is kept in `meta` and
+never read as a camera (config/calibration/cell.example.yaml says what every entry means).
+
 Plain Python; the perception node reads it when `camera_poses` is `calibration`.
 """
 from __future__ import annotations
 
 import math
 import pathlib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -29,6 +33,7 @@ import yaml
 from mde_core.geometry import quat_from_matrix, quat_to_matrix
 
 MOUNTS = ('world', 'grasp')
+META_KEY = 'calibration'     # the file's record of how it was made, not a camera
 
 
 class CalibrationError(ValueError):
@@ -55,6 +60,7 @@ class CameraMount:
 class Calibration:
     cameras: dict[str, CameraMount]
     source: str = ''
+    meta: dict[str, Any] = field(default_factory=dict)
 
     @classmethod
     def load(cls, path: str | pathlib.Path) -> Calibration:
@@ -68,6 +74,11 @@ class Calibration:
         if not isinstance(doc, dict) or not doc:
             raise CalibrationError(f'{p}: expected a mapping of camera names to their mounts')
         cameras = {}
+        meta = doc.pop(META_KEY, None)
+        if meta is not None and not isinstance(meta, dict):
+            raise CalibrationError(f'{p}: {META_KEY}: expected a mapping (date, method, residuals)')
+        if not doc:
+            raise CalibrationError(f'{p}: no camera entries (only {META_KEY})')
         for name, entry in doc.items():
             where = f'{p}: {name}'
             if not isinstance(entry, dict):
@@ -83,12 +94,13 @@ class Calibration:
             if not math.isclose(norm, 1.0, abs_tol=1e-3):
                 raise CalibrationError(f'{where}: quaternion has norm {norm:.4f}, expected 1')
             cameras[str(name)] = CameraMount(mount, pos, quat_to_matrix(quat / norm))
-        return cls(cameras, str(p))
+        return cls(cameras, str(p), dict(meta or {}))
 
     def save(self, path: str | pathlib.Path, *, header: str = '') -> pathlib.Path:
-        out = {name: {'mount': m.mount, 'position': [round(float(v), 6) + 0.0 for v in m.position],
+        cams = {name: {'mount': m.mount, 'position': [round(float(v), 6) + 0.0 for v in m.position],
                       'quaternion': [round(float(v), 8) + 0.0 for v in quat_from_matrix(m.rotation)]}
                for name, m in self.cameras.items()}
+        out: dict[str, Any] = {META_KEY: self.meta, **cams} if self.meta else cams
         p = pathlib.Path(path)
         p.parent.mkdir(parents=True, exist_ok=True)
         text = ''.join(f'# {line}\n' if line else '#\n' for line in header.splitlines())

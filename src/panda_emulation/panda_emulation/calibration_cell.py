@@ -4,6 +4,10 @@ records what a real one could: the images (with the sensor model, so with its no
 cameras' intrinsics (camera_info) and the arm's reported grasp-frame pose of each image's
 instant. The target exists only in this calibration scene, never in a task scene.
 
+The target is the classic checkerboard (Checkerboard, what `./mde calibrate` estimates from) or a
+ChArUco board (CharucoProp: mde_perception.charuco's board drawn cell by cell), which the
+simulated labs lay on their table for `./mde calibrate --cell` (install_calibration_scene).
+
 The cameras are the cell's (EmulatedWorld's cell_seed): they truly sit off their design poses by
 the sensor model's mounting error. `true_poses()` reads where they are, for reporting an
 estimate's error in the emulation only; an estimator must never be given it.
@@ -15,9 +19,11 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
+from typing import Any
 
 import mujoco
 import numpy as np
+from mde_core.charuco import CharucoTarget, aim_hand_poses, black_runs
 from mde_core.geometry import quat_from_matrix, quat_to_matrix
 from mde_core.scene_mjcf import MjcfParts
 from mde_core.tasks import load_task
@@ -52,6 +58,10 @@ class Checkerboard:
         top = self.plate_thickness + PRINT_M
         return np.array([*self.center, top]) - rot @ half, rot
 
+    def middle(self) -> np.ndarray:
+        """The printed face's middle in world."""
+        return np.array([*self.center, self.plate_thickness + PRINT_M])
+
 
 PRINT_M = 0.0002               # the black squares stand this much above the white plate
 
@@ -79,6 +89,49 @@ def target_parts(board: Checkerboard) -> MjcfParts:
     return MjcfParts(asset=asset, worldbody=body)
 
 
+@dataclass(frozen=True)
+class CharucoProp:
+    """A printed ChArUco board (mde_perception.charuco.CharucoTarget) on a plate lying on the
+    table, its middle at `center` (x, y), turned by `yaw` about the vertical. The board's frame
+    (OpenCV's: x along the first row, y down the columns, z into the board) has z pointing down
+    into the table: at yaw 0 its x is the world's x and its y the world's -y."""
+    target: CharucoTarget = CharucoTarget()
+    center: tuple[float, float] = (0.50, 0.05)
+    yaw: float = 0.0
+    plate_thickness: float = 0.003
+    px_per_square: int = 8           # the drawing's grid: 8 cells a square, a 4x4 marker 6 of them
+
+    def origin_in_world(self) -> tuple[np.ndarray, np.ndarray]:
+        """(position, rotation) of the board frame in world, as built."""
+        c, s = math.cos(self.yaw), math.sin(self.yaw)
+        rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ np.diag([1.0, -1.0, -1.0])
+        w, h = self.target.size
+        top = self.plate_thickness + PRINT_M
+        return np.array([*self.center, top]) - rot @ np.array([w / 2.0, h / 2.0, 0.0]), rot
+
+    def middle(self) -> np.ndarray:
+        return np.array([*self.center, self.plate_thickness + PRINT_M])
+
+
+def charuco_parts(prop: CharucoProp, *, name: str = 'calibration_target') -> MjcfParts:
+    """The ChArUco board as MuJoCo geoms: a white plate (a square's margin) and its black cells,
+    merged along each row. Visual only, matte."""
+    t = prop.target
+    cell = t.square / prop.px_per_square
+    w, h = t.size
+    origin, rot = prop.origin_in_world()
+    quat = ' '.join(f'{v:.9g}' for v in quat_from_matrix(rot))
+    geoms = [_geom(f'{name}_plate', (w / 2.0, h / 2.0, PRINT_M + prop.plate_thickness / 2.0),
+                   (w / 2.0 + t.square, h / 2.0 + t.square, prop.plate_thickness / 2.0), 'calib_white')]
+    for k, (row, col, n) in enumerate(black_runs(t, prop.px_per_square)):
+        geoms.append(_geom(f'{name}_b{k}', ((col + n / 2.0) * cell, (row + 0.5) * cell, PRINT_M / 2.0),
+                           (n * cell / 2.0, cell / 2.0, PRINT_M / 2.0), 'calib_black'))
+    body = f'<body name="{name}" pos="{" ".join(f"{v:.9g}" for v in origin)}" quat="{quat}">' + ''.join(geoms) + '</body>'
+    asset = ('<material name="calib_white" rgba="0.92 0.92 0.92 1" specular="0" shininess="0" reflectance="0"/>'
+             '<material name="calib_black" rgba="0.03 0.03 0.03 1" specular="0" shininess="0" reflectance="0"/>')
+    return MjcfParts(asset=asset, worldbody=body)
+
+
 def _geom(name: str, pos, half, material: str) -> str:
     return (f'<geom name="{name}" type="box" pos="{" ".join(f"{v:.9g}" for v in pos)}" '
             f'size="{" ".join(f"{v:.9g}" for v in half)}" material="{material}" contype="0" conaffinity="0"/>')
@@ -99,39 +152,17 @@ class View:
 class CalibrationCell:
     """The emulated cell with the target on its table (see the module's doc)."""
 
-    def __init__(self, *, cell_seed: int = 0, sensor_model: str = 'd435', board: Checkerboard | None = None,
+    def __init__(self, *, cell_seed: int = 0, sensor_model: str = 'd435', board: Checkerboard | CharucoProp | None = None,
                  camera_width: int = 640, camera_height: int = 480) -> None:
         self.board = board or Checkerboard()
         self.world = EmulatedWorld(TASK, sensor_model=sensor_model, cell_seed=cell_seed,
                                    camera_width=camera_width, camera_height=camera_height)
-        w = self.world
-        scene = _Scene(load_task(TASK), w._cfg, w.camera_width, w.camera_height, extra=[target_parts(self.board)])
-        w.cameras.mount(scene.model)
-        # A real pixel integrates the light over its area; the task scenes render without
-        # anti-aliasing (speed), which moves a checkerboard corner by 0.4 px rms at random. Here,
-        # where the estimate lives on subpixel corners, 4 samples per pixel (0.1 px rms).
-        scene.model.vis.quality.offsamples = 4
-        w._generation += 1
-        scene.generation = w._generation
-        w._scenes[SCENE] = scene
-        w.reset(SCENE, 0)
-        self._clear_table()
+        install_calibration_scene(self.world, self.board)
+        self.world.reset(SCENE, 0)
+        clear_table(self.world)
 
     def close(self) -> None:
         self.world.close_renderers()
-
-    def _clear_table(self) -> None:
-        """Lay the task's rods aside, near the robot's base, out of the target's way."""
-        w = self.world
-        with w._lock:
-            m, d = w.model, w.data
-            for k, spec in enumerate(w.task.rods):
-                adr = m.joint(spec.name).qposadr[0]
-                d.qpos[adr:adr + 3] = [0.16, 0.36 + 0.05 * k, spec.size[2] / 2.0 + 0.0005]
-                d.qpos[adr + 3:adr + 7] = [1.0, 0.0, 0.0, 0.0]
-                d.qvel[m.joint(spec.name).dofadr[0]:m.joint(spec.name).dofadr[0] + 6] = 0.0
-            mujoco.mj_forward(m, d)
-        w.settle(0.3)
 
     # --- what the cell records --------------------------------------------------------------
     def capture(self, camera: str) -> View:
@@ -151,30 +182,7 @@ class CalibrationCell:
         target's middle from `distance`, tilted up to `tilt_deg` from straight down, turned about
         its view up to 40 deg. `hand_mount` (position, rotation of the camera in the grasp frame)
         is what the lab believes (the design), good enough to aim with."""
-        rng = np.random.default_rng(seed)
-        origin, rot = self.board.origin_in_world()
-        nx, ny = self.board.corners
-        middle = origin + rot @ np.array([(nx - 1) * self.board.square / 2.0, (ny - 1) * self.board.square / 2.0, 0.0])
-        cam_in_grasp, cam_rot_in_grasp = (np.asarray(v, dtype=float) for v in hand_mount)
-        poses = []
-        for k in range(n):
-            # spread the tilts' directions evenly, so that the rotations span more than one axis
-            az = 2.0 * math.pi * (k + rng.uniform(-0.2, 0.2)) / max(n, 1)
-            tilt = math.radians(tilt_deg) * math.sqrt(rng.uniform(0.3, 1.0))
-            up = np.array([math.sin(tilt) * math.cos(az), math.sin(tilt) * math.sin(az), math.cos(tilt)])
-            cam_pos = middle + rng.uniform(*distance) * up
-            z = -up                                      # optical axis towards the target
-            # image x as near world -y as the tilt allows: the hand's yaw near 0, mid-range of joint 7
-            x = np.array([0.0, -1.0, 0.0]) + z * z[1]
-            x /= np.linalg.norm(x)
-            y = np.cross(z, x)
-            roll = math.radians(rng.uniform(-40.0, 40.0))
-            cam_rot = np.column_stack([x, y, z]) @ np.array([[math.cos(roll), -math.sin(roll), 0.0],
-                                                             [math.sin(roll), math.cos(roll), 0.0], [0.0, 0.0, 1.0]])
-            grasp_rot = cam_rot @ cam_rot_in_grasp.T
-            grasp_pos = cam_pos - grasp_rot @ cam_in_grasp
-            poses.append((grasp_pos, quat_from_matrix(grasp_rot)))
-        return poses
+        return aim_hand_poses(n, self.board.middle(), hand_mount, seed=seed, distance=distance, tilt_deg=tilt_deg)
 
     def hand_views(self, poses: list[tuple[np.ndarray, np.ndarray]], *,
                    progress: Callable[[int, int], None] | None = None) -> Iterator[View]:
@@ -188,42 +196,88 @@ class CalibrationCell:
     def move_grasp_frame(self, position, quaternion, *, speed: float = 0.25, rest_s: float = 0.3) -> bool:
         """A straight move of the grasp frame to any pose (the skills only ever point the hand
         down), then rest_s of holding still; True when it converged."""
-        w = self.world
-        ctl = w._ctl
-        if not w._exec_lock.acquire(blocking=False):
-            raise RuntimeError('cannot move the arm while a skill runs')
-        try:
-            p0, q0 = w._scene.kin.fk(w._q_ref)
-            traj = CartesianTrajectory.plan(p0 - w._ee_bias, q0, np.asarray(position, float), np.asarray(quaternion, float),
-                                            speed=speed, angular_speed=ctl['angular_speed'])
-            dt = w.model.opt.timestep
-            t, converged = 0.0, False
-            while t < traj.duration + ctl['settle_time_limit']:
-                w._control_step(traj.at(t))
-                t += dt
-                if t >= traj.duration:
-                    p, q, v = w._measured()
-                    err = np.linalg.norm(p - traj.p1)
-                    if err < 1e-3 and v < 0.005:
-                        converged = True
-                        break
-            for _ in range(int(round(rest_s / dt))):
-                w._control_step(None)
-            return converged
-        finally:
-            w._exec_lock.release()
+        return move_grasp_frame(self.world, position, quaternion, speed=speed, rest_s=rest_s)
 
     # --- emulation only ---------------------------------------------------------------------
     def true_poses(self) -> dict[str, tuple[str, np.ndarray, np.ndarray]]:
-        """Where the cameras truly are: {camera: (mount, position, rotation)} in their mount frame
-        (world; the grasp frame for the wrist camera). For reporting an estimate's error only."""
-        state = self.world.true_state()
-        out = {}
-        for cam, mount in ((OVERHEAD, 'world'), (HAND_CAMERA, 'grasp')):
-            model = self.world.camera_model(cam)
-            if mount == 'world':
-                out[cam] = (mount, model.position.copy(), model.rotation.copy())
-            else:
-                r = quat_to_matrix(state.ee_quaternion)
-                out[cam] = (mount, r.T @ (model.position - state.ee_position), r.T @ model.rotation)
-        return out
+        return true_camera_poses(self.world)
+
+
+def install_calibration_scene(world: EmulatedWorld, board: Checkerboard | CharucoProp) -> None:
+    """Give an emulated world a scene named `calibration`: the task TASK's table with the board
+    on it (reset(SCENE, seed) sets it up; clear_table then lays the rods aside)."""
+    w = world
+    parts = charuco_parts(board) if isinstance(board, CharucoProp) else target_parts(board)
+    scene = _Scene(load_task(TASK), w._cfg, w.camera_width, w.camera_height, extra=[parts])
+    w.cameras.mount(scene.model)
+    # A real pixel integrates the light over its area; the task scenes render without
+    # anti-aliasing (speed), which moves a checkerboard corner by 0.4 px rms at random. Here,
+    # where the estimate lives on subpixel corners, 4 samples per pixel (0.1 px rms).
+    scene.model.vis.quality.offsamples = 4
+    with w._lock:
+        w._generation += 1
+        scene.generation = w._generation
+        w._scenes[SCENE] = scene
+
+
+def clear_table(world: EmulatedWorld) -> None:
+    """Lay the task's rods aside, near the robot's base, out of the target's way."""
+    w = world
+    with w._lock:
+        m, d = w.model, w.data
+        for k, spec in enumerate(w.task.rods):
+            adr = m.joint(spec.name).qposadr[0]
+            d.qpos[adr:adr + 3] = [0.16, 0.36 + 0.05 * k, spec.size[2] / 2.0 + 0.0005]
+            d.qpos[adr + 3:adr + 7] = [1.0, 0.0, 0.0, 0.0]
+            d.qvel[m.joint(spec.name).dofadr[0]:m.joint(spec.name).dofadr[0] + 6] = 0.0
+        mujoco.mj_forward(m, d)
+    w.settle(0.3)
+
+
+def move_grasp_frame(world: EmulatedWorld, position, quaternion, *, speed: float = 0.25, rest_s: float = 0.3,
+                     should_stop: Callable[[], bool] | None = None) -> bool:
+    """A straight move of an emulated arm's grasp frame to any pose (the skills only ever point
+    the hand down), then rest_s of holding still; True when it converged. should_stop() true:
+    the arm holds where it is and False comes back."""
+    w = world
+    ctl = w._ctl
+    if not w._exec_lock.acquire(blocking=False):
+        raise RuntimeError('cannot move the arm while a skill runs')
+    try:
+        p0, q0 = w._scene.kin.fk(w._q_ref)
+        traj = CartesianTrajectory.plan(p0 - w._ee_bias, q0, np.asarray(position, float), np.asarray(quaternion, float),
+                                        speed=speed, angular_speed=ctl['angular_speed'])
+        dt = w.model.opt.timestep
+        t, converged = 0.0, False
+        while t < traj.duration + ctl['settle_time_limit']:
+            if should_stop is not None and should_stop():
+                break
+            w._control_step(traj.at(t))
+            t += dt
+            if t >= traj.duration:
+                p, q, v = w._measured()
+                err = np.linalg.norm(p - traj.p1)
+                if err < 1e-3 and v < 0.005:
+                    converged = True
+                    break
+        for _ in range(int(round(rest_s / dt))):
+            w._control_step(None)
+        return converged
+    finally:
+        w._exec_lock.release()
+
+
+def true_camera_poses(world: Any) -> dict[str, tuple[str, np.ndarray, np.ndarray]]:
+    """Where a world's cameras truly are: {camera: (mount, position, rotation)} in their mount
+    frame (world; the grasp frame for the wrist camera), from its true state and camera models
+    (an EmulatedWorld, or the franky lab's world). For reporting an estimate's error only."""
+    state = world.true_state()
+    out = {}
+    for cam, mount in ((OVERHEAD, 'world'), (HAND_CAMERA, 'grasp')):
+        model = world.camera_model(cam)
+        if mount == 'world':
+            out[cam] = (mount, model.position.copy(), model.rotation.copy())
+        else:
+            r = quat_to_matrix(state.ee_quaternion)
+            out[cam] = (mount, r.T @ (model.position - state.ee_position), r.T @ model.rotation)
+    return out
