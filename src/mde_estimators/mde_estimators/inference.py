@@ -26,7 +26,7 @@ from mde_core.world import SkillCall, WorldState
 from .artifacts import load_artifacts
 from .ensemble import Ensemble
 from .errors import MdeError
-from .features import features, features_batch
+from .features import FeatureCache
 from .network import LoadedNet
 
 
@@ -43,6 +43,8 @@ class DeviationEstimator:
         self.threads = 1     # torch intra-op threads during predict
         # the last predict's (featurisation, networks) seconds: the MDE service reports them
         self.last_split = (0.0, 0.0)
+        # a pair featurised once: a planner asks several models (queues) about the same actions
+        self.feature_cache = FeatureCache()
 
     @classmethod
     def load(cls, directory: str | pathlib.Path | None = None) -> DeviationEstimator:
@@ -73,7 +75,7 @@ class DeviationEstimator:
         for c in {c.skill for c in calls}:
             self._check(model, c)
         t0 = time.perf_counter()
-        feats = features(states, calls, task)
+        feats = self.feature_cache.features(states, calls, task)
         return self._run(feats, len(calls), model, time.perf_counter() - t0)
 
     def _run(self, feats: dict[str, tuple[np.ndarray, np.ndarray]], n: int, model: str, t_features: float) -> np.ndarray:
@@ -102,7 +104,7 @@ class DeviationEstimator:
         for c in set(calls.skills):
             self._check(model, c)
         t0 = time.perf_counter()
-        feats = features_batch(states, calls, task)
+        feats = self.feature_cache.features_batch(states, calls, task)
         return self._run(feats, len(calls), model, time.perf_counter() - t0)
 
     def deviations(self, model: str, states: Sequence[WorldState], calls: Sequence[SkillCall], task: Task | str) -> np.ndarray:
