@@ -61,7 +61,7 @@ class AnalyticalPickPlace(TransitionModel):
             block[pick, k, 3:7] = quat
         drop = np.flatnonzero(code == V.DROP)
         if drop.size:
-            sub = states.take(drop)
+            sub = V.take(states, drop)
             held = V.held_index(sub)   # >= 0: the skill precondition guarantees it
             obj = sub.objects
             j = np.arange(drop.size)

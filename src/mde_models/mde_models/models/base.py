@@ -115,7 +115,7 @@ class TransitionModel:
         failed = np.zeros(n, dtype=bool)
         idx = np.flatnonzero(ok)
         if idx.size:
-            sub_states, sub_calls = (states, calls) if idx.size == n else (states.take(idx), calls.take(idx))
+            sub_states, sub_calls = (states, calls) if idx.size == n else (vector.take(states, idx), calls.take(idx))
             rows, errors = self._predict_rows_guarded(sub_states, sub_calls, task)
             good = np.array([not e for e in errors], dtype=bool)
             nxt.rows[idx[good]] = rows[good]

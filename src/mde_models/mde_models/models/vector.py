@@ -38,6 +38,16 @@ def held_index(states: StateBatch, *, lateral_tol: float = 0.025, width_margin: 
     return cache[key]
 
 
+def take(states: StateBatch, idx: np.ndarray) -> StateBatch:
+    """states.take(idx) with what is kept on the batch per row (held_index) taken along: the rows are
+    the same, so their answers are."""
+    sub = states.take(idx)
+    cache = states.__dict__.get('_cache')
+    if cache:
+        sub.__dict__['_cache'] = {k: v[np.asarray(idx, dtype=int)] for k, v in cache.items()}
+    return sub
+
+
 def _held_index(states: StateBatch, lateral_tol: float, width_margin: float) -> np.ndarray:
     n = len(states)
     rods = [k for k, kind in enumerate(states.kinds) if kind == ROD]
