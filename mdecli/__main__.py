@@ -25,7 +25,8 @@ def _parser() -> argparse.ArgumentParser:
                                        help='MDEs of several training seeds as one ensemble, kappa chosen on validation bags'))
     _eval_arguments(sub.add_parser('eval', help='the evaluation harness'))
     _calibrate_arguments(sub.add_parser('calibrate',
-                                        help="estimate the emulated cell's camera calibration and write the calibration file"))
+                                        help="estimate the cameras' calibration and write the calibration file: the "
+                                             "emulated cell's, or with --cell a running cell's through its topics"))
     _check_cell_arguments(sub.add_parser('check-cell',
                                          help='bring-up check of a real cell (or the simulated lab) with the hardware stack up'))
     return p
@@ -165,7 +166,29 @@ def _calibrate_arguments(p: argparse.ArgumentParser) -> None:
                    help='the emulated cameras (none: exact images at the design poses)')
     p.add_argument('--nominal', default='config/calibration/nominal.yaml',
                    help='the design calibration, the estimate\'s start')
-    p.add_argument('--out', default='config/calibration/emulated.yaml', help='calibration file to write')
+    p.add_argument('--out', default=None,
+                   help='calibration file to write (default: config/calibration/emulated.yaml; with --cell, '
+                        'config/calibration/cell.yaml)')
+    cell = p.add_argument_group('a cell through its topics (--cell)')
+    cell.add_argument('--cell', action='store_true',
+                      help='calibrate the running cell (a real one or a simulated lab) through the hardware stack\'s '
+                           'topics and the bridge\'s move_tool, from a ChArUco board on the table')
+    cell.add_argument('--yes', action='store_true',
+                      help='replace the current file even where the new estimate explains the images worse')
+    cell.add_argument('--camera-namespace', default='camera', help="the camera drivers' namespace (realsense2_camera's: camera)")
+    cell.add_argument('--board-at', type=_xy, default=None, metavar='X,Y',
+                      help='where the board lies on the table (default: found by the overhead camera)')
+    cell.add_argument('--max-rms', type=float, default=1.0, help='the largest reprojection error (rms, px) accepted')
+    cell.add_argument('--pose-seed', type=int, default=0, help='which poses of the wrist camera over the board')
+    cell.add_argument('--timeout', type=float, default=30.0, help='seconds to wait for the topics and the bridge')
+
+
+def _xy(text: str) -> tuple[float, float]:
+    try:
+        x, y = (float(v) for v in text.split(','))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{text!r}: expected X,Y in metres (e.g. 0.5,0.05)') from None
+    return x, y
 
 
 def _check_cell_arguments(p: argparse.ArgumentParser) -> None:

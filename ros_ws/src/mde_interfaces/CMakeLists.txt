@@ -17,6 +17,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "srv/SettleWorld.srv"
   "action/ExecuteSkill.action"
   "action/PlanTask.action"
+  "action/MoveTool.action"
   DEPENDENCIES std_msgs geometry_msgs
 )
 

@@ -23,7 +23,6 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 from mde_core.charuco import CharucoTarget
@@ -49,8 +48,8 @@ HAND_EYE_METHODS = ('SHAH', 'LI', 'TSAI', 'PARK', 'HORAUD', 'ANDREFF', 'DANIILID
 CORNER_SIGMA_PX = 0.15    # the depth fit's weights (as calibrate.py's)
 DEPTH_SIGMA_M = 0.003
 
-__all__ = ['MAX_RMS_PX', 'MIN_HAND_VIEWS', 'BoardView', 'CalibrationFailed', 'CellCalibration', 'calibrate_cell',
-           'detect_views', 'score']
+__all__ = ['MAX_RMS_PX', 'MIN_HAND_VIEWS', 'BoardView', 'CalibrationFailed', 'CellCalibration', 'board_middle',
+           'calibrate_cell', 'detect_views', 'score']
 
 
 @dataclass
@@ -81,9 +80,15 @@ def detect_views(views: Iterable[Observation], target: CharucoTarget, *, hand: b
         found = target.detect(obs.rgb)
         if found is None:
             continue
+        pixels = found[1]
         dist = getattr(obs, 'distortion', None)
-        out.append(BoardView(found[0], found[1], tuple(obs.intrinsics), None if dist is None else np.asarray(dist, float),
-                             _grasp_pose(obs) if hand else None, getattr(obs, 'depth', None)))
+        if dist is not None and np.any(dist):
+            # the corners where an ideal pinhole camera of the same K would see them
+            import cv2
+            k = _k(obs.intrinsics)
+            pixels = cv2.undistortPoints(pixels.reshape(-1, 1, 2), k, np.asarray(dist, float), P=k).reshape(-1, 2)
+        out.append(BoardView(found[0], pixels, tuple(obs.intrinsics), None, _grasp_pose(obs) if hand else None,
+                             getattr(obs, 'depth', None)))
     return out, n
 
 
@@ -350,9 +355,20 @@ def score(calibration: Calibration, fixed_views: Iterable[Observation], hand_vie
     return float(np.sqrt(np.mean(np.sum(r ** 2, axis=1))))
 
 
+def board_middle(fixed_views: Iterable[Observation], target: CharucoTarget, fixed_mount: CameraMount) -> np.ndarray:
+    """Where the board's middle is in world as a fixed camera at `fixed_mount` sees it (the
+    current or design calibration: to aim the wrist camera, never for the estimate)."""
+    found, total = detect_views(fixed_views, target, hand=False)
+    if not found:
+        raise CalibrationFailed(f'the board was found in none of the fixed camera\'s {total} images: is it on the table, '
+                                'in view and not covered by the arm?')
+    t = _pnp(target, _average_frames(found))
+    if t is None:
+        raise CalibrationFailed('the board\'s corners give no pose in front of the fixed camera')
+    w, h = target.size
+    world = _pose(fixed_mount.rotation, fixed_mount.position) @ t
+    return world[:3, :3] @ np.array([w / 2.0, h / 2.0, 0.0]) + world[:3, 3]
+
+
 def angle_between(a: CameraMount, b: CameraMount) -> float:
     return _angle_deg(a.rotation, b.rotation)
-
-
-def _unused(*_: Any) -> None:    # keep the imported names' layering visible to readers
-    return None

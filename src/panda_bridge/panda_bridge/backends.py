@@ -20,11 +20,11 @@ from mde_core.camera import CameraModel
 from mde_core.geometry import gripper_down_quat, quat_from_matrix, quat_to_matrix
 from mde_core.skills import SkillResult
 from mde_core.tasks import Task, load_task
-from mde_core.world import WorldState
+from mde_core.world import WorldState, held_object
 
 from mde_core import skills as skill_defs
 
-from .arm import ArmBackend, Feedback, ShouldCancel
+from .arm import ArmBackend, Feedback, ShouldCancel, ToolMoveCanceled, ToolMoveRefused, tool_duration
 from .real_arm import HELD_WIDTH_TOL, ArmStep, RealArmBackend, _Canceled, arm_steps, not_held_problem
 
 __all__ = ['ArmBackend', 'ArmStep', 'Feedback', 'FrankaInterfaceBackend', 'FrankaSkillConfig', 'HELD_WIDTH_TOL',
@@ -76,6 +76,25 @@ class MujocoBackend(ArmBackend):
 
     def set_real_time_factor(self, factor: float) -> None:
         self.world.real_time_factor = float(factor)   # read by a running skill at its next step
+
+    # --- tool moves (calibration) -------------------------------------------------------------
+    def _holds(self, state: WorldState) -> bool:
+        return held_object(state) is not None
+
+    def _move_tool(self, position, quaternion, speed, feedback, should_cancel) -> bool:
+        """The emulated controllers' straight line (panda_emulation.calibration_cell), the
+        inverse kinematics asked first whether the pose is reachable."""
+        from panda_emulation.calibration_cell import Unreachable, move_grasp_frame
+        try:
+            done = move_grasp_frame(self.world, position, quaternion, speed=speed, rest_s=0.3,
+                                    should_stop=should_cancel, progress=feedback, check_reach=True)
+        except Unreachable as exc:
+            raise ToolMoveRefused(f'move_tool: {exc}') from None
+        except RuntimeError as exc:     # a skill runs
+            raise ToolMoveRefused(f'move_tool: {exc}') from None
+        if should_cancel is not None and should_cancel():
+            raise ToolMoveCanceled()
+        return done
 
 
 # --- poses for frankapy ------------------------------------------------------------------------
@@ -237,6 +256,31 @@ class FrankaInterfaceBackend(RealArmBackend):
 
     def _stop(self) -> None:
         self.arm.stop_skill()
+
+    # --- tool moves (calibration) -------------------------------------------------------------
+    def _tool_refusal(self, position, quaternion) -> str:
+        if not all(lo < v < hi for v, (lo, hi) in zip(position, self.VIRTUAL_WALLS)):
+            return (f'move_tool: ({position[0]:.3f}, {position[1]:.3f}, {position[2]:.3f}) is outside frankapy\'s virtual '
+                    'walls (-0.41 < x < 0.75, -0.46 < y < 0.46, -0.05 < z < 1.0): unreachable')
+        return ''
+
+    def _move_tool(self, position, quaternion, speed, feedback, should_cancel) -> bool:
+        """goto_pose(block=False) polled with is_skill_done(ignore_errors=False), as the skills'
+        moves are (a reflex raises; a cancel stops the skill between polls)."""
+        here = self.arm.get_pose()
+        start_q = quat_from_matrix(np.asarray(here.rotation, float))
+        duration = max(self.cfg.min_duration, tool_duration(here.translation, start_q, position, quaternion, speed))
+        self.arm.goto_pose(make_pose(quat_to_matrix(quaternion), position), duration=duration, use_impedance=True,
+                           block=False, ignore_errors=False, skill_desc='move_tool')
+        t0 = time.monotonic()
+        while not self.arm.is_skill_done(ignore_errors=False):
+            if should_cancel is not None and should_cancel():
+                self.arm.stop_skill()
+                raise ToolMoveCanceled()
+            if feedback is not None:
+                feedback(min(1.0, (time.monotonic() - t0) / duration))
+            time.sleep(0.02)
+        return bool(np.linalg.norm(np.asarray(self.arm.get_pose().translation, float) - position) < 0.005)
 
 
 def make_backend(kind: str, **kwargs) -> ArmBackend:

@@ -32,7 +32,7 @@ from mde_core.geometry import gripper_down_quat
 from mde_core.tasks import Task, load_task
 from mde_core.world import WorldState
 
-from .arm import ShouldCancel
+from .arm import TOOL_SPEED, ShouldCancel, ToolMoveCanceled
 from .real_arm import ArmStep, RealArmBackend, _Canceled
 
 
@@ -230,6 +230,38 @@ class FrankyBackend(RealArmBackend):
             if time.monotonic() > deadline:
                 raise RealArmBackend.Fault(f'the hand had not finished after {self.cfg.motion_timeout_s:g} s')
         future.get()   # raises the hand's own error, if any (a grasp that found no object is not one)
+
+    # --- tool moves (calibration) -------------------------------------------------------------
+    def _tool_refusal(self, position, quaternion) -> str:
+        return self.refusal()
+
+    def _move_tool(self, position, quaternion, speed, feedback, should_cancel) -> bool:
+        """An absolute CartesianMotion of the grasp frame, at the transit's dynamics factor
+        scaled by the speed asked (TOOL_SPEED: as a transit)."""
+        franky = self.franky
+        factor = float(min(1.0, max(0.01, self.cfg.dynamics['transit'] * speed / TOOL_SPEED)))
+        q = np.asarray(quaternion, float)
+        motion = franky.CartesianMotion(franky.Affine(list(map(float, position)), [q[1], q[2], q[3], q[0]]),
+                                        franky.ReferenceType.Absolute, relative_dynamics_factor=factor)
+        start = self.state().ee_position
+        span = max(float(np.linalg.norm(position - start)), 1e-6)
+
+        def cancel() -> bool:
+            if feedback is not None:
+                try:
+                    feedback(min(1.0, 1.0 - float(np.linalg.norm(position - self.state().ee_position)) / span))
+                except RuntimeError:
+                    pass
+            return should_cancel is not None and should_cancel()
+        try:
+            self._move(motion, cancel)
+        except _Canceled:
+            self._stop()
+            raise ToolMoveCanceled() from None
+        except franky.Exception as exc:
+            self._fault = f'{type(exc).__name__}: {exc}'
+            raise RealArmBackend.Fault(f'libfranka ({self.address}): {exc}') from None
+        return bool(np.linalg.norm(self.state().ee_position - position) < 0.005)
 
     def _stop(self) -> None:
         if self.robot is None:

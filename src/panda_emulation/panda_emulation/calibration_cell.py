@@ -234,24 +234,41 @@ def clear_table(world: EmulatedWorld) -> None:
     w.settle(0.3)
 
 
+class Unreachable(ValueError):
+    """A grasp-frame pose the emulated arm's inverse kinematics cannot reach."""
+
+
 def move_grasp_frame(world: EmulatedWorld, position, quaternion, *, speed: float = 0.25, rest_s: float = 0.3,
-                     should_stop: Callable[[], bool] | None = None) -> bool:
+                     should_stop: Callable[[], bool] | None = None, progress: Callable[[float], None] | None = None,
+                     check_reach: bool = False) -> bool:
     """A straight move of an emulated arm's grasp frame to any pose (the skills only ever point
     the hand down), then rest_s of holding still; True when it converged. should_stop() true:
-    the arm holds where it is and False comes back."""
+    the arm holds where it is and False comes back; progress(fraction) now and then;
+    check_reach: Unreachable, before anything moves, where the inverse kinematics finds no
+    joint configuration for the pose."""
     w = world
     ctl = w._ctl
     if not w._exec_lock.acquire(blocking=False):
         raise RuntimeError('cannot move the arm while a skill runs')
     try:
         p0, q0 = w._scene.kin.fk(w._q_ref)
+        if check_reach:
+            _, ok = w._scene.kin.solve(w._q_ref, np.asarray(position, float) + w._ee_bias, np.asarray(quaternion, float),
+                                       tol=1e-4)
+            w._scene.kin.fk(w._q_ref)
+            if not ok:
+                raise Unreachable(f'no joint configuration of the arm puts the grasp frame at {np.round(position, 3).tolist()} '
+                                  'with that orientation: unreachable')
         traj = CartesianTrajectory.plan(p0 - w._ee_bias, q0, np.asarray(position, float), np.asarray(quaternion, float),
                                         speed=speed, angular_speed=ctl['angular_speed'])
         dt = w.model.opt.timestep
-        t, converged = 0.0, False
+        t, converged, step = 0.0, False, 0
         while t < traj.duration + ctl['settle_time_limit']:
             if should_stop is not None and should_stop():
                 break
+            if progress is not None and step % 50 == 0:
+                progress(min(1.0, t / max(traj.duration, 1e-9)))
+            step += 1
             w._control_step(traj.at(t))
             t += dt
             if t >= traj.duration:
@@ -269,12 +286,13 @@ def move_grasp_frame(world: EmulatedWorld, position, quaternion, *, speed: float
 
 def true_camera_poses(world: Any) -> dict[str, tuple[str, np.ndarray, np.ndarray]]:
     """Where a world's cameras truly are: {camera: (mount, position, rotation)} in their mount
-    frame (world; the grasp frame for the wrist camera), from its true state and camera models
-    (an EmulatedWorld, or the franky lab's world). For reporting an estimate's error only."""
-    state = world.true_state()
+    frame (world; the grasp frame for the wrist camera), from one capture's true state and camera
+    models (an EmulatedWorld, or the franky lab's world: anything with capture(cameras)). For
+    reporting an estimate's error only."""
+    state, frames = world.capture([OVERHEAD, HAND_CAMERA])
     out = {}
     for cam, mount in ((OVERHEAD, 'world'), (HAND_CAMERA, 'grasp')):
-        model = world.camera_model(cam)
+        model = frames[cam][2]
         if mount == 'world':
             out[cam] = (mount, model.position.copy(), model.rotation.copy())
         else:

@@ -12,6 +12,10 @@ friction, and a position-target grip clipped at the force), another controller (
 impedance at 1 kHz, not the emulator's IK). Nothing here drives the arm: the bridge's franky backend
 does, over the protocol.
 
+The calibration board (mde_core.charuco, built as panda_emulation.calibration_cell builds it) is
+in every scene, out of sight; `reset(seed, 'calibration')` lays it on the table and the rods aside
+(for `./mde calibrate --cell`), any other reset takes it away again.
+
 What franky-sim does not simulate and this lab adds, as the real arm behaves (NOTES, "Real hardware"):
 - collision reflexes. The arm's net contact force from the scene (a rod held between the fingers is
   the hand's payload, not a collision) is compared with the upper force threshold the client set
@@ -62,6 +66,9 @@ RATE_HZ = 1000.0
 SETTLE_S = 0.3            # simulated seconds the objects settle after a reset
 NOSLIP_ITERATIONS = 3
 HAND_JITTER_M = 2e-4       # the hand has stopped: its width within this over franky-sim's settle window
+BOARD_BODY = 'calibration_target'
+BOARD_AWAY = (10.0, 10.0, -10.0)   # where the board waits, out of every camera's view
+CALIBRATION = 'calibration'
 REST_Q = (0.0, -0.6, 0.0, -2.4, 0.0, 1.8, 0.785)   # IK seed of the home pose
 
 
@@ -307,6 +314,18 @@ class FrankySimWorld:
             contact = root.find('contact')
             for c in task_contact:
                 contact.append(copy.deepcopy(c))
+        # the calibration board, out of sight until a calibration reset lays it on the table
+        from panda_emulation.calibration_cell import CharucoProp, charuco_parts
+        parts = charuco_parts(CharucoProp(), name=BOARD_BODY)
+        board = ET.fromstring(parts.worldbody)
+        self._board_pos = np.array([float(v) for v in board.get('pos', '0 0 0').split()])
+        board.set('pos', ' '.join(str(v) for v in BOARD_AWAY))
+        world.append(board)
+        asset = root.find('asset')
+        if asset is None:
+            asset = ET.SubElement(root, 'asset')
+        for el in ET.fromstring(f'<asset>{parts.asset}</asset>'):
+            asset.append(el)
         hand = next(b for b in root.iter('body') if b.get('name') == HAND_BODY)
         ET.SubElement(hand, 'site', name=GRASP_SITE, pos=f'0 0 {TCP_Z}', size='0.004', rgba='1 0 0 0', group='4')
         ET.SubElement(hand, 'camera', name=HAND_CAMERA, pos='0 0 0.068', xyaxes='0 1 0 1 0 0', fovy='70')
@@ -363,10 +382,16 @@ class FrankySimWorld:
         """The objects where the task's start distribution puts them for `seed`, the arm at its
         home pose with the hand open; refused while the arm moves or for another task (one
         franky-sim world is compiled for one scene)."""
-        if task and task != self.task.name:
-            raise LabError(f'this franky lab holds the {self.task.name} scene; start another lab for {task} '
-                           f'(franky_lab task:={task})')
+        if task and task not in (self.task.name, CALIBRATION):
+            raise LabError(f'this franky lab holds the {self.task.name} scene (and {CALIBRATION}); start another lab '
+                           f'for {task} (franky_lab task:={task})')
         start = self.task.start_state(np.random.default_rng(int(seed)))
+        calibrating = task == CALIBRATION
+        if calibrating:
+            # the rods laid aside near the base, out of the board's way (as the emulated cell does)
+            for k, obj in enumerate(o for o in start.objects if o.kind == ROD):
+                obj.position = np.array([0.16, 0.36 + 0.05 * k, obj.size[2] / 2.0])
+                obj.quaternion = np.array([1.0, 0.0, 0.0, 0.0])
         with self.lock:
             if self.server.current_motion_id:
                 raise LabError('cannot reset the scene while the arm is moving')
@@ -381,13 +406,14 @@ class FrankySimWorld:
                 elif obj.kind == DRAWER:
                     d.qpos[self._drawer_qadr] = obj.joint_position
                     d.qvel[m.joint('drawer_slide').dofadr[0]] = 0.0
+            m.body_pos[m.body(BOARD_BODY).id] = self._board_pos if calibrating else np.array(BOARD_AWAY)
             d.qpos[self._arm_qadr] = self.q_home
             d.qvel[self._arm_dadr] = 0.0
             d.qpos[self._finger_qadr] = 0.04
             self.robot.set_hand_goal(0.08, 0.05, 70.0)
             mujoco.mj_forward(m, d)
             self.server._reset_state()      # hold the arm where it now is
-            self.cameras.reseed(f'{self.task.name}/{int(seed)}')
+            self.cameras.reseed(f'{task if calibrating else self.task.name}/{int(seed)}')
             settle_until = float(d.time) + SETTLE_S
         while self._thread_alive() and self.sim_time < settle_until:
             time.sleep(0.01)

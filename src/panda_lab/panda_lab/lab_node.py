@@ -4,8 +4,9 @@ One process holds the emulated world (MuJoCo Panda, rods, box or drawer) and pla
 a real cell, so that the hardware stack (config/stack/hardware.yaml) runs unchanged against it:
 
 - the arm's control PC: franka-interface's answers to frankapy's FrankaArm calls (control_pc.py),
-  served on a local socket (link.py) that the bridge's franka backend reaches through
-  `panda_lab.frankapy` (the bridge's `franka_module` parameter);
+  served on a local socket (link.py) that `panda_lab.frankapy`'s FrankaArm reaches, held by the
+  frankapy adapter (panda_bridge/frankapy_adapter.py --franka-module panda_lab.frankapy) that the
+  bridge's franka backend talks to, as on a real cell;
 - the cameras' drivers, as realsense2_camera 4.x publishes them with its default namespace
   (`camera_namespace` parameter, `camera`) and the camera's name as `camera_name`, each camera at
   its own rate and stamped with its own capture time (never shared with another camera or with a
@@ -19,7 +20,13 @@ a real cell, so that the hardware stack (config/stack/hardware.yaml) runs unchan
   mounted off their design poses as the world file's `cell_seed` has it, which `./mde calibrate`
   estimates); no camera poses (a real cell has a calibration, published on /tf_static by the stack);
 - the person at the table, and the judge (lab only: nothing of the stack uses them):
-    /lab/reset_scene   service mde_interfaces/ResetScene   the table set up anew (task, seed)
+    /lab/reset_scene   service mde_interfaces/ResetScene   the table set up anew (task, seed); task
+                                                           `calibration`: a ChArUco board on the table
+                                                           (mde_core.charuco), the rods laid aside, for
+                                                           `./mde calibrate --cell`
+    /lab/true_camera_poses topic std_msgs/String (latched)  the cameras' true mounts, YAML as a calibration
+                                                           file has them (world; the grasp frame for the
+                                                           wrist camera), for judging a calibration
     /lab/true_state    topic   mde_interfaces/WorldState   where everything truly is, for judging goals
     /lab/fault         topic   std_msgs/String             "reflex" or "reflex <fraction>": the next
                                                            goto_pose stops part-way with a reflex
@@ -42,7 +49,7 @@ from mde_core.camera import (
 from mde_interfaces.srv import ResetScene
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import String
 
@@ -52,6 +59,18 @@ from .control_pc import SimulatedControlPC
 from .link import LinkError, LinkServer
 
 CAMERAS = ('overhead_camera', 'hand_camera')
+CALIBRATION = 'calibration'     # the scene with the calibration board on the table
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def camera_truth_text(world) -> str:
+    """The world's cameras' true mounts as calibration-file YAML (emulation only: a judge's view)."""
+    import yaml
+    from mde_core.geometry import quat_from_matrix
+    from panda_emulation.calibration_cell import true_camera_poses
+    return yaml.safe_dump({cam: {'mount': mount, 'position': [float(v) for v in pos],
+                                 'quaternion': [float(v) for v in quat_from_matrix(rot)]}
+                           for cam, (mount, pos, rot) in true_camera_poses(world).items()}, sort_keys=False)
 
 
 def driver_messages(camera: str, rgb: np.ndarray, depth_m: np.ndarray, model, stamp: Time) -> tuple[Image, Image, CameraInfo]:
@@ -83,6 +102,8 @@ class LabNode(Node):
         events = ReentrantCallbackGroup()
         reliable = QoSProfile(depth=2, reliability=ReliabilityPolicy.RELIABLE)
         self.truth_pub = self.create_publisher(ros_convert.WorldStateMsg, '/lab/true_state', 10)
+        self.camera_truth_pub = self.create_publisher(String, '/lab/true_camera_poses', LATCHED)
+        self.publish_camera_truth()
         self.create_service(ResetScene, '/lab/reset_scene', self.reset_scene, callback_group=events)
         self.create_subscription(String, '/lab/fault', self.on_fault, 10, callback_group=events)
         self.create_timer(1.0 / max(state_rate, 0.1), self.publish_truth, callback_group=MutuallyExclusiveCallbackGroup())
@@ -122,7 +143,14 @@ class LabNode(Node):
         return f'control PC on {self.link.address}'
 
     def _reset_cell(self, task: str, seed: int):
-        return self.control_pc.reset(task, seed)
+        if task != CALIBRATION:
+            return self.control_pc.reset(task, seed)
+        from panda_emulation.calibration_cell import SCENE, CharucoProp, clear_table, install_calibration_scene
+        if SCENE not in self.world._scenes:
+            install_calibration_scene(self.world, CharucoProp())
+        self.control_pc.reset(SCENE, seed)
+        clear_table(self.world)
+        return self.world.true_state()
 
     def _inject_reflex(self, fraction: float) -> None:
         self.control_pc.inject_reflex(fraction)
@@ -174,10 +202,17 @@ class LabNode(Node):
             self.get_logger().warn(f'reset refused: {exc}')
             return res
         res.success, res.message = True, f'{task} set up with seed {req.seed}'
+        self.publish_camera_truth()
         res.true_state = ros_convert.state_to_msg(state, stamp=self.get_clock().now().to_msg())
         self.get_logger().info(res.message)
         self.publish_truth()
         return res
+
+    def publish_camera_truth(self) -> None:
+        try:
+            self.camera_truth_pub.publish(String(data=camera_truth_text(self.world)))
+        except Exception as exc:
+            self.get_logger().error(f'true camera poses failed: {exc}')
 
     def on_fault(self, msg: String) -> None:
         words = msg.data.split()
