@@ -131,6 +131,7 @@ class Bridge:
     backend: str = 'franka_interface'
     franky_address: str = ''
     publish_arm_frames: bool = True
+    frankapy_adapter: str = ''
 
 
 def connection_check(bridge: Bridge, arm_answers: bool) -> Check:
@@ -141,9 +142,12 @@ def connection_check(bridge: Bridge, arm_answers: bool) -> Check:
                      f'is the arm at {where} on, unlocked and in FCI mode (Desk: "Activate FCI"), and does the franky '
                      f'build match its firmware (PyPI\'s: FR3; a Panda needs libfranka 0.9.2)? On the franky lab: is '
                      f'franky_lab running on this ROS domain? The bridge\'s log says why it could not connect')
+    where = bridge.frankapy_adapter or 'its frankapy_adapter address'
     return Check('frankapy connection', arm_answers, detail,
-                 'is franka-interface running on the control PC, the robot unlocked and in FCI mode? '
-                 'the bridge\'s log says why frankapy could not connect')
+                 f'is the frankapy adapter running at {where}, in frankapy\'s environment (python3 '
+                 f'src/panda_bridge/panda_bridge/frankapy_adapter.py --listen {where}), franka-interface on the '
+                 'control PC, the robot unlocked and in FCI mode? The adapter\'s and the bridge\'s logs say '
+                 'which link is down')
 
 
 @dataclass
@@ -315,10 +319,12 @@ def node_parameters(node: Any, target: str, names: list[str], timeout_s: float =
 
 def bridge_parameters(node: Any, timeout_s: float = 5.0) -> Bridge:
     """The running bridge's backend parameters; defaults if it does not answer."""
-    values = node_parameters(node, '/panda_bridge', ['backend', 'franky_address', 'publish_arm_frames'], timeout_s)
+    values = node_parameters(node, '/panda_bridge', ['backend', 'franky_address', 'publish_arm_frames',
+                                                     'frankapy_adapter'], timeout_s)
     if values is None:
         return Bridge()
-    return Bridge(values[0].string_value or 'mujoco', values[1].string_value, bool(values[2].bool_value))
+    return Bridge(values[0].string_value or 'mujoco', values[1].string_value, bool(values[2].bool_value),
+                  values[3].string_value)
 
 
 def camera_names(node: Any, timeout_s: float = 3.0) -> CameraNames:

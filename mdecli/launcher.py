@@ -54,12 +54,17 @@ class NodeSpec:
     # foxglove) once for all
     per_arm: bool = False
     node: str = ''       # the ROS node name where it differs from `name` (an arm's copy: name arm_0/perception)
+    # false: a process that is no ROS node (the frankapy adapter): its command is run as written,
+    # without --ros-args, parameters or remappings
+    ros: bool = True
 
     def argv(self, base: pathlib.Path = ROOT) -> list[str]:
         if self.command:
             cmd = [sys.executable if c == 'python' else c for c in self.command]
         else:
             cmd = [str(resolve_executable(self.package, self.executable, node=self.name))]
+        if not self.ros:
+            return cmd
         ros = ['--ros-args', '-r', f'__node:={self.node or self.name}']
         if self.namespace:
             ros += ['-r', f'__ns:={self.namespace if self.namespace.startswith("/") else "/" + self.namespace}']
@@ -228,6 +233,12 @@ def load_stack(path: str | os.PathLike, *, check_executables: bool = True, witho
         spec.remap = dict(spec.remap)
         if spec.params_file and not _resolve(spec.params_file, ROOT).is_file():
             raise LaunchError(f'stack file {path}: node {spec.name!r}: parameter file {spec.params_file} not found')
+        if not spec.ros:
+            given = [k for k in ('parameters', 'params_file', 'remap', 'namespace', 'services', 'actions', 'topics')
+                     if getattr(spec, k)]
+            if not spec.command or given:
+                raise LaunchError(f'stack file {path}: node {spec.name!r} is no ROS node (ros: false): it needs a '
+                                  f'"command"' + (f' and takes no {", ".join(given)}' if given else ''))
         if check_executables and not spec.command and spec.name not in set(without) and (not kept or spec.name in kept):
             resolve_executable(spec.package, spec.executable, node=spec.name)
         nodes.append(spec)

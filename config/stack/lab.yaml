@@ -1,8 +1,8 @@
 # The simulated lab: the hardware stack (hardware.yaml) unchanged, against a stand-in of the real
 # cell (panda_lab): franka-interface's control PC moving the emulated Panda in a process of its
 # own, RealSense-style camera drivers, and the table a person resets between trials. What differs
-# from the real cell is this file alone: the lab node, the bridge taking FrankaArm from
-# panda_lab.frankapy instead of frankapy, and the lab's calibration file. Lab only, for judging
+# from the real cell is this file alone: the lab node, the frankapy adapter holding the lab's
+# FrankaArm (panda_lab.frankapy) instead of frankapy's, and the lab's calibration file. Lab only, for judging
 # and resetting (nothing of the stack uses them): /lab/reset_scene, /lab/true_state, /lab/fault.
 # The cameras as the world file has them: D435-class noise and invalid pixels, each camera mounted a
 # few millimetres and tenths of a degree off its design pose (the world file's cell_seed), and the
@@ -11,8 +11,15 @@
 name: lab
 include: hardware.yaml
 nodes:
+  # frankapy's side of the link, as a cell runs it in frankapy's own ROS 1 environment, holding the
+  # lab's FrankaArm (panda_lab.frankapy) instead of frankapy's; a socket of this ROS domain's own
+  - name: frankapy_adapter
+    command: [python, src/panda_bridge/panda_bridge/frankapy_adapter.py, --franka-module, panda_lab.frankapy,
+              --listen, mde-frankapy-adapter-$ROS_DOMAIN_ID.sock]
+    ros: false
+    respawn: true
   - name: panda_bridge
-    parameters: {franka_module: panda_lab.frankapy}
+    parameters: {frankapy_adapter: mde-frankapy-adapter-$ROS_DOMAIN_ID.sock}
   - name: calibration_publisher
     parameters: {calibration_file: config/calibration/emulated.yaml}   # ./mde calibrate's estimate for the emulated cell
   - name: lab

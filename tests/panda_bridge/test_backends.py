@@ -25,42 +25,55 @@ COMMANDS = ('goto_pose', 'goto_gripper', 'open_gripper', 'close_gripper', 'stop_
 class Cell:
     world: object
     control_pc: object
-    arm: object
+    frankapy: object       # the lab's FrankaArm (frankapy's stand-in), in this process
+    arm: object            # the backend's FrankaArm: the frankapy adapter holding `frankapy`, over its socket
     address: str
+    adapter: object
 
 
 @pytest.fixture(scope='module')
 def cell(tmp_path_factory):
-    """The emulated Panda, its control PC serving the link on a socket of this test's own, and
-    frankapy's FrankaArm (the lab's) that found it through MDE_LAB_ADDRESS."""
+    """The emulated Panda, its control PC serving the link on a socket of this test's own,
+    frankapy's FrankaArm (the lab's) that found it through MDE_LAB_ADDRESS, and the frankapy
+    adapter holding that FrankaArm on a socket of its own, as a cell runs it: the backend talks
+    to the adapter (panda_bridge.frankapy_link.AdapterArm), never to frankapy."""
     pytest.importorskip('mujoco')
+    from panda_bridge.frankapy_adapter import Adapter
+    from panda_bridge.frankapy_link import AdapterArm
     from panda_emulation.emulator import EmulatedWorld
     from panda_lab.control_pc import SimulatedControlPC
     from panda_lab.frankapy import FrankaArm
     from panda_lab.link import LinkServer
     world = EmulatedWorld('rod_in_box', sensor_model='none')
     control_pc = SimulatedControlPC(world)
-    address = str(tmp_path_factory.mktemp('lab') / 'control_pc.sock')
+    where = tmp_path_factory.mktemp('lab')
+    address = str(where / 'control_pc.sock')
     server = LinkServer(control_pc, address)
+    adapter = None
     try:
         with pytest.MonkeyPatch.context() as mp:
             mp.setenv('MDE_LAB_ADDRESS', address)
             mp.setenv('MDE_LAB_CONNECT_TIMEOUT_S', '5')
-            yield Cell(world, control_pc, FrankaArm(), address)
+            frankapy = FrankaArm()
+            adapter = Adapter(frankapy, str(where / 'adapter.sock'), franka_module='panda_lab.frankapy').start()
+            arm = AdapterArm(str(where / 'adapter.sock'), connect_timeout_s=5.0)
+            yield Cell(world, control_pc, frankapy, arm, address, adapter)
     finally:
         control_pc.stop_skill()
+        if adapter is not None:
+            adapter.close()
         server.close()
 
 
 @pytest.fixture
 def lab(cell):
     """The cell with rod_in_box set up anew (seed 0), the arm idle, the world as fast as it runs."""
-    cell.arm.stop_skill()
+    cell.frankapy.stop_skill()
     cell.world.real_time_factor = 0.0
     cell.control_pc.reset('rod_in_box', 0)
     yield cell
     cell.world.real_time_factor = 0.0
-    cell.arm.stop_skill()
+    cell.frankapy.stop_skill()
 
 
 class Recording:
@@ -162,7 +175,7 @@ def test_pick_becomes_the_frankapy_sequence(lab):
 
 def test_the_grasp_force_is_the_whole_hand_s(lab):
     """frankapy's force is the hand's: close_gripper's 60 N is 30 N a finger on the emulated hand."""
-    lab.arm.close_gripper()
+    lab.frankapy.close_gripper()
     assert lab.control_pc.last_gripper_command == {'width': 0.0, 'grasp': True, 'speed': 0.04, 'force': 60.0,
                                                    'epsilon_inner': 0.08, 'epsilon_outer': 0.08}
     np.testing.assert_allclose(finger_force_limits(lab.world), [[-30.0, 30.0]] * 2)
@@ -307,7 +320,7 @@ def test_franka_pick_that_loses_the_rod_on_the_lift_says_lost(lab):
 
 def test_a_reflex_a_blocking_goto_pose_swallows_ends_the_backend_s_skill_as_a_fault(lab):
     from panda_lab.frankapy import FrankaArmException
-    arm = lab.arm
+    arm = lab.frankapy
     home = arm.get_pose()
     target = home.translation + [0.12, 0.0, -0.05]
     # frankapy's default: a blocking goto_pose waits with errors ignored, even with ignore_errors=False
@@ -327,7 +340,7 @@ def test_a_reflex_a_blocking_goto_pose_swallows_ends_the_backend_s_skill_as_a_fa
     # the backend polls so: the skill ends as a fault, with the reflex's words
     state = lab.control_pc.reset('rod_in_box', 0)
     lab.control_pc.inject_reflex(0.3)
-    recording = Recording(arm)
+    recording = Recording(lab.arm)
     r = FrankaInterfaceBackend('rod_in_box', arm=recording).execute(pick_calls(state, 'rod_0')[0], state=state)
     assert not r.success and r.outcome == 'fault', r.message
     assert 'motion aborted by reflex' in r.message and 'cartesian_reflex' in r.message
@@ -378,7 +391,7 @@ def test_the_stand_in_has_frankapy_s_signatures_and_refuses_other_keywords(lab):
         params = list(inspect.signature(getattr(FrankaArm, name)).parameters.values())[1:]
         assert [(p.name, p.default) for p in params] == expected, name
         assert all(p.kind == p.POSITIONAL_OR_KEYWORD for p in params), name
-    arm, runs = lab.arm, lab.control_pc.skills_run
+    arm, runs = lab.frankapy, lab.control_pc.skills_run
     pose = arm.get_pose()
     bad = [lambda: FrankaArm(address=lab.address),
            lambda: arm.goto_pose(pose, blocking=True),
@@ -410,7 +423,7 @@ def test_a_command_while_a_skill_is_active_is_refused_with_frankapy_s_words(lab)
 
 
 def test_poses_outside_the_walls_or_in_other_frames_are_refused_before_sending(lab):
-    arm, runs = lab.arm, lab.control_pc.skills_run
+    arm, runs = lab.frankapy, lab.control_pc.skills_run
     frames = 'pose has invalid frame names! Make sure pose has from_frame=franka_tool and to_frame=world'
     for pose in (down_pose([0.4, 0.0, 0.3], from_frame='franka_tool_base'), down_pose([0.4, 0.0, 0.3], to_frame='base')):
         with pytest.raises(ValueError) as exc:
@@ -536,14 +549,14 @@ def test_pose_factory_without_autolab_core():
     np.testing.assert_allclose(p.translation, [0.1, 0.2, 0.3])
 
 
-def test_franka_backend_without_frankapy_says_so():
-    try:
-        import frankapy  # noqa: F401
-        pytest.skip('frankapy is installed here')
-    except ImportError:
-        pass
-    with pytest.raises(RuntimeError, match='frankapy'):
-        make_backend('franka_interface', task='rod_in_box')
+def test_franka_backend_without_an_adapter_serves_and_says_what_to_start(tmp_path):
+    backend = make_backend('franka_interface', task='rod_in_box', adapter=str(tmp_path / 'nobody.sock'),
+                           connect_timeout_s=0.2)
+    with pytest.raises(ConnectionError, match='no frankapy adapter answers at .*nobody.sock.*frankapy_adapter.py'):
+        backend.state()
+    state = WorldState(np.array([0.3, 0.0, 0.3]), gripper_down_quat(0.0), 0.08, [])
+    r = backend.execute(SkillCall('pick', 'rod_0', [0.4, 0.0, 0.01, 0.0]), state=state)
+    assert not r.success and r.outcome == 'unavailable' and 'no frankapy adapter answers' in r.message, r.message
     with pytest.raises(ValueError, match='unknown arm backend'):
         make_backend('ur5')
 
@@ -571,3 +584,143 @@ def test_mujoco_backend_delegates_to_the_emulator():
     assert b.emulated and b.state() == 'state' and b.reset('rod_in_box', 3) == 'state'
     assert b.execute(SkillCall('pick', 'rod_0', [0, 0, 0, 0])) == 'result'
     assert w.log == [('reset', 'rod_in_box', 3), ('execute', 'pick')]
+
+
+# --- the frankapy adapter: frankapy's side of the link, in frankapy's own environment --------------
+
+ADAPTER = 'src/panda_bridge/panda_bridge/frankapy_adapter.py'
+
+
+def test_the_adapter_runs_on_frankapys_python_and_imports_nothing_of_the_project():
+    """frankapy runs on Noetic's Python 3.8: vermin finds what the file needs, and finds a 3.9
+    construct in a copy that has one (the check can fail)."""
+    import ast
+    import pathlib
+    import subprocess
+    import sys
+
+    from mdecli.launcher import ROOT
+    source = (ROOT / ADAPTER).read_text()
+    tree = ast.parse(source, feature_version=(3, 8))
+    imported = {a.name.split('.')[0] for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+    imported |= {n.module.split('.')[0] for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module}
+    outside = imported - set(sys.stdlib_module_names)
+    assert outside == {'autolab_core', 'numpy'}, outside      # frankapy's own pose library, where installed
+
+    def minimum(path):
+        run = subprocess.run([str(pathlib.Path(sys.executable).parent / 'vermin'), '--no-tips', '--violations', '-t=3.8-', str(path)],
+                             capture_output=True, text=True, timeout=60)
+        return run.returncode, run.stdout + run.stderr
+
+    code, out = minimum(ROOT / ADAPTER)
+    assert code == 0, out
+    import tempfile
+    with tempfile.TemporaryDirectory() as tmp:
+        bad = pathlib.Path(tmp) / 'adapter_39.py'
+        bad.write_text(source + "\nNAME = 'frankapy_adapter'.removeprefix('frankapy_')\n")
+        code, out = minimum(bad)
+    assert code != 0 and 'removeprefix' in out, out
+
+
+def test_frankapys_errors_cross_the_link_under_their_names_and_bad_requests_are_answered(lab):
+    from multiprocessing.connection import Client
+
+    from panda_bridge.frankapy_adapter import DEFAULT_AUTHKEY, parse_address
+    arm, runs = lab.arm, lab.control_pc.skills_run
+    assert lab.arm.hello['franka_module'] == 'panda_lab.frankapy' and lab.arm.hello['protocol'] == 1
+    with pytest.raises(ValueError, match=r'^Target pose is outside of workspace virtual walls!$'):
+        arm.goto_pose(down_pose([0.8, 0.0, 0.3]), block=False)
+    with pytest.raises(ValueError, match='invalid frame names'):
+        arm.goto_pose(down_pose([0.4, 0.0, 0.3], from_frame='franka_tool_base'))
+    with pytest.raises(ValueError, match='gripper limits'):
+        arm.goto_gripper(0.09)
+    with pytest.raises(TypeError, match='unexpected keyword arguments blocking'):
+        arm._call('goto_pose', {'pose': {'translation': [0.4, 0, 0.3], 'rotation': np.eye(3).tolist()}, 'blocking': True})
+    # a client that sends what is no request gets an answer that says so; the adapter serves on
+    family, where = parse_address(lab.adapter.where())
+    with Client(where, family=family, authkey=DEFAULT_AUTHKEY.encode()) as raw:
+        raw.send_bytes(b'{"not json')
+        assert 'not JSON' in raw.recv_bytes().decode()
+        raw.send_bytes(b'{"call": "goto_joints", "kwargs": {}}')
+        assert 'has no call' in raw.recv_bytes().decode()
+    assert lab.control_pc.skills_run == runs and arm.is_skill_done()
+    np.testing.assert_allclose(arm.get_pose().translation, lab.frankapy.get_pose().translation, atol=1e-9)
+
+
+def test_a_bridge_that_drops_its_link_mid_skill_has_its_skill_stopped(lab, tmp_path):
+    from panda_bridge.frankapy_adapter import Adapter
+    from panda_bridge.frankapy_link import AdapterArm
+    lab.world.real_time_factor = 1.0          # a 3 s motion takes 3 s
+    adapter = Adapter(lab.frankapy, str(tmp_path / 'a.sock')).start()
+    try:
+        arm = AdapterArm(str(tmp_path / 'a.sock'), connect_timeout_s=5.0)
+        home = arm.get_pose()
+        arm.goto_pose(make_pose(home.rotation, home.translation + [0.15, 0.0, 0.0]), duration=3.0, block=False)
+        assert not arm.is_skill_done()
+        arm.close()                           # the bridge is gone
+        deadline = time.monotonic() + 10.0
+        while lab.control_pc.busy() and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert not lab.control_pc.busy(), 'the skill went on without its bridge'
+        assert np.linalg.norm(lab.frankapy.get_pose().translation - (home.translation + [0.15, 0.0, 0.0])) > 0.03
+    finally:
+        adapter.close()
+
+
+def test_the_adapter_started_as_a_lab_starts_it_serves_and_its_death_mid_skill_is_a_fault(lab, tmp_path):
+    """The adapter as a process of its own (python3 frankapy_adapter.py ...), holding the lab's
+    FrankaArm; killed during a pick's transit, the skill ends as a fault that names the link, and
+    the adapter started again is found by the same backend."""
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    from mdecli.launcher import ROOT
+    sock = str(tmp_path / 'adapter.sock')
+    env = dict(os.environ, MDE_LAB_ADDRESS=lab.address, MDE_LAB_CONNECT_TIMEOUT_S='10')
+
+    def start():
+        proc = subprocess.Popen([sys.executable, str(ROOT / ADAPTER), '--franka-module', 'panda_lab.frankapy',
+                                 '--listen', sock], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        line = proc.stdout.readline()           # its first line says where it serves
+        assert 'serving panda_lab.frankapy.FrankaArm on ' + sock in line, line + proc.stdout.read()
+        return proc
+
+    proc = start()
+    try:
+        backend = FrankaInterfaceBackend('rod_in_box', adapter=sock, connect_timeout_s=5.0)
+        assert backend.arm.hello['pid'] == proc.pid
+        lab.world.real_time_factor = 1.0
+        state = lab.world.true_state()
+        n = {'polls': 0}
+
+        def kill_in_transit():
+            n['polls'] += 1
+            if n['polls'] == 20 and proc.poll() is None:    # 20 polls into the transit's motion
+                proc.kill()
+                proc.wait(10)
+            return False
+
+        r = backend.execute(pick_calls(state, 'rod_0')[0], state=state, should_cancel=kill_in_transit)
+        assert not r.success and r.outcome == 'fault', r.message
+        assert 'the link to the frankapy adapter at ' + sock + ' broke during is_skill_done' in r.message, r.message
+        with pytest.raises(ConnectionError, match='no frankapy adapter answers'):
+            backend.state()
+        lab.frankapy.wait_for_skill()           # franka-interface ends the skill it was given
+        proc = start()
+        deadline = time.monotonic() + 5.0     # the backend tries again half a second after a failed connect
+        while True:
+            try:
+                again = backend.state()
+                break
+            except ConnectionError:
+                if time.monotonic() > deadline:
+                    raise
+                time.sleep(0.1)
+        np.testing.assert_allclose(again.ee_position, lab.frankapy.get_pose().translation, atol=1e-4)   # at rest
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(10) == 0 and 'stopped' in proc.stdout.read()
+    finally:
+        if proc.poll() is None:
+            proc.kill()

@@ -8,7 +8,6 @@ perception's objects in.
 """
 from __future__ import annotations
 
-import importlib
 import importlib.resources
 import time
 from dataclasses import dataclass, field
@@ -158,9 +157,10 @@ class FrankaSkillConfig:
 
 
 class FrankaInterfaceBackend(RealArmBackend):
-    """A real Panda through frankapy. `arm` may be injected (a FrankaArm made elsewhere);
-    `franka_module` is where FrankaArm comes from: `frankapy` on a real cell, `panda_lab.frankapy`
-    for the simulated lab's control PC.
+    """A real Panda through frankapy. `arm` may be injected (anything with FrankaArm's calls);
+    by default it is the frankapy adapter at `adapter` (HOST:PORT or a Unix socket;
+    panda_bridge.frankapy_link.AdapterArm), which holds frankapy's FrankaArm in frankapy's own
+    ROS 1 environment: the real one on a cell, panda_lab.frankapy's on the simulated lab.
 
     A move is goto_pose(block=False) polled with is_skill_done(ignore_errors=False): frankapy's
     blocking goto_pose (and its default is_skill_done) swallow franka-interface's errors, so a
@@ -176,18 +176,12 @@ class FrankaInterfaceBackend(RealArmBackend):
     VIRTUAL_WALLS = ((-0.41, 0.75), (-0.46, 0.46), (-0.05, 1.0))
 
     def __init__(self, task: str = 'rod_in_box', *, arm: Any = None, config: FrankaSkillConfig | None = None,
-                 franka_module: str = 'frankapy'):
+                 adapter: str = '', connect_timeout_s: float = 10.0):
         if arm is None:
-            try:
-                # ROS 1: only where frankapy and its control PC exist
-                FrankaArm = importlib.import_module(franka_module or 'frankapy').FrankaArm
-            except (ImportError, AttributeError) as exc:
-                raise RuntimeError(f'the franka backend needs {franka_module or "frankapy"} (frankapy: iamlab-cmu) '
-                                   f'and a running franka-interface: {exc}') from None
-            try:
-                arm = FrankaArm()
-            except Exception as exc:   # frankapy raises when franka-interface does not answer
-                raise RuntimeError(f'{franka_module}.FrankaArm could not reach its control PC: {exc}') from None
+            # frankapy is ROS 1 and lives in a process of its own: the frankapy adapter
+            # (frankapy_adapter.py) holds the FrankaArm and answers over a local socket
+            from .frankapy_link import AdapterArm
+            arm = AdapterArm(adapter, connect_timeout_s=connect_timeout_s)
         self.arm = arm
         self.task: Task = load_task(task)
         self.cfg = config or FrankaSkillConfig.from_yaml(grip_force=float(self.task.physics['grip_force']))

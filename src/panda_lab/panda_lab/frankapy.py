@@ -1,8 +1,8 @@
 """frankapy's FrankaArm for the simulated lab: the calls the bridge's franka backend makes, with
 frankapy's (iamlab-cmu, ROS 1) names, signatures, defaults, checks and errors, answered by the
 lab's control PC (control_pc.py) over link.py instead of by franka-interface and franka_gripper
-over ROS 1. The backend takes it where it would take `frankapy`: the bridge's `franka_module`
-parameter (`panda_lab.frankapy` instead of `frankapy`); nothing else in the backend knows.
+over ROS 1. The frankapy adapter (panda_bridge/frankapy_adapter.py) holds it where it would hold
+frankapy's: `--franka-module panda_lab.frankapy` instead of `frankapy`; nothing else knows.
 
 What frankapy does on the client side is done here, as frankapy does it:
 
