@@ -27,6 +27,8 @@ def _parser() -> argparse.ArgumentParser:
     _calibrate_arguments(sub.add_parser('calibrate',
                                         help="estimate the cameras' calibration and write the calibration file: the "
                                              "emulated cell's, or with --cell a running cell's through its topics"))
+    props = sub.add_parser('props', help="a task's props as the lab builds them: sizes, masses and where they stand")
+    props.add_argument('--task', default='rod_in_box', help='rod_in_box, rod_in_drawer, or a task file (.yaml)')
     _check_cell_arguments(sub.add_parser('check-cell',
                                          help='bring-up check of a real cell (or the simulated lab) with the hardware stack up'))
     return p
@@ -301,6 +303,9 @@ def _main(argv: list[str]) -> int:
     if args.command == 'collect':
         from .collect import main as collect_main
         return collect_main(args)
+    if args.command == 'props':
+        from .props import main as props_main
+        return props_main(args)
     if args.command == 'check-cell':
         from .check_cell import main as check_main
         return check_main(args)

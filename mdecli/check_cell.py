@@ -100,7 +100,7 @@ def camera_checks(camera: str, topics: dict[str, Seen], static: dict[tuple[str, 
     try:
         entry = calibration.mount(camera) if calibration is not None else None
     except Exception as exc:
-        out.append(Check(f'calibration of {camera}', False, str(exc), f'run ./mde calibrate, or add {camera} to the file'))
+        out.append(Check(f'calibration of {camera}', False, str(exc), f'run ./mde calibrate --cell, or add {camera} to the file'))
     if entry is not None:
         parent = MOUNT_FRAMES.get(entry.mount, entry.mount)
         tf = static.get((parent, want))
@@ -190,8 +190,8 @@ def evaluate(topics: dict[str, Seen], static: dict[tuple[str, str], Any], calibr
     cameras = cameras or CameraNames()
     has = f'{calibration.source}: {", ".join(sorted(calibration.cameras))}' if calibration is not None else ''
     checks = [Check('calibration file', calibration is not None, has or calibration_error,
-                    'run ./mde calibrate (emulated cell) or write the cell\'s extrinsics and hand-eye transform '
-                    '(format: src/mde_perception/mde_perception/calibration.py)')]
+                    'calibrate the cell: ./mde calibrate --cell --out <file> (a ChArUco board on the table, '
+                    'docs/calibration.md); config/calibration/cell.example.yaml says what each entry means')]
     checks.append(names_check(cameras, published if published is not None else set(topics)))
     for cam in CAMERAS:
         checks += camera_checks(cam, topics, static, calibration, min_hz, cameras.base(cam))

@@ -46,6 +46,17 @@ def test_every_subcommand_reports_a_missing_file_the_same_way(monkeypatch, capsy
         cli.main(['demo'])
 
 
+def test_props_prints_the_task_files_build_sheet_and_refuses_an_unknown_task():
+    from mde_core.tasks import load_task
+    code, out, err = _run('props', '--task', 'rod_in_drawer')
+    assert code == 0, out + err
+    drawer = load_task('rod_in_drawer').drawer
+    assert 'chest 360 x 300 x 120 mm' in out and f'floor at z = {1000 * drawer["bottom_z"]:.0f} mm' in out, out
+    assert 'rod_1 (blue): 260 mm long, 18 x 18 mm cross-section, 661 g' in out, out
+    code, out, err = _run('props', '--task', 'rod_on_shelf')
+    assert code == 2 and err.strip() == "mde props: unknown task 'rod_on_shelf': expected one of rod_in_box, rod_in_drawer", err
+
+
 def test_env_works_in_a_set_euo_pipefail_shell():
     """`eval "$(./mde env)"` in a strict shell with none of the variables it extends set: the
     workspace imports, and the shell's -u is back on afterwards."""

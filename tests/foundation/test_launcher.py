@@ -168,6 +168,26 @@ def test_a_node_takes_remappings_from_its_stack_entry(tmp_path):
         load_stack(f)
 
 
+def test_a_process_that_is_no_ros_node_runs_its_command_as_written(tmp_path):
+    f = tmp_path / 's.yaml'
+    f.write_text('nodes:\n  - name: adapter\n    command: [python, adapter.py, --listen, a.sock]\n    ros: false\n')
+    argv = load_stack(f).nodes[0].argv()
+    assert argv[1:] == ['adapter.py', '--listen', 'a.sock'] and '--ros-args' not in argv
+    f.write_text('nodes:\n  - name: adapter\n    command: [python, adapter.py]\n    ros: false\n'
+                 '    parameters: {x: 1}\n    ready: {topics: [/a]}\n')
+    with pytest.raises(LaunchError, match="'adapter' is no ROS node .* takes no parameters, topics"):
+        load_stack(f)
+    f.write_text('nodes:\n  - name: adapter\n    package: panda_bridge\n    executable: bridge\n    ros: false\n')
+    with pytest.raises(LaunchError, match='needs a "command"'):
+        load_stack(f, check_executables=False)
+    # the simulated lab starts the frankapy adapter so, beside the bridge that talks to it
+    lab = {n.name: n for n in load_stack(ROOT / 'config' / 'stack' / 'lab.yaml', check_executables=False).nodes}
+    adapter = lab['frankapy_adapter']
+    assert not adapter.ros and adapter.respawn and 'panda_lab.frankapy' in adapter.command
+    where = adapter.command[adapter.command.index('--listen') + 1]
+    assert lab['panda_bridge'].parameters['frankapy_adapter'] == where
+
+
 def test_the_recording_stack_is_the_default_one_plus_the_recorder():
     default = load_stack(ROOT / 'config' / 'stack' / 'emulated.yaml')
     record = load_stack(ROOT / 'config' / 'stack' / 'emulated_record.yaml')

@@ -157,6 +157,50 @@ def test_a_cancel_during_a_skill_stops_the_arm_and_the_stack_goes_on(lab):
     assert again.executed, again.message
 
 
+def test_the_frankapy_adapter_dying_mid_skill_ends_the_goal_as_a_fault_and_its_restart_is_found(lab):
+    """The adapter process (frankapy's side of the link) is killed while the arm moves: the goal
+    ends with the link's words, the bridge serves on, and the adapter started again (as its stack
+    entry respawns it) takes the next goal."""
+    import signal
+
+    import numpy as np
+    table, planner, launcher = lab
+    adapter, = [c for c in launcher.children if c.spec.name == 'frankapy_adapter']
+    table.reset('rod_in_box', 38)
+    executing = threading.Event()
+    handle = planner.send('rod_in_box', method='multi_queue', seed=38, execute=True, timeout_s=60.0,
+                          on_feedback=lambda fb: fb.phase == 'executing' and executing.set())
+    assert handle is not None and executing.wait(60.0), 'no step started'
+    start = table.latest_state('/lab/true_state', timeout=5.0)
+    assert start is not None
+    moving, last = None, start
+    deadline = time.monotonic() + 30.0
+    while moving is None and time.monotonic() < deadline:
+        s = table.latest_state('/lab/true_state', timeout=5.0, newer_than=last.stamp)
+        last = s or last
+        if s is not None and float(np.linalg.norm(s.ee_position - start.ee_position)) > 0.02:
+            moving = s
+    assert moving is not None, 'the arm never moved'
+    adapter.signal(signal.SIGKILL)
+    out = planner.result(handle, timeout=60.0)
+    assert not out.goal_reached and 'the link to the frankapy adapter' in out.message, out.message
+    assert [c.spec.name for c, _ in launcher.dead()] == ['frankapy_adapter'], 'another node died with the adapter'
+    code = adapter.poll()
+    assert code is not None and launcher.respawn(adapter, code)
+    # franka-interface ends the skill it was given: the lab resets once the arm is still
+    still, last = False, table.latest_state('/lab/true_state', timeout=5.0)
+    deadline = time.monotonic() + 30.0
+    while not still and last is not None and time.monotonic() < deadline:
+        s = table.latest_state('/lab/true_state', timeout=5.0, newer_than=last.stamp + 0.3)
+        still = s is not None and float(np.linalg.norm(s.ee_position - last.ee_position)) < 0.001
+        last = s or last
+    assert still, 'the arm did not come to rest after its skill'
+    table.reset('rod_in_box', 39)
+    again = planner.plan('rod_in_box', method='multi_queue', seed=39, execute=True, timeout_s=90.0)
+    assert again.executed, again.message
+    assert not launcher.dead()
+
+
 def test_the_bring_up_check_passes_on_the_simulated_lab(lab):
     run = subprocess.run([sys.executable, '-m', 'mdecli', 'check-cell', '--listen', '4',
                           '--calibration', 'config/calibration/nominal.yaml'], cwd=ROOT,

@@ -54,6 +54,8 @@ class AdapterArm:
                  call_timeout_s: float = 30.0) -> None:
         self.address = address or DEFAULT_ADDRESS
         self.family, self._where = parse_address(self.address)
+        # what the messages name: the address as resolved ($VARIABLES expanded, a bare name's directory)
+        self.shown = self._where if isinstance(self._where, str) else f'{self._where[0]}:{self._where[1]}'
         self.authkey = os.environ.get(AUTHKEY_ENV, DEFAULT_AUTHKEY).encode()
         self.call_timeout_s = float(call_timeout_s)
         self._local = threading.local()
@@ -64,7 +66,7 @@ class AdapterArm:
         except AdapterLinkError:
             pass      # the bridge serves on: every call says the adapter is missing, and finds it once it is up
         if self.hello and self.hello.get('protocol') != PROTOCOL:
-            raise AdapterLinkError(f'the frankapy adapter at {self.address} speaks protocol {self.hello.get("protocol")}, '
+            raise AdapterLinkError(f'the frankapy adapter at {self.shown} speaks protocol {self.hello.get("protocol")}, '
                                    f'this bridge {PROTOCOL}: run this checkout\'s frankapy_adapter.py')
 
     # --- the link ---------------------------------------------------------------------------
@@ -82,14 +84,14 @@ class AdapterArm:
                 break
             except (OSError, EOFError) as exc:
                 if time.monotonic() >= deadline:
-                    message = (f'no frankapy adapter answers at {self.address} ({exc}): start it in frankapy\'s environment '
-                               f'(python3 src/panda_bridge/panda_bridge/frankapy_adapter.py --listen {self.address}; '
+                    message = (f'no frankapy adapter answers at {self.shown} ({exc}): start it in frankapy\'s environment '
+                               f'(python3 src/panda_bridge/panda_bridge/frankapy_adapter.py --listen {self.shown}; '
                                'docs/real-robot.md)')
                     self._down = (time.monotonic(), message)
                     raise AdapterLinkError(message) from None
                 time.sleep(0.1)
             except Exception as exc:   # multiprocessing's AuthenticationError: another key
-                raise AdapterLinkError(f'the frankapy adapter at {self.address} refused this bridge ({exc}): '
+                raise AdapterLinkError(f'the frankapy adapter at {self.shown} refused this bridge ({exc}): '
                                        f'set the same {AUTHKEY_ENV} on both sides') from None
         self._down = None
         self._local.conn = conn
@@ -113,7 +115,7 @@ class AdapterArm:
             reply = json.loads(conn.recv_bytes().decode())
         except (OSError, EOFError, TimeoutError) as exc:
             self._drop()
-            raise AdapterLinkError(f'the link to the frankapy adapter at {self.address} broke during {name} '
+            raise AdapterLinkError(f'the link to the frankapy adapter at {self.shown} broke during {name} '
                                    f'({exc or type(exc).__name__}): is the adapter still running?') from None
         if 'ok' in reply:
             return reply['ok']
