@@ -355,7 +355,7 @@ def collect_cell(link: CellLink, *, poses: int, overhead_frames: int, start: Any
         tried += 1
         ok, outcome, message = link.move_tool(pos, quat)
         if not ok:
-            if outcome == 'refused':
+            if outcome in ('refused', 'unreached'):
                 echo(f'  pose skipped: {message}')
                 continue
             raise CellCalibrationError(f'the arm stopped: {message}; check the cell, then run ./mde calibrate --cell again')

@@ -30,7 +30,8 @@ TOOL_ANGULAR_SPEED = 0.6          # rad/s, at most
 
 @dataclass
 class ToolMove:
-    """What a tool move came to: outcome '' (done), 'refused' (nothing moved), 'fault', 'canceled'."""
+    """What a tool move came to: outcome '' (done), 'refused' (nothing moved), 'unreached' (the arm
+    stopped short of the pose without an error), 'fault', 'canceled'."""
     success: bool
     message: str
     final_state: WorldState
@@ -115,8 +116,10 @@ class ArmBackend(abc.ABC):
             return ToolMove(False, f'move_tool failed: {exc}', self._state_or_none(state), time.time() - t0, outcome='fault')
         final = self._state_or_none(state)
         if not done:
-            return ToolMove(False, 'move_tool: the arm did not come to rest at the pose', final, time.time() - t0,
-                            outcome='fault')
+            off = float(np.linalg.norm(final.ee_position - np.asarray(position, float))) * 1e3
+            return ToolMove(False, f'move_tool: the arm ended {off:.0f} mm from the pose without an error (a joint limit '
+                                   'or the controller\'s own reach on the way): unreached', final, time.time() - t0,
+                            outcome='unreached')
         return ToolMove(True, 'move_tool completed', final, time.time() - t0)
 
     def _holds(self, state: WorldState) -> bool:

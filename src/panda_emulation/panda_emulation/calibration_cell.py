@@ -286,13 +286,15 @@ def move_grasp_frame(world: EmulatedWorld, position, quaternion, *, speed: float
 
 def true_camera_poses(world: Any) -> dict[str, tuple[str, np.ndarray, np.ndarray]]:
     """Where a world's cameras truly are: {camera: (mount, position, rotation)} in their mount
-    frame (world; the grasp frame for the wrist camera), from one capture's true state and camera
-    models (an EmulatedWorld, or the franky lab's world: anything with capture(cameras)). For
+    frame (world; the grasp frame for the wrist camera), from one instant's true state and camera
+    models (an EmulatedWorld, or the franky lab's world: EmulatedCameras' World protocol). For
     reporting an estimate's error only."""
-    state, frames = world.capture([OVERHEAD, HAND_CAMERA])
+    with world.reading() as scene:      # the state and the cameras of one instant, nothing rendered
+        state = world.true_state_locked()
+        models = {cam: world.cameras._camera_model_now(scene, cam) for cam in (OVERHEAD, HAND_CAMERA)}
     out = {}
     for cam, mount in ((OVERHEAD, 'world'), (HAND_CAMERA, 'grasp')):
-        model = frames[cam][2]
+        model = models[cam]
         if mount == 'world':
             out[cam] = (mount, model.position.copy(), model.rotation.copy())
         else:
