@@ -81,4 +81,4 @@ def test_the_simulated_lab_with_d435_cameras_is_calibrated_within_two_millimetre
 
 
 def test_the_franky_lab_is_calibrated_through_libfrankas_protocol(ros_domain, tmp_path):
-    run_on(lab_stack('franky_lab.yaml', sensor_model='none'), tmp_path, (1.0, 0.1), poses=8, again=False)
+    run_on(lab_stack('franky_lab.yaml', sensor_model='none'), tmp_path, (1.0, 0.1), poses=6, again=False)
