@@ -87,7 +87,8 @@ def detect_views(views: Iterable[Observation], target: CharucoTarget, *, hand: b
             import cv2
             k = _k(obs.intrinsics)
             pixels = cv2.undistortPoints(pixels.reshape(-1, 1, 2), k, np.asarray(dist, float), P=k).reshape(-1, 2)
-        out.append(BoardView(found[0], pixels, tuple(obs.intrinsics), None, _grasp_pose(obs) if hand else None,
+        fx, fy, cx, cy = (float(v) for v in obs.intrinsics)
+        out.append(BoardView(found[0], pixels, (fx, fy, cx, cy), None, _grasp_pose(obs) if hand else None,
                              getattr(obs, 'depth', None)))
     return out, n
 
@@ -120,7 +121,7 @@ def _reproject(target: CharucoTarget, v: BoardView, t_cam_board: np.ndarray) -> 
 
 def _hand_errors(target: CharucoTarget, views: Sequence[BoardView], x: np.ndarray, z: np.ndarray) -> list[np.ndarray]:
     assert all(v.grasp is not None for v in views)
-    return [_reproject(target, v, _inv(v.grasp @ x) @ z) for v in views]    # type: ignore[operator]
+    return [_reproject(target, v, _inv(v.grasp @ x) @ z) for v in views]
 
 
 def _fit(camera: str, mount: CameraMount, errors: list[np.ndarray], total: int) -> CameraFit:
@@ -184,7 +185,7 @@ def _refine_hand(target: CharucoTarget, views: Sequence[BoardView], x0: np.ndarr
         x, z = unpack(p)
         out = []
         for v in views:
-            t = _inv(v.grasp @ x) @ z     # type: ignore[operator]
+            t = _inv(v.grasp @ x) @ z
             pts = (t[:3, :3] @ obj[v.ids].T).T + t[:3, 3]
             out.append((_project(pts, v.intrinsics) - v.pixels).ravel())
         return np.concatenate(out)
@@ -335,7 +336,7 @@ def score(calibration: Calibration, fixed_views: Iterable[Observation], hand_vie
     xm, fm = calibration.mount(hand_camera), calibration.mount(fixed_camera)
     x = _pose(xm.rotation, xm.position)
     f = _pose(fm.rotation, fm.position)
-    starts = [v.grasp @ x @ t for v in hand if (t := _pnp(target, v)) is not None]   # type: ignore[operator]
+    starts = [v.grasp @ x @ t for v in hand if (t := _pnp(target, v)) is not None]
     starts += [f @ t for v in fixed if (t := _pnp(target, v)) is not None]
     if not starts:
         return math.inf
@@ -344,7 +345,7 @@ def score(calibration: Calibration, fixed_views: Iterable[Observation], hand_vie
 
     def residuals(p: np.ndarray) -> np.ndarray:
         z = _pose(_rotvec_matrix(p[:3]) @ z0[:3, :3], z0[:3, 3] + p[3:])
-        out = [(_project(((t := _inv(v.grasp @ x) @ z)[:3, :3] @ obj[v.ids].T).T + t[:3, 3], v.intrinsics) - v.pixels).ravel()   # type: ignore[operator]
+        out = [(_project(((t := _inv(v.grasp @ x) @ z)[:3, :3] @ obj[v.ids].T).T + t[:3, 3], v.intrinsics) - v.pixels).ravel()
                for v in hand]
         tf = _inv(f) @ z
         out += [(_project((tf[:3, :3] @ obj[v.ids].T).T + tf[:3, 3], v.intrinsics) - v.pixels).ravel() for v in fixed]

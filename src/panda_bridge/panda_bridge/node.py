@@ -29,7 +29,7 @@ import traceback
 
 from geometry_msgs.msg import TransformStamped
 from mde_core.world import WorldState
-from mde_interfaces.action import ExecuteSkill, MoveTool
+from mde_interfaces.action import ExecuteSkill
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.duration import Duration
@@ -47,6 +47,7 @@ from .backends import make_backend
 from .camera_feed import CameraFeed
 from .domain_guard import ArmClaim, Claim
 from .scene_services import SceneServices, describe
+from .tool_moves import ToolMoves
 
 CAMERAS = ('overhead_camera', 'hand_camera')
 ANNOUNCE_ACK_S = 2.0   # the most a reset waits for its scene announcement to be acknowledged
@@ -86,9 +87,7 @@ class PandaBridge(Node):
         self.action = ActionServer(self, ExecuteSkill, '~/execute_skill', self.execute_skill,
                                    goal_callback=lambda _g: GoalResponse.ACCEPT,
                                    cancel_callback=lambda _g: CancelResponse.ACCEPT, callback_group=events)
-        self.tool_action = ActionServer(self, MoveTool, '~/move_tool', self.move_tool,
-                                        goal_callback=lambda _g: GoalResponse.ACCEPT,
-                                        cancel_callback=lambda _g: CancelResponse.ACCEPT, callback_group=events)
+        self.tool_moves = ToolMoves(self, events)     # ~/move_tool: calibration's moves
         if self.emulated:
             self._set_the_first_scene()
 
@@ -355,67 +354,6 @@ class PandaBridge(Node):
         else:
             handle.abort()
         self.get_logger().info(f'{call.skill}: {"ok" if result.success else "failed"}: {result.message}')
-        return result
-
-    def move_tool(self, handle) -> MoveTool.Result:
-        """The grasp frame to a pose, the hand empty (ArmBackend.move_tool): calibration's moves."""
-        position, quaternion = ros_convert.pose_from_msg(handle.request.pose)
-        speed = float(handle.request.speed)
-        result = MoveTool.Result()
-        if not self.busy.acquire(blocking=False):
-            result.success, result.outcome = False, 'refused'
-            result.message = f'busy: {self.active_goal} is running; move_tool waits for nothing, send it when the arm is idle'
-            self.get_logger().warn(f'move_tool: {result.message}')
-            handle.abort()
-            return result
-        self.active_goal = 'move_tool'
-        target = f'({position[0]:.3f}, {position[1]:.3f}, {position[2]:.3f})'
-        self.get_logger().info(f'move_tool to {target}')
-        last = [0.0]
-        try:
-            def feedback(progress: float) -> None:
-                now = time.monotonic()
-                if not self.context.ok() or now - last[0] < 0.1:
-                    return
-                last[0] = now
-                fb = MoveTool.Feedback(progress=float(progress))
-                try:
-                    s = self.backend.state()
-                    fb.current_pose = ros_convert.pose_to_msg(s.ee_position, s.ee_quaternion)
-                except Exception:   # a state that cannot be read now: the progress alone
-                    pass
-                handle.publish_feedback(fb)
-
-            def should_cancel() -> bool:
-                return handle.is_cancel_requested or not self.context.ok()
-
-            if speed < 0 or speed != speed:
-                from .arm import ToolMove
-                out = ToolMove(False, f'move_tool: speed {speed} m/s; 0 (the default) or more', self.backend.state(),
-                               outcome='refused')
-            else:
-                out = self.backend.move_tool(position, quaternion, speed=speed, feedback=feedback, should_cancel=should_cancel)
-        except Exception as exc:
-            self.get_logger().error(traceback.format_exc())
-            result.success, result.outcome, result.message = False, 'fault', f'move_tool failed inside the bridge: {exc}'
-            out = None
-        finally:
-            self.active_goal = ''
-            self.busy.release()
-        if out is not None:
-            result.success, result.message, result.outcome = bool(out.success), out.message, out.outcome
-            result.duration_s = float(out.duration_s)
-            result.final_pose = ros_convert.pose_to_msg(out.final_state.ee_position, out.final_state.ee_quaternion)
-        if not self.context.ok():
-            return result
-        self.after_event()
-        if result.outcome == 'canceled':
-            handle.canceled()
-        elif result.success:
-            handle.succeed()
-        else:
-            handle.abort()
-        self.get_logger().info(f'move_tool to {target}: {"ok" if result.success else "failed"}: {result.message}')
         return result
 
     def close(self) -> None:
