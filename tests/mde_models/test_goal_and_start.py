@@ -249,3 +249,34 @@ def test_generator_counts_come_from_the_task_file():
     assert len(pick_calls(s, 'rod_0', task=DRAWER)) == g['pick']['count']
     held = holding(BOX, 'rod_0', [0.45, 0.10, 0.18])
     assert len(generate_calls(held, BOX)) == BOX.raw['generators']['drop']['count']
+
+
+def test_a_rod_standing_in_the_box_is_judged_as_the_task_file_says_and_never_picked():
+    """rod_in_box's task file: goal.below_rim true, so a rod standing on the box floor (its top
+    above the rim) is not in the box; a task file saying false counts it, but still not a rod
+    lying across the rim. No pick is generated for a standing rod, and a pick call on it does not
+    hold: the reason says to lay it down."""
+    import copy
+
+    from mde_core.skills import precondition
+    from mde_core.tasks import Task
+    from mde_core.world import SkillCall
+    lo, hi = inner(BOX)
+    spec = BOX.rod('rod_0')
+    cx, cy = (lo[:2] + hi[:2]) / 2
+    standing = tilted(BOX, 'rod_0', [cx, cy, lo[2] + spec.size[0] / 2], 0.0, math.radians(89.0))
+    state = with_rod(BOX, standing)
+    assert BOX.goal_below_rim
+    why = BOX.goal_problem(state, 'rod_0')
+    assert 'above the box rim' in why and 'pitch 89 deg' in why, why
+    lenient = Task(BOX.name, copy.deepcopy(BOX.raw), BOX.rods)
+    lenient.raw['goal'] = {'below_rim': False}
+    assert lenient.goal_problem(state, 'rod_0') == ''
+    across = rod(BOX, 'rod_1', hi[0], cy, 0.0, z=hi[2] + BOX.rod('rod_1').size[2] / 2)
+    assert 'inner wall' in lenient.goal_problem(with_rod(BOX, across), 'rod_1')
+    # the pick: nothing generated, a call refused with what to do
+    assert pick_calls(state, 'rod_0') == []
+    ok, why = precondition(SkillCall('pick', 'rod_0', [cx, cy, 0.05, 0.0]), state, BOX)
+    assert not ok and 'stands on an end (pitched 89 deg' in why and 'lay it down by hand' in why, why
+    leaning = with_rod(BOX, tilted(BOX, 'rod_0', [cx, cy, 0.06], 0.0, math.radians(45.0)))
+    assert len(pick_calls(leaning, 'rod_0')) == 5     # a rod leaning at 45 deg is picked as before

@@ -18,13 +18,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .geometry import quat_from_yaw, quat_multiply, quat_to_matrix, rod_offset, wrap_half_turn, yaw_of
+from .geometry import axis_of, pitch_of_axis, quat_from_yaw, quat_multiply, quat_to_matrix, rod_offset, wrap_half_turn, yaw_of
 from .tasks import Task, rod_corners, task_for_state
-from .world import BOX, DRAWER, ROD, SkillCall, WorldState, held_object
+from .world import BOX, DRAWER, ROD, ObjectState, SkillCall, WorldState, held_object
 
 GRIPPER_OPEN = 0.08      # the Panda hand's full opening (m)
 DROP_RELEASE_WIDTH = 0.035  # lift_and_drop opens the fingers to this width (paper)
 PICK_LATERAL_TOL = 0.03     # a pick's grasp point must lie this close to the rod's axis (m)
+# A rod pitched more than this stands (or leans steeply) on an end: the pick grasps a rod from
+# above across its axis, and the hand coming down over a standing rod meets its top end with the
+# palm before the fingers reach the grasp point. No pick is generated for it, and a pick call on it
+# does not hold: a person lays it down (standing_problem says so).
+STANDING_PITCH_DEG = 60.0
 
 
 class SkillError(ValueError):
@@ -110,6 +115,9 @@ def precondition(call: SkillCall, state: WorldState, task: Task) -> tuple[bool, 
         if held is not None:
             return False, f'pick needs an empty gripper; {held.name} is held'
         rod = state.object(call.target)
+        standing = standing_problem(rod)
+        if standing:
+            return False, standing
         along, lateral = rod_offset(rod.position, rod.quaternion, [p[0], p[1], 0.0], planar=True)
         if abs(along) > rod.size[0] / 2.0 or lateral > PICK_LATERAL_TOL:
             return False, f'pick grasp point is not on {rod.name} (along {along:.3f}, lateral {lateral:.3f})'
@@ -358,10 +366,25 @@ def _count(cfg: dict, n: int | None, available: int) -> int:
     return max(1, min(available, int(cfg['count']) if n is None else int(n)))
 
 
+def standing_problem(rod: ObjectState) -> str:
+    """Why the pick cannot take this rod ('' when it can): it stands or leans steeply on an end."""
+    pitch = math.degrees(pitch_of_axis(rod.quaternion))
+    if rod.kind != 'rod' or rod.held or pitch <= STANDING_PITCH_DEG:
+        return ''
+    axis = axis_of(rod.quaternion)
+    top = rod.position + axis * (rod.size[0] / 2.0) * (1.0 if axis[2] >= 0 else -1.0)
+    return (f'{rod.name} stands on an end (pitched {pitch:.0f} deg, its top at {top[0]:.3f}, {top[1]:.3f}, '
+            f'{top[2]:.3f} m): the pick grasps a rod lying down, from above across its axis; lay it down by hand, '
+            'then plan again')
+
+
 def pick_calls(state: WorldState, rod_name: str, *, n: int | None = None, task: Task | None = None) -> list[SkillCall]:
-    """Grasps across the rod: at its centre, near each end, and half way out each side."""
+    """Grasps across the rod: at its centre, near each end, and half way out each side; none for
+    a rod standing on an end (standing_problem)."""
     cfg = _generator(task or task_for_state(state), 'pick')
     rod = state.object(rod_name)
+    if standing_problem(rod):
+        return []
     half = rod.size[0] / 2.0
     end = half - float(cfg['end_inset'])
     offsets = [0.0, end, -end, half / 2.0, -half / 2.0]

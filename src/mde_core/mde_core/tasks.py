@@ -181,7 +181,7 @@ class Task:
         corners = rod_corners(rod)
         tol = GOAL_CONTACT_TOL - margin
         above = float(np.max(corners[:, 2]) - hi[2])
-        if above > 0.0:
+        if above > 0.0 and self.goal_below_rim:
             return f'{rod_name} reaches {above:.3f} m above the {name} rim (pitch {math.degrees(pitch_of_axis(rod.quaternion)):.0f} deg)'
         for axis, label in ((0, 'x'), (1, 'y')):
             out_lo = float(lo[axis] - np.min(corners[:, axis])) - tol
@@ -197,6 +197,12 @@ class Task:
         if under > GOAL_CONTACT_TOL:
             return f'{rod_name} lies {under:.3f} m under the {name} floor'
         return ''
+
+    @property
+    def goal_below_rim(self) -> bool:
+        """The task file's goal.below_rim: the whole rod below the container's rim (default), or
+        inside its walls only, its top free to reach above the rim (a rod standing in a box)."""
+        return bool((self.raw.get('goal') or {}).get('below_rim', True))
 
     def in_container(self, state: WorldState, rod_name: str, *, margin: float = 0.0) -> bool:
         """Goal test: the rod lies in the container, its whole body inside the inner volume and

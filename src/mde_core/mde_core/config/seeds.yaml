@@ -13,4 +13,5 @@ ranges:                 # [first, last], inclusive
   refinement: [40000, 49999]      # new data for ./mde train --init (closed-loop, disturbed worlds)
   held_out:   [20000, 29999]      # benchmarks: planner timing (bench_expansion), MDE refinement tests
   held_out_perception: [200000, 399999]   # perception benchmarks (bench_perception, bench_sensor_model)
+  perception_development: [400000, 409999]   # scenes perception's tests and tuning use (bench/standing_scenes.py)
   held_out_refinement: [50000, 59999]     # the bags refined MDEs are scored on

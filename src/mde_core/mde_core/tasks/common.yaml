@@ -32,6 +32,12 @@ generators:          # the task-oriented skill parameters (skills.py); they set 
     heights: [0.015, 0.04]       # the rod's lowest point this far above the rim (m)
     finger_reach: 0.035          # the closed fingers' outer faces from the rod's axis: they stay inside the region too
     edge_margin: 0.005           # the rod's and the fingers' footprint keep this far inside the region
+goal:                # the goal test (Task.goal_problem): the target rod lies in the container
+  # true: its whole body inside the inner walls and below the rim, so a rod standing on an end in
+  # the box (its top above the rim) is not in it, and the planner does not pick a standing rod
+  # (skills.standing_problem): it asks for it to be laid down. false: inside the inner walls, its
+  # top may reach above the rim (a rod standing in the box counts; one across the rim does not)
+  below_rim: true
 planner:             # the multi-queue planner's settings (src/mde_planner); the task files add weights, eps, ...
   timeout_s: 300.0             # a goal's default time limit (PlanTask timeout_s 0)
   max_expansions: 10000
