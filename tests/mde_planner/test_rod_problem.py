@@ -56,6 +56,22 @@ def test_problem_vector_and_signature_tell_states_apart():
         RodTaskProblem(task, s, 'rod_9')
 
 
+def test_a_target_standing_on_an_end_is_said_unreachable_and_the_other_rod_standing_is_no_matter():
+    import math
+
+    from mde_core.geometry import quat_from_yaw, quat_multiply
+    task = load_task('rod_in_box')
+    s = task.start_state(np.random.default_rng(0))
+    r = s.object('rod_0')
+    pitch = math.radians(85.0)
+    r.quaternion = quat_multiply(quat_from_yaw(0.3), [math.cos(-pitch / 2), 0.0, math.sin(-pitch / 2), 0.0])
+    r.position = np.array([r.position[0], r.position[1], r.size[0] / 2 * math.sin(pitch)])
+    with pytest.raises(PlannerError, match=r'rod_0 cannot be reached: rod_0 stands on an end \(pitched 85 deg.*lay it down'):
+        RodTaskProblem(task, s, 'rod_0')
+    p = RodTaskProblem(task, s, 'rod_1')          # rod_0 standing aside: rod_1 is planned for as before
+    assert p.actions(s) and all(c.target != 'rod_0' for c in p.actions(s) if c.skill == 'pick')
+
+
 def test_multi_queue_plans_rod_in_box_with_the_fast_model_where_the_oracle_trusts_it():
     _, res = plan('rod_in_box', 'multi_queue', seed=0)
     assert res.plan_found and [s.action.skill for s in res.steps] == ['pick', 'lift_and_drop']

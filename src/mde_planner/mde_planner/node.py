@@ -262,7 +262,10 @@ class PlannerNode(Node):
                                        status=f'{search.expansions} expansions, {len(search.nodes)} nodes')
                 goal_handle.publish_feedback(fb)
 
-        problem = RodTaskProblem(req.task, start, req.target_rod)
+        try:
+            problem = RodTaskProblem(req.task, start, req.target_rod)
+        except PlannerError as exc:    # a target no skill can take (standing on an end): said, not searched
+            raise GoalAborted(str(exc), 'unreachable') from None
         search = MultiModelSearch(problem, ServiceEvaluator(self, g.task), req.config, record=log,
                                   should_stop=lambda: goal_handle.is_cancel_requested, on_progress=progress)
         found = search.run()

@@ -20,7 +20,7 @@ from typing import Any, Protocol
 
 import numpy as np
 from mde_core.geometry import rod_offset
-from mde_core.skills import generate_calls
+from mde_core.skills import generate_calls, standing_problem
 from mde_core.tasks import TASK_NAMES, Task, TaskError, load_task
 from mde_core.world import DRAWER, SkillCall, WorldState, held_object, state_signature, state_vector
 from mde_estimators.deviation import ROD_WEIGHT, deviation_terms
@@ -96,6 +96,11 @@ class RodTaskProblem:
                  avoid: Sequence[tuple[SkillCall, WorldState]] = (), same_state_m: float = SAME_STATE_M) -> None:
         if start.get(target_rod) is None:
             raise PlannerError(f'unknown target rod {target_rod!r}: the start state has {[r.name for r in start.rods()]}')
+        # a target standing on an end and not in the container: no skill takes it (the pick grasps
+        # rods lying down), so there is nothing to search; the reason says what to do
+        standing = standing_problem(start.object(target_rod))
+        if standing and not (held_object(start) is None and task.in_container(start, target_rod)):
+            raise PlannerError(f'{target_rod} cannot be reached: {standing}')
         self.task = task
         self.start = start
         self.target = target_rod
