@@ -150,10 +150,11 @@ def write(runs: list[dict[str, Any]], meta: dict[str, Any], out: pathlib.Path, s
              f'Reproduce: `{meta["command"]}`', '',
              'Medians over the start states (ms). *models*: inside the models\' predict; *preconditions*: inside '
              'the MDE (features and networks); *planner*: the rest of the plan time (the search\'s own work: '
-             'actions generated, nodes, queues, duplicates). *ratio*: the median over the start states of '
+             'actions generated, nodes, queues, duplicates); *CPU*: the worker process\'s CPU time over the search '
+             '(on a loaded machine wall time is mostly waiting for a core). *ratio*: the median over the start states of '
              f'{this} / `{base}`, paired by state (below 1: {this} is faster).', '',
              '| task | method | side | plans found | same plans and evaluations | plan time | models | preconditions | '
-             'planner | CPU | ratio (plan time) | faster on |',
+             'planner | CPU | ratio: plan time (CPU) | faster on |',
              '|---|---|---|---:|---|---:|---:|---:|---:|---:|---:|---:|']
     summary: dict[str, Any] = {}
     for task in meta['tasks']:
@@ -167,6 +168,8 @@ def write(runs: list[dict[str, Any]], meta: dict[str, Any], out: pathlib.Path, s
             ratios = [rs['this'][s]['plan_time_s'] / rs['baseline'][s]['plan_time_s'] for s in seeds
                       if rs['baseline'][s]['plan_time_s'] > 0]
             faster = sum(x < 1.0 for x in ratios)
+            cpu_ratios = [rs['this'][s]['cpu_s'] / rs['baseline'][s]['cpu_s'] for s in seeds
+                          if rs['baseline'][s]['cpu_s'] > 0]
             for side, name in (('baseline', f'`{base}`'), ('this', this)):
                 r = list(rs[side].values())
                 row = {k: 1e3 * _med([x[k] for x in r]) for k in ('plan_time_s', 'model_time_s', 'precondition_time_s',
@@ -174,12 +177,13 @@ def write(runs: list[dict[str, Any]], meta: dict[str, Any], out: pathlib.Path, s
                 summary.setdefault(task, {}).setdefault(method, {})[side] = row
                 sameness = (f'{len(same)}/{len(seeds)}' + (f' (differ: {", ".join(map(str, differ))})' if differ else '')
                             if side == 'this' else '')
-                ratio = f'{_med(ratios):.2f}x' if side == 'this' else ''
+                ratio = f'{_med(ratios):.2f}x (CPU {_med(cpu_ratios):.2f}x)' if side == 'this' else ''
                 fast = f'{faster}/{len(ratios)}' if side == 'this' else ''
                 lines.append(f"| {task} | {method} | {name} | {sum(x['status'] == 'goal' for x in r)}/{len(r)} | {sameness} | "
                              f"{row['plan_time_s']:.1f} | {row['model_time_s']:.1f} | {row['precondition_time_s']:.1f} | "
                              f"{row['overhead_s']:.1f} | {row['cpu_s']:.1f} | {ratio} | {fast} |")
             summary[task][method]['ratio'] = _med(ratios)
+            summary[task][method]['cpu_ratio'] = _med(cpu_ratios)
             summary[task][method]['same'] = [len(same), len(seeds)]
     meta['summary'] = summary
     (out / f'{stem}.json').write_text(json.dumps({'meta': meta, 'runs': runs}, indent=1))

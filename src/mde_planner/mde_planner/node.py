@@ -99,7 +99,7 @@ class PlannerNode(Node):
         # asked for its predictions in the same exchange as the deviations (ServiceEvaluator.speculable):
         # one round trip per expansion instead of two; 0 turns it off
         self.speculate_below_s = float(p('speculate_below_s', 0.001).value)
-        self.model_cost_s: dict[str, float] = {}   # per model: its server's last time per prediction
+        self.model_cost_s: dict[str, float] = {}   # per model: its server's least time per prediction seen
         # closed loop: when no model's precondition holds anywhere from the perceived state (a rod
         # pivoted in the fingers that no MDE trusts a drop of), plan once more with the slowest
         # model of the goal alone and no precondition (single_model): the best prediction there

@@ -47,7 +47,7 @@ class ServiceClients(Protocol):
     model_clients: dict[str, Any]     # PredictTransitions clients by model
     mde_client: Any                   # the EstimateDeviation client
     model_timeout: float              # s, for each exchange
-    model_cost_s: dict[str, float]    # per model: its server's last time per prediction (filled here)
+    model_cost_s: dict[str, float]    # per model: its server's least time per prediction seen (filled here)
     speculate_below_s: float
     oracle: Any
 
@@ -92,7 +92,12 @@ class ServiceEvaluator:
             out[model] = [outcome_of(p) for p in predictions]
             n = len(batches[model][1])
             if n:   # what one prediction costs this model's server: decides whether to speculate it
-                self.node.model_cost_s[model] = float(res.compute_time_s) / n
+                # the least seen: a loaded machine's slow answer says more of the load than of the
+                # model (an analytical model read as "1.3 ms a prediction" on a busy core was no
+                # longer sent with the deviations, and its expansions waited for two round trips)
+                cost = float(res.compute_time_s) / n
+                seen = self.node.model_cost_s.get(model)
+                self.node.model_cost_s[model] = cost if seen is None else min(seen, cost)
         return out
 
     def _send_deviations(self, batches: dict[str, tuple[list[WorldState], list[SkillCall]]]) -> tuple[dict[str, Any], float, float]:
