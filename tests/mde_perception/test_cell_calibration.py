@@ -170,3 +170,13 @@ def test_a_worse_calibration_asks_first_and_without_a_terminal_replaces_nothing(
     assert replace_file(out, _cal(1.3), new_score=0.5, old_score=0.2, yes=True, interactive=False, echo=said.append) == out
     assert Calibration.load(out).mount('overhead_camera').position[2] == pytest.approx(1.3)
     assert len(list(tmp_path.iterdir())) == 3      # every replaced file kept
+
+
+def test_the_cell_command_refuses_too_few_poses_before_it_listens(capsys):
+    import argparse
+
+    from mdecli.calibrate import main
+    args = argparse.Namespace(cell=True, out=None, nominal='config/calibration/nominal.yaml', poses=3, overhead_frames=8,
+                              camera_namespace='camera', board_at=None, max_rms=1.0, pose_seed=0, timeout=1.0, yes=False)
+    assert main(args) == 2
+    assert 'needs at least 4 poses' in capsys.readouterr().err

@@ -112,6 +112,8 @@ class ArmBackend(abc.ABC):
                             time.time() - t0, outcome='canceled')
         except ToolMoveRefused as exc:
             return ToolMove(False, str(exc), self._state_or_none(state), time.time() - t0, outcome='refused')
+        except ToolMoveUnreached as exc:
+            return ToolMove(False, str(exc), self._state_or_none(state), time.time() - t0, outcome='unreached')
         except Exception as exc:   # the arm's own error: a fault, reported
             return ToolMove(False, f'move_tool failed: {exc}', self._state_or_none(state), time.time() - t0, outcome='fault')
         final = self._state_or_none(state)
@@ -177,3 +179,8 @@ class ToolMoveCanceled(Exception):
 
 class ToolMoveRefused(Exception):
     """A tool move the backend refused before the arm moved."""
+
+
+class ToolMoveUnreached(Exception):
+    """A tool move that ended short of its pose without an error of the arm's (its planner found
+    no way there): the arm holds where it stopped and takes the next move."""

@@ -32,7 +32,7 @@ from mde_core.geometry import gripper_down_quat
 from mde_core.tasks import Task, load_task
 from mde_core.world import WorldState
 
-from .arm import TOOL_SPEED, ShouldCancel, ToolMoveCanceled
+from .arm import TOOL_SPEED, ShouldCancel, ToolMoveCanceled, ToolMoveUnreached
 from .real_arm import ArmStep, RealArmBackend, _Canceled
 
 
@@ -261,6 +261,14 @@ class FrankyBackend(RealArmBackend):
         except franky.Exception as exc:
             self._fault = f'{type(exc).__name__}: {exc}'
             raise RealArmBackend.Fault(f'libfranka ({self.address}): {exc}') from None
+        except RuntimeError as exc:
+            # franky's own trajectory generator (ruckig) finding no trajectory from here to the pose
+            # ("Motion planner failed with error code -111"): not an error of the arm's, which takes
+            # the next motion; seen for 1 pose in 11 of a calibration on the franky lab
+            if 'Motion planner failed' not in str(exc):
+                raise
+            raise ToolMoveUnreached(f'move_tool: franky\'s motion planner found no trajectory to the pose ({exc}): '
+                                    'unreached') from None
         return bool(np.linalg.norm(self.state().ee_position - position) < 0.005)
 
     def _stop(self) -> None:

@@ -1,0 +1,65 @@
+"""The franky lab's calibration scene and the franky backend's tool moves, in one process (no ROS
+graph): franky-sim's FR3 moved over libfranka's protocol (FrankyBackend.move_tool) above the
+ChArUco board the `calibration` reset lays on its table, its cameras' images solved by
+mde_perception.cell_calibration: within 1 mm / 0.1 deg of the world's true camera poses with
+exact cameras. The ROS path (./mde calibrate --cell on franky_lab.yaml) is test_lab_calibration.py's."""
+from __future__ import annotations
+
+import os
+import time
+
+import numpy as np
+import pytest
+
+pytestmark = [pytest.mark.slow, pytest.mark.alone]   # franky-sim's 1 kHz loop: starved beside another graph
+os.environ.setdefault('MUJOCO_GL', 'egl')
+ROOT = __import__('pathlib').Path(__file__).resolve().parents[2]
+
+
+def test_the_franky_lab_is_calibrated_from_its_board_through_franky_tool_moves():
+    from mde_core.charuco import CharucoTarget, aim_hand_poses
+    from mde_perception.calibrate import pose_error
+    from mde_perception.calibration import Calibration
+    from mde_perception.cell_calibration import board_middle, calibrate_cell
+    from panda_bridge.franky_backend import FrankyBackend
+    from panda_emulation.calibration_cell import View, true_camera_poses
+    from panda_lab.franky_world import FrankySimWorld
+    world = FrankySimWorld('rod_in_box', sensor_model='none', hostname='127.0.203.77', real_time_factor=0.5)
+    try:
+        arm = FrankyBackend('rod_in_box', address=world.address)
+        empty = world.capture(['overhead_camera'])[1]['overhead_camera'][0]
+        target = CharucoTarget()
+        assert target.detect(empty) is None          # a task's scene: the board is away
+        world.reset(0, 'calibration')
+        nominal = Calibration.load(ROOT / 'config' / 'calibration' / 'nominal.yaml')
+
+        def view(cam: str) -> View:
+            state, frames = world.capture([cam])
+            rgb, depth, m = frames[cam]
+            return View(cam, rgb, depth, (m.fx, m.fy, m.cx, m.cy), (m.width, m.height), state.ee_position.copy(),
+                        state.ee_quaternion.copy())
+        fixed = [view('overhead_camera') for _ in range(4)]
+        middle = board_middle(fixed, target, nominal.mount('overhead_camera'))
+        mount = nominal.mount('hand_camera')
+        plan = aim_hand_poses(24, middle, (mount.position, mount.rotation))
+        hand, outcomes = [], []
+        for p, q in plan[0::3] + plan[1::3] + plan[2::3]:
+            if len(hand) >= 8:
+                break
+            out = arm.move_tool(p, q)
+            outcomes.append(out.outcome)
+            assert out.outcome in ('', 'unreached'), out.message
+            if out.success:
+                assert np.linalg.norm(out.final_state.ee_position - p) < 0.005
+                time.sleep(0.3)
+                hand.append(view('hand_camera'))
+        assert len(hand) == 8, outcomes
+        truth = true_camera_poses(world)
+        result = calibrate_cell(fixed, hand, target)
+        for cam, fit in result.fits.items():
+            mm, deg = pose_error(fit.mount, truth[cam][1], truth[cam][2])
+            assert mm < 1.0 and deg < 0.1, (cam, mm, deg)
+        world.reset(0, 'rod_in_box')                   # any other reset takes the board away
+        assert target.detect(world.capture(['overhead_camera'])[1]['overhead_camera'][0]) is None
+    finally:
+        world.close()
