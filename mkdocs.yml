@@ -51,6 +51,7 @@ nav:
   - Models and MDEs: models.md
   - Operations: operations.md
   - The real robot: real-robot.md
+  - Calibration: calibration.md
   - Results: results.md
   - Earlier results: history.md
   - Studies: studies.md
