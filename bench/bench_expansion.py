@@ -213,7 +213,9 @@ def write(runs: list[dict[str, Any]], meta: dict[str, Any], out: pathlib.Path) -
     la0, la1 = meta['load_start'], meta['load_end']
     lines = [
         '# Where an expansion\'s time goes: through the graph and in process', '',
-        f'{meta["date"]}, {os.cpu_count()} cores shared with other work; load average (1, 5, 15 min) '
+        f'{meta["date"]}, {os.cpu_count()} cores shared with other work (whatever else runs beside, other agents\' builds, '
+        'tests and nodes: noise that the interleaving shares alike between the modes, not removes; the graph\'s '
+        'transport suffers most from it, three processes waiting for two cores); load average (1, 5, 15 min) '
         f'{la0[0]:.2f} {la0[1]:.2f} {la0[2]:.2f} at the start and {la1[0]:.2f} {la1[1]:.2f} {la1[2]:.2f} at the end. '
         f'{meta["seeds"]} held-out start states per task (seeds {meta["seed_base"]}-{meta["seed_base"] + meta["seeds"] - 1}, '
         '`Task.start_state`), each method through the graph and in process, interleaved state by state; '
