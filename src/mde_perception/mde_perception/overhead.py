@@ -68,6 +68,9 @@ class RodDetectorConfig:
     # diagonal + standing_lean * length of the top face's centre (a lean of up to ~15 deg).
     standing_top: float = 0.85
     standing_face_tol: float = 0.004
+    # the top face is the highest height at which this many points (or 5 % of the rod's, if more)
+    # lie within the face's band: a few flying pixels or a stray depth above it are not a face
+    standing_face_min: int = 5
     standing_lean: float = 0.25
     conf_standing: float = 0.85         # its top face seen whole
     conf_standing_partial: float = 0.4
@@ -192,10 +195,11 @@ class OverheadRodDetector:
         if len(pts) < 20:
             return None
         sigma = self._noise_at_range(used, pts.mean(axis=0))
-        z_top = float(np.quantile(pts[:, 2], 0.95))
+        band = cfg.standing_face_tol + 3.0 * sigma
+        z_top = top_face_height(pts[:, 2], band, max(cfg.standing_face_min, int(round(0.05 * len(pts)))))
         if z_top < cfg.standing_top * length:
             return None
-        top = pts[pts[:, 2] >= z_top - (cfg.standing_face_tol + 3.0 * sigma)]
+        top = pts[np.abs(pts[:, 2] - z_top) <= band]
         xy = top[:, :2]
         centre_xy = 0.5 * (np.quantile(xy, 0.02, axis=0) + np.quantile(xy, 0.98, axis=0))
         diag = math.hypot(spec.size[1], spec.size[2])
@@ -399,3 +403,21 @@ class OverheadRodDetector:
         if frame.depth is not None and not measured_any:
             return OCCLUDED         # nothing measured beyond it: no evidence that this is the end
         return state
+
+
+def top_face_height(z: np.ndarray, band: float, min_points: int) -> float:
+    """The height of the highest level that `min_points` or more heights support within `band`
+    below it: where a small top face is sampled by few points (a far, noisy view of a standing
+    rod), a handful of outliers above it must not set its height (a quantile does). The median of
+    the supporting points; the highest height where none is supported so."""
+    zs = np.sort(np.asarray(z, float))
+    if len(zs) == 0:
+        return float('nan')
+    n = min(int(min_points), len(zs))
+    lo = np.searchsorted(zs, zs - band, side='left')
+    support = np.arange(len(zs)) - lo + 1
+    ok = np.flatnonzero(support >= n)
+    if len(ok) == 0:
+        return float(zs[-1])
+    i = int(ok[-1])
+    return float(np.median(zs[lo[i]:i + 1]))
