@@ -33,7 +33,7 @@ LABS = {'lab_exact': ('lab_exact.yaml', {}), 'lab': ('lab.yaml', {}),
 NEEDED = ('lab', 'panda_bridge', 'frankapy_adapter')
 
 
-def measure(name: str, poses: int) -> dict:
+def measure(name: str, poses: int, speed: float) -> dict:
     from panda_bridge.client import BridgeClient
 
     from mdecli.launcher import Launcher, StackSpec, load_stack
@@ -50,11 +50,12 @@ def measure(name: str, poses: int) -> dict:
             table.latest_state('/panda_bridge/robot_state', timeout=60.0)
             table.reset('calibration', 0)
             t0 = time.monotonic()
-            run = subprocess.run([sys.executable, '-m', 'mdecli', 'calibrate', '--cell', '--out', str(out), '--poses',
-                                  str(poses), '--timeout', '60'], cwd=ROOT, capture_output=True, text=True, timeout=900,
-                                 stdin=subprocess.DEVNULL)
+            command = [sys.executable, '-m', 'mdecli', 'calibrate', '--cell', '--out', str(out), '--poses', str(poses),
+                       '--timeout', '60', '--speed', str(speed)]
+            run = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=900, stdin=subprocess.DEVNULL)
             seconds = time.monotonic() - t0
-    row: dict = {'lab': name, 'stack': stack_file, 'poses': poses, 'rc': run.returncode, 's': round(seconds, 1)}
+    row: dict = {'lab': name, 'stack': stack_file, 'poses': poses, 'speed': speed, 'rc': run.returncode,
+                 's': round(seconds, 1)}
     if run.returncode != 0 or not out.exists():
         row['error'] = (run.stderr.strip().splitlines() or ['(no message)'])[-1]
         return row
@@ -88,12 +89,13 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     ap.add_argument('--labs', nargs='+', default=['lab_exact', 'lab', 'franky_lab'], choices=sorted(LABS))
     ap.add_argument('--poses', type=int, default=12)
+    ap.add_argument('--speed', type=float, default=0.0, help="--cell's --speed (0: the bridge's own)")
     ap.add_argument('--out', default=str(ROOT / 'bench' / 'results' / 'lab_calibration.md'))
     args = ap.parse_args()
     os.environ['ROS_DOMAIN_ID'] = str(own_domain())
     rows = []
     for name in args.labs:
-        row = measure(name, args.poses)
+        row = measure(name, args.poses, args.speed)
         rows.append(row)
         print(json.dumps(row))
         sys.stdout.flush()

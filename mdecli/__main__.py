@@ -182,6 +182,8 @@ def _calibrate_arguments(p: argparse.ArgumentParser) -> None:
                       help='where the board lies on the table (default: found by the overhead camera)')
     cell.add_argument('--max-rms', type=float, default=1.0, help='the largest reprojection error (rms, px) accepted')
     cell.add_argument('--pose-seed', type=int, default=0, help='which poses of the wrist camera over the board')
+    cell.add_argument('--speed', type=float, default=0.0,
+                      help="the wrist camera's moves, m/s along each line (0: the bridge's own, 0.1)")
     cell.add_argument('--timeout', type=float, default=30.0, help='seconds to wait for the topics and the bridge')
 
 

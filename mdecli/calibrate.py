@@ -315,7 +315,7 @@ class CellLink:
 
 
 def collect_cell(link: CellLink, *, poses: int, overhead_frames: int, start: Any, board_at: Any, seed: int,
-                 echo: Any = print) -> tuple[list[CellView], list[CellView], Any]:
+                 speed: float = 0.0, echo: Any = print) -> tuple[list[CellView], list[CellView], Any]:
     """The overhead camera's frames with the arm where it is, then the wrist camera over the board
     from `poses` arm poses; the arm back where it started. Returns (fixed, hand, start pose)."""
     import time
@@ -353,7 +353,7 @@ def collect_cell(link: CellLink, *, poses: int, overhead_frames: int, start: Any
         if len(hand) >= poses:
             break
         tried += 1
-        ok, outcome, message = link.move_tool(pos, quat)
+        ok, outcome, message = link.move_tool(pos, quat, speed=speed)
         if not ok:
             if outcome in ('refused', 'unreached'):
                 echo(f'  pose skipped: {message}')
@@ -363,7 +363,7 @@ def collect_cell(link: CellLink, *, poses: int, overhead_frames: int, start: Any
         hand.append(view)
         found = target.detect(view.rgb)
         echo(_bar(len(hand), poses, f'board seen ({len(found[0])} corners)' if found is not None else 'board NOT seen'))
-    ok, _, message = link.move_tool(*home_pose)
+    ok, _, message = link.move_tool(*home_pose, speed=speed)
     if not ok:
         echo(f'  the arm could not go back to where it started: {message}')
     if len(hand) < poses:
@@ -432,7 +432,8 @@ def run_cell(args: Any, *, echo: Any = print) -> int:
     try:
         link.wait_ready(args.timeout)
         fixed, hand, _ = collect_cell(link, poses=args.poses, overhead_frames=args.overhead_frames, start=start,
-                                      board_at=args.board_at, seed=args.pose_seed, echo=echo)
+                                      board_at=args.board_at, seed=args.pose_seed,
+                                      speed=getattr(args, 'speed', 0.0), echo=echo)
         truth = link.truth
     except (CellCalibrationError, CalibrationFailed) as exc:
         print(f'mde calibrate: {exc}', file=sys.stderr)

@@ -177,6 +177,7 @@ def test_the_cell_command_refuses_too_few_poses_before_it_listens(capsys):
 
     from mdecli.calibrate import main
     args = argparse.Namespace(cell=True, out=None, nominal='config/calibration/nominal.yaml', poses=3, overhead_frames=8,
-                              camera_namespace='camera', board_at=None, max_rms=1.0, pose_seed=0, timeout=1.0, yes=False)
+                              camera_namespace='camera', board_at=None, max_rms=1.0, pose_seed=0, timeout=1.0, yes=False,
+                              speed=0.0)
     assert main(args) == 2
     assert 'needs at least 4 poses' in capsys.readouterr().err

@@ -35,7 +35,7 @@ def calibrate(out, *args: str, timeout: float = 400.0) -> subprocess.CompletedPr
                           cwd=ROOT, capture_output=True, text=True, timeout=timeout, stdin=subprocess.DEVNULL)
 
 
-def run_on(stack, tmp_path, bound: tuple[float, float], *, poses: int, again: bool):
+def run_on(stack, tmp_path, bound: tuple[float, float], *, poses: int, again: bool, speed: float = 0.0):
     from panda_bridge.client import BridgeClient
 
     from mdecli.launcher import Launcher, StackSpec
@@ -50,7 +50,7 @@ def run_on(stack, tmp_path, bound: tuple[float, float], *, poses: int, again: bo
             assert 'the board was found in none of the fixed camera' in run.stderr, run.stderr
             assert not out.exists()
             table.reset('calibration', 0)
-            run = calibrate(out, '--poses', str(poses), '--timeout', '60')
+            run = calibrate(out, '--poses', str(poses), '--timeout', '60', '--speed', str(speed))
             assert run.returncode == 0, run.stdout + run.stderr
             doc = yaml.safe_load(out.read_text())
             meta = doc['calibration']
@@ -81,4 +81,5 @@ def test_the_simulated_lab_with_d435_cameras_is_calibrated_within_two_millimetre
 
 
 def test_the_franky_lab_is_calibrated_through_libfrankas_protocol(ros_domain, tmp_path):
-    run_on(lab_stack('franky_lab.yaml', sensor_model='none'), tmp_path, (1.0, 0.1), poses=6, again=False)
+    run_on(lab_stack('franky_lab.yaml', sensor_model='none'), tmp_path, (1.0, 0.1), poses=6, again=False,
+           speed=0.25)   # the world at half speed and slower under load: each move done well within franky's 30 s
