@@ -178,6 +178,9 @@ def _calibrate_arguments(p: argparse.ArgumentParser) -> None:
     cell.add_argument('--yes', action='store_true',
                       help='replace the current file even where the new estimate explains the images worse')
     cell.add_argument('--camera-namespace', default='camera', help="the camera drivers' namespace (realsense2_camera's: camera)")
+    cell.add_argument('--overhead-camera', default='overhead_camera',
+                      help="the overhead camera's name on its driver's topics (/<namespace>/<name>/color/...)")
+    cell.add_argument('--hand-camera', default='hand_camera', help="the wrist camera's name on its driver's topics")
     cell.add_argument('--board-at', type=_xy, default=None, metavar='X,Y',
                       help='where the board lies on the table (default: found by the overhead camera)')
     cell.add_argument('--max-rms', type=float, default=1.0, help='the largest reprojection error (rms, px) accepted')

@@ -178,7 +178,8 @@ class CellLink:
     depth, the bridge's robot state and its ~/move_tool action; and, on a simulated lab only,
     /lab/true_camera_poses (to report the error; the estimate never reads it)."""
 
-    def __init__(self, namespace: str, cameras: tuple[str, str]) -> None:
+    def __init__(self, namespace: str, cameras: dict[str, str]) -> None:
+        """`cameras`: {camera as the calibration file names it: its name on the driver's topics}."""
         import threading
 
         import rclpy
@@ -205,8 +206,8 @@ class CellLink:
         self.infos: dict[str, Any] = {}
         self.states: list = []                                          # (stamp, WorldState)
         self.truth: str | None = None
-        self.topics = {c: camera_topic(c, DRIVER_COLOR, namespace) for c in cameras}
-        self.info_topics = {c: camera_topic(c, DRIVER_COLOR_INFO, namespace) for c in cameras}
+        self.topics = {c: camera_topic(d, DRIVER_COLOR, namespace) for c, d in cameras.items()}
+        self.info_topics = {c: camera_topic(d, DRIVER_COLOR_INFO, namespace) for c, d in cameras.items()}
         reliable = QoSProfile(depth=2, reliability=ReliabilityPolicy.RELIABLE)
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
@@ -221,7 +222,8 @@ class CellLink:
 
         for cam in cameras:
             self.node.create_subscription(Image, self.topics[cam], stamped(self.images[cam]), reliable)
-            self.node.create_subscription(Image, camera_topic(cam, DRIVER_DEPTH, namespace), stamped(self.depths[cam], 8), reliable)
+            self.node.create_subscription(Image, camera_topic(cameras[cam], DRIVER_DEPTH, namespace), stamped(self.depths[cam], 8),
+                                          reliable)
             self.node.create_subscription(CameraInfo, self.info_topics[cam], lambda m, c=cam: self._info(c, m), reliable)
 
         def on_state(m: Any) -> None:
@@ -428,7 +430,8 @@ def run_cell(args: Any, *, echo: Any = print) -> int:
         return 2
     target = CharucoTarget()
     echo(f'calibrating the cell through its topics: {target.describe()}; aiming from {start_file}')
-    link = CellLink(args.camera_namespace, (OVERHEAD_CAMERA, HAND_CAMERA))
+    link = CellLink(args.camera_namespace, {OVERHEAD_CAMERA: getattr(args, 'overhead_camera', OVERHEAD_CAMERA),
+                                            HAND_CAMERA: getattr(args, 'hand_camera', HAND_CAMERA)})
     try:
         link.wait_ready(args.timeout)
         fixed, hand, _ = collect_cell(link, poses=args.poses, overhead_frames=args.overhead_frames, start=start,
