@@ -6,9 +6,10 @@ Starts the analytical pick-and-place model service (a process of its own, as the
 a ROS domain of its own) and calls it with pick calls from seeded rod_in_box states:
 
 - docs: `outside_client.ModelClient`: packed request (ros_convert helpers, the request reused), the
-  client's own SingleThreadedExecutor spun in the calling thread until the future completes;
-- planner's way: packed, a SingleThreadedExecutor spinning in a background thread, the caller woken
-  by the future's done callback (what mde_planner's clients do);
+  client's own SingleThreadedExecutor spinning in a thread of its own, the caller woken by the
+  future's done callback (what mde_planner's clients do);
+- the same executor spun in the calling thread instead, `spin_once` with one timeout until the
+  future is done (no hand-off between threads);
 - multi-threaded, packed: the same with a MultiThreadedExecutor (the issue's user);
 - multi-threaded, nested: WorldState messages (the contract's nested form) and a MultiThreadedExecutor;
 - the client's own SingleThreadedExecutor's `spin_until_future_complete` in the calling thread (what
@@ -42,8 +43,8 @@ os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 TARGET_MS = 1.5
 MODEL = 'analytical_pick_place'
 LABELS = {
-    'docs': 'docs: `ModelClient` (packed, its own SingleThreadedExecutor spun in the calling thread, spin_once with one timeout)',
-    'planner_way': "the planner's way (packed, a SingleThreadedExecutor in a thread, the caller woken by the future)",
+    'docs': 'docs: `ModelClient` (packed, its own SingleThreadedExecutor spun in a thread, the caller woken by the future)',
+    'caller_spin_once': 'packed, its own SingleThreadedExecutor spun in the calling thread (spin_once, one timeout)',
     'multi_packed': 'multi-threaded, packed (a MultiThreadedExecutor of 2 in a thread, the caller woken by the future)',
     'multi_nested': 'multi-threaded, nested (WorldState messages, a MultiThreadedExecutor of 2 in a thread)',
     'own_spin_until': "packed, its own SingleThreadedExecutor's spin_until_future_complete in the calling thread",
@@ -95,14 +96,24 @@ def main() -> int:
             threads.append((node, executor, t))
             return node.create_client(PredictTransitions, f'/models/{MODEL}/predict')
 
-        single_bg = spun('single_bg_client', SingleThreadedExecutor())
+        caller_node = rclpy.create_node('caller_spin_client')
+        caller = caller_node.create_client(PredictTransitions, f'/models/{MODEL}/predict')
+        caller_executor = SingleThreadedExecutor()
+        caller_executor.add_node(caller_node)
         multi_bg = spun('multi_bg_client', MultiThreadedExecutor(num_threads=2))
         plain_node = rclpy.create_node('plain_client')
         plain = plain_node.create_client(PredictTransitions, f'/models/{MODEL}/predict')
-        for c in (docs.client, single_bg, multi_bg, plain):
+        for c in (docs.client, caller, multi_bg, plain):
             if not c.wait_for_service(timeout_sec=30.0):
                 raise RuntimeError('the model service did not come up')
-        req_single = PredictTransitions.Request()
+        req_caller = PredictTransitions.Request()
+
+        def caller_spin(st: Any, cl: Any) -> Any:
+            future = caller.call_async(ros_convert.fill_predict_request(req_caller, st, cl, task_name))
+            deadline = time.monotonic() + 5.0
+            while not future.done() and time.monotonic() < deadline:
+                caller_executor.spin_once(timeout_sec=0.05)
+            return ros_convert.read_predict_response(future.result())
         req_multi = PredictTransitions.Request()
 
         def woken(client: Any, req: Any) -> Any:
@@ -140,9 +151,7 @@ def main() -> int:
         variants = {
             'docs':
                 lambda st, cl: docs.predict(st, cl, task_name),
-            'planner_way':
-                lambda st, cl: ros_convert.read_predict_response(
-                    woken(single_bg, ros_convert.fill_predict_request(req_single, st, cl, task_name))),
+            'caller_spin_once': caller_spin,
             'multi_packed':
                 lambda st, cl: ros_convert.read_predict_response(
                     woken(multi_bg, ros_convert.fill_predict_request(req_multi, st, cl, task_name))),
@@ -173,6 +182,8 @@ def main() -> int:
             from mde_core.ros_runtime import close_node
             close_node(node, executor, t)
         plain_node.destroy_node()
+        caller_executor.shutdown()
+        caller_node.destroy_node()
         own_executor.shutdown()
         own_node.destroy_node()
         rclpy.try_shutdown()
