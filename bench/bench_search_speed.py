@@ -219,6 +219,8 @@ def write(runs: list[dict[str, Any]], meta: dict[str, Any], out: pathlib.Path, s
             rs = {side: {r['seed']: r for r in runs if (r['task'], r['method'], r['side']) == (task, method, side)}
                   for side in ('baseline', 'this')}
             seeds = sorted(set(rs['baseline']) & set(rs['this']))
+            if not seeds:   # a method the other task has (--records)
+                continue
             same = [s for s in seeds if all(rs['baseline'][s][k] == rs['this'][s][k]
                                             for k in ('plan', 'evaluations', 'expansions', 'status'))]
             differ = [s for s in seeds if s not in same]
