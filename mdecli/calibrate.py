@@ -316,6 +316,37 @@ class CellLink:
         return bool(r.success), str(r.outcome), str(r.message)
 
 
+STILL_PX = 0.15         # the board's corners moved less than this (median) between two frames: the arm is at rest
+STILL_FRAMES = 2        # ... twice in a row
+STILL_TIMEOUT_S = 30.0
+
+
+def still_view(link: CellLink, target: Any, *, after: float) -> tuple[CellView, Any]:
+    """The wrist camera's first image, after `after`, whose board corners have not moved since the
+    frame before, twice in a row (median under STILL_PX): an arm whose motion has ended may still be settling
+    (an impedance controller, a simulated world slower than the clock), and the reported pose
+    would then not be the image's. The last image after STILL_TIMEOUT_S."""
+    import time
+
+    import numpy as np
+    deadline = time.monotonic() + STILL_TIMEOUT_S
+    view = link.view(HAND_CAMERA, after=after)
+    found = target.detect(view.rgb)
+    still = 0
+    while time.monotonic() < deadline and found is not None:
+        nxt = link.view(HAND_CAMERA, after=view.stamp)
+        seen = target.detect(nxt.rgb)
+        if seen is None:
+            return nxt, None
+        common, a, b = np.intersect1d(found[0], seen[0], return_indices=True)
+        view, moved = nxt, (float(np.median(np.linalg.norm(found[1][a] - seen[1][b], axis=1))) if len(common) else 1e9)
+        found = seen
+        still = still + 1 if moved < STILL_PX else 0
+        if still >= STILL_FRAMES:
+            break
+    return view, found
+
+
 def collect_cell(link: CellLink, *, poses: int, overhead_frames: int, start: Any, board_at: Any, seed: int,
                  speed: float = 0.0, echo: Any = print) -> tuple[list[CellView], list[CellView], Any]:
     """The overhead camera's frames with the arm where it is, then the wrist camera over the board
@@ -361,9 +392,8 @@ def collect_cell(link: CellLink, *, poses: int, overhead_frames: int, start: Any
                 echo(f'  pose skipped: {message}')
                 continue
             raise CellCalibrationError(f'the arm stopped: {message}; check the cell, then run ./mde calibrate --cell again')
-        view = link.view(HAND_CAMERA, after=time.time() + SETTLE_S)
+        view, found = still_view(link, target, after=time.time() + SETTLE_S)
         hand.append(view)
-        found = target.detect(view.rgb)
         echo(_bar(len(hand), poses, f'board seen ({len(found[0])} corners)' if found is not None else 'board NOT seen'))
     ok, _, message = link.move_tool(*home_pose, speed=speed)
     if not ok:
