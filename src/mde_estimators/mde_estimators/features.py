@@ -3,8 +3,12 @@
 The authors' xy distances ee-rod and rod-rod, plus where along the rod a grasp is, where a drop
 lands relative to the container, where a pull grips relative to the handle. `FEATURES` names each
 skill's columns (artifacts store the list and refuse to load where it differs). `features` reads
-world states, `features_batch` a packed batch (mde_core.batch) with the same rows. Plain Python
-(numpy only).
+world states, `features_batch` a packed batch (mde_core.batch) with the same rows. `FeatureCache`
+gives both with each (state, call) pair featurised once (keyed by the numbers the features read):
+what DeviationEstimator uses, so a search that asks another model about the same actions, in
+process or through the MDE service, does not featurise them again. Every row is the one the
+implementation before issue 41 computed, bit for bit (tests/mde/test_mde_features_fast.py against
+tests/mde/reference_features.py). Plain Python (numpy only).
 """
 from __future__ import annotations
 
