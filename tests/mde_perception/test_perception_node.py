@@ -90,10 +90,11 @@ def test_bad_camera_input_is_reported_and_the_node_keeps_publishing(graph, ros_n
     assert any('overhead: colour image has shape (1000,)' in p for p in problems), problems
     # the node is still alive and publishes good states from the next real frames
     truth = graph.reset('rod_in_box', 5)
-    seen = graph.latest_state('/perception/world_state', timeout=5.0, newer_than=graph.now())
-    assert seen is not None
-    time.sleep(1.0)
-    seen = graph.latest_state('/perception/world_state', timeout=5.0, newer_than=graph.now())
+    seen = graph.latest_state('/perception/world_state', timeout=30.0, newer_than=graph.now())
+    assert seen is not None, 'perception published nothing after the bad frames'
+    # a state of frames at least half a second later, whatever the machine's load
+    seen = graph.latest_state('/perception/world_state', timeout=30.0, newer_than=seen.stamp + 0.5)
+    assert seen is not None, 'perception stopped publishing after the bad frames'
     err = np.linalg.norm(seen.object('rod_0').position[:2] - truth.object('rod_0').position[:2])
     assert err < 0.004
 

@@ -16,6 +16,7 @@ points there were. `bench/bench_perception.py` checks it against the error it sh
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -74,6 +75,7 @@ class RodDetectorConfig:
     standing_lean: float = 0.25
     conf_standing: float = 0.85         # its top face seen whole
     conf_standing_partial: float = 0.4
+    conf_standing_raised: float = 0.6   # its top face seen whole, its foot not on a support (on the other rod?)
 
 
 @dataclass
@@ -99,7 +101,10 @@ class RodObservation:
 
 class OverheadRodDetector:
     def __init__(self, rods: list[RodSpec], *, color_ranges: dict[str, list[HsvRange]] | None = None,
-                 config: RodDetectorConfig | None = None):
+                 config: RodDetectorConfig | None = None, floor: Callable[[float, float], float] | None = None):
+        """`floor(x, y)`: the height of the lowest surface a rod standing at (x, y) can rest on
+        (the table, the box's floor: the task's supports); None: the table plane."""
+        self.floor = floor or (lambda x, y: 0.0)
         self.rods = list(rods)
         self.color_ranges = color_ranges
         self.config = config or RodDetectorConfig()
@@ -185,10 +190,15 @@ class OverheadRodDetector:
         is a small patch, its top face, whose height says its top is about a rod length above the
         support, with a side face or two below it. None where the points are not such a column.
 
-        The axis is the principal direction of the column's points where they span a good part of
-        the length (a leaning rod), else vertical; the centre lies half a length below the top face's
-        centre along it. A rod in the gripper is never taken for one (the pipeline drops the
-        observation of a held rod that looks like this)."""
+        The top face's height is the highest of the views' own (`top_face_height` in each: a view
+        too near the top face to measure it, as a D435 closer than its minimum range, sees side
+        faces only). The rod rests on a support (`floor`): its pitch is the one that puts the top
+        face that high above it, in the lean's direction the column's points show, where their
+        principal direction agrees within 10 deg (else it stands on something else, the other rod:
+        theirs). A top face lower than the rod's length above the support, with the column upright,
+        was not seen: the rod is placed standing on the support, seen only in part. The centre lies
+        half a length below the top face's centre along the axis. A rod in the gripper is never
+        taken for one (the pipeline drops the observation of a held rod that looks like this)."""
         cfg = self.config
         length, width = float(spec.size[0]), float(min(spec.size[1], spec.size[2]))
         pts = raw[np.all(np.isfinite(raw), axis=1)]
@@ -196,10 +206,22 @@ class OverheadRodDetector:
             return None
         sigma = self._noise_at_range(used, pts.mean(axis=0))
         band = cfg.standing_face_tol + 3.0 * sigma
-        z_top = top_face_height(pts[:, 2], band, max(cfg.standing_face_min, int(round(0.05 * len(pts)))))
+        tops = []
+        start = 0
+        for _, _, n in used:              # raw is the views' points in `used` order
+            z = raw[start:start + n, 2]
+            start += n
+            z = z[np.isfinite(z)]
+            if len(z) >= cfg.standing_face_min:
+                tops.append(top_face_height(z, band, max(cfg.standing_face_min, int(round(0.05 * len(z))))))
+        if not tops:
+            return None
+        z_top = max(tops)
         if z_top < cfg.standing_top * length:
             return None
         top = pts[np.abs(pts[:, 2] - z_top) <= band]
+        if len(top) == 0:
+            return None
         xy = top[:, :2]
         centre_xy = 0.5 * (np.quantile(xy, 0.02, axis=0) + np.quantile(xy, 0.98, axis=0))
         diag = math.hypot(spec.size[1], spec.size[2])
@@ -215,19 +237,41 @@ class OverheadRodDetector:
             a = vt[0] if vt[0][2] >= 0 else -vt[0]
             if a[2] >= math.cos(math.radians(30.0)):
                 axis = a
-        top_centre = np.array([*centre_xy, float(np.median(top[:, 2]))])
+        floor = float(self.floor(float(centre_xy[0]), float(centre_xy[1])))
+        rise = (z_top - floor) / length          # sin(pitch) if it stands on the support
+        pca_pitch = math.asin(min(1.0, float(axis[2])))
+        on_floor = bool(rise <= 1.0 + band / length)
+        if on_floor and abs(math.asin(min(1.0, rise)) - pca_pitch) <= math.radians(10.0):
+            # upright where the top is within the face's band of a full length up and the column
+            # leans less than 5 deg: near 90 deg a pitch from a height is ill-conditioned (0.4 mm of
+            # height is 3.6 deg on a 200 mm rod)
+            upright = length - (z_top - floor) <= band and math.pi / 2 - pca_pitch <= math.radians(5.0)
+            pitch = math.pi / 2 if upright else math.asin(min(1.0, rise))
+            lean = axis[:2] / max(float(np.linalg.norm(axis[:2])), 1e-9)
+            axis = np.array([*(math.cos(pitch) * lean), math.sin(pitch)]) if pitch < math.radians(89.0) else np.array([0.0, 0.0, 1.0])
+        top_centre = np.array([*centre_xy, z_top])
         position = top_centre - axis * (length / 2.0)
+        bottom = float(position[2] - axis[2] * length / 2.0)
+        unseen_top = bool(bottom < floor - band)
+        if unseen_top:
+            # into the support: the highest side-face points were taken for the top; it stands on it
+            position = position + np.array([0.0, 0.0, floor - bottom])
         # the top face seen whole (its extent the cross-section's) and enough of it: a clean view
         extent = np.ptp(xy, axis=0)
-        whole = bool(len(top) >= 15 and extent.max() <= diag + 0.004 + 3.0 * sigma and extent.min() >= 0.6 * width)
-        conf = cfg.conf_standing if whole else cfg.conf_standing_partial
+        whole = bool(len(top) >= 15 and extent.max() <= diag + 0.004 + 3.0 * sigma and extent.min() >= 0.6 * width
+                     and not unseen_top)
+        grounded = abs(bottom - floor) <= band + 0.004
+        conf = (cfg.conf_standing if grounded else cfg.conf_standing_raised) if whole else cfg.conf_standing_partial
         labels = tuple(label for label, _, _ in used)
-        problems = [f'{"+".join(labels)}: {spec.name} ({spec.color}): standing on end (top {z_top * 1e3:.0f} mm up); '
-                    f'placed from its top face' + ('' if whole else ', seen only in part')]
+        how = ('its top face not seen (too near a camera, or hidden): placed standing on the support below it'
+               if unseen_top else 'placed from its top face' + ('' if whole else ', seen only in part'))
+        if whole and not grounded:
+            how += f' (its foot {1e3 * (bottom - floor):.0f} mm above the support: on something else?)'
+        problems = [f'{"+".join(labels)}: {spec.name} ({spec.color}): standing on end (top {z_top * 1e3:.0f} mm up); {how}']
         fit = RodFit(position, axis, 0.0, math.asin(min(1.0, float(axis[2]))), span, float(extent.max()),
                      (position - axis * length / 2.0, position + axis * length / 2.0), int(len(pts)), 0.0, pts)
         evidence = dict(standing=True, top_points=int(len(top)), top_extent_mm=[round(float(e) * 1e3, 1) for e in extent],
-                        points=int(len(pts)))
+                        points=int(len(pts)), top_seen=not unseen_top, foot_above_support_mm=round(1e3 * (bottom - floor), 1))
         return RodObservation(spec.name, position, axis_quaternion(axis), float(conf), whole, fit, (FREE, FREE), 1,
                               problems, labels, 2 if whole else 0, evidence, standing=True)
 

@@ -80,7 +80,11 @@ class PerceptionPipeline:
         self.task = load_task(task) if isinstance(task, str) else task
         self.config = config or PerceptionConfig()
         self.color_ranges = color_ranges
-        self.detector = OverheadRodDetector(self.task.rods, color_ranges=color_ranges, config=self.config.detector)
+        task_ = self.task
+        # where a standing rod's foot rests: the highest static surface under it (the box's floor in
+        # the box, the table beside it)
+        self.detector = OverheadRodDetector(self.task.rods, color_ranges=color_ranges, config=self.config.detector,
+                                            floor=lambda x, y: float(task_.support_below(x, y, 10.0).top))
         self.drawer = (DrawerEstimator(self.task, handle_color=drawer_handle_color, color_ranges=color_ranges,
                                        config=self.config.drawer) if self.task.drawer is not None else None)
         self.reset()
