@@ -125,6 +125,13 @@ def test_a_cancel_stops_the_arm_short_of_the_pose(emulated, franka, kind):
     start = backend.state().ee_position.copy()
     pos, quat = tilted(start + np.array([0.0, -0.25, 0.0]), tilt_deg=0.0, roll_deg=0.0)
     seen: list[float] = []
-    out = backend.move_tool(pos, quat, speed=0.05, feedback=seen.append, should_cancel=lambda: bool(seen) and seen[-1] > 0.2)
+    # the control PC's arm in real time here (the franka path's progress is the wall clock's)
+    world = franka[1].world
+    world.real_time_factor = 1.0 if kind == 'franka' else world.real_time_factor
+    try:
+        out = backend.move_tool(pos, quat, speed=0.05, feedback=seen.append,
+                                should_cancel=lambda: bool(seen) and seen[-1] > 0.2)
+    finally:
+        world.real_time_factor = 0.0
     assert out.outcome == 'canceled' and not out.success, out.message
     assert np.linalg.norm(out.final_state.ee_position - pos) > 0.05
