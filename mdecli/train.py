@@ -403,7 +403,11 @@ def _train(train_records, test_records, bags, test_bags, out, models, built, not
                  'that crosses d_max (the precondition holds where the model is wrong).')
     (outdir / 'accuracy.md').write_text(_markdown(rows, extra, note_full))
     (outdir / 'accuracy.json').write_text(json.dumps({'rows': rows, **extra}, indent=1) + '\n')
-    _plot(rows, outdir / 'accuracy.png')
+    if rows:
+        _plot(rows, outdir / 'accuracy.png')
+    else:   # no test rows (a handful of transitions, all in training): nothing to draw
+        print(f'mde train: no test rows to score the MDEs on: no {outdir / "accuracy.png"} (give --test-bags)',
+              file=sys.stderr)
     if not quiet:
         print(_markdown(rows, extra, note_full))
     print(f'mde train: {len(nets)} MDEs into {outdir} in {time.time() - t0:.0f} s (artifacts {est.hash[:12]})')

@@ -186,94 +186,7 @@ class OverheadRodDetector:
         return self._judge(used, spec, fit, max(pieces, 1), border, raw)
 
     def _standing(self, used, spec: RodSpec, raw: np.ndarray) -> RodObservation | None:
-        """A rod standing on end (after a drop into the box it can land upright): seen from above it
-        is a small patch, its top face, whose height says its top is about a rod length above the
-        support, with a side face or two below it. None where the points are not such a column.
-
-        The top face's height is the highest of the views' own (`top_face_height` in each: a view
-        too near the top face to measure it, as a D435 closer than its minimum range, sees side
-        faces only). The rod rests on a support (`floor`): its pitch is the one that puts the top
-        face that high above it, in the lean's direction the column's points show, where their
-        principal direction agrees within 10 deg (else it stands on something else, the other rod:
-        theirs). A top face lower than the rod's length above the support, with the column upright,
-        was not seen: the rod is placed standing on the support, seen only in part. The centre lies
-        half a length below the top face's centre along the axis. A rod in the gripper is never
-        taken for one (the pipeline drops the observation of a held rod that looks like this)."""
-        cfg = self.config
-        length, width = float(spec.size[0]), float(min(spec.size[1], spec.size[2]))
-        pts = raw[np.all(np.isfinite(raw), axis=1)]
-        if len(pts) < 20:
-            return None
-        sigma = self._noise_at_range(used, pts.mean(axis=0))
-        band = cfg.standing_face_tol + 3.0 * sigma
-        tops = []
-        start = 0
-        for _, _, n in used:              # raw is the views' points in `used` order
-            z = raw[start:start + n, 2]
-            start += n
-            z = z[np.isfinite(z)]
-            if len(z) >= cfg.standing_face_min:
-                tops.append(top_face_height(z, band, max(cfg.standing_face_min, int(round(0.05 * len(z))))))
-        if not tops:
-            return None
-        z_top = max(tops)
-        if z_top < cfg.standing_top * length:
-            return None
-        top = pts[np.abs(pts[:, 2] - z_top) <= band]
-        if len(top) == 0:
-            return None
-        xy = top[:, :2]
-        centre_xy = 0.5 * (np.quantile(xy, 0.02, axis=0) + np.quantile(xy, 0.98, axis=0))
-        diag = math.hypot(spec.size[1], spec.size[2])
-        column = np.linalg.norm(pts[:, :2] - centre_xy, axis=1) <= diag + cfg.standing_lean * length
-        if column.mean() < 0.9 or np.ptp(xy, axis=0).max() > diag + 0.01:
-            return None                 # points spread along the table: a lying or carried rod
-        col = pts[column]
-        axis = np.array([0.0, 0.0, 1.0])
-        span = float(np.ptp(col[:, 2]))
-        if span > 0.3 * length:
-            c = col.mean(axis=0)
-            _, _, vt = np.linalg.svd(col - c, full_matrices=False)
-            a = vt[0] if vt[0][2] >= 0 else -vt[0]
-            if a[2] >= math.cos(math.radians(30.0)):
-                axis = a
-        floor = float(self.floor(float(centre_xy[0]), float(centre_xy[1])))
-        rise = (z_top - floor) / length          # sin(pitch) if it stands on the support
-        pca_pitch = math.asin(min(1.0, float(axis[2])))
-        on_floor = bool(rise <= 1.0 + band / length)
-        if on_floor and abs(math.asin(min(1.0, rise)) - pca_pitch) <= math.radians(10.0):
-            # upright where the top is within the face's band of a full length up and the column
-            # leans less than 5 deg: near 90 deg a pitch from a height is ill-conditioned (0.4 mm of
-            # height is 3.6 deg on a 200 mm rod)
-            upright = length - (z_top - floor) <= band and math.pi / 2 - pca_pitch <= math.radians(5.0)
-            pitch = math.pi / 2 if upright else math.asin(min(1.0, rise))
-            lean = axis[:2] / max(float(np.linalg.norm(axis[:2])), 1e-9)
-            axis = np.array([*(math.cos(pitch) * lean), math.sin(pitch)]) if pitch < math.radians(89.0) else np.array([0.0, 0.0, 1.0])
-        top_centre = np.array([*centre_xy, z_top])
-        position = top_centre - axis * (length / 2.0)
-        bottom = float(position[2] - axis[2] * length / 2.0)
-        unseen_top = bool(bottom < floor - band)
-        if unseen_top:
-            # into the support: the highest side-face points were taken for the top; it stands on it
-            position = position + np.array([0.0, 0.0, floor - bottom])
-        # the top face seen whole (its extent the cross-section's) and enough of it: a clean view
-        extent = np.ptp(xy, axis=0)
-        whole = bool(len(top) >= 15 and extent.max() <= diag + 0.004 + 3.0 * sigma and extent.min() >= 0.6 * width
-                     and not unseen_top)
-        grounded = abs(bottom - floor) <= band + 0.004
-        conf = (cfg.conf_standing if grounded else cfg.conf_standing_raised) if whole else cfg.conf_standing_partial
-        labels = tuple(label for label, _, _ in used)
-        how = ('its top face not seen (too near a camera, or hidden): placed standing on the support below it'
-               if unseen_top else 'placed from its top face' + ('' if whole else ', seen only in part'))
-        if whole and not grounded:
-            how += f' (its foot {1e3 * (bottom - floor):.0f} mm above the support: on something else?)'
-        problems = [f'{"+".join(labels)}: {spec.name} ({spec.color}): standing on end (top {z_top * 1e3:.0f} mm up); {how}']
-        fit = RodFit(position, axis, 0.0, math.asin(min(1.0, float(axis[2]))), span, float(extent.max()),
-                     (position - axis * length / 2.0, position + axis * length / 2.0), int(len(pts)), 0.0, pts)
-        evidence = dict(standing=True, top_points=int(len(top)), top_extent_mm=[round(float(e) * 1e3, 1) for e in extent],
-                        points=int(len(pts)), top_seen=not unseen_top, foot_above_support_mm=round(1e3 * (bottom - floor), 1))
-        return RodObservation(spec.name, position, axis_quaternion(axis), float(conf), whole, fit, (FREE, FREE), 1,
-                              problems, labels, 2 if whole else 0, evidence, standing=True)
+        return standing_observation(self, used, spec, raw)
 
     def _noise_at_range(self, used, point: np.ndarray) -> float:
         """sigma_z (m) at a point of the noisiest of the views used (0 where none has depth)."""
@@ -465,3 +378,94 @@ def top_face_height(z: np.ndarray, band: float, min_points: int) -> float:
         return float(zs[-1])
     i = int(ok[-1])
     return float(np.median(zs[lo[i]:i + 1]))
+
+
+def standing_observation(det: OverheadRodDetector, used, spec: RodSpec, raw: np.ndarray) -> RodObservation | None:
+    """A rod standing on end (after a drop into the box it can land upright): seen from above it
+    is a small patch, its top face, whose height says its top is about a rod length above the
+    support, with a side face or two below it. None where the points are not such a column.
+
+    The top face's height is the highest of the views' own (`top_face_height` in each: a view
+    too near the top face to measure it, as a D435 closer than its minimum range, sees side
+    faces only). The rod rests on a support (`floor`): its pitch is the one that puts the top
+    face that high above it, in the lean's direction the column's points show, where their
+    principal direction agrees within 10 deg (else it stands on something else, the other rod:
+    theirs). A top face lower than the rod's length above the support, with the column upright,
+    was not seen: the rod is placed standing on the support, seen only in part. The centre lies
+    half a length below the top face's centre along the axis. A rod in the gripper is never
+    taken for one (the pipeline drops the observation of a held rod that looks like this)."""
+    cfg = det.config
+    length, width = float(spec.size[0]), float(min(spec.size[1], spec.size[2]))
+    pts = raw[np.all(np.isfinite(raw), axis=1)]
+    if len(pts) < 20:
+        return None
+    sigma = det._noise_at_range(used, pts.mean(axis=0))
+    band = cfg.standing_face_tol + 3.0 * sigma
+    tops = []
+    start = 0
+    for _, _, n in used:              # raw is the views' points in `used` order
+        z = raw[start:start + n, 2]
+        start += n
+        z = z[np.isfinite(z)]
+        if len(z) >= cfg.standing_face_min:
+            tops.append(top_face_height(z, band, max(cfg.standing_face_min, int(round(0.05 * len(z))))))
+    if not tops:
+        return None
+    z_top = max(tops)
+    if z_top < cfg.standing_top * length:
+        return None
+    top = pts[np.abs(pts[:, 2] - z_top) <= band]
+    if len(top) == 0:
+        return None
+    xy = top[:, :2]
+    centre_xy = 0.5 * (np.quantile(xy, 0.02, axis=0) + np.quantile(xy, 0.98, axis=0))
+    diag = math.hypot(spec.size[1], spec.size[2])
+    column = np.linalg.norm(pts[:, :2] - centre_xy, axis=1) <= diag + cfg.standing_lean * length
+    if column.mean() < 0.9 or np.ptp(xy, axis=0).max() > diag + 0.01:
+        return None                 # points spread along the table: a lying or carried rod
+    col = pts[column]
+    axis = np.array([0.0, 0.0, 1.0])
+    span = float(np.ptp(col[:, 2]))
+    if span > 0.3 * length:
+        c = col.mean(axis=0)
+        _, _, vt = np.linalg.svd(col - c, full_matrices=False)
+        a = vt[0] if vt[0][2] >= 0 else -vt[0]
+        if a[2] >= math.cos(math.radians(30.0)):
+            axis = a
+    floor = float(det.floor(float(centre_xy[0]), float(centre_xy[1])))
+    rise = (z_top - floor) / length          # sin(pitch) if it stands on the support
+    pca_pitch = math.asin(min(1.0, float(axis[2])))
+    on_floor = bool(rise <= 1.0 + band / length)
+    if on_floor and abs(math.asin(min(1.0, rise)) - pca_pitch) <= math.radians(10.0):
+        # upright where the top is within the face's band of a full length up and the column
+        # leans less than 5 deg: near 90 deg a pitch from a height is ill-conditioned (0.4 mm of
+        # height is 3.6 deg on a 200 mm rod)
+        upright = length - (z_top - floor) <= band and math.pi / 2 - pca_pitch <= math.radians(5.0)
+        pitch = math.pi / 2 if upright else math.asin(min(1.0, rise))
+        lean = axis[:2] / max(float(np.linalg.norm(axis[:2])), 1e-9)
+        axis = np.array([*(math.cos(pitch) * lean), math.sin(pitch)]) if pitch < math.radians(89.0) else np.array([0.0, 0.0, 1.0])
+    top_centre = np.array([*centre_xy, z_top])
+    position = top_centre - axis * (length / 2.0)
+    bottom = float(position[2] - axis[2] * length / 2.0)
+    unseen_top = bool(bottom < floor - band)
+    if unseen_top:
+        # into the support: the highest side-face points were taken for the top; it stands on it
+        position = position + np.array([0.0, 0.0, floor - bottom])
+    # the top face seen whole (its extent the cross-section's) and enough of it: a clean view
+    extent = np.ptp(xy, axis=0)
+    whole = bool(len(top) >= 15 and extent.max() <= diag + 0.004 + 3.0 * sigma and extent.min() >= 0.6 * width
+                 and not unseen_top)
+    grounded = abs(bottom - floor) <= band + 0.004
+    conf = (cfg.conf_standing if grounded else cfg.conf_standing_raised) if whole else cfg.conf_standing_partial
+    labels = tuple(label for label, _, _ in used)
+    how = ('its top face not seen (too near a camera, or hidden): placed standing on the support below it'
+           if unseen_top else 'placed from its top face' + ('' if whole else ', seen only in part'))
+    if whole and not grounded:
+        how += f' (its foot {1e3 * (bottom - floor):.0f} mm above the support: on something else?)'
+    problems = [f'{"+".join(labels)}: {spec.name} ({spec.color}): standing on end (top {z_top * 1e3:.0f} mm up); {how}']
+    fit = RodFit(position, axis, 0.0, math.asin(min(1.0, float(axis[2]))), span, float(extent.max()),
+                 (position - axis * length / 2.0, position + axis * length / 2.0), int(len(pts)), 0.0, pts)
+    evidence = dict(standing=True, top_points=int(len(top)), top_extent_mm=[round(float(e) * 1e3, 1) for e in extent],
+                    points=int(len(pts)), top_seen=not unseen_top, foot_above_support_mm=round(1e3 * (bottom - floor), 1))
+    return RodObservation(spec.name, position, axis_quaternion(axis), float(conf), whole, fit, (FREE, FREE), 1,
+                          problems, labels, 2 if whole else 0, evidence, standing=True)
