@@ -707,7 +707,11 @@ def test_the_adapter_started_as_a_lab_starts_it_serves_and_its_death_mid_skill_i
         assert 'the link to the frankapy adapter at ' + sock + ' broke during is_skill_done' in r.message, r.message
         with pytest.raises(ConnectionError, match='no frankapy adapter answers'):
             backend.state()
-        lab.frankapy.wait_for_skill()           # franka-interface ends the skill it was given
+        # franka-interface ends the skill it was given (the killed adapter's, not this FrankaArm's)
+        deadline = time.monotonic() + 30.0
+        while lab.control_pc.busy() and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert not lab.control_pc.busy()
         proc = start()
         deadline = time.monotonic() + 5.0     # the backend tries again half a second after a failed connect
         while True:

@@ -25,6 +25,7 @@ def test_the_franky_lab_is_calibrated_from_its_board_through_franky_tool_moves()
     from panda_emulation.calibration_cell import View, true_camera_poses
     from panda_lab.franky_world import FrankySimWorld
     world = FrankySimWorld('rod_in_box', sensor_model='none', hostname='127.0.203.77', real_time_factor=0.5)
+    arm = None
     try:
         arm = FrankyBackend('rod_in_box', address=world.address)
         empty = world.capture(['overhead_camera'])[1]['overhead_camera'][0]
@@ -62,4 +63,11 @@ def test_the_franky_lab_is_calibrated_from_its_board_through_franky_tool_moves()
         world.reset(0, 'rod_in_box')                   # any other reset takes the board away
         assert target.detect(world.capture(['overhead_camera'])[1]['overhead_camera'][0]) is None
     finally:
+        # nothing of this lab may outlive the test: the suite's next module (the franky lab's graph
+        # tests) shares this process's two cores, and a 1 kHz loop left running starves its arm
+        if arm is not None:
+            arm.close()
+            arm.robot = None
         world.close()
+        world.close_renderers()
+        assert not world._thread_alive(), "franky-sim's loop is still running after close()"

@@ -190,13 +190,23 @@ class SpinThread(threading.Thread):
             except ExternalShutdownException:
                 return
             except Exception:
-                if self._stop_requested.is_set():
-                    return      # torn down under us while leaving: nothing left to serve
+                if self._stop_requested.is_set() or not _context_ok(self.executor):
+                    # torn down under us while leaving, or the process's context shut down by a
+                    # signal before the node was closed ("failed to create timer: the given
+                    # context is not valid"): nothing left to serve
+                    return
                 raise
 
     def stop(self, timeout: float = 5.0) -> None:
         self._stop_requested.set()
         self.join(timeout=timeout)
+
+
+def _context_ok(executor) -> bool:
+    try:
+        return bool(executor.context.ok())
+    except Exception:    # a context already destroyed
+        return False
 
 
 def _wait_for_running_callbacks(executor, timeout_s: float) -> None:

@@ -303,20 +303,13 @@ CORNER_SIGMA_PX = 0.15
 DEPTH_SIGMA_M = 0.003
 
 
-def _refine_with_depth(world0: np.ndarray, frames: list[np.ndarray], views: list[Any], target: Target,
-                       target_in_world: np.ndarray, intr: Sequence[float]) -> np.ndarray:
-    """The fixed camera's T_world_camera: corners (each frame's) and the target face's depth
-    (averaged over the frames) fitted together; world0 (from the corners) where no depth came."""
+def face_depth_rays(world0: np.ndarray, outline: np.ndarray, target_in_world: np.ndarray, depths: list[np.ndarray],
+                    intr: Sequence[float]) -> tuple[np.ndarray, np.ndarray] | None:
+    """The target face's depth, averaged over the frames, as points in the fixed camera's frame
+    (N, 3) and their weights (1/sigma, more for pixels valid in more frames): the pixels inside
+    `outline` (the face, in the target's frame) as `world0` projects it, valid in at least half
+    the frames. None where fewer than 100 are."""
     import cv2
-    from scipy.optimize import least_squares
-    depths = [np.asarray(v.depth, dtype=float) for v in views if getattr(v, 'depth', None) is not None]
-    obj_world = (target_in_world[:3, :3] @ target.object_points().T).T + target_in_world[:3, 3]
-    if not depths:
-        return world0
-    # the printed face, a margin inside its outline, as the first estimate projects it
-    nx, ny = target.corners
-    m, sq = target.margin, target.square
-    outline = np.array([[-m, -m, 0.0], [nx - 1 + m, -m, 0.0], [nx - 1 + m, ny - 1 + m, 0.0], [-m, ny - 1 + m, 0.0]]) * sq
     t0 = _inv(world0) @ target_in_world
     poly = _project((t0[:3, :3] @ outline.T).T + t0[:3, 3], intr)
     mask = np.zeros(depths[0].shape, np.uint8)
@@ -326,12 +319,30 @@ def _refine_with_depth(world0: np.ndarray, frames: list[np.ndarray], views: list
     count = valid.sum(axis=0)
     v, u = np.nonzero(count >= max(1, len(depths) // 2))
     if len(u) < 100:
-        return world0
+        return None
     z = np.where(valid, stack, 0.0).sum(axis=0)[v, u] / count[v, u]
     fx, fy, cx, cy = intr
-    rays = np.column_stack([(u - cx) / fx * z, (v - cy) / fy * z, z])
+    return np.column_stack([(u - cx) / fx * z, (v - cy) / fy * z, z]), np.sqrt(count[v, u]) / DEPTH_SIGMA_M
+
+
+def _refine_with_depth(world0: np.ndarray, frames: list[np.ndarray], views: list[Any], target: Target,
+                       target_in_world: np.ndarray, intr: Sequence[float]) -> np.ndarray:
+    """The fixed camera's T_world_camera: corners (each frame's) and the target face's depth
+    (averaged over the frames) fitted together; world0 (from the corners) where no depth came."""
+    from scipy.optimize import least_squares
+    depths = [np.asarray(v.depth, dtype=float) for v in views if getattr(v, 'depth', None) is not None]
+    obj_world = (target_in_world[:3, :3] @ target.object_points().T).T + target_in_world[:3, 3]
+    if not depths:
+        return world0
+    # the printed face, a margin inside its outline, as the first estimate projects it
+    nx, ny = target.corners
+    m, sq = target.margin, target.square
+    outline = np.array([[-m, -m, 0.0], [nx - 1 + m, -m, 0.0], [nx - 1 + m, ny - 1 + m, 0.0], [-m, ny - 1 + m, 0.0]]) * sq
+    face = face_depth_rays(world0, outline, target_in_world, depths, intr)
+    if face is None:
+        return world0
+    rays, weight = face
     normal, origin = target_in_world[:3, 2], target_in_world[:3, 3]
-    weight = np.sqrt(count[v, u]) / DEPTH_SIGMA_M
 
     def unpack(p: np.ndarray) -> np.ndarray:
         return _pose(_rotvec_matrix(p[:3]) @ world0[:3, :3], world0[:3, 3] + p[3:])

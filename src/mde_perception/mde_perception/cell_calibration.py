@@ -40,13 +40,13 @@ from .calibrate import (
     _pose,
     _project,
     _rotvec_matrix,
+    face_depth_rays,
 )
 from .calibration import Calibration, CameraMount
 
 MAX_RMS_PX = 1.0          # a camera whose corners reproject worse than this (rms) is refused
 HAND_EYE_METHODS = ('SHAH', 'LI', 'TSAI', 'PARK', 'HORAUD', 'ANDREFF', 'DANIILIDIS')
-CORNER_SIGMA_PX = 0.15    # the depth fit's weights (as calibrate.py's)
-DEPTH_SIGMA_M = 0.003
+CORNER_SIGMA_PX = 0.15    # the corners' weight in the depth fit (as calibrate.py's; the depth's is face_depth_rays')
 
 __all__ = ['MAX_RMS_PX', 'MIN_HAND_VIEWS', 'BoardView', 'CalibrationFailed', 'CellCalibration', 'board_middle',
            'calibrate_cell', 'detect_views', 'score']
@@ -268,28 +268,17 @@ def _refine_with_depth(world0: np.ndarray, frames: Sequence[BoardView], depths: 
                        target_in_world: np.ndarray) -> np.ndarray:
     """calibrate.py's fit for the fixed camera: every frame's corners and the board face's depth
     (averaged over the frames) together; the board's plane in world is Z's."""
-    import cv2
     from scipy.optimize import least_squares
     intr = frames[0].intrinsics
     obj = target.object_points()
     w, h = target.size
     inset = 0.5 * target.square
     outline = np.array([[inset, inset, 0.0], [w - inset, inset, 0.0], [w - inset, h - inset, 0.0], [inset, h - inset, 0.0]])
-    t0 = _inv(world0) @ target_in_world
-    poly = _project((t0[:3, :3] @ outline.T).T + t0[:3, 3], intr)
-    mask = np.zeros(depths[0].shape, np.uint8)
-    cv2.fillConvexPoly(mask, np.round(poly).astype(np.int32), 1)
-    stack = np.stack(depths)
-    valid = (stack > 0) & mask.astype(bool)[None]
-    count = valid.sum(axis=0)
-    v, u = np.nonzero(count >= max(1, len(depths) // 2))
-    if len(u) < 100:
+    face = face_depth_rays(world0, outline, target_in_world, depths, intr)
+    if face is None:
         return world0
-    zz = np.where(valid, stack, 0.0).sum(axis=0)[v, u] / count[v, u]
-    fx, fy, cx, cy = intr
-    rays = np.column_stack([(u - cx) / fx * zz, (v - cy) / fy * zz, zz])
+    rays, weight = face
     normal, origin = target_in_world[:3, 2], target_in_world[:3, 3]
-    weight = np.sqrt(count[v, u]) / DEPTH_SIGMA_M
     world_pts = [(target_in_world[:3, :3] @ obj[f.ids].T).T + target_in_world[:3, 3] for f in frames]
 
     def unpack(p: np.ndarray) -> np.ndarray:
