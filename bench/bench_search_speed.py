@@ -340,7 +340,9 @@ def main() -> int:
             import pstats
             buf = io.StringIO()
             pstats.Stats(prof_file, stream=buf).strip_dirs().sort_stats('tottime').print_stats(25)
-            profile = '\n'.join(line for line in buf.getvalue().splitlines() if line.strip())
+            # the profile's header names its scratch file: not a path of this machine in the results
+            profile = '\n'.join(line.replace(prof_file, '<temporary>/this.prof')
+                                for line in buf.getvalue().splitlines() if line.strip())
     tasks = sorted({r['task'] for r in runs}, key=lambda t: (t != 'rod_in_box', t)) if args.records else args.tasks
     methods = list(dict.fromkeys(r['method'] for r in runs)) if args.records else args.methods
     meta = {'date': time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime()), 'command': command, 'seeds': args.seeds,
