@@ -43,8 +43,11 @@ def test_a_rod_left_standing_by_a_drop_is_perceived_standing_and_planned_for_as_
                       topics=['/perception/world_state']),
              NodeSpec(name='analytical_pick_place', package='mde_models', executable='model_service', namespace='models',
                       params_file='config/params/models.yaml', services=['/models/analytical_pick_place/predict']),
+             # a state within 20 s, not 3: on a loaded machine perception refuses frames that reach
+             # it more than max_frame_age_s late for seconds on end (a CI run did so here)
              NodeSpec(name='mde_planner', package='mde_planner', executable='planner',
-                      params_file='config/params/planner.yaml', actions=['/mde_planner/plan_task'])]
+                      params_file='config/params/planner.yaml', parameters={'state_timeout_s': 20.0},
+                      actions=['/mde_planner/plan_task'])]
     launcher = launch(nodes, timeout=180)
     with BridgeClient(node_name='standing_arm') as arm, PlannerClient(node_name='standing_planner') as planner:
         arm.reset(scene['task'], scene['seed'])

@@ -91,10 +91,20 @@ def test_a_cancel_mid_skill_stops_the_arm(lab):
     start = table.reset('rod_in_box', 34)
     with BridgeClient(node_name='franky_cancel') as arm:
         descending = threading.Event()
-        handle = arm.send(skills.pick_calls(start, 'rod_0')[0],
-                          on_feedback=lambda phase, _p: phase == 'descend' and descending.set())
+        phases: list[str] = []
+
+        def on_feedback(phase: str, _progress: float) -> None:
+            if not phases or phases[-1] != phase:
+                phases.append(phase)
+            if phase == 'descend':
+                descending.set()
+        handle = arm.send(skills.pick_calls(start, 'rod_0')[0], on_feedback=on_feedback)
         assert handle is not None, 'the bridge rejected the pick'
-        assert descending.wait(60.0), 'the pick never began its descent'
+        # a bound that tells a hang from a slow machine: the FR3 keeps about half of real time here,
+        # less beside the rest of the stack on two cores
+        if not descending.wait(120.0):
+            done = arm.result(handle, timeout=1.0)
+            pytest.fail(f'the pick never began its descent in 120 s; phases {phases}; result {done.message!r}')
         # into the descent: the lab sees the hand 2 cm lower than where it started
         top = table.latest_state('/lab/true_state', timeout=10.0, newer_than=time.time())
         assert top is not None, 'no /lab/true_state'
