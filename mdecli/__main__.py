@@ -23,6 +23,8 @@ def _parser() -> argparse.ArgumentParser:
     _train_arguments(sub.add_parser('train', help='train the MDEs from bags'))
     _ensemble_arguments(sub.add_parser('ensemble',
                                        help='MDEs of several training seeds as one ensemble, kappa chosen on validation bags'))
+    _conformal_arguments(sub.add_parser('conformal', help='preconditions with a stated risk: d_hat thresholds '
+                                                         'calibrated so that false holds stay below alpha'))
     _eval_arguments(sub.add_parser('eval', help='the evaluation harness'))
     _calibrate_arguments(sub.add_parser('calibrate',
                                         help="estimate the cameras' calibration and write the calibration file: the "
@@ -139,6 +141,20 @@ def _ensemble_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--val-bags', nargs='+', required=True, help='bags of validation seeds (config/seeds.yaml)')
     p.add_argument('--test-bags', nargs='+', help='held-out bags for the accuracy table')
     p.add_argument('--out', required=True)
+
+
+def _conformal_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument('--artifact', help='the MDE artifact directory to calibrate (default: the shipped mde_default)')
+    p.add_argument('--calibration-bags', nargs='+', required=True,
+                   help="bags of the calibration seed range (config/seeds.yaml), the calibration's own split")
+    p.add_argument('--alpha', type=float, default=0.01,
+                   help='the false-hold risk allowed per skill and model: P(d >= d_max and the precondition holds)')
+    p.add_argument('--confidence', type=float, default=0.95, help='the confidence the bound holds with')
+    p.add_argument('--method', default='risk', choices=('risk', 'quantile', 'none'),
+                   help='risk: bound the false holds themselves (default); quantile: split conformal residuals; '
+                        'none: keep the thresholds (d_max) and state their risk')
+    p.add_argument('--test-bags', nargs='+', help='held-out bags: accuracy.md with the realized false holds beside alpha')
+    p.add_argument('--out', required=True, help='where the calibrated artifact goes (the weights are copied unchanged)')
 
 
 def _eval_arguments(p: argparse.ArgumentParser) -> None:
@@ -305,6 +321,9 @@ def _main(argv: list[str]) -> int:
     if args.command == 'ensemble':
         from .ensemble import main as ensemble_main
         return ensemble_main(args)
+    if args.command == 'conformal':
+        from .conformal import main as conformal_main
+        return conformal_main(args)
     if args.command == 'collect':
         from .collect import main as collect_main
         return collect_main(args)

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import gzip
 import json
+import math
 import os
 import pathlib
 import re
@@ -38,6 +39,7 @@ import statistics
 import subprocess
 import sys
 import time
+from collections.abc import Sequence
 from typing import Any
 
 DEFAULT_TIMEOUT_S = 60.0
@@ -117,7 +119,7 @@ def summarize_runs(runs: list[dict[str, Any]]) -> dict[str, dict[str, dict[str, 
     return table
 
 
-def write_tables(table: dict[str, Any], out: pathlib.Path, header: list[str]) -> str:
+def write_tables(table: dict[str, Any], out: pathlib.Path, header: list[str], tail: Sequence[str] = ()) -> str:
     lines = list(header)
     for task, rows in table.items():
         lines += ['', f'## {task}', '',
@@ -148,9 +150,83 @@ def write_tables(table: dict[str, Any], out: pathlib.Path, header: list[str]) ->
             lines.append('')
             lines.append('Perceived and true goal judgements disagree on seeds: '
                          + '; '.join(f'{k}: {v}' for k, v in dis.items()))
+    lines += list(tail)
     text = '\n'.join(lines) + '\n'
     (out / 'results.md').write_text(text)
     return text
+
+
+def _served_artifact(args: Any) -> pathlib.Path | None:
+    """The MDE artifact directory the graph's MDE service loads (its `artifacts` parameter in the
+    stack, else the shipped defaults); None where the stack cannot be read (--attach)."""
+    from mde_estimators.artifacts import default_artifact_dir
+
+    from .launcher import ROOT, load_stack
+    if args.attach:
+        return None
+    try:
+        stack = load_stack(args.config)
+    except Exception:
+        return None
+    mde = next((n for n in stack.nodes if n.name == 'mde'), None)
+    if mde is None:
+        return None
+    chosen = mde.parameters.get('artifacts') or ''
+    if not chosen and mde.params_file and (ROOT / mde.params_file).is_file():
+        import yaml
+        doc = yaml.safe_load((ROOT / mde.params_file).read_text()) or {}
+        chosen = ((doc.get(mde.node or mde.name) or {}).get('ros__parameters') or {}).get('artifacts') or ''
+    return (ROOT / chosen) if chosen else default_artifact_dir()
+
+
+def precondition_lines(runs: list[dict[str, Any]], artifact: pathlib.Path | None) -> list[str]:
+    """results.md's section on the preconditions' risk: the served MDEs' alpha, their realized false
+    holds on their test bags (accuracy.json), and this evaluation's executed steps planned with the
+    precondition holding that then deviated past d_max, each with its 95 % binomial interval."""
+    from mde_estimators.conformal import binomial_interval
+    lines = ['', '## Preconditions: the risk taken', '']
+    meta: dict[str, Any] = {}
+    acc: dict[str, Any] = {}
+    if artifact is not None and (artifact / 'metadata.json').is_file():
+        meta = json.loads((artifact / 'metadata.json').read_text())
+        if (artifact / 'accuracy.json').is_file():
+            acc = json.loads((artifact / 'accuracy.json').read_text())
+    cal = meta.get('precondition_calibration')
+    name = f"`{meta.get('weights_sha256', '?')[:12]}`" if meta else 'the MDEs served'
+    if cal:
+        lines.append(f"MDEs {name}, preconditions calibrated ({cal['method']}) for alpha {100 * cal['alpha']:g} % at "
+                     f"{100 * cal['confidence']:g} % confidence on {', '.join(cal['calibration_bags'])} "
+                     f"({cal['calibration_transitions']} transitions).")
+    else:
+        lines.append(f'MDEs {name}: preconditions not calibrated for a stated risk (./mde conformal); alpha none.')
+    rows = acc.get('rows', [])
+    if rows:
+        fh, n = sum(r['false_holds'] for r in rows), sum(r['n'] for r in rows)
+        lo, hi = binomial_interval(fh, n)
+        worst = max(rows, key=lambda r: r['false_hold_rate'])
+        lines.append(f"On their test bags: false holds {fh} of {n} rows ({100 * fh / max(n, 1):.1f} %, 95 % interval "
+                     f"{100 * lo:.1f}-{100 * hi:.1f} %); worst pair {worst['skill']} / {worst['model']} "
+                     f"{worst['false_holds']} of {worst['n']} ({100 * worst['false_hold_rate']:.1f} %).")
+    steps: dict[tuple[str, str], list[int]] = {}
+    for r in runs:
+        for st in r.get('steps', []):
+            d, dm, dh = st.get('d'), st.get('d_max'), st.get('d_hat')
+            if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in (d, dm, dh)):
+                continue
+            held = dh < dm
+            if held:
+                c = steps.setdefault((st['skill'], st['model']), [0, 0])
+                c[0] += 1
+                c[1] += int(d >= dm)
+    if steps:
+        lines += ['', 'Executed steps of this evaluation planned where the precondition held (every method with '
+                  'preconditions), and those that deviated by d_max or more on the arm:', '',
+                  '| skill | model | steps held | of them d >= d_max | share, 95 % interval |', '|---|---|---:|---:|---:|']
+        for (skill, model), (held_n, bad) in sorted(steps.items()):
+            lo, hi = binomial_interval(bad, held_n)
+            lines.append(f'| {skill} | {model} | {held_n} | {bad} | {100 * bad / held_n:.1f} % '
+                         f'({100 * lo:.1f}-{100 * hi:.1f} %) |')
+    return lines
 
 
 def _load_cell(row: dict[str, Any]) -> str:
@@ -330,7 +406,8 @@ def run_eval(args: Any) -> int:
         runs = _run_all(plan_list, args, out)
         table = summarize_runs(runs)
         (out / 'summary.json').write_text(json.dumps(table, indent=1))
-        print(write_tables(table, out, _header(args, t0, load_at_start, commit)))
+        print(write_tables(table, out, _header(args, t0, load_at_start, commit),
+                           precondition_lines(runs, _served_artifact(args))))
         for p in plot(runs, table, out):
             print(f'[eval] wrote {p}')
         return 0
@@ -405,6 +482,8 @@ def _one_run(arm: Any, planner: Any, task_name: str, seed: int, spec: tuple[str,
             'goal_reached': bool(o.goal_reached), 'goal_reached_true': true_goal,
             'open_loop': open_loop, 'replans': o.replans, 'replan_reasons': o.replan_reasons,
             'steps_executed': len(o.executed), 'goal_time_s': goal_time,
+            'steps': [{'skill': c.skill, 'model': m, 'd': d, 'd_max': dm, 'd_hat': dh} for c, m, d, dm, dh in
+                      zip(o.executed, o.executed_models, o.step_deviations, o.step_d_max, o.step_deviation_estimates)],
             'load_start': load_start, 'load_end': load_end,
             'search_record': o.search_record,
             'kept_record': keep_record(out, kept_name(task_name, seed, label), doc) if doc else None}

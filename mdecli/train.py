@@ -156,14 +156,36 @@ def end_vs_centre(estimator, records) -> dict:
 
 
 def _markdown(rows, extra: dict, title_note: str) -> str:
+    from mde_estimators.conformal import binomial_interval, binomial_upper
+    alpha = extra.get('alpha')
     lines = ['| skill | model | n | d_max (m) | MAE of d_hat (m) | mean d (m) | std d (m) | mean d_hat (m) | '
-             'underestimates | false "holds" (d_hat < d_max <= d) | d_hat >= d_max |',
-             '|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|']
+             'underestimates | false "holds" (d_hat < d_max <= d), 95 % interval | d_hat >= d_max | '
+             'good rows held (d < d_max) |' + (' within alpha (95 % upper bound) |' if alpha is not None else ''),
+             '|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|' + ('---|' if alpha is not None else '')]
+    total = {'n': 0, 'fh': 0, 'fr': 0, 'good': 0}
     for r in rows:
-        lines.append(f"| {r['skill']} | {r['model']} | {r['n']} | {r['d_max']:.2f} | {r['mae']:.4f} | {r['mean_d']:.4f} | "
-                     f"{r['std_d']:.4f} | {r['mean_d_hat']:.4f} | {100 * r['underestimates']:.0f}% | "
-                     f"{r['false_holds']} of {r['n']} ({100 * r['false_hold_rate']:.1f}%) | "
-                     f"{100 * (1 - r['holds'] / max(r['n'], 1)):.0f}% |")
+        lo, hi = binomial_interval(r['false_holds'], r['n'])
+        d, d_hat, dm = np.asarray(r['d']), np.asarray(r['d_hat']), r['d_max']
+        good = int((d < dm).sum())
+        held = int(((d < dm) & (d_hat < dm)).sum())
+        total['n'] += r['n']
+        total['fh'] += r['false_holds']
+        total['fr'] += good - held
+        total['good'] += good
+        line = (f"| {r['skill']} | {r['model']} | {r['n']} | {r['d_max']:.2f} | {r['mae']:.4f} | {r['mean_d']:.4f} | "
+                f"{r['std_d']:.4f} | {r['mean_d_hat']:.4f} | {100 * r['underestimates']:.0f}% | "
+                f"{r['false_holds']} of {r['n']} ({100 * r['false_hold_rate']:.1f}%; {100 * lo:.1f}-{100 * hi:.1f}%) | "
+                f"{100 * (1 - r['holds'] / max(r['n'], 1)):.0f}% | {held} of {good} ({100 * held / max(good, 1):.0f}%) |")
+        if alpha is not None:
+            up = binomial_upper(r['false_holds'], r['n'])
+            line += (f" {'yes' if r['false_hold_rate'] <= alpha else 'NO'} ({100 * up:.1f}%) |")
+        lines.append(line)
+    if rows:
+        lo, hi = binomial_interval(total['fh'], total['n'])
+        lines += ['', f"Over every skill and model: false holds {total['fh']} of {total['n']} rows "
+                      f"({100 * total['fh'] / max(total['n'], 1):.1f}%, 95 % interval {100 * lo:.1f}-{100 * hi:.1f}%); "
+                      f"false refusals {total['fr']} of {total['good']} good rows ({100 * total['fr'] / max(total['good'], 1):.1f}%)"
+                      + (f'; alpha {100 * alpha:g}% per pair.' if alpha is not None else '.')]
     ev = extra.get('end_vs_centre', {})
     out = ['# MDE accuracy on the held-out collection', '', title_note, '', *lines, '']
     truth = [r for r in rows if 'mae_true' in r]

@@ -104,7 +104,27 @@ def load_artifacts(directory: str | pathlib.Path | None = None) -> Artifacts:
             nets[key] = build_net(weights, tensors, f'{e["skill"]}/{e["model"]}', n_in, network, float(e['d_max']))
     if not nets:
         raise ArtifactError(f'{meta_path}: lists no estimators')
+    try:
+        calibration_offsets(meta)
+    except ArtifactError as exc:
+        raise ArtifactError(f'{directory}/{exc}') from None
     return Artifacts(directory, meta, nets)
+
+
+def calibration_offsets(meta: dict) -> dict[tuple[str, str], float]:
+    """Each calibrated pair's offset on d_hat (metadata.json's estimators[].precondition.offset,
+    written by `./mde conformal`): ArtifactError where one is not a finite number."""
+    out = {}
+    for e in meta.get('estimators', []):
+        pre = e.get('precondition')
+        if pre is None:
+            continue
+        offset = pre.get('offset') if isinstance(pre, dict) else None
+        if not isinstance(offset, (int, float)) or not math.isfinite(offset):
+            raise ArtifactError(f'{METADATA_FILE}: {e.get("skill")}/{e.get("model")}: precondition.offset must be a '
+                                f'finite number of metres, got {offset!r}')
+        out[(e['skill'], e['model'])] = float(offset)
+    return out
 
 
 def save_artifacts(out: str | pathlib.Path, nets: Sequence[TrainedNet], cfg: TrainConfig, *,

@@ -23,7 +23,7 @@ from mde_core.batch import CallBatch, StateBatch
 from mde_core.tasks import Task
 from mde_core.world import SkillCall, WorldState
 
-from .artifacts import load_artifacts
+from .artifacts import calibration_offsets, load_artifacts
 from .ensemble import Ensemble
 from .errors import MdeError
 from .features import FeatureCache
@@ -45,6 +45,11 @@ class DeviationEstimator:
         self.last_split = (0.0, 0.0)
         # a pair featurised once: a planner asks several models (queues) about the same actions
         self.feature_cache = FeatureCache()
+        # a precondition with a stated risk (mde_estimators.conformal, `./mde conformal`): per pair,
+        # d_hat' = max(d_hat, 0) + offset, so that d_hat' < d_max where the raw d_hat is below the
+        # calibrated threshold. Empty: the networks' own estimates (uncalibrated artifacts, or
+        # calibrating them)
+        self.offsets = calibration_offsets(meta)
 
     @classmethod
     def load(cls, directory: str | pathlib.Path | None = None) -> DeviationEstimator:
@@ -91,6 +96,9 @@ class DeviationEstimator:
             with torch.inference_mode():
                 for skill, (idx, x) in feats.items():
                     out[idx] = self._nets[(skill, model)].forward(x)
+                    offset = self.offsets.get((skill, model))
+                    if offset is not None:
+                        out[idx] = np.maximum(out[idx], 0.0) + offset
         finally:
             if threads != self.threads:
                 torch.set_num_threads(threads)
@@ -106,6 +114,13 @@ class DeviationEstimator:
         t0 = time.perf_counter()
         feats = self.feature_cache.features_batch(states, calls, task)
         return self._run(feats, len(calls), model, time.perf_counter() - t0)
+
+    def calibration(self, skill: str, model: str) -> dict | None:
+        """The pair's calibrated precondition as the artifact records it (alpha, confidence,
+        threshold, calibration rows...), None where it has none."""
+        self._check(model, skill)
+        entry: dict = next((e for e in self.metadata.get('estimators', []) if (e['skill'], e['model']) == (skill, model)), {})
+        return entry.get('precondition')
 
     def deviations(self, model: str, states: Sequence[WorldState], calls: Sequence[SkillCall], task: Task | str) -> np.ndarray:
         """The same as `predict` (the name mde_planner's `Preconditions` protocol uses)."""

@@ -49,6 +49,11 @@ class MdeService(Node):
             f'serving /mde/estimate_deviation from {self.estimator.directory} (weights sha256 '
             f'{self.estimator.hash[:16]}): models {", ".join(self.estimator.models)}; '
             f'skills {", ".join(self.estimator.skills)}')
+        cal = self.estimator.metadata.get('precondition_calibration')
+        self.get_logger().info(
+            f'preconditions calibrated ({cal["method"]}) for a false-hold risk of {100 * cal["alpha"]:g} % at '
+            f'{100 * cal["confidence"]:g} % confidence on {cal["calibration_transitions"]} transitions'
+            if cal else 'preconditions not calibrated for a stated risk (./mde conformal): d_hat as the networks give it')
 
     def estimate(self, req: EstimateDeviation.Request, res: EstimateDeviation.Response) -> EstimateDeviation.Response:
         self.calls += 1

@@ -53,6 +53,7 @@ class PlanOutcome:
     step_d_max: list[float] = field(default_factory=list)
     replans: int = 0
     replan_reasons: list[str] = field(default_factory=list)
+    step_deviation_estimates: list[float] = field(default_factory=list)   # d_hat when planned (NaN: not asked)
 
     @property
     def aborted(self) -> bool:
@@ -66,7 +67,7 @@ def outcome_from_result(r: Any, action_status: int) -> PlanOutcome:
                        dict(zip(r.model_names, (int(v) for v in r.model_evaluations))), r.model_evaluations_per_s,
                        r.search_record, action_status, [ros_convert.skill_from_msg(m) for m in r.executed],
                        list(r.executed_models), [float(v) for v in r.step_deviations], [float(v) for v in r.step_d_max],
-                       int(r.replans), list(r.replan_reasons))
+                       int(r.replans), list(r.replan_reasons), [float(v) for v in r.step_deviation_estimates])
 
 
 class PlannerClient:

@@ -15,3 +15,4 @@ ranges:                 # [first, last], inclusive
   held_out_perception: [200000, 399999]   # perception benchmarks (bench_perception, bench_sensor_model)
   perception_development: [400000, 409999]   # scenes perception's tests and tuning use (bench/standing_scenes.py)
   held_out_refinement: [50000, 59999]     # the bags refined MDEs are scored on
+  calibration: [60000, 69999]     # the preconditions' risk calibration (./mde conformal), its own split
