@@ -102,8 +102,10 @@ def main() -> int:
             c = calibrate(raw_cal[key], cal[key][1], d_max, alpha=alpha or 0.01, confidence=args.confidence,
                           method=method)
             d_hat = np.maximum(np.maximum(raw_test[key], 0.0) + c.offset, 0.0)
+            cal_good = cal[key][1] < d_max
             rows.append({'skill': key[0], 'model': key[1], 'd_max': d_max, **score(d_hat, test[key][1], d_max),
-                         'calibration': c.record()})
+                         'calibration': c.record(), 'cal_good': int(cal_good.sum()),
+                         'cal_refused': int((cal_good & (np.maximum(raw_cal[key], 0.0) >= c.threshold)).sum())})
         result['configs'].append({'method': method, 'alpha': alpha, 'rows': rows})
     result['needs'] = [needs(key, np.maximum(raw_cal[key], 0.0), cal[key][1], est.d_max(*key), args.alphas[0],
                              args.confidence) for key in pairs]
@@ -130,7 +132,8 @@ def markdown(result: dict, args, seconds: float) -> str:
              'a false refusal: d_hat >= d_max > d. Intervals are 95 % Clopper-Pearson.', '',
              '## Over every skill and model', '',
              '| rule | alpha | false holds | 95 % interval | pairs above alpha | worst pair | false refusals of good rows '
-             '| simulator pick: good picks held |', '|---|---:|---:|---:|---:|---|---:|---:|']
+             '| simulator pick: good picks held | false refusals on the calibration rows |',
+             '|---|---:|---:|---:|---:|---|---:|---:|---:|']
     for cfg in result['configs']:
         rows = cfg['rows']
         fh, n = sum(r['false_holds'] for r in rows), sum(r['n'] for r in rows)
@@ -141,11 +144,13 @@ def markdown(result: dict, args, seconds: float) -> str:
         worst = max(rows, key=lambda r: r['rate'])
         sim = next((r for r in rows if (r['skill'], r['model']) == ('pick', 'simulator')), None)
         sim_text = f"{sim['good_held']} of {sim['good']} ({100 * sim['good_held'] / max(sim['good'], 1):.0f} %)" if sim else '-'
+        cal_fr, cal_good = sum(r['cal_refused'] for r in rows), sum(r['cal_good'] for r in rows)
+        cal_text = f'{cal_fr} of {cal_good} ({100 * cal_fr / max(cal_good, 1):.1f} %)'
         name = 'as shipped' if cfg['method'] == 'none' else cfg['method']
         lines.append(f"| {name} | {'-' if alpha is None else f'{100 * alpha:g} %'} | {fh} of {n} "
                      f"({100 * fh / max(n, 1):.2f} %) | {100 * lo:.2f}-{100 * hi:.2f} % | {above} | "
                      f"{worst['skill']} / {worst['model']} {100 * worst['rate']:.1f} % | {fr} of {good} "
-                     f"({100 * fr / max(good, 1):.1f} %) | {sim_text} |")
+                     f"({100 * fr / max(good, 1):.1f} %) | {sim_text} | {cal_text} |")
     for cfg in result['configs']:
         alpha = cfg['alpha']
         title = 'as shipped (none: the thresholds at d_max, their risk stated)' if cfg['method'] == 'none' else \

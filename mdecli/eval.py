@@ -43,6 +43,7 @@ from collections.abc import Sequence
 from typing import Any
 
 DEFAULT_TIMEOUT_S = 60.0
+DEFAULT_CONFIG = 'config/stack/emulated.yaml'
 
 
 CLOSED = '+closed_loop'
@@ -193,7 +194,13 @@ def precondition_lines(runs: list[dict[str, Any]], artifact: pathlib.Path | None
             acc = json.loads((artifact / 'accuracy.json').read_text())
     cal = meta.get('precondition_calibration')
     name = f"`{meta.get('weights_sha256', '?')[:12]}`" if meta else 'the MDEs served'
-    if cal:
+    if cal and cal.get('method') == 'none':
+        bounds = [e['precondition']['bound'] for e in meta.get('estimators', []) if e.get('precondition')]
+        lines.append(f"MDEs {name}, the thresholds at d_max as the networks give them; their risk stated at "
+                     f"{100 * cal['confidence']:g} % confidence on {', '.join(cal['calibration_bags'])} "
+                     f"({cal['calibration_transitions']} transitions): upper bounds {100 * min(bounds):.1f}-"
+                     f"{100 * max(bounds):.1f} % per skill and model (preconditions.md beside the MDEs); alpha none.")
+    elif cal:
         lines.append(f"MDEs {name}, preconditions calibrated ({cal['method']}) for alpha {100 * cal['alpha']:g} % at "
                      f"{100 * cal['confidence']:g} % confidence on {', '.join(cal['calibration_bags'])} "
                      f"({cal['calibration_transitions']} transitions).")
@@ -526,4 +533,5 @@ def _header(args: Any, t0: float, load_at_start: tuple[float, float, float], com
             f'Reproduce: `./mde eval --seeds {args.seeds} --timeout {args.timeout:g} --out {args.out}'
             f'{" --no-execute" if args.no_execute else ""}'
             f'{f" --disturbance {args.disturbance}" if getattr(args, "disturbance", "none") != "none" else ""}'
-            f'{" --methods " + " ".join(args.methods) if args.methods else ""}`']
+            f'{" --methods " + " ".join(args.methods) if args.methods else ""}'
+            f'{f" --config {args.config}" if getattr(args, "config", DEFAULT_CONFIG) != DEFAULT_CONFIG else ""}`']
