@@ -173,13 +173,6 @@ def image_to_array(msg: Any) -> Any:
     raise CellCalibrationError(f'image encoding {enc!r} is not one a RealSense driver sends (rgb8, bgr8, 16UC1, 32FC1)')
 
 
-REST_RAD_S = 0.003      # every joint slower than this ...
-REST_STATES = 5         # ... in this many joint states in a row: the arm is at rest
-STILL_PX = 0.15         # the board's corners moved less than this (median) between two frames: the arm is at rest
-STILL_FRAMES = 2        # ... twice in a row
-STILL_TIMEOUT_S = 30.0
-
-
 class CellLink:
     """The hardware stack as --cell sees it: the drivers' colour images, camera_info and aligned
     depth, the bridge's robot state and its ~/move_tool action; and, on a simulated lab only,
@@ -196,7 +189,7 @@ class CellLink:
         from rclpy.context import Context
         from rclpy.executors import MultiThreadedExecutor
         from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-        from sensor_msgs.msg import CameraInfo, Image, JointState
+        from sensor_msgs.msg import CameraInfo, Image
         from std_msgs.msg import String
 
         from mde_core import ros_convert
@@ -236,16 +229,6 @@ class CellLink:
         def on_state(m: Any) -> None:
             keep(self.states, (ros_convert.time_from_msg(m.header.stamp), ros_convert.state_from_msg(m)), 50)
         self.node.create_subscription(ros_convert.WorldStateMsg, '/panda_bridge/robot_state', on_state, 10)
-        # the joints' speeds: an arm whose motion has ended may settle for a while (an impedance
-        # controller, a simulated world slower than the clock), and only they tell it at rest in
-        # the arm's own time (an image's corners move by the wall clock's)
-        self.joint_speeds: list = []                                    # (receipt time, max |dq| rad/s)
-
-        def on_joints(m: Any) -> None:
-            import time
-            if len(m.velocity):
-                keep(self.joint_speeds, (time.time(), float(max(abs(v) for v in m.velocity[:7]))), 200)
-        self.node.create_subscription(JointState, '/joint_states', on_joints, 10)
         self.node.create_subscription(String, '/lab/true_camera_poses', lambda m: setattr(self, 'truth', m.data), latched)
         self.move = ActionClient(self.node, MoveTool, '/panda_bridge/move_tool')
         self.MoveTool = MoveTool
@@ -310,26 +293,6 @@ class CellLink:
         with self.lock:
             return self.states[-1][1]
 
-    def at_rest_after(self, after: float, *, timeout_s: float = STILL_TIMEOUT_S) -> float | None:
-        """The wall time, at or after `after`, from which the joints' speeds stayed under REST_RAD_S
-        for REST_STATES joint states in a row; None where the bridge publishes no joint speeds
-        (then the images alone tell rest), or the arm did not come to rest by timeout_s."""
-        import time
-        deadline = time.monotonic() + timeout_s
-        with self.lock:
-            while time.monotonic() < deadline:
-                if not self.joint_speeds:
-                    return None
-                run = 0
-                for t, v in self.joint_speeds:
-                    if t < after:
-                        continue
-                    run = run + 1 if v < REST_RAD_S else 0
-                    if run >= REST_STATES:
-                        return t
-                self.lock.wait(0.1)
-        return None
-
     def move_tool(self, position: Any, quaternion: Any, *, speed: float = 0.0, timeout_s: float = 60.0) -> tuple[bool, str, str]:
         """(success, outcome, message) of one tool move through the bridge."""
         import time
@@ -353,6 +316,9 @@ class CellLink:
         return bool(r.success), str(r.outcome), str(r.message)
 
 
+STILL_PX = 0.15         # the board's corners moved less than this (median) between two frames: the arm is at rest
+STILL_FRAMES = 2        # ... twice in a row
+STILL_TIMEOUT_S = 30.0
 
 
 def still_view(link: CellLink, target: Any, *, after: float) -> tuple[CellView, Any]:
@@ -426,8 +392,7 @@ def collect_cell(link: CellLink, *, poses: int, overhead_frames: int, start: Any
                 echo(f'  pose skipped: {message}')
                 continue
             raise CellCalibrationError(f'the arm stopped: {message}; check the cell, then run ./mde calibrate --cell again')
-        rest = link.at_rest_after(time.time())
-        view, found = still_view(link, target, after=max(time.time() + SETTLE_S, rest or 0.0))
+        view, found = still_view(link, target, after=time.time() + SETTLE_S)
         hand.append(view)
         echo(_bar(len(hand), poses, f'board seen ({len(found[0])} corners)' if found is not None else 'board NOT seen'))
     ok, _, message = link.move_tool(*home_pose, speed=speed)

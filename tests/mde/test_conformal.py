@@ -116,7 +116,10 @@ def test_the_artifact_serves_the_calibrated_estimate(tmp_path, small_bags):
     assert np.allclose(b, np.maximum(a, 0.0) + 0.012)
     assert np.allclose(raw.predict('analytical_pick_place', states, calls, 'rod_in_box'),
                        cal.predict('analytical_pick_place', states, calls, 'rod_in_box'))
-    assert cal.calibration('pick', 'simulator')['alpha'] == 0.01 and raw.calibration('pick', 'simulator') is None
+    assert cal.calibration('pick', 'simulator') == {'offset': 0.012, 'alpha': 0.01}
+    # the shipped MDEs keep their thresholds, their risk stated (./mde conformal --method none)
+    shipped = raw.calibration('pick', 'simulator')
+    assert shipped['method'] == 'none' and shipped['offset'] == 0.0 and 0.0 < shipped['bound'] < 1.0
     e = next(e for e in meta['estimators'] if e.get('precondition'))
     e['precondition']['offset'] = 'a lot'
     (dst / 'metadata.json').write_text(json.dumps(meta))
