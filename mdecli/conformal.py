@@ -24,22 +24,10 @@ import numpy as np
 
 def raw_estimates(est, records, data) -> dict[tuple[str, str], np.ndarray]:
     """The estimator's own d_hat (no calibration) on each labelled row, per (skill, model)."""
+    from .train import estimates
     saved, est.offsets = est.offsets, {}
     try:
-        out = {}
-        for key, (idx, _d) in sorted(data.items()):
-            skill, model = key
-            if key not in est._nets:
-                continue
-            states = [records[i].transition.state for i in idx]
-            calls = [records[i].transition.skill for i in idx]
-            tasks = [records[i].transition.task or 'rod_in_box' for i in idx]
-            d_hat = np.empty(len(idx))
-            for task in set(tasks):
-                js = [j for j, t in enumerate(tasks) if t == task]
-                d_hat[js] = est.predict(model, [states[j] for j in js], [calls[j] for j in js], task)
-            out[key] = d_hat
-        return out
+        return {key: estimates(est, records, idx, key[1]) for key, (idx, _d) in sorted(data.items()) if key in est._nets}
     finally:
         est.offsets = saved
 

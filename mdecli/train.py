@@ -89,19 +89,25 @@ def _grasp_frac(state, call) -> float:
     return abs(along) / (rod.size[0] / 2.0)
 
 
+def estimates(estimator, records, idx, model: str) -> np.ndarray:
+    """The estimator's d_hat for `model` on the transitions records[i] for i in idx, task by task."""
+    x_states = [records[i].transition.state for i in idx]
+    x_calls = [records[i].transition.skill for i in idx]
+    tasks = [records[i].transition.task or 'rod_in_box' for i in idx]
+    d_hat = np.empty(len(idx))
+    for task in set(tasks):
+        js = [j for j, t in enumerate(tasks) if t == task]
+        d_hat[js] = estimator.predict(model, [x_states[j] for j in js], [x_calls[j] for j in js], task)
+    return d_hat
+
+
 def accuracy(estimator, records, data, d_max, truth_data=None) -> list[dict]:
     """The paper's Table 1 per skill and model on the given labelled set."""
     rows = []
     for (skill, model), (idx, d) in sorted(data.items()):
         if (skill, model) not in estimator._nets:
             continue
-        x_states = [records[i].transition.state for i in idx]
-        x_calls = [records[i].transition.skill for i in idx]
-        tasks = [records[i].transition.task or 'rod_in_box' for i in idx]
-        d_hat = np.empty(len(idx))
-        for task in set(tasks):
-            js = [j for j, t in enumerate(tasks) if t == task]
-            d_hat[js] = estimator.predict(model, [x_states[j] for j in js], [x_calls[j] for j in js], task)
+        d_hat = estimates(estimator, records, idx, model)
         dm = d_max[(skill, model)]
         under = d_hat < d
         false_hold = (d_hat < dm) & (d >= dm)
