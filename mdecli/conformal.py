@@ -129,10 +129,11 @@ def conformal(artifact: str | None, calibration_bags: Sequence[str], out: str, *
         note = (f'test set: the bags {", ".join(pathlib.Path(b).name for b in test_bags)}; the MDEs {calibrated.hash[:12]} '
                 f'{how} on {", ".join(pathlib.Path(b).name for b in calibration_bags)}')
         extra = {'alpha': alpha} if method != 'none' else {}
-        (dst / 'accuracy.md').write_text(_markdown(rows, extra, note))
+        table = _markdown(rows, extra, note)
+        (dst / 'accuracy.md').write_text(table)
         (dst / 'accuracy.json').write_text(json.dumps({'rows': rows, 'note': note, 'alpha': alpha}, indent=1) + '\n')
         _plot(rows, dst / 'accuracy.png')
-        print(_markdown(rows, extra, note))
+        print(table)
     print(f'mde conformal: {len(results)} preconditions {"stated" if method == "none" else "calibrated"} into {dst} '
           f'in {time.time() - t0:.0f} s')
     return 0
