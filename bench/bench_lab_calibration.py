@@ -57,7 +57,8 @@ def measure(name: str, poses: int, speed: float) -> dict:
     row: dict = {'lab': name, 'stack': stack_file, 'poses': poses, 'speed': speed, 'rc': run.returncode,
                  's': round(seconds, 1)}
     if run.returncode != 0 or not out.exists():
-        row['error'] = (run.stderr.strip().splitlines() or ['(no message)'])[-1]
+        said = [ln for ln in run.stderr.strip().splitlines() if ln.startswith('mde calibrate:')]
+        row['error'] = ' '.join((said[-1] if said else run.stderr.strip() or '(no message)').split())[:600]
         return row
     meta = yaml.safe_load(out.read_text())['calibration']
     row.update({'true_pose_error': meta['true_pose_error'], 'residuals_px': meta['residuals_px'], 'methods': meta['methods'],
@@ -80,7 +81,7 @@ def markdown(rows: list[dict], command: str) -> str:
             lines.append(f'| {r["lab"]} | {cam} | {e["mm"]:.3f} | {e["deg"]:.4f} | {res["rms"]:.3f} | {res["images"]} | {r["s"]} |')
     failed = [r for r in rows if 'error' in r]
     if failed:
-        lines += ['', 'Failed runs, with --cell\'s last line:', '']
+        lines += ['', 'Failed runs, with what --cell said:', '']
         lines += [f'- {r["lab"]}: {r["error"]}' for r in failed]
     return '\n'.join(lines)
 

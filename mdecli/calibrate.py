@@ -391,7 +391,8 @@ def collect_cell(link: CellLink, *, poses: int, overhead_frames: int, start: Any
             if outcome in ('refused', 'unreached'):
                 echo(f'  pose skipped: {message}')
                 continue
-            raise CellCalibrationError(f'the arm stopped: {message}; check the cell, then run ./mde calibrate --cell again')
+            said = ' '.join(message.split())      # libfranka's errors come in several lines
+            raise CellCalibrationError(f'the arm stopped: {said}; check the cell, then run ./mde calibrate --cell again')
         view, found = still_view(link, target, after=time.time() + SETTLE_S)
         hand.append(view)
         echo(_bar(len(hand), poses, f'board seen ({len(found[0])} corners)' if found is not None else 'board NOT seen'))

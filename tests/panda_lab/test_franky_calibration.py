@@ -1,8 +1,12 @@
 """The franky lab's calibration scene and the franky backend's tool moves, in one process (no ROS
 graph): franky-sim's FR3 moved over libfranka's protocol (FrankyBackend.move_tool) above the
 ChArUco board the `calibration` reset lays on its table, its cameras' images solved by
-mde_perception.cell_calibration: within 1 mm / 0.1 deg of the world's true camera poses with
-exact cameras. The ROS path (./mde calibrate --cell on franky_lab.yaml) is test_lab_calibration.py's."""
+mde_perception.cell_calibration, each wrist image with the grasp frame the backend reports (as the
+bridge publishes it): within 1 mm / 0.1 deg of the world's true camera poses with exact cameras.
+That frame is the measured one: franky-sim's O_T_EE follows the desired joints, about 0.1 deg off at
+rest about the tool axis, and the backend takes the pose of the measured joints from franky's Model
+(within 0.02 deg and 0.2 mm of the world's grasp site here). The ROS path (./mde calibrate --cell
+on franky_lab.yaml) is test_lab_calibration.py's."""
 from __future__ import annotations
 
 import os
@@ -14,6 +18,7 @@ import pytest
 pytestmark = [pytest.mark.slow, pytest.mark.alone]   # franky-sim's 1 kHz loop: starved beside another graph
 os.environ.setdefault('MUJOCO_GL', 'egl')
 ROOT = __import__('pathlib').Path(__file__).resolve().parents[2]
+POSES = 10      # with 8 the overhead camera came 1.01 mm off: this lab's wrist images fit less tightly (docs/calibration.md)
 
 
 def test_the_franky_lab_is_calibrated_from_its_board_through_franky_tool_moves():
@@ -35,17 +40,22 @@ def test_the_franky_lab_is_calibrated_from_its_board_through_franky_tool_moves()
         nominal = Calibration.load(ROOT / 'config' / 'calibration' / 'nominal.yaml')
 
         def view(cam: str) -> View:
+            reported = arm.state()                   # the arm at rest: its reported grasp frame, as the bridge's
             state, frames = world.capture([cam])
             rgb, depth, m = frames[cam]
-            return View(cam, rgb, depth, (m.fx, m.fy, m.cx, m.cy), (m.width, m.height), state.ee_position.copy(),
-                        state.ee_quaternion.copy())
+            if cam == 'hand_camera':
+                off = float(np.linalg.norm(reported.ee_position - state.ee_position))
+                turn = float(np.degrees(2 * np.arccos(min(1.0, abs(float(np.dot(reported.ee_quaternion, state.ee_quaternion)))))))
+                assert off < 2e-4 and turn < 0.02, f'reported grasp frame {off * 1000:.3f} mm, {turn:.3f} deg from the world\'s'
+            return View(cam, rgb, depth, (m.fx, m.fy, m.cx, m.cy), (m.width, m.height), reported.ee_position.copy(),
+                        reported.ee_quaternion.copy())
         fixed = [view('overhead_camera') for _ in range(4)]
         middle = board_middle(fixed, target, nominal.mount('overhead_camera'))
         mount = nominal.mount('hand_camera')
         plan = aim_hand_poses(24, middle, (mount.position, mount.rotation))
         hand, outcomes = [], []
         for p, q in plan[0::3] + plan[1::3] + plan[2::3]:
-            if len(hand) >= 8:
+            if len(hand) >= POSES:
                 break
             out = arm.move_tool(p, q)
             outcomes.append(out.outcome)
@@ -54,7 +64,7 @@ def test_the_franky_lab_is_calibrated_from_its_board_through_franky_tool_moves()
                 assert np.linalg.norm(out.final_state.ee_position - p) < 0.005
                 time.sleep(0.3)
                 hand.append(view('hand_camera'))
-        assert len(hand) == 8, outcomes
+        assert len(hand) == POSES, outcomes
         truth = true_camera_poses(world)
         result = calibrate_cell(fixed, hand, target)
         for cam, fit in result.fits.items():

@@ -35,7 +35,8 @@ def calibrate(out, *args: str, timeout: float = 400.0) -> subprocess.CompletedPr
                           cwd=ROOT, capture_output=True, text=True, timeout=timeout, stdin=subprocess.DEVNULL)
 
 
-def run_on(stack, tmp_path, bound: tuple[float, float], *, poses: int, again: bool, speed: float = 0.0):
+def run_on(stack, tmp_path, bound: tuple[float, float], *, poses: int, again: bool, speed: float = 0.0,
+           timeout: float = 400.0):
     from panda_bridge.client import BridgeClient
 
     from mdecli.launcher import Launcher, StackSpec
@@ -50,7 +51,7 @@ def run_on(stack, tmp_path, bound: tuple[float, float], *, poses: int, again: bo
             assert 'the board was found in none of the fixed camera' in run.stderr, run.stderr
             assert not out.exists()
             table.reset('calibration', 0)
-            run = calibrate(out, '--poses', str(poses), '--timeout', '60', '--speed', str(speed))
+            run = calibrate(out, '--poses', str(poses), '--timeout', '60', '--speed', str(speed), timeout=timeout)
             assert run.returncode == 0, run.stdout + run.stderr
             doc = yaml.safe_load(out.read_text())
             meta = doc['calibration']
@@ -80,10 +81,11 @@ def test_the_simulated_lab_with_d435_cameras_is_calibrated_within_two_millimetre
     run_on(lab_stack('lab.yaml'), tmp_path, (2.0, 0.2), poses=10, again=False)
 
 
-@pytest.mark.xfail(reason='on this 2-core machine the franky lab keeps 0.05-0.1 of real time beside the bridge: after a '
-                          "move ends its FR3 settles for seconds of wall time, about 6 mm from the pose libfranka reports, and "
-                          '--cell refuses the wrist camera (6.6 px rms, bench/results/lab_calibration.md); in process '
-                          '(test_franky_calibration.py) it is within the bounds', strict=False)
 def test_the_franky_lab_is_calibrated_through_libfrankas_protocol(ros_domain, tmp_path):
-    run_on(lab_stack('franky_lab.yaml', sensor_model='none'), tmp_path, (1.0, 0.1), poses=6, again=False,
-           speed=0.25)   # the world at half speed and slower under load: each move done well within franky's 30 s
+    # the grasp frame the franky backend reports is the measured one (franky's Model on the measured
+    # joints; franky-sim's O_T_EE follows the desired ones, 0.1 deg off at rest), and each move
+    # waits for the arm to settle in its own time: with O_T_EE the overhead camera came 4 mm /
+    # 0.26 deg off. --cell's default twelve poses: with six, one view's corners (one 2.4 px off) left the wrist
+    # camera 0.12 deg off; with ten, the overhead camera 0.95-1.06 mm.
+    run_on(lab_stack('franky_lab.yaml', sensor_model='none'), tmp_path, (1.0, 0.1), poses=12, again=False,
+           speed=0.25, timeout=900.0)   # the world at half speed and slower under load: each move done well within franky's 30 s

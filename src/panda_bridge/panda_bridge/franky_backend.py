@@ -46,6 +46,11 @@ def lab_address(domain: int | None = None) -> str:
     return f'127.0.{d % 256}.77'
 
 
+TOOL_REACHED_M = 0.005      # a tool move reached its pose: the measured grasp frame this close
+TOOL_SETTLE_S = 20.0        # ... once at rest, waited for this long at most (wall clock) after the motion's end
+TOOL_REST_M = 2e-5          # at rest: the measured grasp frame moved less than this ...
+TOOL_REST_WINDOW_S = 0.1    # ... over this long of the arm's own time
+
 # joint names as the bridge publishes them (the real Panda's and FR3's order)
 JOINTS = [f'panda_joint{i}' for i in range(1, 8)] + ['panda_finger_joint1', 'panda_finger_joint2']
 
@@ -97,6 +102,7 @@ class FrankyBackend(RealArmBackend):
         self._fault: str = ''
         self.robot: Any = None
         self.gripper: Any = None
+        self._model: Any = None
         try:
             self._connect(connect_timeout_s)
         except RuntimeError as exc:
@@ -127,6 +133,13 @@ class FrankyBackend(RealArmBackend):
                                        f'{exc}') from None
                 time.sleep(0.5)
         self.robot.set_collision_behavior(self.cfg.torque_thresholds, self.cfg.force_thresholds)
+        # the grasp frame from the measured joints, through the arm's own kinematic model (libfranka's
+        # Model, as O_T_EE is documented); franky-sim's O_T_EE follows the desired joints instead,
+        # and at rest its joint 7 stays about 0.1 deg from them (docs/notes.md)
+        try:
+            self._model = self.robot.model
+        except franky.Exception:
+            self._model = None
 
     # --- state -------------------------------------------------------------------------------
     def state(self) -> WorldState:
@@ -148,7 +161,7 @@ class FrankyBackend(RealArmBackend):
             w = self.gripper_width()
         except self.franky.Exception as exc:
             raise RuntimeError(f'no robot state from the arm at {self.address}: {exc}') from None
-        pose = s.O_T_EE
+        pose = self._model.pose(self.franky.Frame.EndEffector, s) if self._model is not None else s.O_T_EE
         xyzw = np.asarray(pose.quaternion, float)
         quat = np.array([xyzw[3], xyzw[0], xyzw[1], xyzw[2]])
         state = WorldState(np.asarray(pose.translation, float), quat if quat[0] >= 0 else -quat, w, [], stamp=time.time())
@@ -269,7 +282,29 @@ class FrankyBackend(RealArmBackend):
                 raise
             raise ToolMoveUnreached(f'move_tool: franky\'s motion planner found no trajectory to the pose ({exc}): '
                                     'unreached') from None
-        return bool(np.linalg.norm(self.state().ee_position - position) < 0.005)
+        return self._settled_at(position, cancel)
+
+    def _settled_at(self, position, should_cancel: ShouldCancel) -> bool:
+        """Whether the measured grasp frame comes to rest within TOOL_REACHED_M of `position`. A
+        motion ends when its desired trajectory does, and the impedance-controlled arm trails it by
+        a few mm for a moment longer (on franky-sim, slower than the wall clock, for seconds of it).
+        At rest: the frame moved under TOOL_REST_M over TOOL_REST_WINDOW_S of the arm's own time
+        (the robot state's, whatever the wall clock does; franky-sim's joint speeds cannot tell it,
+        its joint 7 reports 0.08 rad/s standing still). Waited for up to TOOL_SETTLE_S."""
+        deadline = time.monotonic() + TOOL_SETTLE_S
+        start = None
+        while time.monotonic() < deadline:
+            if should_cancel():
+                self._stop()
+                raise ToolMoveCanceled()
+            s = self.robot.state
+            now, here = float(s.time.to_sec()), self.state().ee_position
+            if start is None or float(np.linalg.norm(here - start[1])) > TOOL_REST_M:
+                start = (now, here)
+            elif now - start[0] >= TOOL_REST_WINDOW_S:
+                break
+            time.sleep(0.005)
+        return bool(np.linalg.norm(self.state().ee_position - position) < TOOL_REACHED_M)
 
     def _stop(self) -> None:
         if self.robot is None:
