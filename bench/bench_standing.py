@@ -31,6 +31,7 @@ from mde_core.tasks import load_task
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / 'bench'))
 from bench_perception import HAND, OVERHEAD, Cameras  # noqa: E402
+from standing_scenes import where  # noqa: E402
 
 from mde_perception import PerceptionPipeline  # noqa: E402
 
@@ -63,7 +64,7 @@ def perceive_scene(world, cams: Cameras, scene: dict, frames: int) -> list[dict]
     for t in truth.rods():
         o = result.state.get(t.name)
         row = dict(task=scene['task'], seed=scene['seed'], drop=scene['drop'], rod=t.name,
-                   tilt_deg=math.degrees(pitch_of_axis(t.quaternion)), where=scene['rods'][t.name]['where'],
+                   tilt_deg=math.degrees(pitch_of_axis(t.quaternion)), where=where(task, t, truth.rods()),
                    reported=o is not None)
         if o is not None:
             row.update(pos_mm=float(np.linalg.norm(o.position - t.position)) * 1e3,
@@ -98,6 +99,16 @@ def summary(rows: list[dict]) -> dict:
             pos_max_mm=float(np.max([r['pos_mm'] for r in seen])) if seen else None,
             axis_mean_deg=float(np.mean([r['axis_deg'] for r in seen])) if seen else None,
             axis_max_deg=float(np.max([r['axis_deg'] for r in seen])) if seen else None)
+    out['steep_by_lean'] = {}
+    for lean in ('open', 'wall', 'corner', 'rod'):
+        band = [r for r in rows if r['tilt_deg'] >= 60.0 and r['where'] == lean]
+        seen = [r for r in band if r['reported']]
+        out['steep_by_lean'][lean] = dict(
+            rods=len(band), lost=len(band) - len(seen),
+            pos_mean_mm=float(np.mean([r['pos_mm'] for r in seen])) if seen else None,
+            pos_max_mm=float(np.max([r['pos_mm'] for r in seen])) if seen else None,
+            axis_mean_deg=float(np.mean([r['axis_deg'] for r in seen])) if seen else None,
+            axis_max_deg=float(np.max([r['axis_deg'] for r in seen])) if seen else None)
     high = [r for r in rows if r['reported'] and r['confidence'] >= 0.8]
     out['high_conf'] = dict(rods=len(high), within_5mm=sum(r['pos_mm'] <= 5.0 for r in high))
     out['lost'] = sum(not r['reported'] for r in rows)
@@ -117,6 +128,15 @@ def report(s: dict, rows: list[dict], meta: dict) -> str:
             return '-' if v is None else f'{v:.2f}'
         lines.append(f'| {name} | {b["rods"]} | {b["lost"]} | {f(b["pos_mean_mm"])} | {f(b["pos_max_mm"])} | '
                      f'{f(b["axis_mean_deg"])} | {f(b["axis_max_deg"])} |')
+    def g(v):
+        return '-' if v is None else f'{v:.2f}'
+    lines += ['', 'Steep or standing rods (tilt >= 60 deg) by what they lean on (the other rod: its axis within a '
+              'bar\'s width and 1 cm; a wall or corner: the rod\'s centre within 6 cm of its inside face):', '',
+              '| leans on | rods | lost | position mean (mm) | max | axis mean (deg) | max |',
+              '|---|---:|---:|---:|---:|---:|---:|']
+    for lean, b in s['steep_by_lean'].items():
+        lines.append(f'| {lean} | {b["rods"]} | {b["lost"]} | {g(b["pos_mean_mm"])} | {g(b["pos_max_mm"])} | '
+                     f'{g(b["axis_mean_deg"])} | {g(b["axis_max_deg"])} |')
     h = s['high_conf']
     steep = s['bands']['steep or standing']
     lines += ['', '## Targets (issue 38)', '', '| target | figure | |', '|---|---|---|']

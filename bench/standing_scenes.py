@@ -40,8 +40,23 @@ def tilt_deg(rod) -> float:
     return math.degrees(pitch_of_axis(rod.quaternion))
 
 
-def where(task, rod) -> str:
-    """What the rod leans on, roughly: a box wall, a corner, the other rod, or nothing (open)."""
+def _segment(position, quaternion, length: float, n: int = 21) -> np.ndarray:
+    from mde_core.geometry import axis_of
+    return np.asarray(position, float) + np.outer(np.linspace(-length / 2, length / 2, n), axis_of(quaternion))
+
+
+def where(task, rod, others=()) -> str:
+    """What the rod leans on, roughly: the other rod (its axis within a bar's width and a bit of
+    this one's), a box wall, a corner, or nothing (open)."""
+    specs = {r.name: r for r in task.rods}
+    mine = _segment(rod.position, rod.quaternion, specs[rod.name].size[0])
+    for o in others:
+        if o.name == rod.name:
+            continue
+        theirs = _segment(o.position, o.quaternion, specs[o.name].size[0])
+        gap = float(np.min(np.linalg.norm(mine[:, None, :] - theirs[None, :, :], axis=2)))
+        if gap < 0.5 * (specs[rod.name].size[1] + specs[o.name].size[1]) + 0.01:
+            return 'rod'
     box = task.box
     if box is None:
         return 'open'
@@ -91,7 +106,7 @@ def episode(world: EmulatedWorld, task, seed: int, drops: int, min_tilt: float) 
             kept.append(dict(task=TASK, seed=seed, drop=k, calls=[dict(c) for c in sent], qpos=[float(v) for v in qpos],
                              rods={r.name: dict(position=[float(v) for v in r.position],
                                                 quaternion=[float(v) for v in r.quaternion],
-                                                tilt_deg=round(tilt_deg(r), 2), where=where(task, r),
+                                                tilt_deg=round(tilt_deg(r), 2), where=where(task, r, truth.rods()),
                                                 in_box=bool(task.in_container(truth, r.name)))
                                    for r in truth.rods()}))
     return kept
