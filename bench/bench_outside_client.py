@@ -198,8 +198,8 @@ def main() -> int:
     (out / 'outside_client.json').write_text(json.dumps({'meta': meta, 'rows': rows}, indent=1))
     docs_ms = rows['docs']['median_ms']
     lines = ['# An outside client: one batch-1 prediction from a node of its own', '',
-             f'{meta["date"]}, {os.cpu_count()} cores shared with two other agents\' work (their builds, tests and nodes '
-             f'run beside: noise that falls on every variant alike, round-robin, not removed); load average (1, 5, 15 min) '
+             f'{meta["date"]}, {os.cpu_count()} cores, whatever else runs beside recorded by the load (noise that falls on every '
+             f'variant alike, round-robin, not removed); load average (1, 5, 15 min) '
              f'{load_start[0]:.2f} {load_start[1]:.2f} {load_start[2]:.2f} at the start and {load_end[0]:.2f} '
              f'{load_end[1]:.2f} {load_end[2]:.2f} at the end. `/models/{MODEL}/predict` served by the stack\'s '
              f'model service node (its own process, SingleThreadedExecutor), one pick call from seeded rod_in_box '

@@ -189,8 +189,8 @@ def write(runs: list[dict[str, Any]], meta: dict[str, Any], out: pathlib.Path, s
     la0, la1 = meta['load_start'], meta['load_end']
     base, this = meta['baseline'], 'this tree'
     lines = ['# The search in process: this tree against an earlier commit', '',
-             f'{meta["date"]}, {os.cpu_count()} cores shared with two other agents\' work (their builds, tests and '
-             f'nodes run beside: noise this bench cannot remove, only share alike between the two sides); load '
+             f'{meta["date"]}, {os.cpu_count()} cores, whatever else runs beside recorded by the load (noise this bench '
+             f'cannot remove, only share alike between the two sides); load '
              f'average (1, 5, 15 min) {la0[0]:.2f} {la0[1]:.2f} {la0[2]:.2f} at the start and '
              f'{la1[0]:.2f} {la1[1]:.2f} {la1[2]:.2f} at the end. '
              + (f'The start states of the evaluation run `{meta["records"]}` as their search records keep them (the '
