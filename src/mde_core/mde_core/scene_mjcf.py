@@ -8,7 +8,8 @@ physics entries.
 
 Names other code relies on: bodies and geoms `rod_0`, `rod_1` (free joints `rod_0`, `rod_1`),
 body `box`, body `drawer` (the tray) on slide joint `drawer_slide`, static body `chest`,
-camera `overhead_camera`, site `drawer_handle`.
+camera `overhead_camera`, site `drawer_handle`, static geoms `obstacle_<name>` (a task file's
+`obstacles:`, _obstacles).
 
 Collision groups: scene geoms (static parts and objects) have contype 1 and conaffinity 3; a
 robot's geoms should use contype 2, conaffinity 1 (ROBOT_CONTYPE / ROBOT_CONAFFINITY), so they
@@ -34,6 +35,7 @@ BOX_RGBA = (0.62, 0.47, 0.30, 1.0)
 CHEST_RGBA = (0.45, 0.33, 0.22, 1.0)
 DRAWER_RGBA = (0.70, 0.55, 0.36, 1.0)
 HANDLE_RGBA = (0.2, 0.2, 0.2, 1.0)
+OBSTACLE_RGBA = (0.30, 0.30, 0.32, 1.0)   # dark grey: apart from the rods' hues and the table's
 
 @dataclass
 class MjcfParts:
@@ -178,6 +180,35 @@ def _chest_and_drawer(task: Task, phys: dict) -> str:
             '</body>')
 
 
+def _obstacles(task: Task, phys: dict) -> str:
+    """Static boxes the task file declares under `obstacles:` (a bar over the rods, a shelf), as
+    geoms of the world body, so the emulated world and the simulator model (both build their scene
+    here) collide with them alike. Each entry: `center` [x, y, z] and `size` [x, y, z] (full
+    extents, m), optional `name` (the geom is `obstacle_<name>`; default its index), `yaw` (rad,
+    about z) and `color` (a name of COLORS or an rgba list). No entry, no geom: a task without the
+    key gets the XML it had before. The analytical models do not see obstacles (Task's geometry
+    does not include them): what a fast model ignores is what its MDE learns."""
+    out = []
+    for i, ob in enumerate(task.raw.get('obstacles') or []):
+        name = str(ob.get('name', i))
+        try:
+            center = [float(v) for v in ob['center']]
+            size = [float(v) for v in ob['size']]
+        except (KeyError, TypeError, ValueError):
+            raise ValueError(f'task {task.name}: obstacle {name!r} needs a center and a size of 3 numbers each') from None
+        if len(center) != 3 or len(size) != 3 or min(size) <= 0.0:
+            raise ValueError(f'task {task.name}: obstacle {name!r} needs a center and a positive size of 3 numbers each')
+        color = ob.get('color', OBSTACLE_RGBA)
+        rgba = COLORS[color] if isinstance(color, str) and color in COLORS else color
+        if isinstance(rgba, str) or len(rgba) != 4:
+            raise ValueError(f'task {task.name}: obstacle {name!r} has color {color!r}: a name of {sorted(COLORS)} or 4 numbers')
+        yaw = float(ob.get('yaw', 0.0))
+        out.append(_box(f'obstacle_{name}', center, [v / 2.0 for v in size], rgba,
+                        friction=phys['surface_friction'],
+                        extra=f'euler="0 0 {yaw:.6g}"' if yaw else ''))
+    return ''.join(out)
+
+
 def _overhead_camera(task: Task) -> str:
     cam = task.cameras['overhead']
     # Straight down; image right = world -y, image up = world +x (away from the robot).
@@ -200,6 +231,7 @@ def build_scene_xml(task: Task, *, gripper_xml: str = '', parts: Sequence[MjcfPa
         objects += _open_box(task, phys)
     if task.drawer is not None:
         objects += _chest_and_drawer(task, phys)
+    objects += _obstacles(task, phys)
 
     def joined(attr: str) -> str:
         return '\n'.join(getattr(p, attr) for p in parts if getattr(p, attr))

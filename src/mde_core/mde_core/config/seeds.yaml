@@ -16,3 +16,4 @@ ranges:                 # [first, last], inclusive
   perception_development: [400000, 409999]   # scenes perception's tests and tuning use (bench/standing_scenes.py)
   held_out_refinement: [50000, 59999]     # the bags refined MDEs are scored on
   calibration: [60000, 69999]     # the preconditions' risk calibration (./mde conformal), its own split
+  task_design: [70000, 79999]     # designing new tasks: candidate scenes measured before one is built (bench/bench_task_candidates.py)
