@@ -70,13 +70,25 @@ def where(task, rod, others=()) -> str:
     return 'open'
 
 
-def episode(world: EmulatedWorld, task, seed: int, drops: int, min_tilt: float) -> list[dict]:
+def episode(world: EmulatedWorld, task, seed: int, drops: int, min_tilt: float, seen=None) -> list[dict]:
+    """`seen`: a PerceivedWorld around `world`, whose perceived states build each skill (as the
+    planner's do on the cell); None: each skill from the true state."""
     rng = np.random.default_rng(seed)
-    world.reset(TASK, seed)
+    perceived = seen.reset(TASK, seed) if seen is not None else None
+    if seen is None:
+        world.reset(TASK, seed)
     kept = []
     sent: list[dict] = []       # the calls so far, to replay the episode (through the graph too)
+
+    def run(call):
+        nonlocal perceived
+        if seen is None:
+            return world.execute(call)
+        out, perceived = seen.execute(call)
+        return out
+
     for k in range(drops):
-        state = world.true_state()
+        state = perceived if seen is not None else world.true_state()
         free = [r for r in state.rods() if not task.in_container(state, r.name)]
         if not free:
             break
@@ -85,19 +97,21 @@ def episode(world: EmulatedWorld, task, seed: int, drops: int, min_tilt: float) 
         calls = skills.pick_calls(state, rod, task=task)
         if not calls:
             continue            # it stands on an end: no pick takes it
-        out = world.execute(calls[grasp])
+        out = run(calls[grasp])
         sent.append(dict(skill='pick', target=rod, params=[float(v) for v in calls[grasp].params], settle_s=0.0))
         if not out.success:
             continue
         try:
-            drop_list = skills.drop_calls(world.true_state(), task)
+            drop_list = skills.drop_calls(perceived if seen is not None else world.true_state(), task)
         except skills.SkillError:
             continue
         if not drop_list:
             continue
         drop = drop_list[int(rng.integers(len(drop_list)))]     # the task's own drops, as the planner's
-        world.execute(drop)
+        run(drop)
         truth = world.settle(2.0, still_speed=0.002)
+        if seen is not None:
+            perceived = seen.look()
         sent.append(dict(skill=drop.skill, target=drop.target, params=[float(v) for v in drop.params], settle_s=2.0))
         steep = [r for r in truth.rods() if tilt_deg(r) >= min_tilt and not r.held]
         if steep:
@@ -112,17 +126,22 @@ def episode(world: EmulatedWorld, task, seed: int, drops: int, min_tilt: float) 
     return kept
 
 
-def collect(first: int, episodes: int, drops: int, min_tilt: float, echo=print) -> list[dict]:
+def collect(first: int, episodes: int, drops: int, min_tilt: float, echo=print, perceive: bool = False) -> list[dict]:
     for s in (first, first + episodes - 1):
         if seeds.purpose(s) not in ('perception_development', 'held_out_perception'):
             raise SystemExit(f'seed {s} is in range {seeds.purpose(s) or "none"!r}: perception scenes come from '
                              'perception_development or held_out_perception (mde_core/config/seeds.yaml)')
     task = load_task(TASK)
-    world = EmulatedWorld(TASK, sensor_model='none')
+    world = EmulatedWorld(TASK, sensor_model='d435' if perceive else 'none')
+    seen = None
+    if perceive:
+        sys.path.insert(0, str(ROOT))
+        from mdecli.perceived import PerceivedWorld
+        seen = PerceivedWorld(world)
     scenes = []
     t0 = time.monotonic()
     for i, seed in enumerate(range(first, first + episodes)):
-        got = episode(world, task, seed, drops, min_tilt)
+        got = episode(world, task, seed, drops, min_tilt, seen)
         scenes += got
         tilts = [r['tilt_deg'] for sc in got for r in sc['rods'].values() if r['tilt_deg'] >= min_tilt]
         echo(f'  episode {i + 1}/{episodes} (seed {seed}): {len(got)} scenes'
@@ -137,12 +156,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--episodes', type=int, default=60)
     ap.add_argument('--drops', type=int, default=4, help='drops an episode (end grasps, the rods in turn)')
     ap.add_argument('--min-tilt', type=float, default=45.0, help='keep a scene where a rod is tilted this much (deg)')
+    ap.add_argument('--perceive', action='store_true',
+                    help='build each skill from the state perception makes of the D435 cameras (as on the cell), not the true one')
     ap.add_argument('--out', type=pathlib.Path, required=True)
     args = ap.parse_args(argv)
-    scenes = collect(args.first, args.episodes, args.drops, args.min_tilt)
+    scenes = collect(args.first, args.episodes, args.drops, args.min_tilt, perceive=args.perceive)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     meta = dict(made_by='bench/standing_scenes.py ' + ' '.join(sys.argv[1:]), first=args.first, episodes=args.episodes,
-                drops=args.drops, min_tilt_deg=args.min_tilt)
+                drops=args.drops, min_tilt_deg=args.min_tilt, perceive=args.perceive)
     args.out.write_text(json.dumps(dict(meta=meta, scenes=scenes), indent=1) + '\n')
     print(f'wrote {args.out}')
     return 0
