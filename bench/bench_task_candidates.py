@@ -59,6 +59,14 @@ CANDIDATES = {
     'rod_in_box': ('rod_in_box', 'centre', 'the reference: the paper\'s RodInBox'),
     'rod_under_bar': ('bench/task_candidates/rod_under_bar.yaml', 'end',
                       '(a) rod centres under a bar, only end grasps reach them; a deep box'),
+    'rod_under_bar_long': ('bench/task_candidates/rod_under_bar_long.yaml', 'end',
+                           '(a) as rod_under_bar, a longer box (0.44) so that a pivoted rod can lie down'),
+    'rod_under_bar_wide': ('bench/task_candidates/rod_under_bar_wide.yaml', 'end',
+                           '(a) as rod_under_bar, a box wide enough (0.336 x 0.316 inside) for the 0.26 rod to lie flat either way'),
+    'rod_under_bar_y': ('bench/task_candidates/rod_under_bar_y.yaml', 'end',
+                        '(a) rod_under_bar turned a quarter turn: rods along y, the transit to the box along them'),
+    'rod_under_bar_y2': ('bench/task_candidates/rod_under_bar_y2.yaml', 'end',
+                         '(a) as rod_under_bar_y, the box 0.56 long so that a released pivoted rod can lie down'),
     'narrow_bin': ('bench/task_candidates/narrow_bin.yaml', 'centre',
                    '(c) a narrow, tall bin: the drop\'s outcome depends on rod-bin contact'),
 }
@@ -69,6 +77,16 @@ NOTES = {
                      'underside (0.13) above where a rod hanging from an end grasp passes. The box depth (0.18) was set '
                      'before this run from bench_ceiling (end grasps into rod_in_box\'s 0.10 box: 1/20, the rod leaning '
                      '0.02-0.06 m above the rim) and a pilot on seed 70000; nothing was tuned on this run.',
+    'rod_under_bar_long': 'Design: rod_under_bar with the box 0.44 long (was 0.32), so that a rod toppling towards its '
+                          'raised end could lie down before the +x wall; chosen from rod_under_bar\'s failures on seeds '
+                          '70000-70023 (rod_1 at rest at 33-42 deg) before this run. Its failures showed the rods at rest '
+                          'across the box (along y, on a wall\'s rim), not on the +x wall.',
+    'rod_under_bar_y2': 'Design, iterated on seeds 70100-70123 only (pilots of single episodes on 70101-70105, then this '
+                        'candidate\'s full run there) and reported unchanged on 70200-70223: the rods along y with the '
+                        'designed end grasp at their -y end, so that the transit to the box runs along the rod, in the '
+                        'plane it pivots in (a transit across it turned it round and lost it); the box 0.56 long so that '
+                        'a released rod, which slides towards its grasped end, lies down before the far wall (0.36 and '
+                        '0.46 long boxes: rod_1 at rest on the far wall\'s rim in the pilots; 0.04 deeper: lost in transit).',
     'narrow_bin': 'Design: the narrowest bin drop_calls still serves (the closed fingers, 0.035 each side of the '
                   'rod, plus edge_margin), 0.20 tall; set before this run, nothing tuned on it.',
 }
@@ -295,10 +313,14 @@ def _count(items) -> str:
     return '; '.join(f'{k} ({v})' for k, v in sorted(out.items(), key=lambda kv: -kv[1]))
 
 
-def report(episodes: list[dict], names: list[str], first_seed: int, n_seeds: int, walls: dict) -> tuple[str, list[dict]]:
+def report(episodes: list[dict], names: list[str], first_seed: int, n_seeds: int, walls: dict,
+           out: pathlib.Path | None = None) -> tuple[str, list[dict]]:
     d_max = _d_max()
+    default_out = ROOT / 'bench/results/task_candidates.md'
+    opts = ((f' --first-seed {first_seed}' if first_seed != seeds.ranges()['task_design'][0] else '')
+            + (f' --out {out.resolve().relative_to(ROOT)}' if out is not None and out.resolve() != default_out else ''))
     cmds = [f'python bench/bench_task_candidates.py --candidates {n}' + (f' --seeds {n_seeds}' if n_seeds != 24 else '')
-            for n in names]
+            + opts for n in names]
     lines = ['# Candidate third tasks (issue 40): where the fast model is not enough', '',
              'Reproduce (one candidate a run; each run rewrites this report from every candidate measured so far): '
              f'`eval "$(./mde env)" && {" && ".join(cmds)}`', '',
@@ -430,7 +452,8 @@ def main() -> int:
         return 1
     first, last = ranges.pop()
     episodes = [e for p in parts.values() for e in p['episodes']]
-    text, summaries = report(episodes, list(parts), first, last - first + 1, {n: p['wall_s'] for n, p in parts.items()})
+    text, summaries = report(episodes, list(parts), first, last - first + 1, {n: p['wall_s'] for n, p in parts.items()},
+                             out)
     print(text)
     out.write_text(text)
     out.with_suffix('.json').write_text(json.dumps({'summary': summaries, 'seeds': [first, last],
