@@ -89,26 +89,16 @@ def run(scenes: list[dict], frames: int, echo=print) -> list[dict]:
 
 
 def summary(rows: list[dict]) -> dict:
-    out: dict = {'bands': {}}
-    for name, lo, hi in BANDS:
-        band = [r for r in rows if lo <= r['tilt_deg'] < hi]
+    def scored(band: list[dict]) -> dict:
         seen = [r for r in band if r['reported']]
-        out['bands'][name] = dict(
-            rods=len(band), lost=len(band) - len(seen),
-            pos_mean_mm=float(np.mean([r['pos_mm'] for r in seen])) if seen else None,
-            pos_max_mm=float(np.max([r['pos_mm'] for r in seen])) if seen else None,
-            axis_mean_deg=float(np.mean([r['axis_deg'] for r in seen])) if seen else None,
-            axis_max_deg=float(np.max([r['axis_deg'] for r in seen])) if seen else None)
-    out['steep_by_lean'] = {}
-    for lean in ('open', 'wall', 'corner', 'rod'):
-        band = [r for r in rows if r['tilt_deg'] >= 60.0 and r['where'] == lean]
-        seen = [r for r in band if r['reported']]
-        out['steep_by_lean'][lean] = dict(
-            rods=len(band), lost=len(band) - len(seen),
-            pos_mean_mm=float(np.mean([r['pos_mm'] for r in seen])) if seen else None,
-            pos_max_mm=float(np.max([r['pos_mm'] for r in seen])) if seen else None,
-            axis_mean_deg=float(np.mean([r['axis_deg'] for r in seen])) if seen else None,
-            axis_max_deg=float(np.max([r['axis_deg'] for r in seen])) if seen else None)
+        return dict(rods=len(band), lost=len(band) - len(seen),
+                    pos_mean_mm=float(np.mean([r['pos_mm'] for r in seen])) if seen else None,
+                    pos_max_mm=float(np.max([r['pos_mm'] for r in seen])) if seen else None,
+                    axis_mean_deg=float(np.mean([r['axis_deg'] for r in seen])) if seen else None,
+                    axis_max_deg=float(np.max([r['axis_deg'] for r in seen])) if seen else None)
+    out: dict = {'bands': {name: scored([r for r in rows if lo <= r['tilt_deg'] < hi]) for name, lo, hi in BANDS},
+                 'steep_by_lean': {lean: scored([r for r in rows if r['tilt_deg'] >= 60.0 and r['where'] == lean])
+                                   for lean in ('open', 'wall', 'corner', 'rod')}}
     high = [r for r in rows if r['reported'] and r['confidence'] >= 0.8]
     out['high_conf'] = dict(rods=len(high), within_5mm=sum(r['pos_mm'] <= 5.0 for r in high))
     out['lost'] = sum(not r['reported'] for r in rows)
