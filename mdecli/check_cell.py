@@ -224,6 +224,9 @@ def evaluate(topics: dict[str, Seen], static: dict[tuple[str, str], Any], calibr
     return checks
 
 
+DISCOVERY_S = 8.0       # how long the cell's streams are waited for in the graph before listening
+
+
 def listen(seconds: float) -> tuple[dict[str, Seen], dict[tuple[str, str], Any], bool, set[str], set[str], Bridge,
                                     set[str], CameraNames]:
     import rclpy
@@ -281,10 +284,16 @@ def listen(seconds: float) -> tuple[dict[str, Seen], dict[tuple[str, str], Any],
         # the listening starts once each subscription has found the publishers the graph lists for
         # its topic (discovery takes a second or more on a loaded machine: a camera heard for only
         # part of the window would read as too slow)
+        # A publisher the graph does not list yet is not waited for by that test alone: a node
+        # discovered late (the bridge, under load) would be heard for none of the window. So the
+        # cell's own streams (the cameras' colour, the arm's joints and state) are waited for until
+        # the graph lists them too, up to DISCOVERY_S; a cell without them then reads as such.
         subs = list(node.subscriptions)
-        deadline = time.monotonic() + max(5.0, seconds)
-        while time.monotonic() < deadline and any(
-                sub.get_publisher_count() < node.count_publishers(sub.topic_name) for sub in subs):
+        expected = [f'{cameras.base(cam)}/{COLOR}' for cam in CAMERAS] + ['/joint_states', '/panda_bridge/robot_state']
+        deadline = time.monotonic() + max(DISCOVERY_S, seconds)
+        while time.monotonic() < deadline and (
+                any(sub.get_publisher_count() < node.count_publishers(sub.topic_name) for sub in subs)
+                or any(node.count_publishers(t) == 0 for t in expected)):
             time.sleep(0.05)
         with lock:
             for seen in topics.values():
