@@ -11,7 +11,9 @@ name: franky_lab
 include: hardware.yaml
 nodes:
   - name: panda_bridge
-    parameters: {backend: franky, franky_address: lab, publish_arm_frames: false}
+    # franky_motion_timeout_s: the simulated FR3 keeps a fraction of real time on a loaded machine,
+    # and a pull that takes 3 s on the arm took over 30 s of wall clock in a suite run
+    parameters: {backend: franky, franky_address: lab, publish_arm_frames: false, franky_motion_timeout_s: 120.0}
   - name: calibration_publisher
     parameters: {calibration_file: config/calibration/emulated.yaml}   # ./mde calibrate's estimate for the emulated cell
   - name: lab

@@ -91,12 +91,14 @@ class FrankyBackend(RealArmBackend):
     """A Franka arm at `address` (the FCI address of a real arm, or franky-sim's loopback one)."""
 
     def __init__(self, task: str = 'rod_in_box', *, address: str = '', config: FrankySkillConfig | None = None,
-                 connect_timeout_s: float = 60.0):
+                 connect_timeout_s: float = 60.0, motion_timeout_s: float = 0.0):
+        """`motion_timeout_s` > 0 replaces franky.yaml's (a simulated arm slower than the clock)."""
         if not address:
             raise RuntimeError("the franky backend needs the arm's address (parameter franky_address)")
         self.franky = _franky()
         self.task = load_task(task)
-        self.cfg = config or FrankySkillConfig.from_yaml(self.task)
+        self.cfg = config or FrankySkillConfig.from_yaml(
+            self.task, **({'motion_timeout_s': float(motion_timeout_s)} if motion_timeout_s > 0 else {}))
         self.drawer_pregrasp_width = self.cfg.drawer_pregrasp_width
         self.address = address
         self._fault: str = ''

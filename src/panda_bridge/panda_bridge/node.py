@@ -128,7 +128,9 @@ class PandaBridge(Node):
         if franky_address == 'lab':
             from .franky_backend import lab_address
             franky_address = lab_address()
-        franky: dict = {'address': franky_address}
+        # a motion not ended after this long is stopped as a fault; 0: franky.yaml's (the real arm's)
+        franky: dict = {'address': franky_address,
+                        'motion_timeout_s': float(p('franky_motion_timeout_s', 0.0).value)}
         options: dict[str, dict] = {'mujoco': emulation, 'franky': franky}
         return options.get(self.backend_name, franka)
 
