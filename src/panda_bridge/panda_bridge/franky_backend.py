@@ -47,7 +47,7 @@ def lab_address(domain: int | None = None) -> str:
 
 
 TOOL_REACHED_M = 0.005      # a tool move reached its pose: the measured grasp frame this close
-TOOL_SETTLE_S = 20.0        # ... once at rest, waited for this long at most (wall clock) after the motion's end
+TOOL_SETTLE_S = 20.0        # the wait for rest after a motion's end, at most (wall clock)
 TOOL_REST_M = 2e-5          # at rest: the measured grasp frame moved less than this ...
 TOOL_REST_WINDOW_S = 0.1    # ... over this long of the arm's own time
 
@@ -163,13 +163,17 @@ class FrankyBackend(RealArmBackend):
             w = self.gripper_width()
         except self.franky.Exception as exc:
             raise RuntimeError(f'no robot state from the arm at {self.address}: {exc}') from None
-        pose = self._model.pose(self.franky.Frame.EndEffector, s) if self._model is not None else s.O_T_EE
+        pose = self._grasp_pose(s)
         xyzw = np.asarray(pose.quaternion, float)
         quat = np.array([xyzw[3], xyzw[0], xyzw[1], xyzw[2]])
         state = WorldState(np.asarray(pose.translation, float), quat if quat[0] >= 0 else -quat, w, [], stamp=time.time())
         joints = (list(JOINTS), np.concatenate([np.asarray(s.q, float), [w / 2, w / 2]]),
                   np.concatenate([np.asarray(s.dq, float), [0.0, 0.0]]))
         return state, joints
+
+    def _grasp_pose(self, s: Any) -> Any:
+        """The grasp frame of one robot state, from its measured joints (franky's Affine)."""
+        return self._model.pose(self.franky.Frame.EndEffector, s) if self._model is not None else s.O_T_EE
 
     # --- faults ----------------------------------------------------------------------------------
     def refusal(self) -> str:
@@ -299,8 +303,8 @@ class FrankyBackend(RealArmBackend):
             if should_cancel():
                 self._stop()
                 raise ToolMoveCanceled()
-            s = self.robot.state
-            now, here = float(s.time.to_sec()), self.state().ee_position
+            s = self.robot.state      # one read: its time and its pose
+            now, here = float(s.time.to_sec()), np.asarray(self._grasp_pose(s).translation, float)
             if start is None or float(np.linalg.norm(here - start[1])) > TOOL_REST_M:
                 start = (now, here)
             elif now - start[0] >= TOOL_REST_WINDOW_S:
