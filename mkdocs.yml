@@ -49,6 +49,7 @@ nav:
   - Interface reference: interfaces.md
   - Configuration: configuration.md
   - Models and MDEs: models.md
+  - Adding a task, skill or model: extending.md
   - Operations: operations.md
   - The real robot: real-robot.md
   - Calibration: calibration.md

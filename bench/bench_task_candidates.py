@@ -67,6 +67,8 @@ CANDIDATES = {
                         '(a) rod_under_bar turned a quarter turn: rods along y, the transit to the box along them'),
     'rod_under_bar_y2': ('bench/task_candidates/rod_under_bar_y2.yaml', 'end',
                          '(a) as rod_under_bar_y, the box 0.56 long so that a released pivoted rod can lie down'),
+    'rod_under_bar_y3': ('bench/task_candidates/rod_under_bar_y3.yaml', 'end',
+                         '(a) as rod_under_bar_y2, the simulator as fine as the carry over the rim needs (model_options)'),
     'narrow_bin': ('bench/task_candidates/narrow_bin.yaml', 'centre',
                    '(c) a narrow, tall bin: the drop\'s outcome depends on rod-bin contact'),
 }
@@ -87,6 +89,10 @@ NOTES = {
                         'plane it pivots in (a transit across it turned it round and lost it); the box 0.56 long so that '
                         'a released rod, which slides towards its grasped end, lies down before the far wall (0.36 and '
                         '0.46 long boxes: rod_1 at rest on the far wall\'s rim in the pilots; 0.04 deeper: lost in transit).',
+    'rod_under_bar_y3': 'Design, iterated on seeds 70100-70107 only (probes of single steps; the task file says what '
+                        'each probe showed): rod_under_bar_y2\'s scene unchanged, the simulator\'s view of the task '
+                        '(model_options: the emulated world\'s contact set, a 2 ms step, torsion at the pads, the arm\'s '
+                        'mean transit speed) as fine as the rod\'s drag over the near rim needs.',
     'narrow_bin': 'Design: the narrowest bin drop_calls still serves (the closed fingers, 0.035 each side of the '
                   'rod, plus edge_margin), 0.20 tall; set before this run, nothing tuned on it.',
 }
@@ -267,6 +273,14 @@ def run_candidate(name: str, n_seeds: int, first_seed: int, models: dict, log) -
     return out
 
 
+def _shown(path: pathlib.Path) -> str:
+    """A path as the reproduce line gives it: from the repository root where it lies inside."""
+    try:
+        return str(path.resolve().relative_to(ROOT))
+    except ValueError:
+        return str(path)
+
+
 def _rate(k: int, n: int) -> str:
     return f'{k}/{n} ({100.0 * k / max(1, n):.0f}%)'
 
@@ -318,7 +332,7 @@ def report(episodes: list[dict], names: list[str], first_seed: int, n_seeds: int
     d_max = _d_max()
     default_out = ROOT / 'bench/results/task_candidates.md'
     opts = ((f' --first-seed {first_seed}' if first_seed != seeds.ranges()['task_design'][0] else '')
-            + (f' --out {out.resolve().relative_to(ROOT)}' if out is not None and out.resolve() != default_out else ''))
+            + (f' --out {_shown(out)}' if out is not None and out.resolve() != default_out else ''))
     cmds = [f'python bench/bench_task_candidates.py --candidates {n}' + (f' --seeds {n_seeds}' if n_seeds != 24 else '')
             + opts for n in names]
     lines = ['# Candidate third tasks (issue 40): where the fast model is not enough', '',

@@ -161,8 +161,8 @@ def _eval_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--tasks', nargs='*', help='default: rod_in_box rod_in_drawer')
     p.add_argument('--methods', nargs='*', help="multi_queue one_queue random single_model (each model) or "
                                                  "single_model:<model>, executed open loop (the paper's); a "
-                                                 "+closed_loop suffix executes closed loop; default: all, and "
-                                                 "multi_queue+closed_loop")
+                                                 "+closed_loop suffix executes closed loop; default: all of them "
+                                                 "open loop, then all closed loop")
     p.add_argument('--seeds', type=int, default=10, help='start states per task')
     p.add_argument('--seed-base', type=int, default=10000, help='first seed (training collections use 0 on)')
     p.add_argument('--timeout', type=float, default=60.0, help='planning time limit per run (s)')

@@ -47,6 +47,11 @@ DEFAULT_CONFIG = 'config/stack/emulated.yaml'
 
 
 CLOSED = '+closed_loop'
+# The paper's methods open loop (its execution), then each of them closed loop: with replanning a
+# cheap model alone also reaches goals by retrying, and what the preconditions save shows in the
+# steps that went wrong on the arm on the way (summarize_runs: wrong_steps)
+PAPER_METHODS = ['multi_queue', 'one_queue', 'random', 'single_model']
+DEFAULT_METHODS = PAPER_METHODS + [m + CLOSED for m in PAPER_METHODS]
 
 
 def methods_for(task: Any, wanted: list[str] | None) -> list[tuple[str, str, list[str], bool]]:
@@ -54,7 +59,7 @@ def methods_for(task: Any, wanted: list[str] | None) -> list[tuple[str, str, lis
     the task; 'single_model:<model>' names one; a '+closed_loop' suffix executes the method's plans
     closed loop (replanning from the perceived state when a step goes wrong), the rest open loop
     (the paper's execution)."""
-    wanted = wanted or ['multi_queue', 'one_queue', 'random', 'single_model', 'multi_queue' + CLOSED]
+    wanted = wanted or DEFAULT_METHODS
     out = []
     for w in wanted:
         closed = w.endswith(CLOSED)
@@ -93,6 +98,13 @@ def _load_of(rs: list[dict[str, Any]]) -> tuple[float, float, float]:
     return statistics.median(loads), min(loads), max(loads)
 
 
+def wrong_steps(run: dict[str, Any]) -> int:
+    """The run's executed steps that went wrong on the arm: the state perceived after the step
+    deviates from the step's prediction by more than its d_max, or cannot be compared with it (a
+    rod no longer seen, a step the arm failed before it could be judged)."""
+    return sum(1 for st in run.get('steps', []) if not (st.get('d') is not None and st['d'] <= st['d_max']))
+
+
 def summarize_runs(runs: list[dict[str, Any]]) -> dict[str, dict[str, dict[str, Any]]]:
     """Per task and method: medians over seeds and rates."""
     table: dict[str, dict[str, dict[str, Any]]] = {}
@@ -113,6 +125,8 @@ def summarize_runs(runs: list[dict[str, Any]]) -> dict[str, dict[str, dict[str, 
                        evaluations_per_s=sum(evals) / sum(times) if sum(times) > 0 else 0.0,
                        median_overhead_s=_median([r['overhead_s'] for r in rs]),
                        replans=sum(r.get('replans', 0) for r in rs),
+                       wrong_steps=sum(wrong_steps(r) for r in rs if r['executed']),
+                       steps_executed=sum(int(r.get('steps_executed', len(r.get('steps', [])))) for r in rs if r['executed']),
                        median_goal_time_s=_median([r.get('goal_time_s', 0.0) for r in rs]),
                        timeouts=sum(r['status'] == 'time_limit' for r in rs))
             row['median_load'], row['min_load'], row['max_load'] = _load_of(rs)
@@ -126,15 +140,16 @@ def write_tables(table: dict[str, Any], out: pathlib.Path, header: list[str], ta
         lines += ['', f'## {task}', '',
                   '| method | plans found | goals reached (perceived) | goals reached (true) | median plan time (s) | '
                   'model evaluations per s | median expansions | median planner overhead (s) | runs at the time limit | '
-                  'replans (all runs) | median time to the end of the goal (s) | load average (1 min): median [min-max] |',
-                  '|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|']
+                  'replans (all runs) | steps over d_max (all runs) | steps over d_max per goal reached | '
+                  'median time to the end of the goal (s) | load average (1 min): median [min-max] |',
+                  '|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|']
         for label, r in rows.items():
             reached = f"{r['goals_perceived']}/{r['n']}" if r['executed'] else 'not executed'
             true = f"{r['goals_true']}/{r['n']}" if r['executed'] else '-'
             lines.append(f"| {label} | {r['plans_found']}/{r['n']} | {reached} | {true} | {r['median_plan_time_s']:.3f} | "
                          f"{r['evaluations_per_s']:.1f} | {r['median_expansions']:.0f} | {r['median_overhead_s']:.3f} | "
-                         f"{r['timeouts']} | {r.get('replans', 0)} | {r.get('median_goal_time_s', 0.0):.1f} | "
-                         f"{_load_cell(r)} |")
+                         f"{r['timeouts']} | {r.get('replans', 0)} | {_wrong_cells(r)} | "
+                         f"{r.get('median_goal_time_s', 0.0):.1f} | {_load_cell(r)} |")
         sim = rows.get('single_model (simulator)')
         mq = rows.get('multi_queue')
         oq = rows.get('one_queue')
@@ -146,6 +161,9 @@ def write_tables(table: dict[str, Any], out: pathlib.Path, header: list[str], ta
                          + (f" (load average over these runs {_load_cell(mq)} for multi_queue, {_load_cell(sim)} for "
                             'simulator-only: the ratio depends on it)' if _load_cell(mq) != '-' else '')
                          + '.')
+        closed = closed_loop_line(rows)
+        if closed:
+            lines += ['', closed]
         dis = {label: r['disagreements'] for label, r in rows.items() if r['disagreements']}
         if dis:
             lines.append('')
@@ -154,6 +172,38 @@ def write_tables(table: dict[str, Any], out: pathlib.Path, header: list[str], ta
     lines += list(tail)
     text = '\n'.join(lines) + '\n'
     (out / 'results.md').write_text(text)
+    return text
+
+
+def _wrong_cells(r: dict[str, Any]) -> str:
+    """The steps-over-d_max cells: the count over all executed runs, and per goal reached."""
+    if not r['executed'] or 'wrong_steps' not in r:
+        return '- | -'
+    per = f"{r['wrong_steps'] / r['goals_perceived']:.2f}" if r['goals_perceived'] else 'no goal'
+    return f"{r['wrong_steps']} | {per}"
+
+
+def closed_loop_line(rows: dict[str, Any]) -> str:
+    """One sentence on the closed-loop methods of a task: steps that went wrong on the arm per goal
+    reached, fewest first, and whether multi_queue has the fewest ('' without closed-loop rows)."""
+    closed = {label.removesuffix(CLOSED): r for label, r in rows.items()
+              if label.endswith(CLOSED) and r['executed'] and 'wrong_steps' in r}
+    if not closed:
+        return ''
+    per = {m: (r['wrong_steps'] / r['goals_perceived'] if r['goals_perceived'] else math.inf) for m, r in closed.items()}
+    order = sorted(per, key=lambda m: (per[m], m))
+    cells = '; '.join(f"{m} {per[m]:.2f} ({closed[m]['wrong_steps']} steps, {closed[m]['goals_perceived']}/"
+                      f"{closed[m]['n']} goals, {closed[m]['replans']} replans)" if math.isfinite(per[m])
+                      else f"{m}: no goal ({closed[m]['wrong_steps']} steps)" for m in order)
+    text = f'Closed loop, steps over d_max per goal reached (fewest first): {cells}.'
+    if 'multi_queue' in per and len(per) > 1:
+        best = min(per.values())
+        if per['multi_queue'] == best:
+            tied = [m for m in order if m != 'multi_queue' and per[m] == best]
+            text += ' multi_queue has the fewest' + (f" (tied with {', '.join(tied)})" if tied else '') + '.'
+        else:
+            text += f" multi_queue does not have the fewest: {order[0]} has {per[order[0]]:.2f} per goal against its " \
+                    f"{per['multi_queue']:.2f}."
     return text
 
 

@@ -28,15 +28,44 @@ def run(method, seed, t, found=True, goal=True, true=True, evals=None, status='g
 
 def test_methods_expand_single_model_to_each_model_of_the_task():
     methods = methods_for(load_task('rod_in_drawer'), None)
-    assert [m[0] for m in methods] == ['multi_queue', 'one_queue', 'random', 'single_model (simulator)',
-                                       'single_model (analytical_pick_place)', 'single_model (analytical_drawer)',
-                                       'multi_queue+closed_loop']
-    # the paper's methods run open loop; the closed-loop variant beside them on the same seeds
-    assert [m[3] for m in methods] == [True] * 6 + [False]
+    paper = ['multi_queue', 'one_queue', 'random', 'single_model (simulator)',
+             'single_model (analytical_pick_place)', 'single_model (analytical_drawer)']
+    # the paper's methods run open loop (its execution); each of them closed loop beside them on
+    # the same seeds, where a cheap model alone recovers by retrying
+    assert [m[0] for m in methods] == paper + [m + '+closed_loop' for m in paper]
+    assert [m[3] for m in methods] == [True] * 6 + [False] * 6
     assert methods_for(load_task('rod_in_box'), ['single_model:simulator']) == [
         ('single_model (simulator)', 'single_model', ['simulator'], True)]
     assert methods_for(load_task('rod_in_box'), ['single_model:simulator+closed_loop']) == [
         ('single_model (simulator)+closed_loop', 'single_model', ['simulator'], False)]
+
+
+def _steps(*ds):
+    """Executed steps with these deviations (None: not comparable), each with d_max 0.03."""
+    return [{'skill': 'pick', 'model': 'simulator', 'd': d, 'd_max': 0.03, 'd_hat': 0.01} for d in ds]
+
+
+def test_steps_that_went_wrong_are_counted_per_goal_and_the_closed_loop_methods_compared(tmp_path):
+    runs = [dict(run('multi_queue+closed_loop', 0, 0.1), steps=_steps(0.01, 0.02), replans=0),
+            dict(run('multi_queue+closed_loop', 1, 0.1), steps=_steps(0.01, 0.05, 0.01), replans=1),
+            dict(run('single_model (analytical_pick_place)+closed_loop', 0, 0.1), steps=_steps(0.2, None, 0.01, 0.01), replans=2),
+            dict(run('single_model (analytical_pick_place)+closed_loop', 1, 0.1, goal=False), steps=_steps(0.2, 0.3), replans=5),
+            dict(run('one_queue+closed_loop', 0, 0.1, found=False), steps=[])]
+    table = summarize_runs(runs)['rod_in_box']
+    mq, an = table['multi_queue+closed_loop'], table['single_model (analytical_pick_place)+closed_loop']
+    # a step is wrong where d is over d_max or cannot be judged (None); runs not executed count none
+    assert (mq['wrong_steps'], mq['steps_executed'], mq['goals_perceived']) == (1, 5, 2)
+    assert (an['wrong_steps'], an['goals_perceived']) == (4, 1)
+    text = write_tables(summarize_runs(runs), tmp_path, ['# t'])
+    assert '| 1 | 1 | 0.50 |' in text        # multi_queue: 1 replan, 1 wrong step, 0.5 per goal reached
+    assert '| 7 | 4 | 4.00 |' in text        # analytical alone: 7 replans, 4 wrong steps, 1 goal
+    assert ('Closed loop, steps over d_max per goal reached (fewest first): multi_queue 0.50 (1 steps, 2/2 goals, '
+            '1 replans); single_model (analytical_pick_place) 4.00 (4 steps, 1/2 goals, 7 replans). '
+            'multi_queue has the fewest.') in text
+    assert 'multi_queue does not have the fewest' not in text
+    worse = [dict(r, steps=_steps(*[0.5] * 5)) if r['method'] == 'multi_queue+closed_loop' else r for r in runs]
+    assert ('multi_queue does not have the fewest: single_model (analytical_pick_place) has 4.00 per goal against its '
+            '5.00.') in write_tables(summarize_runs(worse), tmp_path, ['# t'])
 
 
 def test_tables_rates_ratios_and_disagreements(tmp_path):

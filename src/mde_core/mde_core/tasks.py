@@ -91,6 +91,18 @@ class Task:
     def default_models(self) -> list[str]:
         return list(self.raw['models'])
 
+    def model_options(self, model: str) -> dict[str, Any]:
+        """The options this task gives one model over its defaults (models.yaml): the task file's
+        `model_options.<model>`, {} where it has none. A contact-rich step may need a finer
+        simulation in one task only; the other tasks' predictions stay as they are."""
+        section = self.raw.get('model_options') or {}
+        if not isinstance(section, dict):
+            raise TaskError(f'task {self.name}: model_options must map a model name to its options, got {section!r}')
+        opts = section.get(model) or {}
+        if not isinstance(opts, dict):
+            raise TaskError(f'task {self.name}: model_options.{model} must map option names to values, got {opts!r}')
+        return dict(opts)
+
     @property
     def skills(self) -> list[str]:
         return list(self.raw['skills'])

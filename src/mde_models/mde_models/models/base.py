@@ -67,6 +67,16 @@ class TransitionModel:
         defaults.update(options)
         self.options = defaults
 
+    def options_for(self, task: Task) -> dict[str, Any]:
+        """This model's options in one task: its own (defaults and constructor) with the task
+        file's model_options for it on top; a name the model does not know is refused."""
+        extra = task.model_options(self.name)
+        unknown = sorted(set(extra) - set(self.options))
+        if unknown:
+            raise ValueError(f'task {task.name}: model_options.{self.name} has unknown option(s) {unknown}; '
+                             f'known: {sorted(self.options)}')
+        return {**self.options, **extra}
+
     # --- public API ----------------------------------------------------------------------------
     def predict(self, states: Sequence[WorldState], calls: Sequence[SkillCall], task: Task | str) -> list[Prediction]:
         """Predict one transition per (state, call) pair: exactly one Prediction per input."""

@@ -22,6 +22,10 @@ simulator:
   # Cheaper and less faithful than the emulated world (see simulator.py): these are its numbers.
   timestep: 0.005          # s (the emulated world: 0.002)
   solver_iterations: 30
+  cone: pyramidal          # friction cone (the emulated world: elliptic)
+  impratio: 1              # friction-to-normal impedance ratio (the emulated world: 10)
+  noslip_iterations: 0     # post-solve pass against creeping contacts (the emulated world: 20)
+  pad_condim: 3            # finger pads' contact dimension: 3 no torsional friction, 4 with it (the emulated world: 6)
   grip_force: 20.0         # N per finger at the force limit (the emulated world's value)
   finger_kp: 2000.0        # N/m, the fingers' width servo
   ee_kp: 3000.0            # N/m, end-effector attractor on x, y, z

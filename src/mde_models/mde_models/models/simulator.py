@@ -7,6 +7,9 @@ drawer), but cheaper and less faithful, the way a planning simulator is:
   force-limited servo; only the fingers collide (the palm is visual only);
 - a coarse time step, the pyramidal friction cone, MuJoCo's default friction everywhere, rods with
   condim 3 (no torsional or rolling friction of their own), no noslip pass, few solver iterations;
+  a task whose steps need more (a rod pivoting in an end grasp, carried hanging) sets a finer set
+  in its task file's model_options.simulator (timestep, cone, impratio, noslip_iterations,
+  pad_condim, ee_speed), for that task only;
 - an empty gripper is placed directly above its target instead of flying there (nothing to hit
   at the transit height).
 
@@ -119,14 +122,18 @@ class _Scene:
     def __init__(self, task: Task, opt: dict) -> None:
         self.task, self.opt = task, opt
         physics = {
-            'timestep': opt['timestep'], 'integrator': 'implicitfast', 'cone': 'pyramidal', 'impratio': 1,
-            'noslip_iterations': 0, 'rod_friction': [1.0, 0.005, 0.0001], 'pad_friction': [1.0, 0.005, 0.0001],
-            'surface_friction': [1.0, 0.005, 0.0001],
+            'timestep': opt['timestep'], 'integrator': 'implicitfast', 'cone': opt['cone'], 'impratio': opt['impratio'],
+            'noslip_iterations': opt['noslip_iterations'], 'rod_friction': [1.0, 0.005, 0.0001],
+            'pad_friction': [1.0, 0.005, 0.0001], 'surface_friction': [1.0, 0.005, 0.0001],
         }
         xml = scene_mjcf.build_scene_xml(task, parts=[gripper_parts(opt)], options=physics)
         spec = mujoco.MjSpec.from_string(xml)
         for rod in task.rods:
             spec.geom(rod.name).condim = 3   # the emulated world's rods use 6 (torsional friction)
+        for finger in ('sim_finger_l_pad', 'sim_finger_r_pad'):
+            # the pads win every contact (priority): 4 gives a held rod torsional friction about
+            # the closing axis, which slows its pivot; 3 (the default) lets it swing freely
+            spec.geom(finger).condim = int(opt['pad_condim'])
         spec.option.iterations = int(opt['solver_iterations'])
         spec.option.ls_iterations = max(4, int(opt['solver_iterations']) // 2)
         self.model = spec.compile()
@@ -297,7 +304,7 @@ class SimulatorModel(TransitionModel):
     def scene(self, task: Task) -> _Scene:
         """The task's compiled scene, built on first use and kept."""
         if task.name not in self._scenes:
-            self._scenes[task.name] = _Scene(task, self.options)
+            self._scenes[task.name] = _Scene(task, self.options_for(task))
         return self._scenes[task.name]
 
     def _predict_valid(self, state: WorldState, call: SkillCall, task: Task) -> WorldState:
@@ -307,7 +314,7 @@ class SimulatorModel(TransitionModel):
         come (the drawer's pre-grasp width and final opening are one); after the release of a
         carried rod the rod falls while the hand stays (no rise: settle instead)."""
         sim = self.scene(task)
-        o = self.options
+        o = sim.opt   # this task's options (TransitionModel.options_for)
         plan = steps(call, state.ee_position, task)
         carried = call.skill in STARTS_HOLDING
         if carried:
