@@ -69,6 +69,8 @@ CANDIDATES = {
                          '(a) as rod_under_bar_y, the box 0.56 long so that a released pivoted rod can lie down'),
     'rod_under_bar_y3': ('bench/task_candidates/rod_under_bar_y3.yaml', 'end',
                          '(a) as rod_under_bar_y2, the simulator as fine as the carry over the rim needs (model_options)'),
+    'rod_under_bar_y4': ('bench/task_candidates/rod_under_bar_y4.yaml', 'end',
+                         '(a) as rod_under_bar_y3, the rods 0.12 apart so that a hand at one\'s end clears the other'),
     'narrow_bin': ('bench/task_candidates/narrow_bin.yaml', 'centre',
                    '(c) a narrow, tall bin: the drop\'s outcome depends on rod-bin contact'),
 }
@@ -93,6 +95,9 @@ NOTES = {
                         'each probe showed): rod_under_bar_y2\'s scene unchanged, the simulator\'s view of the task '
                         '(model_options: the emulated world\'s contact set, a 2 ms step, torsion at the pads, the arm\'s '
                         'mean transit speed) as fine as the rod\'s drag over the near rim needs.',
+    'rod_under_bar_y4': 'Design: rod_under_bar_y3 with start.min_rod_gap 0.12 (was 0.05), from the hand\'s footprint '
+                        'across a rod (0.104 each side) and the other rod\'s half width, after y3\'s report on 70300-70323 '
+                        'lost 2 of 24 end grasps to the open fingers landing on the other rod; nothing else changed.',
     'narrow_bin': 'Design: the narrowest bin drop_calls still serves (the closed fingers, 0.035 each side of the '
                   'rod, plus edge_margin), 0.20 tall; set before this run, nothing tuned on it.',
 }
