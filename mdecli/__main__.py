@@ -65,13 +65,14 @@ def _up_arguments(p: argparse.ArgumentParser) -> None:
 def _demo_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--config', default='config/stack/emulated.yaml')
     p.add_argument('--seed', type=int, default=0)
+    p.add_argument('--task', default='rod_in_box', help='rod_in_box, rod_in_drawer or rod_under_bar')
     p.add_argument('--without', default='', metavar='NODE[,NODE]', help='leave these nodes out, e.g. foxglove,viz')
     p.add_argument('--domain', type=int, default=None,
                    help='ROS domain id (default: a free one of its own, so it never drives another graph)')
 
 
 def _plan_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument('--task', required=True, help='rod_in_box | rod_in_drawer')
+    p.add_argument('--task', required=True, help='rod_in_box | rod_in_drawer | rod_under_bar')
     p.add_argument('--method', default='multi_queue', help='multi_queue | one_queue | random | single_model')
     p.add_argument('--models', nargs='*', help="models to use (default: the task's); single_model takes one")
     p.add_argument('--rod', default='', help='target rod (default: chosen by the seed)')
@@ -158,7 +159,7 @@ def _conformal_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _eval_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument('--tasks', nargs='*', help='default: rod_in_box rod_in_drawer')
+    p.add_argument('--tasks', nargs='*', help='default: rod_in_box rod_in_drawer (rod_under_bar: name it)')
     p.add_argument('--methods', nargs='*', help="multi_queue one_queue random single_model (each model) or "
                                                  "single_model:<model>, executed open loop (the paper's); a "
                                                  "+closed_loop suffix executes closed loop; default: all of them "
@@ -311,7 +312,8 @@ def _main(argv: list[str]) -> int:
         from .launcher import LaunchError
         use_demo_domain(args.domain)
         try:
-            return run_demo(args.config, seed=args.seed, without=[n.strip() for n in args.without.split(',') if n.strip()])
+            return run_demo(args.config, seed=args.seed, without=[n.strip() for n in args.without.split(',') if n.strip()],
+                            task_name=args.task)
         except LaunchError as exc:
             print(f'mde demo: {exc}', file=sys.stderr)
             return 2

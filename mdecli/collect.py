@@ -44,7 +44,7 @@ if TYPE_CHECKING:
     from .arms import Spread
     from .launcher import NodeSpec, StackSpec
 
-STEPS = {'rod_in_box': 4, 'rod_in_drawer': 5}
+STEPS = {'rod_in_box': 4, 'rod_in_drawer': 5, 'rod_under_bar': 4}
 
 
 def _perturbed_pick(state, rng: np.random.Generator, rod_name: str):

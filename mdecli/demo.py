@@ -42,13 +42,16 @@ def demo_method(stack) -> tuple[str, list[str]]:
     return ('multi_queue', []) if serves_mde else ('single_model', ['simulator'])
 
 
-def run_demo(config: str, *, seed: int = 0, without: list[str] | tuple[str, ...] = ()) -> int:
-    from mde_core.tasks import load_task
+def run_demo(config: str, *, seed: int = 0, without: list[str] | tuple[str, ...] = (), task_name: str = 'rod_in_box') -> int:
+    from mde_core.tasks import TASK_NAMES, load_task
     from mde_planner.client import PlannerClient, PlannerUnavailable
     from panda_bridge.client import BridgeClient, BridgeUnavailable
 
     from .plan import _feedback_printer
 
+    if task_name not in TASK_NAMES:
+        print(f'mde demo: unknown task {task_name!r}: expected one of {", ".join(TASK_NAMES)}', file=sys.stderr, flush=True)
+        return 2
     stack = load_stack(config, without=without)
     print(f'[demo] bringing up {len(stack.nodes)} nodes from {config}', flush=True)
     launcher = Launcher(stack, out=ErrorsOnly(print))
@@ -57,18 +60,19 @@ def run_demo(config: str, *, seed: int = 0, without: list[str] | tuple[str, ...]
         launcher.start()
         launcher.wait_ready()
         print('[demo] graph is up', flush=True)
-        task = load_task('rod_in_box')
+        task = load_task(task_name)
+        where = task.container
         method, models = demo_method(stack)
         why = ('the stack serves the MDEs' if method == 'multi_queue'
                else 'no MDE service in this stack, so no learned preconditions: the simulator alone')
         with BridgeClient() as arm, PlannerClient() as planner:
             t0 = time.monotonic()
-            state = arm.reset('rod_in_box', seed)
+            state = arm.reset(task_name, seed)
             rod = sorted(r.name for r in state.rods())[seed % len(state.rods())]
             p = state.object(rod).position
-            print(f'[demo] reset rod_in_box (seed {seed}); target {rod} at ({p[0]:.3f}, {p[1]:.3f})', flush=True)
+            print(f'[demo] reset {task_name} (seed {seed}); target {rod} at ({p[0]:.3f}, {p[1]:.3f})', flush=True)
             print(f'[demo] planning with {method}{" (" + ", ".join(models) + ")" if models else ""}: {why}', flush=True)
-            outcome = planner.plan('rod_in_box', method=method, models=models, execute=True, seed=seed,
+            outcome = planner.plan(task_name, method=method, models=models, execute=True, seed=seed,
                                    target_rod=rod, on_feedback=_feedback_printer(sys.stdout))
             print('', flush=True)
             if not outcome.plan_found:
@@ -83,8 +87,8 @@ def run_demo(config: str, *, seed: int = 0, without: list[str] | tuple[str, ...]
             inside = task.in_container(final, rod)
             q = final.object(rod).position
             print(f'[demo] true state at rest: {rod} at ({q[0]:.3f}, {q[1]:.3f}, {q[2]:.3f}): '
-                  f'{"IN the box" if inside else "NOT in the box: " + task.goal_problem(final, rod)}; perceived: '
-                  f'{"in the box" if outcome.goal_reached else "not in the box"} '
+                  f'{f"IN the {where}" if inside else f"NOT in the {where}: " + task.goal_problem(final, rod)}; perceived: '
+                  f'{f"in the {where}" if outcome.goal_reached else f"not in the {where}"} '
                   f'({time.monotonic() - t0:.1f} s)', flush=True)
         return 0 if outcome.goal_reached and inside else 1
     except (LaunchError, BridgeUnavailable, PlannerUnavailable, ValueError) as exc:

@@ -1,12 +1,13 @@
 """`./mde props --task T`: the build sheet of a task's props, read from its task file, for the lab
 that builds them: the rods (cross-section, length, mass, colour), the box or the chest and its
-drawer (outer and inner sizes, walls, the handle, the slide), where each stands in the `world`
+drawer (outer and inner sizes, walls, the handle, the slide), any fixed obstacle (a bar), where each stands in the `world`
 frame (the robot base on the table top, x away from the robot, z up), and the region the rods
 start in. What the models, the MDEs and perception assume is what the file says: props built
 otherwise make every prediction wrong in the same way.
 """
 from __future__ import annotations
 
+import math
 import sys
 from typing import Any
 
@@ -58,6 +59,12 @@ def build_sheet(task_name: str) -> list[str]:
                   f'{_mm(drawer["handle_offset"])} in front of the panel, its axis at z = {_mm(drawer["handle_z"])}',
                   f'  slide travel {_mm(drawer["slide"][0])} to {_mm(drawer["slide"][1])}; friction about '
                   f'{float(drawer.get("friction", 0.0)):.0f} N', '']
+    for ob in task.raw.get('obstacles') or []:
+        c, size = ob['center'], ob['size']
+        turned = f', turned {math.degrees(float(ob["yaw"])):.0f} deg about z' if ob.get('yaw') else ''
+        lines += [f'fixed obstacle {ob.get("name", "")} (a box, fixed to the table or a frame)'.replace('  ', ' '),
+                  f'  {_dims(size)} (x, y, height){turned}; centre at ({_mm(c[0])}, {_mm(c[1])}, {_mm(c[2])}): '
+                  f'underside {_mm(c[2] - size[2] / 2)} above the table', '']
     lines.append(f'the grasp frame may go: x {_mm(task.workspace["x"][0])} to {_mm(task.workspace["x"][1])}, '
                  f'y {_mm(task.workspace["y"][0])} to {_mm(task.workspace["y"][1])}; transit at z = '
                  f'{_mm(task.transit_height)}')

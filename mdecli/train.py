@@ -256,8 +256,8 @@ def tasks_problem(records) -> str:
     task name are rod_in_box (the first bags)."""
     from collections import Counter
 
-    from mde_core.tasks import TASK_NAMES
-    container = {'rod_in_box': 'box', 'rod_in_drawer': 'drawer'}
+    from mde_core.tasks import TASK_NAMES, load_task
+    container = {name: load_task(name).container for name in TASK_NAMES}
     unknown: Counter = Counter()
     mismatched: Counter = Counter()
     for r in records:

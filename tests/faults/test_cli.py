@@ -26,6 +26,14 @@ def test_a_bad_stack_file_is_one_line_from_every_command(command, config, says):
     assert len(lines) == 1 and lines[0].startswith(f'mde {command}: ') and says in lines[0], err
 
 
+def test_demo_refuses_an_unknown_task_in_one_line_before_starting_a_node():
+    code, out, err = _run('demo', '--task', 'rod_in_bin')
+    assert code == 2, out + err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert lines == ["mde demo: unknown task 'rod_in_bin': expected one of rod_in_box, rod_in_drawer, rod_under_bar"], err
+    assert 'bringing up' not in out
+
+
 def test_every_subcommand_reports_a_missing_file_the_same_way(monkeypatch, capsys):
     """Whatever a subcommand's handler opens, a missing file ends as `mde <command>: ...`, exit
     code 2, without a traceback; an unexpected error keeps its traceback."""
@@ -54,7 +62,17 @@ def test_props_prints_the_task_files_build_sheet_and_refuses_an_unknown_task():
     assert 'chest 360 x 300 x 120 mm' in out and f'floor at z = {1000 * drawer["bottom_z"]:.0f} mm' in out, out
     assert 'rod_1 (blue): 260 mm long, 18 x 18 mm cross-section, 661 g' in out, out
     code, out, err = _run('props', '--task', 'rod_on_shelf')
-    assert code == 2 and err.strip() == "mde props: unknown task 'rod_on_shelf': expected one of rod_in_box, rod_in_drawer", err
+    assert code == 2 and err.strip() == ("mde props: unknown task 'rod_on_shelf': expected one of rod_in_box, "
+                                         'rod_in_drawer, rod_under_bar'), err
+
+
+def test_props_lists_a_fixed_obstacle_for_the_lab_to_build():
+    code, out, err = _run('props', '--task', 'rod_under_bar')
+    assert code == 0, out + err
+    assert 'fixed obstacle bar' in out and '360 x 60 x 20 mm (x, y, height); centre at (500 mm, 200 mm, 140 mm)' in out
+    assert 'underside 130 mm above the table' in out
+    code, out, _ = _run('props', '--task', 'rod_in_box')
+    assert code == 0 and 'obstacle' not in out
 
 
 def test_env_works_in_a_set_euo_pipefail_shell():

@@ -22,7 +22,7 @@ def _task(tmp_path, obstacles: str) -> T.Task:
 
 
 def test_the_paper_tasks_have_no_obstacles_and_an_empty_list_changes_nothing(tmp_path):
-    for name in T.TASK_NAMES:
+    for name in T.PAPER_TASKS:
         assert 'obstacle' not in build_scene_xml(T.load_task(name))
     empty = _task(tmp_path, '[]')
     assert build_scene_xml(empty) == build_scene_xml(T.load_task('rod_in_box')).replace(

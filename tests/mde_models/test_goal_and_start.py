@@ -7,11 +7,12 @@ import pytest
 from helpers import holding, rod, scene
 from mde_core.geometry import quat_from_yaw, quat_multiply, yaw_of
 from mde_core.skills import SkillError, drop_calls, drop_region, generate_calls, pick_calls
-from mde_core.tasks import TASK_NAMES, load_task, rod_corners
+from mde_core.tasks import PAPER_TASKS, TASK_NAMES, load_task, rod_corners
 from mde_core.world import ObjectState
 
 BOX = load_task('rod_in_box')
 DRAWER = load_task('rod_in_drawer')
+BAR = load_task('rod_under_bar')
 OPEN = 0.16          # a drawer opening the first pull reaches
 
 
@@ -31,7 +32,7 @@ def inner(task, opening=OPEN):
     return lo, hi
 
 
-@pytest.mark.parametrize('task', [BOX, DRAWER], ids=TASK_NAMES)
+@pytest.mark.parametrize('task', [BOX, DRAWER], ids=PAPER_TASKS)   # the lean's numbers are for a 0.10 deep container
 def test_goal_flat_inside_leaning_across_and_beside(task):
     lo, hi = inner(task)
     spec = task.rod('rod_1')           # the longer rod
@@ -65,7 +66,7 @@ def test_goal_flat_inside_leaning_across_and_beside(task):
     assert '-y inner wall' in task.goal_problem(with_rod(task, turned), 'rod_0')
 
 
-@pytest.mark.parametrize('task', [BOX, DRAWER], ids=TASK_NAMES)
+@pytest.mark.parametrize('task', [BOX, DRAWER, BAR], ids=TASK_NAMES)
 def test_a_rod_perceived_a_little_into_the_floor_is_in_and_one_under_it_is_not(task):
     lo, hi = inner(task)
     region_lo, region_hi, _, _ = drop_region(with_rod(task, rod(task, 'rod_0', 0.5, 0.2, 0.0)), task)
@@ -145,7 +146,9 @@ def test_1000_start_states_keep_clear_of_the_container_at_full_opening(task_name
             assert (ends[:, 1] >= view_y[0] + m).all() and (ends[:, 1] <= view_y[1] - m).all()
     # and the check had something to bite on: the sampler puts rods (with the hand's footprint)
     # right up to the keep-out, not only far from it (seen: within 0.05 mm in both tasks)
-    assert nearest < 0.005, f'no start state came within {nearest * 1e3:.1f} mm of a keep-out rectangle'
+    # (rod_under_bar's rods lie under its bar, never that close to the box: there the check is the one above)
+    if task_name in PAPER_TASKS:
+        assert nearest < 0.005, f'no start state came within {nearest * 1e3:.1f} mm of a keep-out rectangle'
 
 
 def test_start_problem_names_the_part_in_the_way():
@@ -174,7 +177,7 @@ def _placed(state, call):
     return pos, q
 
 
-@pytest.mark.parametrize('task', [BOX, DRAWER], ids=TASK_NAMES)
+@pytest.mark.parametrize('task', [BOX, DRAWER], ids=PAPER_TASKS)   # containers long along x
 @pytest.mark.parametrize('offset,ee_yaw', [(0.0, 0.0), (0.09, 0.4), (-0.09, -1.2), (0.05, 2.8)])
 def test_drops_put_the_held_rods_centre_at_and_around_the_container_centre(task, offset, ee_yaw):
     state = holding(task, 'rod_0', [0.45, 0.10, 0.18], offset=offset, yaw=ee_yaw, opening=OPEN)

@@ -28,7 +28,7 @@ def _pick(task: T.Task):
 
 def test_the_paper_tasks_give_no_model_options_and_their_simulator_is_the_default_one():
     sim = make_model('simulator', workers=1)
-    for name in T.TASK_NAMES:
+    for name in T.PAPER_TASKS:
         task = T.load_task(name)
         assert task.model_options('simulator') == {}
         assert sim.options_for(task) == sim.options

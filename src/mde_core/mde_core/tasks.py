@@ -20,7 +20,9 @@ import yaml
 from .geometry import gripper_down_quat, pitch_of_axis, quat_from_yaw, quat_to_matrix
 from .world import BOX, DRAWER, ObjectState, WorldState, held_object
 
-TASK_NAMES = ('rod_in_box', 'rod_in_drawer')
+# The paper's two tasks, and a third in which the fast models are not enough (tasks/rod_under_bar.yaml)
+PAPER_TASKS = ('rod_in_box', 'rod_in_drawer')
+TASK_NAMES = PAPER_TASKS + ('rod_under_bar',)
 # A rod resting against a wall or on the floor overlaps it by up to a few millimetres (soft
 # contacts); the goal test forgives that much.
 GOAL_CONTACT_TOL = 0.003
@@ -442,7 +444,7 @@ def d_max_by_skill() -> dict[str, float]:
 
 
 def load_task(name: str) -> Task:
-    """Load a task by name (`rod_in_box`, `rod_in_drawer`) or from a YAML path."""
+    """Load a task by name (TASK_NAMES: `rod_in_box`, `rod_in_drawer`, `rod_under_bar`) or from a YAML path."""
     if name in _CACHE:
         return _CACHE[name]
     path = pathlib.Path(name) if name.endswith('.yaml') else task_dir() / f'{name}.yaml'

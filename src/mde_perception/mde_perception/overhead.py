@@ -261,7 +261,7 @@ class OverheadRodDetector:
             base = min(base, cfg.conf_border)
         if pieces > 1 and complete:
             problems.append(f'{who}: mask split into {pieces} pieces (something lies across the rod: crossing '
-                            f'rod or the arm); extent still complete')
+                            f'rod, the arm or a fixed obstacle such as a bar over it); extent still complete')
         if g_fit < 1.0:
             problems.append(f'{who}: points fit a bar of its size poorly ({(1 - inside) * 100:.0f} % outside, '
                             f'residual {resid:.2f} of its width)')
