@@ -44,7 +44,12 @@ if TYPE_CHECKING:
     from .arms import Spread
     from .launcher import NodeSpec, StackSpec
 
-STEPS = {'rod_in_box': 4, 'rod_in_drawer': 5, 'rod_under_bar': 4}
+
+
+def steps_per_episode(task) -> int:
+    """Skill calls a direct-collection episode makes at most: the task file's
+    `collect.steps_per_episode` (common.yaml: 4, a pick and a drop twice; rod_in_drawer: 5)."""
+    return int(task.raw['collect']['steps_per_episode'])
 
 
 def _perturbed_pick(state, rng: np.random.Generator, rod_name: str):
@@ -137,7 +142,7 @@ class DirectEpisodes:
         state = eyes.reset(self.task_name, ep_seed) if eyes is not None else world.reset(self.task_name, ep_seed)
         truth = world.true_state()
         episode_id = f'{self.task_name}-direct-{ep_seed}'
-        for step in range(STEPS[self.task_name]):
+        for step in range(steps_per_episode(self.task)):
             call = None
             for _ in range(20):
                 if not state.rods():
@@ -199,10 +204,11 @@ def collect_direct(task: str, episodes: int, out: str, seed: int = 0, *, quiet: 
     (the same bag from 1 or N processes)."""
     import multiprocessing
 
+    from mde_core.tasks import TASK_NAMES, load_task
     from mde_estimators.bags import BagError, TransitionBagWriter
     from tqdm import tqdm
-    if task not in STEPS:
-        print(f'mde collect: unknown task {task!r}: expected one of {", ".join(STEPS)}', file=sys.stderr)
+    if task not in TASK_NAMES:
+        print(f'mde collect: unknown task {task!r}: expected one of {", ".join(TASK_NAMES)}', file=sys.stderr)
         return 2
     if workers < 1:
         print(f'mde collect: --workers must be at least 1, got {workers}', file=sys.stderr)
@@ -215,7 +221,7 @@ def collect_direct(task: str, episodes: int, out: str, seed: int = 0, *, quiet: 
         print(f'mde collect: {exc}', file=sys.stderr)
         return 2
     what = 'direct, perceived' if perceive else 'direct'
-    bar = tqdm(total=episodes * STEPS[task], desc=f'{task} ({what}, {workers} worker{"s" * (workers > 1)})',
+    bar = tqdm(total=episodes * steps_per_episode(load_task(task)), desc=f'{task} ({what}, {workers} worker{"s" * (workers > 1)})',
                unit='skill', disable=quiet)
     seeds = range(seed, seed + episodes)
     per_episode: Iterable[list[tuple[bytes, str]]]

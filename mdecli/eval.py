@@ -455,7 +455,8 @@ def run_eval(args: Any) -> int:
             launcher = _launcher(args)
             launcher.start()
             launcher.wait_ready()
-        tasks = args.tasks or ['rod_in_box', 'rod_in_drawer']
+        from mde_core.tasks import PAPER_TASKS
+        tasks = args.tasks or list(PAPER_TASKS)   # rod_under_bar: named, until it has MDEs of its own
         plan_list = plan_order(tasks, range(args.seed_base, args.seed_base + args.seeds),
                                lambda t: methods_for(load_task(t), args.methods))
         t0 = time.time()

@@ -20,9 +20,20 @@ import yaml
 from .geometry import gripper_down_quat, pitch_of_axis, quat_from_yaw, quat_to_matrix
 from .world import BOX, DRAWER, ObjectState, WorldState, held_object
 
-# The paper's two tasks, and a third in which the fast models are not enough (tasks/rod_under_bar.yaml)
+# The paper's two tasks. The stack's tasks are every task file in tasks/ but common.yaml (a new
+# task is a new file there), the paper's first, then the others by name: today a third,
+# rod_under_bar, in which the fast models are not enough.
 PAPER_TASKS = ('rod_in_box', 'rod_in_drawer')
-TASK_NAMES = PAPER_TASKS + ('rod_under_bar',)
+
+
+def _shipped_task_names() -> tuple[str, ...]:
+    here = importlib.resources.files('mde_core') / 'tasks'
+    names = sorted(p.name.removesuffix('.yaml') for p in here.iterdir()
+                   if p.name.endswith('.yaml') and p.name != 'common.yaml')
+    return tuple([n for n in PAPER_TASKS if n in names] + [n for n in names if n not in PAPER_TASKS])
+
+
+TASK_NAMES = _shipped_task_names()
 # A rod resting against a wall or on the floor overlaps it by up to a few millimetres (soft
 # contacts); the goal test forgives that much.
 GOAL_CONTACT_TOL = 0.003

@@ -32,6 +32,8 @@ generators:          # the task-oriented skill parameters (skills.py); they set 
     heights: [0.015, 0.04]       # the rod's lowest point this far above the rim (m)
     finger_reach: 0.035          # the closed fingers' outer faces from the rod's axis: they stay inside the region too
     edge_margin: 0.005           # the rod's and the fingers' footprint keep this far inside the region
+collect:             # ./mde collect --direct (mdecli/collect.py)
+  steps_per_episode: 4         # skill calls an episode makes at most: a pick and a drop, twice
 goal:                # the goal test (Task.goal_problem): the target rod lies in the container
   # true: its whole body inside the inner walls and below the rim, so a rod standing on an end in
   # the box (its top above the rim) is not in it, and the planner does not pick a standing rod

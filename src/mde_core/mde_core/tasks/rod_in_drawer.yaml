@@ -35,3 +35,5 @@ planner:
   weights: [10.0, 1.1, 1.0]
   eps: 10.0                    # paper: 10 in RodInDrawer
   drawer_open_target: 0.14     # the heuristic counts how far the drawer still is from this opening (m)
+collect:
+  steps_per_episode: 5         # a pull, a pick and a drop, then a second pull and a pick
