@@ -445,10 +445,23 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     ap.add_argument('--seeds', type=int, default=24)
     ap.add_argument('--first-seed', type=int, default=seeds.ranges()['task_design'][0])
-    ap.add_argument('--candidates', nargs='+', default=list(CANDIDATES), choices=list(CANDIDATES))
+    ap.add_argument('--candidates', nargs='+', default=list(CANDIDATES),
+                    help=f'names ({", ".join(CANDIDATES)}) or task files (.yaml): a file is measured under its '
+                         'task name, with the designed grasp of --grasp')
+    ap.add_argument('--grasp', choices=list(GRASPS), default='end', help='the ceiling\'s grasp for a candidate given as a file')
     ap.add_argument('--out', default=str(ROOT / 'bench/results/task_candidates.md'))
     ap.add_argument('--report-only', action='store_true', help='measure nothing: the report from the kept episodes')
     args = ap.parse_args()
+    for i, c in enumerate(args.candidates):
+        if c.endswith('.yaml'):   # a file of one's own: registered for this run under its task's name
+            path = pathlib.Path(c).resolve()
+            name = load_task(str(path)).name
+            shown = str(path.relative_to(ROOT)) if path.is_relative_to(ROOT) else str(path)
+            CANDIDATES[name] = (shown, args.grasp, f'a candidate from {shown}')
+            args.candidates[i] = name
+        elif c not in CANDIDATES:
+            print(f'unknown candidate {c!r}: one of {", ".join(CANDIDATES)}, or a task file (.yaml)', file=sys.stderr)
+            return 2
     lo, hi = seeds.ranges()['task_design']
     if not (lo <= args.first_seed and args.first_seed + args.seeds - 1 <= hi):
         print(f'seeds must lie in the task_design range {lo}-{hi} (config/seeds.yaml)', file=sys.stderr)
