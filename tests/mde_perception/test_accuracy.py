@@ -35,6 +35,40 @@ def test_rod_in_box_layouts(box_world, seed):
     assert np.allclose(box.position, load_task('rod_in_box').box_object().position) and r.sources['box'] == 'task'
 
 
+@pytest.fixture(scope='module')
+def bar_world():
+    from panda_emulation.emulator import EmulatedWorld
+    return EmulatedWorld('rod_under_bar', sensor_model='none')
+
+
+@pytest.mark.parametrize('seed', [0, 1, 2])
+def test_rod_under_bar_layouts_with_the_bar_across_both_rods(bar_world, seed):
+    """The bar hides each rod's middle from the overhead camera: each mask comes in two pieces,
+    and the rod is still placed from its whole extent."""
+    bar_world.reset('rod_under_bar', seed)
+    r = perceive(PerceptionPipeline('rod_under_bar'), bar_world)
+    assert sorted(r.problems) == sorted(f'overhead: {n} ({c}): mask split into 2 pieces (something lies across the '
+                                        'rod: crossing rod, the arm or a fixed obstacle such as a bar over it); '
+                                        'extent still complete' for n, c in (('rod_0', 'red'), ('rod_1', 'blue'))), r.problems
+    for name, pos_err, yaw_err in _errors(r.state, bar_world.true_state()):
+        assert pos_err < 0.002 and yaw_err < 1.0, (name, pos_err, yaw_err)
+        assert r.sources[name] == 'overhead' and r.state.object(name).confidence >= 0.9
+
+
+def test_rod_under_bar_under_the_d435_model():
+    """The same through a D435-class sensor model and the emulated cell's calibration, as the
+    graph's perception sees it."""
+    from panda_emulation.emulator import EmulatedWorld
+
+    from mdecli.perceived import PerceivedWorld
+    eyes = PerceivedWorld(EmulatedWorld('rod_under_bar', sensor_model='d435'))
+    for seed in (3, 4):
+        state = eyes.reset('rod_under_bar', seed)
+        for name, pos_err, yaw_err in _errors(state, eyes.world.true_state()):
+            assert pos_err < 0.004 and yaw_err < 1.0, (seed, name, pos_err, yaw_err)
+            assert state.object(name).confidence >= 0.9
+
+
 @pytest.mark.parametrize('seed', [0, 1, 2])
 def test_rod_in_drawer_layouts_and_opening(drawer_world, seed):
     drawer_world.reset('rod_in_drawer', seed)
