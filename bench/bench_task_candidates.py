@@ -137,7 +137,7 @@ def ceiling(world: EmulatedWorld, task_arg: str, seed: int, rod: str, grasp: str
     reach the goal, the other generated drops from the same start. (first-drop run, summary)."""
     s0 = world.reset(task_arg, seed)
     task = world.task
-    pick = pick_calls(s0, rod, task=task)[GRASPS[grasp]]
+    pick = pick_calls(s0, rod, task=task, keep_blocked=True)[GRASPS[grasp]]
     r = world.execute(pick)
     if not r.success:
         run = execute(world, task_arg, seed, rod, [pick])
@@ -160,7 +160,7 @@ def ceiling(world: EmulatedWorld, task_arg: str, seed: int, rod: str, grasp: str
 def best_plan(model, s0: WorldState, rod: str, task: Task) -> tuple[list[SkillCall], str, int]:
     """The cheapest pick-then-drop plan the model predicts puts the rod in the container (the
     skills' path length, the planner's cost): (plan or [], grasp index, predictions made)."""
-    picks = pick_calls(s0, rod, task=task)
+    picks = pick_calls(s0, rod, task=task, keep_blocked=True)
     after = model.predict([s0] * len(picks), picks, task)
     states, calls, firsts = [], [], []
     for i, (pick, pred) in enumerate(zip(picks, after)):
@@ -197,7 +197,7 @@ def picks_and_trusted(world: EmulatedWorld, task_arg: str, seed: int, rod: str, 
     predicts puts the rod in the container (generated from its own predicted state), executed."""
     task = world.task
     s0 = world.reset(task_arg, seed)
-    picks = pick_calls(s0, rod, task=task)
+    picks = pick_calls(s0, rod, task=task, keep_blocked=True)
     ana = models['analytical_pick_place']
     rows: list[dict] = []
     trusted: dict = {'exists': False, 'grasp': 'none', 'tried': []}

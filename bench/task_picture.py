@@ -65,7 +65,7 @@ def main() -> int:
     rod = f'rod_{args.seed % 2}'
     _, frames = world.capture(['overhead_camera'])
     overhead = frames['overhead_camera'][0]
-    pick = pick_calls(s0, rod, task=world.task)[1]   # the end grasp nearest the box
+    pick = pick_calls(s0, rod, task=world.task, keep_blocked=True)[1]   # the end grasp nearest the box
     r = world.execute(pick)
     after_pick = side_view(world)
     drop = drop_calls(r.final_state, world.task)[0]

@@ -22,7 +22,7 @@ def episode():
     world = EmulatedWorld(sensor_model='none')
     s0 = world.reset('rod_under_bar', SEED)
     rod = f'rod_{SEED % 2}'
-    pick = pick_calls(s0, rod, task=world.task)[1]
+    pick = pick_calls(s0, rod, task=world.task, keep_blocked=True)[1]
     r1 = world.execute(pick)
     drop = drop_calls(r1.final_state, world.task)[0]
     r2 = world.execute(drop)
@@ -59,9 +59,14 @@ def test_the_simulator_predicts_both_steps_within_d_max_and_the_analytical_model
     assert state_deviation(drop_sim, episode['r2'].final_state) < d_max['lift_and_drop']
 
 
-def test_the_bar_blocks_a_grasp_at_the_rod_s_centre(episode):
+def test_the_bar_blocks_a_grasp_at_the_rod_s_centre_and_the_generator_leaves_such_grasps_out(episode):
     world = episode['world']
     s0 = world.reset('rod_under_bar', SEED)
-    centre = pick_calls(s0, episode['rod'], task=world.task)[0]
-    r = world.execute(centre)
+    every = pick_calls(s0, episode['rod'], task=world.task, keep_blocked=True)
+    r = world.execute(every[0])                      # the centre, under the bar
     assert not r.success and 'not between the fingers' in r.message, r.message
+    # the task's generator offers only the grasps the hand can come down to: the two ends
+    offered = pick_calls(s0, episode['rod'], task=world.task)
+    assert [list(c.params) for c in offered] == [list(every[1].params), list(every[2].params)]
+    assert "meets the fixed obstacle 'bar'" in TASK.grasp_blocked(*every[0].params)
+    assert TASK.grasp_blocked(*every[1].params) == ''

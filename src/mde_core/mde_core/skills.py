@@ -378,10 +378,14 @@ def standing_problem(rod: ObjectState) -> str:
             'then plan again')
 
 
-def pick_calls(state: WorldState, rod_name: str, *, n: int | None = None, task: Task | None = None) -> list[SkillCall]:
+def pick_calls(state: WorldState, rod_name: str, *, n: int | None = None, task: Task | None = None,
+               keep_blocked: bool = False) -> list[SkillCall]:
     """Grasps across the rod: at its centre, near each end, and half way out each side; none for
-    a rod standing on an end (standing_problem)."""
-    cfg = _generator(task or task_for_state(state), 'pick')
+    a rod standing on an end (standing_problem). A grasp the hand cannot come down to, a fixed
+    obstacle of the task in its way (Task.grasp_blocked: a bar over the rod), is left out unless
+    `keep_blocked` (a bench that measures every grasp)."""
+    task = task or task_for_state(state)
+    cfg = _generator(task, 'pick')
     rod = state.object(rod_name)
     if standing_problem(rod):
         return []
@@ -394,6 +398,8 @@ def pick_calls(state: WorldState, rod_name: str, *, n: int | None = None, task: 
     calls = []
     for off in offsets:
         xy = rod.position[:2] + off * axis
+        if not keep_blocked and task.grasp_blocked(float(xy[0]), float(xy[1]), float(rod.position[2]), yaw):
+            continue
         calls.append(SkillCall('pick', rod_name, [xy[0], xy[1], rod.position[2], yaw]))
     return calls
 

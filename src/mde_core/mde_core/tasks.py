@@ -57,6 +57,44 @@ class Surface:
 
 
 @dataclass(frozen=True)
+class Obstacle:
+    """A fixed box of the scene (a task file's `obstacles:` entry): centre and full size (m),
+    turned by yaw about z."""
+    name: str
+    center: tuple[float, ...]
+    size: tuple[float, ...]
+    yaw: float = 0.0
+
+    @property
+    def bottom(self) -> float:
+        return self.center[2] - self.size[2] / 2.0
+
+    def corners_xy(self) -> np.ndarray:
+        """Its footprint on the table plane, 4 x 2."""
+        return _rectangle(self.center[0], self.center[1], self.size[0], self.size[1], self.yaw)
+
+
+def _rectangle(x: float, y: float, length: float, width: float, yaw: float) -> np.ndarray:
+    c, s = math.cos(yaw), math.sin(yaw)
+    u, v = np.array([c, s]) * length / 2.0, np.array([-s, c]) * width / 2.0
+    centre = np.array([x, y])
+    return np.array([centre + u + v, centre - u + v, centre - u - v, centre + u - v])
+
+
+def rectangles_overlap(a: np.ndarray, b: np.ndarray) -> bool:
+    """Whether two convex quadrilaterals (4 x 2 corners, in order) overlap: no edge normal of
+    either separates them."""
+    for poly in (a, b):
+        for i in range(4):
+            edge = poly[(i + 1) % 4] - poly[i]
+            normal = np.array([-edge[1], edge[0]])
+            pa, pb = a @ normal, b @ normal
+            if pa.max() < pb.min() or pb.max() < pa.min():
+                return False
+    return True
+
+
+@dataclass(frozen=True)
 class RodSpec:
     name: str
     color: str
@@ -103,6 +141,22 @@ class Task:
     @property
     def default_models(self) -> list[str]:
         return list(self.raw['models'])
+
+    def obstacles(self) -> list[Obstacle]:
+        """The task file's fixed obstacles (`obstacles:`, static boxes; scene_mjcf builds them),
+        each with its name, centre, full size and yaw; [] for a task without any."""
+        out = []
+        for i, ob in enumerate(self.raw.get('obstacles') or []):
+            name = str(ob.get('name', i))
+            try:
+                center = tuple(float(v) for v in ob['center'])
+                size = tuple(float(v) for v in ob['size'])
+            except (KeyError, TypeError, ValueError):
+                raise TaskError(f'task {self.name}: obstacle {name!r} needs a center and a size of 3 numbers each') from None
+            if len(center) != 3 or len(size) != 3 or min(size) <= 0.0:
+                raise TaskError(f'task {self.name}: obstacle {name!r} needs a center and a positive size of 3 numbers each')
+            out.append(Obstacle(name, center, size, float(ob.get('yaw', 0.0))))
+        return out
 
     def model_options(self, model: str) -> dict[str, Any]:
         """The options this task gives one model over its defaults (models.yaml): the task file's
@@ -337,6 +391,19 @@ class Task:
         hx = (pz - z) * t
         hy = hx * float(cam.get('aspect', 4.0 / 3.0))
         return (px - hx, px + hx), (py - hy, py + hy)
+
+    def grasp_blocked(self, x: float, y: float, z: float, yaw: float) -> str:
+        """'' when the hand can come down to a grasp at (x, y, z) with heading yaw; otherwise the
+        fixed obstacle in its way: one whose footprint meets the hand's (start.hand_footprint, along
+        and across the grasped rod) and that lies between the grasp's height and the transit height,
+        which the hand descends through."""
+        along, across = (float(v) for v in self.start['hand_footprint'])
+        hand = _rectangle(x, y, along, across, yaw)
+        for ob in self.obstacles():
+            if ob.bottom < self.transit_height and ob.center[2] + ob.size[2] / 2.0 > z \
+                    and rectangles_overlap(hand, ob.corners_xy()):
+                return f'the hand coming down to ({x:.3f}, {y:.3f}) meets the fixed obstacle {ob.name!r}'
+        return ''
 
     def start_problem(self, x: float, y: float, yaw: float, spec: RodSpec) -> str:
         """'' when a rod may start at (x, y, yaw); otherwise why not: its pick footprint overlaps
