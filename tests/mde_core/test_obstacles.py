@@ -64,3 +64,43 @@ def test_the_design_candidates_load_and_compile():
         task = T.load_task(str(path))
         mujoco.MjModel.from_xml_string(build_scene_xml(task))
         assert task.raw['planner']['d_max'] == T.load_task('rod_in_box').raw['planner']['d_max']
+
+
+def _named(tmp_path, name: str, obstacles: str) -> T.Task:
+    """rod_in_box with these obstacles, in a file (and a task) of its own name: load_task keeps a
+    task by its file's path."""
+    path = tmp_path / f'{name}.yaml'
+    path.write_text(f'include: {T.task_dir() / "rod_in_box.yaml"}\nname: {name}\nobstacles: {obstacles}\n')
+    return T.load_task(str(path))
+
+
+def test_the_task_reads_its_obstacles_and_refuses_a_malformed_one(tmp_path):
+    task = _task(tmp_path, f'[{BAR}]')
+    [bar] = task.obstacles()
+    assert bar.name == 'bar' and bar.center == (0.50, 0.12, 0.14) and bar.size == (0.06, 0.36, 0.02)
+    assert bar.yaw == pytest.approx(0.3) and bar.bottom == pytest.approx(0.13)
+    assert T.load_task('rod_in_box').obstacles() == []
+    with pytest.raises(T.TaskError, match="obstacle 'post' needs a center and a positive size"):
+        _named(tmp_path, 'post', '[{name: post, center: [0.5, 0.1, 0.1], size: [0.1, 0.0, 0.1]}]').obstacles()
+
+
+def test_rectangles_overlap_turned_or_not():
+    square = T._rectangle(0.0, 0.0, 1.0, 1.0, 0.0)
+    assert T.rectangles_overlap(square, T._rectangle(0.9, 0.0, 1.0, 1.0, 0.0))
+    assert not T.rectangles_overlap(square, T._rectangle(1.1, 0.0, 1.0, 1.0, 0.0))
+    # a diamond whose corner reaches in past the square's corner region only along the diagonal
+    assert not T.rectangles_overlap(square, T._rectangle(1.2, 1.2, 1.0, 1.0, math.pi / 4))
+    assert T.rectangles_overlap(square, T._rectangle(1.1, 0.0, 1.0, 1.0, math.pi / 4))
+
+
+def test_a_grasp_is_blocked_by_an_obstacle_in_the_hand_s_way_down_and_by_no_other(tmp_path):
+    # the hand's footprint (start.hand_footprint): 0.064 along the rod (x at yaw 0), 0.208 across it
+    over = _named(tmp_path, 'over', '[{name: bar, center: [0.50, 0.10, 0.14], size: [0.36, 0.06, 0.02]}]')
+    assert "meets the fixed obstacle 'bar'" in over.grasp_blocked(0.50, 0.10, 0.01, 0.0)
+    assert "meets the fixed obstacle 'bar'" in over.grasp_blocked(0.50, 0.10 + 0.104 + 0.029, 0.01, 0.0)
+    assert over.grasp_blocked(0.50, 0.10 + 0.104 + 0.031, 0.01, 0.0) == ''   # the footprint ends short of it
+    assert over.grasp_blocked(0.72, 0.10, 0.01, 0.0) == ''                   # beyond the bar's end
+    high = _named(tmp_path, 'high', '[{name: shelf, center: [0.50, 0.10, 0.25], size: [0.36, 0.06, 0.02]}]')
+    assert high.grasp_blocked(0.50, 0.10, 0.01, 0.0) == ''                   # above the transit height (0.18)
+    low = _named(tmp_path, 'low', '[{name: kerb, center: [0.50, 0.10, 0.005], size: [0.36, 0.06, 0.01]}]')
+    assert low.grasp_blocked(0.50, 0.10, 0.03, 0.0) == ''                    # below the grasp
