@@ -183,6 +183,10 @@ def _wrong_cells(r: dict[str, Any]) -> str:
     return f"{r['wrong_steps']} | {per}"
 
 
+def _count(n: int, what: str) -> str:
+    return f'{n} {what}' + ('' if n == 1 else 's')
+
+
 def closed_loop_line(rows: dict[str, Any]) -> str:
     """One sentence on the closed-loop methods of a task: steps that went wrong on the arm per goal
     reached, fewest first, and whether multi_queue has the fewest ('' without closed-loop rows)."""
@@ -192,9 +196,9 @@ def closed_loop_line(rows: dict[str, Any]) -> str:
         return ''
     per = {m: (r['wrong_steps'] / r['goals_perceived'] if r['goals_perceived'] else math.inf) for m, r in closed.items()}
     order = sorted(per, key=lambda m: (per[m], m))
-    cells = '; '.join(f"{m} {per[m]:.2f} ({closed[m]['wrong_steps']} steps, {closed[m]['goals_perceived']}/"
-                      f"{closed[m]['n']} goals, {closed[m]['replans']} replans)" if math.isfinite(per[m])
-                      else f"{m}: no goal ({closed[m]['wrong_steps']} steps)" for m in order)
+    cells = '; '.join(f"{m} {per[m]:.2f} ({_count(closed[m]['wrong_steps'], 'step')}, {closed[m]['goals_perceived']}/"
+                      f"{closed[m]['n']} goals, {_count(closed[m]['replans'], 'replan')})" if math.isfinite(per[m])
+                      else f"{m}: no goal ({_count(closed[m]['wrong_steps'], 'step')})" for m in order)
     text = f'Closed loop, steps over d_max per goal reached (fewest first): {cells}.'
     if 'multi_queue' in per and len(per) > 1:
         best = min(per.values())

@@ -59,8 +59,8 @@ def test_steps_that_went_wrong_are_counted_per_goal_and_the_closed_loop_methods_
     text = write_tables(summarize_runs(runs), tmp_path, ['# t'])
     assert '| 1 | 1 | 0.50 |' in text        # multi_queue: 1 replan, 1 wrong step, 0.5 per goal reached
     assert '| 7 | 4 | 4.00 |' in text        # analytical alone: 7 replans, 4 wrong steps, 1 goal
-    assert ('Closed loop, steps over d_max per goal reached (fewest first): multi_queue 0.50 (1 steps, 2/2 goals, '
-            '1 replans); single_model (analytical_pick_place) 4.00 (4 steps, 1/2 goals, 7 replans). '
+    assert ('Closed loop, steps over d_max per goal reached (fewest first): multi_queue 0.50 (1 step, 2/2 goals, '
+            '1 replan); single_model (analytical_pick_place) 4.00 (4 steps, 1/2 goals, 7 replans). '
             'multi_queue has the fewest.') in text
     assert 'multi_queue does not have the fewest' not in text
     worse = [dict(r, steps=_steps(*[0.5] * 5)) if r['method'] == 'multi_queue+closed_loop' else r for r in runs]
