@@ -109,14 +109,16 @@ def choose_call(state, task, rng: np.random.Generator, step: int):
 
 def _valid(call, state, task) -> bool:
     """A call the planner could make: valid, its precondition holding, and, for a pick, a grasp the
-    hand can come down to (Task.grasp_blocked: no fixed obstacle in its way; the generators offer no
+    hand can come down to (tasks.grasp_blocked: no fixed obstacle in its way; the generators offer no
     other, so a blocked grasp would teach the MDEs a case the planner never meets)."""
+    from mde_core.tasks import grasp_blocked
+
     from mde_core import skills
     try:
         skills.validate(call, state, task)
     except skills.SkillError:
         return False
-    if call.skill == 'pick' and task.grasp_blocked(*(float(v) for v in call.params[:4])):
+    if call.skill == 'pick' and grasp_blocked(task, *(float(v) for v in call.params[:4])):
         return False
     return skills.precondition(call, state, task)[0]
 

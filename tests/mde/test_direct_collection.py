@@ -50,7 +50,7 @@ def test_direct_collection_refuses_a_worker_count_below_one(tmp_path, capsys):
 def test_a_direct_episode_in_rod_under_bar_draws_no_grasp_under_the_bar(tmp_path):
     """The planner is offered no blocked grasp (the pick generator leaves them out), so the
     collection draws none either: every pick of an episode is one the hand can come down to."""
-    from mde_core.tasks import load_task
+    from mde_core.tasks import grasp_blocked, load_task
 
     from mdecli.collect import collect_direct
     task = load_task('rod_under_bar')
@@ -59,4 +59,4 @@ def test_a_direct_episode_in_rod_under_bar_draws_no_grasp_under_the_bar(tmp_path
     picks = [r.transition.skill for r in _rows(out) if r.transition.skill.skill == 'pick']
     assert picks
     for call in picks:
-        assert task.grasp_blocked(*(float(v) for v in call.params[:4])) == '', call
+        assert grasp_blocked(task, *(float(v) for v in call.params[:4])) == '', call

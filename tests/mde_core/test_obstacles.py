@@ -76,12 +76,12 @@ def _named(tmp_path, name: str, obstacles: str) -> T.Task:
 
 def test_the_task_reads_its_obstacles_and_refuses_a_malformed_one(tmp_path):
     task = _task(tmp_path, f'[{BAR}]')
-    [bar] = task.obstacles()
+    [bar] = T.obstacles_of(task)
     assert bar.name == 'bar' and bar.center == (0.50, 0.12, 0.14) and bar.size == (0.06, 0.36, 0.02)
     assert bar.yaw == pytest.approx(0.3) and bar.bottom == pytest.approx(0.13)
-    assert T.load_task('rod_in_box').obstacles() == []
+    assert T.obstacles_of(T.load_task('rod_in_box')) == []
     with pytest.raises(T.TaskError, match="obstacle 'post' needs a center and a positive size"):
-        _named(tmp_path, 'post', '[{name: post, center: [0.5, 0.1, 0.1], size: [0.1, 0.0, 0.1]}]').obstacles()
+        T.obstacles_of(_named(tmp_path, 'post', '[{name: post, center: [0.5, 0.1, 0.1], size: [0.1, 0.0, 0.1]}]'))
 
 
 def test_rectangles_overlap_turned_or_not():
@@ -96,11 +96,11 @@ def test_rectangles_overlap_turned_or_not():
 def test_a_grasp_is_blocked_by_an_obstacle_in_the_hand_s_way_down_and_by_no_other(tmp_path):
     # the hand's footprint (start.hand_footprint): 0.064 along the rod (x at yaw 0), 0.208 across it
     over = _named(tmp_path, 'over', '[{name: bar, center: [0.50, 0.10, 0.14], size: [0.36, 0.06, 0.02]}]')
-    assert "meets the fixed obstacle 'bar'" in over.grasp_blocked(0.50, 0.10, 0.01, 0.0)
-    assert "meets the fixed obstacle 'bar'" in over.grasp_blocked(0.50, 0.10 + 0.104 + 0.029, 0.01, 0.0)
-    assert over.grasp_blocked(0.50, 0.10 + 0.104 + 0.031, 0.01, 0.0) == ''   # the footprint ends short of it
-    assert over.grasp_blocked(0.72, 0.10, 0.01, 0.0) == ''                   # beyond the bar's end
+    assert "meets the fixed obstacle 'bar'" in T.grasp_blocked(over, 0.50, 0.10, 0.01, 0.0)
+    assert "meets the fixed obstacle 'bar'" in T.grasp_blocked(over, 0.50, 0.10 + 0.104 + 0.029, 0.01, 0.0)
+    assert T.grasp_blocked(over, 0.50, 0.10 + 0.104 + 0.031, 0.01, 0.0) == ''   # the footprint ends short of it
+    assert T.grasp_blocked(over, 0.72, 0.10, 0.01, 0.0) == ''                   # beyond the bar's end
     high = _named(tmp_path, 'high', '[{name: shelf, center: [0.50, 0.10, 0.25], size: [0.36, 0.06, 0.02]}]')
-    assert high.grasp_blocked(0.50, 0.10, 0.01, 0.0) == ''                   # above the transit height (0.18)
+    assert T.grasp_blocked(high, 0.50, 0.10, 0.01, 0.0) == ''                   # above the transit height (0.18)
     low = _named(tmp_path, 'low', '[{name: kerb, center: [0.50, 0.10, 0.005], size: [0.36, 0.06, 0.01]}]')
-    assert low.grasp_blocked(0.50, 0.10, 0.03, 0.0) == ''                    # below the grasp
+    assert T.grasp_blocked(low, 0.50, 0.10, 0.03, 0.0) == ''                    # below the grasp

@@ -7,7 +7,7 @@ import math
 import pytest
 from mde_core.geometry import pitch_of_axis
 from mde_core.skills import drop_calls, pick_calls
-from mde_core.tasks import d_max_by_skill, load_task
+from mde_core.tasks import d_max_by_skill, grasp_blocked, load_task
 from mde_estimators.deviation import state_deviation
 from mde_models.models import make_model
 from panda_emulation.emulator import EmulatedWorld
@@ -68,5 +68,5 @@ def test_the_bar_blocks_a_grasp_at_the_rod_s_centre_and_the_generator_leaves_suc
     # the task's generator offers only the grasps the hand can come down to: the two ends
     offered = pick_calls(s0, episode['rod'], task=world.task)
     assert [list(c.params) for c in offered] == [list(every[1].params), list(every[2].params)]
-    assert "meets the fixed obstacle 'bar'" in TASK.grasp_blocked(*every[0].params)
-    assert TASK.grasp_blocked(*every[1].params) == ''
+    assert "meets the fixed obstacle 'bar'" in grasp_blocked(TASK, *every[0].params)
+    assert grasp_blocked(TASK, *every[1].params) == ''

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .geometry import axis_of, pitch_of_axis, quat_from_yaw, quat_multiply, quat_to_matrix, rod_offset, wrap_half_turn, yaw_of
-from .tasks import Task, rod_corners, task_for_state
+from .tasks import Task, grasp_blocked, rod_corners, task_for_state
 from .world import BOX, DRAWER, ROD, ObjectState, SkillCall, WorldState, held_object
 
 GRIPPER_OPEN = 0.08      # the Panda hand's full opening (m)
@@ -382,7 +382,7 @@ def pick_calls(state: WorldState, rod_name: str, *, n: int | None = None, task: 
                keep_blocked: bool = False) -> list[SkillCall]:
     """Grasps across the rod: at its centre, near each end, and half way out each side; none for
     a rod standing on an end (standing_problem). A grasp the hand cannot come down to, a fixed
-    obstacle of the task in its way (Task.grasp_blocked: a bar over the rod), is left out unless
+    obstacle of the task in its way (tasks.grasp_blocked: a bar over the rod), is left out unless
     `keep_blocked` (a bench that measures every grasp)."""
     task = task or task_for_state(state)
     cfg = _generator(task, 'pick')
@@ -398,7 +398,7 @@ def pick_calls(state: WorldState, rod_name: str, *, n: int | None = None, task: 
     calls = []
     for off in offsets:
         xy = rod.position[:2] + off * axis
-        if not keep_blocked and task.grasp_blocked(float(xy[0]), float(xy[1]), float(rod.position[2]), yaw):
+        if not keep_blocked and grasp_blocked(task, float(xy[0]), float(xy[1]), float(rod.position[2]), yaw):
             continue
         calls.append(SkillCall('pick', rod_name, [xy[0], xy[1], rod.position[2], yaw]))
     return calls

@@ -142,22 +142,6 @@ class Task:
     def default_models(self) -> list[str]:
         return list(self.raw['models'])
 
-    def obstacles(self) -> list[Obstacle]:
-        """The task file's fixed obstacles (`obstacles:`, static boxes; scene_mjcf builds them),
-        each with its name, centre, full size and yaw; [] for a task without any."""
-        out = []
-        for i, ob in enumerate(self.raw.get('obstacles') or []):
-            name = str(ob.get('name', i))
-            try:
-                center = tuple(float(v) for v in ob['center'])
-                size = tuple(float(v) for v in ob['size'])
-            except (KeyError, TypeError, ValueError):
-                raise TaskError(f'task {self.name}: obstacle {name!r} needs a center and a size of 3 numbers each') from None
-            if len(center) != 3 or len(size) != 3 or min(size) <= 0.0:
-                raise TaskError(f'task {self.name}: obstacle {name!r} needs a center and a positive size of 3 numbers each')
-            out.append(Obstacle(name, center, size, float(ob.get('yaw', 0.0))))
-        return out
-
     def model_options(self, model: str) -> dict[str, Any]:
         """The options this task gives one model over its defaults (models.yaml): the task file's
         `model_options.<model>`, {} where it has none. A contact-rich step may need a finer
@@ -392,19 +376,6 @@ class Task:
         hy = hx * float(cam.get('aspect', 4.0 / 3.0))
         return (px - hx, px + hx), (py - hy, py + hy)
 
-    def grasp_blocked(self, x: float, y: float, z: float, yaw: float) -> str:
-        """'' when the hand can come down to a grasp at (x, y, z) with heading yaw; otherwise the
-        fixed obstacle in its way: one whose footprint meets the hand's (start.hand_footprint, along
-        and across the grasped rod) and that lies between the grasp's height and the transit height,
-        which the hand descends through."""
-        along, across = (float(v) for v in self.start['hand_footprint'])
-        hand = _rectangle(x, y, along, across, yaw)
-        for ob in self.obstacles():
-            if ob.bottom < self.transit_height and ob.center[2] + ob.size[2] / 2.0 > z \
-                    and rectangles_overlap(hand, ob.corners_xy()):
-                return f'the hand coming down to ({x:.3f}, {y:.3f}) meets the fixed obstacle {ob.name!r}'
-        return ''
-
     def start_problem(self, x: float, y: float, yaw: float, spec: RodSpec) -> str:
         """'' when a rod may start at (x, y, yaw); otherwise why not: its pick footprint overlaps
         a keep-out rectangle, or the rod is not fully in the overhead camera's view (less
@@ -501,6 +472,37 @@ def _read_task_file(path: pathlib.Path, seen: tuple = ()) -> dict[str, Any]:
             raise TaskError(f'task file {path.name} includes {inc!r}, which does not exist')
         base = _merged(base, _read_task_file(inc_path, seen + (path,)))
     return _merged(base, raw)
+
+
+def obstacles_of(task: Task) -> list[Obstacle]:
+    """The task file's fixed obstacles (`obstacles:`, static boxes; scene_mjcf builds them), each
+    with its name, centre, full size and yaw; [] for a task without any."""
+    out = []
+    for i, ob in enumerate(task.raw.get('obstacles') or []):
+        name = str(ob.get('name', i))
+        try:
+            center = tuple(float(v) for v in ob['center'])
+            size = tuple(float(v) for v in ob['size'])
+        except (KeyError, TypeError, ValueError):
+            raise TaskError(f'task {task.name}: obstacle {name!r} needs a center and a size of 3 numbers each') from None
+        if len(center) != 3 or len(size) != 3 or min(size) <= 0.0:
+            raise TaskError(f'task {task.name}: obstacle {name!r} needs a center and a positive size of 3 numbers each')
+        out.append(Obstacle(name, center, size, float(ob.get('yaw', 0.0))))
+    return out
+
+
+def grasp_blocked(task: Task, x: float, y: float, z: float, yaw: float) -> str:
+    """'' when the hand can come down to a grasp at (x, y, z) with heading yaw; otherwise the fixed
+    obstacle in its way: one whose footprint meets the hand's (start.hand_footprint, along and
+    across the grasped rod) and that lies between the grasp's height and the transit height, which
+    the hand descends through."""
+    along, across = (float(v) for v in task.start['hand_footprint'])
+    hand = _rectangle(x, y, along, across, yaw)
+    for ob in obstacles_of(task):
+        if ob.bottom < task.transit_height and ob.center[2] + ob.size[2] / 2.0 > z \
+                and rectangles_overlap(hand, ob.corners_xy()):
+            return f'the hand coming down to ({x:.3f}, {y:.3f}) meets the fixed obstacle {ob.name!r}'
+    return ''
 
 
 def d_max_by_skill() -> dict[str, float]:
