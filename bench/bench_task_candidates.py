@@ -456,7 +456,7 @@ def main() -> int:
         if c.endswith('.yaml'):   # a file of one's own: registered for this run under its task's name
             path = pathlib.Path(c).resolve()
             name = load_task(str(path)).name
-            shown = str(path.relative_to(ROOT)) if path.is_relative_to(ROOT) else str(path)
+            shown = _shown(path)
             CANDIDATES[name] = (shown, args.grasp, f'a candidate from {shown}')
             args.candidates[i] = name
         elif c not in CANDIDATES:

@@ -86,11 +86,11 @@ def test_the_task_reads_its_obstacles_and_refuses_a_malformed_one(tmp_path):
 
 def test_rectangles_overlap_turned_or_not():
     square = T._rectangle(0.0, 0.0, 1.0, 1.0, 0.0)
-    assert T.rectangles_overlap(square, T._rectangle(0.9, 0.0, 1.0, 1.0, 0.0))
-    assert not T.rectangles_overlap(square, T._rectangle(1.1, 0.0, 1.0, 1.0, 0.0))
+    assert T._polygons_overlap(square, T._rectangle(0.9, 0.0, 1.0, 1.0, 0.0))
+    assert not T._polygons_overlap(square, T._rectangle(1.1, 0.0, 1.0, 1.0, 0.0))
     # a diamond whose corner reaches in past the square's corner region only along the diagonal
-    assert not T.rectangles_overlap(square, T._rectangle(1.2, 1.2, 1.0, 1.0, math.pi / 4))
-    assert T.rectangles_overlap(square, T._rectangle(1.1, 0.0, 1.0, 1.0, math.pi / 4))
+    assert not T._polygons_overlap(square, T._rectangle(1.2, 1.2, 1.0, 1.0, math.pi / 4))
+    assert T._polygons_overlap(square, T._rectangle(1.1, 0.0, 1.0, 1.0, math.pi / 4))
 
 
 def test_a_grasp_is_blocked_by_an_obstacle_in_the_hand_s_way_down_and_by_no_other(tmp_path):

@@ -21,7 +21,7 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from .tasks import Task
+from .tasks import Task, obstacles_of
 
 SCENE_CONTYPE, SCENE_CONAFFINITY = 1, 3
 ROBOT_CONTYPE, ROBOT_CONAFFINITY = 2, 1
@@ -189,23 +189,15 @@ def _obstacles(task: Task, phys: dict) -> str:
     key gets the XML it had before. The analytical models do not see obstacles (Task's geometry
     does not include them): what a fast model ignores is what its MDE learns."""
     out = []
-    for i, ob in enumerate(task.raw.get('obstacles') or []):
-        name = str(ob.get('name', i))
-        try:
-            center = [float(v) for v in ob['center']]
-            size = [float(v) for v in ob['size']]
-        except (KeyError, TypeError, ValueError):
-            raise ValueError(f'task {task.name}: obstacle {name!r} needs a center and a size of 3 numbers each') from None
-        if len(center) != 3 or len(size) != 3 or min(size) <= 0.0:
-            raise ValueError(f'task {task.name}: obstacle {name!r} needs a center and a positive size of 3 numbers each')
-        color = ob.get('color', OBSTACLE_RGBA)
+    raw = task.raw.get('obstacles') or []
+    for ob, spec in zip(obstacles_of(task), raw):   # obstacles_of checks each entry's centre and size
+        color = spec.get('color', OBSTACLE_RGBA)
         rgba = COLORS[color] if isinstance(color, str) and color in COLORS else color
         if isinstance(rgba, str) or len(rgba) != 4:
-            raise ValueError(f'task {task.name}: obstacle {name!r} has color {color!r}: a name of {sorted(COLORS)} or 4 numbers')
-        yaw = float(ob.get('yaw', 0.0))
-        out.append(_box(f'obstacle_{name}', center, [v / 2.0 for v in size], rgba,
+            raise ValueError(f'task {task.name}: obstacle {ob.name!r} has color {color!r}: a name of {sorted(COLORS)} or 4 numbers')
+        out.append(_box(f'obstacle_{ob.name}', list(ob.center), [v / 2.0 for v in ob.size], rgba,
                         friction=phys['surface_friction'],
-                        extra=f'euler="0 0 {yaw:.6g}"' if yaw else ''))
+                        extra=f'euler="0 0 {ob.yaw:.6g}"' if ob.yaw else ''))
     return ''.join(out)
 
 

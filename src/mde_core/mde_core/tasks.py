@@ -81,19 +81,6 @@ def _rectangle(x: float, y: float, length: float, width: float, yaw: float) -> n
     return np.array([centre + u + v, centre - u + v, centre - u - v, centre + u - v])
 
 
-def rectangles_overlap(a: np.ndarray, b: np.ndarray) -> bool:
-    """Whether two convex quadrilaterals (4 x 2 corners, in order) overlap: no edge normal of
-    either separates them."""
-    for poly in (a, b):
-        for i in range(4):
-            edge = poly[(i + 1) % 4] - poly[i]
-            normal = np.array([-edge[1], edge[0]])
-            pa, pb = a @ normal, b @ normal
-            if pa.max() < pb.min() or pb.max() < pa.min():
-                return False
-    return True
-
-
 @dataclass(frozen=True)
 class RodSpec:
     name: str
@@ -361,11 +348,7 @@ class Task:
         the hand (start.hand_footprint: its extent along and across the rod) at any grasp point
         along the rod, and the rod itself."""
         along, across = (float(v) for v in self.start['hand_footprint'])
-        hl = spec.size[0] / 2.0 + along / 2.0
-        hw = max(across, spec.size[1]) / 2.0
-        c, s = math.cos(yaw), math.sin(yaw)
-        u, v = np.array([c, s]), np.array([-s, c])
-        return np.array([[x, y] + a * hl * u + b * hw * v for a, b in ((1, 1), (-1, 1), (-1, -1), (1, -1))])
+        return _rectangle(x, y, spec.size[0] + along, max(across, spec.size[1]), yaw)
 
     def overhead_view(self, z: float) -> tuple[tuple[float, float], tuple[float, float]]:
         """The x and y range of the plane at height z that the overhead camera sees (it looks
@@ -500,7 +483,7 @@ def grasp_blocked(task: Task, x: float, y: float, z: float, yaw: float) -> str:
     hand = _rectangle(x, y, along, across, yaw)
     for ob in obstacles_of(task):
         if ob.bottom < task.transit_height and ob.center[2] + ob.size[2] / 2.0 > z \
-                and rectangles_overlap(hand, ob.corners_xy()):
+                and _polygons_overlap(hand, ob.corners_xy()):
             return f'the hand coming down to ({x:.3f}, {y:.3f}) meets the fixed obstacle {ob.name!r}'
     return ''
 
