@@ -237,9 +237,47 @@ def _served_artifact(args: Any) -> pathlib.Path | None:
 def precondition_lines(runs: list[dict[str, Any]], artifact: pathlib.Path | None) -> list[str]:
     """results.md's section on the preconditions' risk: the served MDEs' alpha, their realized false
     holds on their test bags (accuracy.json), and this evaluation's executed steps planned with the
-    precondition holding that then deviated past d_max, each with its 95 % binomial interval."""
+    precondition holding that then deviated past d_max, each with its 95 % binomial interval. A
+    task with MDEs of its own in the artifact (`tasks/<task>/`) gets their paragraph."""
+    from mde_estimators.artifacts import task_artifact_dirs
     from mde_estimators.conformal import binomial_interval
     lines = ['', '## Preconditions: the risk taken', '']
+    own: dict[str, pathlib.Path] = {}
+    if artifact is not None and artifact.is_dir():
+        own = {t: d for t, d in task_artifact_dirs(artifact).items() if any(r.get('task') == t for r in runs)}
+    others = sorted({str(r.get('task')) for r in runs} - set(own))
+    if others or not own:
+        lines += _risk_lines(artifact, f" ({', '.join(others)})" if own else '')
+    for task, d in sorted(own.items()):
+        lines += [''] if lines[-1] else []
+        lines += _risk_lines(d, f' ({task}: its own MDEs, `tasks/{task}` in the artifact)')
+    steps: dict[tuple[str, str], list[int]] = {}
+    for r in runs:
+        for st in r.get('steps', []):
+            d, dm, dh = st.get('d'), st.get('d_max'), st.get('d_hat')
+            if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in (d, dm, dh)):
+                continue
+            held = dh < dm
+            if held:
+                c = steps.setdefault((st['skill'], st['model']), [0, 0])
+                c[0] += 1
+                c[1] += int(d >= dm)
+    if steps:
+        lines += ['', 'Executed steps of this evaluation planned where the precondition held (every method with '
+                  'preconditions), and those that deviated by d_max or more on the arm:', '',
+                  '| skill | model | steps held | of them d >= d_max | share, 95 % interval |', '|---|---|---:|---:|---:|']
+        for (skill, model), (held_n, bad) in sorted(steps.items()):
+            lo, hi = binomial_interval(bad, held_n)
+            lines.append(f'| {skill} | {model} | {held_n} | {bad} | {100 * bad / held_n:.1f} % '
+                         f'({100 * lo:.1f}-{100 * hi:.1f} %) |')
+    return lines
+
+
+def _risk_lines(artifact: pathlib.Path | None, which: str) -> list[str]:
+    """What an artifact states about its preconditions' risk and its false holds on its own test
+    bags (metadata.json, accuracy.json); `which` names the tasks it answered for."""
+    from mde_estimators.conformal import binomial_interval
+    lines: list[str] = []
     meta: dict[str, Any] = {}
     acc: dict[str, Any] = {}
     if artifact is not None and (artifact / 'metadata.json').is_file():
@@ -247,7 +285,7 @@ def precondition_lines(runs: list[dict[str, Any]], artifact: pathlib.Path | None
         if (artifact / 'accuracy.json').is_file():
             acc = json.loads((artifact / 'accuracy.json').read_text())
     cal = meta.get('precondition_calibration')
-    name = f"`{meta.get('weights_sha256', '?')[:12]}`" if meta else 'the MDEs served'
+    name = (f"`{meta.get('weights_sha256', '?')[:12]}`" if meta else 'the MDEs served') + which
     if cal and cal.get('method') == 'none':
         bounds = [e['precondition']['bound'] for e in meta.get('estimators', []) if e.get('precondition')]
         lines.append(f"MDEs {name}, the thresholds at d_max as the networks give them; their risk stated at "
@@ -268,25 +306,6 @@ def precondition_lines(runs: list[dict[str, Any]], artifact: pathlib.Path | None
         lines.append(f"On their test bags: false holds {fh} of {n} rows ({100 * fh / max(n, 1):.1f} %, 95 % interval "
                      f"{100 * lo:.1f}-{100 * hi:.1f} %); worst pair {worst['skill']} / {worst['model']} "
                      f"{worst['false_holds']} of {worst['n']} ({100 * worst['false_hold_rate']:.1f} %).")
-    steps: dict[tuple[str, str], list[int]] = {}
-    for r in runs:
-        for st in r.get('steps', []):
-            d, dm, dh = st.get('d'), st.get('d_max'), st.get('d_hat')
-            if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in (d, dm, dh)):
-                continue
-            held = dh < dm
-            if held:
-                c = steps.setdefault((st['skill'], st['model']), [0, 0])
-                c[0] += 1
-                c[1] += int(d >= dm)
-    if steps:
-        lines += ['', 'Executed steps of this evaluation planned where the precondition held (every method with '
-                  'preconditions), and those that deviated by d_max or more on the arm:', '',
-                  '| skill | model | steps held | of them d >= d_max | share, 95 % interval |', '|---|---|---:|---:|---:|']
-        for (skill, model), (held_n, bad) in sorted(steps.items()):
-            lo, hi = binomial_interval(bad, held_n)
-            lines.append(f'| {skill} | {model} | {held_n} | {bad} | {100 * bad / held_n:.1f} % '
-                         f'({100 * lo:.1f}-{100 * hi:.1f} %) |')
     return lines
 
 

@@ -103,10 +103,12 @@ class SearchReplanner:
         self.target, self.ignore_avoid = target, ignore_avoid
         self.starts: list[WorldState] = []
         self.avoided: list[list] = []
+        self.distrusted: list[list] = []
 
-    def replan(self, state, time_left_s, avoid=()):
+    def replan(self, state, time_left_s, avoid=(), distrust=()):
         self.starts.append(state)
         self.avoided.append(list(avoid))
+        self.distrusted.append(list(distrust))
         req = plan_request(task='rod_in_box', models=['analytical_pick_place'], rods=[r.name for r in state.rods()],
                            target_rod=self.target, timeout_s=min(60.0, time_left_s))
         found = MultiModelSearch(RodTaskProblem(req.task, state, req.target_rod, avoid=[] if self.ignore_avoid else avoid),
@@ -325,9 +327,9 @@ def test_a_cancel_during_replanning_ends_the_goal_as_canceled(plan):
     flag = {'cancel': False}
 
     class CancelingReplanner(SearchReplanner):
-        def replan(self, state, time_left_s, avoid=()):
+        def replan(self, state, time_left_s, avoid=(), distrust=()):
             flag['cancel'] = True
-            return super().replan(state, time_left_s, avoid)
+            return super().replan(state, time_left_s, avoid, distrust)
     arm = FakeArm(start.copy(), {1: 'miss'})
     out = PlanExecutor(arm, FakePerception(arm), Sink(), state_timeout_s=0.1, d_max=d_max).execute(
         TASK, target, steps, start, replanner=CancelingReplanner(target), should_cancel=lambda: flag['cancel'])
@@ -399,3 +401,52 @@ def test_with_no_precondition_holding_the_replan_falls_back_to_the_slowest_model
     assert 'exhausted' in got.fallback
     off = SearchReplanner(TASK, target, req.config, evaluator, left_s=30.0, fallback=False).replan(held, 30.0)
     assert not off.steps and not off.fallback and 'exhausted' in off.message
+
+
+class _TrustAll:
+    """Every precondition holds (d_hat 0): whichever model is tried first plans every step."""
+
+    def deviations(self, model, states, calls, task):
+        return np.zeros(len(calls))
+
+
+def _two_model_replanner(target, timeout_s=30.0):
+    """multi_queue over a slow and a fast model (the analytical model under both names: the test is
+    about which one plans a step, not about what it predicts)."""
+    from mde_planner.execution import SearchReplanner
+    req = plan_request(task='rod_in_box', method='multi_queue', models=['simulator', 'analytical_pick_place'], seed=11,
+                       rods=['rod_0', 'rod_1'], target_rod=target, timeout_s=timeout_s)
+
+    def evaluator():
+        return InProcessEvaluator({'simulator': MODEL, 'analytical_pick_place': MODEL}, 'rod_in_box', _TrustAll())
+    return req, evaluator, SearchReplanner(TASK, target, req.config, evaluator, left_s=timeout_s)
+
+
+def test_a_distrusted_pair_is_planned_by_the_slower_model_and_the_slowest_stays_trusted(plan):
+    start, target, _ = plan
+    _, _, replanner = _two_model_replanner(target)
+    plain = replanner.replan(start, 30.0)
+    assert [s.model for s in plain.steps] == ['analytical_pick_place'] * len(plain.steps) and not plain.distrusted
+    got = replanner.replan(start, 30.0, distrust=[('pick', 'analytical_pick_place'), ('lift_and_drop', 'simulator')])
+    assert [(s.action.skill, s.model) for s in got.steps] == [('pick', 'simulator'), ('lift_and_drop', 'analytical_pick_place')]
+    assert got.distrusted == [('pick', 'analytical_pick_place')]     # the goal's slowest model is the last resort
+
+
+@pytest.mark.parametrize('distrust', [True, False])
+def test_a_step_that_went_wrong_where_its_precondition_held_is_not_trusted_to_that_model_again(plan, distrust):
+    start, target, _ = plan
+    req, evaluator, replanner = _two_model_replanner(target)
+    found = MultiModelSearch(RodTaskProblem(TASK, start, target), evaluator(), req.config).run()
+    assert found.steps[0].model == 'analytical_pick_place' and found.steps[0].deviation == 0.0
+    arm = FakeArm(start.copy(), {1: 'fail'})
+    out = PlanExecutor(arm, FakePerception(arm), Sink(), state_timeout_s=0.1, d_max=d_max,
+                       distrust_false_holds=distrust).execute(TASK, target, found.steps, start, replanner=replanner)
+    assert out.goal_reached and len(out.replans) == 1, out.notes
+    models = [r.model for r in out.reports]
+    told = [n for n in out.notes if 'do not trust analytical_pick_place for pick' in n]
+    if distrust:
+        assert models == ['analytical_pick_place', 'simulator', 'analytical_pick_place']
+        assert out.distrusted == [('pick', 'analytical_pick_place')] and len(told) == 1
+        assert 'was trusted for pick at step 1 (d_hat 0.000 < d_max 0.030 m)' in told[0]
+    else:
+        assert models == ['analytical_pick_place'] * 3 and not out.distrusted and not told

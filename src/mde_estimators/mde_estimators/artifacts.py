@@ -2,6 +2,10 @@
 `metadata.json` (features, network shape, d_max per skill and model, the weights file's sha256,
 the training data's hash, versions), checked against each other at load. An ensemble's members are
 stored under `<skill>/<model>#<j>`.
+
+A task may have MDEs of its own: an artifact directory `tasks/<task name>/` inside another, trained
+on that task's bags (`task_artifact_dirs`; `inference.DeviationEstimator.load` serves it for that
+task and the outer artifact for every other task).
 """
 from __future__ import annotations
 
@@ -25,6 +29,7 @@ from .network import LoadedNet, TrainConfig, TrainedNet, make_net
 FORMAT_VERSION = 1
 WEIGHTS_FILE = 'weights.safetensors'
 METADATA_FILE = 'metadata.json'
+TASKS_DIR = 'tasks'
 # d_max lives in the task files (mde_core.tasks.d_max_by_skill: the authors' 0.03 m for pick, 0.08 for
 # lift_and_drop, 0.06 for open_drawer); an artifact keeps a copy, checked against them on load
 
@@ -44,6 +49,24 @@ class Artifacts:
     @property
     def hash(self) -> str:
         return self.metadata['weights_sha256']
+
+
+def task_artifact_dirs(directory: str | pathlib.Path) -> dict[str, pathlib.Path]:
+    """The task-specific artifact directories inside an artifact (`tasks/<task name>/`), by task
+    name: ArtifactError for a folder that names no task."""
+    from mde_core.tasks import TASK_NAMES
+    root = pathlib.Path(directory) / TASKS_DIR
+    if not root.is_dir():
+        return {}
+    out = {}
+    for d in sorted(root.iterdir()):
+        if not d.is_dir():
+            continue
+        if d.name not in TASK_NAMES:
+            raise ArtifactError(f'{d}: no task is named {d.name!r} (tasks: {", ".join(TASK_NAMES)}); a task\'s own '
+                                f'MDEs sit in {TASKS_DIR}/<task name>/')
+        out[d.name] = d
+    return out
 
 
 def member_key(skill: str, model: str, j: int) -> str:

@@ -9,11 +9,16 @@ model).
     mde.d_max('lift_and_drop', 'simulator')              # from metadata.json
     mde.deviations(model, states, calls, task)           # = predict: mde_planner's Preconditions protocol
 
+An artifact with task-specific MDEs inside it (`tasks/<task>/`, artifacts.task_artifact_dirs)
+answers a request of that task from them and every other task from its own: `for_task(task)` is
+the estimator that answers.
+
 `predict` raises `MdeError` for an unknown model or skill (its message lists what the artifacts
 serve) and for lists of different lengths. Plain Python (numpy, torch): no ROS imports.
 """
 from __future__ import annotations
 
+import hashlib
 import pathlib
 import time
 from collections.abc import Sequence
@@ -23,7 +28,7 @@ from mde_core.batch import CallBatch, StateBatch
 from mde_core.tasks import Task
 from mde_core.world import SkillCall, WorldState
 
-from .artifacts import calibration_offsets, load_artifacts
+from .artifacts import calibration_offsets, load_artifacts, task_artifact_dirs
 from .ensemble import Ensemble
 from .errors import MdeError
 from .features import FeatureCache
@@ -50,6 +55,8 @@ class DeviationEstimator:
         # calibrated threshold. Empty: the networks' own estimates (uncalibrated artifacts, or
         # calibrating them)
         self.offsets = calibration_offsets(meta)
+        # a task's own MDEs (tasks/<task>/ inside the artifact), by task name
+        self.by_task: dict[str, DeviationEstimator] = {}
 
     @classmethod
     def load(cls, directory: str | pathlib.Path | None = None) -> DeviationEstimator:
@@ -57,7 +64,24 @@ class DeviationEstimator:
         mismatch; safetensors only, no file is ever unpickled); the shipped defaults without a
         directory."""
         a = load_artifacts(directory)
-        return cls(a.directory, a.metadata, a.nets)
+        est = cls(a.directory, a.metadata, a.nets)
+        for name, sub in task_artifact_dirs(a.directory).items():
+            own = load_artifacts(sub)
+            est.by_task[name] = cls(own.directory, own.metadata, own.nets)
+        if est.by_task:
+            # one hash for everything the estimator serves: a change in any part changes it
+            parts = [est.metadata['weights_sha256']] + [f'{n}:{e.hash}' for n, e in sorted(est.by_task.items())]
+            est.hash = hashlib.sha256('\n'.join(parts).encode()).hexdigest()
+            est.models = sorted(set(est.models).union(*(e.models for e in est.by_task.values())))
+            est.skills = sorted(set(est.skills).union(*(e.skills for e in est.by_task.values())))
+        return est
+
+    def for_task(self, task: Task | str | None) -> DeviationEstimator:
+        """The estimator that answers for `task`: its own MDEs where the artifact holds them, these
+        otherwise."""
+        if not self.by_task or task is None:
+            return self
+        return self.by_task.get(task if isinstance(task, str) else task.name, self)
 
     def d_max(self, skill: str, model: str) -> float:
         self._check(model, skill)
@@ -75,6 +99,11 @@ class DeviationEstimator:
 
     def predict(self, model: str, states: Sequence[WorldState], calls: Sequence[SkillCall], task: Task | str) -> np.ndarray:
         """d_hat for each (states[i], calls[i]) under `model`, metres, clipped at 0."""
+        own = self.for_task(task)
+        if own is not self:
+            out = own.predict(model, states, calls, task)
+            self.last_split = own.last_split
+            return out
         if model not in self.models:
             self._check(model, '')
         for c in {c.skill for c in calls}:
@@ -107,6 +136,11 @@ class DeviationEstimator:
 
     def predict_batch(self, model: str, states: StateBatch, calls: CallBatch, task: Task | str) -> np.ndarray:
         """predict() on a packed batch (mde_core.batch), without a WorldState per entry."""
+        own = self.for_task(task)
+        if own is not self:
+            out = own.predict_batch(model, states, calls, task)
+            self.last_split = own.last_split
+            return out
         if model not in self.models:
             self._check(model, '')
         for c in set(calls.skills):
@@ -115,9 +149,13 @@ class DeviationEstimator:
         feats = self.feature_cache.features_batch(states, calls, task)
         return self._run(feats, len(calls), model, time.perf_counter() - t0)
 
-    def calibration(self, skill: str, model: str) -> dict | None:
+    def calibration(self, skill: str, model: str, task: Task | str | None = None) -> dict | None:
         """The pair's calibrated precondition as the artifact records it (alpha, confidence,
-        threshold, calibration rows...), None where it has none."""
+        threshold, calibration rows...), None where it has none; `task`: that task's own MDEs'
+        where the artifact holds them."""
+        own = self.for_task(task)
+        if own is not self:
+            return own.calibration(skill, model)
         self._check(model, skill)
         entry: dict = next((e for e in self.metadata.get('estimators', []) if (e['skill'], e['model']) == (skill, model)), {})
         return entry.get('precondition')

@@ -1,7 +1,8 @@
 """MDE service node: `/mde/estimate_deviation` (EstimateDeviation).
 
 Loads the MDE artifacts once at start (parameter `artifacts`: a directory; empty: the shipped
-defaults in the package) and answers batches in process through `inference.DeviationEstimator`: the
+defaults in the package; a task's own MDEs inside it, `tasks/<task>/`, answer that task's
+requests) and answers batches in process through `inference.DeviationEstimator`: the
 predicted deviation d_hat of `model` for each (states[i], skills[i]). It serves what the
 artifacts hold and says so: the read-only parameter `artifacts_sha256` and a log line at start
 name the weights' hash, the models and the skills. An unknown model or skill, lists of different
@@ -49,6 +50,9 @@ class MdeService(Node):
             f'serving /mde/estimate_deviation from {self.estimator.directory} (weights sha256 '
             f'{self.estimator.hash[:16]}): models {", ".join(self.estimator.models)}; '
             f'skills {", ".join(self.estimator.skills)}')
+        for name, own in self.estimator.by_task.items():
+            self.get_logger().info(f'{name} answered by its own MDEs, {own.directory} (weights sha256 {own.hash[:16]}); '
+                                   'a request must name the task for them')
         cal = self.estimator.metadata.get('precondition_calibration')
         self.get_logger().info(
             f'preconditions calibrated ({cal["method"]}) for a false-hold risk of {100 * cal["alpha"]:g} % at '

@@ -116,14 +116,17 @@ class Replan:
     message: str
     plan_time_s: float = 0.0
     fallback: str = ''     # how the plan was found when the goal's own method found none ('' : it did)
+    distrusted: list[tuple[str, str]] = field(default_factory=list)   # the (skill, model) pairs it did not trust
 
 
 class Replanner(Protocol):
     def replan(self, state: WorldState, time_left_s: float,
-               avoid: Sequence[tuple[SkillCall, WorldState]] = ()) -> Replan:
+               avoid: Sequence[tuple[SkillCall, WorldState]] = (),
+               distrust: Sequence[tuple[str, str]] = ()) -> Replan:
         """Plan again for the same goal from `state`, within `time_left_s`, offering none of the
-        `avoid` calls from a state similar to the one each went wrong from
-        (problem.RodTaskProblem's `avoid`)."""
+        `avoid` calls from a state similar to the one each went wrong from, and trusting none of
+        the `distrust` (skill, model) pairs' preconditions (problem.RodTaskProblem's `avoid` and
+        `distrust`)."""
         ...
 
 
@@ -144,12 +147,18 @@ class SearchReplanner:
                  should_stop: Callable[[], bool] = lambda: False) -> None:
         self.task, self.target_rod, self.config, self.evaluator = task, target_rod, config, evaluator
         self.left_s, self.fallback, self.same_state_m, self.should_stop = float(left_s), fallback, same_state_m, should_stop
+        self.distrust: list[tuple[str, str]] = []    # the replan's (skill, model) pairs not to trust
 
     def replan(self, state: WorldState, time_left_s: float,
-               avoid: Sequence[tuple[SkillCall, WorldState]] = ()) -> Replan:
+               avoid: Sequence[tuple[SkillCall, WorldState]] = (),
+               distrust: Sequence[tuple[str, str]] = ()) -> Replan:
         budget = min(self.left_s, time_left_s)
         if budget <= 0.05:
             return Replan([], f'no planning time left of the goal\'s {self.config.time_limit_s:g} s')
+        # the goal's slowest model is the last resort: it stays trusted (the fallback plans with it
+        # anyway where nothing holds), every faster one is distrusted as asked
+        self.distrust = [(skill, model) for skill, model in distrust
+                         if model in self.config.models and model != self.config.models[0]]
         found, problem = self._search(state, self.config, budget, avoid)
         if isinstance(found, str) or problem is None:
             return Replan([], str(found))
@@ -158,7 +167,8 @@ class SearchReplanner:
         cfg = self.config
         if (found.plan_found or found.status != 'exhausted' or not self.fallback
                 or cfg.method not in ('multi_queue', 'one_queue')):
-            return Replan(list(found.steps) if found.plan_found else [], found.message + avoided, found.plan_time_s)
+            return Replan(list(found.steps) if found.plan_found else [], found.message + avoided, found.plan_time_s,
+                          distrusted=list(self.distrust))
         slowest = cfg.models[0]
         single = dataclasses.replace(cfg, method='single_model', models=(slowest,), weights=())
         again, problem = self._search(state, single, min(self.left_s, time_left_s - found.plan_time_s), avoid)
@@ -168,12 +178,13 @@ class SearchReplanner:
             return Replan([], f'{found.message}; with {slowest} alone and no precondition: {why}', total)
         return Replan(list(again.steps), again.message + avoided, total,
                       fallback=(f'no model\'s precondition held on a way to the goal ({found.message}): planned with '
-                                f'{slowest} alone, without precondition'))
+                                f'{slowest} alone, without precondition'), distrusted=list(self.distrust))
 
     def _search(self, state: WorldState, config: SearchConfig, budget: float,
                 avoid: Sequence[tuple[SkillCall, WorldState]]) -> tuple[SearchResult | str, RodTaskProblem | None]:
         try:
-            problem = RodTaskProblem(self.task, state, self.target_rod, avoid=avoid, same_state_m=self.same_state_m)
+            problem = RodTaskProblem(self.task, state, self.target_rod, avoid=avoid, same_state_m=self.same_state_m,
+                                     distrust=self.distrust)
         except PlannerError as exc:
             return str(exc), None
         if budget <= 0.05:
@@ -232,14 +243,25 @@ class Execution:
     reports: list[StepReport] = field(default_factory=list)
     replans: list[ReplanReport] = field(default_factory=list)
     failures: list[tuple[SkillCall, WorldState]] = field(default_factory=list)   # (call, state it started from)
+    # (skill, model) pairs whose precondition held for a step that went wrong on the arm: not
+    # trusted again in this goal's replans (PlanExecutor's distrust_false_holds)
+    distrusted: list[tuple[str, str]] = field(default_factory=list)
+    false_holds: dict[tuple[str, str], tuple[int, float, float]] = field(default_factory=dict)   # (step, d_hat, d_max)
+    told: set[tuple[str, str]] = field(default_factory=set)    # distrusted pairs the notes name already
 
 
 class PlanExecutor:
     def __init__(self, arm: Arm, perception: Perception, sink: TransitionSink | None = None, *,
                  state_timeout_s: float = 3.0, arm_timeout_s: float = 2.0,
                  d_max: Callable[[SkillCall], float] = lambda call: math.inf,
-                 same_state_m: float = SAME_STATE_M) -> None:
+                 same_state_m: float = SAME_STATE_M, distrust_false_holds: bool = True) -> None:
         self.same_state_m = float(same_state_m)
+        # closed loop: a step whose MDE said its model would be right (d_hat < d_max) and that then
+        # failed on the arm or deviated over d_max is a false hold seen on this very goal: its (skill,
+        # model) precondition is not trusted again in the goal's replans, which plan that skill
+        # with a slower model (or, none left, the replan fallback). Seen without it: the same
+        # trusted-and-wrong drop sent four times in one goal (docs/results.md, rod_under_bar)
+        self.distrust_false_holds = bool(distrust_false_holds)
         self.arm = arm
         self.perception = perception
         self.sink = sink
@@ -310,6 +332,8 @@ class PlanExecutor:
             if reason:
                 if replanner is None and run.succeeded:
                     continue    # open loop: a deviation alone does not stop the plan (the next precondition may)
+                if self.distrust_false_holds and replanner is not None:
+                    self._distrust(out, step, report)
                 new = self._replan(out, replanner, max_replans, deadline, done, reason, state, (call, before), should_cancel)
                 if new is None:
                     return self._ended(out, reason, task, target_rod, state)
@@ -349,6 +373,18 @@ class PlanExecutor:
             self.sink.transition(k, state, call, nxt, step, run.succeeded, t_done, report)
         return report
 
+    @staticmethod
+    def _distrust(out: Execution, step: Step, report: StepReport) -> None:
+        """Step `report` went wrong (failed, or deviated over d_max): where its model's MDE had
+        held for it, that (skill, model) is distrusted for the rest of the goal, and the goal's
+        message says so."""
+        pair = (report.call.skill, step.model)
+        went_wrong = (not report.succeeded) or report.exceeded
+        if not (went_wrong and math.isfinite(report.d_hat) and report.d_hat < report.d_max) or pair in out.distrusted:
+            return
+        out.distrusted.append(pair)
+        out.false_holds[pair] = (report.step, report.d_hat, report.d_max)
+
     def _ended(self, out: Execution, note: str, task: Task, target_rod: str, state: WorldState) -> Execution:
         """The end where no new plan goes on: a canceled one as it is, any other with `note`."""
         if out.status == 'canceled':
@@ -378,8 +414,14 @@ class PlanExecutor:
         # where it went wrong (the arm would do the same again; on a real arm perception
         # would have to be wrong in the same way twice for it to help)
         out.failures.append(failed)
-        new = replanner.replan(state, left, list(out.failures))
+        new = replanner.replan(state, left, list(out.failures), list(out.distrusted))
         out.replans.append(ReplanReport(done, reason, len(new.steps), float(new.plan_time_s), new.fallback))
+        for pair in new.distrusted:
+            if pair in out.false_holds and pair not in out.told:
+                out.told.add(pair)
+                k, d_hat, d_max = out.false_holds[pair]
+                out.notes.append(f'{pair[1]} was trusted for {pair[0]} at step {k} (d_hat {d_hat:.3f} < d_max {d_max:.3f} m) '
+                                 f'and the step went wrong: the replans after it do not trust {pair[1]} for {pair[0]}')
         if should_cancel():
             out.status = 'canceled'
             out.notes.append(f'canceled while replanning after step {done}')

@@ -105,6 +105,7 @@ class PlannerNode(Node):
         # model of the goal alone and no precondition (single_model): the best prediction there
         # is, rather than leaving the rod in the gripper; the result and the record say so
         self.replan_fallback = bool(p('replan_fallback', True).value)
+        self.distrust_false_holds = bool(p('distrust_false_holds', True).value)
         # closed loop: two states within this d are "the same state" for not resending a call that
         # went wrong there (problem.SAME_STATE_M: perception's noise with margin)
         self.same_state_m = float(p('same_state_m', SAME_STATE_M).value)
@@ -334,7 +335,7 @@ class PlannerNode(Node):
         sink = _TransitionPublisher(self, goal_id, req.task.name) if record else None
         executor = PlanExecutor(_GraphArm(self), _GraphPerception(self), sink, state_timeout_s=self.state_timeout,
                                 arm_timeout_s=self.arm_wait, d_max=lambda call: problem.d_max('', call),
-                                same_state_m=self.same_state_m)
+                                same_state_m=self.same_state_m, distrust_false_holds=self.distrust_false_holds)
         replanner = None if g.open_loop else _SearchReplanner(self, req, goal_handle, found.plan_time_s)
 
         def on_step(k: int, n: int, call: SkillCall) -> None:

@@ -90,10 +90,13 @@ def same_situation(call: SkillCall, a: WorldState, b: WorldState, tolerance_m: f
 
 class RodTaskProblem:
     """`avoid`: (skill call, the state it was sent from) pairs that went wrong on the arm (closed
-    loop): the same call is not offered again from a state similar to the one it failed from."""
+    loop): the same call is not offered again from a state similar to the one it failed from.
+    `distrust`: (skill, model) pairs whose precondition held for a step that then went wrong on the
+    arm (closed loop): their precondition holds nowhere in this search (d_max 0)."""
 
     def __init__(self, task: Task, start: WorldState, target_rod: str, *,
-                 avoid: Sequence[tuple[SkillCall, WorldState]] = (), same_state_m: float = SAME_STATE_M) -> None:
+                 avoid: Sequence[tuple[SkillCall, WorldState]] = (), same_state_m: float = SAME_STATE_M,
+                 distrust: Sequence[tuple[str, str]] = ()) -> None:
         if start.get(target_rod) is None:
             raise PlannerError(f'unknown target rod {target_rod!r}: the start state has {[r.name for r in start.rods()]}')
         # a target standing on an end and not in the container: no skill takes it (the pick grasps
@@ -110,6 +113,7 @@ class RodTaskProblem:
         self.avoid = [(call, where) for call, where in avoid]
         self.same_state_m = float(same_state_m)
         self.avoided = 0     # calls left out because of `avoid`, over the search
+        self.distrust = {(str(skill), str(model)) for skill, model in distrust}
 
     def actions(self, state: WorldState) -> list[SkillCall]:
         calls = generate_calls(state, self.task)
@@ -145,6 +149,8 @@ class RodTaskProblem:
         return call.skill
 
     def d_max(self, model: str, call: SkillCall) -> float:
+        if (call.skill, model) in self.distrust:
+            return 0.0      # d_hat >= 0: never below it
         return self.d_max_by_skill.get(call.skill, 0.0)
 
     def describe(self, call: SkillCall) -> str:
