@@ -47,12 +47,20 @@ def per_plan(runs: list[dict], records: list[dict | None], task: str, method: st
     """Means per plan: evaluations by model, expansions by queue, actions left unevaluated."""
     rs = [(r, rec) for r, rec in zip(runs, records) if r['task'] == task and r['method'] == method]
     by_model: collections.Counter = collections.Counter()
+    sim_by_skill: collections.Counter = collections.Counter()
+    planned: collections.Counter = collections.Counter()     # (skill, model) of the plans' steps
     queues: collections.Counter = collections.Counter()
     unevaluated = 0
     with_record = 0
     for r, rec in rs:
         for m, v in r['evaluations'].items():
             by_model[m] += v
+        for key, v in (r.get('evaluations_by_skill') or {}).items():
+            skill, _, model = key.partition('/')
+            if model == 'simulator':
+                sim_by_skill[skill] += v
+        for step, model in zip(r.get('plan') or [], r.get('plan_models') or []):
+            planned[(step.split('(')[0], model)] += 1
         if rec is None:
             continue
         with_record += 1
@@ -64,6 +72,8 @@ def per_plan(runs: list[dict], records: list[dict | None], task: str, method: st
     models = first['models'] if first else (list(rs[0][0]['evaluations']) if rs else [])
     return {'n': len(rs), 'models': list(models),
             'evaluations': {m: by_model[m] / max(len(rs), 1) for m in models},
+            'simulator_by_skill': {k: v / max(len(rs), 1) for k, v in sorted(sim_by_skill.items())},
+            'planned_steps': dict(sorted(planned.items())),
             'expansions_by_queue': {q: v / max(with_record, 1) for q, v in sorted(queues.items())},
             'unevaluated': unevaluated / max(with_record, 1),
             'plan_time_s': statistics.median(r['plan_time_s'] for r, _ in rs) if rs else float('nan')}
@@ -96,8 +106,9 @@ def main(argv: list[str] | None = None) -> int:
     for task in tasks:
         lines += [f'## {task}', '', '| method | plans | ' + ' | '.join(
             f'{m} evaluations / plan' for m in per_plan(runs, records, task, methods[0])['models'])
-            + ' | expansions / plan by queue | actions left unevaluated / plan | median plan time (s) |',
-            '|---|---:|' + '---:|' * len(per_plan(runs, records, task, methods[0])['models']) + '---|---:|---:|']
+            + ' | simulator evaluations / plan by skill | expansions / plan by queue | actions left unevaluated / plan '
+            '| median plan time (s) |',
+            '|---|---:|' + '---:|' * len(per_plan(runs, records, task, methods[0])['models']) + '---|---|---:|---:|']
         for m in methods:
             row = per_plan(runs, records, task, m)
             table[(task, m)] = row
@@ -105,8 +116,15 @@ def main(argv: list[str] | None = None) -> int:
             # queue 0 is the anchor (full expansion); queue i > 0 model i's (models slowest first)
             first = 'anchor' if m == 'multi_queue' else 'its one queue'
             qs = ', '.join(f'{first if q == 0 else names[q]} {v:.1f}' for q, v in row['expansions_by_queue'].items())
+            sims = ', '.join(f'{k} {v:.1f}' for k, v in row['simulator_by_skill'].items()) or 'none'
             lines.append(f"| {m} | {row['n']} | " + ' | '.join(f"{row['evaluations'][n]:.1f}" for n in names)
-                         + f" | {qs} | {row['unevaluated']:.1f} | {row['plan_time_s']:.3f} |")
+                         + f" | {sims} | {qs} | {row['unevaluated']:.1f} | {row['plan_time_s']:.3f} |")
+        lines += ['', 'The plans\' steps by skill and the model that planned them (each run\'s first plan; '
+                  'random plans without preconditions):', '',
+                  '| method | skill/model: steps |', '|---|---|']
+        for m in methods:
+            steps = table[(task, m)]['planned_steps']
+            lines.append(f'| {m} | ' + (', '.join(f'{s}/{model} {v}' for (s, model), v in steps.items()) or '-') + ' |')
         lines.append('')
     closed_lines, left_out = [], []
     for c in dict.fromkeys([args.eval, *args.closed]):   # the evaluation's own closed-loop runs first
