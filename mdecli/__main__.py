@@ -132,6 +132,9 @@ def _train_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--repair', action='store_true', help='first rewrite bags whose recorder was killed')
     p.add_argument('--seed', type=int, default=0,
                    help='training seed (split, noise copies, initial weights); metadata.json records it')
+    p.add_argument('--drop-failed', action='store_true',
+                   help='leave out the skills that failed on the arm (the rod lost in transit, a grasp on nothing), as '
+                        'artifacts up to 4b559a2e64ae were trained; default: keep them, labelled with what they left')
     p.add_argument('--init', metavar='DIR',
                    help='refine these MDEs (an artifact directory, e.g. the shipped '
                         'src/mde_estimators/mde_estimators/mde_default) with the bags instead of training from scratch')

@@ -42,8 +42,16 @@ def _label_rows(records, models, built, bar, *, truth: bool):
     return rows
 
 
-def _dataset(records, rows):
-    """{(skill, model): (record indices, d)} of executed transitions the model predicted, d < cutoff."""
+def _dataset(records, rows, *, keep_failed: bool = True):
+    """{(skill, model): (record indices, d)} of executed transitions the model predicted, d < cutoff.
+
+    A skill that ran and failed on the arm (a rod lost from the fingers in transit, a grasp that
+    closed on nothing) is kept: what it left is an outcome like any other, and the model that
+    predicted success is off by d. These are the transitions an MDE exists to refuse (the paper's
+    end grasps "drop the rod during transport"); leaving them out hides the commonest model error
+    from training and from every accuracy figure. `keep_failed=False` (`./mde train --drop-failed`)
+    leaves them out, as this project's artifacts up to `mde_default`'s 4b559a2e64ae were trained.
+    The authors' own rule, d >= LABEL_CUTOFF dropped, applies either way."""
     from mde_estimators.labels import LABEL_CUTOFF
     data: dict = {}
     dropped: dict = {}
@@ -51,7 +59,7 @@ def _dataset(records, rows):
     for r in rows:
         key = (r['skill'], r['model'])
         rec = records[r['index']]
-        if not rec.transition.skill_succeeded:
+        if not keep_failed and not rec.transition.skill_succeeded:
             continue
         if not r['applicable']:
             na[key] = na.get(key, 0) + 1
@@ -279,7 +287,8 @@ def tasks_problem(records) -> str:
 
 
 def train(bags: Sequence[str], out: str, *, test_bags: Sequence[str] = (), repair: bool = False,
-          models: Sequence[str] | None = None, quiet: bool = False, config=None, init: str | None = None) -> int:
+          models: Sequence[str] | None = None, quiet: bool = False, config=None, init: str | None = None,
+          keep_failed: bool = True) -> int:
     from mde_models.models import MODEL_NAMES, make_model
 
     from mde_estimators import bags as bagmod
@@ -323,7 +332,8 @@ def train(bags: Sequence[str], out: str, *, test_bags: Sequence[str] = (), repai
             return 2
     built = {m: make_model(m) for m in models}
     try:
-        return _train(train_records, test_records, bags, test_bags, out, models, built, note, quiet, config, t0, start)
+        return _train(train_records, test_records, bags, test_bags, out, models, built, note, quiet, config, t0, start,
+                      keep_failed=keep_failed)
     finally:
         for m in built.values():
             m.close()   # the simulator's worker processes, which otherwise die noisily at exit
@@ -347,7 +357,8 @@ def _carried_over(start, skill, model):
                       int(entry.get('n_train', 0)), int(entry.get('n_val', 0)), 0, float(entry.get('val_loss', float('nan'))))
 
 
-def _train(train_records, test_records, bags, test_bags, out, models, built, note, quiet, config, t0, start=None) -> int:
+def _train(train_records, test_records, bags, test_bags, out, models, built, note, quiet, config, t0, start=None, *,
+           keep_failed: bool = True) -> int:
     from mde_estimators.artifacts import save_artifacts
     from mde_estimators.errors import ArtifactError
     from mde_estimators.inference import DeviationEstimator
@@ -364,7 +375,8 @@ def _train(train_records, test_records, bags, test_bags, out, models, built, not
     rows_test = _label_rows(test_records, models, built, bar, truth=False)
     truth_test = _label_rows(test_records, models, built, bar, truth=True) if has_truth else None
     bar.close()
-    data, dropped, na = _dataset(train_records, rows_train)
+    data, dropped, na = _dataset(train_records, rows_train, keep_failed=keep_failed)
+    # the test rows keep every executed transition whatever the training did: the figures are the truth
     test_data, _, _ = _dataset(test_records, rows_test)
     test_truth = _dataset(test_records, truth_test)[0] if truth_test is not None else None
     cfg = config or TrainConfig()
@@ -390,13 +402,20 @@ def _train(train_records, test_records, bags, test_bags, out, models, built, not
         print('mde train: no (skill, model) has enough samples to train on', file=sys.stderr)
         return 2
     counts: dict[str, int] = {}
+    failed: dict[str, int] = {}
     for r in train_records:
         if r.transition.skill_succeeded:
             counts[r.transition.skill.skill] = counts.get(r.transition.skill.skill, 0) + 1
+        else:
+            failed[r.transition.skill.skill] = failed.get(r.transition.skill.skill, 0) + 1
     data_meta = {'bags': [pathlib.Path(b).name for b in bags], 'bags_sha256': bagmod.bag_hash(bags),
                  'test_bags': [pathlib.Path(b).name for b in test_bags],
                  'test_bags_sha256': bagmod.bag_hash(test_bags) if test_bags else '',
                  'transitions': len(train_records), 'executed_per_skill': counts,
+                 # skills that ran and failed on the arm, per skill, and whether they were trained on
+                 'failed_per_skill': failed,
+                 'failed_executions': 'kept: labelled with the outcome they left' if keep_failed else
+                                      'dropped (./mde train --drop-failed)',
                  'dropped_d_ge_cutoff': {f'{k[0]}/{k[1]}': v for k, v in dropped.items()},
                  'not_applicable': {f'{k[0]}/{k[1]}': v for k, v in na.items()},
                  'labels_from': 'perceived states (the recorded state and next_state)',
@@ -445,4 +464,5 @@ def _train(train_records, test_records, bags, test_bags, out, models, built, not
 def main(args) -> int:
     from mde_estimators.network import TrainConfig
     return train(args.bags, args.out, test_bags=args.test_bags or (), repair=args.repair,
-                 config=TrainConfig(seed=args.seed), init=getattr(args, 'init', None))
+                 config=TrainConfig(seed=args.seed), init=getattr(args, 'init', None),
+                 keep_failed=not getattr(args, 'drop_failed', False))

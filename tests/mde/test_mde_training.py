@@ -263,3 +263,20 @@ def test_a_bag_of_an_unknown_task_or_of_states_without_its_container_is_refused(
         assert not out.exists()
     assert tasks_problem(records) == ''
 
+
+
+def test_a_skill_that_failed_on_the_arm_is_a_training_and_test_row_unless_left_out():
+    """A drop that lost its rod in transit is the model error the MDE is for: its outcome labels it.
+    The authors' cutoff (d >= 0.5 m) still drops a sample; --drop-failed restores the old rule."""
+    from types import SimpleNamespace
+
+    from mdecli.train import _dataset
+    records = [SimpleNamespace(transition=SimpleNamespace(skill_succeeded=ok)) for ok in (True, False, False)]
+    rows = [{'skill': 'lift_and_drop', 'model': 'analytical_pick_place', 'index': i, 'applicable': True, 'd': d}
+            for i, d in enumerate((0.02, 0.25, 0.7))]
+    data, dropped, _ = _dataset(records, rows)
+    idx, d = data[('lift_and_drop', 'analytical_pick_place')]
+    assert idx.tolist() == [0, 1] and d.tolist() == [0.02, 0.25]
+    assert dropped == {('lift_and_drop', 'analytical_pick_place'): 1}
+    data, dropped, _ = _dataset(records, rows, keep_failed=False)
+    assert data[('lift_and_drop', 'analytical_pick_place')][0].tolist() == [0] and not dropped
