@@ -161,7 +161,8 @@ def test_seed_ranges_are_written_down_once_and_the_artifacts_record_their_bags(t
     assert seeds.purpose(10003) == 'evaluation' and seeds.purpose(5) == 'training'
     spans = sorted(r.values())
     assert all(a[1] < b[0] for a, b in zip(spans, spans[1:])), 'the ranges overlap'
-    assert seeds.seed_ranges(['rod_in_box-direct-3', 'rod_in_box-direct-12', 'x-direct-40001', 'goal-abc']) == \
+    assert seeds.seed_ranges(['rod_in_box-direct-3', 'rod_in_box-direct-12', 'x-direct-40001', 'goal-abc',
+                              '20261224-090126-238802']) == \
         {'training': [3, 12], 'refinement': [40001, 40001]}
     # a collection into the evaluation's seeds is refused, with what to do
     assert main(['collect', '--direct', '--task', 'rod_in_box', '--episodes', '3', '--seed', '9999',

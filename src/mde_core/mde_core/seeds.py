@@ -29,7 +29,9 @@ def overlaps_evaluation(first: int, count: int) -> bool:
     return first <= hi and first + count - 1 >= lo
 
 
-_SEED = re.compile(r'-(\d+)$')
+# '<task>-<how>-<seed>' (direct collections); a planner goal's id ('20261224-090126-1f6020': date,
+# time, a random hex) names no seed, though its last part may be all digits
+_SEED = re.compile(r'^[A-Za-z_]+-[A-Za-z_]+-(\d+)$')
 
 
 def seed_ranges(episode_ids: Iterable[str]) -> dict[str, list[int]]:
