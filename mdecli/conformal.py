@@ -126,7 +126,9 @@ def conformal(artifact: str | None, calibration_bags: Sequence[str], out: str, *
         how = (f'with preconditions calibrated ({method}) for alpha {alpha:g} at {100 * confidence:g} % confidence'
                if method != 'none' else
                f'with the thresholds at d_max, their risk stated at {100 * confidence:g} % confidence (preconditions.md)')
-        note = (f'test set: the bags {", ".join(pathlib.Path(b).name for b in test_bags)}; the MDEs {calibrated.hash[:12]} '
+        # the artifact's own weights (its tasks/<task>/ MDEs, if any, answer other bags and keep their own report)
+        note = (f'test set: the bags {", ".join(pathlib.Path(b).name for b in test_bags)}; the MDEs '
+                f'{calibrated.metadata["weights_sha256"][:12]} '
                 f'{how} on {", ".join(pathlib.Path(b).name for b in calibration_bags)}')
         extra = {'alpha': alpha} if method != 'none' else {}
         table = _markdown(rows, extra, note)
