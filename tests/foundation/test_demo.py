@@ -52,3 +52,18 @@ def test_demo_output_passes_a_node_traceback_whole_and_hides_info():
                      '[perception]     run(PerceptionNode)',
                      '[perception] RuntimeError: no camera',
                      '[panda_bridge] [ERROR] [1.3] [panda_bridge]: rendering failed: x']
+
+
+def test_demo_runs_the_third_task_with_the_simulator_planning_its_end_grasp():
+    """`./mde demo --task rod_under_bar`: the bar leaves only end grasps, which pivot; the task's own
+    MDEs do not trust the analytical pick there, so the simulator plans it (seed 79100, of the
+    task_design range)."""
+    r = subprocess.run([str(ROOT / 'mde'), 'demo', '--task', 'rod_under_bar', '--seed', '79100', '--without', 'foxglove,viz'],
+                       cwd=ROOT, capture_output=True, text=True, timeout=300, env=dict(os.environ))
+    out = r.stdout + r.stderr
+    assert r.returncode == 0, out
+    assert 'reset rod_under_bar (seed 79100)' in out, out
+    assert re.search(r'1\. pick\(rod_\d.*<- simulator', out), out
+    assert re.search(r'\d\. lift_and_drop\(box.*<- \w+', out), out
+    assert 'graph shut down' in out
+    assert not [line for line in out.splitlines() if '[ERROR]' in line or 'Traceback' in line], out
