@@ -135,11 +135,16 @@ def _bridge_parameter(arm, name, value, timeout=20.0):
     from rclpy.parameter_client import AsyncParameterClient
     client = AsyncParameterClient(arm.node, '/panda_bridge')
     assert client.wait_for_services(timeout_sec=timeout), 'no parameter services on /panda_bridge'
-    future = client.set_parameters([Parameter(name, value=value)])
-    deadline = time.monotonic() + timeout
-    while not future.done():
-        assert time.monotonic() < deadline, f'setting {name} on /panda_bridge got no answer'
-        time.sleep(0.02)
+    # a service's first reply can be lost (docs/notes.md): setting is idempotent, so it is sent
+    # again until an answer comes back
+    for _ in range(4):
+        future = client.set_parameters([Parameter(name, value=value)])
+        deadline = time.monotonic() + timeout / 4
+        while not future.done() and time.monotonic() < deadline:
+            time.sleep(0.02)
+        if future.done():
+            break
+    assert future.done(), f'setting {name} on /panda_bridge got no answer to four requests'
     result = future.result().results[0]
     assert result.successful, f'{name} = {value!r} refused: {result.reason}'
 

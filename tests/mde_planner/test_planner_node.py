@@ -206,12 +206,17 @@ def set_bridge_parameter(node, name, value):
     from rclpy.parameter_client import AsyncParameterClient
     client = AsyncParameterClient(node, '/panda_bridge')
     assert client.wait_for_services(timeout_sec=20.0), 'no parameter services on /panda_bridge'
-    future = client.set_parameters([Parameter(name, value=value)])
-    deadline = time.monotonic() + 20.0
-    while not future.done() and time.monotonic() < deadline:
-        time.sleep(0.05)
-    assert future.done(), f'setting {name} on /panda_bridge got no answer'
-    return future.result().results[0]
+    # a service's first reply can be lost ("failed to send response (timeout)", docs/notes.md: the
+    # server applied the value, the client never heard): setting a value is idempotent, so it is
+    # sent again until an answer comes back
+    for _ in range(4):
+        future = client.set_parameters([Parameter(name, value=value)])
+        deadline = time.monotonic() + 5.0
+        while not future.done() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        if future.done():
+            return future.result().results[0]
+    raise AssertionError(f'setting {name} on /panda_bridge got no answer to four requests')
 
 
 def test_closed_loop_recovers_from_a_slipped_drop_that_ends_an_open_loop_goal(box_graph, ros_node):
