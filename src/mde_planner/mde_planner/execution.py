@@ -245,9 +245,12 @@ class Execution:
     failures: list[tuple[SkillCall, WorldState]] = field(default_factory=list)   # (call, state it started from)
     # (skill, model) pairs whose precondition held for a step that went wrong on the arm: not
     # trusted again in this goal's replans (PlanExecutor's distrust_false_holds)
-    distrusted: list[tuple[str, str]] = field(default_factory=list)
     false_holds: dict[tuple[str, str], tuple[int, float, float]] = field(default_factory=dict)   # (step, d_hat, d_max)
     told: set[tuple[str, str]] = field(default_factory=set)    # distrusted pairs the notes name already
+
+    @property
+    def distrusted(self) -> list[tuple[str, str]]:
+        return list(self.false_holds)
 
 
 class PlanExecutor:
@@ -380,9 +383,8 @@ class PlanExecutor:
         message says so."""
         pair = (report.call.skill, step.model)
         went_wrong = (not report.succeeded) or report.exceeded
-        if not (went_wrong and math.isfinite(report.d_hat) and report.d_hat < report.d_max) or pair in out.distrusted:
+        if not (went_wrong and math.isfinite(report.d_hat) and report.d_hat < report.d_max) or pair in out.false_holds:
             return
-        out.distrusted.append(pair)
         out.false_holds[pair] = (report.step, report.d_hat, report.d_max)
 
     def _ended(self, out: Execution, note: str, task: Task, target_rod: str, state: WorldState) -> Execution:
