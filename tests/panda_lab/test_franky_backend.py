@@ -113,6 +113,49 @@ def test_a_contact_over_the_collision_threshold_stops_the_arm_with_a_reflex(lab,
     assert arm.recover() == ''
 
 
+class _PlannerFailing:
+    """franky's Robot whose own trajectory generator (ruckig) fails for the next `n` moves, with
+    franky's words; everything else is the real Robot's (the fault is franky's, in the client: the
+    protocol carries nothing of it, so it is injected at franky's API)."""
+
+    def __init__(self, robot, n: int) -> None:
+        self._robot, self.n = robot, n
+
+    def move(self, motion, asynchronous: bool = False):
+        if self.n > 0:
+            self.n -= 1
+            raise RuntimeError('Motion planner failed with error code -111')
+        return self._robot.move(motion, asynchronous=asynchronous)
+
+    def __getattr__(self, name):
+        return getattr(self._robot, name)
+
+
+def test_a_move_franky_found_no_trajectory_for_is_sent_once_more_then_a_fault(lab, arm):
+    start = lab.reset(6)
+    call = skills.pick_calls(start, 'rod_1')[0]
+    real, before = arm.robot, arm.replanned_moves
+    try:
+        arm.robot = _PlannerFailing(real, 1)
+        out = arm.execute(call, state=start)
+        assert out.success, out.message
+        assert arm.replanned_moves == before + 1
+        assert lab.true_state().object('rod_1').held
+        # twice in a row: the skill ends as a fault with both errors, and the arm (which raised
+        # nothing itself) takes the next skill without a recovery
+        start = lab.reset(6)
+        arm.robot = _PlannerFailing(real, 2)
+        out = arm.execute(call, state=start)
+        assert not out.success and out.outcome == 'fault', out.message
+        assert out.message.count('Motion planner failed') == 2 and 'twice' in out.message, out.message
+    finally:
+        arm.robot = real
+    assert arm.refusal() == ''
+    start = lab.reset(6)
+    out = arm.execute(call, state=start)
+    assert out.success, out.message
+
+
 def when_the_hand_has_descended(lab, start_z: float, then) -> None:
     """Call `then` (in a thread of its own) once the lab's grasp frame is 2 cm below `start_z`:
     mid-motion, whatever the world's pace."""

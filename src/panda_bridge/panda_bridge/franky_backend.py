@@ -50,6 +50,7 @@ TOOL_REACHED_M = 0.005      # a tool move reached its pose: the measured grasp f
 TOOL_SETTLE_S = 20.0        # the wait for rest after a motion's end, at most (wall clock)
 TOOL_REST_M = 2e-5          # at rest: the measured grasp frame moved less than this ...
 TOOL_REST_WINDOW_S = 0.1    # ... over this long of the arm's own time
+PLANNER_RETRY_PAUSE_S = 0.2  # before a skill move is sent again after franky's planner failed
 
 # joint names as the bridge publishes them (the real Panda's and FR3's order)
 JOINTS = [f'panda_joint{i}' for i in range(1, 8)] + ['panda_finger_joint1', 'panda_finger_joint2']
@@ -102,6 +103,7 @@ class FrankyBackend(RealArmBackend):
         self.drawer_pregrasp_width = self.cfg.drawer_pregrasp_width
         self.address = address
         self._fault: str = ''
+        self.replanned_moves = 0     # skill moves sent a second time after franky's planner failed
         self.robot: Any = None
         self.gripper: Any = None
         self._model: Any = None
@@ -214,10 +216,10 @@ class FrankyBackend(RealArmBackend):
         try:
             if step.kind == 'move':
                 q = gripper_down_quat(step.yaw)   # w, x, y, z; franky's Affine takes x, y, z, w
-                motion = franky.CartesianMotion(franky.Affine(list(step.point), [q[1], q[2], q[3], q[0]]),
-                                                franky.ReferenceType.Absolute,
-                                                relative_dynamics_factor=float(c.dynamics[step.speed]))
-                self._move(motion, should_cancel)
+                target = franky.Affine(list(step.point), [q[1], q[2], q[3], q[0]])
+                self._move_replanned(lambda: franky.CartesianMotion(
+                    target, franky.ReferenceType.Absolute, relative_dynamics_factor=float(c.dynamics[step.speed])),
+                    step.phase, should_cancel)
             elif step.kind == 'grasp':
                 self._gripper(lambda: self.gripper.grasp_async(0.0, c.gripper_speed, c.grasp_force,
                                                                epsilon_inner=c.grasp_epsilon_inner,
@@ -229,6 +231,30 @@ class FrankyBackend(RealArmBackend):
         except franky.Exception as exc:
             self._fault = f'{type(exc).__name__}: {exc}'
             raise RealArmBackend.Fault(f'libfranka ({self.address}): {exc}') from None
+
+    def _move_replanned(self, make_motion, phase: str, should_cancel: ShouldCancel | None) -> None:
+        """An absolute move, sent once more where franky's own trajectory generator (ruckig) found
+        no trajectory ("Motion planner failed with error code -111"). That error is franky's, not
+        the arm's: the arm holds where the motion stopped and takes the next one, and a second
+        try from there (its state read anew) usually finds one. Seen on the franky lab under load (a
+        drop's move on a clean-clone CI run; 1 pose in 11 of a calibration) and reported on real
+        arms (franky issue #76). A second failure ends the skill as a fault, with both errors."""
+        try:
+            self._move(make_motion(), should_cancel)
+            return
+        except RuntimeError as exc:
+            if not _planner_failed(exc):
+                raise
+            first = str(exc)
+        self.replanned_moves += 1
+        time.sleep(PLANNER_RETRY_PAUSE_S)      # the arm's state a moment later, not the one ruckig failed from
+        try:
+            self._move(make_motion(), should_cancel)
+        except RuntimeError as exc:
+            if not _planner_failed(exc):
+                raise
+            raise RealArmBackend.Fault(f'franky found no trajectory for the {phase} move, twice '
+                                       f'({first}; then {exc}); the arm holds where it stopped') from None
 
     def _move(self, motion: Any, should_cancel: ShouldCancel | None) -> None:
         self.robot.move(motion, asynchronous=True)
@@ -284,7 +310,7 @@ class FrankyBackend(RealArmBackend):
             # franky's own trajectory generator (ruckig) finding no trajectory from here to the pose
             # ("Motion planner failed with error code -111"): not an error of the arm's, which takes
             # the next motion; seen for 1 pose in 11 of a calibration on the franky lab
-            if 'Motion planner failed' not in str(exc):
+            if not _planner_failed(exc):
                 raise
             raise ToolMoveUnreached(f'move_tool: franky\'s motion planner found no trajectory to the pose ({exc}): '
                                     'unreached') from None
@@ -326,6 +352,11 @@ class FrankyBackend(RealArmBackend):
 
     def close(self) -> None:
         self._stop()
+
+
+def _planner_failed(exc: BaseException) -> bool:
+    """franky's own trajectory generator found no trajectory (a RuntimeError of franky's, not libfranka's)."""
+    return isinstance(exc, RuntimeError) and 'Motion planner failed' in str(exc)
 
 
 def _with_timeout(make, timeout_s: float, what: str):
