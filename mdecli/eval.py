@@ -479,7 +479,7 @@ def run_eval(args: Any) -> int:
             launcher.start()
             launcher.wait_ready()
         from mde_core.tasks import PAPER_TASKS
-        tasks = args.tasks or list(PAPER_TASKS)   # rod_under_bar: named, until it has MDEs of its own
+        tasks = args.tasks or list(PAPER_TASKS)   # as bench/results/eval; rod_under_bar named (bench/results/eval_bar)
         plan_list = plan_order(tasks, range(args.seed_base, args.seed_base + args.seeds),
                                lambda t: methods_for(load_task(t), args.methods))
         t0 = time.time()

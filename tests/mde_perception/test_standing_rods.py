@@ -61,3 +61,60 @@ def test_the_top_face_is_the_highest_level_enough_points_support():
     assert abs(top_face_height(z, 0.006, 5) - 0.212) < 0.002
     assert float(np.quantile(z, 0.99)) > 0.25          # what a quantile would have taken
     assert top_face_height(np.array([0.1]), 0.006, 5) == pytest.approx(0.1)
+
+
+def _standing_rod_points(axis, rng, *, length=0.2, width=0.025, seen_from=0.5, noise=0.001):
+    """A rod's top face (on its axis) and the upper part of one side face (half a width off it,
+    towards the camera), as a camera above and to one side of it sees them."""
+    a = np.asarray(axis, float) / np.linalg.norm(axis)
+    n = np.cross([0.0, 1.0, 0.0], a)
+    n /= np.linalg.norm(n)                    # the face's normal, towards +x
+    u = np.cross(a, n)
+    top_c = length * a
+    s = rng.uniform(-width / 2, width / 2, (400, 2))
+    top = top_c + s[:, :1] * n + s[:, 1:] * u
+    t = rng.uniform(seen_from * length, 0.97 * length, 200)
+    side = t[:, None] * a + n * width / 2 + rng.uniform(-width / 2, width / 2, (200, 1)) * u
+    pts = np.concatenate([top, side]) + rng.normal(0.0, noise, (600, 3))
+    return pts, np.zeros(len(pts), int), top_c[2]
+
+
+def test_a_standing_rods_lean_comes_from_its_side_faces_not_the_whole_column():
+    from mde_perception.overhead import side_face_axis
+    rng = np.random.default_rng(3)
+    for tilt in (90.0, 80.0, 70.0):
+        t = np.radians(tilt)
+        true = np.array([np.cos(t), 0.0, np.sin(t)])
+        pts, views, z_top = _standing_rod_points(true, rng)
+        # the whole column's principal direction leans towards the face the camera sees
+        c = pts - pts.mean(axis=0)
+        pca = np.linalg.svd(c, full_matrices=False)[2][0]
+        pca_err = np.degrees(np.arccos(min(1.0, abs(float(pca @ true)))))
+        got = side_face_axis(pts, views, z_top - 0.006, 0.2)
+        assert got is not None
+        axis, sigma = got
+        err = np.degrees(np.arccos(min(1.0, float(axis @ true))))
+        assert err < 1.0 and pca_err > 3.0, (tilt, err, pca_err)
+        assert 0.0 < sigma < np.radians(2.0)      # the face's own width scatters its points across the slope
+    # too little of a side face seen: no estimate
+    pts, views, z_top = _standing_rod_points([0.0, 0.0, 1.0], rng, seen_from=0.9)
+    assert side_face_axis(pts, views, z_top - 0.006, 0.2) is None
+
+
+def test_a_few_stray_points_far_down_do_not_tilt_a_standing_rod():
+    """Mixed depths of the top face's edge, seen from nearly above, lie far down the view ray and
+    off the rod: a least-squares slope follows them for their leverage (an upright rod on a
+    development scene was placed 39 mm off so); the side-face fit keeps the upright line."""
+    from mde_perception.overhead import side_face_axis
+    rng = np.random.default_rng(5)
+    pts, views, z_top = _standing_rod_points([0.0, 0.0, 1.0], rng, seen_from=0.55)
+    stray = np.column_stack([np.full(12, 0.004), np.full(12, -0.039), np.linspace(0.025, 0.14, 12)])
+    pts = np.concatenate([pts, stray])
+    views = np.zeros(len(pts), int)
+    side = pts[pts[:, 2] < z_top - 0.006]
+    zc = side[:, 2] - side[:, 2].mean()
+    ls = (zc @ (side[:, :2] - side[:, :2].mean(axis=0))) / (zc @ zc)
+    assert np.degrees(np.arctan(np.linalg.norm(ls))) > 5.0          # what least squares would lean
+    axis, sigma = side_face_axis(pts, views, z_top - 0.006, 0.2)
+    # within the slope's own noise (the face's width scatters its points across it)
+    assert np.arccos(min(1.0, float(axis[2]))) < max(np.radians(1.0), 3.0 * sigma)

@@ -73,6 +73,9 @@ class RodDetectorConfig:
     # lie within the face's band: a few flying pixels or a stray depth above it are not a face
     standing_face_min: int = 5
     standing_lean: float = 0.25
+    # its lean from the side faces of a view with at least this many points below the top face
+    # (where none has: the column's principal direction)
+    side_face_min: int = 30
     conf_standing: float = 0.85         # its top face seen whole
     conf_standing_partial: float = 0.4
     conf_standing_raised: float = 0.6   # its top face seen whole, its foot not on a support (on the other rod?)
@@ -380,6 +383,62 @@ def top_face_height(z: np.ndarray, band: float, min_points: int) -> float:
     return float(np.median(zs[lo[i]:i + 1]))
 
 
+def side_face_axis(points: np.ndarray, view_of: np.ndarray, below: float, length: float, *,
+                   min_points: int = 30, min_span: float = 0.25) -> tuple[np.ndarray, float] | None:
+    """A standing rod's axis (pointing up) from its side faces, and the slope's standard error
+    (rad): in each view, the points below `below` (the top face's band) fitted as xy = a + b z.
+    A face is parallel to the axis, so b is the axis's lean per unit of height wherever the face
+    lies off the axis. Robust to a few stray points far down (the top edge's mixed depths along
+    the view ray, which a least-squares slope follows for their leverage): of the least-squares
+    line and the upright one (b = 0) the one with the smaller median residual is kept, the points
+    off it by over 3 robust sigmas dropped, and the line fitted again, twice. Views are weighed
+    by their sum of squared heights about the mean (the slope's information). None where no view shows `min_points` such points whose middle 80 % span
+    `min_span` * length of height."""
+    num, den, resid = np.zeros(2), 0.0, []
+    for v in np.unique(view_of):
+        p = points[(view_of == v) & (points[:, 2] < below)]
+        if len(p) < min_points or float(np.subtract(*np.quantile(p[:, 2], [0.9, 0.1]))) < min_span * length:
+            continue
+        z, xy = p[:, 2], p[:, :2]
+        b, a = _line_fit(z, xy)
+        upright = (np.zeros(2), np.median(xy, axis=0))
+        if _median_residual(z, xy, *upright) < _median_residual(z, xy, b, a):
+            b, a = upright
+        keep = np.ones(len(p), bool)
+        for _ in range(2):
+            r = np.linalg.norm(xy - (a + np.outer(z, b)), axis=1)
+            scale = 1.4826 * float(np.median(np.abs(r - np.median(r)))) + 1e-4
+            keep = r <= np.median(r) + 3.0 * scale
+            if keep.sum() < min_points // 2:
+                break
+            b, a = _line_fit(z[keep], xy[keep])
+        zc = z[keep] - z[keep].mean()
+        sz = float(zc @ zc)
+        if sz <= 0.0:
+            continue
+        r = np.linalg.norm(xy[keep] - (a + np.outer(z[keep], b)), axis=1)
+        num += sz * b
+        den += sz
+        resid.append(float(np.sqrt(np.mean(r ** 2))))
+    if den <= 0.0:
+        return None
+    b = num / den
+    axis = np.array([b[0], b[1], 1.0])
+    return axis / np.linalg.norm(axis), float(np.mean(resid)) / math.sqrt(den)
+
+
+def _line_fit(z: np.ndarray, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Least squares xy = a + b z: (b, a)."""
+    zc = z - z.mean()
+    sz = float(zc @ zc)
+    b = (zc @ (xy - xy.mean(axis=0))) / sz if sz > 0 else np.zeros(2)
+    return b, xy.mean(axis=0) - b * z.mean()
+
+
+def _median_residual(z: np.ndarray, xy: np.ndarray, b: np.ndarray, a: np.ndarray) -> float:
+    return float(np.median(np.linalg.norm(xy - (a + np.outer(z, b)), axis=1)))
+
+
 def standing_observation(det: OverheadRodDetector, used, spec: RodSpec, raw: np.ndarray) -> RodObservation | None:
     """A rod standing on end (after a drop into the box it can land upright): seen from above it
     is a small patch, its top face, whose height says its top is about a rod length above the
@@ -393,10 +452,20 @@ def standing_observation(det: OverheadRodDetector, used, spec: RodSpec, raw: np.
     theirs). A top face lower than the rod's length above the support, with the column upright,
     was not seen: the rod is placed standing on the support, seen only in part. The centre lies
     half a length below the top face's centre along the axis. A rod in the gripper is never
-    taken for one (the pipeline drops the observation of a held rod that looks like this)."""
+    taken for one (the pipeline drops the observation of a held rod that looks like this).
+
+    The lean comes from the side faces alone where a view shows enough of them (`side_face_axis`),
+    and the column's principal direction only where none does: the top face's points lie on the
+    axis and a side face's half a width off it, towards the camera, so the whole column's direction
+    leans towards the camera that sees it (10.7 deg for an upright rod seen from the hand camera,
+    placed 18 mm off). Where both the height and the side faces give a pitch, each is weighed by
+    its own noise: the height's grows as 1/cos(pitch) towards upright, the slope's with the side
+    points' scatter over their height."""
     cfg = det.config
     length, width = float(spec.size[0]), float(min(spec.size[1], spec.size[2]))
-    pts = raw[np.all(np.isfinite(raw), axis=1)]
+    finite = np.all(np.isfinite(raw), axis=1)
+    pts = raw[finite]
+    view_of = np.repeat(np.arange(len(used)), [n for _, _, n in used])[finite]
     if len(pts) < 20:
         return None
     sigma = det._noise_at_range(used, pts.mean(axis=0))
@@ -426,22 +495,31 @@ def standing_observation(det: OverheadRodDetector, used, spec: RodSpec, raw: np.
     col = pts[column]
     axis = np.array([0.0, 0.0, 1.0])
     span = float(np.ptp(col[:, 2]))
-    if span > 0.3 * length:
+    side = side_face_axis(col, view_of[column], z_top - band, length, min_points=cfg.side_face_min)
+    slope_sigma, lean_from = None, 'none (upright)'
+    if side is not None and side[0][2] >= math.cos(math.radians(30.0)):
+        (axis, slope_sigma), lean_from = side, 'side faces'
+    elif span > 0.3 * length:
         c = col.mean(axis=0)
         _, _, vt = np.linalg.svd(col - c, full_matrices=False)
         a = vt[0] if vt[0][2] >= 0 else -vt[0]
         if a[2] >= math.cos(math.radians(30.0)):
-            axis = a
+            axis, lean_from = a, 'column'
     floor = float(det.floor(float(centre_xy[0]), float(centre_xy[1])))
     rise = (z_top - floor) / length          # sin(pitch) if it stands on the support
-    pca_pitch = math.asin(min(1.0, float(axis[2])))
+    col_pitch = math.asin(min(1.0, float(axis[2])))
     on_floor = bool(rise <= 1.0 + band / length)
-    if on_floor and abs(math.asin(min(1.0, rise)) - pca_pitch) <= math.radians(10.0):
+    if on_floor and abs(math.asin(min(1.0, rise)) - col_pitch) <= math.radians(10.0):
         # upright where the top is within the face's band of a full length up and the column
         # leans less than 5 deg: near 90 deg a pitch from a height is ill-conditioned (0.4 mm of
         # height is 3.6 deg on a 200 mm rod)
-        upright = length - (z_top - floor) <= band and math.pi / 2 - pca_pitch <= math.radians(5.0)
+        upright = length - (z_top - floor) <= band and math.pi / 2 - col_pitch <= math.radians(5.0)
         pitch = math.pi / 2 if upright else math.asin(min(1.0, rise))
+        if not upright and slope_sigma is not None:
+            # the height's pitch (noise band / 3 in height) and the side faces' weighed by their noise
+            h_sigma = (band / 3.0 / length) / max(math.cos(pitch), 1e-3)
+            w_h, w_s = 1.0 / h_sigma ** 2, 1.0 / max(slope_sigma, 1e-4) ** 2
+            pitch = (w_h * pitch + w_s * col_pitch) / (w_h + w_s)
         lean = axis[:2] / max(float(np.linalg.norm(axis[:2])), 1e-9)
         axis = np.array([*(math.cos(pitch) * lean), math.sin(pitch)]) if pitch < math.radians(89.0) else np.array([0.0, 0.0, 1.0])
     top_centre = np.array([*centre_xy, z_top])
@@ -466,6 +544,7 @@ def standing_observation(det: OverheadRodDetector, used, spec: RodSpec, raw: np.
     fit = RodFit(position, axis, 0.0, math.asin(min(1.0, float(axis[2]))), span, float(extent.max()),
                  (position - axis * length / 2.0, position + axis * length / 2.0), int(len(pts)), 0.0, pts)
     evidence = dict(standing=True, top_points=int(len(top)), top_extent_mm=[round(float(e) * 1e3, 1) for e in extent],
-                    points=int(len(pts)), top_seen=not unseen_top, foot_above_support_mm=round(1e3 * (bottom - floor), 1))
+                    points=int(len(pts)), top_seen=not unseen_top, foot_above_support_mm=round(1e3 * (bottom - floor), 1),
+                    lean_from=lean_from)
     return RodObservation(spec.name, position, axis_quaternion(axis), float(conf), whole, fit, (FREE, FREE), 1,
                           problems, labels, 2 if whole else 0, evidence, standing=True)
