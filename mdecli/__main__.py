@@ -162,7 +162,8 @@ def _conformal_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _eval_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument('--tasks', nargs='*', help='default: rod_in_box rod_in_drawer, the paper\'s (rod_under_bar: name it; it takes about 30 min for 20 seeds)')
+    p.add_argument('--tasks', nargs='*', help='default: rod_in_box rod_in_drawer, the paper\'s '
+                                          '(rod_under_bar: name it; about 30 min for 20 seeds)')
     p.add_argument('--methods', nargs='*', help="multi_queue one_queue random single_model (each model) or "
                                                  "single_model:<model>, executed open loop (the paper's); a "
                                                  "+closed_loop suffix executes closed loop; default: all of them "

@@ -392,8 +392,8 @@ def side_face_axis(points: np.ndarray, view_of: np.ndarray, below: float, length
     the view ray, which a least-squares slope follows for their leverage): of the least-squares
     line and the upright one (b = 0) the one with the smaller median residual is kept, the points
     off it by over 3 robust sigmas dropped, and the line fitted again, twice. Views are weighed
-    by their sum of squared heights about the mean (the slope's information). None where no view shows `min_points` such points whose middle 80 % span
-    `min_span` * length of height."""
+    by their sum of squared heights about the mean (the slope's information). None where no view
+    shows `min_points` such points whose middle 80 % span `min_span` * length of height."""
     num, den, resid = np.zeros(2), 0.0, []
     for v in np.unique(view_of):
         p = points[(view_of == v) & (points[:, 2] < below)]
