@@ -1,6 +1,7 @@
 """Rods that end standing or steeply tilted after real drops (end grasps into the box, collected by
 bench/standing_scenes.py from the perception_development seeds: tests/mde_perception/data/
-standing_scenes.json), perceived through both cameras with the D435 model and the calibration's
+standing_scenes.json from the true state, standing_scenes_perceived.json from the perceived one),
+perceived through both cameras with the D435 model and the calibration's
 camera poses, scored against the true poses beside each scene. And a flying pixel or two above a
 standing rod's top face does not lift it (the top face's height is the highest level enough points
 support)."""
@@ -13,6 +14,9 @@ import numpy as np
 import pytest
 
 DATA = pathlib.Path(__file__).parent / 'data' / 'standing_scenes.json'
+# ... and drops as the cell makes them: each pick and drop built from the D435 cameras' perceived
+# state (bench/standing_scenes.py --perceive, perception_development seeds 401000-401199)
+PERCEIVED = pathlib.Path(__file__).parent / 'data' / 'standing_scenes_perceived.json'
 
 
 @pytest.fixture(scope='module')
@@ -23,7 +27,7 @@ def perceived():
     spec = importlib.util.spec_from_file_location('bench_standing', path)
     bench = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(bench)
-    scenes = json.loads(DATA.read_text())['scenes']
+    scenes = json.loads(DATA.read_text())['scenes'] + json.loads(PERCEIVED.read_text())['scenes']
     return bench.run(scenes, frames=3, echo=lambda *a, **k: None), scenes
 
 

@@ -510,10 +510,14 @@ def standing_observation(det: OverheadRodDetector, used, spec: RodSpec, raw: np.
     col_pitch = math.asin(min(1.0, float(axis[2])))
     on_floor = bool(rise <= 1.0 + band / length)
     if on_floor and abs(math.asin(min(1.0, rise)) - col_pitch) <= math.radians(10.0):
-        # upright where the top is within the face's band of a full length up and the column
-        # leans less than 5 deg: near 90 deg a pitch from a height is ill-conditioned (0.4 mm of
-        # height is 3.6 deg on a 200 mm rod)
-        upright = length - (z_top - floor) <= band and math.pi / 2 - col_pitch <= math.radians(5.0)
+        # upright where the top is within the face's band of a full length up and the side faces
+        # lean less than 5 deg: near 90 deg a pitch from a height is ill-conditioned (0.4 mm of
+        # height is 3.6 deg on a 200 mm rod). The column's direction, where no side face gave one,
+        # vetoes nothing: it is then the top face's points and a few strays (it leaned 5-10 deg
+        # for a rod standing upright on a development scene, placed 5.6 mm off), and with the lean's
+        # direction unknown the centre is best put straight under the top
+        upright = length - (z_top - floor) <= band and (math.pi / 2 - col_pitch <= math.radians(5.0)
+                                                       or lean_from == 'column')
         pitch = math.pi / 2 if upright else math.asin(min(1.0, rise))
         if not upright and slope_sigma is not None:
             # the height's pitch (noise band / 3 in height) and the side faces' weighed by their noise
