@@ -140,6 +140,7 @@ def test_a_move_franky_found_no_trajectory_for_is_sent_once_more_then_a_fault(la
         out = arm.execute(call, state=start)
         assert out.success, out.message
         assert arm.replanned_moves == before + 1
+        assert 'sent again' in out.message, out.message      # the operator's log says so
         assert lab.true_state().object('rod_1').held
         # twice in a row: the skill ends as a fault with both errors, and the arm (which raised
         # nothing itself) takes the next skill without a recovery
@@ -153,7 +154,7 @@ def test_a_move_franky_found_no_trajectory_for_is_sent_once_more_then_a_fault(la
     assert arm.refusal() == ''
     start = lab.reset(6)
     out = arm.execute(call, state=start)
-    assert out.success, out.message
+    assert out.success and 'sent again' not in out.message, out.message
 
 
 def when_the_hand_has_descended(lab, start_z: float, then) -> None:

@@ -211,6 +211,17 @@ class FrankyBackend(RealArmBackend):
         return ''
 
     # --- skills ----------------------------------------------------------------------------------
+    def execute(self, call, *, feedback=None, should_cancel=None, state=None):
+        """The shared template (RealArmBackend.execute); a skill that completed after a move was
+        sent again (`_move_replanned`) says so in its message, for the operator's log."""
+        before = self.replanned_moves
+        out = super().execute(call, feedback=feedback, should_cancel=should_cancel, state=state)
+        again = self.replanned_moves - before
+        if again and out.success:
+            out.message += (f' ({again} move{"s" if again > 1 else ""} sent again after franky\'s trajectory '
+                            f'generator found no trajectory at first)')
+        return out
+
     def _run(self, step: ArmStep, should_cancel: ShouldCancel | None) -> None:
         franky, c = self.franky, self.cfg
         try:
