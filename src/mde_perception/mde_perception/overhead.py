@@ -408,9 +408,10 @@ def side_face_axis(points: np.ndarray, view_of: np.ndarray, below: float, length
         for _ in range(2):
             r = np.linalg.norm(xy - (a + np.outer(z, b)), axis=1)
             scale = 1.4826 * float(np.median(np.abs(r - np.median(r)))) + 1e-4
-            keep = r <= np.median(r) + 3.0 * scale
-            if keep.sum() < min_points // 2:
-                break
+            inside = r <= np.median(r) + 3.0 * scale
+            if inside.sum() < min_points // 2:
+                break               # too few left: keep the last fit and the points it was made on
+            keep = inside
             b, a = _line_fit(z[keep], xy[keep])
         zc = z[keep] - z[keep].mean()
         sz = float(zc @ zc)

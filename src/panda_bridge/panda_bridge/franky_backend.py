@@ -250,22 +250,20 @@ class FrankyBackend(RealArmBackend):
         try from there (its state read anew) usually finds one. Seen on the franky lab under load (a
         drop's move on a clean-clone CI run; 1 pose in 11 of a calibration) and reported on real
         arms (franky issue #76). A second failure ends the skill as a fault, with both errors."""
-        try:
-            self._move(make_motion(), should_cancel)
-            return
-        except RuntimeError as exc:
-            if not _planner_failed(exc):
-                raise
-            first = str(exc)
-        self.replanned_moves += 1
-        time.sleep(PLANNER_RETRY_PAUSE_S)      # the arm's state a moment later, not the one ruckig failed from
-        try:
-            self._move(make_motion(), should_cancel)
-        except RuntimeError as exc:
-            if not _planner_failed(exc):
-                raise
-            raise RealArmBackend.Fault(f'franky found no trajectory for the {phase} move, twice '
-                                       f'({first}; then {exc}); the arm holds where it stopped') from None
+        errors: list[str] = []
+        for attempt in range(2):
+            try:
+                self._move(make_motion(), should_cancel)
+                return
+            except RuntimeError as exc:
+                if not _planner_failed(exc):
+                    raise
+                errors.append(str(exc))
+            if attempt == 0:
+                self.replanned_moves += 1
+                time.sleep(PLANNER_RETRY_PAUSE_S)   # the arm's state a moment later, not the one ruckig failed from
+        raise RealArmBackend.Fault(f'franky found no trajectory for the {phase} move, twice '
+                                   f'({errors[0]}; then {errors[1]}); the arm holds where it stopped')
 
     def _move(self, motion: Any, should_cancel: ShouldCancel | None) -> None:
         self.robot.move(motion, asynchronous=True)
