@@ -53,18 +53,24 @@ def test_the_franky_lab_is_calibrated_from_its_board_through_franky_tool_moves()
         middle = board_middle(fixed, target, nominal.mount('overhead_camera'))
         mount = nominal.mount('hand_camera')
         plan = aim_hand_poses(24, middle, (mount.position, mount.rotation))
-        hand, outcomes = [], []
+        hand, outcomes, elbows = [], [], []
         for p, q in plan[0::3] + plan[1::3] + plan[2::3]:
             if len(hand) >= POSES:
                 break
             out = arm.move_tool(p, q)
             outcomes.append(out.outcome)
+            elbows.append(float(arm.robot.state.q[2]))
             assert out.outcome in ('', 'unreached'), out.message
+            # an unreached pose ends near it: left to the arm, the redundant joints wound up over the
+            # circle of poses and franky-sim's FR3 ended 0.25-0.56 m short, then reflexed
+            assert np.linalg.norm(out.final_state.ee_position - p) < 0.05, (outcomes, out.message)
             if out.success:
                 assert np.linalg.norm(out.final_state.ee_position - p) < 0.005
                 time.sleep(0.3)
                 hand.append(view('hand_camera'))
         assert len(hand) == POSES, outcomes
+        # joint 3 held near franky.yaml's tool_elbow (0) through the whole circle
+        assert max(abs(e) for e in elbows) < 0.3, elbows
         truth = true_camera_poses(world)
         result = calibrate_cell(fixed, hand, target)
         for cam, fit in result.fits.items():

@@ -64,6 +64,7 @@ class FrankySkillConfig:
     grasp_epsilon_outer: float
     drawer_pregrasp_width: float
     motion_timeout_s: float
+    tool_elbow: float | None           # rad, joint 3 held in a tool move's first try; None: the arm's own
     grasp_force: float                 # N, the whole hand's
     torque_thresholds: list[float]
     force_thresholds: list[float]
@@ -291,12 +292,16 @@ class FrankyBackend(RealArmBackend):
 
     def _move_tool(self, position, quaternion, speed, feedback, should_cancel) -> bool:
         """An absolute CartesianMotion of the grasp frame, at the transit's dynamics factor
-        scaled by the speed asked (TOOL_SPEED: as a transit)."""
+        scaled by the speed asked (TOOL_SPEED: as a transit). Its first try holds libfranka's elbow
+        (joint 3) at franky.yaml's `tool_elbow`, so that a calibration's circle of poses does not
+        wind the redundant joints into their limits (left to the arm, franky-sim's FR3 ended three
+        poses 0.25-0.56 m short, then reflexed); where that ends short of the pose, a second try
+        leaves the elbow to the arm, from the held configuration."""
         franky = self.franky
         factor = float(min(1.0, max(0.01, self.cfg.dynamics['transit'] * speed / TOOL_SPEED)))
         q = np.asarray(quaternion, float)
-        motion = franky.CartesianMotion(franky.Affine(list(map(float, position)), [q[1], q[2], q[3], q[0]]),
-                                        franky.ReferenceType.Absolute, relative_dynamics_factor=factor)
+        affine = franky.Affine(list(map(float, position)), [q[1], q[2], q[3], q[0]])
+        elbows = [None] if self.cfg.tool_elbow is None else [float(self.cfg.tool_elbow), None]
         start = self.state().ee_position
         span = max(float(np.linalg.norm(position - start)), 1e-6)
 
@@ -307,23 +312,28 @@ class FrankyBackend(RealArmBackend):
                 except RuntimeError:
                     pass
             return should_cancel is not None and should_cancel()
-        try:
-            self._move(motion, cancel)
-        except _Canceled:
-            self._stop()
-            raise ToolMoveCanceled() from None
-        except franky.Exception as exc:
-            self._fault = f'{type(exc).__name__}: {exc}'
-            raise RealArmBackend.Fault(f'libfranka ({self.address}): {exc}') from None
-        except RuntimeError as exc:
-            # franky's own trajectory generator (ruckig) finding no trajectory from here to the pose
-            # ("Motion planner failed with error code -111"): not an error of the arm's, which takes
-            # the next motion; seen for 1 pose in 11 of a calibration on the franky lab
-            if not _planner_failed(exc):
-                raise
-            raise ToolMoveUnreached(f'move_tool: franky\'s motion planner found no trajectory to the pose ({exc}): '
-                                    'unreached') from None
-        return self._settled_at(position, cancel)
+        for elbow in elbows:
+            pose = affine if elbow is None else franky.RobotPose(affine, franky.ElbowState(elbow))
+            motion = franky.CartesianMotion(pose, franky.ReferenceType.Absolute, relative_dynamics_factor=factor)
+            try:
+                self._move(motion, cancel)
+            except _Canceled:
+                self._stop()
+                raise ToolMoveCanceled() from None
+            except franky.Exception as exc:
+                self._fault = f'{type(exc).__name__}: {exc}'
+                raise RealArmBackend.Fault(f'libfranka ({self.address}): {exc}') from None
+            except RuntimeError as exc:
+                # franky's own trajectory generator (ruckig) finding no trajectory from here to the
+                # pose ("Motion planner failed with error code -111"): not an error of the arm's,
+                # which takes the next motion; seen for 1 pose in 11 of a calibration on the franky lab
+                if not _planner_failed(exc):
+                    raise
+                raise ToolMoveUnreached(f'move_tool: franky\'s motion planner found no trajectory to the pose ({exc}): '
+                                        'unreached') from None
+            if self._settled_at(position, cancel):
+                return True
+        return False
 
     def _settled_at(self, position, should_cancel: ShouldCancel) -> bool:
         """Whether the measured grasp frame comes to rest within TOOL_REACHED_M of `position`. A

@@ -13,6 +13,12 @@ skills:
   grasp_epsilon_outer: 0.04
   drawer_pregrasp_width: 0.045 # m, the fingers fit between the handle bar and the drawer front
   motion_timeout_s: 30.0       # a move that has not ended by then is stopped and reported
+  # a tool move (calibration) is sent with libfranka's elbow (joint 3's position, rad) held here
+  # first; left to the arm, the redundant joints drift from move to move over a calibration's
+  # circle of poses until joints 1 and 3 reach their limits (franky-sim, 2026-12-24). Where the
+  # held elbow ends short of the pose, the move is sent once more with the elbow the arm's own.
+  # 0 is the FR3's and the Panda's ready pose. null: never held.
+  tool_elbow: 0.0
 collision:
   # libfranka's collision behaviour (set_collision_behavior): above these the arm stops with a
   # reflex. franky's own defaults are 20 Nm and 30 N; a drawer pull needs more.
