@@ -18,30 +18,35 @@ BRIDGE = NodeSpec(name='panda_bridge', package='panda_bridge', executable='bridg
                   topics=['/panda_bridge/true_state'])
 
 
+_CLIENTS: dict[int, object] = {}
+
+
 def _set(ros_node, name, value, *, ok=True):
     """Set one of the bridge's parameters. The request is resent until answered, as the project's
     clients do: a client that has just found the service can lose its first reply (Fast DDS drops
     a reply when the server does not yet know the client's reader: seen in CI, no answer in 30 s),
-    and setting a parameter twice is the same as once."""
+    and setting a parameter twice is the same as once. One client per test node, made on its first
+    call and kept with the node: each new client is a new pair of DDS endpoints to be matched, and
+    a restore in a test's cleanup once went unanswered for 30 s on a client made there (CI)."""
     import time
 
     from panda_bridge.client import wait_future
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import SetParameters
-    client = ros_node.create_client(SetParameters, '/panda_bridge/set_parameters')
-    try:
-        assert client.wait_for_service(timeout_sec=30.0)
-        pv = (ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=value) if isinstance(value, bool)
-              else ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=float(value)))
-        request = SetParameters.Request(parameters=[Parameter(name=name, value=pv)])
-        deadline, res = time.monotonic() + 30.0, None
-        while res is None and time.monotonic() < deadline:
-            res = wait_future(client.call_async(request), min(3.0, max(0.0, deadline - time.monotonic())))
-        assert res is not None, f'/panda_bridge/set_parameters did not answer {name} in 30 s'
-        assert res.results[0].successful == ok, res
-        return res.results[0].reason
-    finally:
-        ros_node.destroy_client(client)
+    client = _CLIENTS.get(id(ros_node))
+    if client is None or getattr(client, 'node', ros_node) is not ros_node:
+        client = _CLIENTS[id(ros_node)] = ros_node.create_client(SetParameters, '/panda_bridge/set_parameters')
+        client.node = ros_node
+    assert client.wait_for_service(timeout_sec=30.0)
+    pv = (ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=value) if isinstance(value, bool)
+          else ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=float(value)))
+    request = SetParameters.Request(parameters=[Parameter(name=name, value=pv)])
+    deadline, res = time.monotonic() + 30.0, None
+    while res is None and time.monotonic() < deadline:
+        res = wait_future(client.call_async(request), min(3.0, max(0.0, deadline - time.monotonic())))
+    assert res is not None, f'/panda_bridge/set_parameters did not answer {name} in 30 s'
+    assert res.results[0].successful == ok, res
+    return res.results[0].reason
 
 
 def _overhead_stamps(ros_node):
@@ -133,7 +138,8 @@ def test_a_goal_announcement_brings_a_frame_when_no_periodic_frame_comes(bridge,
             first = min(s for s in stamps if s >= t_reset)
         assert first >= t_goal, f'a frame {t_goal - first:.3f} s before the goal, after a reset with render_after_reset false'
     finally:
-        ros_node.destroy_publisher(pub)
-        ros_node.destroy_subscription(sub)
+        # the bridge's rates restored first, on the node as the test used it
         _set(ros_node, 'camera_rate_hz', 4.0)
         _set(ros_node, 'render_after_reset', True)
+        ros_node.destroy_publisher(pub)
+        ros_node.destroy_subscription(sub)

@@ -242,10 +242,13 @@ def test_state_can_be_read_while_a_skill_runs(world):
     t = threading.Thread(target=run)
     t.start()
     stamps = []
-    deadline = time.monotonic() + 0.3
-    while t.is_alive() and time.monotonic() < deadline:
+    # canceled once the readers have seen the simulation advance, not after a wall-clock while:
+    # on an idle machine the emulator, faster than real time, finished the pick (6.6 s simulated)
+    # inside the 0.3 s this test used to read for (a clean-clone CI run)
+    deadline = time.monotonic() + 30.0
+    while t.is_alive() and time.monotonic() < deadline and not (len(stamps) >= 5 and stamps[-1] - stamps[0] >= 0.05):
         stamps.append(world.true_state().sim_time)   # simulated seconds (stamp is the ROS time)
-        time.sleep(0.005)
+        time.sleep(0.002)
     stop.set()
     t.join(timeout=30)
     assert result['r'].canceled
